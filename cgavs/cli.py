@@ -1,0 +1,92 @@
+"""The ``cgavs`` command line: a click group whose subcommands are loaded lazily.
+
+Each subcommand lives in ``cgavs/commands/<name>.py`` and is imported only when it is
+invoked (or when ``--help`` lists it), so ``cgavs --help`` stays fast. A subcommand parses
+its options, calls one pipeline function and reports; no maths here.
+
+Errors: any :class:`cgavs.errors.CgavsError` becomes one line ``cgavs: error: <message>``
+on stderr with exit status 1; any other exception becomes one line naming its type (also
+status 1). ``cgavs --debug ...`` (or ``CGAVS_DEBUG=1``) re-raises with the traceback.
+click's usage errors keep their status 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+
+import click
+
+from cgavs import __version__
+from cgavs.errors import CgavsError
+
+#: name -> "module:attribute" of every working subcommand. Add a line when a command works.
+COMMANDS: dict[str, str] = {}
+
+
+class LazyGroup(click.Group):
+    """A click group that imports a subcommand's module only when needed."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(set(super().list_commands(ctx)) | set(COMMANDS))
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name in COMMANDS:
+            module_name, attr = COMMANDS[cmd_name].split(":")
+            return getattr(importlib.import_module(module_name), attr)
+        return super().get_command(ctx, cmd_name)
+
+    def invoke(self, ctx: click.Context):  # noqa: ANN201 - click's signature
+        try:
+            return super().invoke(ctx)
+        except (click.ClickException, click.exceptions.Exit, click.Abort):
+            raise
+        except CgavsError as exc:
+            if _debug(ctx):
+                raise
+            _fail(str(exc))
+        except KeyboardInterrupt:
+            if _debug(ctx):
+                raise
+            _fail("interrupted")
+        except Exception as exc:  # noqa: BLE001 - the last line of defence of a CLI
+            if _debug(ctx):
+                raise
+            _fail(f"unexpected {type(exc).__name__}: {exc} (rerun with --debug for the traceback)")
+
+
+def _debug(ctx: click.Context) -> bool:
+    root = ctx.find_root()
+    return bool((root.obj or {}).get("debug")) or os.environ.get("CGAVS_DEBUG") == "1"
+
+
+def _fail(message: str) -> None:
+    message = " ".join(str(message).split())  # always exactly one line
+    click.echo(f"cgavs: error: {message}", err=True)
+    sys.exit(1)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, "--version", prog_name="cgavs")
+@click.option("--debug", is_flag=True, help="Show the full traceback of an error.")
+@click.pass_context
+def cli(ctx: click.Context, debug: bool) -> None:
+    """Visual servoing with reflectional symmetries and Conformal Geometric Algebra.
+
+    \b
+    Pipeline:
+      cgavs calibrate pairs/ --cols 9 --rows 6 --square 0.025 -o calib.yaml
+      cgavs estimate scenes/ --calib calib.yaml --color red -o refs.csv
+      cgavs simulate configs/paper_section6.yaml -o run/
+    """
+    ctx.obj = {"debug": debug}
+
+
+def main() -> None:
+    """Console-script entry point."""
+    cli(prog_name="cgavs")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,1 @@
+"""click subcommands of ``cgavs`` (one module per command), registered in ``cgavs.cli``."""

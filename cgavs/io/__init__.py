@@ -1,0 +1,1 @@
+"""File and stream I/O: image sources, MCAP, tables, calibration files, configs."""

@@ -1,0 +1,173 @@
+"""The stereo calibration file (YAML), written by ``cgavs calibrate`` and ``cgavs synth rig``.
+
+Format (ARCHITECTURE.md)::
+
+    image_size: [w, h]
+    left:  {K: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dist: [k1, k2, p1, p2, k3, ...]}
+    right: {K: ..., dist: ...}
+    R: 3x3          # OpenCV stereo extrinsics: X_right = R @ X_left + T
+    T: [tx, ty, tz] # metres
+    rms: ...        # optional, and anything else the writer adds (per_view, board, motor, ...)
+
+Readers need only ``image_size``, ``K``, ``dist``, ``R`` and ``T`` and derive the rest, so a
+calibration made by another tool can be typed in by hand. Floats are written with
+``repr`` precision, so a file reads back exactly what was written.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import yaml
+
+from cgavs.errors import InputError
+from cgavs.io.atomic import atomic_write_text
+from cgavs.io.config import load_yaml
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics ``K`` (3x3) and OpenCV distortion coefficients ``dist``."""
+
+    K: np.ndarray
+    dist: np.ndarray
+
+    @property
+    def fx(self) -> float:
+        return float(self.K[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self.K[1, 1])
+
+    @property
+    def principal_point(self) -> tuple[float, float]:
+        return float(self.K[0, 2]), float(self.K[1, 2])
+
+
+@dataclass(frozen=True)
+class StereoCalibration:
+    """A calibrated stereo rig; the left camera frame is the world frame.
+
+    ``R``, ``T`` follow OpenCV: a point with coordinates ``X_l`` in the left camera frame has
+    ``X_r = R @ X_l + T`` in the right one, so ``X_l = R.T @ (X_r - T)`` and the right
+    camera centre in the left frame is ``-R.T @ T``.
+    """
+
+    image_size: tuple[int, int]
+    left: CameraIntrinsics
+    right: CameraIntrinsics
+    R: np.ndarray
+    T: np.ndarray
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def right_centre(self) -> np.ndarray:
+        """Right camera centre in the left (world) frame, ``-R^T T``."""
+        return -self.R.T @ self.T
+
+    @property
+    def baseline(self) -> float:
+        """Distance between the camera centres, ``|T|``."""
+        return float(np.linalg.norm(self.T))
+
+
+def _matrix(data: Any, shape: tuple[int, ...], path: Any, key: str) -> np.ndarray:
+    try:
+        arr = np.asarray(data, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(path, f"{key}: expected numbers of shape {shape}, got {data!r}") from None
+    if arr.shape != shape:
+        raise InputError(path, f"{key}: expected shape {list(shape)}, got {list(arr.shape)}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(path, f"{key}: contains non-finite values")
+    return arr
+
+
+def _camera(data: Any, path: Any, name: str) -> CameraIntrinsics:
+    if not isinstance(data, dict):
+        raise InputError(path, f"{name}: expected a mapping with K and dist")
+    for key in ("K", "dist"):
+        if key not in data:
+            raise InputError(path, f"{name}.{key}: missing required key")
+    K = _matrix(data["K"], (3, 3), path, f"{name}.K")
+    if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[2, 2] - 1) > 1e-9 or np.any(K[[1, 2, 2], [0, 0, 1]] != 0):
+        raise InputError(path, f"{name}.K: not a camera matrix [[fx,s,cx],[0,fy,cy],[0,0,1]]")
+    try:
+        dist = np.asarray(data["dist"], dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(path, f"{name}.dist: expected a list of numbers") from None
+    if dist.size not in (0, 4, 5, 8, 12, 14) or not np.all(np.isfinite(dist)):
+        raise InputError(path, f"{name}.dist: expected 0, 4, 5, 8, 12 or 14 finite numbers, got {dist.size}")
+    return CameraIntrinsics(K=K, dist=dist)
+
+
+def calibration_from_dict(data: Any, path: str | os.PathLike[str] | None = None) -> StereoCalibration:
+    """Validate a parsed calibration mapping (see the module docstring)."""
+    if not isinstance(data, dict):
+        raise InputError(path, "not a calibration file: expected a YAML mapping")
+    for key in ("image_size", "left", "right", "R", "T"):
+        if key not in data:
+            raise InputError(path, f"{key}: missing required key")
+    size = data["image_size"]
+    if (not isinstance(size, (list, tuple)) or len(size) != 2
+            or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)):
+        raise InputError(path, f"image_size: expected [width, height] in pixels, got {size!r}")
+    R = _matrix(data["R"], (3, 3), path, "R")
+    if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        raise InputError(path, "R: not a rotation matrix")
+    T = _matrix(data["T"], (3,), path, "T")
+    extra = {k: v for k, v in data.items() if k not in ("image_size", "left", "right", "R", "T")}
+    return StereoCalibration(
+        image_size=(int(size[0]), int(size[1])),
+        left=_camera(data["left"], path, "left"),
+        right=_camera(data["right"], path, "right"),
+        R=R, T=T, extra=extra,
+    )
+
+
+def read_calibration(path: str | os.PathLike[str]) -> StereoCalibration:
+    """Read and validate a calibration YAML file."""
+    return calibration_from_dict(load_yaml(path), path)
+
+
+def _plain(value: Any) -> Any:
+    """numpy values -> plain Python lists/floats for YAML."""
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (np.floating,)):
+        return float(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def calibration_to_dict(calib: StereoCalibration) -> dict[str, Any]:
+    """The YAML mapping of ``calib`` (required keys first, then ``extra``)."""
+    out: dict[str, Any] = {
+        "image_size": [int(calib.image_size[0]), int(calib.image_size[1])],
+        "left": {"K": _plain(calib.left.K), "dist": _plain(calib.left.dist)},
+        "right": {"K": _plain(calib.right.K), "dist": _plain(calib.right.dist)},
+        "R": _plain(calib.R),
+        "T": _plain(calib.T),
+    }
+    out.update(_plain(calib.extra))
+    return out
+
+
+def dump_calibration(calib: StereoCalibration) -> str:
+    """YAML text of ``calib``; floats keep full precision so reading gives the same values."""
+    return yaml.safe_dump(calibration_to_dict(calib), sort_keys=False, default_flow_style=None,
+                          width=120)
+
+
+def write_calibration(path: str | os.PathLike[str], calib: StereoCalibration) -> None:
+    """Write ``calib`` atomically."""
+    atomic_write_text(path, dump_calibration(calib))

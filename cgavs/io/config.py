@@ -1,0 +1,105 @@
+"""Loading and validating YAML configuration files with one-line errors.
+
+A schema is a plain dict ``key -> Field``; nested sections are dicts too. Unknown keys
+and wrong types raise :class:`cgavs.errors.ConfigError` naming the file and the dotted key.
+
+    schema = {"threshold": Field(float, 0.5), "hsv": {"lower": Field(list, [0, 0, 0])}}
+    cfg = validate(load_yaml(path), schema, path)
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from cgavs.errors import ConfigError, InputError
+
+_MISSING = object()
+
+
+@dataclass(frozen=True)
+class Field:
+    """One key: its type (``float`` accepts ints; ``bool`` is never a number), default,
+    an optional check returning an error message or ``None``, and whether it is required."""
+
+    type: type | tuple[type, ...]
+    default: Any = None
+    check: Callable[[Any], str | None] | None = None
+    required: bool = False
+    doc: str = ""
+
+
+def load_yaml(path: str | os.PathLike[str]) -> Any:
+    """Parse a YAML file; missing, unreadable or malformed files raise ``InputError``."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(p, "no such file")
+    if p.is_dir():
+        raise InputError(p, "is a folder, expected a YAML file")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(p, f"cannot read: {exc}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise InputError(p, f"invalid YAML{where}: {problem}") from None
+
+
+def _type_ok(value: Any, typ: type | tuple[type, ...]) -> bool:
+    types = typ if isinstance(typ, tuple) else (typ,)
+    if isinstance(value, bool):
+        return bool in types
+    if float in types and isinstance(value, int):
+        return True
+    return isinstance(value, types)
+
+
+def _type_name(typ: type | tuple[type, ...]) -> str:
+    types = typ if isinstance(typ, tuple) else (typ,)
+    names = {float: "a number", int: "an integer", str: "a string", bool: "true/false",
+             list: "a list", dict: "a mapping", type(None): "null"}
+    return " or ".join(names.get(t, t.__name__) for t in types)
+
+
+def validate(data: Any, schema: dict, path: str | os.PathLike[str] | None, prefix: str = "") -> dict:
+    """Check ``data`` against ``schema``; return a new dict with defaults filled in."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(path, prefix.rstrip(".") or "top level",
+                          f"expected a mapping, got {type(data).__name__}")
+    unknown = sorted(set(map(str, data)) - set(schema))
+    if unknown:
+        known = ", ".join(sorted(schema))
+        raise ConfigError(path, prefix + unknown[0], f"unknown key (known keys: {known})")
+    out: dict = {}
+    for key, spec in schema.items():
+        dotted = prefix + key
+        if isinstance(spec, dict):
+            out[key] = validate(data.get(key), spec, path, dotted + ".")
+            continue
+        value = data.get(key, _MISSING)
+        if value is _MISSING:
+            if spec.required:
+                raise ConfigError(path, dotted, "missing required key")
+            out[key] = spec.default
+            continue
+        if not _type_ok(value, spec.type):
+            raise ConfigError(path, dotted, f"expected {_type_name(spec.type)}, got {value!r}")
+        if isinstance(value, int) and not isinstance(value, bool) and spec.type is float:
+            value = float(value)
+        if spec.check is not None:
+            problem = spec.check(value)
+            if problem:
+                raise ConfigError(path, dotted, problem)
+        out[key] = value
+    return out
