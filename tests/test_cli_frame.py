@@ -1,0 +1,89 @@
+"""The CLI frame: version, help, one-line errors with exit 1, --debug tracebacks, usage 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import click
+import pytest
+from click.testing import CliRunner
+
+from cgavs import __version__
+from cgavs import cli as cli_module
+from cgavs.errors import ConfigError, InputError
+
+
+@pytest.fixture()
+def demo_commands(monkeypatch):
+    """Register throw-away commands that fail in known ways."""
+
+    @click.command("boom-input")
+    def boom_input():
+        raise InputError("data/calib.yaml", "missing key 'K'\nsecond line")
+
+    @click.command("boom-bug")
+    def boom_bug():
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(cli_module.cli, "commands", {**cli_module.cli.commands,
+                                                    "boom-input": boom_input,
+                                                    "boom-bug": boom_bug})
+    return cli_module.cli
+
+
+def test_version_is_the_package_version():
+    result = CliRunner().invoke(cli_module.cli, ["--version"])
+    assert result.exit_code == 0
+    assert __version__ in result.output
+
+
+def test_help_lists_usage():
+    result = CliRunner().invoke(cli_module.cli, ["--help"])
+    assert result.exit_code == 0
+    assert "Usage:" in result.output
+
+
+def test_cgavs_error_is_one_line_exit_1(demo_commands):
+    result = CliRunner().invoke(demo_commands, ["boom-input"])
+    assert result.exit_code == 1
+    lines = result.stderr.strip().splitlines()
+    assert lines == ["cgavs: error: data/calib.yaml: missing key 'K' second line"]
+
+
+def test_unexpected_exception_is_one_line_without_traceback(demo_commands):
+    result = CliRunner().invoke(demo_commands, ["boom-bug"])
+    assert result.exit_code == 1
+    assert "Traceback" not in result.stderr
+    assert result.stderr.strip().startswith("cgavs: error: unexpected ZeroDivisionError")
+
+
+def test_debug_reraises(demo_commands):
+    result = CliRunner().invoke(demo_commands, ["--debug", "boom-input"])
+    assert result.exit_code == 1
+    assert isinstance(result.exception, InputError)
+
+
+def test_usage_error_keeps_status_2():
+    result = CliRunner().invoke(cli_module.cli, ["no-such-command"])
+    assert result.exit_code == 2
+
+
+def test_config_error_names_file_and_key():
+    assert str(ConfigError("sim.yaml", "controller.K", "expected a number")) == (
+        "sim.yaml: controller.K: expected a number")
+
+
+def test_registered_commands_import_and_have_help():
+    """Every command in COMMANDS must load and show --help with an example."""
+    runner = CliRunner()
+    for name in cli_module.COMMANDS:
+        result = runner.invoke(cli_module.cli, [name, "--help"])
+        assert result.exit_code == 0, (name, result.output)
+        assert "cgavs " + name in result.output or "Example" in result.output, name
+
+
+def test_console_script_runs():
+    out = subprocess.run([sys.executable, "-m", "cgavs.cli", "--version"], capture_output=True,
+                         text=True, check=True)
+    assert __version__ in out.stdout

@@ -1,0 +1,88 @@
+"""Atomic writes keep old files on failure; config validation gives one-line errors."""
+
+from __future__ import annotations
+
+import pytest
+
+from cgavs.errors import ConfigError, InputError
+from cgavs.io.atomic import atomic_dir, atomic_open, atomic_write_text
+from cgavs.io.config import Field, load_yaml, validate
+
+
+def test_atomic_open_keeps_old_file_on_error(tmp_path):
+    path = tmp_path / "out.csv"
+    path.write_text("old contents\n")
+    with pytest.raises(RuntimeError), atomic_open(path) as fh:
+        fh.write("half a new file")
+        raise RuntimeError("crash")
+    assert path.read_text() == "old contents\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]  # no temp file left
+
+
+def test_atomic_write_replaces(tmp_path):
+    path = tmp_path / "out.txt"
+    atomic_write_text(path, "a\n")
+    atomic_write_text(path, "b\n")
+    assert path.read_text() == "b\n"
+
+
+def test_atomic_write_into_missing_folder_is_input_error(tmp_path):
+    with pytest.raises(InputError, match="does not exist"):
+        atomic_write_text(tmp_path / "nope" / "x.txt", "x")
+
+
+def test_atomic_dir_replaces_only_when_complete(tmp_path):
+    out = tmp_path / "run"
+    with atomic_dir(out) as d:
+        (d / "a.txt").write_text("1")
+    assert (out / "a.txt").read_text() == "1"
+    with pytest.raises(ValueError), atomic_dir(out) as d:
+        (d / "b.txt").write_text("2")
+        raise ValueError("fail")
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt"]
+    with atomic_dir(out) as d:
+        (d / "c.txt").write_text("3")
+    assert sorted(p.name for p in out.iterdir()) == ["c.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+SCHEMA = {
+    "threshold": Field(float, 0.5),
+    "count": Field(int, 3),
+    "name": Field(str, required=True),
+    "section": {"flag": Field(bool, False), "values": Field(list, None,
+                                                            check=lambda v: None if len(v) == 3
+                                                            else "expected 3 values")},
+}
+
+
+def test_validate_fills_defaults_and_coerces_int_to_float():
+    out = validate({"name": "x", "threshold": 1}, SCHEMA, "c.yaml")
+    assert out == {"threshold": 1.0, "count": 3, "name": "x",
+                   "section": {"flag": False, "values": None}}
+    assert isinstance(out["threshold"], float)
+
+
+@pytest.mark.parametrize("data, fragment", [
+    ({"name": "x", "thresold": 1}, "c.yaml: thresold: unknown key"),
+    ({"name": "x", "count": 1.5}, "c.yaml: count: expected an integer"),
+    ({"name": "x", "count": True}, "c.yaml: count: expected an integer"),
+    ({}, "c.yaml: name: missing required key"),
+    ({"name": "x", "section": {"flag": "yes"}}, "c.yaml: section.flag: expected true/false"),
+    ({"name": "x", "section": {"values": [1]}}, "c.yaml: section.values: expected 3 values"),
+    ({"name": "x", "section": [1, 2]}, "c.yaml: section: expected a mapping"),
+])
+def test_validate_errors(data, fragment):
+    with pytest.raises(ConfigError) as info:
+        validate(data, SCHEMA, "c.yaml")
+    assert str(info.value).startswith(fragment)
+    assert "\n" not in str(info.value)
+
+
+def test_load_yaml_errors(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("a: [1, 2\n")
+    with pytest.raises(InputError, match=r"bad.yaml: invalid YAML at line"):
+        load_yaml(bad)
+    with pytest.raises(InputError, match="is a folder"):
+        load_yaml(tmp_path)
