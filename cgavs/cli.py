@@ -22,7 +22,9 @@ from cgavs import __version__
 from cgavs.errors import CgavsError
 
 #: name -> "module:attribute" of every working subcommand. Add a line when a command works.
-COMMANDS: dict[str, str] = {}
+COMMANDS: dict[str, str] = {
+    "synth": "cgavs.commands.synth:synth",
+}
 
 
 class LazyGroup(click.Group):
