@@ -1,0 +1,196 @@
+"""Stereo image sources: folders of pairs, two globs, MCAP logs — one interface.
+
+>>> with open_stereo_source("data/pairs") as source:          # doctest: +SKIP
+...     for frame in source:
+...         if frame.error:
+...             print(frame.index, frame.error); continue
+...         use(frame.left, frame.right)
+...     print(source.description, source.stats)
+
+``open_stereo_source(input)`` picks the reader from ``input``: a path ending in ``.mcap``
+is a log (:mod:`cgavs.io.mcap_source`), a folder is a folder of pairs
+(:mod:`cgavs.io.image_pairs` describes the layouts and how files are matched); with
+``input=None``, ``left``/``right`` are two globs (or folders).
+
+Frames are :class:`StereoFrame` (images as ``uint8`` BGR or grey arrays, see
+:mod:`cgavs.io.images`; use :func:`to_grey` for board detection). A corrupt or truncated
+image gives a frame with ``left``/``right`` ``None`` and ``error`` set (``'corrupt_left'``)
+and the pass goes on; problems with the input as a whole (missing folder, no images,
+unpairable names, unknown topic) raise :class:`cgavs.errors.InputError` when the source
+is opened. A log that ends early raises :class:`SourceTruncated` (an ``InputError``) from
+the iterator after the last good frame.
+
+Folder stamps are ``index / fps`` with ``fps``, else ``index``; ``start``/``end`` (seconds,
+inclusive start, exclusive end) then select frames by that stamp, the others count as
+``dropped``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+from cgavs.errors import InputError
+from cgavs.io.image_pairs import ImagePairs, find_image_pairs
+from cgavs.io.images import ImageDecodeError, read_image, to_bgr, to_grey
+from cgavs.io.source_types import (
+    SourceStats,
+    SourceTruncated,
+    StereoFrame,
+    StereoSource,
+    combine_errors,
+)
+
+__all__ = [
+    "FolderSource",
+    "ImagePairs",
+    "SourceStats",
+    "SourceTruncated",
+    "StereoFrame",
+    "StereoSource",
+    "find_image_pairs",
+    "list_image_topics",
+    "open_stereo_source",
+    "read_all_frames",
+    "to_bgr",
+    "to_grey",
+]
+
+
+def _load(path: Path) -> tuple[object, str | None]:
+    """Read one image: ``(array, None)`` or ``(None, reason)``."""
+    try:
+        return read_image(path), None
+    except ImageDecodeError:
+        return None, "corrupt"
+    except OSError:
+        return None, "unreadable"
+
+
+class FolderSource(StereoSource):
+    """Pairs of image files (see :func:`cgavs.io.image_pairs.find_image_pairs`).
+
+    Images are read lazily, one pair per step, so memory does not grow with the folder.
+    """
+
+    def __init__(
+        self,
+        pairs: ImagePairs,
+        *,
+        fps: float | None = None,
+        start: float | None = None,
+        end: float | None = None,
+    ) -> None:
+        if fps is not None and not fps > 0:
+            raise InputError(None, f"fps must be positive, got {fps}")
+        super().__init__(pairs.description)
+        self.pairs = pairs
+        self.fps = fps
+        self.start = start
+        self.end = end
+        self._selected = [i for i in range(len(pairs.pairs)) if self._in_range(self._stamp(i))]
+        self._reset()
+
+    def _stamp(self, index: int) -> float:
+        return index / self.fps if self.fps else float(index)
+
+    def _in_range(self, stamp: float) -> bool:
+        return (self.start is None or stamp >= self.start) and (
+            self.end is None or stamp < self.end
+        )
+
+    def _reset(self) -> None:
+        c = self._counters
+        c.paired = c.decode_errors = 0
+        c.stopped = None
+        c.unpaired_left = len(self.pairs.unmatched_left)
+        c.unpaired_right = len(self.pairs.unmatched_right)
+        c.skipped_files = self.pairs.skipped_files
+        c.dropped = 2 * (len(self.pairs.pairs) - len(self._selected))
+
+    @property
+    def length(self) -> int:
+        return len(self._selected)
+
+    def __iter__(self) -> Iterator[StereoFrame]:
+        self._reset()
+        for i in self._selected:
+            left_path, right_path = self.pairs.pairs[i]
+            left, left_err = _load(left_path)
+            right, right_err = _load(right_path)
+            self._counters.decode_errors += (left_err is not None) + (right_err is not None)
+            self._counters.paired += 1
+            yield StereoFrame(
+                index=i,
+                stamp=self._stamp(i),
+                left=left,
+                right=right,
+                left_name=left_path.name,
+                right_name=right_path.name,
+                error=combine_errors(left_err, right_err),
+                right_stamp=self._stamp(i),
+            )
+
+
+def _is_mcap(path: str | Path) -> bool:
+    return str(path).lower().endswith(".mcap")
+
+
+def open_stereo_source(
+    input: str | Path | None = None,
+    *,
+    left: str | None = None,
+    right: str | None = None,
+    left_topic: str | None = None,
+    right_topic: str | None = None,
+    start: float | None = None,
+    end: float | None = None,
+    fps: float | None = None,
+    tolerance: float | None = None,
+) -> StereoSource:
+    """Open a folder of pairs, two globs (``left``/``right``) or an ``.mcap`` log.
+
+    ``left_topic``/``right_topic`` and ``tolerance`` (seconds) apply to MCAP logs only,
+    ``fps`` to folders only (MCAP stamps are log times); giving them for the other kind
+    of input is an :class:`InputError`, as is a missing input. ``start``/``end`` are
+    seconds (for MCAP see :mod:`cgavs.io.mcap_source`: relative to the log start, or
+    absolute Unix time when >= 1e9).
+    """
+    if start is not None and end is not None and end <= start:
+        raise InputError(input, f"end ({end}) must be after start ({start})")
+    if input is not None and _is_mcap(input):
+        if left is not None or right is not None:
+            raise InputError(input, "--left/--right globs cannot be combined with an MCAP log")
+        if fps is not None:
+            raise InputError(input, "--fps applies to image folders only (MCAP has log times)")
+        from cgavs.io.mcap_source import McapStereoSource
+
+        return McapStereoSource(
+            input,
+            left_topic=left_topic,
+            right_topic=right_topic,
+            start=start,
+            end=end,
+            tolerance=tolerance,
+        )
+    where = input if input is not None else left
+    if left_topic is not None or right_topic is not None:
+        raise InputError(where, "--left-topic/--right-topic apply to MCAP logs only")
+    if tolerance is not None:
+        raise InputError(where, "--tolerance applies to MCAP logs only")
+    if input is not None and Path(input).is_file():
+        raise InputError(input, "not a folder or an .mcap log")
+    return FolderSource(find_image_pairs(input, left=left, right=right), fps=fps, start=start,
+                        end=end)
+
+
+def list_image_topics(path: str | Path) -> list[tuple[str, str, int | None]]:
+    """The image topics of an MCAP log: ``(topic, schema name, message count or None)``."""
+    from cgavs.io.mcap_source import list_image_topics as _list
+
+    return _list(path)
+
+
+def read_all_frames(source: StereoSource) -> list[StereoFrame]:
+    """All frames of one pass, in a list (for small inputs such as calibration sets)."""
+    return list(source)
