@@ -1,0 +1,337 @@
+"""The ``estimate`` / ``triangulate`` results: one row per stereo frame, CSV, JSONL or MCAP.
+
+Columns (ARCHITECTURE.md, in this order)::
+
+    frame, stamp, status, left_theta, left_r, left_score, right_theta, right_r, right_score,
+    left_cx, left_cy, right_cx, right_cy, mass_x, mass_y, mass_z, axis_dx, axis_dy, axis_dz,
+    view_dx, view_dy, view_dz
+
+then the extra columns :data:`EXTRA_COLUMNS` (reprojection of ``L_Mref`` into both images,
+eqs. 30-31, and geometry diagnostics; see :mod:`cgavs.vision.stereo`). 2D columns are in
+undistorted pixels with ARCHITECTURE.md's line convention, 3D columns in metres in the left
+camera frame. A missing number is an empty CSV field / JSON ``null``.
+
+Bytes are deterministic: floats are written with Python's shortest round-trip ``repr``
+(so reading gives back exactly the float that was written), integers as integers, and the
+MCAP writer uses no wall-clock time (log time = the frame's stamp).
+
+MCAP output (``--format mcap``), for Foxglove:
+
+- ``/cgavs/references`` (JSON): the row itself, so :func:`read_results` reads it back;
+- ``/cgavs/scene`` (``foxglove.SceneUpdate``, frame ``left_camera``): ``L_Mref`` as a line
+  segment around ``x_Mref``, ``L_Vref`` from the left camera centre through ``x_Mref``, and a
+  sphere at ``x_Mref``;
+- ``/cgavs/left/annotations``, ``/cgavs/right/annotations`` (``foxglove.ImageAnnotations``):
+  the detected symmetry line, the reprojected 3D line and the mass centre, in undistorted
+  pixels (on a distorted image they are off by the lens distortion).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from cgavs.errors import InputError
+from cgavs.io.atomic import atomic_open
+
+REQUIRED_COLUMNS: tuple[str, ...] = (
+    "frame", "stamp", "status",
+    "left_theta", "left_r", "left_score", "right_theta", "right_r", "right_score",
+    "left_cx", "left_cy", "right_cx", "right_cy",
+    "mass_x", "mass_y", "mass_z", "axis_dx", "axis_dy", "axis_dz", "view_dx", "view_dy", "view_dz",
+)
+
+#: Extra columns, after the required ones:
+#: ``*_reproj_theta, *_reproj_r`` the image of ``L_Mref`` in each camera (eqs. 30-31, as a
+#: perspective projection); ``*_reproj_angle_deg`` / ``*_reproj_offset_px`` its angle and
+#: offset (at the detected mass centre) against the detected line; ``plane_angle_deg`` the
+#: angle between the two interpretation planes (small = degenerate); ``ray_gap`` the distance
+#: (m) between the two viewing rays of the mass centres; ``mass_offset`` the distance (m) of
+#: their midpoint from ``L_Mref`` before it is projected onto the line.
+EXTRA_COLUMNS: tuple[str, ...] = (
+    "left_reproj_theta", "left_reproj_r", "right_reproj_theta", "right_reproj_r",
+    "left_reproj_angle_deg", "left_reproj_offset_px", "right_reproj_angle_deg", "right_reproj_offset_px",
+    "plane_angle_deg", "ray_gap", "mass_offset",
+)
+
+COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS + EXTRA_COLUMNS
+#: Columns holding floats (everything but ``frame`` and ``status``).
+FLOAT_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS if c not in ("frame", "status"))
+#: The per-camera 2D columns that ``triangulate`` reads.
+FEATURE_COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS[3:13]
+#: The columns that ``triangulate`` recomputes.
+GEOMETRY_COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS[13:] + EXTRA_COLUMNS
+
+FORMATS = ("csv", "jsonl", "mcap")
+
+Row = dict[str, Any]
+
+
+def format_float(value: Any) -> str:
+    """Shortest round-trip text of a float; ``None``/NaN -> empty."""
+    if value is None:
+        return ""
+    v = float(value)
+    if math.isnan(v):
+        return ""
+    return repr(v)
+
+
+def normalise_row(row: Mapping[str, Any]) -> Row:
+    """A row with every column: ``frame`` int, ``status`` str, floats or ``None`` (NaN -> None)."""
+    unknown = set(row) - set(COLUMNS)
+    if unknown:
+        raise ValueError(f"unknown result columns: {sorted(unknown)}")
+    out: Row = {"frame": int(row["frame"]), "status": str(row.get("status") or "")}
+    for c in FLOAT_COLUMNS:
+        v = row.get(c)
+        if v is None:
+            out[c] = None
+        else:
+            f = float(v)
+            out[c] = None if math.isnan(f) else f
+    return {c: out[c] for c in COLUMNS}
+
+
+def csv_header() -> str:
+    return ",".join(COLUMNS) + "\n"
+
+
+def csv_line(row: Mapping[str, Any]) -> str:
+    """One CSV line (with ``\\n``) of a normalised row."""
+    r = normalise_row(row)
+    fields = [str(r["frame"])]
+    for c in COLUMNS[1:]:
+        fields.append(r[c] if c == "status" else format_float(r[c]))
+    if any(ch in r["status"] for ch in ',"\n'):
+        raise ValueError(f"status must be a plain word, got {r['status']!r}")
+    return ",".join(fields) + "\n"
+
+
+def jsonl_line(row: Mapping[str, Any]) -> str:
+    """One JSON line (with ``\\n``) of a normalised row."""
+    return json.dumps(normalise_row(row), allow_nan=False, separators=(",", ":")) + "\n"
+
+
+def guess_format(path: str | os.PathLike[str], fmt: str | None = None) -> str:
+    """``fmt`` if given, else from the suffix (``.jsonl``/``.json``, ``.mcap``, else csv)."""
+    if fmt:
+        if fmt not in FORMATS:
+            raise InputError(None, f"unknown results format {fmt!r} (expected one of {', '.join(FORMATS)})")
+        return fmt
+    suffix = Path(str(path)).suffix.lower()
+    return {".jsonl": "jsonl", ".json": "jsonl", ".ndjson": "jsonl", ".mcap": "mcap"}.get(suffix, "csv")
+
+
+# --------------------------------------------------------------------------------------------
+# writing
+
+
+class ResultsWriter:
+    """Streams rows to an open file in one of :data:`FORMATS`.
+
+    Use :func:`open_results` (atomic). ``image_size`` ``(w, h)`` is needed for the MCAP image
+    annotations (lines are clipped to the image).
+    """
+
+    def __init__(self, fh: IO, fmt: str, image_size: tuple[int, int] | None = None) -> None:
+        self.fmt = fmt
+        self.count = 0
+        self._fh = fh
+        self._mcap = None
+        if fmt == "csv":
+            fh.write(csv_header())
+        elif fmt == "mcap":
+            from cgavs.io._results_mcap import McapResultsWriter
+
+            self._mcap = McapResultsWriter(fh, image_size)
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        if self.fmt == "csv":
+            self._fh.write(csv_line(row))
+        elif self.fmt == "jsonl":
+            self._fh.write(jsonl_line(row))
+        else:
+            self._mcap.write(normalise_row(row))
+        self.count += 1
+
+    def write_many(self, rows: Iterable[Mapping[str, Any]]) -> None:
+        for row in rows:
+            self.write(row)
+
+    def close(self) -> None:
+        if self._mcap is not None:
+            self._mcap.finish()
+
+
+class _Opened:
+    def __init__(self, path: str | os.PathLike[str], fmt: str, image_size: tuple[int, int] | None) -> None:
+        self.path, self.fmt, self.image_size = path, fmt, image_size
+
+    def __enter__(self) -> ResultsWriter:
+        if self.fmt == "mcap" and str(self.path) == "-":
+            raise InputError("-", "MCAP results cannot go to stdout; give a file name")
+        mode = "wb" if self.fmt == "mcap" else "w"
+        kwargs = {} if self.fmt == "mcap" else {"encoding": "utf-8", "newline": "\n"}
+        self._ctx = atomic_open(self.path, mode, **kwargs)
+        fh = self._ctx.__enter__()
+        try:
+            self._writer = ResultsWriter(fh, self.fmt, self.image_size)
+        except BaseException as exc:
+            self._ctx.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+        return self._writer
+
+    def __exit__(self, exc_type, exc, tb) -> bool | None:
+        if exc_type is None:
+            try:
+                self._writer.close()
+            except BaseException as err:
+                return self._ctx.__exit__(type(err), err, err.__traceback__)
+        return self._ctx.__exit__(exc_type, exc, tb)
+
+
+def open_results(path: str | os.PathLike[str], fmt: str | None = None,
+                 image_size: tuple[int, int] | None = None) -> _Opened:
+    """Context manager giving a :class:`ResultsWriter`; the file appears (atomically) on exit.
+
+    ``path == "-"`` writes CSV/JSONL to stdout. On an exception nothing is written.
+    """
+    return _Opened(path, guess_format(path, fmt), image_size)
+
+
+def write_results(path: str | os.PathLike[str], rows: Iterable[Mapping[str, Any]], fmt: str | None = None,
+                  image_size: tuple[int, int] | None = None) -> int:
+    """Write all ``rows`` atomically; returns the number of rows."""
+    with open_results(path, fmt, image_size) as w:
+        w.write_many(rows)
+        return w.count
+
+
+def results_to_text(rows: Iterable[Mapping[str, Any]], fmt: str = "csv") -> str:
+    """CSV or JSONL text of ``rows`` (for tests and stdout)."""
+    buf = io.StringIO()
+    w = ResultsWriter(buf, fmt)
+    w.write_many(rows)
+    return buf.getvalue()
+
+
+# --------------------------------------------------------------------------------------------
+# reading
+
+
+def _parse_float(text: str, path: Any, line: int, col: str) -> float | None:
+    text = text.strip()
+    if text == "":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(path, f"line {line}: column {col}: not a number: {text!r}") from None
+
+
+def _read_csv(path: Path, text: str, required: Sequence[str]) -> list[Row]:
+    reader = csv.reader(io.StringIO(text))
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise InputError(path, "empty results file (no header)") from None
+    header = [h.strip() for h in header]
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise InputError(path, f"missing column(s) {', '.join(missing)}")
+    index = {c: header.index(c) for c in COLUMNS if c in header}
+    rows: list[Row] = []
+    for lineno, fields in enumerate(reader, start=2):
+        if not fields:
+            continue
+        if len(fields) != len(header):
+            raise InputError(path, f"line {lineno}: expected {len(header)} fields, got {len(fields)}")
+        row: Row = {}
+        for c, i in index.items():
+            if c == "frame":
+                try:
+                    row[c] = int(fields[i])
+                except ValueError:
+                    raise InputError(path, f"line {lineno}: column frame: not an integer: {fields[i]!r}") \
+                        from None
+            elif c == "status":
+                row[c] = fields[i].strip()
+            else:
+                row[c] = _parse_float(fields[i], path, lineno, c)
+        rows.append(normalise_row(row))
+    return rows
+
+
+def _read_jsonl(path: Path, text: str, required: Sequence[str]) -> list[Row]:
+    rows: list[Row] = []
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            obj = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise InputError(path, f"line {lineno}: invalid JSON: {exc.msg}") from None
+        if not isinstance(obj, dict):
+            raise InputError(path, f"line {lineno}: expected a JSON object")
+        missing = [c for c in required if c not in obj]
+        if missing:
+            raise InputError(path, f"line {lineno}: missing key(s) {', '.join(missing)}")
+        rows.append(_checked_row(obj, path, f"line {lineno}"))
+    return rows
+
+
+def _checked_row(obj: Mapping[str, Any], path: Any, where: str) -> Row:
+    row = {k: v for k, v in obj.items() if k in COLUMNS}
+    for c in FLOAT_COLUMNS:
+        v = row.get(c)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+            raise InputError(path, f"{where}: {c}: expected a number or null, got {v!r}")
+    if not isinstance(row.get("frame"), int) or isinstance(row.get("frame"), bool):
+        raise InputError(path, f"{where}: frame: expected an integer, got {row.get('frame')!r}")
+    return normalise_row(row)
+
+
+def read_results(path: str | os.PathLike[str], fmt: str | None = None,
+                 required: Sequence[str] = REQUIRED_COLUMNS) -> list[Row]:
+    """Read a results file written by :func:`write_results` (or by hand: CSV with at least
+    ``required`` columns; missing optional columns read as ``None``)."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(p, "no such file")
+    if p.is_dir():
+        raise InputError(p, "is a folder, expected a results file")
+    kind = guess_format(p, fmt)
+    if kind == "mcap":
+        from cgavs.io._results_mcap import read_mcap_rows
+
+        return [_checked_row(r, p, f"message {i}") for i, r in enumerate(read_mcap_rows(p))]
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(p, f"cannot read: {exc}") from None
+    if kind == "jsonl":
+        return _read_jsonl(p, text, required)
+    return _read_csv(p, text, required)
+
+
+def rows_to_arrays(rows: Sequence[Mapping[str, Any]],
+                   columns: Sequence[str] = FLOAT_COLUMNS) -> dict[str, np.ndarray]:
+    """Column arrays (float64, NaN for missing) of ``rows``: the batched view ``triangulate`` uses."""
+    out: dict[str, np.ndarray] = {}
+    for c in columns:
+        out[c] = np.array([np.nan if r.get(c) is None else r[c] for r in rows], dtype=float)
+    return out
+
+
+def iter_rows(rows: Iterable[Mapping[str, Any]]) -> Iterator[Row]:
+    for r in rows:
+        yield normalise_row(r)

@@ -1,0 +1,235 @@
+"""cgavs.vision.stereo against closed-form truth: a known 3D line and point seen by a known rig.
+
+The truth is built independently of the code under test: 3D points are projected with
+``K (R X + T)`` (and ``cv2.projectPoints``), the image line is the line through two projected
+points, and ``cv2.triangulatePoints`` is the oracle for the mass centre.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cgavs.vision.image_lines import (
+    fold_line,
+    line_angle_offset,
+    line_from_pixel,
+    line_segment_in_image,
+    normalised_line,
+)
+from cgavs.vision.stereo import DEGENERATE, StereoRig, orient_axis, triangulate
+
+SIZE = (640, 480)
+
+
+def rot(axis, angle):
+    R, _ = cv2.Rodrigues(np.asarray(axis, float) / np.linalg.norm(axis) * angle)
+    return R
+
+
+def make_rig(baseline=0.12, yaw=-0.08, f=600.0, f2=610.0) -> StereoRig:
+    Kl = np.array([[f, 0.0, 322.5], [0.0, f * 1.01, 236.0], [0, 0, 1]])
+    Kr = np.array([[f2, 0.0, 317.0], [0.0, f2, 242.5], [0, 0, 1]])
+    R = rot([0.1, 1.0, 0.05], yaw)
+    c_r = np.array([baseline, 0.004, -0.01])  # right centre in the left frame
+    T = -R @ c_r
+    return StereoRig(SIZE, Kl, Kr, R, T)
+
+
+def project(K, R, T, X):
+    """Pixels of the points X (N, 3) given in the left frame, camera X_c = R X + T."""
+    Xc = X @ R.T + T
+    p = Xc @ K.T
+    return p[:, :2] / p[:, 2:3]
+
+
+def line_through(p, q, size=SIZE):
+    """(theta, r) of the pixel line through p and q (independent of the code's conversion)."""
+    u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
+    d = q - p
+    nrm = np.stack([d[:, 1], -d[:, 0]], axis=1)
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    r = (p[:, 0] - u0) * nrm[:, 0] + (p[:, 1] - v0) * nrm[:, 1]
+    theta = np.arctan2(nrm[:, 1], nrm[:, 0])
+    flip = (theta < 0) | (theta >= np.pi)
+    theta = np.where(theta < 0, theta + np.pi, theta)
+    theta = np.where(theta >= np.pi, theta - np.pi, theta)
+    return np.stack([theta, np.where(flip, -r, r)], axis=1)
+
+
+def views(rig, point, direction, mass):
+    I, z = np.eye(3), np.zeros(3)
+    a, b = point, point + 0.1 * direction
+    ll = line_through(project(rig.K_left, I, z, a), project(rig.K_left, I, z, b))
+    rl = line_through(project(rig.K_right, rig.R, rig.T, a), project(rig.K_right, rig.R, rig.T, b))
+    return ll, rl, project(rig.K_left, I, z, mass), project(rig.K_right, rig.R, rig.T, mass)
+
+
+def random_scene(rng, n):
+    mass = np.column_stack([rng.uniform(-0.15, 0.15, n), rng.uniform(-0.1, 0.1, n), rng.uniform(0.5, 0.8, n)])
+    d = rng.normal(size=(n, 3))
+    d[:, 1] += 2.5 * np.sign(d[:, 1] + 1e-12)  # mostly upright objects, never along the baseline
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return mass, d
+
+
+def dist_point_line(x, p, d):
+    return np.linalg.norm(np.cross(x - p, d), axis=-1)
+
+
+def test_known_line_and_point_come_back_exactly():
+    rig = make_rig()
+    rng = np.random.default_rng(3)
+    mass, d = random_scene(rng, 200)
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    ref = triangulate(rig, ll, rl, lc, rc)
+    assert np.all(ref.status == "ok")
+    cos = np.abs(np.sum(ref.axis * d, axis=1))
+    assert np.max(np.arccos(np.clip(cos, -1, 1))) < 1e-9 or np.max(1 - cos) < 1e-15
+    assert np.max(np.linalg.norm(np.cross(ref.axis, d), axis=1)) < 1e-9
+    assert np.max(np.linalg.norm(ref.mass - mass, axis=1)) < 1e-9
+    assert np.max(ref.ray_gap) < 1e-9 and np.max(ref.mass_offset) < 1e-9
+    view = mass / np.linalg.norm(mass, axis=1, keepdims=True)
+    assert np.max(np.linalg.norm(ref.view - view, axis=1)) < 1e-9  # from c_l towards x_Mref
+    # reprojection (eqs. 30-31, perspective) reproduces the detected lines
+    assert np.max(ref.left_angle) < 1e-9 and np.max(np.abs(ref.left_offset)) < 1e-7
+    assert np.max(ref.right_angle) < 1e-9 and np.max(np.abs(ref.right_offset)) < 1e-7
+    d_theta = np.abs(np.mod(ref.left_reproj[:, 0] - ll[:, 0] + np.pi / 2, np.pi) - np.pi / 2)
+    assert np.max(d_theta) < 1e-9
+
+
+def test_mass_centre_projected_onto_axis_matches_opencv():
+    """Mass centre off the axis: cv2.triangulatePoints is the oracle for the raw midpoint,
+    x_Mref is its foot on the axis."""
+    rig = make_rig()
+    rng = np.random.default_rng(5)
+    p, d = random_scene(rng, 50)
+    offset = np.cross(d, rng.normal(size=(50, 3)))
+    offset *= 0.01 / np.linalg.norm(offset, axis=1, keepdims=True)
+    mass = p + offset  # 1 cm off the axis
+    ll, rl, lc, rc = views(rig, p, d, mass)
+    ref = triangulate(rig, ll, rl, lc, rc)
+    P1 = rig.K_left @ np.hstack([np.eye(3), np.zeros((3, 1))])
+    P2 = rig.K_right @ np.hstack([rig.R, rig.T[:, None]])
+    X = cv2.triangulatePoints(P1, P2, lc.T.copy(), rc.T.copy())
+    X = (X[:3] / X[3]).T
+    np.testing.assert_allclose(ref.mass_raw, X, atol=1e-9)
+    np.testing.assert_allclose(ref.mass_offset, 0.01, atol=1e-9)
+    foot = p + np.sum((mass - p) * d, axis=1, keepdims=True) * d
+    np.testing.assert_allclose(ref.mass, foot, atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.05, 0.4), st.floats(-0.3, 0.3), st.integers(0, 2**31 - 1))
+def test_random_rigs_property(baseline, yaw, seed):
+    rig = make_rig(baseline=baseline, yaw=yaw)
+    rng = np.random.default_rng(seed)
+    mass, d = random_scene(rng, 20)
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    ref = triangulate(rig, ll, rl, lc, rc)
+    ok = ref.status == "ok"
+    # the planes are only degenerate when the axis is (nearly) coplanar with the baseline
+    assert np.all(dist_point_line(ref.mass[ok], mass[ok], d[ok]) < 1e-8)
+    assert np.all(np.linalg.norm(np.cross(ref.axis[ok], d[ok]), axis=1) < 1e-7)
+
+
+def test_axis_sign_convention():
+    d = np.array([[0.0, 1.0, 0.0], [0.1, -0.9, 0.2], [1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    o = orient_axis(d)
+    assert np.all(o[:2, 1] < 0)
+    np.testing.assert_array_equal(o[2:], [[1, 0, 0], [1, 0, 0], [0, 0, 1]])
+
+
+def test_degenerate_planes_flagged():
+    """A symmetry plane that contains the baseline: both cameras see the same plane."""
+    rig = StereoRig(SIZE, np.array([[600.0, 0, 319.5], [0, 600, 239.5], [0, 0, 1]]),
+                    np.array([[600.0, 0, 319.5], [0, 600, 239.5], [0, 0, 1]]), np.eye(3),
+                    np.array([-0.1, 0.0, 0.0]))
+    # a horizontal axis at the cameras' height, parallel to the baseline: same plane y = 0
+    p = np.array([[0.0, 0.0, 0.6], [0.0, 0.0, 0.6]])
+    d = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.02]])
+    ll, rl, lc, rc = views(rig, p, d, p)
+    ref = triangulate(rig, ll, rl, lc, rc)
+    assert list(ref.status) == [DEGENERATE, DEGENERATE]
+    assert np.all(np.isnan(ref.mass)) and np.all(np.isnan(ref.axis))
+    # tilt the axis out of the baseline plane: fine again
+    d2 = np.array([[0.0, 1.0, 0.0]])
+    ll, rl, lc, rc = views(rig, p[:1], d2, p[:1])
+    assert triangulate(rig, ll, rl, lc, rc).status[0] == "ok"
+
+
+def test_degenerate_threshold_is_the_plane_angle():
+    rig = make_rig()
+    rng = np.random.default_rng(11)
+    mass, d = random_scene(rng, 30)
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    ref = triangulate(rig, ll, rl, lc, rc, min_plane_angle=0.0)
+    thr = np.median(ref.plane_angle)
+    ref2 = triangulate(rig, ll, rl, lc, rc, min_plane_angle=thr)
+    np.testing.assert_array_equal(ref2.status == "ok", ref.plane_angle >= thr)
+
+
+def test_plane_angle_against_euclidean_normals():
+    """Independent Euclidean cross-check: angle between the planes through each camera centre
+    and two 3D points of the line."""
+    rig = make_rig()
+    rng = np.random.default_rng(2)
+    mass, d = random_scene(rng, 40)
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    ref = triangulate(rig, ll, rl, lc, rc)
+    c_r = -rig.R.T @ rig.T
+    n1 = np.cross(mass, mass + d)
+    n2 = np.cross(mass - c_r, mass + d - c_r)
+    s = np.linalg.norm(np.cross(n1, n2), axis=1) / np.linalg.norm(n1, axis=1) / np.linalg.norm(n2, axis=1)
+    np.testing.assert_allclose(ref.plane_angle, np.arcsin(s), atol=1e-9)
+
+
+def test_single_frame_and_shapes():
+    rig = make_rig()
+    mass, d = np.array([[0.0, 0.0, 0.6]]), np.array([[0.0, 1.0, 0.0]])
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    ref = triangulate(rig, ll[0], rl[0], lc[0], rc[0])
+    assert len(ref) == 1 and ref.mass.shape == (1, 3)
+    with pytest.raises(ValueError):
+        triangulate(rig, ll, np.vstack([rl, rl]), lc, rc)
+
+
+# --- image-line helpers ----------------------------------------------------------------------
+
+
+def test_normalised_line_contains_normalised_points():
+    K = make_rig().K_left
+    rng = np.random.default_rng(0)
+    p, q = rng.uniform(0, 600, (2, 100, 2))
+    line = line_through(p, q)
+    n = normalised_line(line[:, 0], line[:, 1], K, SIZE)
+    for pts in (p, q):
+        x = np.column_stack([pts, np.ones(len(pts))]) @ np.linalg.inv(K).T
+        assert np.max(np.abs(np.sum(n * x, axis=1))) < 1e-12
+
+
+def test_line_from_pixel_and_fold():
+    t, r = fold_line(np.array([-0.5, np.pi + 0.2, 0.3]), np.array([10.0, -4.0, 2.0]))
+    np.testing.assert_allclose(t, [np.pi - 0.5, 0.2, 0.3])
+    np.testing.assert_allclose(r, [-10.0, 4.0, 2.0])
+    # vertical line x = 400 (theta 0, r = 400 - 319.5)
+    theta, r = line_from_pixel(np.array([-2.0, 0.0, 800.0]), SIZE)
+    assert abs(theta) < 1e-15 and abs(r - 80.5) < 1e-12
+
+
+def test_angle_offset():
+    a, off = line_angle_offset(np.array([0.0]), np.array([0.0]), np.array([np.pi - 0.01]), np.array([-3.0]),
+                               np.array([319.5]), np.array([239.5]), SIZE)
+    assert abs(a[0] - 0.01) < 1e-12
+    # line b: x cos(pi-.01) + y sin(pi-.01) = -3, at the centre (0, 0): signed distance 3
+    assert abs(off[0] - 3.0) < 1e-9
+
+
+def test_segment_in_image():
+    seg = line_segment_in_image(np.array([0.0, np.pi / 2, 0.0]), np.array([0.0, 0.0, 1000.0]), SIZE)
+    np.testing.assert_allclose(seg[0], [319.5, 0, 319.5, 479])
+    np.testing.assert_allclose(np.sort(seg[1][[0, 2]]), [0, 639])
+    assert np.all(np.isnan(seg[2]))
