@@ -1,0 +1,420 @@
+"""Stereo frames from an MCAP log, streamed in constant memory.
+
+Reading. A log with a summary section and chunk index is read with mcap's
+``SeekingReader`` in log-time order; a log without one, or whose end is missing or damaged
+(truncated recording: mcap's indexed reader then fails before the first message), is read
+linearly from the start with a ``StreamReader``, in file order. Chunk CRCs are validated in
+both modes, so a flipped byte inside a chunk is detected instead of decoding wrong pixels.
+When reading fails part-way (truncation, CRC mismatch, garbage), the frames paired from what
+was read are yielded and then :class:`~cgavs.io.source_types.SourceTruncated` is raised,
+saying how many frames and how far (stamp, byte offset) it got; ``stats.stopped`` says the
+same. Only two queues of not-yet-paired raw messages are held (see
+:mod:`cgavs.io.stamp_pairing`) and each image is decoded once it is paired, so memory does
+not grow with the log.
+
+Messages. ``sensor_msgs/msg/Image`` and ``sensor_msgs/msg/CompressedImage`` in CDR (decoded by
+``mcap-ros2-support``), ``foxglove.RawImage`` and ``foxglove.CompressedImage`` in protobuf
+(``mcap-protobuf-support``) or JSON (Foxglove's JSON schemas, ``data`` in base64). The pixel
+conversions are in :mod:`cgavs.io.image_messages`.
+
+Topics. ``left_topic``/``right_topic``; when not given and the log has exactly two image
+topics, they are assigned by the words ``left``/``right`` in their names, or else in sorted
+order (first = left, said in :attr:`description`); any other number is an error listing
+the image topics.
+
+Times. ``stamp`` is the left message's log time in Unix seconds (``right_stamp`` the right
+one's); header stamps are not used. ``start``/``end`` are seconds relative to the log start
+(the summary's first message time, or the first message read) or, when ``>= 1e9``, absolute
+Unix seconds; the range is ``[start, end)``. ``tolerance`` (seconds) defaults to half the
+median frame period, the median of the intervals between the first 64 messages of each
+image topic (infinite when a topic has a single message).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from mcap.summary import Summary
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
+from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
+
+from cgavs.errors import InputError
+from cgavs.io.image_messages import (
+    IMAGE_SCHEMAS,
+    ImageMessage,
+    UnsupportedImage,
+    check_supported,
+    image_message,
+    message_to_array,
+)
+from cgavs.io.images import ImageDecodeError
+from cgavs.io.source_types import SourceTruncated, StereoFrame, StereoSource, combine_errors
+from cgavs.io.stamp_pairing import LEFT, RIGHT, Paired, median_period, pair_stream
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+ABSOLUTE_TIME = 1e9  # start/end at or above this are Unix seconds
+_PERIOD_SAMPLES = 64
+_SCAN_MESSAGES = 256  # messages read to discover topics when a log has no summary
+
+
+@dataclass(frozen=True)
+class ImageTopic:
+    """An image topic of a log: name, schema, message encoding, count (``None`` if unknown)."""
+
+    topic: str
+    schema: str
+    encoding: str
+    count: int | None
+
+
+Record = tuple[Schema | None, Channel, Message]
+
+
+class _Log:
+    """An MCAP file opened for reading: index (if usable), channels, message iteration."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if not self.path.exists():
+            raise InputError(self.path, "no such file")
+        if not self.path.is_file():
+            raise InputError(self.path, "not a file")
+        with self.path.open("rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+        if head != MCAP_MAGIC:
+            raise InputError(self.path, "not an MCAP file (bad magic bytes)")
+        self.size = self.path.stat().st_size
+        self.summary: Summary | None = None
+        self.index_problem: str | None = None
+        try:
+            with self.path.open("rb") as f:
+                self.summary = SeekingReader(
+                    f, validate_crcs=True, record_size_limit=self.size
+                ).get_summary()
+        except Exception as exc:  # noqa: BLE001 - any damage to the summary: read linearly
+            self.index_problem = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        if self.summary is None and self.index_problem is None:
+            self.index_problem = "no summary section"
+        self.indexed = self.summary is not None and bool(self.summary.chunk_indexes)
+        self.offset: int | None = None  # byte offset reached by the last linear read
+
+    def start_ns(self) -> int | None:
+        """Log time of the first message according to the summary, if there is one."""
+        s = self.summary
+        if s is None:
+            return None
+        if s.statistics is not None and s.statistics.message_count:
+            return s.statistics.message_start_time
+        if s.chunk_indexes:
+            return min(c.message_start_time for c in s.chunk_indexes)
+        return None
+
+    def image_topics(self) -> list[tuple[ImageTopic, Channel, Schema | None]]:
+        """Channels whose schema is one of the supported image types, by topic name."""
+        counts: dict[int, int] = {}
+        if self.summary is not None and self.summary.channels:
+            channels = dict(self.summary.channels)
+            schemas = dict(self.summary.schemas)
+            if self.summary.statistics is not None:
+                counts = dict(self.summary.statistics.channel_message_counts)
+        else:
+            channels, schemas = {}, {}
+            try:
+                for n, (schema, channel, _msg) in enumerate(self.records()):
+                    channels[channel.id] = channel
+                    if schema is not None:
+                        schemas[schema.id] = schema
+                    if n >= _SCAN_MESSAGES:
+                        break
+            except Exception:  # noqa: BLE001 - a damaged log: use what was found so far
+                pass
+        found = []
+        for channel in channels.values():
+            schema = schemas.get(channel.schema_id)
+            if schema is not None and schema.name in IMAGE_SCHEMAS:
+                topic = ImageTopic(
+                    channel.topic, schema.name, channel.message_encoding, counts.get(channel.id)
+                )
+                found.append((topic, channel, schema))
+        return sorted(found, key=lambda x: x[0].topic)
+
+    def records(
+        self,
+        topics: set[str] | None = None,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[Record]:
+        """Messages (with schema and channel) on ``topics`` within ``[start_ns, end_ns)``.
+
+        Indexed logs: in log-time order; others: in file order. Exceptions from damaged data
+        propagate (the caller reports them).
+        """
+        with self.path.open("rb") as f:
+            if self.indexed:
+                reader = SeekingReader(f, validate_crcs=True, record_size_limit=self.size)
+                yield from reader.iter_messages(
+                    topics, log_time_order=True, starting_at=start_ns, ending_before=end_ns
+                )
+                return
+            schemas: dict[int, Schema] = {}
+            channels: dict[int, Channel] = {}
+            stream = StreamReader(f, skip_magic=False, validate_crcs=True,
+                                  record_size_limit=self.size)
+            for record in stream.records:
+                self.offset = f.tell()
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    channel = channels.get(record.channel_id)
+                    if channel is None:
+                        raise ValueError(f"message on unknown channel {record.channel_id}")
+                    if topics is not None and channel.topic not in topics:
+                        continue
+                    if start_ns is not None and record.log_time < start_ns:
+                        continue
+                    if end_ns is not None and record.log_time >= end_ns:
+                        continue
+                    yield schemas.get(channel.schema_id), channel, record
+
+
+def list_image_topics(path: str | Path) -> list[tuple[str, str, int | None]]:
+    """``(topic, schema name, message count or None)`` for each image topic of a log."""
+    return [(t.topic, t.schema, t.count) for t, _c, _s in _Log(path).image_topics()]
+
+
+class _Decoders:
+    """Message decoders per channel: CDR (ROS 2), protobuf, JSON."""
+
+    def __init__(self) -> None:
+        self._factories = (Ros2DecoderFactory(), ProtobufDecoderFactory())
+        self._cache: dict[int, Callable[[bytes], Any]] = {}
+
+    def decoder(self, schema: Schema | None, channel: Channel) -> Callable[[bytes], Any]:
+        found = self._cache.get(channel.id)
+        if found is not None:
+            return found
+        if channel.message_encoding == "json":
+            found = json.loads
+        else:
+            for factory in self._factories:
+                found = factory.decoder_for(channel.message_encoding, schema)
+                if found is not None:
+                    break
+        if found is None:
+            schema_text = f"{schema.name} ({schema.encoding})" if schema else "no schema"
+            raise UnsupportedImage(
+                f"topic {channel.topic}: cannot decode message encoding "
+                f"{channel.message_encoding!r} with {schema_text}"
+            )
+        self._cache[channel.id] = found
+        return found
+
+    def image(self, schema: Schema | None, channel: Channel, message: Message) -> ImageMessage:
+        """Decode a message to its image fields (raises on damaged or unsupported data)."""
+        name = schema.name if schema is not None else ""
+        return image_message(name, self.decoder(schema, channel)(message.data))
+
+
+def _side_of(topic: str) -> str | None:
+    low = topic.lower()
+    has_l, has_r = "left" in low, "right" in low
+    return "left" if has_l and not has_r else "right" if has_r and not has_l else None
+
+
+class McapStereoSource(StereoSource):
+    """Stereo pairs from two image topics of an MCAP log (see the module docstring)."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        left_topic: str | None = None,
+        right_topic: str | None = None,
+        start: float | None = None,
+        end: float | None = None,
+        tolerance: float | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.log = _Log(self.path)
+        self._decoders = _Decoders()
+        topics = self.log.image_topics()
+        self.left_topic, self.right_topic, how = self._choose_topics(topics, left_topic, right_topic)
+        self._topic_info = {t.topic: t for t, _c, _s in topics}
+        self._resolve_range(start, end)
+        self._check_encodings_and_period()
+        if tolerance is not None:
+            if not tolerance >= 0:
+                raise InputError(self.path, f"tolerance must be >= 0 s, got {tolerance}")
+            self.tolerance = float(tolerance)
+        mode = "indexed" if self.log.indexed else f"linear read ({self.log.index_problem})"
+        text = (
+            f"{self.path}: MCAP, left {self.left_topic}, right {self.right_topic}{how}, "
+            f"pairing tolerance {self.tolerance * 1e3:.3g} ms, {mode}"
+        )
+        super().__init__(text)
+
+    # -- opening ---------------------------------------------------------------------------
+    def _choose_topics(
+        self, topics: list, left: str | None, right: str | None
+    ) -> tuple[str, str, str]:
+        names = [t.topic for t, _c, _s in topics]
+        listing = ", ".join(f"{t.topic} ({t.schema})" for t, _c, _s in topics) or "none"
+        for given in (left, right):
+            if given is not None and given not in names:
+                raise InputError(
+                    self.path, f"no image topic {given!r} (image topics: {listing})"
+                )
+        if left is not None and right is not None:
+            if left == right:
+                raise InputError(self.path, f"left and right topic are the same: {left}")
+            return left, right, ""
+        if len(names) != 2:
+            raise InputError(
+                self.path,
+                f"found {len(names)} image topics, expected exactly 2; choose with "
+                f"--left-topic/--right-topic (image topics: {listing})",
+            )
+        if left is not None or right is not None:
+            other = names[1] if (left or right) == names[0] else names[0]
+            return (left, other, "") if left is not None else (other, right, "")
+        sides = [_side_of(n) for n in names]
+        if sides == ["right", "left"]:
+            return names[1], names[0], ""
+        if sides == ["left", "right"]:
+            return names[0], names[1], ""
+        return names[0], names[1], " (assigned in sorted order)"
+
+    def _resolve_range(self, start: float | None, end: float | None) -> None:
+        origin = self.log.start_ns()
+        if origin is None and any(v is not None and v < ABSOLUTE_TIME for v in (start, end)):
+            origin = next((m.log_time for _s, _c, m in self._safe_records(None)), 0)
+
+        def to_ns(value: float | None) -> int | None:
+            if value is None:
+                return None
+            base = 0 if value >= ABSOLUTE_TIME else origin
+            return int(round(value * 1e9)) + int(base or 0)
+
+        self.start_ns, self.end_ns = to_ns(start), to_ns(end)
+
+    def _safe_records(
+        self, topics: set[str] | None, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[Record]:
+        try:
+            yield from self.log.records(topics, start_ns, end_ns)
+        except Exception:  # noqa: BLE001 - the main pass reports damage properly
+            return
+
+    def _check_encodings_and_period(self) -> None:
+        """Read the first messages of each topic: check that their encoding is supported
+        (so an unsupported one is an error at open time) and estimate the frame period."""
+        times: dict[str, list[int]] = {self.left_topic: [], self.right_topic: []}
+        checked: set[str] = set()
+        for schema, channel, message in self._safe_records(set(times), self.start_ns,
+                                                           self.end_ns):
+            seen = times[channel.topic]
+            if len(seen) <= _PERIOD_SAMPLES:
+                seen.append(message.log_time)
+            if channel.topic not in checked:
+                try:
+                    check_supported(self._decoders.image(schema, channel, message))
+                    checked.add(channel.topic)
+                except UnsupportedImage as exc:
+                    raise InputError(self.path, f"topic {channel.topic}: {exc}") from None
+                except Exception:  # noqa: BLE001 - a corrupt first message: try the next
+                    pass
+            if all(len(v) > _PERIOD_SAMPLES for v in times.values()):
+                break
+        periods = [p for p in (median_period(v) for v in times.values()) if p is not None]
+        self.period_ns = max(periods) if periods else None
+        self.tolerance = self.period_ns / 2e9 if self.period_ns is not None else float("inf")
+        self._first_times = times
+
+    @property
+    def length_hint(self) -> int | None:
+        if self.start_ns is not None or self.end_ns is not None:
+            return None
+        counts = [self._topic_info[t].count for t in (self.left_topic, self.right_topic)]
+        return None if None in counts else min(counts)
+
+    # -- reading ---------------------------------------------------------------------------
+    def _decode(self, record: Record) -> tuple[Any, str | None]:
+        schema, channel, message = record
+        try:
+            return message_to_array(self._decoders.image(schema, channel, message)), None
+        except UnsupportedImage as exc:
+            raise InputError(self.path, f"topic {channel.topic}: {exc}") from None
+        except (ImageDecodeError, ValueError, IndexError, KeyError, TypeError, EOFError):
+            return None, "corrupt"
+        except Exception:  # noqa: BLE001 - protobuf/CDR errors have library-specific types
+            return None, "corrupt"
+
+    def _tagged(self, failure: list[BaseException]) -> Iterator[tuple[int, int, Record]]:
+        sides = {self.left_topic: LEFT, self.right_topic: RIGHT}
+        try:
+            for record in self.log.records(set(sides), self.start_ns, self.end_ns):
+                self._in_range += 1
+                yield sides[record[1].topic], record[2].log_time, record
+        except InputError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - damaged log: stop, report below
+            failure.append(exc)
+
+    def __iter__(self) -> Iterator[StereoFrame]:
+        c = self._counters
+        c.paired = c.unpaired_left = c.unpaired_right = c.dropped = c.decode_errors = 0
+        c.stopped = None
+        failure: list[BaseException] = []
+        self._in_range = 0
+        tol_ns = self.tolerance * 1e9
+        ordered = self.log.indexed
+        last_stamp: float | None = None
+        for event in pair_stream(self._tagged(failure), tol_ns, ordered=ordered):
+            if not isinstance(event, Paired):
+                if event.side == LEFT:
+                    c.unpaired_left += 1
+                else:
+                    c.unpaired_right += 1
+                continue
+            left, left_err = self._decode(event.left)
+            right, right_err = self._decode(event.right)
+            c.decode_errors += (left_err is not None) + (right_err is not None)
+            last_stamp = event.left_time / 1e9
+            frame = StereoFrame(
+                index=c.paired,
+                stamp=last_stamp,
+                left=left,
+                right=right,
+                left_name=f"{self.left_topic}@{event.left_time}",
+                right_name=f"{self.right_topic}@{event.right_time}",
+                error=combine_errors(left_err, right_err),
+                right_stamp=event.right_time / 1e9,
+            )
+            c.paired += 1
+            yield frame
+        counts = [self._topic_info[t].count for t in (self.left_topic, self.right_topic)]
+        if not failure and None not in counts:
+            c.dropped = sum(counts) - self._in_range
+        if failure:
+            exc = failure[0]
+            reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            where = f"byte {self.log.offset} of {self.log.size}" if self.log.offset else "?"
+            at = f"{last_stamp:.9f} s" if last_stamp is not None else "no frame"
+            c.stopped = f"truncated or corrupt log ({reason}) after {c.paired} frames"
+            raise SourceTruncated(
+                str(self.path),
+                f"truncated or corrupt MCAP: read stopped after {c.paired} frames (last stamp "
+                f"{at}, {where} read{', linear read' if not ordered else ''}): {reason}",
+                pairs=c.paired,
+                stamp=last_stamp,
+                offset=self.log.offset,
+            )
