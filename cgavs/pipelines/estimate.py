@@ -1,0 +1,452 @@
+"""``cgavs estimate``: stereo images (folders, globs, MCAP) -> per-frame 2D features -> 3D references.
+
+Per frame: each image goes through :func:`cgavs.vision.features.analyse_image` (HSV
+segmentation, edges, fast reflectional symmetry; undistorted pixels) with the previous
+frame's features of the *same camera* as the prior (theta window, component nearest the
+previous centre); then :func:`cgavs.vision.stereo.triangulate` gives ``x_Mref``, ``L_Mref``
+and ``L_Vref`` (eqs. 21-31). One row per frame goes to the results file (see
+:mod:`cgavs.io.results`) as soon as its chunk is done, so memory does not grow with the log.
+
+Statuses: ``ok``; per side ``<reason>_left`` / ``<reason>_right`` / ``<reason>_both``
+(``corrupt``, ``unreadable`` from the source, ``no_object`` and the other non-ok statuses of
+the analyser), joined with ``+`` when the sides differ (``no_object_left+corrupt_right``);
+``degenerate_planes`` from the geometry. A failed side keeps its 2D columns empty; the other
+side's 2D columns are still written; 3D columns are empty unless the status is ``ok``.
+
+Priors and ``jobs``: the prior chain of each camera depends only on that camera's images, so
+with ``jobs >= 2`` the left and right chains run in two worker processes (one per camera,
+chunks in order) while the main process decodes, triangulates and writes. The features,
+and so the output bytes, are the same for any ``jobs``. More than two jobs give no more
+speed (there are two chains).
+
+Fatal problems raise :class:`cgavs.errors.InputError` (one line): an image whose size does
+not match the calibration, an empty input, and whatever the source and config readers
+raise. A log that ends early (:class:`cgavs.io.sources.SourceTruncated`) keeps the rows
+written so far: the results file is completed and then :class:`EstimateTruncated` is
+raised saying how far it got.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import Counter, deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from cgavs.errors import InputError
+from cgavs.io.calibration import CameraIntrinsics, StereoCalibration, read_calibration
+from cgavs.io.results import open_results
+from cgavs.vision.stereo import MIN_PLANE_ANGLE, StereoRig, triangulate
+
+#: Frames per chunk handed to the analysis (and to the workers with jobs >= 2).
+CHUNK = 16
+
+Analyser = Callable[..., Any]
+
+
+@dataclass(frozen=True)
+class SideResult:
+    """The compact, picklable per-image result: ``status`` ('ok' or a reason) and the 2D
+    features (NaN when missing); ``outline`` the mask outline (K, 2) when overlays are on."""
+
+    status: str
+    theta: float = math.nan
+    r: float = math.nan
+    score: float = math.nan
+    cx: float = math.nan
+    cy: float = math.nan
+    outline: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class EstimateSummary:
+    """What a run did: rows written, statuses counted, the source's counters."""
+
+    rows: int
+    statuses: dict[str, int]
+    source: str
+    source_stats: dict[str, Any] = field(default_factory=dict)
+    output: str = ""
+    truncated: str | None = None
+
+    @property
+    def ok(self) -> int:
+        return self.statuses.get("ok", 0)
+
+    def line(self) -> str:
+        """The closing summary: ``N pairs: K ok, M failed (reason: n, ...)``."""
+        failed = {k: v for k, v in sorted(self.statuses.items()) if k != "ok"}
+        text = f"{self.rows} pairs: {self.ok} ok, {sum(failed.values())} failed"
+        if failed:
+            text += " (" + ", ".join(f"{k}: {v}" for k, v in failed.items()) + ")"
+        st = self.source_stats
+        extras = [f"{k.replace('_', ' ')} {st[k]}" for k in ("unpaired_left", "unpaired_right", "dropped")
+                  if st.get(k)]
+        if extras:
+            text += "; " + ", ".join(extras)
+        return text + f" -> {self.output}"
+
+
+class EstimateTruncated(InputError):
+    """The input log ended early; the rows up to that point were written."""
+
+    def __init__(self, path: Any, message: str, summary: EstimateSummary) -> None:
+        self.summary = summary
+        super().__init__(path, message)
+
+
+# --------------------------------------------------------------------------------------------
+# per-image analysis with the prior chain of one camera
+
+
+def _features_to_side(feat: Any, want_outline: bool) -> SideResult:
+    def num(name: str) -> float:
+        v = getattr(feat, name, None)
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            return math.nan
+        return v if math.isfinite(v) else math.nan
+
+    outline = _outline(feat) if want_outline else None
+    return SideResult(str(feat.status), num("theta"), num("r"), num("score"), num("cx"), num("cy"), outline)
+
+
+def _outline(feat: Any) -> np.ndarray | None:
+    """The largest outer contour of the analyser's mask (if it exposes one), as (K, 2) int32."""
+    mask = getattr(feat, "mask", None)
+    if mask is None:
+        return None
+    import cv2
+
+    m = np.ascontiguousarray(np.asarray(mask) != 0, dtype=np.uint8)
+    contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return None
+    return max(contours, key=cv2.contourArea).reshape(-1, 2).astype(np.int32)
+
+
+class SideChain:
+    """Runs the analyser over the images of one camera in order, carrying the prior."""
+
+    def __init__(self, analyser: Analyser, camera: CameraIntrinsics, params: Any, want_outline: bool) -> None:
+        self.analyser, self.camera, self.params = analyser, camera, params
+        self.want_outline = want_outline
+        self.prior: Any = None
+
+    def run(self, images: Iterable[np.ndarray | None]) -> list[SideResult | None]:
+        """``None`` for a missing image (it also resets the prior)."""
+        out: list[SideResult | None] = []
+        for img in images:
+            if img is None:
+                self.prior = None
+                out.append(None)
+                continue
+            feat = self.analyser(img, self.camera, self.params, prior=self.prior)
+            self.prior = feat if str(feat.status) == "ok" else None
+            out.append(_features_to_side(feat, self.want_outline))
+        return out
+
+
+_WORKER_CHAIN: SideChain | None = None
+
+
+def _worker_init(analyser: Analyser, camera: CameraIntrinsics, params: Any, want_outline: bool) -> None:
+    global _WORKER_CHAIN
+    _WORKER_CHAIN = SideChain(analyser, camera, params, want_outline)
+
+
+def _worker_run(images: list[np.ndarray | None]) -> list[SideResult | None]:
+    assert _WORKER_CHAIN is not None
+    return _WORKER_CHAIN.run(images)
+
+
+class _Analysis:
+    """Left/right chains, in-process (jobs 1) or one worker process per camera (jobs >= 2)."""
+
+    def __init__(self, analyser: Analyser, calib: StereoCalibration, params: Any, jobs: int,
+                 want_outline: bool) -> None:
+        self.jobs = jobs
+        if jobs <= 1:
+            self.chains = (SideChain(analyser, calib.left, params, want_outline),
+                           SideChain(analyser, calib.right, params, want_outline))
+            self.pools = None
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
+            self.pools = tuple(
+                ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_worker_init,
+                                    initargs=(analyser, cam, params, want_outline))
+                for cam in (calib.left, calib.right))
+
+    def submit(self, lefts: list, rights: list) -> Callable[[], tuple[list, list]]:
+        if self.pools is None:
+            res = (self.chains[0].run(lefts), self.chains[1].run(rights))
+            return lambda: res
+        fl: Future = self.pools[0].submit(_worker_run, lefts)
+        fr: Future = self.pools[1].submit(_worker_run, rights)
+        return lambda: (fl.result(), fr.result())
+
+    def close(self) -> None:
+        if self.pools is not None:
+            for p in self.pools:
+                p.shutdown(wait=True, cancel_futures=True)
+
+
+# --------------------------------------------------------------------------------------------
+# rows
+
+
+def _side_errors(error: str | None) -> tuple[str | None, str | None]:
+    """Split a source error (``corrupt_left``, ``corrupt_both``, ``a_left+b_right``) per side."""
+    left = right = None
+    for part in (error or "").split("+"):
+        if not part:
+            continue
+        reason, _, side = part.rpartition("_")
+        if side == "left":
+            left = reason
+        elif side == "right":
+            right = reason
+        elif side == "both":
+            left = right = reason
+        else:
+            left = right = part
+    return left, right
+
+
+def _combine(left: str | None, right: str | None) -> str:
+    if left is None and right is None:
+        return "ok"
+    if left == right:
+        return f"{left}_both"
+    parts = [f"{left}_left"] if left else []
+    parts += [f"{right}_right"] if right else []
+    return "+".join(parts)
+
+
+def _feature_values(side: str, res: SideResult | None) -> dict[str, float | None]:
+    def v(x: float) -> float | None:
+        return None if res is None or not math.isfinite(x) else x
+
+    if res is None:
+        return {f"{side}_{k}": None for k in ("theta", "r", "score", "cx", "cy")}
+    return {f"{side}_theta": v(res.theta), f"{side}_r": v(res.r), f"{side}_score": v(res.score),
+            f"{side}_cx": v(res.cx), f"{side}_cy": v(res.cy)}
+
+
+def geometry_values(ref: Any, i: int) -> dict[str, float | None]:
+    """The 3D and diagnostic columns of frame ``i`` of :class:`StereoReferences` (None when NaN)."""
+
+    def f(x: Any) -> float | None:
+        x = float(x)
+        return x if math.isfinite(x) else None
+
+    deg = 180.0 / math.pi
+    out = {
+        "mass_x": f(ref.mass[i, 0]), "mass_y": f(ref.mass[i, 1]), "mass_z": f(ref.mass[i, 2]),
+        "axis_dx": f(ref.axis[i, 0]), "axis_dy": f(ref.axis[i, 1]), "axis_dz": f(ref.axis[i, 2]),
+        "view_dx": f(ref.view[i, 0]), "view_dy": f(ref.view[i, 1]), "view_dz": f(ref.view[i, 2]),
+        "left_reproj_theta": f(ref.left_reproj[i, 0]), "left_reproj_r": f(ref.left_reproj[i, 1]),
+        "right_reproj_theta": f(ref.right_reproj[i, 0]), "right_reproj_r": f(ref.right_reproj[i, 1]),
+        "left_reproj_angle_deg": f(ref.left_angle[i] * deg), "left_reproj_offset_px": f(ref.left_offset[i]),
+        "right_reproj_angle_deg": f(ref.right_angle[i] * deg),
+        "right_reproj_offset_px": f(ref.right_offset[i]),
+        "plane_angle_deg": f(ref.plane_angle[i] * deg), "ray_gap": f(ref.ray_gap[i]),
+        "mass_offset": f(ref.mass_offset[i]),
+    }
+    return out
+
+
+def _is_complete(res: SideResult | None) -> bool:
+    return res is not None and res.status == "ok" and all(
+        math.isfinite(v) for v in (res.theta, res.r, res.cx, res.cy))
+
+
+def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideResult | None],
+               rig: StereoRig, min_plane_angle: float) -> tuple[list[dict], Any, np.ndarray]:
+    """Rows of one chunk; also the batched :class:`StereoReferences` and which frames it covers."""
+    rows = []
+    both = np.array([_is_complete(a) and _is_complete(b) for a, b in zip(lefts, rights, strict=True)],
+                    dtype=bool)
+    idx = np.flatnonzero(both)
+    ref = None
+    if idx.size:
+        ll = np.array([[lefts[i].theta, lefts[i].r] for i in idx])
+        rl = np.array([[rights[i].theta, rights[i].r] for i in idx])
+        lc = np.array([[lefts[i].cx, lefts[i].cy] for i in idx])
+        rc = np.array([[rights[i].cx, rights[i].cy] for i in idx])
+        ref = triangulate(rig, ll, rl, lc, rc, min_plane_angle=min_plane_angle)
+    pos = {int(j): k for k, j in enumerate(idx)}
+    for i, fr in enumerate(frames):
+        err_l, err_r = _side_errors(fr.error)
+        a, b = lefts[i], rights[i]
+        rl_ = err_l or (None if a is None or a.status == "ok" else a.status)
+        rr_ = err_r or (None if b is None or b.status == "ok" else b.status)
+        if rl_ is None and a is None:
+            rl_ = "missing"
+        if rr_ is None and b is None:
+            rr_ = "missing"
+        status = _combine(rl_, rr_)
+        row: dict[str, Any] = {"frame": int(fr.index), "stamp": float(fr.stamp)}
+        row.update(_feature_values("left", a))
+        row.update(_feature_values("right", b))
+        if i in pos:
+            k = pos[i]
+            status = str(ref.status[k])
+            if status == "ok":
+                row.update(geometry_values(ref, k))
+            else:
+                row["plane_angle_deg"] = float(ref.plane_angle[k]) * 180.0 / math.pi
+        elif status == "ok":  # analyser said ok but a number is missing
+            status = "incomplete_features"
+        row["status"] = status
+        rows.append(row)
+    return rows, ref, idx
+
+
+# --------------------------------------------------------------------------------------------
+# the run
+
+
+def _check_size(frame: Any, calib: StereoCalibration, calib_path: Any) -> None:
+    w, h = calib.image_size
+    for img, name in ((frame.left, frame.left_name), (frame.right, frame.right_name)):
+        if img is not None and (img.shape[1], img.shape[0]) != (w, h):
+            raise InputError(name, f"image size {img.shape[1]}x{img.shape[0]} does not match the "
+                                   f"calibration's {w}x{h} ({calib_path})")
+
+
+def _chunks(frames: Iterator, size: int) -> Iterator[list]:
+    buf: list = []
+    for fr in frames:
+        buf.append(fr)
+        if len(buf) == size:
+            yield buf
+            buf = []
+    if buf:
+        yield buf
+
+
+def default_analyser() -> Analyser:
+    from cgavs.vision.features import analyse_image
+
+    return analyse_image
+
+
+def load_params(config: str | os.PathLike[str] | None, overrides: dict[str, Any] | None) -> Any:
+    from cgavs.io.estimate_config import load_estimate_config
+
+    return load_estimate_config(config, overrides or {})
+
+
+def run_estimate(
+    input: str | os.PathLike[str] | None,
+    calib: StereoCalibration | str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    *,
+    params: Any = None,
+    fmt: str | None = None,
+    left: str | None = None,
+    right: str | None = None,
+    left_topic: str | None = None,
+    right_topic: str | None = None,
+    start: float | None = None,
+    end: float | None = None,
+    fps: float | None = None,
+    tolerance: float | None = None,
+    jobs: int = 1,
+    overlay: str | os.PathLike[str] | None = None,
+    min_plane_angle: float = MIN_PLANE_ANGLE,
+    analyser: Analyser | None = None,
+    progress: Callable[[Iterable, int | None], Iterable] | None = None,
+) -> EstimateSummary:
+    """Run the whole estimate (see the module docstring); returns the summary.
+
+    ``calib`` is a path or a :class:`StereoCalibration`; ``params`` the analyser's parameters
+    (``load_params``); ``analyser`` defaults to :func:`cgavs.vision.features.analyse_image`;
+    ``progress(iterable, total)`` wraps the frame iterator (a progress bar).
+    """
+    calib_path = calib if not isinstance(calib, StereoCalibration) else "calibration"
+    if not isinstance(calib, StereoCalibration):
+        calib = read_calibration(calib)
+    rig = StereoRig.from_calibration(calib)
+    analyser = analyser or default_analyser()
+    from cgavs.io.sources import SourceTruncated, open_stereo_source
+
+    overlay_writer = None
+    if overlay is not None:
+        from cgavs.io.overlay import OverlayWriter
+
+        overlay_writer = OverlayWriter(overlay, calib)
+
+    statuses: Counter[str] = Counter()
+    truncated: SourceTruncated | None = None
+    where = input if input is not None else left
+    with open_stereo_source(input, left=left, right=right, left_topic=left_topic, right_topic=right_topic,
+                            start=start, end=end, fps=fps, tolerance=tolerance) as source:
+        total = source.length_hint
+        frames_iter: Iterable = iter(source)
+        if progress is not None:
+            frames_iter = progress(frames_iter, total)
+        analysis = _Analysis(analyser, calib, params, max(1, int(jobs)), overlay_writer is not None)
+        try:
+            with open_results(output, fmt, image_size=tuple(calib.image_size)) as writer:
+                pending: deque = deque()
+
+                def drain(limit: int) -> None:
+                    while len(pending) > limit:
+                        chunk, get = pending.popleft()
+                        lefts, rights = get()
+                        rows, ref, idx = build_rows(chunk, lefts, rights, rig, min_plane_angle)
+                        for row in rows:
+                            writer.write(row)
+                            statuses[row["status"]] += 1
+                        if overlay_writer is not None:
+                            overlay_writer.write_chunk(chunk, lefts, rights, rows)
+
+                def frames_checked() -> Iterator:
+                    nonlocal truncated
+                    try:
+                        for fr in frames_iter:
+                            _check_size(fr, calib, calib_path)
+                            yield fr
+                    except SourceTruncated as exc:
+                        truncated = exc
+
+                for chunk in _chunks(frames_checked(), CHUNK):
+                    job = analysis.submit([f.left for f in chunk], [f.right for f in chunk])
+                    pending.append((chunk, job))
+                    drain(1 if analysis.jobs > 1 else 0)
+                drain(0)
+                if writer.count == 0 and truncated is None:
+                    raise InputError(where, f"no stereo pairs in {source.description}")
+                count = writer.count
+        except BaseException:
+            if overlay_writer is not None:
+                overlay_writer.abort()
+            raise
+        finally:
+            analysis.close()
+        stats = source.stats.as_dict()
+        description = source.description
+    if overlay_writer is not None:
+        overlay_writer.finish()
+    summary = EstimateSummary(count, dict(statuses), description, stats, str(output),
+                              truncated=str(truncated) if truncated is not None else None)
+    if truncated is not None:
+        last = f", last stamp {truncated.stamp:.6f} s" if truncated.stamp is not None else ""
+        raise EstimateTruncated(getattr(truncated, "path", where),
+                                f"{truncated.message}; kept the {count} rows before it{last} in {output}",
+                                summary)
+    return summary
+
+
+__all__ = ["EstimateSummary", "EstimateTruncated", "SideResult", "build_rows", "geometry_values",
+           "load_params", "run_estimate"]
