@@ -24,6 +24,8 @@ from cgavs.errors import CgavsError
 #: name -> "module:attribute" of every working subcommand. Add a line when a command works.
 COMMANDS: dict[str, str] = {
     "synth": "cgavs.commands.synth:synth",
+    "estimate": "cgavs.commands.estimate:estimate",
+    "triangulate": "cgavs.commands.triangulate:triangulate",
 }
 
 

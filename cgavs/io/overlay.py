@@ -49,7 +49,8 @@ def draw_side(image: np.ndarray | None, camera: Any, size: tuple[int, int], side
     if image is not None and camera.dist.size and np.any(camera.dist != 0):
         canvas = cv2.undistort(canvas, camera.K, camera.dist)
     if res is not None and getattr(res, "outline", None) is not None and len(res.outline) >= 2:
-        cv2.polylines(canvas, [res.outline.reshape(-1, 1, 2)], True, YELLOW, 1, cv2.LINE_AA)
+        pts = np.round(np.asarray(res.outline) * 16).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(canvas, [pts], True, YELLOW, 1, cv2.LINE_AA, 4)
     _line(canvas, row.get(f"{side}_theta"), row.get(f"{side}_r"), GREEN, 2)
     _line(canvas, row.get(f"{side}_reproj_theta"), row.get(f"{side}_reproj_r"), RED, 1)
     cx, cy = row.get(f"{side}_cx"), row.get(f"{side}_cy")

@@ -104,7 +104,7 @@ class EstimateTruncated(InputError):
 # per-image analysis with the prior chain of one camera
 
 
-def _features_to_side(feat: Any, want_outline: bool) -> SideResult:
+def _features_to_side(feat: Any, want_outline: bool, camera: CameraIntrinsics) -> SideResult:
     def num(name: str) -> float:
         v = getattr(feat, name, None)
         try:
@@ -113,12 +113,13 @@ def _features_to_side(feat: Any, want_outline: bool) -> SideResult:
             return math.nan
         return v if math.isfinite(v) else math.nan
 
-    outline = _outline(feat) if want_outline else None
+    outline = _outline(feat, camera) if want_outline else None
     return SideResult(str(feat.status), num("theta"), num("r"), num("score"), num("cx"), num("cy"), outline)
 
 
-def _outline(feat: Any) -> np.ndarray | None:
-    """The largest outer contour of the analyser's mask (if it exposes one), as (K, 2) int32."""
+def _outline(feat: Any, camera: CameraIntrinsics) -> np.ndarray | None:
+    """The largest outer contour of the analyser's mask (raw pixels, if it exposes one), moved to
+    undistorted pixels like the 2D columns, as (K, 2) float64."""
     mask = getattr(feat, "mask", None)
     if mask is None:
         return None
@@ -128,15 +129,20 @@ def _outline(feat: Any) -> np.ndarray | None:
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
         return None
-    return max(contours, key=cv2.contourArea).reshape(-1, 2).astype(np.int32)
+    pts = max(contours, key=cv2.contourArea).reshape(-1, 2).astype(np.float64)
+    if camera.dist.size and np.any(camera.dist != 0):
+        pts = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera.K, camera.dist, P=camera.K).reshape(-1, 2)
+    return pts
 
 
 class SideChain:
     """Runs the analyser over the images of one camera in order, carrying the prior."""
 
-    def __init__(self, analyser: Analyser, camera: CameraIntrinsics, params: Any, want_outline: bool) -> None:
+    def __init__(self, analyser: Analyser, camera: CameraIntrinsics, params: Any, want_outline: bool,
+                 make_prior: Callable[[Any], Any]) -> None:
         self.analyser, self.camera, self.params = analyser, camera, params
         self.want_outline = want_outline
+        self.make_prior = make_prior
         self.prior: Any = None
 
     def run(self, images: Iterable[np.ndarray | None]) -> list[SideResult | None]:
@@ -148,17 +154,18 @@ class SideChain:
                 out.append(None)
                 continue
             feat = self.analyser(img, self.camera, self.params, prior=self.prior)
-            self.prior = feat if str(feat.status) == "ok" else None
-            out.append(_features_to_side(feat, self.want_outline))
+            self.prior = self.make_prior(feat) if str(feat.status) == "ok" else None
+            out.append(_features_to_side(feat, self.want_outline, self.camera))
         return out
 
 
 _WORKER_CHAIN: SideChain | None = None
 
 
-def _worker_init(analyser: Analyser, camera: CameraIntrinsics, params: Any, want_outline: bool) -> None:
+def _worker_init(analyser: Analyser, camera: CameraIntrinsics, params: Any, want_outline: bool,
+                 make_prior: Callable[[Any], Any]) -> None:
     global _WORKER_CHAIN
-    _WORKER_CHAIN = SideChain(analyser, camera, params, want_outline)
+    _WORKER_CHAIN = SideChain(analyser, camera, params, want_outline, make_prior)
 
 
 def _worker_run(images: list[np.ndarray | None]) -> list[SideResult | None]:
@@ -170,11 +177,11 @@ class _Analysis:
     """Left/right chains, in-process (jobs 1) or one worker process per camera (jobs >= 2)."""
 
     def __init__(self, analyser: Analyser, calib: StereoCalibration, params: Any, jobs: int,
-                 want_outline: bool) -> None:
+                 want_outline: bool, make_prior: Callable[[Any], Any]) -> None:
         self.jobs = jobs
         if jobs <= 1:
-            self.chains = (SideChain(analyser, calib.left, params, want_outline),
-                           SideChain(analyser, calib.right, params, want_outline))
+            self.chains = (SideChain(analyser, calib.left, params, want_outline, make_prior),
+                           SideChain(analyser, calib.right, params, want_outline, make_prior))
             self.pools = None
         else:
             import multiprocessing as mp
@@ -182,7 +189,7 @@ class _Analysis:
             ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
             self.pools = tuple(
                 ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_worker_init,
-                                    initargs=(analyser, cam, params, want_outline))
+                                    initargs=(analyser, cam, params, want_outline, make_prior))
                 for cam in (calib.left, calib.right))
 
     def submit(self, lefts: list, rights: list) -> Callable[[], tuple[list, list]]:
@@ -340,6 +347,18 @@ def default_analyser() -> Analyser:
     return analyse_image
 
 
+def features_prior(feat: Any) -> Any:
+    """The prior for the next frame of the same camera: its line angle and mass centre."""
+    from cgavs.vision.features import Prior
+
+    return Prior(theta=float(feat.theta), cx=float(feat.cx), cy=float(feat.cy))
+
+
+def same_prior(feat: Any) -> Any:
+    """Prior = the previous features themselves (for analysers that take them as they are)."""
+    return feat
+
+
 def load_params(config: str | os.PathLike[str] | None, overrides: dict[str, Any] | None) -> Any:
     from cgavs.io.estimate_config import load_estimate_config
 
@@ -365,19 +384,30 @@ def run_estimate(
     overlay: str | os.PathLike[str] | None = None,
     min_plane_angle: float = MIN_PLANE_ANGLE,
     analyser: Analyser | None = None,
+    make_prior: Callable[[Any], Any] | None = None,
     progress: Callable[[Iterable, int | None], Iterable] | None = None,
 ) -> EstimateSummary:
     """Run the whole estimate (see the module docstring); returns the summary.
 
     ``calib`` is a path or a :class:`StereoCalibration`; ``params`` the analyser's parameters
-    (``load_params``); ``analyser`` defaults to :func:`cgavs.vision.features.analyse_image`;
+    (``load_params``, default: the defaults); ``analyser`` defaults to
+    :func:`cgavs.vision.features.analyse_image` (with ``make_prior`` :func:`features_prior`; a
+    custom analyser gets its own previous features unless ``make_prior`` says otherwise);
     ``progress(iterable, total)`` wraps the frame iterator (a progress bar).
     """
     calib_path = calib if not isinstance(calib, StereoCalibration) else "calibration"
     if not isinstance(calib, StereoCalibration):
         calib = read_calibration(calib)
     rig = StereoRig.from_calibration(calib)
-    analyser = analyser or default_analyser()
+    if analyser is None:
+        analyser, make_prior = default_analyser(), make_prior or features_prior
+        if params is None:
+            params = load_params(None, None)
+    make_prior = make_prior or same_prior
+    if params is not None and hasattr(params, "keep_mask"):
+        import dataclasses
+
+        params = dataclasses.replace(params, keep_mask=overlay is not None)  # masks cost time
     from cgavs.io.sources import SourceTruncated, open_stereo_source
 
     overlay_writer = None
@@ -395,7 +425,8 @@ def run_estimate(
         frames_iter: Iterable = iter(source)
         if progress is not None:
             frames_iter = progress(frames_iter, total)
-        analysis = _Analysis(analyser, calib, params, max(1, int(jobs)), overlay_writer is not None)
+        analysis = _Analysis(analyser, calib, params, max(1, int(jobs)), overlay_writer is not None,
+                             make_prior)
         try:
             with open_results(output, fmt, image_size=tuple(calib.image_size)) as writer:
                 pending: deque = deque()

@@ -1,0 +1,84 @@
+"""``cgavs estimate``: symmetry lines and mass centres in stereo images -> 3D references."""
+
+from __future__ import annotations
+
+import math
+
+import click
+
+from cgavs.commands._common import output_option, progress, quiet_option, summary
+
+
+@click.command("estimate")
+@click.argument("input", required=False, type=click.Path())
+@click.option("--calib", "calib", required=True, type=click.Path(dir_okay=False),
+              help="Stereo calibration YAML.")
+@click.option("--config", type=click.Path(dir_okay=False), default=None,
+              help="Estimate parameters YAML (default: built-in defaults, see configs/estimate.yaml).")
+@click.option("--color", default=None, help="Object colour preset: red, orange, yellow, green, cyan, "
+              "blue, magenta.")
+@click.option("--hsv-lower", default=None, metavar="H,S,V", help="Lower HSV bound (OpenCV: H 0-179).")
+@click.option("--hsv-upper", default=None, metavar="H,S,V", help="Upper HSV bound (a lower H above the "
+              "upper H wraps through red).")
+@click.option("--format", "fmt", type=click.Choice(["csv", "jsonl", "mcap"]), default=None,
+              help="Output format (default: from the output's suffix, else csv).")
+@click.option("--left", default=None, help="Glob (or folder) of left images, instead of INPUT.")
+@click.option("--right", default=None, help="Glob (or folder) of right images, instead of INPUT.")
+@click.option("--left-topic", default=None, help="MCAP topic of the left camera.")
+@click.option("--right-topic", default=None, help="MCAP topic of the right camera.")
+@click.option("--start", type=float, default=None, help="Start time (s; MCAP: from the log start).")
+@click.option("--end", type=float, default=None, help="End time (s, exclusive).")
+@click.option("--fps", type=float, default=None, help="Frame rate of image folders (sets the stamps).")
+@click.option("--tolerance", type=float, default=None,
+              help="MCAP left/right pairing tolerance (s; default half the median frame period).")
+@click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True,
+              help="Processes: 2 runs the left and right cameras in parallel (same output bytes).")
+@click.option("--overlay", type=click.Path(file_okay=False), default=None,
+              help="Folder for per-frame overlay PNGs (mask outline, detected and reprojected lines, "
+                   "mass centre).")
+@click.option("--min-plane-angle", type=click.FloatRange(0.0, 90.0), default=0.5, show_default=True,
+              help="Smallest angle (degrees) between the two interpretation planes; below it the "
+                   "frame is 'degenerate_planes'.")
+@output_option(help="Results file ('-' for stdout, CSV/JSONL only).")
+@quiet_option
+def estimate(input: str | None, calib: str, config: str | None, color: str | None, hsv_lower: str | None,
+             hsv_upper: str | None, fmt: str | None, left: str | None, right: str | None,
+             left_topic: str | None, right_topic: str | None, start: float | None, end: float | None,
+             fps: float | None, tolerance: float | None, jobs: int, overlay: str | None,
+             min_plane_angle: float, output: str, quiet: bool) -> None:
+    """3D symmetry references (x_Mref, L_Mref, L_Vref) of a coloured object in stereo images.
+
+    INPUT is a folder with left/ and right/ (or leftNN/rightNN files), or an .mcap log
+    (two image topics are found automatically); --left/--right globs instead of INPUT also work.
+    One row per pair; a pair that fails keeps its row with a status (no_object_left, ...).
+
+    \b
+    Example:
+      cgavs estimate scenes/ --calib calib.yaml --color red -o refs.csv
+      cgavs estimate run.mcap --calib calib.yaml --format mcap -o refs.mcap --jobs 2
+    """
+    from cgavs.errors import InputError
+    from cgavs.pipelines.estimate import EstimateTruncated, load_params, run_estimate
+
+    if input is None and (left is None or right is None):
+        raise click.UsageError("give INPUT (a folder or an .mcap log) or both --left and --right")
+    if input is not None and (left is not None or right is not None):
+        raise click.UsageError("give INPUT or --left/--right, not both")
+    if fmt == "mcap" and output == "-":
+        raise click.UsageError("--format mcap needs a file for -o")
+    overrides = {k: v for k, v in (("color", color), ("hsv_lower", hsv_lower), ("hsv_upper", hsv_upper))
+                 if v is not None}
+    params = load_params(config, overrides)
+
+    def bar(items, total):
+        return progress(items, total=total, desc="estimate", unit="pair", quiet=quiet)
+
+    try:
+        result = run_estimate(input, calib, output, params=params, fmt=fmt, left=left, right=right,
+                              left_topic=left_topic, right_topic=right_topic, start=start, end=end, fps=fps,
+                              tolerance=tolerance, jobs=jobs, overlay=overlay,
+                              min_plane_angle=math.radians(min_plane_angle), progress=bar)
+    except EstimateTruncated as exc:
+        summary(exc.summary.line(), quiet)
+        raise InputError(None, str(exc)) from None
+    summary(result.line(), quiet)

@@ -1,0 +1,35 @@
+"""``cgavs triangulate``: recompute the 3D reference columns from the 2D columns of a results file."""
+
+from __future__ import annotations
+
+import math
+
+import click
+
+from cgavs.commands._common import output_option, quiet_option, summary
+
+
+@click.command("triangulate")
+@click.argument("features", type=click.Path(dir_okay=False))
+@click.option("--calib", "calib", required=True, type=click.Path(dir_okay=False),
+              help="Stereo calibration YAML (image_size, K, R, T are used).")
+@click.option("--format", "fmt", type=click.Choice(["csv", "jsonl", "mcap"]), default=None,
+              help="Output format (default: from the output's suffix, else csv).")
+@click.option("--min-plane-angle", type=click.FloatRange(0.0, 90.0), default=0.5, show_default=True,
+              help="Smallest angle (degrees) between the two interpretation planes; below it the "
+                   "frame is 'degenerate_planes'.")
+@output_option()
+@quiet_option
+def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: float, output: str,
+                quiet: bool) -> None:
+    """Recompute x_Mref, L_Mref and L_Vref of every row of FEATURES (an estimate results file)
+    from its 2D columns, e.g. with a new calibration.
+
+    \b
+    Example:
+      cgavs triangulate refs.csv --calib new_calib.yaml -o refs_new.csv
+    """
+    from cgavs.pipelines.triangulate import run_triangulate
+
+    result = run_triangulate(features, calib, output, fmt=fmt, min_plane_angle=math.radians(min_plane_angle))
+    summary(result.line(), quiet)

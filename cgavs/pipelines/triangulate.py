@@ -1,0 +1,103 @@
+"""``cgavs triangulate``: recompute the 3D columns of a results file from its 2D columns.
+
+Reads a results file (CSV, JSONL or MCAP written by ``estimate``, or a hand-made CSV with at
+least ``frame, stamp, status`` and the per-camera ``*_theta, *_r, *_score, *_cx, *_cy``
+columns), and runs :func:`cgavs.vision.stereo.triangulate` once over all frames (batched),
+with a possibly new calibration (only ``K``, ``R``, ``T`` and ``image_size`` matter: the 2D
+columns are undistorted pixels).
+
+A row is recomputed when its status is ``ok`` or ``degenerate_planes`` (or empty, for a
+hand-made file) and both cameras' ``theta, r, cx, cy`` are present; its status becomes the new
+geometry's ``ok`` / ``degenerate_planes``. A row with an ``ok``-like status but missing
+numbers becomes ``incomplete_features``. Every other row keeps its status and 2D columns, with
+empty 3D columns.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cgavs.errors import InputError
+from cgavs.io.calibration import StereoCalibration, read_calibration
+from cgavs.io.results import (
+    FEATURE_COLUMNS,
+    GEOMETRY_COLUMNS,
+    REQUIRED_COLUMNS,
+    read_results,
+    rows_to_arrays,
+    write_results,
+)
+from cgavs.pipelines.estimate import geometry_values
+from cgavs.vision.stereo import MIN_PLANE_ANGLE, StereoRig, triangulate
+
+GEOMETRY_STATUSES = frozenset({"ok", "degenerate_planes", ""})
+_NEEDED = ("left_theta", "left_r", "left_cx", "left_cy", "right_theta", "right_r", "right_cx", "right_cy")
+
+
+@dataclass(frozen=True)
+class TriangulateSummary:
+    rows: int
+    statuses: dict[str, int]
+    output: str
+
+    def line(self) -> str:
+        ok = self.statuses.get("ok", 0)
+        failed = {k: v for k, v in sorted(self.statuses.items()) if k != "ok"}
+        text = f"{self.rows} rows: {ok} ok, {sum(failed.values())} without 3D"
+        if failed:
+            text += " (" + ", ".join(f"{k}: {v}" for k, v in failed.items()) + ")"
+        return text + f" -> {self.output}"
+
+
+def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
+                     min_plane_angle: float = MIN_PLANE_ANGLE) -> list[dict[str, Any]]:
+    """New rows: the 2D columns of ``rows`` with the 3D columns recomputed (see module docstring)."""
+    rig = StereoRig.from_calibration(calib)
+    arr = rows_to_arrays(rows, _NEEDED)
+    complete = np.all(np.stack([np.isfinite(arr[c]) for c in _NEEDED]), axis=0) if rows else np.zeros(0, bool)
+    geo = np.array([r["status"] in GEOMETRY_STATUSES for r in rows], dtype=bool)
+    idx = np.flatnonzero(complete & geo)
+    ref = None
+    if idx.size:
+        ref = triangulate(
+            rig,
+            np.column_stack([arr["left_theta"][idx], arr["left_r"][idx]]),
+            np.column_stack([arr["right_theta"][idx], arr["right_r"][idx]]),
+            np.column_stack([arr["left_cx"][idx], arr["left_cy"][idx]]),
+            np.column_stack([arr["right_cx"][idx], arr["right_cy"][idx]]),
+            min_plane_angle=min_plane_angle)
+    pos = {int(j): k for k, j in enumerate(idx)}
+    out = []
+    for i, r in enumerate(rows):
+        row = {c: r.get(c) for c in REQUIRED_COLUMNS[:3] + FEATURE_COLUMNS}
+        row.update({c: None for c in GEOMETRY_COLUMNS})
+        if i in pos:
+            k = pos[i]
+            row["status"] = str(ref.status[k])
+            row["plane_angle_deg"] = float(ref.plane_angle[k]) * 180.0 / math.pi
+            if row["status"] == "ok":
+                row.update(geometry_values(ref, k))
+        elif geo[i]:
+            row["status"] = "incomplete_features"
+        out.append(row)
+    return out
+
+
+def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration | str | os.PathLike[str],
+                    output: str | os.PathLike[str], *, fmt: str | None = None,
+                    min_plane_angle: float = MIN_PLANE_ANGLE) -> TriangulateSummary:
+    """Read ``features``, recompute, write ``output`` (atomically)."""
+    if not isinstance(calib, StereoCalibration):
+        calib = read_calibration(calib)
+    rows = read_results(features, required=REQUIRED_COLUMNS[:3] + FEATURE_COLUMNS)
+    if not rows:
+        raise InputError(features, "no rows")
+    new = triangulate_rows(rows, calib, min_plane_angle)
+    n = write_results(output, new, fmt, image_size=tuple(calib.image_size))
+    return TriangulateSummary(n, dict(Counter(r["status"] for r in new)), str(output))
