@@ -1,0 +1,84 @@
+"""Sparse product engine: products of coefficient arrays from precomputed sub-tables.
+
+For a product ``a (op) b`` the engine looks at which of the 32 blades are non-zero anywhere in
+``a`` and in ``b`` (one vectorised ``any`` over the batch), and fetches (or builds once and
+caches) the sub-table for that pair of blade sets: the list of contributing blade pairs
+``(i, j)`` and a ``(pairs, outputs)`` matrix of signs. The product is then
+
+    out[..., K] = (a[..., I] * b[..., J]) @ S
+
+— one gather, one multiply and one small matmul, whatever the batch shape. A point times a
+motor costs 5 x 12 pairs instead of 32 x 32. No Python loop over blades or batch items runs at
+call time.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from . import _tables as t
+
+
+class _SubTable(NamedTuple):
+    ia: np.ndarray
+    ib: np.ndarray
+    out: np.ndarray
+    signs: np.ndarray  # (pairs, len(out))
+
+
+_CACHE: dict[tuple[str, bytes, bytes], _SubTable] = {}
+_MAX_CACHE = 4096
+
+
+def nonzero_blades(v: np.ndarray) -> np.ndarray:
+    """Boolean (32,) mask of the blades that are non-zero anywhere in the batch ``v``."""
+    if v.ndim == 1:
+        return v != 0
+    return np.any(v.reshape(-1, t.N_BLADES) != 0, axis=0)
+
+
+def _subtable(kind: str, ma: np.ndarray, mb: np.ndarray) -> _SubTable:
+    key = (kind, ma.tobytes(), mb.tobytes())
+    sub = _CACHE.get(key)
+    if sub is not None:
+        return sub
+    ia0 = np.flatnonzero(ma)
+    ib0 = np.flatnonzero(mb)
+    s = t.SIGNS[kind][np.ix_(ia0, ib0)]
+    k = t.PRODUCT_INDEX[np.ix_(ia0, ib0)]
+    pa, pb = np.nonzero(s)
+    out = np.unique(k[pa, pb])
+    signs = np.zeros((len(pa), len(out)))
+    signs[np.arange(len(pa)), np.searchsorted(out, k[pa, pb])] = s[pa, pb]
+    sub = _SubTable(ia0[pa], ib0[pb], out, signs)
+    if len(_CACHE) >= _MAX_CACHE:
+        _CACHE.clear()
+    _CACHE[key] = sub
+    return sub
+
+
+def product(a: np.ndarray, b: np.ndarray, kind: str = "gp") -> np.ndarray:
+    """Product of coefficient arrays ``a (..., 32)`` and ``b (..., 32)`` (batch broadcast).
+
+    ``kind``: ``gp`` geometric, ``op`` outer, ``ip`` symmetric inner, ``lc``/``rc`` left/right
+    contraction, ``sp`` scalar product.
+    """
+    sub = _subtable(kind, nonzero_blades(a), nonzero_blades(b))
+    shape = np.broadcast_shapes(a.shape[:-1], b.shape[:-1])
+    res = np.zeros((*shape, t.N_BLADES), dtype=np.result_type(a, b, np.float64))
+    if len(sub.out):
+        res[..., sub.out] = (a[..., sub.ia] * b[..., sub.ib]) @ sub.signs
+    return res
+
+
+def left_matrix(a: np.ndarray) -> np.ndarray:
+    """Matrix ``(..., 32, 32)`` of ``x -> a * x`` (column j = a * blade_j)."""
+    m = np.zeros((*a.shape[:-1], t.N_BLADES, t.N_BLADES), dtype=np.float64)
+    i = np.arange(t.N_BLADES)[:, None]
+    j = np.arange(t.N_BLADES)[None, :]
+    m[..., t.PRODUCT_INDEX[i, j], np.broadcast_to(j, (32, 32))] = (
+        a[..., :, None] * t.PRODUCT_SIGN[i, j]
+    )
+    return m
