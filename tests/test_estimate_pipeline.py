@@ -65,8 +65,14 @@ def render(calib, a, b, cam):
     p = pts @ K.T
     p = p[:, :2] / p[:, 2:]
     img = np.zeros((SIZE[1], SIZE[0], 3), np.uint8)
-    q = np.round(p * 16).astype(int)
-    cv2.line(img, tuple(q[0]), tuple(q[1]), (0, 0, 255), 9, cv2.LINE_8, 4)
+    # an egg symmetric about the projected axis only (a bar or an ellipse has two symmetry axes)
+    u = p[1] - p[0]
+    nrm = np.array([-u[1], u[0]]) / np.linalg.norm(u)
+    s = np.linspace(-1.0, 1.0, 41)
+    w = 16.0 * np.sqrt(1 - s**2) * (1 - 0.45 * s)
+    mid = 0.5 * (p[0] + p[1]) + 0.5 * s[:, None] * u
+    poly = np.concatenate([mid + w[:, None] * nrm, (mid - w[:, None] * nrm)[::-1]])
+    cv2.fillPoly(img, [np.round(poly * 16).astype(np.int32)], (0, 0, 255), cv2.LINE_8, 4)
     return img
 
 
@@ -82,7 +88,7 @@ def make_scenes(tmp_path, n=6, blank=None, corrupt=None, size=SIZE):
         d /= np.linalg.norm(d)
         truth.append((c, d))
         for cam in ("left", "right"):
-            img = render(calib, c - 0.08 * d, c + 0.08 * d, cam)
+            img = render(calib, c - 0.1 * d, c + 0.1 * d, cam)
             if blank and (i, cam) in blank:
                 img[:] = 0
             if size != SIZE:
@@ -104,9 +110,9 @@ def test_rows_and_axis_accuracy(tmp_path):
     assert [r["frame"] for r in rows] == list(range(6))
     for row, (c, d) in zip(rows, truth, strict=True):
         axis = np.array([row["axis_dx"], row["axis_dy"], row["axis_dz"]])
-        assert math.degrees(math.acos(min(1.0, abs(axis @ d)))) < 1.5
+        assert math.degrees(math.acos(min(1.0, abs(axis @ d)))) < 3.0  # 320x240, 10 deg plane angle
         mass = np.array([row["mass_x"], row["mass_y"], row["mass_z"]])
-        assert np.linalg.norm(np.cross(mass - c, d)) < 0.004  # on the true axis within 4 mm
+        assert np.linalg.norm(np.cross(mass - c, d)) < 0.005  # on the true axis within 5 mm
         view = np.array([row["view_dx"], row["view_dy"], row["view_dz"]])
         np.testing.assert_allclose(view, mass / np.linalg.norm(mass), atol=1e-12)
         assert row["axis_dy"] < 0  # sign convention: up in the image

@@ -1,0 +1,94 @@
+"""``cgavs estimate`` / ``cgavs triangulate`` from the command line (real analyser, red bars)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+from test_estimate_pipeline import make_scenes
+
+from cgavs.cli import cli
+from cgavs.io.results import read_results
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("cli")
+    folder, calib, truth = make_scenes(tmp, n=5, blank={(3, "right")})
+    return tmp, folder, calib, truth
+
+
+def run(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+
+def test_estimate_csv_and_summary(scenes, tmp_path):
+    _, folder, calib, truth = scenes
+    out = tmp_path / "refs.csv"
+    res = run("estimate", folder, "--calib", calib, "--color", "red", "-o", out)
+    assert res.exit_code == 0, res.output
+    assert "5 pairs: 4 ok, 1 failed (no_object_right: 1)" in res.output
+    rows = read_results(out)
+    assert [r["status"] for r in rows] == ["ok", "ok", "ok", "no_object_right", "ok"]
+    for r, (_c, d) in zip(rows, truth, strict=True):
+        if r["status"] == "ok":
+            axis = np.array([r["axis_dx"], r["axis_dy"], r["axis_dz"]])
+            assert np.degrees(np.arccos(min(1.0, abs(axis @ d)))) < 3.0
+
+
+def test_stdout_and_quiet(scenes):
+    _, folder, calib, _ = scenes
+    res = run("estimate", folder, "--calib", calib, "-q", "--format", "jsonl", "-o", "-")
+    assert res.exit_code == 0
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 5 and lines[0].startswith('{"frame":0,')
+
+
+def test_triangulate_with_new_calibration(scenes, tmp_path):
+    """Moving the right camera changes the 3D columns; triangulate with the true calibration
+    reproduces estimate's own 3D columns exactly."""
+    _, folder, calib, _ = scenes
+    out = tmp_path / "refs.csv"
+    assert run("estimate", folder, "--calib", calib, "-q", "-o", out).exit_code == 0
+    same = tmp_path / "same.csv"
+    res = run("triangulate", out, "--calib", calib, "-o", same)
+    assert res.exit_code == 0 and "5 rows: 4 ok" in res.output
+    assert same.read_bytes() == out.read_bytes()
+    data = yaml.safe_load(calib.read_text())
+    data["T"] = [2 * t for t in data["T"]]  # twice the baseline: twice the depth
+    calib2 = tmp_path / "calib2.yaml"
+    calib2.write_text(yaml.safe_dump(data))
+    new = tmp_path / "new.jsonl"
+    assert run("triangulate", out, "--calib", calib2, "-q", "-o", new).exit_code == 0
+    a, b = read_results(out), read_results(new)
+    for ra, rb in zip(a, b, strict=True):
+        assert ra["status"] == rb["status"]
+        if ra["status"] == "ok":
+            assert rb["mass_z"] == pytest.approx(2 * ra["mass_z"], rel=1e-9)
+            assert rb["axis_dx"] == pytest.approx(ra["axis_dx"], abs=1e-9)
+            assert rb["left_theta"] == ra["left_theta"]
+
+
+def test_bad_input_one_line_errors(scenes, tmp_path):
+    tmp, folder, calib, _ = scenes
+    res = run("estimate", folder, "--calib", tmp / "missing.yaml", "-o", tmp_path / "x.csv")
+    assert res.exit_code == 1 and res.output.strip().endswith("missing.yaml: no such file")
+    assert len(res.output.strip().splitlines()) == 1
+    res = run("estimate", tmp_path, "--calib", calib, "-o", tmp_path / "x.csv")
+    assert res.exit_code == 1 and "cgavs: error:" in res.output
+    res = run("estimate", folder, "--calib", calib, "--color", "mauve", "-o", tmp_path / "x.csv")
+    assert res.exit_code == 1 and "mauve" in res.output
+    res = run("estimate", "--calib", calib, "-o", tmp_path / "x.csv")
+    assert res.exit_code == 2
+    bad = tmp_path / "bad.csv"
+    bad.write_text("frame,stamp\n0,1\n")
+    res = run("triangulate", bad, "--calib", calib, "-o", tmp_path / "y.csv")
+    assert res.exit_code == 1 and "missing column" in res.output
+    assert not (tmp_path / "x.csv").exists() and not (tmp_path / "y.csv").exists()
+
+
+def test_help_has_example():
+    for cmd in ("estimate", "triangulate"):
+        res = run(cmd, "--help")
+        assert res.exit_code == 0 and "Example:" in res.output and "cgavs " + cmd in res.output
