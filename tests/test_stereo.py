@@ -187,6 +187,27 @@ def test_plane_angle_against_euclidean_normals():
     np.testing.assert_allclose(ref.plane_angle, np.arcsin(s), atol=1e-9)
 
 
+def test_axis_against_euclidean_plane_normals():
+    """The interpretation planes' normals from the pixel lines alone, n_l = K_l^T l_l and
+    n_r = R^T K_r^T l_r (left frame): the axis is their cross product."""
+    rig = make_rig()
+    rng = np.random.default_rng(9)
+    mass, d = random_scene(rng, 40)
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    ref = triangulate(rig, ll, rl, lc, rc)
+    u0, v0 = (SIZE[0] - 1) / 2, (SIZE[1] - 1) / 2
+
+    def hom(line):
+        c, s = np.cos(line[:, 0]), np.sin(line[:, 0])
+        return np.column_stack([c, s, -(line[:, 1] + u0 * c + v0 * s)])
+
+    n_l = hom(ll) @ rig.K_left
+    n_r = hom(rl) @ rig.K_right @ rig.R
+    u = np.cross(n_l, n_r)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    assert np.max(np.linalg.norm(np.cross(u, ref.axis), axis=1)) < 1e-9
+
+
 def test_single_frame_and_shapes():
     rig = make_rig()
     mass, d = np.array([[0.0, 0.0, 0.6]]), np.array([[0.0, 1.0, 0.0]])

@@ -50,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cgavs.vision import _stereo_cga
 from cgavs.vision.image_lines import (
     line_angle_offset,
     line_from_normalised,
@@ -167,8 +168,6 @@ def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, l
     ``left_c``/``right_c`` (N, 2): mass centres ``(cx, cy)``, all in undistorted pixels.
     Frames whose planes meet at less than ``min_plane_angle`` (rad) are ``degenerate_planes``.
     """
-    from cgavs.vision import _stereo_cga
-
     left_line = np.atleast_2d(np.asarray(left_line, dtype=float))
     right_line = np.atleast_2d(np.asarray(right_line, dtype=float))
     left_c = np.atleast_2d(np.asarray(left_c, dtype=float))
