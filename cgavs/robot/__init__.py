@@ -1,1 +1,28 @@
-"""cgavs.robot"""
+"""Serial-chain robot models and their kinematics in CGA motors (paper Section III).
+
+Public API (see docs/robot.md)::
+
+    from cgavs.robot import load_model, forward, pose_jacobian
+    model = load_model("configs/robots/panda.yaml")     # YAML axes, DH YAML or URDF
+    pose = forward(model, q)          # Pose(p (...,3), d (...,3), T (...,4,4))
+    pj = pose_jacobian(model, q)      # PoseJacobian(p, d, J (...,6,n), T)
+"""
+
+from cgavs.robot.dh import DHRow, dh_forward, model_from_dh
+from cgavs.robot.kinematics import (
+    JointLines,
+    Pose,
+    PoseJacobian,
+    forward,
+    joint_lines,
+    pose_jacobian,
+)
+from cgavs.robot.loaders import load_model, model_from_dict
+from cgavs.robot.model import Joint, RobotModel
+from cgavs.robot.urdf import model_from_urdf_string
+
+__all__ = [
+    "DHRow", "Joint", "JointLines", "Pose", "PoseJacobian", "RobotModel", "dh_forward",
+    "forward", "joint_lines", "load_model", "model_from_dh", "model_from_dict",
+    "model_from_urdf_string", "pose_jacobian",
+]

@@ -1,0 +1,160 @@
+"""Serial-chain robot models in the paper's form: joint-axis lines at q = 0 (eq. 20).
+
+A model is a list of joints, each an *axis line* ``L_j`` given, in the base frame and at the
+reference configuration q = 0, by a point ``a_j`` on it and its unit direction ``n_j``; the
+end effector is a point ``x_p`` and a line ``L_p`` (point ``x_p``, unit direction ``d_p``) at
+q = 0, plus the orientation ``R_0`` of the end-effector frame at q = 0 whose third column is
+``d_p`` (so the 4x4 transform's z axis is the end-effector line).
+
+Sign conventions (the same everywhere in :mod:`cgavs.robot`):
+- a revolute joint turns by ``+q_j`` right-handedly about ``n_j`` (the motor
+  ``M_j = exp(-q_j/2 L_j)`` of eq. 15 with ``L_j = n_j I3 + m_j einf``, ``m_j = a_j x n_j``);
+- a prismatic joint translates by ``+q_j n_j`` (the translator ``T_j = 1 - q_j n_j einf / 2``);
+- the forward kinematics is ``M(q) = M_1 M_2 ... M_n`` (eq. 16), every joint moving about its
+  q = 0 axis, so joint j's current axis is ``L'_j = M_1...M_{j-1} L_j ~M_{j-1}...~M_1`` (eq. 20).
+
+Units: every array is in metres, radians, m/s and rad/s; :func:`cgavs.robot.load_model`
+converts a file's declared units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+JOINT_TYPES = ("revolute", "prismatic")
+
+
+def _frozen_array(x: object, shape: tuple[int, ...]) -> np.ndarray:
+    a = np.array(x, dtype=float)
+    if a.shape != shape:
+        raise ValueError(f"expected shape {shape}, got {a.shape}")
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class Joint:
+    """One joint: its axis line at q = 0 (``point``, unit ``direction``, base frame) and limits.
+
+    ``lower``/``upper`` are position limits (rad or m), ``velocity`` the speed limit (rad/s or
+    m/s); unlimited is ``-inf``/``inf``.
+    """
+
+    name: str
+    type: str
+    point: np.ndarray
+    direction: np.ndarray
+    lower: float = -np.inf
+    upper: float = np.inf
+    velocity: float = np.inf
+
+    def __post_init__(self) -> None:
+        if self.type not in JOINT_TYPES:
+            raise ValueError(f"joint {self.name!r}: type must be one of {JOINT_TYPES}")
+        point = _frozen_array(self.point, (3,))
+        direction = np.array(self.direction, dtype=float)
+        norm = float(np.linalg.norm(direction)) if direction.shape == (3,) else 0.0
+        if not np.isfinite(norm) or norm < 1e-12:
+            raise ValueError(f"joint {self.name!r}: axis direction must be a non-zero 3-vector")
+        object.__setattr__(self, "point", point)
+        object.__setattr__(self, "direction", _frozen_array(direction / norm, (3,)))
+        for key in ("lower", "upper", "velocity"):
+            object.__setattr__(self, key, float(getattr(self, key)))
+        if not self.lower <= self.upper:
+            raise ValueError(f"joint {self.name!r}: lower limit {self.lower} > upper {self.upper}")
+        if not self.velocity > 0:
+            raise ValueError(f"joint {self.name!r}: velocity limit must be > 0")
+
+    @property
+    def moment(self) -> np.ndarray:
+        """Plücker moment ``m = a x n`` of the axis line (independent of the point chosen)."""
+        return np.cross(self.point, self.direction)
+
+
+def _frame_with_z(d: np.ndarray) -> np.ndarray:
+    """A deterministic right-handed rotation whose third column is the unit vector ``d``."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = helper - d * (helper @ d)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(d, x), d])
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """A serial chain: ``joints`` in order from the base, and the end effector at q = 0.
+
+    ``ee_point`` (3) is the end-effector point x_p, ``ee_direction`` (3, unit) the direction of
+    its line L_p, ``ee_rotation`` (3x3) the end-effector frame at q = 0 (third column =
+    ``ee_direction``; derived when not given). ``units`` records the SI units of the arrays,
+    ``description`` free text (provenance of the numbers), ``source`` the file it came from.
+    """
+
+    name: str
+    joints: tuple[Joint, ...]
+    ee_point: np.ndarray
+    ee_direction: np.ndarray
+    ee_rotation: np.ndarray | None = None
+    units: str = "m, rad, s"
+    description: str = ""
+    source: str = ""
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        joints = tuple(self.joints)
+        if not joints:
+            raise ValueError("a robot model needs at least one joint")
+        object.__setattr__(self, "joints", joints)
+        object.__setattr__(self, "ee_point", _frozen_array(self.ee_point, (3,)))
+        d = np.array(self.ee_direction, dtype=float)
+        norm = float(np.linalg.norm(d)) if d.shape == (3,) else 0.0
+        if not np.isfinite(norm) or norm < 1e-12:
+            raise ValueError("end-effector direction must be a non-zero 3-vector")
+        d = d / norm
+        object.__setattr__(self, "ee_direction", _frozen_array(d, (3,)))
+        if self.ee_rotation is None:
+            rot = _frame_with_z(d)
+        else:
+            rot = np.array(self.ee_rotation, dtype=float)
+            if rot.shape != (3, 3):
+                raise ValueError("end-effector rotation must be 3x3")
+            if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0:
+                raise ValueError("end-effector rotation must be a proper rotation matrix")
+            if not np.allclose(rot[:, 2], d, atol=1e-6):
+                raise ValueError("end-effector rotation's third column must equal its direction")
+            u, _, vt = np.linalg.svd(rot)  # re-orthonormalise typed-in decimals
+            rot = u @ vt
+        object.__setattr__(self, "ee_rotation", _frozen_array(rot, (3, 3)))
+
+    @property
+    def n(self) -> int:
+        """Number of joints (degrees of freedom)."""
+        return len(self.joints)
+
+    @cached_property
+    def q_lower(self) -> np.ndarray:
+        return _frozen_array([j.lower for j in self.joints], (self.n,))
+
+    @cached_property
+    def q_upper(self) -> np.ndarray:
+        return _frozen_array([j.upper for j in self.joints], (self.n,))
+
+    @cached_property
+    def qd_max(self) -> np.ndarray:
+        return _frozen_array([j.velocity for j in self.joints], (self.n,))
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def revolute(self) -> np.ndarray:
+        """Boolean mask of the revolute joints."""
+        return np.array([j.type == "revolute" for j in self.joints])
+
+    def within_limits(self, q: np.ndarray, tol: float = 0.0) -> np.ndarray:
+        """True where every joint of ``q`` (..., n) lies inside its position limits."""
+        q = np.asarray(q, dtype=float)
+        return np.all((q >= self.q_lower - tol) & (q <= self.q_upper + tol), axis=-1)
