@@ -6,9 +6,13 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
-from test_estimate_pipeline import make_scenes
 
 from cgavs.cli import cli
+
+try:  # tests/ as a package or as a plain folder on sys.path
+    from tests.test_estimate_pipeline import make_scenes
+except ImportError:  # pragma: no cover
+    from test_estimate_pipeline import make_scenes
 from cgavs.io.results import read_results
 
 
