@@ -1,0 +1,229 @@
+"""``configs/estimate.yaml``: the per-image vision settings of ``cgavs estimate``.
+
+:func:`load_estimate_config` reads the YAML (or only defaults with ``path=None``), applies
+command-line overrides, validates everything with :func:`cgavs.io.config.validate` (unknown keys
+and wrong types are one-line :class:`~cgavs.errors.ConfigError` s) and returns the frozen
+:class:`EstimateParams`. The keys, their defaults and meanings are :data:`SCHEMA` (and the
+commented ``configs/estimate.yaml``).
+
+Overrides are a dict of dotted keys (``{"symmetry.theta_step_deg": 0.25}``) plus three
+shorthands for the command line: ``color`` (a preset name: red, orange, yellow, green, cyan,
+blue, magenta), ``hsv_lower`` and ``hsv_upper`` (``"H,S,V"`` strings or 3 numbers, OpenCV ranges:
+H 0-179, S and V 0-255; a lower H above the upper H wraps through red). A ``color`` override
+replaces the file's ``hsv_lower``/``hsv_upper``; ``hsv_lower``/``hsv_upper`` overrides (both
+needed) replace any colour.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from cgavs.errors import ConfigError
+from cgavs.io.config import Field, load_yaml, validate
+from cgavs.vision.edges import EdgeParams
+from cgavs.vision.segmentation import COLOR_PRESETS, HSV
+from cgavs.vision.symmetry import SymmetryParams
+
+
+def _positive(v: Any) -> str | None:
+    return None if v > 0 else "must be > 0"
+
+
+def _non_negative(v: Any) -> str | None:
+    return None if v >= 0 else "must be >= 0"
+
+
+def _one_of(*names: str):
+    def check(v: Any) -> str | None:
+        return None if v in names else f"must be one of {', '.join(names)}, got {v!r}"
+    return check
+
+
+def _hsv_check(v: Any) -> str | None:
+    if v is None:
+        return None
+    if (not isinstance(v, list) or len(v) != 3
+            or not all(isinstance(x, int) and not isinstance(x, bool) for x in v)):
+        return f"expected [H, S, V] (three integers), got {v!r}"
+    if not 0 <= v[0] <= 179:
+        return f"H must be in 0..179 (OpenCV hue), got {v[0]}"
+    if not (0 <= v[1] <= 255 and 0 <= v[2] <= 255):
+        return f"S and V must be in 0..255, got {v[1]}, {v[2]}"
+    return None
+
+
+_SYM_DOC = {
+    "theta_step_deg": "fine angle bin (degrees)",
+    "r_step": "r bin (pixels)",
+    "row_width": "width of the rotated rows in which pixels are paired (pixels)",
+    "min_pair_dist": "pairs closer than this are not voted (pixels)",
+    "max_pair_dist": "pairs further apart than this are not voted (pixels)",
+    "gradient_power": "exponent of the mirror weight of the gradient angles (0: off)",
+    "min_edge_angle_deg": "a pixel pairs only across rows its edge crosses at least this steeply (deg)",
+    "blur_sigma": "Gaussian blur of the accumulator before peak picking (bins)",
+    "max_points": "more edge pixels than this: a uniform subsample is voted (and reported)",
+    "coarse_theta_step_deg": "angle bin of the global coarse pass (degrees)",
+    "coarse_row_width": "row width of the coarse pass (pixels)",
+    "coarse_r_step": "r bin of the coarse pass (pixels)",
+    "coarse_max_points": "pixels used by the coarse pass (uniform subsample)",
+    "coarse_candidates": "coarse peaks refined by a fine pass",
+    "fine_window_deg": "half width of each fine pass around a coarse peak (degrees)",
+    "refine": "none | midpoints (fit the line to the midpoints of the winning pairs)",
+    "min_score": "a peak with a lower normalised score gives status no_symmetry",
+}
+
+
+def _sym_field(f) -> Field:
+    checks = {"refine": _one_of("none", "midpoints"), "gradient_power": _non_negative,
+              "blur_sigma": _non_negative, "min_edge_angle_deg": _non_negative, "min_score": _non_negative,
+              "min_pair_dist": _non_negative}
+    typ = {float: float, int: int, str: str}[type(f.default)]
+    return Field(typ, f.default, checks.get(f.name, _positive), doc=_SYM_DOC.get(f.name, ""))
+
+
+_EDGE = EdgeParams()
+
+#: The schema of configs/estimate.yaml (section -> key -> Field).
+SCHEMA: dict[str, Any] = {
+    "segmentation": {
+        "color": Field((str, type(None)), "red", None,
+                       doc="preset: " + ", ".join(COLOR_PRESETS) + " (ignored if hsv_lower/upper set)"),
+        "hsv_lower": Field((list, type(None)), None, _hsv_check, doc="[H, S, V] lower bound"),
+        "hsv_upper": Field((list, type(None)), None, _hsv_check, doc="[H, S, V] upper bound"),
+        "open_px": Field(int, 3, _non_negative, doc="opening kernel (pixels, 0: off)"),
+        "close_px": Field(int, 5, _non_negative, doc="closing kernel (pixels, 0: off)"),
+        "min_area_px": Field(int, 200, _positive, doc="smallest component accepted (pixels)"),
+        "component": Field(str, "nearest", _one_of("largest", "nearest"),
+                           doc="largest, or nearest to the previous frame's centre"),
+    },
+    "edges": {
+        "method": Field(str, _EDGE.method, _one_of("canny", "sobel"), doc="edge operator"),
+        "source": Field(str, _EDGE.source, _one_of("mask", "image"),
+                        doc="edges of the binary mask, or of the masked grey image"),
+        "canny_low": Field(float, _EDGE.canny_low, _non_negative, doc="Canny low threshold"),
+        "canny_high": Field(float, _EDGE.canny_high, _non_negative, doc="Canny high threshold"),
+        "sobel_threshold": Field(float, _EDGE.sobel_threshold, _positive,
+                                 doc="Sobel: fraction of the largest gradient magnitude"),
+    },
+    "symmetry": {f.name: _sym_field(f) for f in fields(SymmetryParams)},
+    "tracking": {
+        "theta_window_deg": Field((float, type(None)), None,
+                                  lambda v: None if v is None or v > 0 else "must be > 0",
+                                  doc="search only +- this around the previous frame's angle"),
+    },
+    "diagnostics": {
+        "keep_mask": Field(bool, True, None, doc="return the component mask (for overlays)"),
+    },
+}
+
+
+@dataclass(frozen=True)
+class SegmentationParams:
+    """Resolved colour range (OpenCV HSV) and clean-up settings."""
+
+    hsv_lower: HSV = COLOR_PRESETS["red"][0]
+    hsv_upper: HSV = COLOR_PRESETS["red"][1]
+    color: str | None = "red"
+    open_px: int = 3
+    close_px: int = 5
+    min_area_px: int = 200
+    component: str = "nearest"
+
+
+@dataclass(frozen=True)
+class TrackingParams:
+    theta_window_deg: float | None = None
+
+
+@dataclass(frozen=True)
+class EstimateParams:
+    """Everything :func:`cgavs.vision.features.analyse_image` needs."""
+
+    segmentation: SegmentationParams = field(default_factory=SegmentationParams)
+    edges: EdgeParams = field(default_factory=EdgeParams)
+    symmetry: SymmetryParams = field(default_factory=SymmetryParams)
+    tracking: TrackingParams = field(default_factory=TrackingParams)
+    keep_mask: bool = True
+
+
+_SHORTHAND = {"color": "segmentation.color", "hsv_lower": "segmentation.hsv_lower",
+              "hsv_upper": "segmentation.hsv_upper"}
+_FLAG = {"color": "--color", "hsv_lower": "--hsv-lower", "hsv_upper": "--hsv-upper"}
+
+
+def parse_hsv(text: Any, flag: str = "--hsv") -> list[int]:
+    """``"H,S,V"`` (or 3 numbers) -> ``[H, S, V]``, checked against OpenCV's ranges."""
+    if isinstance(text, str):
+        parts = [p.strip() for p in text.split(",")]
+        try:
+            vals = [int(p) for p in parts]
+        except ValueError:
+            raise ConfigError(None, flag, f"expected H,S,V (three integers), got {text!r}") from None
+    else:
+        try:
+            vals = [int(v) for v in text]
+        except (TypeError, ValueError):
+            raise ConfigError(None, flag, f"expected H,S,V (three integers), got {text!r}") from None
+    problem = _hsv_check(vals)
+    if problem:
+        raise ConfigError(None, flag, problem)
+    return vals
+
+
+def _apply_overrides(cfg: dict, overrides: dict[str, Any]) -> None:
+    if "color" in overrides and not ({"hsv_lower", "hsv_upper"} & set(overrides)):
+        cfg["segmentation"]["hsv_lower"] = cfg["segmentation"]["hsv_upper"] = None
+    if ("hsv_lower" in overrides) != ("hsv_upper" in overrides):
+        raise ConfigError(None, "--hsv-lower/--hsv-upper", "give both or neither")
+    for key, value in overrides.items():
+        if value is None:
+            continue
+        flag = _FLAG.get(key, key)
+        dotted = _SHORTHAND.get(key, key)
+        if key in ("hsv_lower", "hsv_upper"):
+            value = parse_hsv(value, flag)
+        section, _, name = dotted.partition(".")
+        spec = SCHEMA.get(section, {}).get(name) if name else None
+        if not isinstance(spec, Field):
+            raise ConfigError(None, flag, "unknown setting")
+        try:
+            validate({name: value}, {name: spec}, None)
+        except ConfigError as exc:
+            raise ConfigError(None, flag, exc.message.partition(": ")[2]) from None
+        cfg[section][name] = float(value) if spec.type is float and isinstance(value, int) else value
+
+
+def load_estimate_config(path: str | os.PathLike[str] | None,
+                         overrides: dict[str, Any] | None = None) -> EstimateParams:
+    """Read ``path`` (None: defaults only), apply ``overrides`` and validate; see the module
+    docstring. Raises :class:`ConfigError` (one line, naming the file and the key)."""
+    data = load_yaml(path) if path is not None else {}
+    cfg = validate(data, SCHEMA, path)
+    _apply_overrides(cfg, dict(overrides or {}))
+    seg = cfg["segmentation"]
+    lo, hi = seg["hsv_lower"], seg["hsv_upper"]
+    if (lo is None) != (hi is None):
+        raise ConfigError(path, "segmentation.hsv_lower", "hsv_lower and hsv_upper go together")
+    if lo is not None:
+        if lo[1] > hi[1] or lo[2] > hi[2]:
+            raise ConfigError(path, "segmentation.hsv_lower", "S and V lower bounds above the upper ones")
+        lower, upper, color = tuple(lo), tuple(hi), None
+    else:
+        color = seg["color"]
+        if color not in COLOR_PRESETS:
+            where = "--color" if "color" in (overrides or {}) else "segmentation.color"
+            raise ConfigError(None if where == "--color" else path, where,
+                              f"unknown colour {color!r} (presets: {', '.join(COLOR_PRESETS)})")
+        lower, upper = COLOR_PRESETS[color]
+    sym = cfg["symmetry"]
+    return EstimateParams(
+        segmentation=SegmentationParams(hsv_lower=lower, hsv_upper=upper, color=color,
+                                        open_px=seg["open_px"], close_px=seg["close_px"],
+                                        min_area_px=seg["min_area_px"], component=seg["component"]),
+        edges=EdgeParams(**cfg["edges"]),
+        symmetry=SymmetryParams(**sym),
+        tracking=TrackingParams(**cfg["tracking"]),
+        keep_mask=cfg["diagnostics"]["keep_mask"],
+    )

@@ -1,0 +1,119 @@
+"""Per-image analysis: segmentation -> edges -> undistortion -> symmetry line and mass centre.
+
+:func:`analyse_image` is what ``estimate`` calls for every image of a pair. Output coordinates
+are *undistorted* pixels (the ideal pinhole image with the same ``K``) in ARCHITECTURE.md's line
+convention ``(x - u0) cos(theta) + (y - v0) sin(theta) = r``, ``(u0, v0) = ((w-1)/2, (h-1)/2)``.
+
+How distortion is handled: the image is segmented and edge-filtered as it is (raw pixels);
+the integer edge pixels are then moved to their undistorted positions through a per-camera
+look-up table built with ``cv2.undistortPoints(P=K)`` (:mod:`cgavs.vision.lens`), and the
+detector runs on those positions. The mass centre is the centroid of the undistorted silhouette
+(mask pixels moved the same way, weighted by the map's area scale). The ``mask`` diagnostic stays
+in raw pixels (for overlays on the raw image).
+
+Status values: ``ok``; ``no_object`` (no component of at least ``min_area`` pixels);
+``no_edges`` (fewer than 10 edge pixels); ``no_symmetry`` (no mirror pair, or score below
+``symmetry.min_score``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from cgavs.vision.edges import edge_pixels
+from cgavs.vision.lens import get_lut
+from cgavs.vision.segmentation import clean_mask, hsv_mask, mass_centre, select_component
+from cgavs.vision.symmetry import detect_symmetry
+
+if TYPE_CHECKING:  # the core does not import io at run time (layers point down)
+    from cgavs.io.calibration import CameraIntrinsics
+    from cgavs.io.estimate_config import EstimateParams
+
+NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class Prior:
+    """What the previous frame knew: its line angle ``theta`` (radians, for the optional angle
+    window ``tracking.theta_window_deg``) and its mass centre ``(cx, cy)`` (undistorted pixels,
+    to pick the component nearest to it). Any of them may be ``None``."""
+
+    theta: float | None = None
+    cx: float | None = None
+    cy: float | None = None
+
+
+@dataclass(frozen=True)
+class ImageFeatures:
+    """Result of :func:`analyse_image` (NaN numbers unless the field could be computed).
+
+    ``theta, r``: symmetry line (undistorted pixels, ARCHITECTURE.md convention); ``score``: the
+    detector's normalised peak score in [0, 1]; ``cx, cy``: mass centre (undistorted, absolute
+    pixels); ``area``: component area in raw pixels; ``n_edges``: edge pixels found,
+    ``n_used``: used by the vote, ``subsampled``: ``n_used < n_edges``; ``n_pairs``: pairs
+    supporting the refined line; ``theta0, r0``: the accumulator peak before refinement;
+    ``mask``: the selected component as a full-size ``uint8`` mask in *raw* pixels (or None).
+    """
+
+    status: str
+    theta: float = NAN
+    r: float = NAN
+    score: float = NAN
+    cx: float = NAN
+    cy: float = NAN
+    area: int = 0
+    n_edges: int = 0
+    n_used: int = 0
+    subsampled: bool = False
+    n_pairs: int = 0
+    theta0: float = NAN
+    r0: float = NAN
+    mask: np.ndarray | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateParams,
+                  prior: Prior | None = None) -> ImageFeatures:
+    """Symmetry line and mass centre of the object of ``params.segmentation``'s colour in one
+    raw image (BGR ``uint8`` HxWx3, or grey HxW), see the module docstring."""
+    if image is None or image.ndim not in (2, 3) or image.size == 0:
+        raise ValueError("analyse_image needs an HxW or HxWx3 image")
+    h, w = image.shape[:2]
+    seg = params.segmentation
+    lut = get_lut(camera.K, camera.dist, (h, w))
+    mask = hsv_mask(image, seg.hsv_lower, seg.hsv_upper)
+    mask = clean_mask(mask, seg.open_px, seg.close_px)
+    near = None
+    if prior is not None and prior.cx is not None and prior.cy is not None and seg.component == "nearest":
+        near = (prior.cx, prior.cy)
+    comp = select_component(mask, seg.min_area_px, near, lut)
+    if comp is None:
+        return ImageFeatures(status="no_object")
+    cx, cy = mass_centre(comp, lut)
+    full = comp.full_mask((h, w)) if params.keep_mask else None
+    edges = edge_pixels(image, comp, params.edges)
+    base = dict(cx=cx, cy=cy, area=comp.area, n_edges=edges.count, mask=full)
+    if edges.count < 10:
+        return ImageFeatures(status="no_edges", **base)
+    ux, uy = lut.lookup(edges.x, edges.y)
+    X = ux - np.float32((w - 1) / 2)
+    Y = uy - np.float32((h - 1) / 2)
+    window = params.tracking.theta_window_deg
+    prior_theta = prior.theta if prior is not None and window is not None else None
+    res = detect_symmetry(X, Y, edges.psi, params.symmetry, prior_theta=prior_theta,
+                          window_deg=window if prior_theta is not None else None)
+    if res is None:
+        return ImageFeatures(status="no_symmetry", **base)
+    status = "ok" if res.score >= params.symmetry.min_score else "no_symmetry"
+    if not (math.isfinite(res.theta) and math.isfinite(res.r)):
+        status = "no_symmetry"
+    return ImageFeatures(status=status, theta=res.theta, r=res.r, score=res.score,
+                         n_used=res.n_used, subsampled=res.subsampled, n_pairs=res.n_pairs,
+                         theta0=res.theta0, r0=res.r0, **base)

@@ -1,0 +1,133 @@
+"""Colour segmentation of the tracked object (paper Sec. IV-A): HSV ``inRange``, clean-up, one
+connected component, its mass centre.
+
+Conventions
+-----------
+* Colours are in OpenCV's HSV ranges: ``H`` in 0..179 (degrees / 2), ``S`` and ``V`` in 0..255.
+  A range ``lower..upper`` with ``lower[0] > upper[0]`` wraps through red: it is the union of
+  ``H in [lower_H, 179]`` and ``H in [0, upper_H]`` (with the same S and V bounds).
+* Masks are ``uint8`` images of the input's size with 255 inside the object, in *raw* (distorted)
+  pixel coordinates. The mass centre returned by :func:`mass_centre` is the centroid of the
+  component *after* undistortion (see :class:`cgavs.vision.lens.UndistortLUT`):
+
+      c = sum_p u(p) J(p) / sum_p J(p),
+
+  over the mask pixels ``p``, with ``u(p)`` the undistorted position of pixel ``p`` and ``J(p)``
+  the area scale of the undistortion map there. That is the centroid of the ideal (undistorted)
+  silhouette, not the undistorted centroid of the distorted one (they differ by a term second
+  order in the distortion).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from cgavs.vision.lens import UndistortLUT
+
+HSV = tuple[int, int, int]
+
+#: Colour presets: ``name -> (lower, upper)`` in OpenCV HSV. Red wraps through H = 0.
+COLOR_PRESETS: dict[str, tuple[HSV, HSV]] = {
+    "red": ((170, 100, 60), (10, 255, 255)),
+    "orange": ((10, 100, 60), (25, 255, 255)),
+    "yellow": ((25, 100, 60), (35, 255, 255)),
+    "green": ((40, 80, 50), (85, 255, 255)),
+    "cyan": ((85, 80, 50), (100, 255, 255)),
+    "blue": ((100, 100, 50), (130, 255, 255)),
+    "magenta": ((140, 80, 60), (170, 255, 255)),
+}
+
+
+def hsv_mask(image: np.ndarray, lower: HSV, upper: HSV) -> np.ndarray:
+    """``uint8`` mask (0/255) of the pixels of a BGR image inside the HSV box ``lower..upper``.
+
+    ``lower[0] > upper[0]`` wraps through red (see the module docstring). A grey image has no hue
+    and saturation 0, so it only matches ranges with ``S`` lower bound 0.
+    """
+    if image.ndim == 2:
+        image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+    lo = np.array(lower, dtype=np.uint8)
+    hi = np.array(upper, dtype=np.uint8)
+    if lower[0] <= upper[0]:
+        return cv2.inRange(hsv, lo, hi)
+    hi1 = hi.copy()
+    hi1[0] = 179
+    lo2 = lo.copy()
+    lo2[0] = 0
+    return cv2.bitwise_or(cv2.inRange(hsv, lo, hi1), cv2.inRange(hsv, lo2, hi))
+
+
+def clean_mask(mask: np.ndarray, open_px: int, close_px: int) -> np.ndarray:
+    """Morphological opening (removes specks smaller than ``open_px``) then closing (fills holes
+    and gaps narrower than ``close_px``), with elliptical kernels; 0 disables a step."""
+    out = mask
+    if open_px > 1:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (open_px, open_px))
+        out = cv2.morphologyEx(out, cv2.MORPH_OPEN, k)
+    if close_px > 1:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_px, close_px))
+        out = cv2.morphologyEx(out, cv2.MORPH_CLOSE, k)
+    return out
+
+
+@dataclass(frozen=True)
+class Component:
+    """The selected connected component: its bounding box ``(x, y, w, h)`` in raw pixels, its
+    area in pixels, and ``roi_mask``, the ``uint8`` mask (0/255) of only this component inside
+    the box (so the full mask is that box pasted into zeros)."""
+
+    bbox: tuple[int, int, int, int]
+    area: int
+    roi_mask: np.ndarray
+
+    def full_mask(self, shape: tuple[int, int]) -> np.ndarray:
+        """The component as a full-size ``uint8`` mask of ``shape`` (h, w)."""
+        out = np.zeros(shape[:2], dtype=np.uint8)
+        x, y, w, h = self.bbox
+        out[y:y + h, x:x + w] = self.roi_mask
+        return out
+
+
+def select_component(mask: np.ndarray, min_area: int, near: tuple[float, float] | None = None,
+                     lut: UndistortLUT | None = None) -> Component | None:
+    """The largest 8-connected component of ``mask`` with at least ``min_area`` pixels, or, when
+    ``near`` (an undistorted pixel position, e.g. the previous frame's mass centre) is given, the
+    qualifying component whose (undistorted) centroid is nearest to it. ``None`` if none
+    qualifies."""
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n <= 1:
+        return None
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    ok = np.flatnonzero(areas >= min_area)
+    if ok.size == 0:
+        return None
+    if near is None or ok.size == 1:
+        pick = ok[np.argmax(areas[ok])]
+    else:
+        c = cents[1:][ok]
+        if lut is not None:
+            c = lut.undistort_points(c)
+        d2 = (c[:, 0] - near[0]) ** 2 + (c[:, 1] - near[1]) ** 2
+        pick = ok[np.argmin(d2)]
+    x, y, w, h, area = (int(v) for v in stats[pick + 1])
+    roi = labels[y:y + h, x:x + w] == pick + 1
+    return Component(bbox=(x, y, w, h), area=area, roi_mask=roi.astype(np.uint8) * 255)
+
+
+def mass_centre(comp: Component, lut: UndistortLUT | None) -> tuple[float, float]:
+    """Centroid of the component in undistorted pixels (see the module docstring); with
+    ``lut=None`` (no distortion) the plain centroid ``(m10/m00, m01/m00)`` of the mask."""
+    x, y, w, h = comp.bbox
+    if lut is None or lut.identity:
+        m = cv2.moments(comp.roi_mask, binaryImage=True)
+        return x + m["m10"] / m["m00"], y + m["m01"] / m["m00"]
+    sel = comp.roi_mask.astype(bool)
+    ux = lut.ux[y:y + h, x:x + w][sel]
+    uy = lut.uy[y:y + h, x:x + w][sel]
+    jac = lut.jac[y:y + h, x:x + w][sel]
+    s = float(jac.sum())
+    return float(ux @ jac) / s, float(uy @ jac) / s

@@ -1,0 +1,472 @@
+"""Fast reflectional symmetry detection after Li, Zhang & Kleeman (ACRA 2005), vectorised.
+
+Line convention (ARCHITECTURE.md)
+---------------------------------
+A line is ``(x - u0) cos(theta) + (y - v0) sin(theta) = r`` with ``(u0, v0) = ((w-1)/2, (h-1)/2)``
+the image centre, ``theta`` the angle of the line's *normal* ``n = (cos, sin)`` folded into
+``[0, pi)`` (``theta = 0``: a vertical line) and ``r`` signed. ``(theta + pi, -r)`` is the same
+line, which is how the accumulator wraps.
+
+The vote
+--------
+With ``p = (x - u0, y - v0)`` and, for an angle bin ``theta_k``, the rotated coordinates
+
+    a = p . n_k = X cos + Y sin      (across the candidate line)
+    b = p . t_k = -X sin + Y cos     (along it),
+
+two edge pixels are mirror images about the line ``(theta_k, r)`` iff ``b_i = b_j`` and
+``(a_i + a_j) / 2 = r``. So for every ``theta_k`` the pixels are put into rows
+``floor(b / row_width)``, every two pixels in one row with ``min_dist <= |a_i - a_j| <= max_dist``
+are paired, and the pair votes at ``(theta_k, (a_i + a_j)/2)``. A vote is decoded with the same
+``theta_k`` and the centre of the ``r`` bin it went into (bins centred on ``r = j * r_step``), so
+there is no constant offset between the voted and the decoded angle.
+
+The optional mirror weight uses the gradient angles ``psi``: reflecting a direction ``psi``
+about a line with normal angle ``theta`` gives ``2 theta + pi - psi``, so a mirror pair has
+``psi_i + psi_j = 2 theta + pi`` and gets the weight ``((1 - cos(psi_i + psi_j - 2 theta))/2)**p``
+(1 for a perfect mirror pair, 0 for an anti-symmetric one; ``p = 0`` switches it off).
+
+Vectorisation: for a chunk of angles the pixels' ``(angle, row, a, psi)`` are packed into one
+integer key per (angle, pixel) and sorted once (``np.sort``), so every row is a run of keys
+ordered by ``a``; the pairs are the neighbours at offsets 1, 2, ... inside a run, enumerated
+with a shrinking candidate set that stops as soon as ``a_j - a_i > max_dist``. Pairing therefore
+depends only on the pixels' positions, never on their input order, and no pixel or pair is
+dropped; when there are more than ``max_points`` pixels a uniform subsample (a stride over the
+pixels sorted by position, so order-independent too) is used and reported.
+
+Search
+------
+``coarse-to-fine``: a global accumulator over all of ``[0, pi)`` at ``coarse_theta_step`` with
+wide rows and at most ``coarse_max_points`` pixels; its best peaks (non-maximum suppressed,
+blurred with theta wrap) seed fine accumulators ``+- fine_window`` around each at
+``theta_step`` with all pixels. The best fine peak is refined to sub-bin precision (parabola on the
+blurred accumulator) and then, with ``refine='midpoints'``, by a weighted total-least-squares
+line through the midpoints of the pairs that voted for it (a few reweighted passes). With a prior
+angle and ``window`` set, only the fine search around the prior is run (the authors' tracker).
+
+``score`` is the peak's vote mass (``+- 1.5 r_step`` around it, best of the three angle bins
+around it) divided by half the number of pixels used: about the fraction of edge pixels that
+have a mirror partner (1 for a perfectly symmetric edge map, clipped to 1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class SymmetryParams:
+    """Detector settings (lengths in pixels, angles in degrees); see the module docstring."""
+
+    theta_step_deg: float = 0.5
+    r_step: float = 1.0
+    row_width: float = 2.0
+    min_pair_dist: float = 5.0
+    max_pair_dist: float = 1000.0
+    gradient_power: float = 1.0
+    min_edge_angle_deg: float = 20.0
+    blur_sigma: float = 1.0
+    max_points: int = 5000
+    coarse_theta_step_deg: float = 2.0
+    coarse_row_width: float = 4.0
+    coarse_r_step: float = 2.0
+    coarse_max_points: int = 400
+    coarse_candidates: int = 2
+    fine_window_deg: float = 3.0
+    refine: str = "midpoints"
+    min_score: float = 0.05
+
+
+@dataclass(frozen=True)
+class Pairs:
+    """Pairs that voted in a :func:`vote` call: angle bin index ``k``, midpoint ``a`` (across,
+    the pair's ``r``) and ``b`` (along, the row centre), and weight ``w``."""
+
+    k: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    w: np.ndarray
+
+
+@dataclass(frozen=True)
+class SymmetryResult:
+    """The detected line ``(theta, r)`` (ARCHITECTURE.md convention), its ``score``, the pixel
+    counts (``n_points`` given, ``n_used`` after subsampling, ``subsampled``), ``n_pairs`` that
+    supported the final line, and the accumulator peak before refinement ``(theta0, r0)``."""
+
+    theta: float
+    r: float
+    score: float
+    n_points: int
+    n_used: int
+    subsampled: bool
+    n_pairs: int
+    theta0: float
+    r0: float
+
+
+def fold_line(theta: float, r: float) -> tuple[float, float]:
+    """``(theta, r)`` with ``theta`` folded into ``[0, pi)`` (``r`` flips sign when folding)."""
+    k = math.floor(theta / math.pi)
+    theta -= k * math.pi
+    if k % 2:
+        r = -r
+    if theta >= math.pi:  # rounding
+        theta -= math.pi
+        r = -r
+    return theta, r
+
+
+def r_bins(r_max: float, r_step: float) -> int:
+    """Number of ``r`` bins, odd, centred on 0: bin ``j`` has centre ``(j - (n-1)/2) * r_step``."""
+    return 2 * int(math.ceil(r_max / r_step)) + 1
+
+
+def subsample(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, max_points: int
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """At most ``max_points`` pixels, a uniform stride over the pixels sorted by position
+    (so the subset does not depend on the input order). Returns ``(X, Y, psi, subsampled)``."""
+    n = X.size
+    if n <= max_points:
+        return X, Y, psi, False
+    order = np.lexsort((X, Y))
+    pick = order[(np.arange(max_points) * n) // max_points]
+    return X[pick], Y[pick], psi[pick], True
+
+
+def _pairs_in_rows(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_q: int, dmax_q: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs ``i < j`` of the sorted keys in the same row (key bits above ``shift_g``) with
+    ``dmin_q <= a_j - a_i <= dmax_q`` (``a``: the bits between ``b_psi`` and ``shift_g``).
+
+    Offsets ``o = 1, 2, ...`` within a row: the candidates ``t`` whose partner ``t + o`` is still
+    in the row and not yet beyond ``dmax_q`` (rows are sorted by ``a``, so once beyond, always
+    beyond) shrink with ``o``; the loop runs as many times as the longest row has pixels within
+    ``dmax`` of each other, each step a vectorised pass over the remaining candidates."""
+    g = srt >> shift_g
+    av = (srt >> b_psi) & mask_a
+    m = srt.size
+    if m < 2:
+        e = np.empty(0, np.int64)
+        return e, e
+    same = g[1:] == g[:-1]
+    d = av[1:] - av[:-1]
+    within = same & (d <= dmax_q)
+    ii = [np.flatnonzero(within & (d >= dmin_q))]
+    jj = [ii[0] + 1]
+    cand = np.flatnonzero(within)
+    o = 2
+    while cand.size:
+        cand = cand[cand < m - o]
+        p = cand + o
+        d = av[p] - av[cand]
+        within = (g[p] == g[cand]) & (d <= dmax_q)
+        good = cand[within & (d >= dmin_q)]
+        ii.append(good)
+        jj.append(good + o)
+        cand = cand[within]
+        o += 1
+    return np.concatenate(ii), np.concatenate(jj)
+
+
+def vote(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, thetas: np.ndarray, *,
+         r_step: float, r_max: float, row_width: float, min_dist: float, max_dist: float,
+         gradient_power: float = 0.0, min_edge_angle: float = 0.0, a_quant: int = 4,
+         return_pairs: bool = False
+         ) -> tuple[np.ndarray, Pairs | None]:
+    """Hough accumulator ``(len(thetas), r_bins(r_max, r_step))`` (float64) of mirror pairs.
+
+    ``X, Y``: pixel positions relative to the image centre; ``psi``: gradient angles (needed
+    when ``gradient_power > 0`` or ``min_edge_angle > 0``); ``thetas``: the angle bins (radians,
+    any values). A pixel takes part in bin ``theta_k`` only if its edge direction makes at least
+    ``min_edge_angle`` degrees with the pair direction ``n_k``, i.e.
+    ``|cos(psi - theta_k)| >= sin(min_edge_angle)``: pixels of an edge that runs along a row
+    would pair with each other and smear the accumulator (and cost quadratic time). Positions
+    ``a`` are quantised to ``1/a_quant`` px for sorting and voting.
+    """
+    X = np.asarray(X, dtype=np.float32)
+    Y = np.asarray(Y, dtype=np.float32)
+    thetas = np.asarray(thetas, dtype=np.float64)
+    K, n = thetas.size, X.size
+    nr = r_bins(r_max, r_step)
+    acc = np.zeros(K * nr, dtype=np.float64)
+    empty = Pairs(np.empty(0, np.int64), np.empty(0), np.empty(0), np.empty(0))
+    if n < 2 or K == 0:
+        return acc.reshape(K, nr), (empty if return_pairs else None)
+    use_grad = gradient_power > 0 and psi is not None
+    rho = int(math.ceil(float(np.sqrt(X.astype(np.float64) ** 2 + Y.astype(np.float64) ** 2).max()))) + 1
+    clip = r_max < rho
+    m_bin = 2 * a_quant * r_step
+    m_int = abs(m_bin - round(m_bin)) < 1e-9 and round(m_bin) % 2 == 0
+    m_bin = int(round(m_bin))
+    n_rows = int(2 * rho / row_width) + 2
+    n_a = int(math.ceil(2 * rho * a_quant)) + 2
+    b_psi = 4 if use_grad else 0
+    dmin_q = max(int(math.ceil(min_dist * a_quant - 1e-9)), 1)
+    dmax_q = min(int(math.floor(max_dist * a_quant + 1e-9)), n_a)
+    b_a = int(n_a + dmax_q).bit_length()  # headroom: a + dmax never carries into the row bits
+    b_r = int(n_rows - 1).bit_length()
+    b_k = 31 - b_psi - b_a - b_r
+    dtype = np.int32
+    if b_k < 3:
+        dtype, b_k = np.int64, 62 - b_psi - b_a - b_r
+    chunk = min(1 << b_k, K)
+    psi_q = None
+    if use_grad:
+        psi_q = (np.floor(np.mod(np.asarray(psi, np.float64), _TWO_PI) * (16 / _TWO_PI)).astype(dtype)
+                 & 15)
+    P = np.stack([X, Y])  # (2, n)
+    edge_cos = math.sin(math.radians(min_edge_angle)) if psi is not None else 0.0
+    if edge_cos > 0:
+        ps = np.asarray(psi, dtype=np.float64)
+        G = np.stack([np.cos(ps), np.sin(ps)]).astype(np.float32)
+    shift_g = b_a + b_psi
+    mask_a = (1 << b_a) - 1
+    half = (nr - 1) // 2
+    out_pairs: list[tuple] = []
+    for k0 in range(0, K, chunk):
+        th = thetas[k0:k0 + chunk]
+        kc = th.size
+        c = np.cos(th).astype(np.float32)
+        s = np.sin(th).astype(np.float32)
+        ab = np.concatenate([np.stack([c, s], 1), np.stack([-s, c], 1)]) @ P  # (2kc, n)
+        row = ((ab[kc:] + rho) * (1.0 / row_width)).astype(dtype)  # >= 0: truncation == floor
+        aq = np.rint((ab[:kc] + rho) * a_quant).astype(dtype)
+        key = ((np.arange(kc, dtype=dtype)[:, None] * n_rows + row) << shift_g) | (aq << b_psi)
+        if use_grad:
+            key |= psi_q[None, :]
+        if edge_cos > 0:
+            # |cos(psi - theta)|: pixels whose edge runs (nearly) along the row are left out
+            cs = np.abs(np.stack([c, s], 1) @ G)
+            key = key[cs >= edge_cos]
+        srt = np.sort(key.ravel())
+        i, j = _pairs_in_rows(srt, shift_g, b_psi, mask_a, dmin_q, dmax_q)
+        if i.size == 0:
+            continue
+        g = srt[i] >> shift_g
+        av = (srt >> b_psi) & mask_a
+        kk = g // n_rows
+        asum = av[i] + av[j]  # = 2 a_quant (a_mid + rho)
+        if m_int:
+            rb = (asum + (m_bin // 2 - 2 * a_quant * rho)) // m_bin + half
+        else:
+            rb = np.floor((asum * (0.5 / a_quant) - rho) / r_step + 0.5).astype(np.int64) + half
+        flat = (kk + k0) * nr + rb
+        if clip:
+            ok = (rb >= 0) & (rb < nr)
+            i, j, kk, flat, g, asum = i[ok], j[ok], kk[ok], flat[ok], g[ok], asum[ok]
+        if use_grad:
+            # mirror weight from a table over (bin, psi_i + psi_j), see the module docstring
+            psum = (srt[i] & 15) + (srt[j] & 15)
+            ang = (np.arange(31)[None, :] + 1.0) * (_TWO_PI / 16) - 2.0 * th[:, None]
+            table = (0.5 * (1.0 - np.cos(ang))) ** gradient_power
+            w = table[kk, psum]
+            acc += np.bincount(flat, weights=w, minlength=K * nr)
+        else:
+            w = np.ones(i.size)
+            acc += np.bincount(flat, minlength=K * nr)
+        if return_pairs:
+            amid = asum * (0.5 / a_quant) - rho
+            bmid = ((g % n_rows) + 0.5) * row_width - rho
+            out_pairs.append((kk + k0, amid, bmid, w))
+    pairs = None
+    if return_pairs:
+        if out_pairs:
+            pairs = Pairs(*(np.concatenate(v) for v in zip(*out_pairs, strict=True)))
+        else:
+            pairs = empty
+    return acc.reshape(K, nr), pairs
+
+
+def _blur(acc: np.ndarray, sigma: float, wrap: bool) -> np.ndarray:
+    """Gaussian blur (``sigma`` bins on both axes); with ``wrap`` the angle axis is periodic with
+    ``r -> -r`` (row ``k + K`` is row ``k`` reversed)."""
+    if sigma <= 0:
+        return acc
+    pad = int(math.ceil(3 * sigma))
+    a = acc.astype(np.float32)
+    if wrap:
+        pad = min(pad, acc.shape[0])
+        a = np.concatenate([a[-pad:, ::-1], a, a[:pad, ::-1]])
+        out = cv2.GaussianBlur(a, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_CONSTANT)
+        return out[pad:-pad]
+    return cv2.GaussianBlur(a, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_CONSTANT)
+
+
+def _neighbour(acc: np.ndarray, k: int, j: int, wrap: bool) -> tuple[float, float]:
+    """Values at (k-1, j) and (k+1, j), wrapping the angle axis with r reversed, 0 outside."""
+    K, nr = acc.shape
+    vals = []
+    for kk in (k - 1, k + 1):
+        if 0 <= kk < K:
+            vals.append(float(acc[kk, j]))
+        elif wrap:
+            vals.append(float(acc[kk % K, nr - 1 - j]))
+        else:
+            vals.append(0.0)
+    return vals[0], vals[1]
+
+
+def _parabola(fm: float, f0: float, fp: float) -> float:
+    den = fm - 2.0 * f0 + fp
+    if den >= 0:
+        return 0.0
+    return float(np.clip(0.5 * (fm - fp) / den, -0.5, 0.5))
+
+
+def peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int] = (5, 7)
+          ) -> list[tuple[int, int, float, float, float]]:
+    """Up to ``n_peaks`` non-maximum-suppressed peaks of the blurred accumulator, best first, as
+    ``(k, j, value, dk, dj)`` with ``(dk, dj)`` the sub-bin parabola offsets."""
+    sm = _blur(acc, sigma, wrap)
+    K, nr = sm.shape
+    kern = np.ones(nms, np.uint8)
+    if wrap:
+        pad = min(nms[0], K)
+        big = np.concatenate([sm[-pad:, ::-1], sm, sm[:pad, ::-1]])
+        dil = cv2.dilate(big, kern)[pad:-pad]
+    else:
+        dil = cv2.dilate(sm, kern)
+    cand = np.flatnonzero(((sm >= dil) & (sm > 0)).ravel())
+    if cand.size == 0:
+        return []
+    vals = sm.ravel()[cand]
+    order = cand[np.argsort(-vals, kind="stable")][:n_peaks]
+    out = []
+    for flat in order:
+        k, j = divmod(int(flat), nr)
+        fm, fp = _neighbour(sm, k, j, wrap)
+        dk = _parabola(fm, float(sm[k, j]), fp)
+        jm = float(sm[k, j - 1]) if j > 0 else 0.0
+        jp = float(sm[k, j + 1]) if j < nr - 1 else 0.0
+        dj = _parabola(jm, float(sm[k, j]), jp)
+        out.append((k, j, float(sm[k, j]), dk, dj))
+    return out
+
+
+def _peak_mass(acc: np.ndarray, k: int, j: int, r_half_bins: int, wrap: bool) -> float:
+    K, nr = acc.shape
+    best = 0.0
+    for kk in (k - 1, k, k + 1):
+        jj = j
+        if not 0 <= kk < K:
+            if not wrap:
+                continue
+            kk, jj = kk % K, nr - 1 - j
+        lo, hi = max(jj - r_half_bins, 0), min(jj + r_half_bins + 1, nr)
+        best = max(best, float(acc[kk, lo:hi].sum()))
+    return best
+
+
+def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, band: float,
+                  angle_band: float, iterations: int = 3) -> tuple[float, float, int]:
+    """Weighted total-least-squares line through the midpoints of the pairs near ``(theta, r)``.
+
+    A pair voted at angle ``thetas[k]`` with midpoint ``(a, b)`` in that bin's rotated frame, i.e.
+    at ``a n_k + b t_k`` relative to the image centre. Pairs whose angle is within
+    ``angle_band`` (radians) of ``theta`` and whose midpoint is within ``band`` px of the current
+    line are kept; the line is refitted (principal axis of the weighted midpoints) and the band
+    halved, ``iterations`` times. Returns ``(theta, r, n_pairs)`` (unfolded)."""
+    tk = thetas[pairs.k]
+    dth = np.angle(np.exp(2j * (tk - theta))) / 2  # angle difference modulo pi
+    sel = np.abs(dth) <= angle_band
+    if not np.any(sel):
+        return theta, r, 0
+    c, s = np.cos(tk[sel]), np.sin(tk[sel])
+    a, b, w0 = pairs.a[sel], pairs.b[sel], pairs.w[sel]
+    mx = a * c - b * s
+    my = a * s + b * c
+    n_used = 0
+    for _ in range(iterations):
+        nx, ny = math.cos(theta), math.sin(theta)
+        res = mx * nx + my * ny - r
+        keep = np.abs(res) <= band
+        w = w0[keep]
+        if w.sum() <= 0 or keep.sum() < 3:
+            break
+        x, y = mx[keep], my[keep]
+        sw = w.sum()
+        cx, cy = (w @ x) / sw, (w @ y) / sw
+        dx, dy = x - cx, y - cy
+        cov = np.array([[w @ (dx * dx), w @ (dx * dy)], [w @ (dx * dy), w @ (dy * dy)]])
+        evals, evecs = np.linalg.eigh(cov)
+        nvec = evecs[:, 0]  # normal = smallest principal direction
+        if nvec @ np.array([nx, ny]) < 0:
+            nvec = -nvec
+        theta = math.atan2(nvec[1], nvec[0])
+        r = float(nvec[0] * cx + nvec[1] * cy)
+        n_used = int(keep.sum())
+        band = max(band * 0.5, 0.75)
+    return theta, r, n_used
+
+
+def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params: SymmetryParams,
+                    prior_theta: float | None = None, window_deg: float | None = None
+                    ) -> SymmetryResult | None:
+    """Detect the dominant symmetry line of edge pixels at ``(X, Y)`` (relative to the image
+    centre, undistorted) with gradient angles ``psi``; ``None`` without any mirror pair."""
+    p = params
+    n_points = int(np.asarray(X).size)
+    Xs, Ys, Ps, sub = subsample(np.asarray(X), np.asarray(Y), np.asarray(psi) if psi is not None
+                                else np.zeros(n_points, np.float32), p.max_points)
+    n_used = int(Xs.size)
+    if n_used < 2:
+        return None
+    rho = float(np.hypot(Xs, Ys).max()) + 1.0
+    step = math.radians(p.theta_step_deg)
+    half_w = int(round(math.radians(p.fine_window_deg) / step))
+    if prior_theta is not None and window_deg is not None:
+        half_w = max(int(round(math.radians(window_deg) / step)), 1)
+        centres = [prior_theta]
+    else:
+        cstep = math.radians(p.coarse_theta_step_deg)
+        n_coarse = max(int(round(math.pi / cstep)), 1)
+        cth = np.arange(n_coarse) * (math.pi / n_coarse)
+        Xc, Yc, Pc, _ = subsample(Xs, Ys, Ps, p.coarse_max_points)
+        acc_c, _ = vote(Xc, Yc, Pc, cth, r_step=p.coarse_r_step, r_max=rho, row_width=p.coarse_row_width,
+                        min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
+                        gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg)
+        pk = peaks(acc_c, p.coarse_candidates, wrap=True, sigma=p.blur_sigma)
+        if not pk:
+            return None
+        centres = [cth[k] + dk * (math.pi / n_coarse) for k, _, _, dk, _ in pk]
+    # fine grids: bins on the global grid theta = i * step around each centre, merged
+    idx = np.unique(np.concatenate([np.arange(-half_w, half_w + 1) + int(round(cen / step))
+                                    for cen in centres]))
+    thetas = idx * step
+    acc, pairs = vote(Xs, Ys, Ps, thetas, r_step=p.r_step, r_max=rho, row_width=p.row_width,
+                      min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
+                      gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg,
+                      return_pairs=p.refine == "midpoints")
+    # windows of separate centres are separate accumulators: cut where the indices jump
+    cuts = np.flatnonzero(np.diff(idx) > 1) + 1
+    best = None
+    for seg in np.split(np.arange(idx.size), cuts):
+        sub_acc = acc[seg]
+        pk = peaks(sub_acc, 1, wrap=False, sigma=p.blur_sigma)
+        if pk and (best is None or pk[0][2] > best[1][2]):
+            best = (seg, pk[0])
+    if best is None:
+        return None
+    seg, (k, j, _, dk, dj) = best
+    nr = acc.shape[1]
+    theta0 = float(thetas[seg[k]] + dk * step)
+    r0 = float((j + dj - (nr - 1) // 2) * p.r_step)
+    mass = _peak_mass(acc[seg], k, j, max(int(round(1.5)), 1), wrap=False)
+    score = min(mass / (0.5 * n_used), 1.0)
+    theta, r, n_pairs = theta0, r0, 0
+    if p.refine == "midpoints" and pairs is not None:
+        theta, r, n_pairs = fit_midpoints(pairs, thetas, theta0, r0, band=3.0 * p.r_step,
+                                          angle_band=1.5 * step)
+        if n_pairs == 0:
+            theta, r = theta0, r0
+    theta, r = fold_line(theta, r)
+    theta0, r0 = fold_line(theta0, r0)
+    return SymmetryResult(theta=theta, r=r, score=score, n_points=n_points, n_used=n_used,
+                          subsampled=sub, n_pairs=n_pairs, theta0=theta0, r0=r0)

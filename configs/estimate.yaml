@@ -1,0 +1,45 @@
+# cgavs estimate: per-image vision settings (cgavs/io/estimate_config.py validates them).
+# Unknown keys and wrong types are errors. The command line overrides: --color NAME,
+# --hsv-lower H,S,V --hsv-upper H,S,V (OpenCV ranges: H 0-179, S/V 0-255; lower H > upper H
+# wraps through red). Lengths in pixels of the undistorted image, angles in degrees.
+
+segmentation:
+  color: red                      # preset: red, orange, yellow, green, cyan, blue, magenta (ignored if hsv_lower/upper set)
+  hsv_lower: null                 # [H, S, V] lower bound
+  hsv_upper: null                 # [H, S, V] upper bound
+  open_px: 3                      # opening kernel (pixels, 0: off)
+  close_px: 5                     # closing kernel (pixels, 0: off)
+  min_area_px: 200                # smallest component accepted (pixels)
+  component: nearest              # largest, or nearest to the previous frame's centre
+
+edges:
+  method: canny                   # edge operator
+  source: mask                    # edges of the binary mask, or of the masked grey image
+  canny_low: 50.0                 # Canny low threshold
+  canny_high: 150.0               # Canny high threshold
+  sobel_threshold: 0.25           # Sobel: fraction of the largest gradient magnitude
+
+symmetry:
+  theta_step_deg: 0.5             # fine angle bin (degrees)
+  r_step: 1.0                     # r bin (pixels)
+  row_width: 2.0                  # width of the rotated rows in which pixels are paired (pixels)
+  min_pair_dist: 5.0              # pairs closer than this are not voted (pixels)
+  max_pair_dist: 1000.0           # pairs further apart than this are not voted (pixels)
+  gradient_power: 1.0             # exponent of the mirror weight of the gradient angles (0: off)
+  min_edge_angle_deg: 20.0        # a pixel pairs only across rows its edge crosses at least this steeply (deg)
+  blur_sigma: 1.0                 # Gaussian blur of the accumulator before peak picking (bins)
+  max_points: 5000                # more edge pixels than this: a uniform subsample is voted (and reported)
+  coarse_theta_step_deg: 2.0      # angle bin of the global coarse pass (degrees)
+  coarse_row_width: 4.0           # row width of the coarse pass (pixels)
+  coarse_r_step: 2.0              # r bin of the coarse pass (pixels)
+  coarse_max_points: 400          # pixels used by the coarse pass (uniform subsample)
+  coarse_candidates: 2            # coarse peaks refined by a fine pass
+  fine_window_deg: 3.0            # half width of each fine pass around a coarse peak (degrees)
+  refine: midpoints               # none | midpoints (fit the line to the midpoints of the winning pairs)
+  min_score: 0.05                 # a peak with a lower normalised score gives status no_symmetry
+
+tracking:
+  theta_window_deg: null          # search only +- this around the previous frame's angle
+
+diagnostics:
+  keep_mask: true                 # return the component mask (for overlays)

@@ -1,0 +1,98 @@
+"""analyse_image on rendered scenes with a closed-form symmetry line (tests/vision_render.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from vision_render import line_of, outline_pixels, render
+
+from cgavs.io.calibration import CameraIntrinsics
+from cgavs.io.estimate_config import load_estimate_config
+from cgavs.vision.features import ImageFeatures, Prior, analyse_image
+
+K = np.array([[600.0, 0, 318.0], [0, 600.0, 243.0], [0, 0, 1]])
+PINHOLE = CameraIntrinsics(K, np.zeros(5))
+PARAMS = load_estimate_config(None, {})
+
+
+def angle_err(theta: float, truth: float) -> float:
+    """Signed line-angle difference modulo pi, in degrees."""
+    return math.degrees((theta - truth + math.pi / 2) % math.pi - math.pi / 2)
+
+
+def same_r(theta: float, r: float, truth_theta: float) -> float:
+    """``r`` expressed for the truth's orientation (flip if the angles differ by ~pi)."""
+    return r if abs(angle_err(theta, truth_theta)) < 45 and abs(theta - truth_theta) < math.pi / 2 else -r
+
+
+@pytest.mark.parametrize("kind", ["bottle", "ellipse", "kite"])
+def test_line_and_centre_many_angles(kind: str) -> None:
+    errs, rerrs = [], []
+    for i, th in enumerate(np.linspace(-0.02, 2 * math.pi, 25)):
+        c = (320 + 35 * math.cos(3 * i), 240 + 25 * math.sin(2 * i))
+        img = render(kind, c, th, seed=i)
+        f = analyse_image(img, PINHOLE, PARAMS)
+        assert f.status == "ok", (kind, th, f.status)
+        tt, rt = line_of(c, th, 640, 480)
+        errs.append(angle_err(f.theta, tt))
+        rerrs.append(same_r(f.theta, f.r, tt) - rt)
+        assert 0 <= f.theta < math.pi
+        assert 0.3 < f.score <= 1.0
+    errs, rerrs = np.array(errs), np.array(rerrs)
+    assert np.median(np.abs(errs)) < 0.15, errs
+    assert np.abs(errs).max() < 0.6, errs
+    assert np.median(np.abs(rerrs)) < 0.4, rerrs
+    assert abs(errs.mean()) < 0.05  # no constant bin bias
+
+
+def test_mass_centre_of_ellipse() -> None:
+    c = (301.3, 255.7)
+    f = analyse_image(render("ellipse", c, 0.7, seed=3), PINHOLE, PARAMS)
+    assert f.ok
+    assert abs(f.cx - c[0]) < 0.2 and abs(f.cy - c[1]) < 0.2
+
+
+def test_no_object() -> None:
+    img = render("bottle", (320, 240), 0.3, color=(200, 60, 40), seed=1)  # blue object, red wanted
+    f = analyse_image(img, PINHOLE, PARAMS)
+    assert isinstance(f, ImageFeatures)
+    assert f.status == "no_object" and math.isnan(f.theta)
+
+
+def test_results_are_frozen() -> None:
+    f = analyse_image(render("bottle", (320, 240), 0.3), PINHOLE, PARAMS)
+    with pytest.raises(AttributeError):
+        f.theta = 0.0  # type: ignore[misc]
+
+
+def test_distorted_image_gives_undistorted_line() -> None:
+    dist = np.array([-0.28, 0.09, 0.0012, -0.0008, 0.0])
+    cam = CameraIntrinsics(K, dist)
+    c, th = (420.0, 170.0), 0.45  # off-centre, where distortion bends the outline most
+    outline = outline_pixels("bottle", c, th, size=1.1)
+    img = render("bottle", camera=(K, dist), outline=outline, seed=5)
+    tt, rt = line_of(c, th, 640, 480)
+    f = analyse_image(img, cam, PARAMS)
+    assert f.ok
+    assert abs(angle_err(f.theta, tt)) < 0.3
+    assert abs(same_r(f.theta, f.r, tt) - rt) < 0.5
+    # the same image read as if it had no distortion is clearly off
+    g = analyse_image(img, PINHOLE, PARAMS)
+    assert abs(angle_err(g.theta, tt)) > 3 * abs(angle_err(f.theta, tt)) or abs(g.r - f.r) > 2
+
+
+def test_prior_window_and_nearest_component() -> None:
+    # two red bottles: the prior centre picks the right one, the angle window keeps the prior
+    c1, c2 = (180.0, 240.0), (470.0, 240.0)
+    img = render(outline=[outline_pixels("bottle", c1, 0.2, size=0.9),
+                          outline_pixels("bottle", c2, 1.2, size=1.0)], seed=2)
+    near1 = analyse_image(img, PINHOLE, PARAMS, Prior(cx=c1[0], cy=c1[1]))
+    near2 = analyse_image(img, PINHOLE, PARAMS, Prior(cx=c2[0], cy=c2[1]))
+    assert abs(near1.cx - c1[0]) < 30 and abs(near2.cx - c2[0]) < 30
+    assert abs(angle_err(near1.theta, 0.2)) < 0.3
+    assert abs(angle_err(near2.theta, 1.2)) < 0.3
+    windowed = load_estimate_config(None, {"tracking.theta_window_deg": 5.0})
+    f = analyse_image(img, PINHOLE, windowed, Prior(theta=0.2 + math.radians(3), cx=c1[0], cy=c1[1]))
+    assert f.ok and abs(angle_err(f.theta, 0.2)) < 0.3
