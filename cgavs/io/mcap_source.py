@@ -1,13 +1,15 @@
 """Stereo frames from an MCAP log, streamed in constant memory.
 
-Reading. A log with a summary section and chunk index is read with mcap's
-``SeekingReader`` in log-time order; a log without one, or whose end is missing or damaged
-(truncated recording: mcap's indexed reader then fails before the first message), is read
-linearly from the start with a ``StreamReader``, in file order. Chunk CRCs are validated in
-both modes, so a flipped byte inside a chunk is detected instead of decoding wrong pixels.
-When reading fails part-way (truncation, CRC mismatch, garbage), the frames paired from what
-was read are yielded and then :class:`~cgavs.io.source_types.SourceTruncated` is raised,
-saying how many frames and how far (stamp, byte offset) it got; ``stats.stopped`` says the
+Reading. A log with a summary section and chunk index is read chunk by chunk in log-time
+order (:mod:`cgavs.io.mcap_index`, a compact version of mcap's ``SeekingReader`` whose
+memory does not grow with the number of chunks); a log without one, or whose end is missing
+or damaged (truncated recording: mcap's indexed reader then fails before the first message),
+is read linearly from the start with mcap's ``StreamReader``, in file order. Chunk CRCs are
+validated in both modes, so a flipped byte inside a chunk is detected instead of decoding
+wrong pixels. When reading fails part-way (truncation, CRC mismatch, garbage), the frames
+paired from what was read are yielded and then
+:class:`~cgavs.io.source_types.SourceTruncated` is raised, saying how many frames and how
+far (stamp, byte offset) it got; ``stats.stopped`` says the
 same. Only two queues of not-yet-paired raw messages are held (see
 :mod:`cgavs.io.stamp_pairing`) and each image is decoded once it is paired, so memory does
 not grow with the log.
@@ -38,10 +40,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
-from mcap.summary import Summary
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
@@ -55,6 +55,7 @@ from cgavs.io.image_messages import (
     message_to_array,
 )
 from cgavs.io.images import ImageDecodeError
+from cgavs.io.mcap_index import McapIndex, chunk_table, iter_indexed, read_index
 from cgavs.io.source_types import SourceTruncated, StereoFrame, StereoSource, combine_errors
 from cgavs.io.stamp_pairing import LEFT, RIGHT, Paired, median_period, pair_stream
 
@@ -91,39 +92,36 @@ class _Log:
         if head != MCAP_MAGIC:
             raise InputError(self.path, "not an MCAP file (bad magic bytes)")
         self.size = self.path.stat().st_size
-        self.summary: Summary | None = None
+        self.index: McapIndex | None = None
         self.index_problem: str | None = None
         try:
             with self.path.open("rb") as f:
-                self.summary = SeekingReader(
-                    f, validate_crcs=True, record_size_limit=self.size
-                ).get_summary()
+                self.index = read_index(f, self.size)
         except Exception as exc:  # noqa: BLE001 - any damage to the summary: read linearly
             self.index_problem = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-        if self.summary is None and self.index_problem is None:
+        if self.index is None and self.index_problem is None:
             self.index_problem = "no summary section"
-        self.indexed = self.summary is not None and bool(self.summary.chunk_indexes)
-        self.offset: int | None = None  # byte offset reached by the last linear read
+        self.indexed = self.index is not None and self.index.chunk_count > 0
+        if self.index is not None and not self.indexed:
+            self.index_problem = "no chunk index"
+        self.offset: int | None = None  # byte offset reached by the last read
 
     def start_ns(self) -> int | None:
         """Log time of the first message according to the summary, if there is one."""
-        s = self.summary
-        if s is None:
+        index = self.index
+        if index is None:
             return None
-        if s.statistics is not None and s.statistics.message_count:
-            return s.statistics.message_start_time
-        if s.chunk_indexes:
-            return min(c.message_start_time for c in s.chunk_indexes)
-        return None
+        if index.statistics is not None and index.statistics.message_count:
+            return index.statistics.message_start_time
+        return index.first_time
 
     def image_topics(self) -> list[tuple[ImageTopic, Channel, Schema | None]]:
         """Channels whose schema is one of the supported image types, by topic name."""
         counts: dict[int, int] = {}
-        if self.summary is not None and self.summary.channels:
-            channels = dict(self.summary.channels)
-            schemas = dict(self.summary.schemas)
-            if self.summary.statistics is not None:
-                counts = dict(self.summary.statistics.channel_message_counts)
+        if self.index is not None and self.index.channels:
+            channels, schemas = self.index.channels, self.index.schemas
+            if self.index.statistics is not None:
+                counts = dict(self.index.statistics.channel_message_counts)
         else:
             channels, schemas = {}, {}
             try:
@@ -158,10 +156,13 @@ class _Log:
         """
         with self.path.open("rb") as f:
             if self.indexed:
-                reader = SeekingReader(f, validate_crcs=True, record_size_limit=self.size)
-                yield from reader.iter_messages(
-                    topics, log_time_order=True, starting_at=start_ns, ending_before=end_ns
-                )
+                index = self.index
+                ids = {c.id for c in index.channels.values() if topics is None or c.topic in topics}
+                table = chunk_table(f, index, self.size, ids, start_ns, end_ns)
+                progress = [0]
+                for record in iter_indexed(f, index, table, ids, start_ns, end_ns, progress):
+                    self.offset = progress[0]
+                    yield record
                 return
             schemas: dict[int, Schema] = {}
             channels: dict[int, Channel] = {}
@@ -378,6 +379,7 @@ class McapStereoSource(StereoSource):
         tol_ns = self.tolerance * 1e9
         ordered = self.log.indexed
         last_stamp: float | None = None
+        last_ns: int | None = None
         for event in pair_stream(self._tagged(failure), tol_ns, ordered=ordered):
             if not isinstance(event, Paired):
                 if event.side == LEFT:
@@ -388,7 +390,7 @@ class McapStereoSource(StereoSource):
             left, left_err = self._decode(event.left)
             right, right_err = self._decode(event.right)
             c.decode_errors += (left_err is not None) + (right_err is not None)
-            last_stamp = event.left_time / 1e9
+            last_ns, last_stamp = event.left_time, event.left_time / 1e9
             frame = StereoFrame(
                 index=c.paired,
                 stamp=last_stamp,
@@ -408,7 +410,7 @@ class McapStereoSource(StereoSource):
             exc = failure[0]
             reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
             where = f"byte {self.log.offset} of {self.log.size}" if self.log.offset else "?"
-            at = f"{last_stamp:.9f} s" if last_stamp is not None else "no frame"
+            at = f"{last_ns // 10**9}.{last_ns % 10**9:09d} s" if last_ns is not None else "none"
             c.stopped = f"truncated or corrupt log ({reason}) after {c.paired} frames"
             raise SourceTruncated(
                 str(self.path),

@@ -1,0 +1,149 @@
+"""A compact reading of an MCAP summary section and log-time-ordered reading of its chunks.
+
+mcap's ``SeekingReader`` keeps every ``ChunkIndex`` record as a Python object (about 1 kB
+each, and a second copy per reader), so its memory grows with the length of the log. Here
+the summary section is streamed once for channels, schemas and statistics, and once more
+to keep, for the chunks that hold the wanted channels, just three integers each (start time,
+end time, file offset) in numpy arrays: 24 bytes per chunk. Messages are then produced in
+log-time order by the same merge as mcap's reader (a heap over the messages of the chunks
+that overlap in time), decompressing one chunk at a time, with chunk CRCs validated. Records
+are read with mcap's own record classes; nothing here parses bytes by hand except the fixed
+footer position.
+"""
+
+from __future__ import annotations
+
+import heapq
+import io
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import BinaryIO
+
+import numpy as np
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.reader import FOOTER_SIZE
+from mcap.records import Channel, Chunk, ChunkIndex, Footer, Message, Schema, Statistics
+from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
+
+Record = tuple[Schema | None, Channel, Message]
+
+
+@dataclass
+class McapIndex:
+    """What the summary section says: channels, schemas, statistics, where the summary is."""
+
+    summary_start: int
+    channels: dict[int, Channel] = field(default_factory=dict)
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    statistics: Statistics | None = None
+    chunk_count: int = 0
+    first_time: int | None = None  # earliest chunk start time
+
+
+def _summary_records(f: BinaryIO, start: int, size: int) -> Iterator[object]:
+    f.seek(start, io.SEEK_SET)
+    for record in StreamReader(f, skip_magic=True, record_size_limit=size).records:
+        if isinstance(record, Footer):
+            return
+        yield record
+
+
+def read_index(f: BinaryIO, size: int) -> McapIndex | None:
+    """The summary of an MCAP file, or ``None`` when it has none (``summary_start == 0``).
+
+    Raises an mcap/struct error when the end of the file is not a valid footer (a
+    truncated file) or the summary is damaged.
+    """
+    f.seek(-(FOOTER_SIZE + MAGIC_SIZE), io.SEEK_END)
+    footer = next(StreamReader(f, skip_magic=True, record_size_limit=size).records)
+    if not isinstance(footer, Footer):
+        raise McapError(f"expected a footer at the end of the file, found {type(footer).__name__}")
+    if footer.summary_start == 0:
+        return None
+    if not 0 < footer.summary_start < size:
+        raise McapError(f"summary offset {footer.summary_start} is outside the file")
+    index = McapIndex(footer.summary_start)
+    for record in _summary_records(f, footer.summary_start, size):
+        if isinstance(record, Schema):
+            index.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            index.channels[record.id] = record
+        elif isinstance(record, Statistics):
+            index.statistics = record
+        elif isinstance(record, ChunkIndex):
+            index.chunk_count += 1
+            t = record.message_start_time
+            index.first_time = t if index.first_time is None else min(index.first_time, t)
+    return index
+
+
+def chunk_table(
+    f: BinaryIO,
+    index: McapIndex,
+    size: int,
+    channel_ids: set[int],
+    start_ns: int | None,
+    end_ns: int | None,
+) -> np.ndarray:
+    """``(n, 3)`` int64 array ``[start_time, end_time, offset]`` of the chunks that may hold
+    messages of ``channel_ids`` in ``[start_ns, end_ns)``, sorted by start time. A chunk
+    without message indexes is kept (it may hold anything)."""
+    table = np.empty((index.chunk_count, 3), dtype=np.int64)
+    n = 0
+    for record in _summary_records(f, index.summary_start, size):
+        if not isinstance(record, ChunkIndex):
+            continue
+        offsets = record.message_index_offsets
+        if offsets and not channel_ids.intersection(offsets):
+            continue
+        if start_ns is not None and record.message_end_time < start_ns:
+            continue
+        if end_ns is not None and record.message_start_time >= end_ns:
+            continue
+        if record.chunk_start_offset + record.chunk_length > size:
+            raise McapError(f"chunk at byte {record.chunk_start_offset} runs past the end")
+        if n == len(table):
+            raise McapError("the summary section changed while it was being read")
+        table[n] = (record.message_start_time, record.message_end_time,
+                    record.chunk_start_offset)
+        n += 1
+    table = table[:n]
+    return table[np.argsort(table[:, 0], kind="stable")]
+
+
+def iter_indexed(
+    f: BinaryIO,
+    index: McapIndex,
+    table: np.ndarray,
+    channel_ids: set[int],
+    start_ns: int | None,
+    end_ns: int | None,
+    progress: list[int] | None = None,
+) -> Iterator[Record]:
+    """Messages of ``channel_ids`` within ``[start_ns, end_ns)`` in log-time order (ties in
+    file order). ``progress[0]`` is set to the offset of the chunk being read."""
+    heap: list[tuple[int, int, int, Message]] = []
+    for k in range(len(table)):
+        chunk_start, offset = int(table[k, 0]), int(table[k, 2])
+        while heap and heap[0][0] < chunk_start:  # nothing later can come before these
+            yield _record(index, heapq.heappop(heap)[3])
+        if progress is not None:
+            progress[0] = offset
+        f.seek(offset + 1 + 8, io.SEEK_SET)  # opcode and record length
+        chunk = Chunk.read(ReadDataStream(f))
+        for i, record in enumerate(breakup_chunk(chunk, validate_crc=True)):
+            if not isinstance(record, Message) or record.channel_id not in channel_ids:
+                continue
+            if start_ns is not None and record.log_time < start_ns:
+                continue
+            if end_ns is not None and record.log_time >= end_ns:
+                continue
+            heapq.heappush(heap, (record.log_time, k, i, record))
+    while heap:
+        yield _record(index, heapq.heappop(heap)[3])
+
+
+def _record(index: McapIndex, message: Message) -> Record:
+    channel = index.channels[message.channel_id]
+    return index.schemas.get(channel.schema_id), channel, message
