@@ -1,0 +1,49 @@
+"""``cgavs simulate CONFIG.yaml -o OUT_DIR``: closed-loop pose tracking (paper Section VI)."""
+
+from __future__ import annotations
+
+import click
+
+from cgavs.commands._common import output_option, quiet_option, summary
+
+
+@click.command("simulate")
+@click.argument("config", type=click.Path(dir_okay=False))
+@output_option(help="Output folder (trajectory.csv, metrics.json, PNG plots).")
+@click.option("--references", type=click.Path(dir_okay=False), default=None,
+              help="References file from 'cgavs estimate' (overrides reference.*).")
+@click.option("--sweep", "sweeps", multiple=True, metavar="KEY=V1,V2,...",
+              help="Run one simulation per value (repeat for a product); batchable keys "
+                   "(gains, epsilon, initial_q, disturbance) run in one vectorised batch.")
+@quiet_option
+def simulate(config: str, output: str, references: str | None, sweeps: tuple[str, ...],
+             quiet: bool) -> None:
+    """Simulate a robot tracking a pose reference with a sliding-mode controller.
+
+    \b
+    Examples:
+      cgavs simulate configs/paper_section6.yaml -o run/
+      cgavs simulate configs/ptu_tracking.yaml --references refs.csv -o ptu/
+      cgavs simulate configs/paper_section6.yaml --sweep controller.epsilon=10,50,200 -o eps/
+    """
+    from cgavs.pipelines.simulate import run_simulate
+
+    result = run_simulate(config, output, references, sweeps)
+    if quiet:
+        return
+    for r in result.runs:
+        tag = f"{r.cfg.label}: " if r.cfg.label else ""
+        for w in r.report["warnings"]:
+            click.echo(f"cgavs: warning: {tag}{w}", err=True)
+    parts = []
+    for r in result.runs[:6]:
+        m = r.report["metrics"]
+        parts.append(f"{(r.cfg.label + ' ') if r.cfg.label else ''}pos rms "
+                     f"{m['position_error']['rms_after_m'] * 1000:.3g} mm, dir rms "
+                     f"{m['direction_error']['rms_after_deg']:.3g} deg after "
+                     f"{m['after_s']:g} s")
+    more = f" (+{len(result.runs) - 6} more)" if len(result.runs) > 6 else ""
+    r0 = result.runs[0].report
+    summary(f"simulate: {len(result.runs)} run(s), {r0['robot']} {r0['law']} "
+            f"{r0['steps']} steps, loop {result.wall_time:.2f} s; " + "; ".join(parts) + more
+            + f" -> {result.output}", quiet)

@@ -1,0 +1,88 @@
+"""Up-front reachability of a reference: batched inverse kinematics within the joint limits.
+
+Before a run, the reference is sampled at ``samples`` times and every sample is solved at
+once (one batch) by damped Newton steps ``q <- clamp(q + J^+ (x_ref - x))`` from the
+initial configuration, with the joint positions clamped to their limits and, when
+unoriented, the nearer of ``+-d_ref``. A sample is *reachable* when the residual ends below
+``tol_position`` and ``tol_direction_deg`` on the controlled rows. The report gives the worst
+residual and where it occurs, the closest approach of any joint to its limits along the
+solutions (the Panda with eq. (43)'s ``+y`` approach direction ends on joint 6's limit near
+``x = -0.2``), and the joint speed the reference's own motion needs, ``|J^+ xdot_ref|``
+against ``qd_max``. Newton from one seed can miss a solution that exists, so "unreachable"
+means "not found from q0 within the limits", which is what the controller would face.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cgavs.control.chain import Chain, ChainEvaluator
+from cgavs.control.laws import TASKS, dls_apply
+from cgavs.control.metrics import errors
+from cgavs.control.references import Reference
+
+
+def check_reachability(chain: Chain, reference: Reference, q0: np.ndarray, task: str = "pose",
+                       oriented: bool = False, samples: int = 101, iterations: int = 60,
+                       tol_position: float = 1e-3, tol_direction_deg: float = 0.5) -> dict:
+    """Reachability report (JSON-ready) of ``reference`` for ``chain`` from ``q0`` (n,)."""
+    rows = list(TASKS[task])
+    idx = np.unique(np.linspace(0, reference.t.size - 1, samples).round().astype(int))
+    xr = reference.x[idx].copy()
+    B = idx.size
+    ev = ChainEvaluator(chain, B)
+    q = np.broadcast_to(np.asarray(q0, float), (B, chain.n)).copy()
+    lo, hi = chain.q_lower, chain.q_upper
+    mu2 = np.full(B, 1e-4)
+    for _ in range(iterations):
+        p, d, J = ev(q)
+        x = np.concatenate([p, d], -1)
+        target = xr.copy()
+        if not oriented:
+            target[:, 3:] *= np.copysign(1.0, np.einsum("ij,ij->i", d, xr[:, 3:]))[:, None]
+        err = (target - x)[:, rows]
+        dq = dls_apply(J[:, rows], err[:, :, None], mu2)[..., 0]
+        step = np.abs(dq).max(axis=1, keepdims=True)
+        q = np.clip(q + dq * np.minimum(1.0, 0.5 / np.maximum(step, 1e-12)), lo, hi)
+    p, d, J = ev(q)
+    x = np.concatenate([p, d], -1)
+    if not oriented:
+        xr[:, 3:] *= np.copysign(1.0, np.einsum("ij,ij->i", d, xr[:, 3:]))[:, None]
+    s = x - xr
+    if task == "position":
+        s[:, 3:] = 0.0
+    elif task == "direction":
+        s[:, :3] = 0.0
+    ep, ed = errors(s)
+    ok = (ep < tol_position) & (ed < tol_direction_deg)
+    span = np.where(np.isfinite(hi - lo), hi - lo, np.inf)
+    margin = np.minimum(q - lo, hi - q) / span                     # fraction of the range
+    worst = int(np.argmax(ep / tol_position + ed / tol_direction_deg))
+    jm = np.unravel_index(int(np.argmin(margin)), margin.shape)
+    xd = reference.xdot[idx]
+    qd_need = np.abs(dls_apply(J[:, rows], xd[:, rows][:, :, None], mu2)[..., 0])
+    finite = np.isfinite(chain.qd_max)
+    speed_ratio = float(np.max(qd_need[:, finite] / chain.qd_max[finite])) if finite.any() else 0.0
+    report = {
+        "samples": int(B), "reachable_fraction": float(ok.mean()), "reachable": bool(ok.all()),
+        "max_position_residual_m": float(ep.max()), "max_direction_residual_deg": float(ed.max()),
+        "worst_t": float(reference.t[idx[worst]]),
+        "first_unreachable_t": float(reference.t[idx[np.argmin(ok)]]) if not ok.all() else None,
+        "min_limit_margin_fraction": float(margin[jm]), "min_margin_joint": int(jm[1]) + 1,
+        "min_margin_t": float(reference.t[idx[jm[0]]]),
+        "reference_speed_ratio_to_limits": speed_ratio,
+    }
+    warnings = []
+    if not report["reachable"]:
+        warnings.append(
+            f"reference not reachable within the joint limits from q0 at "
+            f"{(1 - report['reachable_fraction']) * 100:.0f}% of samples (first at "
+            f"t = {report['first_unreachable_t']:g} s; worst residual "
+            f"{report['max_position_residual_m'] * 1000:.3g} mm / "
+            f"{report['max_direction_residual_deg']:.3g} deg at t = {report['worst_t']:g} s; "
+            f"joint {report['min_margin_joint']} closest to its limits)")
+    if speed_ratio > 1:
+        warnings.append(f"the reference's own motion needs {speed_ratio:.3g}x the joint speed "
+                        "limits somewhere")
+    report["warnings"] = warnings
+    return report

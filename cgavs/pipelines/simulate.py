@@ -1,0 +1,654 @@
+"""``cgavs simulate``: a robot, a controller and a reference in, a trajectory folder out.
+
+Flow: read and validate the YAML config (every key in :data:`SCHEMA`), load the robot
+(``cgavs.robot.load_model``), build the reference on the integrator's half-step grid (the
+paper's eq. 43, expressions of ``t``, or a ``cgavs estimate`` references file), check
+eq. (38), the discretisation bound and the reference's reachability up front, run the loop
+(batched over ``--sweep`` values where they are batchable), then write per run
+``trajectory.csv``, ``metrics.json`` and PNG plots (Figs. 6-8) into an atomic folder.
+
+References file (``reference.kind: file`` or ``--references``): rows with ``status == ok``
+and finite ``stamp``, the position columns (``mass_x..z``, x_Mref) and the direction columns
+(``axis_dx..dz`` = L_Mref, or ``view_dx..dz`` = L_Vref with ``direction_columns: view``);
+mapped into the robot base frame by ``x_base = R x + t`` (``reference.rotation``,
+``reference.translation``); the simulation's ``t = 0`` is the first valid stamp plus
+``reference.time_offset``.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from cgavs.errors import ConfigError, InputError
+
+# --------------------------------------------------------------------------------------------
+# configuration
+
+
+def _num_or_vec(size: int, positive: bool = False, nonneg: bool = False) -> Callable:
+    def check(v: Any) -> str | None:
+        vals = v if isinstance(v, list) else [v]
+        if isinstance(v, list) and len(v) != size:
+            return f"expected a number or a list of {size} numbers, got {len(v)} values"
+        for x in vals:
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                return f"expected numbers, got {x!r}"
+            if positive and x <= 0:
+                return f"must be > 0, got {x!r}"
+            if nonneg and x < 0:
+                return f"must be >= 0, got {x!r}"
+        return None
+    return check
+
+
+def _vec(size: int | None = None) -> Callable:
+    def check(v: Any) -> str | None:
+        if size is not None and len(v) != size:
+            return f"expected {size} values, got {len(v)}"
+        for x in v:
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                return f"expected numbers, got {x!r}"
+        return None
+    return check
+
+
+def _pos(v: Any) -> str | None:
+    return None if v > 0 and math.isfinite(v) else f"must be a positive number, got {v!r}"
+
+
+def _nonneg(v: Any) -> str | None:
+    return None if v >= 0 and math.isfinite(v) else f"must be >= 0, got {v!r}"
+
+
+def _one_of(*options: str) -> Callable:
+    def check(v: Any) -> str | None:
+        return None if v in options else f"must be one of {', '.join(options)}, got {v!r}"
+    return check
+
+
+def _exprs(size: int) -> Callable:
+    def check(v: Any) -> str | None:
+        if len(v) != size:
+            return f"expected {size} expressions, got {len(v)}"
+        for x in v:
+            if isinstance(x, bool) or not isinstance(x, (int, float, str)):
+                return f"expected a number or an expression of t, got {x!r}"
+        return None
+    return check
+
+
+def _matrix3(v: Any) -> str | None:
+    if len(v) != 3 or any(not isinstance(r, list) or len(r) != 3 for r in v):
+        return "expected a 3x3 matrix (3 lists of 3 numbers)"
+    R = np.array(v, dtype=float)
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        return "expected a proper rotation matrix"
+    return None
+
+
+def _import_field():
+    from cgavs.io.config import Field
+
+    return Field
+
+
+def schema() -> dict:
+    """The config schema (``cgavs.io.config`` fields); see ``configs/paper_section6.yaml``."""
+    F = _import_field()
+    return {
+        "robot": F(str, required=True, doc="robot model (relative to this file or configs/)"),
+        "initial_q": F(list, None, _vec(), doc="initial joint positions (default: zeros)"),
+        "duration": F(float, 10.0, _pos, doc="simulated time (s)"),
+        "dt": F(float, 0.001, _pos, doc="integration step (s)"),
+        "integrator": F(str, "rk4", _one_of("rk4", "euler")),
+        "controller": {
+            "law": F(str, "tanh", _one_of("tanh", "sign", "proportional", "super_twisting")),
+            "K": F((float, list), 7.5, _num_or_vec(6, positive=True), doc="diagonal gains"),
+            "epsilon": F(float, 50.0, _pos, doc="sigmoid slope of eq. (40)"),
+            "feedforward": F(bool, False, doc="add J+ xdot_ref"),
+            "oriented": F(bool, False, doc="track +d_ref only (default: nearer of +-d_ref)"),
+            "task": F(str, "pose", _one_of("pose", "position", "direction")),
+            "damping": F(float, 1e-3, _pos, doc="DLS damping mu_min"),
+            "damping_max": F(float, 0.05, _nonneg, doc="extra DLS damping at singularities"),
+            "manipulability_threshold": F(float, 0.0, _nonneg, doc="w0 (0: constant damping)"),
+            "nullspace_gain": F(float, 0.0, _nonneg, doc="k0 of the posture term"),
+            "posture": F(list, None, _vec(), doc="null-space posture (default: mid-range)"),
+            "sta_k1": F(float, 3.0, _pos, doc="super-twisting k1"),
+            "sta_k2": F(float, 6.0, _pos, doc="super-twisting k2"),
+        },
+        "limits": {
+            "position": F(bool, True),
+            "velocity": F(str, "scale", _one_of("scale", "clip", "off")),
+        },
+        "disturbance": {
+            "kind": F(str, "none", _one_of("none", "constant", "sinusoidal", "random")),
+            "amplitude": F((float, list), 0.0, _num_or_vec(6, nonneg=True)),
+            "frequency": F(float, 1.0, _nonneg, doc="Hz (sinusoidal)"),
+            "phase": F((float, list), 0.0, _num_or_vec(6), doc="rad (sinusoidal)"),
+            "seed": F(int, 0),
+            "hold": F(float, 0.01, _pos, doc="s between random draws"),
+        },
+        "reference": {
+            "kind": F(str, "paper", _one_of("paper", "expressions", "file")),
+            "position": F(list, None, _exprs(3)),
+            "direction": F(list, None, _exprs(3)),
+            "velocity": F(list, None, _exprs(6)),
+            "file": F(str, None, doc="references file (relative to this file)"),
+            "direction_columns": F(str, "axis", _one_of("axis", "view")),
+            "time_offset": F(float, 0.0, doc="s added to the first valid stamp"),
+            "rotation": F(list, None, _matrix3, doc="R of x_base = R x + t"),
+            "translation": F(list, None, _vec(3), doc="t of x_base = R x + t"),
+        },
+        "metrics": {
+            "after": F(float, 1.0, _nonneg, doc="start of the steady-state window (s)"),
+            "position_tol": F(float, 1e-3, _pos),
+            "direction_tol_deg": F(float, 1.0, _pos),
+            "hf_cutoff": F(float, 50.0, _pos, doc="Hz"),
+        },
+        "reachability": {
+            "check": F(bool, True),
+            "samples": F(int, 101, lambda v: None if v >= 2 else "must be >= 2"),
+        },
+        "output": {
+            "plots": F(bool, True),
+            "every": F(int, 1, lambda v: None if v >= 1 else "must be >= 1",
+                       doc="write every k-th sample"),
+        },
+    }
+
+
+#: Keys that differ between members of one batched run (``--sweep`` over them is one batch).
+BATCHABLE = ("initial_q", "controller.K", "controller.epsilon", "controller.damping",
+             "controller.damping_max", "controller.manipulability_threshold",
+             "controller.nullspace_gain", "controller.posture", "controller.sta_k1",
+             "controller.sta_k2", "disturbance.kind", "disturbance.amplitude",
+             "disturbance.frequency", "disturbance.phase", "disturbance.seed", "disturbance.hold")
+
+
+def _set_dotted(data: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = data
+    for p in parts[:-1]:
+        if node.get(p) is None:
+            node[p] = {}
+        if not isinstance(node[p], dict):
+            raise ConfigError(None, key, f"{p!r} is not a section")
+        node = node[p]
+    node[parts[-1]] = value
+
+
+def _get_dotted(data: dict, key: str) -> Any:
+    node: Any = data
+    for p in key.split("."):
+        node = node[p]
+    return node
+
+
+def _package_configs() -> Path:
+    return Path(__file__).resolve().parent.parent.parent / "configs"
+
+
+def resolve_path(value: str, config_path: Path) -> Path:
+    """``value`` as given if absolute; else relative to the config's folder, then to the
+    package's ``configs/`` folder."""
+    p = Path(value)
+    if p.is_absolute():
+        return p
+    for base in (config_path.parent, _package_configs()):
+        if (base / p).exists():
+            return base / p
+    return config_path.parent / p
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """A validated config: ``data`` (defaults filled in), its ``path``, the resolved
+    ``robot_path`` and ``reference_path`` (or ``None``), and the sweep ``label``."""
+
+    data: dict
+    path: Path
+    robot_path: Path
+    reference_path: Path | None
+    label: str = ""
+
+
+def parse_config(raw: Any, path: Path, references: str | os.PathLike[str] | None = None,
+                 label: str = "") -> SimConfig:
+    """Validate a parsed YAML document; ``references`` (``--references``) overrides the file."""
+    from cgavs.io.config import validate
+
+    data = validate(raw, schema(), path)
+    if data["dt"] > data["duration"]:
+        raise ConfigError(path, "dt", f"step {data['dt']:g} s is larger than the duration "
+                                      f"{data['duration']:g} s")
+    if data["duration"] / data["dt"] > 5e6:
+        raise ConfigError(path, "dt", "more than 5 million steps; use a larger step")
+    ref = data["reference"]
+    ref_path = None
+    if references is not None:
+        ref["kind"] = "file"
+        ref_path = Path(references)
+    elif ref["kind"] == "file":
+        if not ref["file"]:
+            raise ConfigError(path, "reference.file", "kind 'file' needs a file "
+                                                      "(or --references)")
+        ref_path = resolve_path(ref["file"], path)
+    if ref["kind"] == "expressions" and (ref["position"] is None or ref["direction"] is None):
+        raise ConfigError(path, "reference.position" if ref["position"] is None
+                          else "reference.direction", "kind 'expressions' needs 3 position "
+                                                      "and 3 direction expressions")
+    return SimConfig(data, path, resolve_path(data["robot"], path), ref_path, label)
+
+
+def load_config(path: str | os.PathLike[str], references: str | os.PathLike[str] | None = None,
+                overrides: Sequence[tuple[str, Any]] = (), label: str = "") -> SimConfig:
+    """Read ``path`` and apply dotted ``overrides`` (``--sweep`` values) before validating."""
+    from cgavs.io.config import load_yaml
+
+    p = Path(path)
+    raw = load_yaml(p)
+    raw = {} if raw is None else copy.deepcopy(raw)
+    if not isinstance(raw, dict):
+        raise ConfigError(p, "top level", "expected a mapping")
+    for key, value in overrides:
+        try:
+            _set_dotted(raw, key, value)
+        except ConfigError as exc:
+            raise ConfigError(p, key, exc.message.split(": ", 1)[-1]) from None
+    return parse_config(raw, p, references, label)
+
+
+# --------------------------------------------------------------------------------------------
+# building the run
+
+
+def _read_reference_file(cfg: SimConfig, t: np.ndarray):
+    from cgavs.control.references import sampled_reference, transform_samples
+    from cgavs.io.results import read_results, rows_to_arrays
+
+    ref = cfg.data["reference"]
+    kind = "view" if ref["direction_columns"] == "view" else "axis"
+    dcols = [f"{kind}_dx", f"{kind}_dy", f"{kind}_dz"]
+    pcols = ["mass_x", "mass_y", "mass_z"]
+    path = cfg.reference_path
+    rows = read_results(path, required=("stamp", "status", *pcols, *dcols))
+    arr = rows_to_arrays(rows, ("stamp", *pcols, *dcols))
+    status = np.array([str(r.get("status", "")) for r in rows])
+    ok = (status == "ok") & np.isfinite(np.stack([arr[c] for c in arr], -1)).all(-1) \
+        if rows else np.zeros(0, bool)
+    if not np.any(ok):
+        raise InputError(path, f"no valid rows (status ok with stamp, {', '.join(pcols)} and "
+                               f"{', '.join(dcols)}) among {len(rows)}")
+    stamps = arr["stamp"][ok]
+    pts = np.stack([arr[c][ok] for c in pcols], -1)
+    dirs = np.stack([arr[c][ok] for c in dcols], -1)
+    if np.any(np.linalg.norm(dirs, axis=1) < 1e-9):
+        raise InputError(path, f"a valid row has a zero {kind} direction")
+    R = None if ref["rotation"] is None else np.array(ref["rotation"], float)
+    tr = None if ref["translation"] is None else np.array(ref["translation"], float)
+    pts, dirs = transform_samples(pts, dirs, R, tr)
+    t0 = float(stamps.min()) + ref["time_offset"]
+    reference = sampled_reference(t + t0, stamps, pts, dirs, source=str(path))
+    info = {"file": str(path), "rows": len(rows), "valid_rows": int(ok.sum()),
+            "stamp_start": float(stamps.min()), "stamp_end": float(stamps.max()),
+            "direction_columns": kind}
+    from cgavs.control.references import Reference
+
+    return Reference(t, reference.x, reference.xdot, reference.source), info
+
+
+def build_reference(cfg: SimConfig, t: np.ndarray):
+    """The reference on the grid ``t`` and a JSON-ready description of it."""
+    from cgavs.control.expressions import ExpressionError
+    from cgavs.control.references import expression_reference, paper_reference
+
+    ref = cfg.data["reference"]
+    if ref["kind"] == "paper":
+        return paper_reference(t), {"kind": "paper", "equation": "43"}
+    if ref["kind"] == "file":
+        reference, info = _read_reference_file(cfg, t)
+        return reference, {"kind": "file", **info}
+    for key in ("position", "direction", "velocity"):
+        if ref[key] is None:
+            continue
+        from cgavs.control.expressions import compile_expression
+
+        for i, e in enumerate(ref[key]):
+            try:
+                compile_expression(e)
+            except ExpressionError as exc:
+                raise ConfigError(cfg.path, f"reference.{key}[{i}]", str(exc)) from None
+    try:
+        reference = expression_reference(t, ref["position"], ref["direction"], ref["velocity"])
+    except ValueError as exc:
+        raise ConfigError(cfg.path, "reference", str(exc)) from None
+    return reference, {"kind": "expressions", "position": ref["position"],
+                       "direction": ref["direction"], "velocity": ref["velocity"]}
+
+
+def _controller(cfg: SimConfig, n: int):
+    from cgavs.control.laws import ControllerParams
+
+    c = cfg.data["controller"]
+    if c["posture"] is not None and len(c["posture"]) != n:
+        raise ConfigError(cfg.path, "controller.posture", f"expected {n} values (the robot has "
+                                                          f"{n} joints), got {len(c['posture'])}")
+    return ControllerParams(
+        law=c["law"], K=np.broadcast_to(np.asarray(c["K"], float), (6,)),
+        epsilon=c["epsilon"], feedforward=c["feedforward"], damping=c["damping"],
+        damping_max=c["damping_max"], manipulability_threshold=c["manipulability_threshold"],
+        task=c["task"], oriented=c["oriented"], nullspace_gain=c["nullspace_gain"],
+        posture=None if c["posture"] is None else np.asarray(c["posture"], float),
+        sta_k1=c["sta_k1"], sta_k2=c["sta_k2"])
+
+
+def _disturbance(cfg: SimConfig):
+    from cgavs.control.disturbance import Disturbance
+
+    d = cfg.data["disturbance"]
+    return Disturbance(d["kind"], d["amplitude"], d["frequency"], d["phase"], d["seed"],
+                       d["hold"])
+
+
+def _initial_q(cfg: SimConfig, n: int) -> np.ndarray:
+    q0 = cfg.data["initial_q"]
+    if q0 is None:
+        return np.zeros(n)
+    if len(q0) != n:
+        raise ConfigError(cfg.path, "initial_q", f"expected {n} values (the robot has {n} "
+                                                 f"joints), got {len(q0)}")
+    return np.asarray(q0, float)
+
+
+def _group_key(cfg: SimConfig) -> str:
+    data = copy.deepcopy(cfg.data)
+    for key in BATCHABLE:
+        _set_dotted(data, key, None)
+    return json.dumps([data, str(cfg.robot_path), str(cfg.reference_path)], sort_keys=True,
+                      default=str)
+
+
+@dataclass(frozen=True)
+class RunOutput:
+    """One simulated run: its config, the arrays of its batch member and its report."""
+
+    cfg: SimConfig
+    t: np.ndarray
+    q: np.ndarray
+    u: np.ndarray
+    x: np.ndarray
+    ref: np.ndarray
+    s: np.ndarray
+    lam: np.ndarray
+    report: dict
+    chain: Any
+
+
+def run_group(cfgs: Sequence[SimConfig]) -> tuple[list[RunOutput], float]:
+    """Simulate configs that differ only in :data:`BATCHABLE` keys in one batch.
+
+    Returns the runs and the wall time of the loop (s).
+    """
+    from cgavs.control.chain import Chain, ChainEvaluator
+    from cgavs.control.loop import Limits, simulate
+    from cgavs.control.metrics import run_metrics, stability_check
+    from cgavs.control.reachability import check_reachability
+    from cgavs.control.references import time_grid
+    from cgavs.robot import load_model
+
+    c0 = cfgs[0]
+    d0 = c0.data
+    model = load_model(c0.robot_path)
+    chain = Chain.from_model(model)
+    n = chain.n
+    t_grid = time_grid(d0["duration"], d0["dt"])
+    reference, ref_info = build_reference(c0, t_grid)
+    ctrls = [_controller(c, n) for c in cfgs]
+    q0 = np.stack([_initial_q(c, n) for c in cfgs])
+    dists = [_disturbance(c) for c in cfgs]
+    lam = np.stack([d.sample(t_grid) for d in dists])
+    lim_cfg = d0["limits"]
+    limits = Limits(chain.q_lower, chain.q_upper, chain.qd_max, lim_cfg["position"],
+                    lim_cfg["velocity"])
+    outside = (q0 < chain.q_lower - 1e-9) | (q0 > chain.q_upper + 1e-9)
+    result = simulate(ChainEvaluator(chain, len(cfgs)), n, ctrls, reference, q0, d0["dt"],
+                      limits, lam if np.any(lam) else None, d0["integrator"])
+    runs = []
+    for b, cfg in enumerate(cfgs):
+        m = cfg.data["metrics"]
+        stab = stability_check(ctrls[b], reference.xdot,
+                               np.abs(lam[b]).max(axis=0), cfg.data["dt"])
+        stab["lambda_bound"] = max(stab["lambda_bound"], dists[b].bound
+                                   if dists[b].kind != "none" else 0.0)
+        warnings = list(stab.pop("warnings"))
+        reach = None
+        if cfg.data["reachability"]["check"]:
+            reach = check_reachability(chain, reference, q0[b], ctrls[b].task,
+                                       ctrls[b].oriented, cfg.data["reachability"]["samples"])
+            warnings += reach.pop("warnings")
+        if np.any(outside[b]):
+            warnings.append("initial_q outside the joint limits at joint(s) "
+                            + ", ".join(str(j + 1) for j in np.nonzero(outside[b])[0])
+                            + " (clamped)")
+        s = result.s[b]
+        rows = list(ctrls[b].rows)
+        s_ctrl = s.copy()
+        s_ctrl[:, [i for i in range(6) if i not in rows]] = 0.0
+        met = run_metrics(result.t, result.q[b], result.u[b], s_ctrl, chain.qd_max,
+                          result.velocity_hits[b], result.position_hits[b], m["after"],
+                          m["position_tol"], m["direction_tol_deg"], m["hf_cutoff"])
+        hits = met["limit_hits"]
+        demand = float(result.demand_ratio[b])
+        met["peak_joint_speed"]["demand_ratio_to_limit"] = demand if math.isfinite(demand) \
+            else None
+        if hits["velocity_total"]:
+            worst = int(np.argmax(hits["velocity_per_joint"])) + 1
+            warnings.append(f"joint speed limits bound at {hits['velocity_total']} samples "
+                            f"(the law asked up to {demand:.3g}x the limits; mostly joint "
+                            f"{worst})")
+        if hits["position_total"]:
+            worst = int(np.argmax(hits["position_per_joint"])) + 1
+            warnings.append(f"joint position limits bound at {hits['position_total']} samples "
+                            f"(mostly joint {worst})")
+        report = {
+            "config": str(cfg.path), "label": cfg.label, "robot": model.name,
+            "robot_file": str(cfg.robot_path), "n_joints": n,
+            "law": ctrls[b].law, "task": ctrls[b].task, "oriented": ctrls[b].oriented,
+            "feedforward": ctrls[b].feedforward, "K": ctrls[b].K.tolist(),
+            "epsilon": ctrls[b].epsilon, "integrator": d0["integrator"], "dt": d0["dt"],
+            "duration": d0["duration"], "steps": int(result.t.size - 1),
+            "controlled_rows": rows, "reference": ref_info,
+            "disturbance": {"kind": dists[b].kind, "amplitude": dists[b].amplitude.tolist(),
+                            "bound": dists[b].bound},
+            "stability": stab, "reachability": reach, "metrics": met, "warnings": warnings,
+        }
+        runs.append(RunOutput(cfg, result.t, result.q[b], result.u[b], result.x[b],
+                              result.ref[b], s, result.lam[b], report, chain))
+    return runs, result.wall_time
+
+
+# --------------------------------------------------------------------------------------------
+# writing
+
+
+def trajectory_columns(n: int) -> list[str]:
+    """Header of ``trajectory.csv`` (ARCHITECTURE.md, then the extras)."""
+    cols = ["t", *[f"q{j + 1}" for j in range(n)], *[f"u{j + 1}" for j in range(n)],
+            "px", "py", "pz", "dx", "dy", "dz",
+            "ref_px", "ref_py", "ref_pz", "ref_dx", "ref_dy", "ref_dz",
+            *[f"s{i + 1}" for i in range(6)]]
+    return cols + [f"lambda{i + 1}" for i in range(6)] + ["pos_err", "dir_err_deg"]
+
+
+def trajectory_csv(run: RunOutput, every: int = 1) -> str:
+    """``trajectory.csv`` text: one row per (every-th) sample, ``%.10g`` numbers."""
+    from cgavs.control.metrics import errors
+
+    ep, ed = errors(run.s)
+    table = np.column_stack([run.t, run.q, run.u, run.x, run.ref, run.s, run.lam, ep, ed])
+    idx = np.arange(0, table.shape[0], every)
+    if idx[-1] != table.shape[0] - 1:
+        idx = np.append(idx, table.shape[0] - 1)
+    table = table[idx]
+    cols = trajectory_columns(run.q.shape[1])
+    fmt = ",".join(["%.10g"] * table.shape[1])
+    body = "\n".join(fmt % tuple(row) for row in table.tolist())
+    return ",".join(cols) + "\n" + body + "\n"
+
+
+def write_run(folder: Path, run: RunOutput) -> None:
+    """Write ``trajectory.csv``, ``metrics.json`` and the plots of one run into ``folder``."""
+    from cgavs.control import plots
+    from cgavs.control.metrics import errors
+    from cgavs.io.atomic import atomic_write_bytes, atomic_write_text
+
+    out = run.cfg.data["output"]
+    atomic_write_text(folder / "trajectory.csv", trajectory_csv(run, out["every"]))
+    atomic_write_text(folder / "metrics.json", json.dumps(_jsonable(run.report), indent=2,
+                                                          sort_keys=False) + "\n")
+    if out["plots"]:
+        ch = run.chain
+        ep, ed = errors(run.s)
+        title = f"{run.report['robot']}: {run.report['law']}" + \
+            (f" ({run.cfg.label})" if run.cfg.label else "")
+        figs = {
+            "pose.png": plots.pose_figure(run.t, run.x, run.ref, f"{title}: pose (cf. Fig. 6)"),
+            "joint_velocities.png": plots.joint_velocity_figure(
+                run.t, run.u, ch.qd_max, f"{title}: joint velocities (cf. Fig. 7)"),
+            "joint_angles.png": plots.joint_angle_figure(
+                run.t, run.q, ch.q_lower, ch.q_upper, f"{title}: joint angles (cf. Fig. 8)"),
+            "errors.png": plots.error_figure(run.t, ep, ed, f"{title}: tracking errors"),
+        }
+        for name, fig in figs.items():
+            atomic_write_bytes(folder / name, plots.figure_png(fig))
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+COMPARISON_COLUMNS = ("run", "law", "K", "epsilon", "pos_err_rms_after_m", "pos_err_final_m",
+                      "dir_err_rms_after_deg", "pos_settled_s", "dir_settled_s",
+                      "chattering_tv_per_s", "hf_power", "peak_joint_speed", "velocity_hits",
+                      "position_hits", "eq38_satisfied", "warnings")
+
+
+def comparison_csv(runs: Sequence[RunOutput]) -> str:
+    """One row per run: the sweep's comparison table."""
+    lines = [",".join(COMPARISON_COLUMNS)]
+    for r in runs:
+        rep, m = r.report, r.report["metrics"]
+        vals = [r.cfg.label or "run", rep["law"], "/".join(f"{k:g}" for k in rep["K"]),
+                f"{rep['epsilon']:g}", m["position_error"]["rms_after_m"],
+                m["position_error"]["final_m"], m["direction_error"]["rms_after_deg"],
+                m["position_error"]["settled_time_s"], m["direction_error"]["settled_time_s"],
+                m["chattering"]["total_variation_per_s"], m["chattering"]["hf_power"],
+                m["peak_joint_speed"]["max_rad_s"], m["limit_hits"]["velocity_total"],
+                m["limit_hits"]["position_total"], rep["stability"].get("satisfied"),
+                len(rep["warnings"])]
+        lines.append(",".join("" if v is None else (f"{v:.6g}" if isinstance(v, float)
+                                                     else str(v)) for v in vals))
+    return "\n".join(lines) + "\n"
+
+
+def parse_sweeps(specs: Sequence[str]) -> list[tuple[str, list[Any]]]:
+    """``["controller.epsilon=10,50", ...]`` -> ``[("controller.epsilon", [10, 50]), ...]``.
+
+    Values are read as YAML scalars; ``;`` separates values instead of ``,`` when a value is
+    itself a list (``initial_q=[0,0,0];[0,1,0]``).
+    """
+    out = []
+    for spec in specs:
+        if "=" not in spec:
+            raise InputError(None, f"--sweep {spec!r}: expected KEY=V1,V2,...")
+        key, values = spec.split("=", 1)
+        key = key.strip()
+        parts = values.split(";") if ";" in values else values.split(",")
+        try:
+            vals = [yaml.safe_load(v.strip()) for v in parts if v.strip()]
+        except yaml.YAMLError:
+            raise InputError(None, f"--sweep {spec!r}: values must be YAML scalars") from None
+        if not key or not vals:
+            raise InputError(None, f"--sweep {spec!r}: expected KEY=V1,V2,...")
+        out.append((key, vals))
+    return out
+
+
+def _label(items: Sequence[tuple[str, Any]]) -> str:
+    text = "_".join(f"{k.split('.')[-1]}={json.dumps(v) if isinstance(v, list) else v}"
+                    for k, v in items)
+    return "".join(ch if ch.isalnum() or ch in "=._-" else "-" for ch in text)
+
+
+@dataclass(frozen=True)
+class SimulateSummary:
+    """What the command reports: runs, loop wall time and the warnings of every run."""
+
+    runs: list
+    wall_time: float
+    output: Path
+
+
+def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
+                 references: str | os.PathLike[str] | None = None,
+                 sweeps: Sequence[str] = ()) -> SimulateSummary:
+    """The whole command: configs (one, or the sweep's product), batched runs, the folder."""
+    from cgavs.io.atomic import atomic_dir, atomic_write_text
+
+    parsed = parse_sweeps(sweeps)
+    cfg_path = Path(config)
+    if parsed:
+        combos = list(itertools.product(*[[(k, v) for v in vals] for k, vals in parsed]))
+        cfgs = [load_config(cfg_path, references, list(c), _label(c)) for c in combos]
+        for k, _ in parsed:
+            try:
+                _get_dotted(cfgs[0].data, k)
+            except (KeyError, TypeError):
+                raise ConfigError(cfg_path, k, "--sweep: unknown key") from None
+    else:
+        cfgs = [load_config(cfg_path, references)]
+    groups: dict[str, list[int]] = {}
+    for i, c in enumerate(cfgs):
+        groups.setdefault(_group_key(c), []).append(i)
+    runs: list[RunOutput | None] = [None] * len(cfgs)
+    wall = 0.0
+    for idx in groups.values():
+        outs, w = run_group([cfgs[i] for i in idx])
+        wall += w
+        for i, o in zip(idx, outs, strict=True):
+            runs[i] = o
+    done = [r for r in runs if r is not None]
+    with atomic_dir(output) as tmp:
+        if parsed:
+            for r in done:
+                sub = tmp / r.cfg.label
+                sub.mkdir()
+                write_run(sub, r)
+            atomic_write_text(tmp / "comparison.csv", comparison_csv(done))
+        else:
+            write_run(tmp, done[0])
+    return SimulateSummary(done, wall, Path(output))
