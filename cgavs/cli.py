@@ -26,6 +26,7 @@ COMMANDS: dict[str, str] = {
     "synth": "cgavs.commands.synth:synth",
     "estimate": "cgavs.commands.estimate:estimate",
     "triangulate": "cgavs.commands.triangulate:triangulate",
+    "simulate": "cgavs.commands.simulate:simulate",
 }
 
 
