@@ -433,6 +433,22 @@ def test_flipped_byte_in_chunk_is_detected_by_crc(tmp_path):
     assert len(unchecked) == 24
 
 
+def test_damage_after_data_end_loses_nothing(tmp_path):
+    """A log cut inside its summary section (after DataEnd) still has every message: the
+    linear read yields all pairs and reports no error; the time range still works."""
+    log, images = _truth_log(tmp_path)
+    data = log.read_bytes()
+    cut = tmp_path / "cut_summary.mcap"
+    cut.write_bytes(data[:-40])
+    src = open_stereo_source(cut)
+    assert "linear read" in src.description
+    frames = list(src)
+    assert [f.index for f in frames] == list(range(12)) and src.stats.stopped is None
+    np.testing.assert_array_equal(frames[11].right, images[23])
+    ranged = open_stereo_source(cut, start=0.15, end=0.45)
+    assert len(list(ranged)) == 3 and ranged.stats.dropped == 18
+
+
 @pytest.mark.parametrize("content, message", [
     (b"", "not an MCAP file"),
     (b"hello, this is not an mcap log at all", "not an MCAP file"),

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel, DataEnd, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
@@ -105,6 +105,8 @@ class _Log:
         if self.index is not None and not self.indexed:
             self.index_problem = "no chunk index"
         self.offset: int | None = None  # byte offset reached by the last read
+        self.data_complete = False  # linear read: the DataEnd record was reached
+        self.dropped = 0  # linear read: messages on the topics outside the time range
 
     def start_ns(self) -> int | None:
         """Log time of the first message according to the summary, if there is one."""
@@ -168,9 +170,13 @@ class _Log:
             channels: dict[int, Channel] = {}
             stream = StreamReader(f, skip_magic=False, validate_crcs=True,
                                   record_size_limit=self.size)
+            self.data_complete = False
+            self.dropped = 0
             for record in stream.records:
                 self.offset = f.tell()
-                if isinstance(record, Schema):
+                if isinstance(record, DataEnd):
+                    self.data_complete = True  # later damage is in the summary only
+                elif isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel):
                     channels[record.id] = record
@@ -180,9 +186,10 @@ class _Log:
                         raise ValueError(f"message on unknown channel {record.channel_id}")
                     if topics is not None and channel.topic not in topics:
                         continue
-                    if start_ns is not None and record.log_time < start_ns:
-                        continue
-                    if end_ns is not None and record.log_time >= end_ns:
+                    if (start_ns is not None and record.log_time < start_ns) or (
+                        end_ns is not None and record.log_time >= end_ns
+                    ):
+                        self.dropped += 1
                         continue
                     yield schemas.get(channel.schema_id), channel, record
 
@@ -368,7 +375,9 @@ class McapStereoSource(StereoSource):
         except InputError:
             raise
         except Exception as exc:  # noqa: BLE001 - damaged log: stop, report below
-            failure.append(exc)
+            if not (self.log.data_complete and not self.log.indexed):
+                failure.append(exc)
+            # else: every message was read; only the summary after DataEnd is damaged
 
     def __iter__(self) -> Iterator[StereoFrame]:
         c = self._counters
@@ -406,6 +415,8 @@ class McapStereoSource(StereoSource):
         counts = [self._topic_info[t].count for t in (self.left_topic, self.right_topic)]
         if not failure and None not in counts:
             c.dropped = sum(counts) - self._in_range
+        elif not self.log.indexed:
+            c.dropped = self.log.dropped
         if failure:
             exc = failure[0]
             reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
