@@ -151,12 +151,13 @@ class KernelSource:
 
 
 def build_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
-                 trig: bool = False) -> KernelSource:
+                 trig: bool = False, motor: bool = False) -> KernelSource:
     """Straight-line source computing, for one or a batch of configurations,
 
     outputs ``T`` (16, row-major 4x4 base -> end effector), ``p`` (3), ``d`` (3), then with
     ``jacobian`` the 6 x n pose Jacobian row-major (rows dp, dd), then with ``lines`` the
-    current joint lines (eq. 20) as ``n'_j`` (3) and ``a'_j`` (3) per joint.
+    current joint lines (eq. 20) as ``n'_j`` (3) and ``a'_j`` (3) per joint, then with
+    ``motor`` the chain motor ``M(q)`` as its dual-quaternion parts ``r`` (4), ``p`` (4).
 
     With ``trig`` the arguments are the joint values ``q{j}`` and the kernel takes the cosines
     and sines itself (the single-configuration path); otherwise see :func:`kernel_args`.
@@ -218,6 +219,8 @@ def build_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
     if lines:
         for n_cur, a_cur in axes:
             outputs += list(n_cur) + list(a_cur)
+    if motor:
+        outputs += list(P[0]) + list(P[1])
     src = e.source("kernel", args, outputs)
     return KernelSource(src, args, len(outputs), src.count("\n") - 2)
 
@@ -233,13 +236,14 @@ class Kernel:
     revolute: tuple[bool, ...]
 
 
-def get_kernel(model: RobotModel, jacobian: bool, lines: bool = False) -> Kernel:
+def get_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
+               motor: bool = False) -> Kernel:
     """The compiled kernel of ``model`` (generated once per model and kind, then cached)."""
-    key = ("kernel", jacobian, lines)
+    key = ("kernel", jacobian, lines, motor)
     k = model._cache.get(key)
     if k is None:
-        src = build_kernel(model, jacobian, lines)
-        src_q = build_kernel(model, jacobian, lines, trig=True)
+        src = build_kernel(model, jacobian, lines, motor=motor)
+        src_q = build_kernel(model, jacobian, lines, trig=True, motor=motor)
         scalar = compile_function(src_q.source, "kernel", {"cos": math.cos, "sin": math.sin})
         batch = compile_function(src.source, "kernel", {"cos": np.cos, "sin": np.sin})
         k = Kernel(scalar, batch, src, tuple(j.type == "revolute" for j in model.joints))
