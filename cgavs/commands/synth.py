@@ -39,3 +39,44 @@ def rig_cmd(output: str, seed: int, width: int, height: int, quiet: bool) -> Non
     calib = read_calibration(output)
     summary(f"wrote {output}: {width}x{height} rig, fx {calib.left.fx:.1f}/{calib.right.fx:.1f} px, "
             f"baseline {calib.baseline * 100:.1f} cm", quiet)
+
+
+@synth.command("scenes")
+@click.argument("out_dir", type=click.Path(file_okay=False))
+@click.option("--rig", "rig", required=True, type=click.Path(dir_okay=False),
+              help="Rig calibration YAML (e.g. from 'cgavs synth rig').")
+@click.option("--count", type=click.IntRange(1), default=20, show_default=True, help="Stereo frames.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--mcap", is_flag=True, help="Also write OUT_DIR/scenes.mcap (ROS 2 images).")
+@click.option("--format", "fmt", type=click.Choice(["png", "jpg"]), default="png", show_default=True,
+              help="Image file format.")
+@click.option("--fps", type=float, default=10.0, show_default=True, help="Frame rate of the stamps.")
+@click.option("--occlusion", type=click.FloatRange(0, 1), default=0.3, show_default=True,
+              help="Probability of a distractor in front of the object.")
+@quiet_option
+def scenes_cmd(out_dir: str, rig: str, count: int, seed: int, mcap: bool, fmt: str, fps: float,
+               occlusion: float, quiet: bool) -> None:
+    """Render stereo frames of a coloured symmetric object with exact truth into OUT_DIR.
+
+    Writes OUT_DIR/left/NNNN.png, OUT_DIR/right/NNNN.png, OUT_DIR/truth.json (one object
+    per frame: axis_point, axis_dir, mass_centre, colour, hue, left_line, right_line, ...)
+    and OUT_DIR/rig.yaml; with --mcap also OUT_DIR/scenes.mcap.
+
+    \b
+    Example:
+      cgavs synth scenes scenes/ --rig rig.yaml --count 20 --seed 3 --mcap
+    """
+    import time
+
+    from cgavs.commands._common import progress
+    from cgavs.pipelines.synth import synth_scenes
+
+    t0 = time.perf_counter()
+    truth = synth_scenes(out_dir, rig, count=count, seed=seed, mcap=mcap, fmt=fmt, fps=fps,
+                         occlusion_prob=occlusion,
+                         progress=lambda it: progress(it, total=count, desc="render", unit="pair",
+                                                      quiet=quiet))
+    dt = time.perf_counter() - t0
+    occluded = sum(1 for r in truth if min(r["left_visible"], r["right_visible"]) < 0.97)
+    summary(f"wrote {out_dir}: {len(truth)} stereo frames ({occluded} partly occluded), "
+            f"{len(truth) / dt:.1f} pairs/s" + (", scenes.mcap" if mcap else ""), quiet)

@@ -1,12 +1,40 @@
-"""``cgavs synth`` pipelines: rig, calibration board views and symmetric-object scenes, to files."""
+"""``cgavs synth`` pipelines: rig, calibration board views and symmetric-object scenes, to files.
+
+Scenes folder layout::
+
+    OUT_DIR/left/0000.png ...      (or .jpg with fmt="jpg")
+    OUT_DIR/right/0000.png ...
+    OUT_DIR/truth.json             list, one object per frame (see cgavs.synth.scene)
+    OUT_DIR/rig.yaml               the rig the frames were rendered with
+    OUT_DIR/scenes.mcap            with mcap=True: left raw Image, right JPEG CompressedImage
+
+Frame ``i`` uses the random stream ``default_rng([seed, i])`` only, so a frame does not
+depend on the count and the same seed gives the same bytes. In the MCAP log frame ``i`` has
+left stamp ``t0 + i / fps`` and right stamp a few milliseconds later (1-6 ms, seeded); the
+right image of one frame (the middle one) is left out (``mcap_dropped`` in its truth).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 
-from cgavs.io.calibration import write_calibration
+import cv2
+import numpy as np
+
+from cgavs.errors import InputError
+from cgavs.io.atomic import atomic_dir
+from cgavs.io.calibration import StereoCalibration, read_calibration, write_calibration
+from cgavs.synth.render import NoiseBank
 from cgavs.synth.rig import random_rig
+from cgavs.synth.scene import random_scene, render_scene, rig_cameras, scene_truth, view_visibility
+
+MCAP_T0_NS = 1_700_000_000_000_000_000
+LEFT_TOPIC = "/stereo/left/image_raw"
+RIGHT_TOPIC = "/stereo/right/image_raw/compressed"
 
 
 def synth_rig(output: str | os.PathLike[str], *, seed: int = 0, width: int = 640,
@@ -14,3 +42,67 @@ def synth_rig(output: str | os.PathLike[str], *, seed: int = 0, width: int = 640
     """Write a random plausible rig (calibration YAML) to ``output``."""
     write_calibration(output, random_rig(seed, width, height))
     return Path(output)
+
+
+def encode_image(image: np.ndarray, fmt: str) -> bytes:
+    """PNG (compression 3) or JPEG (quality 92) bytes of a BGR image."""
+    if fmt == "png":
+        ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    elif fmt in ("jpg", "jpeg"):
+        ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 92])
+    else:
+        raise ValueError(f"unknown image format {fmt!r}")
+    if not ok:
+        raise ValueError(f"could not encode the image as {fmt}")
+    return buf.tobytes()
+
+
+def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | StereoCalibration,
+                 *, count: int = 20, seed: int = 0, mcap: bool = False, fmt: str = "png",
+                 fps: float = 10.0, occlusion_prob: float = 0.3,
+                 progress: Callable | None = None) -> list[dict]:
+    """Render ``count`` stereo frames into ``out_dir`` (atomically); returns the truth list."""
+    calib = rig if isinstance(rig, StereoCalibration) else read_calibration(rig)
+    if count < 1:
+        raise InputError(None, f"--count must be at least 1, got {count}")
+    cams = rig_cameras(calib)
+    noise = NoiseBank(calib.image_size, seed)
+    ext = "jpg" if fmt in ("jpg", "jpeg") else "png"
+    dropped = count // 2 if (mcap and count >= 3) else None
+    truth: list[dict] = []
+    frames = range(count) if progress is None else progress(range(count))
+    with atomic_dir(out_dir) as tmp, contextlib.ExitStack() as stack:
+        (tmp / "left").mkdir()
+        (tmp / "right").mkdir()
+        if mcap:
+            from cgavs.io.mcap_write import open_image_mcap
+
+            writer = stack.enter_context(open_image_mcap(tmp / "scenes.mcap"))
+            writer.add_metadata("cgavs.synth", {"seed": str(seed), "count": str(count),
+                                                "left_topic": LEFT_TOPIC, "right_topic": RIGHT_TOPIC})
+        for i in frames:
+            rng = np.random.default_rng([int(seed), int(i)])
+            scene = random_scene(calib, cams, rng, occlusion_prob)
+            left, right = render_scene(scene, cams, noise)
+            name = f"{i:04d}.{ext}"
+            (tmp / "left" / name).write_bytes(encode_image(left.image, ext))
+            (tmp / "right" / name).write_bytes(encode_image(right.image, ext))
+            rec = {"frame": i, "stamp": i / fps, "left_image": f"left/{name}",
+                   "right_image": f"right/{name}"}
+            rec.update(scene_truth(scene, cams))
+            rec["left_visible"] = view_visibility(left)
+            rec["right_visible"] = view_visibility(right)
+            if mcap:
+                t_left = MCAP_T0_NS + int(round(i * 1e9 / fps))
+                t_right = t_left + int(rng.integers(1_000_000, 6_000_000))
+                writer.write_raw(LEFT_TOPIC, t_left, left.image, "left_camera")
+                if i != dropped:
+                    writer.write_compressed(RIGHT_TOPIC, t_right, right.image, "right_camera")
+                rec["mcap_left_stamp"] = t_left / 1e9
+                rec["mcap_right_stamp"] = t_right / 1e9
+                rec["mcap_dropped"] = i == dropped
+            truth.append(rec)
+        stack.close()
+        (tmp / "truth.json").write_text(json.dumps(truth, indent=1) + "\n", encoding="utf-8")
+        write_calibration(tmp / "rig.yaml", calib)
+    return truth

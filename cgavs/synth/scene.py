@@ -1,0 +1,315 @@
+"""Random stereo scenes of one coloured reflectionally symmetric object, with exact truth.
+
+The object (body 0) is a solid of revolution (bottle, cup, cone, vase) or a mirror-symmetric
+prism, placed with its volume centroid ``c`` 0.5-0.8 m in front of the rig and its axis
+``a`` (object ``z``, base -> top) tilted from the image "up" ``(0, -1, 0)`` by a roll about
+the optical axis and a pitch towards/away from the camera. A prism is a thick plate whose
+cross-section is a convex polygon symmetric about its mirror line (object ``y`` = the axis);
+its mirror plane contains the axis and the plate normal, and is turned to contain the rig's
+mid point ``m`` (plate normal = ``m - c`` made perpendicular to ``a``), so both cameras see
+it nearly face on (exactly symmetric images only for a camera in that plane; the truth line
+is always the projection of the 3D axis). Around it:
+distractor spheres, boxes and cylinders of hues at least 40 OpenCV-H units away, sometimes
+one in front of the object (partial occlusion), and a tilted background wall carrying a
+cluttered, mostly unsaturated texture.
+
+Truth (``scene_truth``): ``axis_point`` (= the centroid, a point of the axis), unit
+``axis_dir``, ``mass_centre``, ``axis_ends`` (base and top centre), ``axis_length``, and per
+camera ``*_line = [theta, r]`` (projected axis in undistorted pixels, ARCHITECTURE.md
+convention) and ``*_segment`` (the projected ends, undistorted pixels).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from cgavs.io.calibration import StereoCalibration
+from cgavs.synth.geometry import ViewCamera, line_through, make_view_camera, project, rotation_from_z
+from cgavs.synth.render import (
+    Background,
+    Body,
+    Effects,
+    Lighting,
+    Material,
+    NoiseBank,
+    RenderedView,
+    render_view,
+)
+from cgavs.synth.shapes import Prism, Revolution, Sphere
+
+#: colour name -> OpenCV hue (0..179)
+HUES: dict[str, int] = {"red": 0, "orange": 12, "yellow": 28, "green": 60, "cyan": 90,
+                        "blue": 115, "purple": 138, "magenta": 162}
+KINDS = ("bottle", "cup", "cone", "vase", "prism")
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """The symmetric object and its truth in the left camera frame (metres)."""
+
+    kind: str
+    body: Body
+    colour: str
+    hue: int
+    mass_centre: np.ndarray
+    axis_dir: np.ndarray
+    axis_ends: np.ndarray      # (2, 3) base centre, top centre
+    axis_length: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    obj: SceneObject
+    bodies: tuple[Body, ...]     # bodies[0] is obj.body
+    background: Background
+    light: Lighting
+    effects: tuple[Effects, Effects]
+    occluder: bool
+
+
+def rig_cameras(calib: StereoCalibration, ss: int = 1) -> tuple[ViewCamera, ViewCamera]:
+    """Left and right view cameras (with their rays) of a calibration."""
+    left = make_view_camera(calib.left.K, calib.left.dist, calib.image_size, ss=ss)
+    right = make_view_camera(calib.right.K, calib.right.dist, calib.image_size, calib.R, calib.T, ss=ss)
+    return left, right
+
+
+def hsv_to_bgr(h: float, s: float, v: float) -> tuple[float, float, float]:
+    """OpenCV HSV (H 0..179, S, V 0..255) -> BGR in [0, 1]."""
+    px = np.uint8([[[int(round(h)) % 180, int(round(s)), int(round(v))]]])
+    b, g, r = cv2.cvtColor(px, cv2.COLOR_HSV2BGR)[0, 0] / 255.0
+    return float(b), float(g), float(r)
+
+
+def _hue_dist(a: float, b: float) -> float:
+    d = abs(a - b) % 180
+    return min(d, 180 - d)
+
+
+def _object_shape(kind: str, rng: np.random.Generator) -> Revolution | Prism:
+    if kind == "bottle":
+        R, H = rng.uniform(0.03, 0.045), rng.uniform(0.16, 0.24)
+        rn, s = R * rng.uniform(0.35, 0.45), rng.uniform(0.55, 0.65)
+        return Revolution((0.0, 0.03 * H, s * H, (s + 0.18) * H, H), (0.9 * R, R, R, rn, rn))
+    if kind == "cup":
+        rb, H = rng.uniform(0.025, 0.035), rng.uniform(0.08, 0.13)
+        return Revolution((0.0, H), (rb, rb * rng.uniform(1.2, 1.5)))
+    if kind == "cone":
+        R, H = rng.uniform(0.035, 0.055), rng.uniform(0.10, 0.18)
+        return Revolution((0.0, H), (R, 0.0))
+    if kind == "vase":
+        R, H = rng.uniform(0.035, 0.05), rng.uniform(0.14, 0.22)
+        return Revolution((0.0, 0.3 * H, 0.75 * H, H), (0.7 * R, R, 0.5 * R, 0.75 * R))
+    # a thick plate: polygon symmetric about x = 0 in x-y, extruded along z
+    w, hh, th = rng.uniform(0.03, 0.05), rng.uniform(0.05, 0.1), rng.uniform(0.015, 0.035)
+    style = int(rng.integers(4))
+    if style == 0:      # isosceles triangle
+        poly = ((-w, -hh), (w, -hh), (0.0, hh))
+    elif style == 1:    # trapezoid
+        w2 = w * rng.uniform(0.35, 0.7)
+        poly = ((-w, -hh), (w, -hh), (w2, hh), (-w2, hh))
+    elif style == 2:    # "house" pentagon
+        poly = ((-w, -hh), (w, -hh), (w, 0.3 * hh), (0.0, hh), (-w, 0.3 * hh))
+    else:               # elongated hexagon
+        poly = ((-0.5 * w, -hh), (0.5 * w, -hh), (w, -0.2 * hh), (0.6 * w, hh), (-0.6 * w, hh),
+                (-w, -0.2 * hh))
+    return Prism(poly, th)
+
+
+def _rot(axis: int, ang: float) -> np.ndarray:
+    c, s = np.cos(ang), np.sin(ang)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    R = np.eye(3)
+    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+    return R
+
+
+def _in_view(cams: tuple[ViewCamera, ViewCamera], pts: np.ndarray, margin: float) -> bool:
+    for cam in cams:
+        X = pts @ cam.R.T + cam.t
+        if np.any(X[:, 2] < 0.1):
+            return False
+        px = project(cam, pts, distort=False)
+        w, h = cam.size
+        if np.any(px < margin) or np.any(px[:, 0] > w - 1 - margin) or np.any(px[:, 1] > h - 1 - margin):
+            return False
+    return True
+
+
+def _place_object(rng: np.random.Generator, cams: tuple[ViewCamera, ViewCamera], mid: np.ndarray,
+                  kind: str | None = None):
+    """Shape, pose ``(R, t)``, centroid ``c``, unit axis ``a``, axis ends and length."""
+    drawn = KINDS[int(rng.integers(len(KINDS)))]
+    kind = drawn if kind is None else kind
+    shape = _object_shape(kind, rng)
+    ends_o = shape.axis_ends()
+    length = float(np.linalg.norm(ends_o[1] - ends_o[0]))
+    cen_o = shape.centroid()
+    flip = rng.random() < 0.15
+    for attempt in range(40):
+        shrink = 1.0 - attempt / 50
+        depth = rng.uniform(0.5, 0.8)
+        xn = rng.uniform(-0.2, 0.2) * shrink + mid[0] / depth
+        yn = rng.uniform(-0.14, 0.14) * shrink
+        c = depth * np.array([xn, yn, 1.0])
+        roll = rng.uniform(-50, 50) * shrink
+        pitch = rng.uniform(-35, 35)
+        a = _rot(2, np.deg2rad(roll)) @ _rot(0, np.deg2rad(pitch)) @ np.array([0.0, -1.0, 0.0])
+        a = -a if flip else a
+        if isinstance(shape, Prism):
+            # object y = a (mirror line), object z = the plate normal, in the plane of a and m - c
+            towards = (mid - c) - a * (a @ (mid - c))
+            towards /= np.linalg.norm(towards)
+            R = np.stack([np.cross(a, towards), a, towards], axis=1)
+        else:
+            R = rotation_from_z(a, rng.normal(size=3))
+        t = c - R @ cen_o
+        ends = ends_o @ R.T + t
+        _, rad = shape.bounding_sphere()
+        if _in_view(cams, np.vstack([ends, c]), margin=0.25 * rad * cams[0].K[0, 0] / depth + 8):
+            break
+    return kind, shape, R, t, c, a, ends, length
+
+
+def _background_texture(rng: np.random.Generator, avoid: float, hues: list[int]) -> np.ndarray:
+    n = 256
+    base = np.array(hsv_to_bgr(rng.uniform(0, 180), rng.uniform(0, 40), rng.uniform(110, 200)))
+    tex = np.empty((n, n, 3), np.uint8)
+    tex[:] = np.round(base * 255).astype(np.uint8)
+    for _ in range(int(rng.integers(30, 50))):
+        h = rng.uniform(0, 180)
+        s = rng.uniform(0, 60)
+        if rng.random() < 0.12 and hues:
+            h, s = float(hues[int(rng.integers(len(hues)))]), rng.uniform(120, 230)
+        if _hue_dist(h, avoid) < 35 and s > 60:
+            s = 40
+        col = tuple(int(round(255 * v)) for v in hsv_to_bgr(h, s, rng.uniform(50, 235)))
+        x, y = (int(v) for v in rng.integers(0, n, 2))
+        k = int(rng.integers(4))
+        if k == 0:
+            w, hh = (int(v) for v in rng.integers(5, 60, 2))
+            cv2.rectangle(tex, (x, y), (x + w, y + hh), col, -1)
+        elif k == 1:
+            cv2.circle(tex, (x, y), int(rng.integers(3, 30)), col, -1, cv2.LINE_AA)
+        elif k == 2:
+            x2, y2 = (int(v) for v in rng.integers(0, n, 2))
+            cv2.line(tex, (x, y), (x2, y2), col, int(rng.integers(1, 5)), cv2.LINE_AA)
+        else:
+            axes = (int(rng.integers(4, 35)), int(rng.integers(4, 35)))
+            cv2.ellipse(tex, (x, y), axes, float(rng.uniform(0, 180)), 0, 360, col, -1, cv2.LINE_AA)
+    return tex
+
+
+def _distractor(rng: np.random.Generator, hue: float, centre: np.ndarray, size: float) -> Body:
+    col = hsv_to_bgr(hue, rng.uniform(170, 255), rng.uniform(140, 230))
+    mat = Material(col, rng.uniform(0.1, 0.5), rng.uniform(10, 50))
+    k = int(rng.integers(3))
+    if k == 0:
+        shape = Sphere(size)
+        return Body(shape, np.eye(3), centre, mat)
+    R = rotation_from_z(rng.normal(size=3), rng.normal(size=3))
+    if k == 1:
+        a, b = size * rng.uniform(0.6, 1.0, 2)
+        shape = Prism(((-a, -b), (a, -b), (a, b), (-a, b)), 2 * size * rng.uniform(0.6, 1.0))
+    else:
+        shape = Revolution((0.0, 2 * size * rng.uniform(0.6, 1.0)), (size * 0.6, size * 0.6))
+    return Body(shape, R, centre - R @ shape.centroid(), mat)
+
+
+def _angular_radius(p: np.ndarray, rad: float) -> float:
+    return float(np.arcsin(min(1.0, rad / max(np.linalg.norm(p), 1e-9))))
+
+
+def _angle(p: np.ndarray, q: np.ndarray) -> float:
+    return float(np.arccos(np.clip(p @ q / np.linalg.norm(p) / np.linalg.norm(q), -1, 1)))
+
+
+def random_scene(calib: StereoCalibration, cams: tuple[ViewCamera, ViewCamera],
+                 rng: np.random.Generator, occlusion_prob: float = 0.3,
+                 kind: str | None = None) -> Scene:
+    """One random scene; all randomness comes from ``rng`` (``kind`` forces the object kind)."""
+    if kind is not None and kind not in KINDS:
+        raise ValueError(f"unknown object kind {kind!r}; expected one of {KINDS}")
+    mid = cams[1].centre_left / 2
+    kind, shape, R, t, c, a, ends, length = _place_object(rng, cams, mid, kind)
+    colour = list(HUES)[int(rng.integers(len(HUES)))]
+    hue = HUES[colour]
+    mat = Material(hsv_to_bgr(hue, rng.uniform(200, 255), rng.uniform(170, 235)),
+                   rng.uniform(0.25, 0.6), rng.uniform(15, 60))
+    body = Body(shape, R, t, mat)
+    obj = SceneObject(kind, body, colour, hue, c, a / np.linalg.norm(a), ends, length)
+    other = [h for h in HUES.values() if _hue_dist(h, hue) >= 40]
+    c_o, rad_o = shape.bounding_sphere()
+    c_b = R @ c_o + t
+    bodies: list[Body] = [body]
+    occluder = bool(rng.random() < occlusion_prob)
+    if occluder:
+        size = rng.uniform(0.018, 0.032)
+        view = c / np.linalg.norm(c)
+        u = np.cross(view, rng.normal(size=3))
+        u /= np.linalg.norm(u)
+        half_width = (max(shape.rho) if isinstance(shape, Revolution)
+                      else max(abs(p[0]) for p in shape.polygon))
+        cp = c + u * (half_width + size) * rng.uniform(0.3, 0.8)
+        cp *= (c[2] - rng.uniform(0.12, 0.25)) / c[2]
+        bodies.append(_distractor(rng, other[int(rng.integers(len(other)))], cp, size))
+    for _ in range(int(rng.integers(2, 6))):
+        for _try in range(20):
+            size = rng.uniform(0.02, 0.045)
+            depth = rng.uniform(0.4, 1.25)
+            p = depth * np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3), 1.0])
+            clear = all(
+                _angle(p - cam.centre_left, c_b - cam.centre_left)
+                > 1.1 * (_angular_radius(p - cam.centre_left, size * 1.8)
+                         + _angular_radius(c_b - cam.centre_left, rad_o))
+                for cam in cams)
+            if clear:
+                bodies.append(_distractor(rng, other[int(rng.integers(len(other)))], p, size))
+                break
+    dist_bg = rng.uniform(1.3, 2.2)
+    Rb = _rot(0, np.deg2rad(rng.uniform(-15, 15))) @ _rot(1, np.deg2rad(rng.uniform(-15, 15)))
+    bg = Background(origin=np.array([0.0, 0.0, dist_bg]), e1=Rb[:, 0], e2=Rb[:, 1],
+                    texture=_background_texture(rng, hue, other), texel_size=rng.uniform(0.006, 0.01))
+    ldir = np.array([rng.uniform(-0.8, 0.8), rng.uniform(-1.2, -0.3), rng.uniform(-1.0, -0.3)])
+    light = Lighting(ldir / np.linalg.norm(ldir), rng.uniform(0.25, 0.4), rng.uniform(0.55, 0.8),
+                     (rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)), rng.uniform(0.0, 0.25))
+    fx = tuple(Effects(rng.uniform(0.5, 1.1), rng.uniform(1.5, 3.5), int(rng.integers(2**31 - 1)))
+               for _ in range(2))
+    return Scene(obj, tuple(bodies), bg, light, fx, occluder)  # type: ignore[arg-type]
+
+
+def render_scene(scene: Scene, cams: tuple[ViewCamera, ViewCamera],
+                 noise: NoiseBank | None = None) -> tuple[RenderedView, RenderedView]:
+    """Render the left and right views of ``scene``."""
+    return tuple(render_view(cam, scene.bodies, scene.background, scene.light, fx, noise)  # type: ignore[return-value]
+                 for cam, fx in zip(cams, scene.effects, strict=True))
+
+
+def scene_truth(scene: Scene, cams: tuple[ViewCamera, ViewCamera]) -> dict:
+    """The truth record of ``scene`` (JSON-ready; see the module docstring)."""
+    o = scene.obj
+    rec: dict = {
+        "kind": o.kind,
+        "axis_point": [float(v) for v in o.mass_centre],
+        "axis_dir": [float(v) for v in o.axis_dir],
+        "mass_centre": [float(v) for v in o.mass_centre],
+        "axis_ends": [[float(v) for v in p] for p in o.axis_ends],
+        "axis_length": o.axis_length,
+        "colour": o.colour,
+        "hue": int(o.hue),
+        "occluder": scene.occluder,
+    }
+    for side, cam in zip(("left", "right"), cams, strict=True):
+        seg = project(cam, o.axis_ends, distort=False)
+        rec[f"{side}_line"] = list(line_through(seg[0], seg[1], cam.size))
+        rec[f"{side}_segment"] = [[float(v) for v in p] for p in seg]
+    return rec
+
+
+def view_visibility(view: RenderedView) -> float:
+    """Fraction of the object's unoccluded pixels that are visible (1 = no occlusion)."""
+    full = int(view.object_full.sum())
+    return float(view.object_mask.sum()) / full if full else 0.0
