@@ -27,7 +27,7 @@ def same_r(theta: float, r: float, truth_theta: float) -> float:
     return r if abs(angle_err(theta, truth_theta)) < 45 and abs(theta - truth_theta) < math.pi / 2 else -r
 
 
-@pytest.mark.parametrize("kind", ["bottle", "ellipse", "kite"])
+@pytest.mark.parametrize("kind", ["bottle", "egg", "kite"])
 def test_line_and_centre_many_angles(kind: str) -> None:
     errs, rerrs = [], []
     for i, th in enumerate(np.linspace(-0.02, 2 * math.pi, 25)):

@@ -22,9 +22,10 @@ SS = 4
 def profile(kind: str, n: int = 400, size: float = 1.0) -> np.ndarray:
     """Closed outline ``(m, 2)`` in object coordinates ``(u, s)``: ``u`` across the axis, ``s``
     along it, symmetric under ``u -> -u``; scale ``size`` (about the half length in pixels/100)."""
-    if kind == "ellipse":
+    if kind in ("ellipse", "egg"):  # the egg has one mirror axis, the ellipse two
         t = np.linspace(0, 2 * np.pi, 2 * n, endpoint=False)
-        pts = np.stack([60 * np.sin(t), 100 * np.cos(t)], 1)
+        bulge = 1 + 0.25 * np.cos(t) if kind == "egg" else 1.0
+        pts = np.stack([60 * np.sin(t) * bulge, 100 * np.cos(t)], 1)
     elif kind == "bottle":
         s = np.linspace(-110, 110, n)
         neck = 0.5 * (1 + np.tanh((s - 35) / 12))

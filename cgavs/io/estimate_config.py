@@ -69,6 +69,7 @@ _SYM_DOC = {
     "coarse_r_step": "r bin of the coarse pass (pixels)",
     "coarse_max_points": "pixels used by the coarse pass (uniform subsample)",
     "coarse_candidates": "coarse peaks refined by a fine pass",
+    "coarse_keep_ratio": "a further coarse peak is refined only if it has this fraction of the best",
     "fine_window_deg": "half width of each fine pass around a coarse peak (degrees)",
     "refine": "none | midpoints (fit the line to the midpoints of the winning pairs)",
     "min_score": "a peak with a lower normalised score gives status no_symmetry",
@@ -97,6 +98,8 @@ SCHEMA: dict[str, Any] = {
         "min_area_px": Field(int, 200, _positive, doc="smallest component accepted (pixels)"),
         "component": Field(str, "nearest", _one_of("largest", "nearest"),
                            doc="largest, or nearest to the previous frame's centre"),
+        "coarse_first": Field(bool, True, None,
+                              doc="find the object at half resolution, then segment its box"),
     },
     "edges": {
         "method": Field(str, _EDGE.method, _one_of("canny", "sobel"), doc="edge operator"),
@@ -130,6 +133,7 @@ class SegmentationParams:
     close_px: int = 5
     min_area_px: int = 200
     component: str = "nearest"
+    coarse_first: bool = True
 
 
 @dataclass(frozen=True)
@@ -221,7 +225,8 @@ def load_estimate_config(path: str | os.PathLike[str] | None,
     return EstimateParams(
         segmentation=SegmentationParams(hsv_lower=lower, hsv_upper=upper, color=color,
                                         open_px=seg["open_px"], close_px=seg["close_px"],
-                                        min_area_px=seg["min_area_px"], component=seg["component"]),
+                                        min_area_px=seg["min_area_px"], component=seg["component"],
+                                        coarse_first=seg["coarse_first"]),
         edges=EdgeParams(**cfg["edges"]),
         symmetry=SymmetryParams(**sym),
         tracking=TrackingParams(**cfg["tracking"]),

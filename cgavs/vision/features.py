@@ -26,7 +26,7 @@ import numpy as np
 
 from cgavs.vision.edges import edge_pixels
 from cgavs.vision.lens import get_lut
-from cgavs.vision.segmentation import clean_mask, hsv_mask, mass_centre, select_component
+from cgavs.vision.segmentation import mass_centre, segment
 from cgavs.vision.symmetry import detect_symmetry
 
 if TYPE_CHECKING:  # the core does not import io at run time (layers point down)
@@ -88,12 +88,11 @@ def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateP
     h, w = image.shape[:2]
     seg = params.segmentation
     lut = get_lut(camera.K, camera.dist, (h, w))
-    mask = hsv_mask(image, seg.hsv_lower, seg.hsv_upper)
-    mask = clean_mask(mask, seg.open_px, seg.close_px)
     near = None
     if prior is not None and prior.cx is not None and prior.cy is not None and seg.component == "nearest":
         near = (prior.cx, prior.cy)
-    comp = select_component(mask, seg.min_area_px, near, lut)
+    comp = segment(image, seg.hsv_lower, seg.hsv_upper, seg.open_px, seg.close_px, seg.min_area_px,
+                   near, lut, coarse_first=seg.coarse_first)
     if comp is None:
         return ImageFeatures(status="no_object")
     cx, cy = mass_centre(comp, lut)

@@ -131,3 +131,71 @@ def mass_centre(comp: Component, lut: UndistortLUT | None) -> tuple[float, float
     jac = lut.jac[y:y + h, x:x + w][sel]
     s = float(jac.sum())
     return float(ux @ jac) / s, float(uy @ jac) / s
+
+
+def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None,
+               lut: UndistortLUT | None, offset: tuple[int, int] = (0, 0), scale: float = 1.0
+               ) -> tuple[int, np.ndarray, np.ndarray] | None:
+    """Label ``mask`` and pick a component (largest, or centroid nearest ``near``); returns
+    ``(label, labels, stats)`` or None. Centroids are mapped to full-resolution raw pixels by
+    ``(c + offset) * scale`` before the distance test."""
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n <= 1:
+        return None
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    ok = np.flatnonzero(areas * scale * scale >= min_area)
+    if ok.size == 0:
+        return None
+    if near is None or ok.size == 1:
+        pick = ok[np.argmax(areas[ok])]
+    else:
+        c = (cents[1:][ok] + np.asarray(offset, float)) * scale + (scale - 1) / 2
+        if lut is not None:
+            c = lut.undistort_points(c)
+        pick = ok[np.argmin((c[:, 0] - near[0]) ** 2 + (c[:, 1] - near[1]) ** 2)]
+    return int(pick) + 1, labels, stats
+
+
+def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: int, min_area: int,
+            near: tuple[float, float] | None = None, lut: UndistortLUT | None = None,
+            coarse_first: bool = True) -> Component | None:
+    """HSV mask, clean-up and component selection (see :func:`select_component`).
+
+    With ``coarse_first`` the component is first chosen on a half-resolution copy (every second
+    pixel), then the mask, clean-up and labelling are redone at full resolution only inside that
+    component's box (grown by a margin), where the full-resolution component that covers most of
+    the coarse one is kept. Same result as the full-resolution path for objects a few pixels
+    wide, at a fraction of the cost."""
+    if not coarse_first:
+        mask = clean_mask(hsv_mask(image, lower, upper), open_px, close_px)
+        return select_component(mask, min_area, near, lut)
+    h, w = image.shape[:2]
+    small = image[::2, ::2]
+    ms = clean_mask(hsv_mask(np.ascontiguousarray(small), lower, upper), max(open_px // 2, 0),
+                    max(close_px // 2, 0))
+    got = _select_in(ms, min_area, near, lut, scale=2.0)
+    if got is None:
+        return None
+    lab, labels_s, stats_s = got
+    sx, sy, sw, sh = (int(v) for v in stats_s[lab, :4])
+    margin = 4 + max(open_px, close_px)
+    x0, y0 = max(2 * sx - margin, 0), max(2 * sy - margin, 0)
+    x1, y1 = min(2 * (sx + sw) + margin, w), min(2 * (sy + sh) + margin, h)
+    mask = clean_mask(hsv_mask(image[y0:y1, x0:x1], lower, upper), open_px, close_px)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n <= 1:
+        return None
+    # full-resolution labels under the coarse component's pixels (at even coordinates)
+    coarse = labels_s[(y0 + 1) // 2:(y1 + 1) // 2, (x0 + 1) // 2:(x1 + 1) // 2] == lab
+    ys, xs = np.nonzero(coarse)
+    yy = 2 * (ys + (y0 + 1) // 2) - y0
+    xx = 2 * (xs + (x0 + 1) // 2) - x0
+    inside = (yy < labels.shape[0]) & (xx < labels.shape[1])
+    votes = np.bincount(labels[yy[inside], xx[inside]], minlength=n)
+    votes[0] = 0
+    pick = int(np.argmax(votes))
+    if votes[pick] == 0 or stats[pick, cv2.CC_STAT_AREA] < min_area:
+        return None
+    bx, by, bw, bh, area = (int(v) for v in stats[pick])
+    roi = labels[by:by + bh, bx:bx + bw] == pick
+    return Component(bbox=(bx + x0, by + y0, bw, bh), area=area, roi_mask=roi.astype(np.uint8) * 255)

@@ -66,19 +66,20 @@ class SymmetryParams:
 
     theta_step_deg: float = 0.5
     r_step: float = 1.0
-    row_width: float = 2.0
+    row_width: float = 1.0
     min_pair_dist: float = 5.0
     max_pair_dist: float = 1000.0
     gradient_power: float = 1.0
     min_edge_angle_deg: float = 20.0
     blur_sigma: float = 1.0
     max_points: int = 5000
-    coarse_theta_step_deg: float = 2.0
+    coarse_theta_step_deg: float = 3.0
     coarse_row_width: float = 4.0
     coarse_r_step: float = 2.0
     coarse_max_points: int = 400
     coarse_candidates: int = 2
-    fine_window_deg: float = 3.0
+    coarse_keep_ratio: float = 0.6
+    fine_window_deg: float = 2.0
     refine: str = "midpoints"
     min_score: float = 0.05
 
@@ -128,15 +129,30 @@ def r_bins(r_max: float, r_step: float) -> int:
     return 2 * int(math.ceil(r_max / r_step)) + 1
 
 
+def _hash(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """A 64-bit mix (splitmix64 finaliser) of the float32 bit patterns of ``(X, Y)``: a
+    pseudo-random but position-determined number per pixel."""
+    xb = np.ascontiguousarray(X, dtype=np.float32).view(np.uint32).astype(np.uint64)
+    yb = np.ascontiguousarray(Y, dtype=np.float32).view(np.uint32).astype(np.uint64)
+    z = (xb << np.uint64(32)) | yb
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
 def subsample(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, max_points: int
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-    """At most ``max_points`` pixels, a uniform stride over the pixels sorted by position
-    (so the subset does not depend on the input order). Returns ``(X, Y, psi, subsampled)``."""
+    """At most ``max_points`` pixels: those with the smallest position hashes (:func:`_hash`).
+
+    A uniform random-like subset (every pixel equally likely, no preference for a side or a
+    direction, unlike a stride over raster order) that depends only on the pixels' positions,
+    not on their order. Returns ``(X, Y, psi, subsampled)``."""
     n = X.size
     if n <= max_points:
         return X, Y, psi, False
-    order = np.lexsort((X, Y))
-    pick = order[(np.arange(max_points) * n) // max_points]
+    h = _hash(X, Y)
+    pick = np.argpartition(h, max_points - 1)[:max_points]
+    pick.sort()
     return X[pick], Y[pick], psi[pick], True
 
 
@@ -145,34 +161,26 @@ def _pairs_in_rows(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_
     """Index pairs ``i < j`` of the sorted keys in the same row (key bits above ``shift_g``) with
     ``dmin_q <= a_j - a_i <= dmax_q`` (``a``: the bits between ``b_psi`` and ``shift_g``).
 
-    Offsets ``o = 1, 2, ...`` within a row: the candidates ``t`` whose partner ``t + o`` is still
-    in the row and not yet beyond ``dmax_q`` (rows are sorted by ``a``, so once beyond, always
-    beyond) shrink with ``o``; the loop runs as many times as the longest row has pixels within
-    ``dmax`` of each other, each step a vectorised pass over the remaining candidates."""
-    g = srt >> shift_g
-    av = (srt >> b_psi) & mask_a
+    Without loops: a row of ``L`` keys starting at ``s`` gives its element of rank ``q`` the
+    ``L - 1 - q`` partners after it; ``np.repeat`` over those counts lists every pair of every
+    row once (``i``), and ``j = i + 1 + (position within i's run)``. The distance test is applied
+    to the listed pairs, so nothing depends on the order of the pixels within a row."""
     m = srt.size
     if m < 2:
         e = np.empty(0, np.int64)
         return e, e
-    same = g[1:] == g[:-1]
-    d = av[1:] - av[:-1]
-    within = same & (d <= dmax_q)
-    ii = [np.flatnonzero(within & (d >= dmin_q))]
-    jj = [ii[0] + 1]
-    cand = np.flatnonzero(within)
-    o = 2
-    while cand.size:
-        cand = cand[cand < m - o]
-        p = cand + o
-        d = av[p] - av[cand]
-        within = (g[p] == g[cand]) & (d <= dmax_q)
-        good = cand[within & (d >= dmin_q)]
-        ii.append(good)
-        jj.append(good + o)
-        cand = cand[within]
-        o += 1
-    return np.concatenate(ii), np.concatenate(jj)
+    g = srt >> shift_g
+    av = (srt >> b_psi) & mask_a
+    starts = np.concatenate([[0], np.flatnonzero(g[1:] != g[:-1]) + 1])
+    lengths = np.diff(np.concatenate([starts, [m]]))
+    idx = np.arange(m)
+    cnt = np.repeat(lengths + starts - 1, lengths) - idx  # partners after each element
+    tot = int(cnt.sum())
+    i = np.repeat(idx, cnt)
+    j = np.arange(1, tot + 1) - np.repeat(np.cumsum(cnt) - cnt - idx, cnt)
+    d = av[j] - av[i]
+    ok = (d >= dmin_q) & (d <= dmax_q)
+    return i[ok], j[ok]
 
 
 def vote(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, thetas: np.ndarray, *,
@@ -373,12 +381,12 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
     ``angle_band`` (radians) of ``theta`` and whose midpoint is within ``band`` px of the current
     line are kept; the line is refitted (principal axis of the weighted midpoints) and the band
     halved, ``iterations`` times. Returns ``(theta, r, n_pairs)`` (unfolded)."""
-    tk = thetas[pairs.k]
-    dth = np.angle(np.exp(2j * (tk - theta))) / 2  # angle difference modulo pi
-    sel = np.abs(dth) <= angle_band
+    dth = np.angle(np.exp(2j * (thetas - theta))) / 2  # per bin, angle difference modulo pi
+    sel = (np.abs(dth) <= angle_band)[pairs.k]
     if not np.any(sel):
         return theta, r, 0
-    c, s = np.cos(tk[sel]), np.sin(tk[sel])
+    tk = thetas[pairs.k[sel]]
+    c, s = np.cos(tk), np.sin(tk)
     a, b, w0 = pairs.a[sel], pairs.b[sel], pairs.w[sel]
     mx = a * c - b * s
     my = a * s + b * c
@@ -428,14 +436,18 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
         cstep = math.radians(p.coarse_theta_step_deg)
         n_coarse = max(int(round(math.pi / cstep)), 1)
         cth = np.arange(n_coarse) * (math.pi / n_coarse)
-        Xc, Yc, Pc, _ = subsample(Xs, Ys, Ps, p.coarse_max_points)
+        # about one pixel per coarse row and outline crossing: spacing ~ coarse_row_width
+        n_c = min(p.coarse_max_points, max(int(n_used / max(p.coarse_row_width, 1.0)), 64))
+        Xc, Yc, Pc, _ = subsample(Xs, Ys, Ps, n_c)
         acc_c, _ = vote(Xc, Yc, Pc, cth, r_step=p.coarse_r_step, r_max=rho, row_width=p.coarse_row_width,
                         min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
                         gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg)
         pk = peaks(acc_c, p.coarse_candidates, wrap=True, sigma=p.blur_sigma)
         if not pk:
             return None
-        centres = [cth[k] + dk * (math.pi / n_coarse) for k, _, _, dk, _ in pk]
+        # a weaker coarse peak is only refined if it comes close to the best one
+        centres = [cth[k] + dk * (math.pi / n_coarse) for k, _, v, dk, _ in pk
+                   if v >= p.coarse_keep_ratio * pk[0][2]]
     # fine grids: bins on the global grid theta = i * step around each centre, merged
     idx = np.unique(np.concatenate([np.arange(-half_w, half_w + 1) + int(round(cen / step))
                                     for cen in centres]))
