@@ -414,9 +414,12 @@ def test_truncated_log_yields_what_it_can_then_reports(tmp_path):
     assert str(cut) in str(info.value) and "\n" not in str(info.value)
 
 
-def test_flipped_byte_in_chunk_is_detected_by_crc(tmp_path):
+@pytest.mark.parametrize("indexed", [True, False], ids=["indexed", "linear"])
+def test_flipped_byte_in_chunk_is_detected_by_crc(tmp_path, indexed):
     log, images = _truth_log(tmp_path, compression=CompressionType.NONE)
     data = bytearray(log.read_bytes())
+    if not indexed:
+        data = data[:-40]  # no footer: the linear reader must check the CRCs too
     target = images[10]  # left image of pair 5: flip a byte inside its PNG data
     ok, buf = cv2.imencode(".png", target)
     at = bytes(data).index(buf.tobytes()[40:80]) + 10
@@ -424,13 +427,16 @@ def test_flipped_byte_in_chunk_is_detected_by_crc(tmp_path):
     bad = tmp_path / "flip.mcap"
     bad.write_bytes(bytes(data))
     frames = []
+    source = open_stereo_source(bad)
+    assert ("linear read" in source.description) != indexed
     with pytest.raises(SourceTruncated, match="CRC|crc") as info:
-        for frame in open_stereo_source(bad):
+        for frame in source:
             frames.append(frame)
     assert [f.index for f in frames] == [0, 1, 2, 3, 4] and info.value.pairs == 5
     # without CRC validation the damaged chunk would have been read as if it were fine
-    unchecked = [m for _s, _c, m in make_reader(bad.open("rb")).iter_messages()]
-    assert len(unchecked) == 24
+    if indexed:
+        unchecked = [m for _s, _c, m in make_reader(bad.open("rb")).iter_messages()]
+        assert len(unchecked) == 24
 
 
 def test_damage_after_data_end_loses_nothing(tmp_path):
