@@ -24,9 +24,11 @@ from cgavs.errors import CgavsError
 #: name -> "module:attribute" of every working subcommand. Add a line when a command works.
 COMMANDS: dict[str, str] = {
     "synth": "cgavs.commands.synth:synth",
+    "evaluate": "cgavs.commands.evaluate:evaluate",
     "estimate": "cgavs.commands.estimate:estimate",
     "triangulate": "cgavs.commands.triangulate:triangulate",
     "simulate": "cgavs.commands.simulate:simulate",
+    "kinematics": "cgavs.commands.kinematics:kinematics",
 }
 
 

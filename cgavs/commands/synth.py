@@ -53,9 +53,12 @@ def rig_cmd(output: str, seed: int, width: int, height: int, quiet: bool) -> Non
 @click.option("--fps", type=float, default=10.0, show_default=True, help="Frame rate of the stamps.")
 @click.option("--occlusion", type=click.FloatRange(0, 1), default=0.3, show_default=True,
               help="Probability of a distractor in front of the object.")
+@click.option("--colour", "--color", "colour", default="red", show_default=True,
+              type=click.Choice(["red", "orange", "yellow", "green", "cyan", "blue", "magenta", "random"]),
+              help="Object colour (the estimate presets), or random per frame.")
 @quiet_option
 def scenes_cmd(out_dir: str, rig: str, count: int, seed: int, mcap: bool, fmt: str, fps: float,
-               occlusion: float, quiet: bool) -> None:
+               occlusion: float, colour: str, quiet: bool) -> None:
     """Render stereo frames of a coloured symmetric object with exact truth into OUT_DIR.
 
     Writes OUT_DIR/left/NNNN.png, OUT_DIR/right/NNNN.png, OUT_DIR/truth.json (one object
@@ -73,7 +76,7 @@ def scenes_cmd(out_dir: str, rig: str, count: int, seed: int, mcap: bool, fmt: s
 
     t0 = time.perf_counter()
     truth = synth_scenes(out_dir, rig, count=count, seed=seed, mcap=mcap, fmt=fmt, fps=fps,
-                         occlusion_prob=occlusion,
+                         occlusion_prob=occlusion, colour=None if colour == "random" else colour,
                          progress=lambda it: progress(it, total=count, desc="render", unit="pair",
                                                       quiet=quiet))
     dt = time.perf_counter() - t0

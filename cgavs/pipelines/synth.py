@@ -30,7 +30,7 @@ from cgavs.io.atomic import atomic_dir
 from cgavs.io.calibration import StereoCalibration, read_calibration, write_calibration
 from cgavs.synth.render import NoiseBank
 from cgavs.synth.rig import random_rig
-from cgavs.synth.scene import random_scene, render_scene, rig_cameras, scene_truth, view_visibility
+from cgavs.synth.scene import HUES, random_scene, render_scene, rig_cameras, scene_truth, view_visibility
 
 MCAP_T0_NS = 1_700_000_000_000_000_000
 LEFT_TOPIC = "/stereo/left/image_raw"
@@ -59,12 +59,18 @@ def encode_image(image: np.ndarray, fmt: str) -> bytes:
 
 def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | StereoCalibration,
                  *, count: int = 20, seed: int = 0, mcap: bool = False, fmt: str = "png",
-                 fps: float = 10.0, occlusion_prob: float = 0.3,
+                 fps: float = 10.0, occlusion_prob: float = 0.3, colour: str | None = "red",
                  progress: Callable | None = None) -> list[dict]:
-    """Render ``count`` stereo frames into ``out_dir`` (atomically); returns the truth list."""
+    """Render ``count`` stereo frames into ``out_dir`` (atomically); returns the truth list.
+
+    ``colour`` is the object colour of every frame (a name of
+    :data:`cgavs.synth.scene.HUES`), ``None`` for a random colour per frame.
+    """
     calib = rig if isinstance(rig, StereoCalibration) else read_calibration(rig)
     if count < 1:
         raise InputError(None, f"--count must be at least 1, got {count}")
+    if colour is not None and colour not in HUES:
+        raise InputError(None, f"unknown colour {colour!r} (expected one of {', '.join(HUES)} or random)")
     cams = rig_cameras(calib)
     noise = NoiseBank(calib.image_size, seed)
     ext = "jpg" if fmt in ("jpg", "jpeg") else "png"
@@ -82,7 +88,7 @@ def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | 
                                                 "left_topic": LEFT_TOPIC, "right_topic": RIGHT_TOPIC})
         for i in frames:
             rng = np.random.default_rng([int(seed), int(i)])
-            scene = random_scene(calib, cams, rng, occlusion_prob)
+            scene = random_scene(calib, cams, rng, occlusion_prob, colour=colour)
             left, right = render_scene(scene, cams, noise)
             name = f"{i:04d}.{ext}"
             (tmp / "left" / name).write_bytes(encode_image(left.image, ext))

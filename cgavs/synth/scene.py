@@ -40,9 +40,9 @@ from cgavs.synth.render import (
 )
 from cgavs.synth.shapes import Prism, Revolution, Sphere
 
-#: colour name -> OpenCV hue (0..179)
-HUES: dict[str, int] = {"red": 0, "orange": 12, "yellow": 28, "green": 60, "cyan": 90,
-                        "blue": 115, "purple": 138, "magenta": 162}
+#: colour name -> OpenCV hue (0..179), each inside ``cgavs estimate``'s preset of that name
+HUES: dict[str, int] = {"red": 0, "orange": 17, "yellow": 30, "green": 60, "cyan": 92,
+                        "blue": 115, "magenta": 155}
 KINDS = ("bottle", "cup", "cone", "vase", "prism")
 
 
@@ -229,13 +229,20 @@ def _angle(p: np.ndarray, q: np.ndarray) -> float:
 
 def random_scene(calib: StereoCalibration, cams: tuple[ViewCamera, ViewCamera],
                  rng: np.random.Generator, occlusion_prob: float = 0.3,
-                 kind: str | None = None) -> Scene:
-    """One random scene; all randomness comes from ``rng`` (``kind`` forces the object kind)."""
+                 kind: str | None = None, colour: str | None = None) -> Scene:
+    """One random scene; all randomness comes from ``rng``.
+
+    ``kind`` forces the object kind, ``colour`` (a :data:`HUES` name) its colour; the
+    random draws are the same either way, so forcing one does not change the rest.
+    """
     if kind is not None and kind not in KINDS:
         raise ValueError(f"unknown object kind {kind!r}; expected one of {KINDS}")
+    if colour is not None and colour not in HUES:
+        raise ValueError(f"unknown colour {colour!r}; expected one of {tuple(HUES)}")
     mid = cams[1].centre_left / 2
     kind, shape, R, t, c, a, ends, length = _place_object(rng, cams, mid, kind)
-    colour = list(HUES)[int(rng.integers(len(HUES)))]
+    drawn = list(HUES)[int(rng.integers(len(HUES)))]
+    colour = drawn if colour is None else colour
     hue = HUES[colour]
     mat = Material(hsv_to_bgr(hue, rng.uniform(200, 255), rng.uniform(170, 235)),
                    rng.uniform(0.25, 0.6), rng.uniform(15, 60))
@@ -301,6 +308,7 @@ def scene_truth(scene: Scene, cams: tuple[ViewCamera, ViewCamera]) -> dict:
         "colour": o.colour,
         "hue": int(o.hue),
         "occluder": scene.occluder,
+        "image_size": [int(cams[0].size[0]), int(cams[0].size[1])],
     }
     for side, cam in zip(("left", "right"), cams, strict=True):
         seg = project(cam, o.axis_ends, distort=False)

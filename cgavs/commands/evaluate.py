@@ -1,0 +1,49 @@
+"""``cgavs evaluate``: score estimate results against synthetic ground truth."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from cgavs.commands._common import quiet_option, summary
+
+
+@click.command("evaluate")
+@click.argument("results", type=click.Path(dir_okay=False))
+@click.argument("truth", type=click.Path())
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable JSON report (with per-frame errors).")
+@click.option("--match", "match_by", type=click.Choice(["auto", "frame", "stamp"]), default="auto",
+              show_default=True, help="Pair results with truth frames by frame index or by stamp (MCAP).")
+@click.option("--allow-missing", is_flag=True,
+              help="Truth frames without a result row count as not detected instead of an error.")
+@click.option("-o", "--output", "output", default="-", show_default=True, type=click.Path(),
+              help="Report file ('-' for stdout).")
+@quiet_option
+def evaluate(results: str, truth: str, as_json: bool, match_by: str, allow_missing: bool,
+             output: str, quiet: bool) -> None:
+    """Score RESULTS (estimate CSV/JSONL) against TRUTH (truth.json or its folder).
+
+    Detection rate, success rate (axis within 10 deg and its centre within 0.2 of the
+    axis length, in 3D and per image), and for detected frames the median and 95th
+    percentile of the 2D line angle/offset errors per camera, the 3D axis angle error and
+    the distances of x_Mref from the true axis and from the true mass centre (mm).
+
+    \b
+    Example:
+      cgavs estimate sample_data/scenes --calib sample_data/rig.yaml -o refs.csv
+      cgavs evaluate refs.csv sample_data/scenes/truth.json
+    """
+    from cgavs.io.atomic import atomic_write_text
+    from cgavs.pipelines.evaluate import evaluate_files, format_table
+
+    report = evaluate_files(results, truth, match_by=match_by, allow_missing=allow_missing)
+    text = json.dumps(report, indent=1) + "\n" if as_json else format_table(report)
+    if output == "-":
+        click.echo(text, nl=False)
+    else:
+        atomic_write_text(output, text)
+    det = report["detection_rate"]
+    suc = report["success_rate"]
+    summary(f"evaluated {report['frames']} frames: detection {100 * det:.1f} %, success "
+            + ("n/a" if suc is None else f"{100 * suc:.1f} %"), quiet)

@@ -1,0 +1,289 @@
+"""``cgavs evaluate``: score estimate results (CSV/JSONL) against a ``truth.json``.
+
+Truth: the list written by ``cgavs synth scenes`` (or by hand), one object per frame with at
+least ``frame``, ``axis_point`` [3], ``axis_dir`` [3], ``mass_centre`` [3], ``left_line`` and
+``right_line`` = [theta, r] (metres, left camera frame; undistorted pixels). Optional and
+used when present: ``axis_ends`` [[3], [3]] and ``axis_length`` (3D success rule),
+``left_segment``/``right_segment`` (2D offset and success rule), ``image_size`` [w, h],
+``mcap_left_stamp`` and ``mcap_dropped`` (matching by stamp). ``TRUTH`` may be the folder
+holding ``truth.json``.
+
+Matching (``match``):
+
+* ``frame`` -- result ``frame`` == truth ``frame``. Every result frame must be in the truth
+  and appear once; the result must cover every truth frame unless ``allow_missing`` (a
+  missing frame then counts as not detected).
+* ``stamp`` -- result ``stamp`` (seconds) to the nearest truth ``mcap_left_stamp`` (else
+  ``stamp``) within half the smallest truth frame spacing; for results of an MCAP log, whose
+  frame indices skip dropped pairs. Truth frames marked ``mcap_dropped`` are not expected.
+* ``auto`` -- ``stamp`` when the truth has MCAP stamps and the result stamps are absolute
+  (> 1e6 s), else ``frame``.
+
+A frame is *detected* when its ``status`` is ``ok``. Rates are over the expected truth
+frames; the error statistics over the detected frames (see :mod:`cgavs.synth.metrics` for
+every definition). Units in the report: degrees, pixels, millimetres.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cgavs.errors import InputError
+from cgavs.synth import metrics as M
+
+TRUTH_REQUIRED = ("frame", "axis_point", "axis_dir", "mass_centre", "left_line", "right_line")
+RESULT_REQUIRED = ("frame", "stamp", "status", "left_theta", "left_r", "right_theta", "right_r",
+                   "mass_x", "mass_y", "mass_z", "axis_dx", "axis_dy", "axis_dz")
+_SHAPES = {"axis_point": (3,), "axis_dir": (3,), "mass_centre": (3,), "left_line": (2,),
+           "right_line": (2,), "axis_ends": (2, 3), "left_segment": (2, 2), "right_segment": (2, 2),
+           "image_size": (2,)}
+
+
+def load_truth(path: str | os.PathLike[str]) -> list[dict]:
+    """Read and check a truth list (see the module docstring)."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "truth.json"
+    if not p.is_file():
+        raise InputError(p, "no such truth file")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(p, f"not a JSON truth file: {exc}") from None
+    if not isinstance(data, list) or not data:
+        raise InputError(p, "expected a non-empty JSON list with one object per frame")
+    seen: set[int] = set()
+    out = []
+    for i, rec in enumerate(data):
+        if not isinstance(rec, dict):
+            raise InputError(p, f"entry {i}: expected an object")
+        missing = [k for k in TRUTH_REQUIRED if k not in rec]
+        if missing:
+            raise InputError(p, f"entry {i}: missing key(s) {', '.join(missing)}")
+        frame = rec["frame"]
+        if not isinstance(frame, int) or isinstance(frame, bool):
+            raise InputError(p, f"entry {i}: frame: expected an integer, got {frame!r}")
+        if frame in seen:
+            raise InputError(p, f"entry {i}: frame {frame} appears twice")
+        seen.add(frame)
+        for key, shape in _SHAPES.items():
+            if key in rec:
+                try:
+                    arr = np.asarray(rec[key], dtype=float)
+                except (TypeError, ValueError):
+                    raise InputError(p, f"frame {frame}: {key}: expected numbers") from None
+                if arr.shape != shape or not np.all(np.isfinite(arr)):
+                    raise InputError(p, f"frame {frame}: {key}: expected {len(shape) > 1 and 'a ' or ''}"
+                                        f"{'x'.join(map(str, shape))} finite numbers")
+        if np.linalg.norm(rec["axis_dir"]) < 1e-12:
+            raise InputError(p, f"frame {frame}: axis_dir: zero vector")
+        out.append(rec)
+    return out
+
+
+def load_results(path: str | os.PathLike[str]) -> list[dict]:
+    """Rows of an estimate results file (CSV or JSONL) via :func:`cgavs.io.results.read_results`."""
+    from cgavs.io.results import read_results
+
+    return read_results(path, required=RESULT_REQUIRED)
+
+
+def _truth_stamp(rec: dict) -> float | None:
+    v = rec.get("mcap_left_stamp", rec.get("stamp"))
+    return None if v is None else float(v)
+
+
+def match(rows: list[dict], truth: list[dict], how: str = "auto", allow_missing: bool = False,
+          results_path: Any = None) -> tuple[str, list[tuple[dict, dict | None]]]:
+    """Pair every expected truth frame with its result row (``None`` when missing)."""
+    if how == "auto":
+        stamps = [r.get("stamp") for r in rows if r.get("stamp") is not None]
+        absolute = bool(stamps) and min(stamps) > 1e6
+        how = "stamp" if absolute and all("mcap_left_stamp" in t for t in truth) else "frame"
+    by_frame = {int(t["frame"]): t for t in truth}
+    found: dict[int, dict] = {}
+    if how == "frame":
+        expected = truth
+        for r in rows:
+            f = int(r["frame"])
+            if f not in by_frame:
+                lo, hi = min(by_frame), max(by_frame)
+                raise InputError(results_path, f"frame {f} is not in the truth (truth frames {lo}..{hi},"
+                                               f" {len(truth)} frames); wrong truth file?")
+            if f in found:
+                raise InputError(results_path, f"frame {f} appears twice")
+            found[f] = r
+    elif how == "stamp":
+        expected = [t for t in truth if not t.get("mcap_dropped")]
+        ts = np.array([_truth_stamp(t) if _truth_stamp(t) is not None else np.nan for t in expected])
+        if np.isnan(ts).any():
+            raise InputError(None, "truth: matching by stamp needs 'mcap_left_stamp' or 'stamp' "
+                                   "in every frame")
+        spacing = np.diff(np.sort(ts))
+        tol = 0.5 * float(spacing.min()) if spacing.size else 0.05
+        for r in rows:
+            if r.get("stamp") is None:
+                raise InputError(results_path, f"frame {r['frame']}: no stamp to match by")
+            k = int(np.argmin(np.abs(ts - r["stamp"])))
+            if abs(ts[k] - r["stamp"]) > tol:
+                raise InputError(results_path, f"frame {r['frame']}: stamp {r['stamp']!r} matches no truth "
+                                               f"frame within {tol:.4g} s; wrong truth file?")
+            f = int(expected[k]["frame"])
+            if f in found:
+                raise InputError(results_path, f"frames {found[f]['frame']} and {r['frame']} both match "
+                                               f"truth frame {f} by stamp")
+            found[f] = r
+    else:
+        raise ValueError(f"unknown match mode {how!r}")
+    missing = [int(t["frame"]) for t in expected if int(t["frame"]) not in found]
+    if missing and not allow_missing:
+        raise InputError(results_path, f"{len(rows)} result rows but {len(expected)} truth frames "
+                                       f"(missing {', '.join(map(str, missing[:5]))}"
+                                       f"{'...' if len(missing) > 5 else ''}); wrong truth file? "
+                                       "(--allow-missing counts them as not detected)")
+    return how, [(t, found.get(int(t["frame"]))) for t in expected]
+
+
+def _arr(pairs, key, n, default=np.nan) -> np.ndarray:
+    out = np.full((len(pairs),) + n, default, float)
+    for i, (t, _r) in enumerate(pairs):
+        if key in t:
+            out[i] = t[key]
+    return out
+
+
+def _res(pairs, keys) -> np.ndarray:
+    out = np.full((len(pairs), len(keys)), np.nan)
+    for i, (_t, r) in enumerate(pairs):
+        if r is not None:
+            out[i] = [np.nan if r.get(k) is None else r[k] for k in keys]
+    return out
+
+
+def evaluate_pairs(pairs: list[tuple[dict, dict | None]]) -> dict:
+    """The report (JSON-ready) for matched ``(truth, result)`` pairs."""
+    n = len(pairs)
+    detected = np.array([r is not None and r.get("status") == "ok" for _t, r in pairs])
+    frame_rows: list[dict] = []
+    per: dict[str, np.ndarray] = {}
+    success2d: dict[str, np.ndarray] = {}
+    for side in ("left", "right"):
+        est = _res(pairs, [f"{side}_theta", f"{side}_r"])
+        tru = _arr(pairs, f"{side}_line", (2,))
+        seg = _arr(pairs, f"{side}_segment", (2, 2))
+        size = _arr(pairs, "image_size", (2,))
+        ang = M.line_angle_error_deg(est[:, 0], tru[:, 0])
+        off_r = M.line_offset_px(est[:, 0], est[:, 1], tru[:, 0], tru[:, 1])
+        c0 = (size - 1) / 2
+        mid = seg.mean(axis=1)
+        n_e = np.stack([np.cos(est[:, 0]), np.sin(est[:, 0])], -1)
+        off_seg = np.abs((n_e * (mid - c0)).sum(-1) - est[:, 1])
+        has_seg = np.isfinite(off_seg)
+        off = np.where(has_seg, off_seg, off_r)
+        seg_len = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=-1)
+        ok2 = detected & (ang <= M.SUCCESS_ANGLE_DEG) & (off <= M.SUCCESS_FRACTION * seg_len)
+        per[f"{side}_angle_deg"] = np.where(detected, ang, np.nan)
+        per[f"{side}_offset_px"] = np.where(detected, off, np.nan)
+        success2d[side] = np.where(np.isfinite(seg_len), ok2, np.nan)
+    mass = _res(pairs, ["mass_x", "mass_y", "mass_z"])
+    axis = _res(pairs, ["axis_dx", "axis_dy", "axis_dz"])
+    p_true = _arr(pairs, "axis_point", (3,))
+    d_true = _arr(pairs, "axis_dir", (3,))
+    c_true = _arr(pairs, "mass_centre", (3,))
+    ends = _arr(pairs, "axis_ends", (2, 3))
+    length = _arr(pairs, "axis_length", ())
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ang3 = M.axis_angle_error_deg(axis, d_true)
+        to_axis = M.point_line_distance(mass, p_true, d_true)
+        to_mass = np.linalg.norm(mass - c_true, axis=-1)
+        centre_off = M.point_line_distance(ends.mean(axis=1), mass, axis)
+    ok3 = detected & (ang3 <= M.SUCCESS_ANGLE_DEG) & (centre_off <= M.SUCCESS_FRACTION * length)
+    per["axis_angle_deg"] = np.where(detected, ang3, np.nan)
+    per["mass_to_axis_mm"] = np.where(detected, to_axis * 1000, np.nan)
+    per["mass_to_centre_mm"] = np.where(detected, to_mass * 1000, np.nan)
+    has_len = np.isfinite(length) & np.isfinite(ends).all(axis=(1, 2))
+    for i, (t, r) in enumerate(pairs):
+        row = {"frame": int(t["frame"]), "result_frame": None if r is None else int(r["frame"]),
+               "status": "missing" if r is None else r.get("status"), "detected": bool(detected[i]),
+               "success_3d": bool(ok3[i]) if has_len[i] else None}
+        for k, v in per.items():
+            row[k] = None if not np.isfinite(v[i]) else float(v[i])
+        frame_rows.append(row)
+
+    def rate(mask: np.ndarray, valid: np.ndarray | None = None) -> float | None:
+        if valid is not None and not valid.all():
+            return None
+        return float(np.mean(mask)) if n else None
+
+    return {
+        "frames": n,
+        "results": int(sum(r is not None for _t, r in pairs)),
+        "detected": int(detected.sum()),
+        "detection_rate": rate(detected),
+        "success_rate": rate(ok3, has_len),
+        "success_rate_left_2d": rate(np.nan_to_num(success2d["left"]) > 0,
+                                     np.isfinite(success2d["left"])),
+        "success_rate_right_2d": rate(np.nan_to_num(success2d["right"]) > 0,
+                                      np.isfinite(success2d["right"])),
+        "success_rule": (f"axis angle <= {M.SUCCESS_ANGLE_DEG:g} deg and the true axis midpoint within "
+                         f"{M.SUCCESS_FRACTION:g} x axis length of the detected axis (2D: of the "
+                         "detected line, in pixels of the projected axis length)"),
+        "metrics": {k: M.percentile_summary(v) for k, v in per.items()},
+        "per_frame": frame_rows,
+    }
+
+
+def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str], *,
+                   match_by: str = "auto", allow_missing: bool = False) -> dict:
+    """Read both files, match the frames and score (see the module docstring)."""
+    rows = load_results(results)
+    tr = load_truth(truth)
+    if not rows:
+        raise InputError(results, "no result rows")
+    how, pairs = match(rows, tr, match_by, allow_missing, results)
+    report = evaluate_pairs(pairs)
+    report["matched_by"] = how
+    report["results_file"] = str(results)
+    report["truth_file"] = str(truth)
+    return report
+
+
+_LABELS = {
+    "left_angle_deg": "left line angle (deg)",
+    "left_offset_px": "left line offset (px)",
+    "right_angle_deg": "right line angle (deg)",
+    "right_offset_px": "right line offset (px)",
+    "axis_angle_deg": "3D axis angle (deg)",
+    "mass_to_axis_mm": "x_Mref to true axis (mm)",
+    "mass_to_centre_mm": "x_Mref to mass centre (mm)",
+}
+
+
+def format_table(report: dict) -> str:
+    """The human-readable report."""
+
+    def pct(v: float | None) -> str:
+        return "n/a" if v is None else f"{100 * v:5.1f} %"
+
+    def num(v: float | None) -> str:
+        return "-" if v is None else f"{v:.3f}"
+
+    lines = [
+        f"frames      {report['frames']} truth, {report['results']} results (matched by "
+        f"{report.get('matched_by', 'frame')})",
+        f"detection   {pct(report['detection_rate'])}  ({report['detected']}/{report['frames']})",
+        f"success 3D  {pct(report['success_rate'])}   2D left {pct(report['success_rate_left_2d'])}"
+        f"   right {pct(report['success_rate_right_2d'])}",
+        f"            ({report['success_rule']})",
+        "",
+        f"{'metric (detected frames)':30s} {'n':>4s} {'median':>10s} {'p95':>10s}",
+    ]
+    for key, label in _LABELS.items():
+        m = report["metrics"][key]
+        lines.append(f"{label:30s} {m['n']:4d} {num(m['median']):>10s} {num(m['p95']):>10s}")
+    return "\n".join(lines) + "\n"
