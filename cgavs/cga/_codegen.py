@@ -165,11 +165,17 @@ def _num(c: Fraction) -> str:
 
 
 def _poly_expr(p: Poly) -> str:
+    """Sum of terms; a common absolute coefficient is factored out (``2.0 * (a - b)``)."""
     if not p:
         return "0.0"
+    mags = {abs(c) for c in p.values()}
+    common = mags.pop() if len(mags) == 1 else Fraction(1)
+    if any(not m for m in p):  # constant term present: do not factor
+        common = Fraction(1)
     terms = []
     for m, c in sorted(p.items()):
-        prod = " * ".join(m) if m else ""
+        c = c / common
+        prod = " * ".join(m)
         if not m:
             terms.append(_num(c))
         elif c == 1:
@@ -178,24 +184,25 @@ def _poly_expr(p: Poly) -> str:
             terms.append(f"-{prod}")
         else:
             terms.append(f"{_num(c)} * {prod}")
-    s = " + ".join(terms)
-    return s.replace("+ -", "- ")
+    s = " + ".join(terms).replace("+ -", "- ")
+    if common != 1:
+        s = f"{_num(common)} * ({s})"
+    return s
 
 
-def _unpack(var: str, names: list[str]) -> str:
-    return "    " + ", ".join(names) + f" = np.moveaxis({var}, -1, 0)"
+def _sig(fname: str, *groups: list[str]) -> str:
+    args = ", ".join(v for g in groups for v in g)
+    return f"def {fname}({args}):"
 
 
 def emit_bilinear(fname: str, doc: str, a_names: list[str], b_names: list[str],
                   polys: list[Poly]) -> str:
-    lines = [f"def {fname}(a: np.ndarray, b: np.ndarray) -> np.ndarray:",
-             f'    """{doc}"""',
-             _unpack("a", a_names), _unpack("b", b_names)]
+    lines = [_sig(fname, a_names, b_names), f'    """{doc}"""']
     outs = []
     for i, p in enumerate(polys):
         lines.append(f"    r{i} = {_poly_expr(p)}")
         outs.append(f"r{i}")
-    lines.append(f"    return _stack(({', '.join(outs)},))")
+    lines.append(f"    return ({', '.join(outs)},)")
     return "\n".join(lines) + "\n"
 
 
@@ -204,7 +211,8 @@ def emit_sandwich(fname: str, doc: str, m_names: list[str], x_names: list[str],
     """Collect each output polynomial by the x-variables: out_k = sum_j x_j Q_kj(m) + Q_k0(m).
 
     The quadratic forms ``Q`` only depend on the motor, so with one motor and many entities they
-    cost nothing per entity; pair products ``m_i m_j`` are computed once and shared.
+    cost nothing per entity; pair products ``m_i m_j`` are computed once and shared, identical
+    forms are computed once.
     """
     xs = set(x_names)
     pairs: dict[tuple[str, ...], str] = {}
@@ -242,15 +250,13 @@ def emit_sandwich(fname: str, doc: str, m_names: list[str], x_names: list[str],
 
     for name, q in forms.items():
         body.append(f"    {name} = {qexpr(q)}")
-    lines = [f"def {fname}(m: np.ndarray, x: np.ndarray) -> np.ndarray:",
-             f'    """{doc}"""',
-             _unpack("m", m_names), *body, _unpack("x", x_names)]
+    lines = [_sig(fname, m_names, x_names), f'    """{doc}"""', *body]
     if divide:
         lines.append(f"    iw = 1.0 / ({qexpr(weight)})")
         outs = [f"({e}) * iw" for e in out_exprs]
     else:
         outs = out_exprs
-    lines.append(f"    return _stack(({', '.join(outs)},))")
+    lines.append(f"    return ({', '.join(outs)},)")
     return "\n".join(lines) + "\n"
 
 
@@ -262,8 +268,8 @@ def generate() -> str:
     B = symbolic(MOTOR_LAYOUT, bn)
     AB = sym_product(A, B)
     check_closed(AB, MOTOR_EXTRACT, MOTOR_LAYOUT)
-    parts = [emit_bilinear("motor_product", "Motor product ``a * b`` of compact (..., 8) motors.",
-                           an, bn, extract(AB, MOTOR_EXTRACT))]
+    doc = "Motor product ``a * b`` of compact motors (components a0..a7, b0..b7)."
+    parts = [emit_bilinear("motor_product", doc, an, bn, extract(AB, MOTOR_EXTRACT))]
     M = symbolic(MOTOR_LAYOUT, mn)
     Mr = sym_reverse(M)
     weight = extract(sym_product(M, Mr), [_bl(("1", 1))])[0]
@@ -276,33 +282,30 @@ def generate() -> str:
     px = extract(MX, POINT_EXTRACT)
     assert all("h" not in m for p in px for m in p), "x² term leaked into x'"
     parts.append(emit_sandwich(
-        "sandwich_points", "Euclidean points ``down(M up(x) ~M)`` for compact motors (..., 8).",
+        "sandwich_points", "Euclidean points ``down(M up(x) ~M)`` (motor m0..m7, point x0..x2).",
         mn, xn, px[:3], px[3], True))
     ln = [f"l{i}" for i in range(6)]
     L = symbolic(LINE_LAYOUT, ln)
     ML = sym_product(sym_product(M, L), Mr)
     check_closed(ML, LINE_EXTRACT, LINE_LAYOUT)
     parts.append(emit_sandwich(
-        "sandwich_lines", "Plücker lines (d, m) of ``M L ~M / (M ~M)`` for compact motors.",
+        "sandwich_lines", "Plücker lines (d, m) of ``M L ~M / (M ~M)`` (motor m0..m7, line l0..l5).",
         mn, ln, extract(ML, LINE_EXTRACT), weight, True))
     pn = [f"p{i}" for i in range(4)]
     P = symbolic(PLANE_LAYOUT, pn)
     MP = sym_product(sym_product(M, P), Mr)
     check_closed(MP, PLANE_EXTRACT, PLANE_LAYOUT)
     parts.append(emit_sandwich(
-        "sandwich_planes", "Planes (n, delta) of ``M P ~M / (M ~M)`` for compact motors.",
+        "sandwich_planes", "Planes (n, delta) of ``M P ~M / (M ~M)`` (motor m0..m7, plane p0..p3).",
         mn, pn, extract(MP, PLANE_EXTRACT), weight, True))
     header = (
         '"""GENERATED by ``python -m cgavs.cga._codegen`` from the sparse Cayley table. Do not\n'
-        "edit by hand. Straight-line numpy kernels over compact coefficient arrays (trailing\n"
-        "axis); layouts in ``_codegen.py`` and docs/cga.md.\n"
+        "edit by hand. Straight-line kernels over compact coefficients; layouts in ``_codegen.py``\n"
+        "and docs/cga.md.\n"
         '"""\n\n'
         "# ruff: noqa: E501\n"
-        "from __future__ import annotations\n\n"
-        "import numpy as np\n\n\n"
-        "def _stack(cols: tuple) -> np.ndarray:\n"
-        "    cols = np.broadcast_arrays(*cols)\n"
-        "    return np.stack(cols, axis=-1)\n\n\n"
+        "# Each kernel takes the components as separate arguments (numpy arrays of any\n"
+        "# broadcastable shape, component-major, or plain floats) and returns a tuple.\n\n\n"
     )
     return header + "\n\n".join(parts)
 

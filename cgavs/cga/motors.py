@@ -37,11 +37,30 @@ for _k, _names in enumerate(
         _FROM32[t.BLADE_INDEX[_n], _k] = 1.0 / len(_names)
 
 _EYE8 = np.eye(8)
-#: T8[i, j, k]: compact motor product table (single-item path)
-_T8 = g.motor_product(_EYE8[:, None, :], _EYE8[None, :, :])
-_T8_FLAT = _T8.reshape(8, 64)
 _REV8 = np.array([1.0, -1, -1, -1, -1, -1, -1, 1])
 IDENTITY_MOTOR = _EYE8[0].copy()
+
+
+def _split(a: np.ndarray, k: int, name: str) -> list:
+    """Components of a trailing-axis array as contiguous rows (floats for a single item)."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim == 0 or a.shape[-1] != k:
+        raise ValueError(f"{name} needs a trailing axis of {k}, got shape {a.shape}")
+    if a.ndim == 1:
+        return a.tolist()
+    return list(np.ascontiguousarray(np.moveaxis(a, -1, 0)))
+
+
+def _join(cols: tuple) -> np.ndarray:
+    return np.stack(np.broadcast_arrays(*cols), axis=-1)
+
+
+def _single(a: np.ndarray, b: np.ndarray, ka: int, kb: int) -> bool:
+    return a.shape == (ka,) and b.shape == (kb,)
+
+
+def _join_cm(cols: tuple) -> np.ndarray:
+    return np.stack(np.broadcast_arrays(*cols), axis=0)
 
 
 def motor_array(M: Multivector) -> np.ndarray:
@@ -62,9 +81,9 @@ def motor_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    if a.ndim == 1 and b.ndim == 1:  # per-call overhead path: two tiny matmuls
-        return b @ (a @ _T8_FLAT).reshape(8, 8)
-    return g.motor_product(a, b)
+    if _single(a, b, 8, 8):  # per-call path: plain float arithmetic
+        return np.array(g.motor_product(*a.tolist(), *b.tolist()))
+    return _join(g.motor_product(*_split(a, 8, "a"), *_split(b, 8, "b")))
 
 
 def motor_reverse(m: np.ndarray) -> np.ndarray:
@@ -79,12 +98,12 @@ def motor_normalize(m: np.ndarray) -> np.ndarray:
     so ``M (a + b e123∞)^(-1/2) = M (a^(-1/2) - b/2 a^(-3/2) e123∞)``.
     """
     m = np.asarray(m, dtype=np.float64)
-    mm = g.motor_product(m[None] if m.ndim == 1 else m, motor_reverse(m))
+    mm = motor_product(m[None] if m.ndim == 1 else m, motor_reverse(m))
     a, b = mm[..., 0], mm[..., 7]
     f = np.zeros(mm.shape)
     f[..., 0] = a**-0.5
     f[..., 7] = -0.5 * b * a**-1.5
-    out = g.motor_product(m[None] if m.ndim == 1 else m, f)
+    out = motor_product(m[None] if m.ndim == 1 else m, f)
     return out[0] if m.ndim == 1 else out
 
 
@@ -98,24 +117,36 @@ def motor_cumprod(m: np.ndarray) -> np.ndarray:
     acc = m[..., 0, :]
     out[..., 0, :] = acc
     for j in range(1, m.shape[-2]):
-        acc = g.motor_product(acc, m[..., j, :])
+        acc = motor_product(acc, m[..., j, :])
         out[..., j, :] = acc
     return out
 
 
 def apply_motor_to_points(m: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Euclidean points ``down(M up(x) ~M)`` = ``R x + t``: motors (..., 8), points (..., 3)."""
-    return g.sandwich_points(np.asarray(m, dtype=np.float64), np.asarray(x, dtype=np.float64))
+    m = np.asarray(m, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    if _single(m, x, 8, 3):
+        return np.array(g.sandwich_points(*m.tolist(), *x.tolist()))
+    return _join(g.sandwich_points(*_split(m, 8, "motor"), *_split(x, 3, "points")))
 
 
 def apply_motor_to_lines(m: np.ndarray, lines: np.ndarray) -> np.ndarray:
     """Plücker lines ``(d, m)`` (..., 6) moved by ``M L ~M``: ``(R d, R m + t x R d)``."""
-    return g.sandwich_lines(np.asarray(m, dtype=np.float64), np.asarray(lines, dtype=np.float64))
+    m = np.asarray(m, dtype=np.float64)
+    lines = np.asarray(lines, dtype=np.float64)
+    if _single(m, lines, 8, 6):
+        return np.array(g.sandwich_lines(*m.tolist(), *lines.tolist()))
+    return _join(g.sandwich_lines(*_split(m, 8, "motor"), *_split(lines, 6, "lines")))
 
 
 def apply_motor_to_planes(m: np.ndarray, planes: np.ndarray) -> np.ndarray:
     """Planes ``(n, delta)`` (..., 4) moved by ``M P ~M``: ``(R n, delta + (R n)·t)``."""
-    return g.sandwich_planes(np.asarray(m, dtype=np.float64), np.asarray(planes, dtype=np.float64))
+    m = np.asarray(m, dtype=np.float64)
+    planes = np.asarray(planes, dtype=np.float64)
+    if _single(m, planes, 8, 4):
+        return np.array(g.sandwich_planes(*m.tolist(), *planes.tolist()))
+    return _join(g.sandwich_planes(*_split(m, 8, "motor"), *_split(planes, 4, "planes")))
 
 
 def motor_array_to_rt(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -131,7 +162,7 @@ def motor_array_to_rt(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ],
         axis=-1,
     ).reshape(*m.shape[:-1], 3, 3) / n2[..., None, None]
-    tvec = g.sandwich_points(m, np.zeros(3))
+    tvec = apply_motor_to_points(m, np.zeros(3))
     return R, tvec
 
 
@@ -152,7 +183,7 @@ def motor_array_from_rt(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     trans = np.zeros((*tv.shape[:-1], 8))
     trans[..., 0] = 1.0
     trans[..., 4:7] = -0.5 * tv
-    return g.motor_product(trans, rot)
+    return motor_product(trans, rot)
 
 
 def _quat_from_matrix(R: np.ndarray) -> np.ndarray:
@@ -205,7 +236,7 @@ def bivector_exp(B: np.ndarray) -> np.ndarray:
     rot[..., 1:4] = sinc[..., None] * b
     cpar = np.zeros_like(rot)
     cpar[..., 4:7] = v_par
-    out = rot + g.motor_product(rot, cpar)
+    out = rot + motor_product(rot, cpar)
     out[..., 4:7] += sinc[..., None] * v_perp
     return out
 
@@ -263,3 +294,27 @@ def line_motor(lines: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
     f = (-0.5 * ang / nd)[..., None]
     B = np.concatenate([f * np.stack([d[..., 2], -d[..., 1], d[..., 0]], axis=-1), f * mo], -1)
     return bivector_exp(B)
+
+
+# ---------------------------------------------------------------------- component-major API
+def motor_product_cm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``motor_product`` on component-major arrays: ``a``, ``b`` (8, ...) -> (8, ...).
+
+    The fastest layout for big batches (each component a contiguous row, no transposes).
+    """
+    return _join_cm(g.motor_product(*a, *b))
+
+
+def apply_motor_to_points_cm(m: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``apply_motor_to_points`` on component-major arrays: m (8, ...), x (3, ...) -> (3, ...)."""
+    return _join_cm(g.sandwich_points(*m, *x))
+
+
+def apply_motor_to_lines_cm(m: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """``apply_motor_to_lines`` component-major: m (8, ...), lines (6, ...) -> (6, ...)."""
+    return _join_cm(g.sandwich_lines(*m, *lines))
+
+
+def apply_motor_to_planes_cm(m: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    """``apply_motor_to_planes`` component-major: m (8, ...), planes (4, ...) -> (4, ...)."""
+    return _join_cm(g.sandwich_planes(*m, *planes))
