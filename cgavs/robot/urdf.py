@@ -124,12 +124,14 @@ def model_from_urdf_string(text: str, base_link: str | None = None, tip_link: st
     roots = sorted(all_links - set(by_child))
     if base_link is None:
         if len(roots) != 1:
-            raise InputError(src, f"cannot tell the base link (roots: {roots}); pass base_link")
+            raise InputError(src, f"cannot tell the base link (roots: {roots}); "
+                             "choose one with base_link (--base-link)")
         base_link = roots[0]
     if tip_link is None:
         leaves = sorted(all_links - parents)
         if len(leaves) != 1:
-            raise InputError(src, f"the tree has several leaf links {leaves}; pass tip_link")
+            raise InputError(src, f"the tree has several leaf links {leaves}; "
+                             "choose one with tip_link (--tip-link)")
         tip_link = leaves[0]
     for label, link in (("base", base_link), ("tip", tip_link)):
         if link not in all_links:

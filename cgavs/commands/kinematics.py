@@ -1,0 +1,185 @@
+"""``cgavs kinematics MODEL --q ...``: pose, transform and Jacobians of a robot model."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+import numpy as np
+
+from cgavs.commands._common import output_option, quiet_option, summary
+from cgavs.errors import InputError
+
+
+def _parse_q(text: str, n: int, what: str) -> list[float]:
+    parts = [p for p in text.replace(",", " ").split() if p]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise click.BadParameter(f"{what}: expected {n} numbers, got {text!r}") from None
+    if len(values) != n:
+        raise click.BadParameter(f"{what}: expected {n} numbers, got {len(values)}")
+    return values
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _read_q_file(path: str, n: int, names: tuple[str, ...]) -> np.ndarray:
+    """Rows of joint values: plain numbers (comma or whitespace separated, ``#`` comments), or
+    a CSV with a header naming columns ``q1..qn`` or the joint names (e.g. trajectory.csv)."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(p, "no such file")
+    try:
+        lines = p.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(p, f"cannot read: {exc}") from None
+    rows = [(i + 1, ln.split("#")[0].strip()) for i, ln in enumerate(lines)]
+    rows = [(i, ln) for i, ln in rows if ln]
+    if not rows:
+        raise InputError(p, "no configurations in the file")
+    cols = None
+    first = rows[0][1].replace(",", " ").split()
+    if not all(_is_number(x) for x in first):  # a header
+        header = [h.strip() for h in rows[0][1].split(",")] if "," in rows[0][1] else first
+        for want in ([f"q{j + 1}" for j in range(n)], list(names)):
+            if all(w in header for w in want):
+                cols = [header.index(w) for w in want]
+                break
+        if cols is None:
+            raise InputError(p, f"header has no columns q1..q{n} or {', '.join(names)}")
+        rows = rows[1:]
+    out = []
+    for lineno, ln in rows:
+        fields = [f.strip() for f in ln.split(",")] if "," in ln else ln.split()
+        if cols is not None:
+            if len(fields) <= max(cols):
+                raise InputError(p, f"line {lineno}: too few columns")
+            fields = [fields[c] for c in cols]
+        try:
+            values = [float(f) for f in fields]
+        except ValueError:
+            raise InputError(p, f"line {lineno}: not a number in {ln!r}") from None
+        if len(values) != n:
+            raise InputError(p, f"line {lineno}: expected {n} joint values, got {len(values)}")
+        out.append(values)
+    if not out:
+        raise InputError(p, "no configurations in the file")
+    return np.array(out)
+
+
+def _fmt_row(v: np.ndarray) -> str:
+    """Fixed-point row; rounding noise below 1e-12 prints as +0 (no "-0.000000")."""
+    return "  ".join(f"{(x if abs(x) >= 1e-12 else 0.0):+.6f}" for x in v)
+
+
+def _text_block(model, q, pj, lines, within: bool) -> str:
+    out = [f"q = [{', '.join(f'{x:.6g}' for x in q)}]"
+           + ("" if within else "   (outside the joint limits)")]
+    out.append(f"position  = [{_fmt_row(pj.p)}]")
+    out.append(f"direction = [{_fmt_row(pj.d)}]")
+    out.append("transform (base -> end effector) =")
+    out += [f"  {_fmt_row(r)}" for r in pj.T]
+    out.append("jacobian (rows dx dy dz, ddx ddy ddz; one column per joint) =")
+    out.append("  " + "  ".join(f"{name[:9]:>9}" for name in model.joint_names))
+    out += [f"  {_fmt_row(r)}" for r in pj.J]
+    if lines is not None:
+        out.append("joint lines L'_j (eq. 20): point | direction")
+        for name, pt, d in zip(model.joint_names, lines.point, lines.direction, strict=True):
+            out.append(f"  {name:>14}: {_fmt_row(pt)} | {_fmt_row(d)}")
+    return "\n".join(out)
+
+
+def _json_obj(obj: dict) -> str:
+    """One object, one key per line, arrays compact (rows of a matrix stay on one line)."""
+    return "{\n" + ",\n".join(f" {json.dumps(k)}: {json.dumps(v)}" for k, v in obj.items()) + "\n}"
+
+
+def _clean(a: np.ndarray) -> list:
+    """Nested lists of floats without negative zeros (stable, readable JSON)."""
+    return (np.asarray(a, dtype=float) + 0.0).tolist()
+
+
+@click.command("kinematics")
+@click.argument("model_path", metavar="MODEL", type=click.Path(dir_okay=False))
+@click.option("--q", "qs", multiple=True, metavar="Q1,Q2,...",
+              help="Joint values (rad / m), comma separated; repeat for several configurations. "
+                   "Default: q = 0.")
+@click.option("--q-file", type=click.Path(dir_okay=False), default=None,
+              help="File of configurations, one per line (numbers, or a CSV with columns "
+                   "q1..qn such as simulate's trajectory.csv).")
+@click.option("--deg", is_flag=True, help="Revolute joint values are in degrees.")
+@click.option("--json", "as_json", is_flag=True,
+              help="JSON: one object per configuration (a list for several).")
+@click.option("--lines", "with_lines", is_flag=True,
+              help="Also print the current joint-axis lines L'_j (eq. 20).")
+@click.option("--base-link", default=None, help="URDF: first link of the chain.")
+@click.option("--tip-link", default=None, help="URDF: last link of the chain (end effector).")
+@output_option(required=False, help="Output file (default '-': stdout).")
+@quiet_option
+def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bool,
+               as_json: bool, with_lines: bool, base_link: str | None, tip_link: str | None,
+               output: str | None, quiet: bool) -> None:
+    """Forward kinematics and pose Jacobian of a robot model at given joint values.
+
+    MODEL is a joint-axis YAML (configs/robots/*.yaml), a DH-table YAML or a URDF file.
+    Prints the end-effector point, its line's unit direction, the 4x4 transform and the 6 x n
+    Jacobian of [position, direction] (docs/robot.md).
+
+    \b
+    Examples:
+      cgavs kinematics configs/robots/panda.yaml --q 0,-0.3,0,-2.2,0,2,0.8
+      cgavs kinematics configs/robots/ptu.yaml --q 10,5 --deg --json
+      cgavs kinematics robot.urdf --tip-link tool0 --q-file run/trajectory.csv --json -o k.json
+    """
+    from cgavs.io.atomic import atomic_open
+    from cgavs.robot import joint_lines, load_model, pose_jacobian
+
+    model = load_model(model_path, base_link=base_link, tip_link=tip_link)
+    rows = [_parse_q(text, model.n, "--q") for text in qs]
+    q = np.array(rows, dtype=float).reshape(-1, model.n)
+    if q_file is not None:
+        q = np.concatenate([q, _read_q_file(q_file, model.n, model.joint_names)])
+    if q.shape[0] == 0:
+        q = np.zeros((1, model.n))
+    if deg:
+        q = np.where(model.revolute, np.deg2rad(q), q)
+    if not np.all(np.isfinite(q)):
+        raise InputError(q_file, "joint values must be finite")
+    pj = pose_jacobian(model, q)
+    lines = joint_lines(model, q) if with_lines else None
+    within = model.within_limits(q, tol=1e-12)
+    if as_json:
+        objs = []
+        for i in range(q.shape[0]):
+            obj = {"q": _clean(q[i]), "position": _clean(pj.p[i]),
+                   "direction": _clean(pj.d[i]), "transform": _clean(pj.T[i]),
+                   "jacobian": _clean(pj.J[i]), "within_limits": bool(within[i])}
+            if lines is not None:
+                obj["joint_lines"] = [{"name": name, "point": _clean(lines.point[i, j]),
+                                       "direction": _clean(lines.direction[i, j])}
+                                      for j, name in enumerate(model.joint_names)]
+            objs.append(obj)
+        blocks = [_json_obj(o) for o in objs]
+        text = (blocks[0] if len(blocks) == 1 else "[\n" + ",\n".join(blocks) + "\n]") + "\n"
+    else:
+        head = (f"# {model.name}: {model.n} joints ({', '.join(model.joint_names)}); "
+                "metres, radians")
+        blocks = [_text_block(model, q[i], type(pj)(pj.p[i], pj.d[i], pj.J[i], pj.T[i]),
+                              None if lines is None else type(lines)(lines.direction[i],
+                                                                      lines.point[i]),
+                              bool(within[i])) for i in range(q.shape[0])]
+        text = head + "\n" + "\n\n".join(blocks) + "\n"
+    with atomic_open(output or "-", "w") as fh:
+        fh.write(text)
+    outside = int(np.count_nonzero(~within))
+    note = f", {outside} outside the joint limits" if outside else ""
+    summary(f"kinematics: {model.name} ({model.n} joints), {q.shape[0]} configuration(s){note}",
+            quiet)
