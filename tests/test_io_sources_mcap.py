@@ -501,3 +501,19 @@ def test_real_opencv_mcap_subset_matches_the_jpeg_files():
         np.testing.assert_array_equal(f.right, g.right)
         assert f.left.shape == (480, 640)
     assert frames[0].stamp == 1_700_000_000.0
+
+
+def test_reads_logs_written_by_cgavs_own_writer(tmp_path):
+    """Interop with cgavs.io.mcap_write (synth's writer), when it is there."""
+    mcap_write = pytest.importorskip("cgavs.io.mcap_write")
+    images = [random_bgr(seed=i) for i in range(6)]
+    path = tmp_path / "own.mcap"
+    with mcap_write.open_image_mcap(path) as w:
+        for i in range(3):
+            w.write_raw("/cam/left", T0 + i * PERIOD, images[2 * i])
+            w.write_compressed("/cam/right", T0 + i * PERIOD + 1000, images[2 * i + 1], fmt="png")
+    frames = list(open_stereo_source(path))
+    assert len(frames) == 3
+    for f in frames:
+        np.testing.assert_array_equal(f.left, images[2 * f.index])
+        np.testing.assert_array_equal(f.right, images[2 * f.index + 1])
