@@ -83,6 +83,9 @@ def main() -> None:
     print(f"\nmotor sandwich of {n} points (down(M up(x) ~M)):")
     ref = best(lambda: cga.apply_motor_to_points(motors, pts)) / n
     tab.add("sandwich", "cgavs apply_motor_to_points, motor per point", ref, None)
+    mcm, pcm = np.ascontiguousarray(motors.T), np.ascontiguousarray(pts.T)
+    tab.add("sandwich", "cgavs apply_motor_to_points_cm (component-major)",
+            best(lambda: cga.motors.apply_motor_to_points_cm(mcm, pcm)) / n, ref)
     tab.add("sandwich", "cgavs apply_motor_to_points, one motor",
             best(lambda: cga.apply_motor_to_points(one, pts)) / n, ref)
     Mmv = cga.motor_multivector(motors)
@@ -119,6 +122,9 @@ def main() -> None:
     print(f"\nmotor * motor, {n} pairs:")
     refm = best(lambda: cga.motor_product(motors, motors2)) / n
     tab.add("product", "cgavs motor_product (compact (...,8))", refm, None)
+    m2cm = np.ascontiguousarray(motors2.T)
+    tab.add("product", "cgavs motor_product_cm (component-major)",
+            best(lambda: cga.motors.motor_product_cm(mcm, m2cm)) / n, refm)
     M2mv = cga.motor_multivector(motors2)
     tab.add("product", "cgavs Multivector M1 * M2 (sparse engine)",
             best(lambda: Mmv * M2mv, repeat=3) / n, refm)
@@ -154,18 +160,20 @@ def main() -> None:
     if not args.no_clifford:
         try:
             t0 = time.perf_counter()
+            import clifford
             from clifford import g3c
 
             t_imp = time.perf_counter() - t0
             lay = g3c.layout
-            ca = g3c.MultiVector(lay, A.values.copy())
-            cb = g3c.MultiVector(lay, B.values.copy())
+            assert list(lay.names)[1:6] == ["e1", "e2", "e3", "e4", "e5"]
+            ca = clifford.MultiVector(lay, A.values.copy())
+            cb = clifford.MultiVector(lay, B.values.copy())
             t0 = time.perf_counter()
             _ = ca * cb
             t_first = time.perf_counter() - t0
             print(f"  (clifford: import g3c {t_imp:.2f} s, first product {t_first:.2f} s)")
             tab.add("single", "clifford A * B", best(lambda: ca * cb, repeat=5, number=500), refs)
-            cx = g3c.MultiVector(lay, Xs.values.copy())
+            cx = clifford.MultiVector(lay, Xs.values.copy())
             tab.add("single", "clifford A * X * ~A",
                     best(lambda: ca * cx * ~ca, repeat=5, number=300), refs)
         except ImportError:

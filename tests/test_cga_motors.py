@@ -142,3 +142,27 @@ def test_rt_roundtrip_compact():
     for axis in np.eye(3):
         Rp = 2 * np.outer(axis, axis) - np.eye(3)
         assert np.allclose(cga.motor_array_to_rt(cga.motor_array_from_rt(Rp, np.zeros(3)))[0], Rp)
+
+
+def test_component_major_variants():
+    m = random_motors(30)
+    b = random_motors(30)
+    x = RNG.normal(size=(30, 3))
+    lines = RNG.normal(size=(30, 6))
+    planes = RNG.normal(size=(30, 4))
+    assert np.allclose(cga.motor_product_cm(m.T.copy(), b.T.copy()).T, cga.motor_product(m, b))
+    assert np.allclose(cga.apply_motor_to_points_cm(m.T.copy(), x.T.copy()).T,
+                       cga.apply_motor_to_points(m, x))
+    assert np.allclose(cga.apply_motor_to_lines_cm(m.T.copy(), lines.T.copy()).T,
+                       cga.apply_motor_to_lines(m, lines))
+    assert np.allclose(cga.apply_motor_to_planes_cm(m.T.copy(), planes.T.copy()).T,
+                       cga.apply_motor_to_planes(m, planes))
+
+
+def test_single_item_paths_match_batched():
+    m = random_motors(2)
+    x = RNG.normal(size=3)
+    assert np.allclose(cga.apply_motor_to_points(m[0], x), cga.apply_motor_to_points(m[:1], x)[0])
+    assert np.allclose(cga.motor_product(m[0], m[1]), cga.motor_product(m[:1], m[1:])[0])
+    with pytest.raises(ValueError):
+        cga.apply_motor_to_points(m[0], np.zeros(4))

@@ -36,8 +36,11 @@ from .motors import (
     IDENTITY_MOTOR,
     MOTOR_BLADES,
     apply_motor_to_lines,
+    apply_motor_to_lines_cm,
     apply_motor_to_planes,
+    apply_motor_to_planes_cm,
     apply_motor_to_points,
+    apply_motor_to_points_cm,
     bivector_exp,
     line_motor,
     motor_array,
@@ -48,6 +51,7 @@ from .motors import (
     motor_multivector,
     motor_normalize,
     motor_product,
+    motor_product_cm,
     motor_reverse,
 )
 from .multivector import Multivector, basis_blade
@@ -85,4 +89,6 @@ __all__ = [
     "motor_reverse", "motor_normalize", "motor_cumprod", "apply_motor_to_points",
     "apply_motor_to_lines", "apply_motor_to_planes", "motor_array_from_rt", "motor_array_to_rt",
     "bivector_exp", "motor_log", "line_motor",
+    "motor_product_cm", "apply_motor_to_points_cm", "apply_motor_to_lines_cm",
+    "apply_motor_to_planes_cm",
 ]

@@ -172,8 +172,11 @@ def _poly_expr(p: Poly) -> str:
     common = mags.pop() if len(mags) == 1 else Fraction(1)
     if any(not m for m in p):  # constant term present: do not factor
         common = Fraction(1)
+    if all(c < 0 for c in p.values()):
+        common = -common  # -2.0 * (a + b) instead of 2.0 * (-a - b)
     terms = []
-    for m, c in sorted(p.items()):
+    # positive terms first, so no expression starts with a unary minus unless it must
+    for m, c in sorted(p.items(), key=lambda mc: (mc[1] / common < 0, mc[0])):
         c = c / common
         prod = " * ".join(m)
         if not m:

@@ -11,13 +11,13 @@ and docs/cga.md.
 def motor_product(a0, a1, a2, a3, a4, a5, a6, a7, b0, b1, b2, b3, b4, b5, b6, b7):
     """Motor product ``a * b`` of compact motors (components a0..a7, b0..b7)."""
     r0 = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3
-    r1 = a0 * b1 + a1 * b0 - a2 * b3 + a3 * b2
+    r1 = a0 * b1 + a1 * b0 + a3 * b2 - a2 * b3
     r2 = a0 * b2 + a1 * b3 + a2 * b0 - a3 * b1
-    r3 = a0 * b3 - a1 * b2 + a2 * b1 + a3 * b0
-    r4 = a0 * b4 + a1 * b5 + a2 * b6 - a3 * b7 + a4 * b0 - a5 * b1 - a6 * b2 - a7 * b3
-    r5 = a0 * b5 - a1 * b4 + a2 * b7 + a3 * b6 + a4 * b1 + a5 * b0 - a6 * b3 + a7 * b2
-    r6 = a0 * b6 - a1 * b7 - a2 * b4 - a3 * b5 + a4 * b2 + a5 * b3 + a6 * b0 - a7 * b1
-    r7 = a0 * b7 + a1 * b6 - a2 * b5 + a3 * b4 + a4 * b3 - a5 * b2 + a6 * b1 + a7 * b0
+    r3 = a0 * b3 + a2 * b1 + a3 * b0 - a1 * b2
+    r4 = a0 * b4 + a1 * b5 + a2 * b6 + a4 * b0 - a3 * b7 - a5 * b1 - a6 * b2 - a7 * b3
+    r5 = a0 * b5 + a2 * b7 + a3 * b6 + a4 * b1 + a5 * b0 + a7 * b2 - a1 * b4 - a6 * b3
+    r6 = a0 * b6 + a4 * b2 + a5 * b3 + a6 * b0 - a1 * b7 - a2 * b4 - a3 * b5 - a7 * b1
+    r7 = a0 * b7 + a1 * b6 + a3 * b4 + a4 * b3 + a6 * b1 + a7 * b0 - a2 * b5 - a5 * b2
     return (r0, r1, r2, r3, r4, r5, r6, r7,)
 
 
@@ -45,18 +45,18 @@ def sandwich_points(m0, m1, m2, m3, m4, m5, m6, m7, x0, x1, x2):
     m3m5 = m3 * m5
     m3m6 = m3 * m6
     m3m7 = m3 * m7
-    q0_x0 = m0m0 - m1m1 - m2m2 + m3m3
+    q0_x0 = m0m0 + m3m3 - m1m1 - m2m2
     q0_x1 = 2.0 * (m0m1 - m2m3)
     q0_x2 = 2.0 * (m0m2 + m1m3)
-    q0_c = 2.0 * (-m0m4 - m1m5 - m2m6 - m3m7)
-    q1_x0 = 2.0 * (-m0m1 - m2m3)
-    q1_x1 = m0m0 - m1m1 + m2m2 - m3m3
+    q0_c = -2.0 * (m0m4 + m1m5 + m2m6 + m3m7)
+    q1_x0 = -2.0 * (m0m1 + m2m3)
+    q1_x1 = m0m0 + m2m2 - m1m1 - m3m3
     q1_x2 = 2.0 * (m0m3 - m1m2)
-    q1_c = 2.0 * (-m0m5 + m1m4 + m2m7 - m3m6)
-    q2_x0 = 2.0 * (-m0m2 + m1m3)
-    q2_x1 = 2.0 * (-m0m3 - m1m2)
+    q1_c = 2.0 * (m1m4 + m2m7 - m0m5 - m3m6)
+    q2_x0 = 2.0 * (m1m3 - m0m2)
+    q2_x1 = -2.0 * (m0m3 + m1m2)
     q2_x2 = m0m0 + m1m1 - m2m2 - m3m3
-    q2_c = 2.0 * (-m0m6 - m1m7 + m2m4 + m3m5)
+    q2_c = 2.0 * (m2m4 + m3m5 - m0m6 - m1m7)
     iw = 1.0 / (m0m0 + m1m1 + m2m2 + m3m3)
     return ((q0_x0 * x0 + q0_x1 * x1 + q0_x2 * x2 + q0_c) * iw, (q1_x0 * x0 + q1_x1 * x1 + q1_x2 * x2 + q1_c) * iw, (q2_x0 * x0 + q2_x1 * x1 + q2_x2 * x2 + q2_c) * iw,)
 
@@ -89,24 +89,24 @@ def sandwich_lines(m0, m1, m2, m3, m4, m5, m6, m7, l0, l1, l2, l3, l4, l5):
     m3m5 = m3 * m5
     m3m6 = m3 * m6
     m3m7 = m3 * m7
-    q0_l0 = m0m0 - m1m1 - m2m2 + m3m3
+    q0_l0 = m0m0 + m3m3 - m1m1 - m2m2
     q0_l1 = 2.0 * (m0m1 - m2m3)
     q0_l2 = 2.0 * (m0m2 + m1m3)
-    q1_l0 = 2.0 * (-m0m1 - m2m3)
-    q1_l1 = m0m0 - m1m1 + m2m2 - m3m3
+    q1_l0 = -2.0 * (m0m1 + m2m3)
+    q1_l1 = m0m0 + m2m2 - m1m1 - m3m3
     q1_l2 = 2.0 * (m0m3 - m1m2)
-    q2_l0 = 2.0 * (-m0m2 + m1m3)
-    q2_l1 = 2.0 * (-m0m3 - m1m2)
+    q2_l0 = 2.0 * (m1m3 - m0m2)
+    q2_l1 = -2.0 * (m0m3 + m1m2)
     q2_l2 = m0m0 + m1m1 - m2m2 - m3m3
-    q3_l0 = 2.0 * (-m0m7 - m1m6 + m2m5 + m3m4)
-    q3_l1 = 2.0 * (m0m6 - m1m7 - m2m4 + m3m5)
-    q3_l2 = 2.0 * (-m0m5 + m1m4 - m2m7 + m3m6)
-    q4_l0 = 2.0 * (-m0m6 + m1m7 - m2m4 + m3m5)
-    q4_l1 = 2.0 * (-m0m7 - m1m6 - m2m5 - m3m4)
+    q3_l0 = 2.0 * (m2m5 + m3m4 - m0m7 - m1m6)
+    q3_l1 = 2.0 * (m0m6 + m3m5 - m1m7 - m2m4)
+    q3_l2 = 2.0 * (m1m4 + m3m6 - m0m5 - m2m7)
+    q4_l0 = 2.0 * (m1m7 + m3m5 - m0m6 - m2m4)
+    q4_l1 = -2.0 * (m0m7 + m1m6 + m2m5 + m3m4)
     q4_l2 = 2.0 * (m0m4 + m1m5 - m2m6 - m3m7)
     q5_l0 = 2.0 * (m0m5 + m1m4 + m2m7 + m3m6)
-    q5_l1 = 2.0 * (-m0m4 + m1m5 - m2m6 + m3m7)
-    q5_l2 = 2.0 * (-m0m7 + m1m6 + m2m5 - m3m4)
+    q5_l1 = 2.0 * (m1m5 + m3m7 - m0m4 - m2m6)
+    q5_l2 = 2.0 * (m1m6 + m2m5 - m0m7 - m3m4)
     iw = 1.0 / (m0m0 + m1m1 + m2m2 + m3m3)
     return ((q0_l0 * l0 + q0_l1 * l1 + q0_l2 * l2) * iw, (q1_l0 * l0 + q1_l1 * l1 + q1_l2 * l2) * iw, (q2_l0 * l0 + q2_l1 * l1 + q2_l2 * l2) * iw, (q3_l0 * l0 + q3_l1 * l1 + q3_l2 * l2 + q0_l0 * l3 + q0_l1 * l4 + q0_l2 * l5) * iw, (q4_l0 * l0 + q4_l1 * l1 + q4_l2 * l2 + q1_l0 * l3 + q1_l1 * l4 + q1_l2 * l5) * iw, (q5_l0 * l0 + q5_l1 * l1 + q5_l2 * l2 + q2_l0 * l3 + q2_l1 * l4 + q2_l2 * l5) * iw,)
 
@@ -135,18 +135,18 @@ def sandwich_planes(m0, m1, m2, m3, m4, m5, m6, m7, p0, p1, p2, p3):
     m3m5 = m3 * m5
     m3m6 = m3 * m6
     m3m7 = m3 * m7
-    q0_p0 = m0m0 - m1m1 - m2m2 + m3m3
+    q0_p0 = m0m0 + m3m3 - m1m1 - m2m2
     q0_p1 = 2.0 * (m0m1 - m2m3)
     q0_p2 = 2.0 * (m0m2 + m1m3)
-    q1_p0 = 2.0 * (-m0m1 - m2m3)
-    q1_p1 = m0m0 - m1m1 + m2m2 - m3m3
+    q1_p0 = -2.0 * (m0m1 + m2m3)
+    q1_p1 = m0m0 + m2m2 - m1m1 - m3m3
     q1_p2 = 2.0 * (m0m3 - m1m2)
-    q2_p0 = 2.0 * (-m0m2 + m1m3)
-    q2_p1 = 2.0 * (-m0m3 - m1m2)
+    q2_p0 = 2.0 * (m1m3 - m0m2)
+    q2_p1 = -2.0 * (m0m3 + m1m2)
     q2_p2 = m0m0 + m1m1 - m2m2 - m3m3
-    q3_p0 = 2.0 * (-m0m4 + m1m5 + m2m6 - m3m7)
-    q3_p1 = 2.0 * (-m0m5 - m1m4 + m2m7 + m3m6)
-    q3_p2 = 2.0 * (-m0m6 - m1m7 - m2m4 - m3m5)
+    q3_p0 = 2.0 * (m1m5 + m2m6 - m0m4 - m3m7)
+    q3_p1 = 2.0 * (m2m7 + m3m6 - m0m5 - m1m4)
+    q3_p2 = -2.0 * (m0m6 + m1m7 + m2m4 + m3m5)
     q3_p3 = m0m0 + m1m1 + m2m2 + m3m3
     iw = 1.0 / (m0m0 + m1m1 + m2m2 + m3m3)
     return ((q0_p0 * p0 + q0_p1 * p1 + q0_p2 * p2) * iw, (q1_p0 * p0 + q1_p1 * p1 + q1_p2 * p2) * iw, (q2_p0 * p0 + q2_p1 * p1 + q2_p2 * p2) * iw, (q3_p0 * p0 + q3_p1 * p1 + q3_p2 * p2 + q3_p3 * p3) * iw,)

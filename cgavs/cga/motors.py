@@ -110,16 +110,20 @@ def motor_normalize(m: np.ndarray) -> np.ndarray:
 def motor_cumprod(m: np.ndarray) -> np.ndarray:
     """Prefix products along axis -2: ``out[..., j, :] = m[..., 0, :] * ... * m[..., j, :]``.
 
-    For a serial chain ``(..., n_joints, 8)`` (eq. 16); loops over the joint axis only.
+    For a serial chain ``(..., n_joints, 8)`` (eq. 16: ``M_1 M_2 ... M_j``). Works component-
+    major inside (one transpose in, one out); loops over the joint axis only.
     """
     m = np.asarray(m, dtype=np.float64)
-    out = np.empty_like(m)
-    acc = m[..., 0, :]
-    out[..., 0, :] = acc
-    for j in range(1, m.shape[-2]):
-        acc = motor_product(acc, m[..., j, :])
-        out[..., j, :] = acc
-    return out
+    if m.ndim < 2 or m.shape[-1] != 8:
+        raise ValueError(f"motor_cumprod needs (..., n, 8), got shape {m.shape}")
+    cm = np.ascontiguousarray(np.moveaxis(m, (-1, -2), (0, 1)))  # (8, n, ...)
+    out = np.empty_like(cm)
+    acc = tuple(cm[:, 0])
+    out[:, 0] = cm[:, 0]
+    for j in range(1, cm.shape[1]):
+        acc = g.motor_product(*acc, *cm[:, j])
+        out[:, j] = np.stack(np.broadcast_arrays(*acc))
+    return np.ascontiguousarray(np.moveaxis(out, (0, 1), (-1, -2)))
 
 
 def apply_motor_to_points(m: np.ndarray, x: np.ndarray) -> np.ndarray:
