@@ -19,7 +19,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage as PbC
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage as PbRaw
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.writer import CompressionType
+from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 from mcap_protobuf.writer import Writer as ProtobufWriter
 from mcap_ros2.writer import Writer as Ros2Writer
@@ -97,10 +97,10 @@ def write_protobuf(path: Path, messages):
     return path
 
 
-def write_json(path: Path, messages):
+def write_json(path: Path, messages, **writer_options):
     """Foxglove JSON encoding: schema encoding 'jsonschema', ``bytes`` fields as base64."""
     with path.open("wb") as f:
-        writer = McapWriter(f)
+        writer = McapWriter(f, **writer_options)
         writer.start()
         ids: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
@@ -448,11 +448,27 @@ def test_damage_after_data_end_loses_nothing(tmp_path):
     cut.write_bytes(data[:-40])
     src = open_stereo_source(cut)
     assert "linear read" in src.description
+    assert src.tolerance == open_stereo_source(log).tolerance == PERIOD / 2e9
     frames = list(src)
     assert [f.index for f in frames] == list(range(12)) and src.stats.stopped is None
     np.testing.assert_array_equal(frames[11].right, images[23])
     ranged = open_stereo_source(cut, start=0.15, end=0.45)
     assert len(list(ranged)) == 3 and ranged.stats.dropped == 18
+
+
+@pytest.mark.parametrize("index_types", [IndexType.ALL, IndexType.CHUNK],
+                         ids=["message-index", "chunk-index-only"])
+def test_period_from_message_index_or_messages(tmp_path, index_types):
+    """The default tolerance comes from the message indexes when there are some, else from
+    the messages themselves: both give half the median period (33 ms here)."""
+    img = png_fields(random_bgr(seed=2))
+    period = 66_000_000
+    msgs = [(topic, T0 + i * period + k * 1000, *img)
+            for i in range(80) for k, topic in enumerate((LEFT, RIGHT))]
+    log = write_json(tmp_path / "j.mcap", msgs, index_types=index_types, chunk_size=4096)
+    src = open_stereo_source(log)
+    assert src.tolerance == pytest.approx(0.033)
+    assert len(list(src)) == 80
 
 
 @pytest.mark.parametrize("content, message", [

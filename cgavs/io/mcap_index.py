@@ -22,8 +22,18 @@ from typing import BinaryIO
 import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import FOOTER_SIZE
-from mcap.records import Channel, Chunk, ChunkIndex, Footer, Message, Schema, Statistics
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    Footer,
+    Message,
+    MessageIndex,
+    Schema,
+    Statistics,
+)
 from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
 
 Record = tuple[Schema | None, Channel, Message]
@@ -86,10 +96,11 @@ def chunk_table(
     start_ns: int | None,
     end_ns: int | None,
 ) -> np.ndarray:
-    """``(n, 3)`` int64 array ``[start_time, end_time, offset]`` of the chunks that may hold
-    messages of ``channel_ids`` in ``[start_ns, end_ns)``, sorted by start time. A chunk
+    """``(n, 4)`` int64 array ``[start_time, end_time, offset, message_index_offset]`` of the
+    chunks that may hold messages of ``channel_ids`` in ``[start_ns, end_ns)``, sorted by
+    start time (``message_index_offset`` is -1 when the chunk has no message index). A chunk
     without message indexes is kept (it may hold anything)."""
-    table = np.empty((index.chunk_count, 3), dtype=np.int64)
+    table = np.empty((index.chunk_count, 4), dtype=np.int64)
     n = 0
     for record in _summary_records(f, index.summary_start, size):
         if not isinstance(record, ChunkIndex):
@@ -105,8 +116,11 @@ def chunk_table(
             raise McapError(f"chunk at byte {record.chunk_start_offset} runs past the end")
         if n == len(table):
             raise McapError("the summary section changed while it was being read")
+        message_index = (
+            record.chunk_start_offset + record.chunk_length if record.message_index_length else -1
+        )
         table[n] = (record.message_start_time, record.message_end_time,
-                    record.chunk_start_offset)
+                    record.chunk_start_offset, message_index)
         n += 1
     table = table[:n]
     return table[np.argsort(table[:, 0], kind="stable")]
@@ -142,6 +156,39 @@ def iter_indexed(
             heapq.heappush(heap, (record.log_time, k, i, record))
     while heap:
         yield _record(index, heapq.heappop(heap)[3])
+
+
+def sample_times(
+    f: BinaryIO,
+    table: np.ndarray,
+    channel_ids: set[int],
+    count: int,
+    start_ns: int | None,
+    end_ns: int | None,
+) -> dict[int, list[int]] | None:
+    """Log times of (at least) the first ``count`` messages of each channel, from the message
+    index records that follow each chunk, without decompressing any chunk; ``None`` when a
+    chunk has no message index."""
+    times: dict[int, list[int]] = {c: [] for c in channel_ids}
+    lo = -(2**63) if start_ns is None else start_ns
+    hi = 2**63 - 1 if end_ns is None else end_ns
+    for k in range(len(table)):
+        position = int(table[k, 3])
+        if position < 0:
+            return None
+        f.seek(position, io.SEEK_SET)
+        stream = ReadDataStream(f)
+        while True:
+            opcode = f.read(1)
+            if opcode != bytes([Opcode.MESSAGE_INDEX]):
+                break
+            stream.read8()  # record length
+            record = MessageIndex.read(stream)
+            if record.channel_id in times:
+                times[record.channel_id].extend(t for t, _ in record.records if lo <= t < hi)
+        if all(len(v) > count for v in times.values()):
+            break
+    return times
 
 
 def _record(index: McapIndex, message: Message) -> Record:

@@ -55,7 +55,13 @@ from cgavs.io.image_messages import (
     message_to_array,
 )
 from cgavs.io.images import ImageDecodeError
-from cgavs.io.mcap_index import McapIndex, chunk_table, iter_indexed, read_index
+from cgavs.io.mcap_index import (
+    McapIndex,
+    chunk_table,
+    iter_indexed,
+    read_index,
+    sample_times,
+)
 from cgavs.io.source_types import SourceTruncated, StereoFrame, StereoSource, combine_errors
 from cgavs.io.stamp_pairing import LEFT, RIGHT, Paired, median_period, pair_stream
 
@@ -144,6 +150,28 @@ class _Log:
                 )
                 found.append((topic, channel, schema))
         return sorted(found, key=lambda x: x[0].topic)
+
+    def sample_times(
+        self, topics: set[str], count: int, start_ns: int | None, end_ns: int | None
+    ) -> dict[str, list[int]] | None:
+        """Log times of the first ``count`` messages per topic from the message indexes
+        (no chunk is decompressed); ``None`` without an index or on any problem."""
+        if not self.indexed:
+            return None
+        index = self.index
+        ids = {c.id: c.topic for c in index.channels.values() if c.topic in topics}
+        try:
+            with self.path.open("rb") as f:
+                table = chunk_table(f, index, self.size, set(ids), start_ns, end_ns)
+                by_id = sample_times(f, table, set(ids), count, start_ns, end_ns)
+        except Exception:  # noqa: BLE001 - fall back to reading the messages
+            return None
+        if by_id is None:
+            return None
+        out: dict[str, list[int]] = {t: [] for t in topics}
+        for cid, values in by_id.items():
+            out[ids[cid]].extend(values)
+        return out
 
     def records(
         self,
@@ -326,23 +354,32 @@ class McapStereoSource(StereoSource):
         """Read the first messages of each topic: check that their encoding is supported
         (so an unsupported one is an error at open time) and estimate the frame period."""
         times: dict[str, list[int]] = {self.left_topic: [], self.right_topic: []}
+        tries = dict.fromkeys(times, 0)
         checked: set[str] = set()
+        indexed_times = self.log.sample_times(set(times), _PERIOD_SAMPLES + 1, self.start_ns,
+                                              self.end_ns)
+        if indexed_times is not None:
+            times = indexed_times
         for schema, channel, message in self._safe_records(set(times), self.start_ns,
                                                            self.end_ns):
-            seen = times[channel.topic]
-            if len(seen) <= _PERIOD_SAMPLES:
-                seen.append(message.log_time)
-            if channel.topic not in checked:
+            topic = channel.topic
+            tries[topic] += 1
+            if indexed_times is None and len(times[topic]) <= _PERIOD_SAMPLES:
+                times[topic].append(message.log_time)
+            if topic not in checked:
                 try:
                     check_supported(self._decoders.image(schema, channel, message))
-                    checked.add(channel.topic)
+                    checked.add(topic)
                 except UnsupportedImage as exc:
-                    raise InputError(self.path, f"topic {channel.topic}: {exc}") from None
+                    raise InputError(self.path, f"topic {topic}: {exc}") from None
                 except Exception:  # noqa: BLE001 - a corrupt first message: try the next
                     pass
-            if all(len(v) > _PERIOD_SAMPLES for v in times.values()):
+            enough_times = all(len(v) > _PERIOD_SAMPLES for v in times.values())
+            tried = all(t in checked or tries[t] > _PERIOD_SAMPLES for t in times)
+            if (indexed_times is not None or enough_times) and tried:
                 break
-        periods = [p for p in (median_period(v) for v in times.values()) if p is not None]
+        firsts = (sorted(v)[: _PERIOD_SAMPLES + 1] for v in times.values())
+        periods = [p for p in (median_period(v) for v in firsts) if p is not None]
         self.period_ns = max(periods) if periods else None
         self.tolerance = self.period_ns / 2e9 if self.period_ns is not None else float("inf")
         self._first_times = times
