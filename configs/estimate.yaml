@@ -2,6 +2,7 @@
 # Unknown keys and wrong types are errors. The command line overrides: --color NAME,
 # --hsv-lower H,S,V --hsv-upper H,S,V (OpenCV ranges: H 0-179, S/V 0-255; lower H > upper H
 # wraps through red). Lengths in pixels of the undistorted image, angles in degrees.
+# The values below are the built-in defaults.
 
 segmentation:
   color: red                      # preset: red, orange, yellow, green, cyan, blue, magenta (ignored if hsv_lower/upper set)
@@ -11,6 +12,7 @@ segmentation:
   close_px: 5                     # closing kernel (pixels, 0: off)
   min_area_px: 200                # smallest component accepted (pixels)
   component: nearest              # largest, or nearest to the previous frame's centre
+  coarse_first: true              # find the object at half resolution, then segment its box
 
 edges:
   method: canny                   # edge operator
@@ -22,19 +24,20 @@ edges:
 symmetry:
   theta_step_deg: 0.5             # fine angle bin (degrees)
   r_step: 1.0                     # r bin (pixels)
-  row_width: 2.0                  # width of the rotated rows in which pixels are paired (pixels)
+  row_width: 1.0                  # width of the rotated rows in which pixels are paired (pixels)
   min_pair_dist: 5.0              # pairs closer than this are not voted (pixels)
   max_pair_dist: 1000.0           # pairs further apart than this are not voted (pixels)
   gradient_power: 1.0             # exponent of the mirror weight of the gradient angles (0: off)
   min_edge_angle_deg: 20.0        # a pixel pairs only across rows its edge crosses at least this steeply (deg)
   blur_sigma: 1.0                 # Gaussian blur of the accumulator before peak picking (bins)
   max_points: 5000                # more edge pixels than this: a uniform subsample is voted (and reported)
-  coarse_theta_step_deg: 2.0      # angle bin of the global coarse pass (degrees)
+  coarse_theta_step_deg: 3.0      # angle bin of the global coarse pass (degrees)
   coarse_row_width: 4.0           # row width of the coarse pass (pixels)
   coarse_r_step: 2.0              # r bin of the coarse pass (pixels)
   coarse_max_points: 400          # pixels used by the coarse pass (uniform subsample)
   coarse_candidates: 2            # coarse peaks refined by a fine pass
-  fine_window_deg: 3.0            # half width of each fine pass around a coarse peak (degrees)
+  coarse_keep_ratio: 0.6          # a further coarse peak is refined only if it has this fraction of the best
+  fine_window_deg: 2.0            # half width of each fine pass around a coarse peak (degrees)
   refine: midpoints               # none | midpoints (fit the line to the midpoints of the winning pairs)
   min_score: 0.05                 # a peak with a lower normalised score gives status no_symmetry
 

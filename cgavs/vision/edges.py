@@ -5,7 +5,7 @@ Two sources and two operators, chosen in the config (``edges.source``, ``edges.m
 
 * ``source: mask`` — the edge image of the binary component mask (its outline only; the default,
   immune to texture and shading); ``source: image`` — the grey image with everything outside the
-  (slightly dilated) component set to 0, so the outline *and* the object's inner edges count.
+  component set to 0, so the outline (object against 0) *and* the object's inner edges count.
 * ``method: canny`` — ``cv2.Canny(low, high)`` (thin, non-maximum-suppressed edges);
   ``method: sobel`` — pixels whose 3x3 Sobel magnitude is at least ``sobel_threshold`` times the
   largest one in the object's box (thicker edges, more pixels).
@@ -72,8 +72,7 @@ def edge_pixels(image: np.ndarray, comp: Component, params: EdgeParams) -> EdgeP
         grey = image[y0:y1, x0:x1]
         if grey.ndim == 3:
             grey = cv2.cvtColor(grey, cv2.COLOR_BGR2GRAY)
-        keep = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)))
-        src = cv2.bitwise_and(grey, keep)
+        src = cv2.bitwise_and(grey, mask)
     else:
         raise ValueError(f"unknown edge source {params.source!r}")
     gx = cv2.Sobel(src, cv2.CV_32F, 1, 0, ksize=5)

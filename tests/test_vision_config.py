@@ -1,0 +1,87 @@
+"""configs/estimate.yaml: loading, defaults, command-line overrides, one-line errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from cgavs.errors import ConfigError
+from cgavs.io.estimate_config import SCHEMA, EstimateParams, load_estimate_config
+from cgavs.vision.segmentation import COLOR_PRESETS
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def write(tmp_path: Path, data: dict) -> Path:
+    p = tmp_path / "est.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def test_shipped_config_is_the_defaults_and_documents_every_key() -> None:
+    path = ROOT / "configs" / "estimate.yaml"
+    assert load_estimate_config(path, {}) == load_estimate_config(None, {})
+    data = yaml.safe_load(path.read_text())
+    assert set(data) == set(SCHEMA)
+    for sec, fields in SCHEMA.items():
+        assert set(data[sec]) == set(fields), sec
+    text = path.read_text()
+    for fields in SCHEMA.values():
+        for key in fields:
+            line = next(ln for ln in text.splitlines() if ln.strip().startswith(key + ":"))
+            assert "#" in line, key  # every key carries a comment
+
+
+def test_params_are_frozen() -> None:
+    p = load_estimate_config(None, {})
+    assert isinstance(p, EstimateParams)
+    with pytest.raises(AttributeError):
+        p.keep_mask = False  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("data,key", [
+    ({"symmetry": {"theta_stepdeg": 1}}, "symmetry.theta_stepdeg"),
+    ({"symetry": {}}, "symetry"),
+    ({"symmetry": {"theta_step_deg": "fine"}}, "symmetry.theta_step_deg"),
+    ({"symmetry": {"theta_step_deg": -1}}, "symmetry.theta_step_deg"),
+    ({"edges": {"method": "laplace"}}, "edges.method"),
+    ({"segmentation": {"hsv_lower": [0, 0], "hsv_upper": [10, 255, 255]}}, "segmentation.hsv_lower"),
+    ({"segmentation": {"hsv_lower": [180, 0, 0], "hsv_upper": [10, 255, 255]}}, "segmentation.hsv_lower"),
+    ({"segmentation": {"color": "mauve"}}, "segmentation.color"),
+    ({"segmentation": {"open_px": True}}, "segmentation.open_px"),
+])
+def test_bad_file_one_line_error(tmp_path: Path, data: dict, key: str) -> None:
+    p = write(tmp_path, data)
+    with pytest.raises(ConfigError) as exc:
+        load_estimate_config(p, {})
+    msg = str(exc.value)
+    assert "\n" not in msg and str(p) in msg and key in msg
+
+
+def test_colour_overrides(tmp_path: Path) -> None:
+    p = write(tmp_path, {"segmentation": {"hsv_lower": [40, 10, 10], "hsv_upper": [80, 255, 255]}})
+    assert load_estimate_config(p, {}).segmentation.hsv_lower == (40, 10, 10)
+    blue = load_estimate_config(p, {"color": "blue"}).segmentation
+    assert (blue.hsv_lower, blue.hsv_upper) == COLOR_PRESETS["blue"] and blue.color == "blue"
+    wrap = load_estimate_config(p, {"hsv_lower": "170,80,50", "hsv_upper": "8,255,255"}).segmentation
+    assert wrap.hsv_lower == (170, 80, 50) and wrap.hsv_upper == (8, 255, 255)
+    fine = load_estimate_config(None, {"symmetry.theta_step_deg": 0.25})
+    assert fine.symmetry.theta_step_deg == 0.25
+
+
+@pytest.mark.parametrize("overrides,flag", [
+    ({"color": "mauve"}, "--color"),
+    ({"hsv_lower": "1,2", "hsv_upper": "3,4,5"}, "--hsv-lower"),
+    ({"hsv_lower": "a,b,c", "hsv_upper": "3,4,5"}, "--hsv-lower"),
+    ({"hsv_lower": "0,0,0", "hsv_upper": "180,255,255"}, "--hsv-upper"),
+    ({"hsv_lower": "0,0,0"}, "--hsv-lower"),
+    ({"symmetry.nope": 1}, "symmetry.nope"),
+    ({"symmetry.r_step": "x"}, "symmetry.r_step"),
+])
+def test_bad_override_one_line_error(overrides: dict, flag: str) -> None:
+    with pytest.raises(ConfigError) as exc:
+        load_estimate_config(None, overrides)
+    msg = str(exc.value)
+    assert "\n" not in msg and flag in msg

@@ -1,0 +1,103 @@
+"""HSV segmentation, component choice, mass centre, edge pixels."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from vision_render import outline_pixels, render
+
+from cgavs.vision.edges import EdgeParams, edge_pixels
+from cgavs.vision.lens import get_lut
+from cgavs.vision.segmentation import (
+    COLOR_PRESETS,
+    clean_mask,
+    hsv_mask,
+    mass_centre,
+    segment,
+    select_component,
+)
+
+
+def bgr_of_hue(h: int, s: int = 220, v: int = 200) -> tuple[int, int, int]:
+    px = cv2.cvtColor(np.array([[[h, s, v]]], np.uint8), cv2.COLOR_HSV2BGR)[0, 0]
+    return int(px[0]), int(px[1]), int(px[2])
+
+
+def hue_strip() -> np.ndarray:
+    """One pixel column per OpenCV hue 0..179, saturated and bright."""
+    hsv = np.stack([np.arange(180), np.full(180, 220), np.full(180, 200)], 1).astype(np.uint8)
+    return cv2.cvtColor(hsv[None], cv2.COLOR_HSV2BGR)
+
+
+def test_red_range_wraps_through_zero() -> None:
+    strip = hue_strip()
+    m = hsv_mask(strip, (170, 100, 60), (10, 255, 255))[0] > 0
+    hues = np.flatnonzero(m)
+    # the round trip HSV->BGR->HSV may move a hue by one step; the band must wrap
+    assert set(range(0, 9)) | set(range(172, 180)) <= set(hues)
+    assert not (set(range(20, 160)) & set(hues))
+    straight = hsv_mask(strip, (10, 100, 60), (170, 255, 255))[0] > 0  # not wrapping
+    assert straight[30:150].all() and not straight[:5].any() and not straight[-3:].any()
+
+
+@pytest.mark.parametrize("name", list(COLOR_PRESETS))
+def test_presets_pick_their_colour(name: str) -> None:
+    lo, hi = COLOR_PRESETS[name]
+    centre = (lo[0] + hi[0]) / 2 if lo[0] <= hi[0] else ((lo[0] + hi[0] + 180) / 2) % 180
+    img = render("bottle", (320, 240), 0.4, color=bgr_of_hue(int(round(centre))), clutter=0)
+    comp = segment(img, lo, hi, 3, 5, 200)
+    assert comp is not None and comp.area > 10000
+    others = [n for n in COLOR_PRESETS if n != name]
+    for other in others:
+        c2 = segment(img, *COLOR_PRESETS[other], 3, 5, 200)
+        assert c2 is None or c2.area < 0.2 * comp.area, (name, other)
+
+
+def test_largest_or_nearest_component() -> None:
+    big = outline_pixels("bottle", (200, 240), 0.0, size=1.2)
+    small = outline_pixels("bottle", (500, 240), 0.0, size=0.6)
+    img = render(outline=[big, small], seed=1)
+    lo, hi = COLOR_PRESETS["red"]
+    mask = clean_mask(hsv_mask(img, lo, hi), 3, 5)
+    largest = select_component(mask, 200)
+    assert abs(largest.bbox[0] + largest.bbox[2] / 2 - 200) < 20
+    near = select_component(mask, 200, near=(510.0, 250.0))
+    assert abs(near.bbox[0] + near.bbox[2] / 2 - 500) < 20
+    for coarse in (True, False):  # the half-resolution search finds the same objects
+        a = segment(img, lo, hi, 3, 5, 200, coarse_first=coarse)
+        b = segment(img, lo, hi, 3, 5, 200, near=(510.0, 250.0), coarse_first=coarse)
+        assert a.bbox == largest.bbox and a.area == largest.area
+        assert b.bbox == near.bbox and b.area == near.area
+    assert segment(img, lo, hi, 3, 5, 10 ** 6) is None
+
+
+def test_mass_centre_undistorted() -> None:
+    K = np.array([[500.0, 0, 330], [0, 500.0, 230], [0, 0, 1]])
+    dist = np.array([-0.3, 0.1, 0.0, 0.0, 0.0])
+    c = (470.0, 120.0)  # near a corner, where barrel distortion shifts the raw centroid
+    img = render("ellipse", c, 0.5, size=0.8, camera=(K, dist), clutter=0)
+    lut = get_lut(K, dist, img.shape[:2])
+    comp = segment(img, *COLOR_PRESETS["red"], 3, 5, 200, lut=lut)
+    cx, cy = mass_centre(comp, lut)
+    assert abs(cx - c[0]) < 0.3 and abs(cy - c[1]) < 0.3  # an ellipse's centroid is its centre
+    rx, ry = mass_centre(comp, None)  # raw centroid: visibly elsewhere
+    assert np.hypot(rx - c[0], ry - c[1]) > 3
+
+
+@pytest.mark.parametrize("method,source", [("canny", "mask"), ("canny", "image"), ("sobel", "mask")])
+def test_edge_pixels_lie_on_the_outline(method: str, source: str) -> None:
+    outline = outline_pixels("kite", (320, 240), 0.3)
+    img = render(outline=outline, clutter=0)
+    comp = segment(img, *COLOR_PRESETS["red"], 3, 5, 200)
+    e = edge_pixels(img, comp, EdgeParams(method=method, source=source))
+    assert e.count > 400
+    poly = outline.astype(np.float32).reshape(-1, 1, 2)
+    d = np.array([abs(cv2.pointPolygonTest(poly, (float(x), float(y)), True))
+                  for x, y in zip(e.x[::7], e.y[::7], strict=True)])
+    assert np.median(d) < 1.0 and d.max() < 3.0
+    # the gradient points into the object for the mask source (0 outside, 255 inside)
+    inward = np.array([cv2.pointPolygonTest(poly, (float(x + 3 * np.cos(p)), float(y + 3 * np.sin(p))),
+                                            False) for x, y, p in zip(e.x[::7], e.y[::7], e.psi[::7],
+                                                                      strict=True)])
+    assert np.mean(inward > 0) > 0.9

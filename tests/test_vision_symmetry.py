@@ -1,0 +1,164 @@
+"""The symmetry detector on point sets with a known mirror line (closed-form truth)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from vision_render import outline_pixels
+
+from cgavs.vision.symmetry import SymmetryParams, detect_symmetry, fold_line, r_bins, vote
+
+P = SymmetryParams()
+
+
+def angle_err(theta: float, truth: float) -> float:
+    return math.degrees((theta - truth + math.pi / 2) % math.pi - math.pi / 2)
+
+
+def line_dist(theta: float, r: float, tt: float, rt: float) -> tuple[float, float]:
+    """(angle error in degrees, r error in px) between two lines, allowing (theta+pi, -r)."""
+    d = (theta - tt) % (2 * math.pi)
+    flip = math.pi / 2 < d < 3 * math.pi / 2
+    return angle_err(theta, tt), (-r if flip else r) - rt
+
+
+def mirrored_outline(theta: float, r: float, seed: int, kind: str = "bottle",
+                     w: int = 640, h: int = 480) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Integer edge pixels of a symmetric outline whose axis is the line (theta, r), relative
+    to the image centre, with outward-normal-like gradient angles. Rasterised, so like a real
+    edge map the pixels are only approximately mirror images of each other."""
+    rng = np.random.default_rng(seed)
+    n = np.array([math.cos(theta), math.sin(theta)])
+    t = np.array([-math.sin(theta), math.cos(theta)])
+    u0, v0 = (w - 1) / 2, (h - 1) / 2
+    foot = np.array([u0, v0]) + r * n + rng.uniform(-40, 40) * t
+    pts = outline_pixels(kind, tuple(foot), theta, size=rng.uniform(0.8, 1.4))
+    dense = np.concatenate([np.linspace(pts[i], pts[(i + 1) % len(pts)], 6, endpoint=False)
+                            for i in range(len(pts))])
+    tang = np.roll(dense, -1, 0) - np.roll(dense, 1, 0)
+    area2 = np.sum(dense[:, 0] * np.roll(dense[:, 1], -1) - np.roll(dense[:, 0], -1) * dense[:, 1])
+    normal = np.stack([tang[:, 1], -tang[:, 0]], 1) * np.sign(area2)  # outward
+    pix, first = np.unique(np.round(dense).astype(int), axis=0, return_index=True)
+    psi = np.arctan2(normal[first, 1], normal[first, 0])
+    return pix[:, 0] - u0, pix[:, 1] - v0, psi.astype(np.float32)
+
+
+ANGLES = np.concatenate([[0.0, 1e-3, math.pi - 1e-3, math.pi / 2, math.pi / 4],
+                         np.random.default_rng(7).uniform(0, math.pi, 45)])
+
+
+def test_many_angles_no_bias() -> None:
+    errs, errs0, rerrs = [], [], []
+    for i, th in enumerate(ANGLES):
+        r = (-1) ** i * 25.0 * (i % 5)
+        X, Y, psi = mirrored_outline(th, r, seed=i)
+        res = detect_symmetry(X, Y, psi, P)
+        assert res is not None and 0 <= res.theta < math.pi
+        de, dr = line_dist(res.theta, res.r, th, r)
+        errs.append(de)
+        rerrs.append(dr)
+        errs0.append(line_dist(res.theta0, res.r0, th, r)[0])
+    errs, errs0, rerrs = map(np.array, (errs, errs0, rerrs))
+    assert np.median(np.abs(errs)) < 0.1
+    assert np.abs(errs).max() < 0.5
+    assert np.median(np.abs(rerrs)) < 0.3
+    # a constant one-bin offset (0.5 deg here, 1 deg in the C++ code) would show in the means
+    assert abs(errs.mean()) < 0.03
+    assert abs(errs0.mean()) < 0.1 * P.theta_step_deg
+
+
+@pytest.mark.parametrize("th,r", [(0.0005, 40.0), (math.pi - 0.0005, 40.0), (0.0005, -40.0),
+                                  (math.pi - 0.0005, -40.0)])
+def test_wrap_and_r_sign(th: float, r: float) -> None:
+    X, Y, psi = mirrored_outline(th, r, seed=3)
+    res = detect_symmetry(X, Y, psi, P)
+    de, dr = line_dist(res.theta, res.r, th, r)
+    assert abs(de) < 0.2 and abs(dr) < 0.5
+    # folded representation: theta in [0, pi), and the r sign follows the fold
+    tf, rf = fold_line(th, r)
+    assert 0 <= res.theta < math.pi
+    if abs(res.theta - tf) < 0.1:
+        assert np.sign(res.r) == np.sign(rf)
+
+
+def test_pixel_order_does_not_matter() -> None:
+    X, Y, psi = mirrored_outline(1.1, -17.0, seed=11)
+    a = detect_symmetry(X, Y, psi, P)
+    perm = np.random.default_rng(0).permutation(X.size)
+    b = detect_symmetry(X[perm], Y[perm], psi[perm], P)
+    assert (a.theta, a.r, a.score, a.n_pairs) == (b.theta, b.r, b.score, b.n_pairs)
+
+
+def test_subsampling_is_reported_and_harmless() -> None:
+    X, Y, psi = mirrored_outline(0.6, 12.0, seed=5)
+    small = SymmetryParams(max_points=X.size // 2)
+    res = detect_symmetry(X, Y, psi, small)
+    assert res.subsampled and res.n_used == X.size // 2 and res.n_points == X.size
+    de, dr = line_dist(res.theta, res.r, 0.6, 12.0)
+    assert abs(de) < 0.3 and abs(dr) < 0.7
+    full = detect_symmetry(X, Y, psi, P)
+    assert not full.subsampled and full.n_used == X.size
+
+
+def test_theta_window_restricts_search() -> None:
+    X, Y, psi = mirrored_outline(0.9, 5.0, seed=2)
+    near = detect_symmetry(X, Y, psi, P, prior_theta=0.9 + math.radians(4), window_deg=8)
+    assert abs(angle_err(near.theta, 0.9)) < 0.2
+    far = detect_symmetry(X, Y, psi, P, prior_theta=0.9 + math.radians(40), window_deg=8)
+    assert far is None or abs(angle_err(far.theta, 0.9 + math.radians(40))) <= 8.5
+
+
+def test_score_drops_for_asymmetric_points() -> None:
+    X, Y, psi = mirrored_outline(0.3, 0.0, seed=4)
+    good = detect_symmetry(X, Y, psi, P)
+    rng = np.random.default_rng(1)
+    Xr, Yr = rng.uniform(-200, 200, X.size), rng.uniform(-200, 200, X.size)
+    bad = detect_symmetry(Xr, Yr, rng.uniform(-np.pi, np.pi, X.size).astype(np.float32), P)
+    assert good.score > 0.6
+    assert bad is None or bad.score < 0.5 * good.score
+
+
+def _reference_vote(X, Y, psi, thetas, r_step, row_width, dmin, dmax, min_edge_angle, power):
+    """The definition, pair by pair over all N^2 pairs (broadcast), for a small point set, with
+    the same quantisation (rows floor((b + rho)/w), a to 1/4 px) as the fast vote."""
+    rho = int(math.ceil(np.sqrt(X.astype(np.float64) ** 2 + Y ** 2).max())) + 1
+    nr = r_bins(rho, r_step)
+    acc = np.zeros((len(thetas), nr))
+    X32, Y32 = X.astype(np.float32), Y.astype(np.float32)
+    psi_q = np.floor(np.mod(psi.astype(np.float64), 2 * np.pi) * (16 / (2 * np.pi))).astype(int) & 15
+    for k, th in enumerate(thetas):
+        c, s = np.float32(math.cos(th)), np.float32(math.sin(th))
+        a = c * X32 + s * Y32
+        b = -s * X32 + c * Y32
+        row = ((b + rho) * np.float32(1.0 / row_width)).astype(int)
+        aq = np.rint((a + rho) * 4).astype(int)
+        keep = np.abs(c * np.cos(psi).astype(np.float32) + s * np.sin(psi).astype(np.float32)) \
+            >= math.sin(math.radians(min_edge_angle))
+        d = aq[None, :] - aq[:, None]
+        ok = (row[None, :] == row[:, None]) & (d >= math.ceil(dmin * 4)) & (d <= dmax * 4)
+        ok &= keep[None, :] & keep[:, None]
+        i, j = np.nonzero(ok)
+        amid = (aq[i] + aq[j]) / 8 - rho
+        rb = np.floor(amid / r_step + 0.5).astype(int) + (nr - 1) // 2
+        ang = (psi_q[i] + psi_q[j] + 1) * (2 * np.pi / 16) - 2 * th
+        np.add.at(acc[k], rb, (0.5 * (1 - np.cos(ang))) ** power)
+    return acc
+
+
+def test_fast_vote_equals_pairwise_definition() -> None:
+    X, Y, psi = mirrored_outline(0.4, 9.0, seed=8)
+    rng = np.random.default_rng(3)
+    sel = rng.choice(X.size, 300, replace=False)
+    X, Y, psi = X[sel], Y[sel], psi[sel]
+    thetas = np.concatenate([np.arange(0.3, 0.5, 0.01), [2.9, 3.1, -0.2]])
+    kw = dict(r_step=1.0, row_width=1.5, min_dist=3.0, max_dist=150.0)
+    fast, _ = vote(X, Y, psi, thetas, r_max=1e4, gradient_power=1.0, min_edge_angle=20.0, **kw)
+    ref = _reference_vote(X, Y, psi, thetas, kw["r_step"], kw["row_width"], kw["min_dist"],
+                          kw["max_dist"], 20.0, 1.0)
+    nr_ref = ref.shape[1]
+    mid = (fast.shape[1] - nr_ref) // 2
+    assert fast[:, :mid].sum() == 0
+    np.testing.assert_allclose(fast[:, mid:mid + nr_ref], ref, atol=1e-9)
+    assert ref.sum() > 100
