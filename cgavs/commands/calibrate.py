@@ -1,0 +1,134 @@
+"""``cgavs calibrate``: stereo calibration from chessboard or ChArUco pairs."""
+
+from __future__ import annotations
+
+import click
+
+from cgavs.commands._common import output_option, progress, quiet_option, summary
+from cgavs.errors import ConfigError
+
+_BOARD_SCHEMA_DOC = "type, cols, rows, square, marker, dictionary, legacy, detector, min_corners"
+
+
+def _board_from_config(path: str, cli: dict) -> dict:
+    """Board options from a YAML file; options given on the command line win."""
+    from cgavs.io.config import Field, load_yaml, validate
+
+    schema = {
+        "type": Field(str, None), "cols": Field(int, None), "rows": Field(int, None),
+        "square": Field(float, None), "marker": Field((float, type(None)), None),
+        "dictionary": Field(str, None), "legacy": Field(bool, None),
+        "detector": Field(str, None), "min_corners": Field(int, None),
+    }
+    data = load_yaml(path)
+    if isinstance(data, dict) and isinstance(data.get("board"), dict) and len(data) == 1:
+        data = data["board"]  # accept the ``board:`` section of a calibration file too
+    cfg = validate(data, schema, path)
+    merged = {k: v for k, v in cfg.items() if v is not None}
+    merged.update({k: v for k, v in cli.items() if v is not None})
+    for key in ("cols", "rows", "square"):
+        if key not in merged:
+            raise ConfigError(path, key, "missing (give it in the file or on the command line)")
+    return merged
+
+
+@click.command("calibrate")
+@click.argument("inputs", nargs=-1, type=click.Path())
+@click.option("--left", "left_glob", help="Glob (or folder) of left images, with --right.")
+@click.option("--right", "right_glob", help="Glob (or folder) of right images, with --left.")
+@click.option("--left-topic", help="MCAP: the left image topic.")
+@click.option("--right-topic", help="MCAP: the right image topic.")
+@click.option("--board", "board_type", type=click.Choice(["chessboard", "charuco"]),
+              default=None, help="Board type [default: chessboard].")
+@click.option("--cols", type=int, help="Inner corners across (chessboard) or squares (ChArUco).")
+@click.option("--rows", type=int, help="Inner corners down (chessboard) or squares (ChArUco).")
+@click.option("--square", type=float, help="Square side, metres (sets the unit of T).")
+@click.option("--marker", type=float, help="ChArUco marker side, metres.")
+@click.option("--dictionary", help="ChArUco ArUco dictionary [default: DICT_4X4_50].")
+@click.option("--legacy", is_flag=True, default=None,
+              help="ChArUco board in OpenCV's pre-4.6 layout.")
+@click.option("--detector", type=click.Choice(["classic", "sb"]), default=None,
+              help="Chessboard detector tried first; the other is the fallback "
+                   "[default: classic].")
+@click.option("--board-config", type=click.Path(),
+              help=f"YAML file with the board ({_BOARD_SCHEMA_DOC}).")
+@click.option("--dist-model", type=click.Choice(["5", "rational"]), default="5",
+              show_default=True, help="Distortion: 5 coefficients or the rational 8.")
+@click.option("--min-pairs", type=int, default=5, show_default=True,
+              help="Fewest usable pairs to calibrate from (at least 3).")
+@click.option("--outlier-factor", type=float, default=3.0, show_default=True,
+              help="Drop views whose error exceeds this times the median.")
+@click.option("--jobs", "-j", type=int, default=0, show_default=True,
+              help="Worker processes for corner detection; 0 = all CPUs when it pays off.")
+@click.option("--report", "report_dir", type=click.Path(),
+              help="Folder for PNG plots: per-view errors, coverage, rectified pair.")
+@output_option(help="Calibration YAML to write.")
+@quiet_option
+def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | None,
+              left_topic: str | None, right_topic: str | None, board_type: str | None,
+              cols: int | None, rows: int | None, square: float | None, marker: float | None,
+              dictionary: str | None, legacy: bool | None, detector: str | None,
+              board_config: str | None, dist_model: str, min_pairs: int,
+              outlier_factor: float, jobs: int, report_dir: str | None, output: str,
+              quiet: bool) -> None:
+    """Calibrate a stereo rig from chessboard or ChArUco image pairs.
+
+    INPUT is a folder with left/ and right/ (or leftNN/rightNN files), or an MCAP log with
+    two image topics; or give --left and --right globs. Writes K, distortion, R, T
+    (OpenCV: X_right = R X_left + T), RMS, per-view errors and the motor relating the
+    cameras. Views with an error over 3x the median are dropped and the fit is redone.
+
+    \b
+    Examples:
+      cgavs calibrate pairs/ --board chessboard --cols 9 --rows 6 --square 0.025 -o calib.yaml
+      cgavs calibrate --left 'cam0/*.png' --right 'cam1/*.png' --cols 9 --rows 6 \\
+          --square 0.025 --report report/ -o calib.yaml
+      cgavs calibrate log.mcap --left-topic /left/image --right-topic /right/image \\
+          --board charuco --cols 7 --rows 5 --square 0.04 --marker 0.03 -o calib.yaml
+    """
+    from cgavs.errors import InputError
+    from cgavs.io.calibration import write_calibration
+    from cgavs.pipelines.calibrate import CalibrateOptions
+    from cgavs.pipelines.calibrate import calibrate as run
+    from cgavs.vision.board import BoardSpec
+
+    cli_board = {"type": board_type, "cols": cols, "rows": rows, "square": square,
+                 "marker": marker, "dictionary": dictionary, "legacy": legacy,
+                 "detector": detector}
+    if board_config:
+        board = _board_from_config(board_config, cli_board)
+    else:
+        for key in ("cols", "rows", "square"):
+            if cli_board[key] is None:
+                raise click.UsageError(f"--{key} is required (or give --board-config)")
+        board = {k: v for k, v in cli_board.items() if v is not None}
+    spec_args = {"kind": board.pop("type", "chessboard"), **board}
+    if "detector" not in spec_args:
+        spec_args["detector"] = "classic"
+    spec = BoardSpec(**spec_args)
+    if jobs < 0:
+        raise InputError(None, f"--jobs must be 0 (automatic) or more, got {jobs}")
+    if not outlier_factor > 1:
+        raise InputError(None, f"--outlier-factor must be > 1, got {outlier_factor}")
+    options = CalibrateOptions(dist_model=dist_model, min_pairs=min_pairs,
+                               outlier_factor=outlier_factor, jobs=jobs)
+
+    def bar(items, total):
+        return progress(items, total=total, desc="detecting", unit="pair", quiet=quiet)
+
+    result = run(inputs, spec, options, left=left_glob, right=right_glob,
+                 left_topic=left_topic, right_topic=right_topic, progress=bar)
+    if report_dir:
+        from cgavs.pipelines.calibrate_report import write_report
+
+        write_report(report_dir, result)
+    write_calibration(output, result.calibration)
+    for name, reason in result.skipped:
+        if not quiet:
+            click.echo(f"cgavs: skipped {name}: {reason}", err=True)
+    for d in result.solution.dropped:
+        if not quiet:
+            click.echo(f"cgavs: dropped {d.name}: {d.reason}", err=True)
+    for warning in result.warnings:
+        click.echo(f"cgavs: warning: {warning}", err=True)
+    summary(result.summary(), quiet)
