@@ -23,6 +23,7 @@ from cgavs.errors import CgavsError
 
 #: name -> "module:attribute" of every working subcommand. Add a line when a command works.
 COMMANDS: dict[str, str] = {
+    "calibrate": "cgavs.commands.calibrate:calibrate",
     "synth": "cgavs.commands.synth:synth",
     "evaluate": "cgavs.commands.evaluate:evaluate",
     "estimate": "cgavs.commands.estimate:estimate",
