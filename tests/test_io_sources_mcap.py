@@ -533,3 +533,30 @@ def test_reads_logs_written_by_cgavs_own_writer(tmp_path):
     for f in frames:
         np.testing.assert_array_equal(f.left, images[2 * f.index])
         np.testing.assert_array_equal(f.right, images[2 * f.index + 1])
+
+
+def test_random_damage_never_escapes_as_a_traceback(tmp_path):
+    """Flipped bytes or cuts anywhere: the source opens and reads, or raises InputError
+    (SourceTruncated is one); frames it yields before that are the true images or errors."""
+    log, images = _truth_log(tmp_path, n=6, compression=CompressionType.NONE)
+    data = log.read_bytes()
+    rng = np.random.default_rng(5)
+    truth = {img.tobytes() for img in images}
+    bad = tmp_path / "bad.mcap"
+    outcomes = {"read": 0, "error": 0}
+    for trial in range(60):
+        damaged = bytearray(data)
+        if trial % 3 == 0:
+            damaged = damaged[: int(rng.integers(8, len(data)))]
+        else:
+            for at in rng.integers(0, len(data), size=1 + trial % 4):
+                damaged[at] ^= int(rng.integers(1, 256))
+        bad.write_bytes(bytes(damaged))
+        try:
+            for f in open_stereo_source(bad):
+                for image in (f.left, f.right):  # never silently wrong pixels
+                    assert image is None or image.tobytes() in truth
+            outcomes["read"] += 1
+        except InputError:
+            outcomes["error"] += 1
+    assert outcomes["read"] > 0 and outcomes["error"] > 0
