@@ -37,10 +37,13 @@ def simulate(config: str, output: str, references: str | None, sweeps: tuple[str
             click.echo(f"cgavs: warning: {tag}{w}", err=True)
     parts = []
     for r in result.runs[:6]:
-        m = r.report["metrics"]
-        parts.append(f"{(r.cfg.label + ' ') if r.cfg.label else ''}pos rms "
-                     f"{m['position_error']['rms_after_m'] * 1000:.3g} mm, dir rms "
-                     f"{m['direction_error']['rms_after_deg']:.3g} deg after "
+        m, task = r.report["metrics"], r.report["task"]
+        errs = []
+        if task in ("pose", "position"):
+            errs.append(f"pos rms {m['position_error']['rms_after_m'] * 1000:.3g} mm")
+        if task in ("pose", "direction"):
+            errs.append(f"dir rms {m['direction_error']['rms_after_deg']:.3g} deg")
+        parts.append(f"{(r.cfg.label + ' ') if r.cfg.label else ''}{', '.join(errs)} after "
                      f"{m['after_s']:g} s")
     more = f" (+{len(result.runs) - 6} more)" if len(result.runs) > 6 else ""
     r0 = result.runs[0].report

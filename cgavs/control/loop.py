@@ -27,7 +27,7 @@ Everything is batched over ``B`` simulations that share the robot, the grid and 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,8 +126,9 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
     damp_const = mu2_const[:, None, None] * np.eye(min(m, n))
     k0 = _per_run([c.nullspace_gain for c in controllers], B)[:, None]
     use_null = bool(np.any(k0 != 0))
-    mid = np.where(np.isfinite(limits.q_lower) & np.isfinite(limits.q_upper),
-                   (limits.q_lower + limits.q_upper) / 2, 0.0)
+    bounded = np.isfinite(limits.q_lower) & np.isfinite(limits.q_upper)
+    mid = np.zeros(n)
+    mid[bounded] = (limits.q_lower[bounded] + limits.q_upper[bounded]) / 2
     posture = np.stack([mid if c.posture is None else np.asarray(c.posture, float)
                         for c in controllers])
     q_lo, q_hi, qd = limits.q_lower, limits.q_upper, limits.qd_max
@@ -271,3 +272,100 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
     return SimulationResult(t, q_hist.copy(), out_u.transpose(1, 0, 2).copy(), x_hist.copy(),
                             ref_hist.copy(), x_hist - ref_hist, np.asarray(lam_hist, float).copy(),
                             vel_hits, pos_hits, demand, wall, integrator, dt)
+
+
+def simulate_scalar(kernel: Callable[..., Sequence[float]], n: int, ctrl: ControllerParams,
+                    reference: Reference, q0: np.ndarray, dt: float, limits: Limits,
+                    disturbance: np.ndarray | None = None, integrator: str = "rk4",
+                    kin_offset: int = 16) -> SimulationResult:
+    """One run on the scalar fast path (:mod:`cgavs.control.scalar`); same maths and result
+    as :func:`simulate` with ``B = 1``.
+
+    ``kernel(q_1, ..., q_n)`` returns a flat sequence with ``p`` (3), ``d`` (3) and the
+    row-major 6 x n ``J`` from index ``kin_offset`` on (the layout of
+    ``cgavs.robot.kernel``'s scalar kernels); ``disturbance`` ``None`` or (2N + 1, 6).
+    """
+    from cgavs.control.scalar import compile_step, generate_step_source
+
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"unknown integrator {integrator!r}")
+    if ctrl.manipulability_threshold > 0:
+        raise ValueError("the scalar path has constant damping; use simulate()")
+    q_lo, q_hi, qd = limits.q_lower, limits.q_upper, limits.qd_max
+    pos_lim = limits.position and bool(np.any(np.isfinite(q_lo) | np.isfinite(q_hi)))
+    use_dist = disturbance is not None and bool(np.any(disturbance != 0))
+    step = compile_step(generate_step_source(n, ctrl, q_lo, q_hi, qd, pos_lim, limits.velocity,
+                                             use_dist, kin_offset))
+    m = len(ctrl.rows)
+    sta = ctrl.law == "super_twisting"
+    ref_x = reference.x.tolist()
+    ref_xd = reference.xdot.tolist()
+    lam = disturbance.tolist() if use_dist else [[0.0] * 6] * len(ref_x)
+    steps = (len(ref_x) - 1) // 2
+    q = np.asarray(q0, float).reshape(n)
+    if pos_lim:
+        q = np.clip(q, q_lo, q_hi)
+    y = q.tolist() + ([0.0] * m if sta else [])
+    lo, hi = q_lo.tolist(), q_hi.tolist()
+    rec_q, rec_u, rec_x, rec_r = [], [], [], []
+    vel_hits = np.zeros(n, dtype=np.int64)
+    pos_hits = np.zeros(n, dtype=np.int64)
+    hv_counts = [0] * n
+    hp_counts = [0] * n
+    demand = 0.0
+    h2, h6 = dt / 2, dt / 6
+    po = kin_offset
+
+    def deriv(i: int, yy: list, record: bool) -> list:
+        nonlocal demand
+        o = kernel(*yy[:n])
+        qd_, wd, u, xr_eff, hv, hp, dm = step(o, yy, ref_x[i], ref_xd[i], lam[i])
+        if record:
+            rec_q.append(yy[:n])
+            rec_u.append(u)
+            rec_x.append(o[po:po + 6])
+            rec_r.append(xr_eff)
+            if dm > demand:
+                demand = dm
+            if isinstance(hv, list):
+                for j in hv:
+                    hv_counts[j] += 1
+            elif hv >= 0:
+                hv_counts[hv] += 1
+            for j in hp:
+                hp_counts[j] += 1
+        return qd_ + wd if sta else qd_
+
+    t0 = time.perf_counter()
+    euler = integrator == "euler"
+    for k in range(steps):
+        i = 2 * k
+        k1 = deriv(i, y, True)
+        if euler:
+            y = [a + dt * b for a, b in zip(y, k1, strict=True)]
+        else:
+            k2 = deriv(i + 1, [a + h2 * b for a, b in zip(y, k1, strict=True)], False)
+            k3 = deriv(i + 1, [a + h2 * b for a, b in zip(y, k2, strict=True)], False)
+            k4 = deriv(i + 2, [a + dt * b for a, b in zip(y, k3, strict=True)], False)
+            y = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
+                 for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)]
+        if pos_lim:
+            for j in range(n):
+                if y[j] < lo[j]:
+                    y[j] = lo[j]
+                    hp_counts[j] += 1
+                elif y[j] > hi[j]:
+                    y[j] = hi[j]
+                    hp_counts[j] += 1
+    deriv(2 * steps, y, True)
+    wall = time.perf_counter() - t0
+    vel_hits[:] = hv_counts
+    pos_hits[:] = hp_counts
+    t = np.arange(steps + 1) * dt
+    Q = np.array(rec_q)[None]
+    X = np.array(rec_x, dtype=float)[None]
+    Rf = np.array(rec_r)[None]
+    lam_hist = (disturbance[::2][None] if use_dist else np.zeros((1, steps + 1, 6)))
+    return SimulationResult(t, Q, np.array(rec_u)[None], X, Rf, X - Rf,
+                            np.asarray(lam_hist, float).copy(), vel_hits[None], pos_hits[None],
+                            np.array([demand]), wall, integrator, dt)

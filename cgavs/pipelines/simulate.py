@@ -395,13 +395,28 @@ class RunOutput:
     chain: Any
 
 
+def _scalar_kernel(model):
+    """The robot package's generated scalar FK + Jacobian kernel (``p`` at 16, ``d``, then
+    ``J``), or ``None`` if unavailable (then the batched numpy path runs)."""
+    try:
+        from cgavs.robot.kernel import get_kernel
+
+        k = get_kernel(model, True)
+        out = k.scalar(*([0.0] * model.n))
+        if len(out) < 22 + 6 * model.n:
+            return None
+        return k.scalar
+    except Exception:  # noqa: BLE001 - an optional fast path
+        return None
+
+
 def run_group(cfgs: Sequence[SimConfig]) -> tuple[list[RunOutput], float]:
     """Simulate configs that differ only in :data:`BATCHABLE` keys in one batch.
 
     Returns the runs and the wall time of the loop (s).
     """
     from cgavs.control.chain import Chain, ChainEvaluator
-    from cgavs.control.loop import Limits, simulate
+    from cgavs.control.loop import Limits, simulate, simulate_scalar
     from cgavs.control.metrics import run_metrics, stability_check
     from cgavs.control.reachability import check_reachability
     from cgavs.control.references import time_grid
@@ -422,8 +437,14 @@ def run_group(cfgs: Sequence[SimConfig]) -> tuple[list[RunOutput], float]:
     limits = Limits(chain.q_lower, chain.q_upper, chain.qd_max, lim_cfg["position"],
                     lim_cfg["velocity"])
     outside = (q0 < chain.q_lower - 1e-9) | (q0 > chain.q_upper + 1e-9)
-    result = simulate(ChainEvaluator(chain, len(cfgs)), n, ctrls, reference, q0, d0["dt"],
-                      limits, lam if np.any(lam) else None, d0["integrator"])
+    kernel = _scalar_kernel(model) if len(cfgs) == 1 and \
+        ctrls[0].manipulability_threshold == 0 else None
+    if kernel is not None:
+        result = simulate_scalar(kernel, n, ctrls[0], reference, q0[0], d0["dt"], limits,
+                                 lam[0] if np.any(lam) else None, d0["integrator"])
+    else:
+        result = simulate(ChainEvaluator(chain, len(cfgs)), n, ctrls, reference, q0, d0["dt"],
+                          limits, lam if np.any(lam) else None, d0["integrator"])
     runs = []
     for b, cfg in enumerate(cfgs):
         m = cfg.data["metrics"]
