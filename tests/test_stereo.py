@@ -161,6 +161,33 @@ def test_degenerate_planes_flagged():
     assert triangulate(rig, ll, rl, lc, rc).status[0] == "ok"
 
 
+def test_wrong_line_in_one_image_is_inconsistent():
+    """A detector that locked onto another axis in the left image: the planes meet at a large
+    angle near the cameras, far above the angle the baseline subtends at the object."""
+    rig = make_rig()
+    rng = np.random.default_rng(4)
+    mass, d = random_scene(rng, 50)
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    ok = triangulate(rig, ll, rl, lc, rc)
+    assert np.all(ok.status == "ok")
+    ratio = ok.plane_angle / ok.baseline_angle
+    assert np.max(ratio) < 1.2  # correct pairs: dihedral angle <= about the baseline's angle
+    c_r = -rig.R.T @ rig.T
+    a, b = -mass, c_r - mass  # independent: the angle of the baseline at the object
+    alpha = np.arccos(np.sum(a * b, 1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1))
+    np.testing.assert_allclose(ok.baseline_angle, alpha, atol=1e-12)
+    bad = ll.copy()
+    bad[:, 0] = np.mod(bad[:, 0] + np.deg2rad(50), np.pi)  # turned by 50 degrees
+    u0, v0 = (SIZE[0] - 1) / 2, (SIZE[1] - 1) / 2
+    # keep the wrong line through the mass centre, as a second mirror axis of the object would be
+    bad[:, 1] = (lc[:, 0] - u0) * np.cos(bad[:, 0]) + (lc[:, 1] - v0) * np.sin(bad[:, 0])
+    ref = triangulate(rig, bad, rl, lc, rc)
+    assert np.mean(ref.status == "inconsistent_planes") > 0.9
+    assert np.all(np.isnan(ref.axis[ref.status != "ok"]))
+    off = triangulate(rig, bad, rl, lc, rc, max_plane_ratio=None)
+    assert np.all(off.status == "ok")
+
+
 def test_degenerate_threshold_is_the_plane_angle():
     rig = make_rig()
     rng = np.random.default_rng(11)

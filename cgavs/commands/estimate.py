@@ -39,13 +39,17 @@ from cgavs.commands._common import output_option, progress, quiet_option, summar
 @click.option("--min-plane-angle", type=click.FloatRange(0.0, 90.0), default=0.5, show_default=True,
               help="Smallest angle (degrees) between the two interpretation planes; below it the "
                    "frame is 'degenerate_planes'.")
+@click.option("--max-plane-ratio", type=click.FloatRange(0.0), default=1.5, show_default=True,
+              help="Largest ratio of the plane angle to the angle the baseline subtends at the mass "
+                   "centre; above it (a wrong line in one image) the frame is 'inconsistent_planes'. "
+                   "0 turns the test off.")
 @output_option(help="Results file ('-' for stdout, CSV/JSONL only).")
 @quiet_option
 def estimate(input: str | None, calib: str, config: str | None, color: str | None, hsv_lower: str | None,
              hsv_upper: str | None, fmt: str | None, left: str | None, right: str | None,
              left_topic: str | None, right_topic: str | None, start: float | None, end: float | None,
              fps: float | None, tolerance: float | None, jobs: int, overlay: str | None,
-             min_plane_angle: float, output: str, quiet: bool) -> None:
+             min_plane_angle: float, max_plane_ratio: float, output: str, quiet: bool) -> None:
     """3D symmetry references (x_Mref, L_Mref, L_Vref) of a coloured object in stereo images.
 
     INPUT is a folder with left/ and right/ (or leftNN/rightNN files), or an .mcap log
@@ -59,6 +63,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
     """
     from cgavs.errors import InputError
     from cgavs.pipelines.estimate import EstimateTruncated, load_params, run_estimate
+    from cgavs.vision.stereo import StereoParams
 
     if input is None and (left is None or right is None):
         raise click.UsageError("give INPUT (a folder or an .mcap log) or both --left and --right")
@@ -77,7 +82,8 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
         result = run_estimate(input, calib, output, params=params, fmt=fmt, left=left, right=right,
                               left_topic=left_topic, right_topic=right_topic, start=start, end=end, fps=fps,
                               tolerance=tolerance, jobs=jobs, overlay=overlay,
-                              min_plane_angle=math.radians(min_plane_angle), progress=bar)
+                              stereo=StereoParams(math.radians(min_plane_angle), max_plane_ratio or None),
+                              progress=bar)
     except EstimateTruncated as exc:
         summary(exc.summary.line(), quiet)
         raise InputError(None, str(exc)) from None

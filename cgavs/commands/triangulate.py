@@ -18,10 +18,14 @@ from cgavs.commands._common import output_option, quiet_option, summary
 @click.option("--min-plane-angle", type=click.FloatRange(0.0, 90.0), default=0.5, show_default=True,
               help="Smallest angle (degrees) between the two interpretation planes; below it the "
                    "frame is 'degenerate_planes'.")
+@click.option("--max-plane-ratio", type=click.FloatRange(0.0), default=1.5, show_default=True,
+              help="Largest ratio of the plane angle to the angle the baseline subtends at the mass "
+                   "centre; above it (a wrong line in one image) the frame is 'inconsistent_planes'. "
+                   "0 turns the test off.")
 @output_option()
 @quiet_option
-def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: float, output: str,
-                quiet: bool) -> None:
+def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: float, max_plane_ratio: float,
+                output: str, quiet: bool) -> None:
     """Recompute x_Mref, L_Mref and L_Vref of every row of FEATURES (an estimate results file)
     from its 2D columns, e.g. with a new calibration.
 
@@ -30,6 +34,8 @@ def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: flo
       cgavs triangulate refs.csv --calib new_calib.yaml -o refs_new.csv
     """
     from cgavs.pipelines.triangulate import run_triangulate
+    from cgavs.vision.stereo import StereoParams
 
-    result = run_triangulate(features, calib, output, fmt=fmt, min_plane_angle=math.radians(min_plane_angle))
+    stereo = StereoParams(math.radians(min_plane_angle), max_plane_ratio or None)
+    result = run_triangulate(features, calib, output, fmt=fmt, stereo=stereo)
     summary(result.line(), quiet)

@@ -53,13 +53,15 @@ REQUIRED_COLUMNS: tuple[str, ...] = (
 #: ``*_reproj_theta, *_reproj_r`` the image of ``L_Mref`` in each camera (eqs. 30-31, as a
 #: perspective projection); ``*_reproj_angle_deg`` / ``*_reproj_offset_px`` its angle and
 #: offset (at the detected mass centre) against the detected line; ``plane_angle_deg`` the
-#: angle between the two interpretation planes (small = degenerate); ``ray_gap`` the distance
+#: angle between the two interpretation planes (small = degenerate) and ``baseline_angle_deg``
+#: the angle the baseline subtends at the mass centre (a plane angle well above it = a wrong
+#: line in one image, ``inconsistent_planes``); ``ray_gap`` the distance
 #: (m) between the two viewing rays of the mass centres; ``mass_offset`` the distance (m) of
 #: their midpoint from ``L_Mref`` before it is projected onto the line.
 EXTRA_COLUMNS: tuple[str, ...] = (
     "left_reproj_theta", "left_reproj_r", "right_reproj_theta", "right_reproj_r",
     "left_reproj_angle_deg", "left_reproj_offset_px", "right_reproj_angle_deg", "right_reproj_offset_px",
-    "plane_angle_deg", "ray_gap", "mass_offset",
+    "plane_angle_deg", "baseline_angle_deg", "ray_gap", "mass_offset",
 )
 
 COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS + EXTRA_COLUMNS

@@ -41,7 +41,7 @@ import numpy as np
 from cgavs.errors import InputError
 from cgavs.io.calibration import CameraIntrinsics, StereoCalibration, read_calibration
 from cgavs.io.results import open_results
-from cgavs.vision.stereo import MIN_PLANE_ANGLE, StereoRig, triangulate
+from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
 
 #: Frames per chunk handed to the analysis (and to the workers with jobs >= 2).
 CHUNK = 16
@@ -265,9 +265,19 @@ def geometry_values(ref: Any, i: int) -> dict[str, float | None]:
         "left_reproj_angle_deg": f(ref.left_angle[i] * deg), "left_reproj_offset_px": f(ref.left_offset[i]),
         "right_reproj_angle_deg": f(ref.right_angle[i] * deg),
         "right_reproj_offset_px": f(ref.right_offset[i]),
-        "plane_angle_deg": f(ref.plane_angle[i] * deg), "ray_gap": f(ref.ray_gap[i]),
+        "plane_angle_deg": f(ref.plane_angle[i] * deg), "baseline_angle_deg": f(ref.baseline_angle[i] * deg),
+        "ray_gap": f(ref.ray_gap[i]),
         "mass_offset": f(ref.mass_offset[i]),
     }
+    return out
+
+
+def failed_geometry_values(ref: Any, i: int) -> dict[str, float | None]:
+    """The diagnostics kept on a ``degenerate_planes`` / ``inconsistent_planes`` row."""
+    g = geometry_values(ref, i)
+    keep = ("plane_angle_deg", "baseline_angle_deg", "ray_gap")
+    out = {k: g[k] for k in keep}
+    out["plane_angle_deg"] = float(ref.plane_angle[i]) * 180.0 / math.pi
     return out
 
 
@@ -277,7 +287,7 @@ def _is_complete(res: SideResult | None) -> bool:
 
 
 def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideResult | None],
-               rig: StereoRig, min_plane_angle: float) -> tuple[list[dict], Any, np.ndarray]:
+               rig: StereoRig, stereo: StereoParams) -> tuple[list[dict], Any, np.ndarray]:
     """Rows of one chunk; also the batched :class:`StereoReferences` and which frames it covers."""
     rows = []
     both = np.array([_is_complete(a) and _is_complete(b) for a, b in zip(lefts, rights, strict=True)],
@@ -289,7 +299,8 @@ def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideRe
         rl = np.array([[rights[i].theta, rights[i].r] for i in idx])
         lc = np.array([[lefts[i].cx, lefts[i].cy] for i in idx])
         rc = np.array([[rights[i].cx, rights[i].cy] for i in idx])
-        ref = triangulate(rig, ll, rl, lc, rc, min_plane_angle=min_plane_angle)
+        ref = triangulate(rig, ll, rl, lc, rc, min_plane_angle=stereo.min_plane_angle,
+                          max_plane_ratio=stereo.max_plane_ratio)
     pos = {int(j): k for k, j in enumerate(idx)}
     for i, fr in enumerate(frames):
         err_l, err_r = _side_errors(fr.error)
@@ -310,7 +321,7 @@ def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideRe
             if status == "ok":
                 row.update(geometry_values(ref, k))
             else:
-                row["plane_angle_deg"] = float(ref.plane_angle[k]) * 180.0 / math.pi
+                row.update(failed_geometry_values(ref, k))
         elif status == "ok":  # analyser said ok but a number is missing
             status = "incomplete_features"
         row["status"] = status
@@ -382,7 +393,7 @@ def run_estimate(
     tolerance: float | None = None,
     jobs: int = 1,
     overlay: str | os.PathLike[str] | None = None,
-    min_plane_angle: float = MIN_PLANE_ANGLE,
+    stereo: StereoParams = StereoParams(),
     analyser: Analyser | None = None,
     make_prior: Callable[[Any], Any] | None = None,
     progress: Callable[[Iterable, int | None], Iterable] | None = None,
@@ -393,7 +404,8 @@ def run_estimate(
     (``load_params``, default: the defaults); ``analyser`` defaults to
     :func:`cgavs.vision.features.analyse_image` (with ``make_prior`` :func:`features_prior`; a
     custom analyser gets its own previous features unless ``make_prior`` says otherwise);
-    ``progress(iterable, total)`` wraps the frame iterator (a progress bar).
+    ``progress(iterable, total)`` wraps the frame iterator (a progress bar); ``stereo`` the
+    thresholds of the geometry (:class:`cgavs.vision.stereo.StereoParams`).
     """
     calib_path = calib if not isinstance(calib, StereoCalibration) else "calibration"
     if not isinstance(calib, StereoCalibration):
@@ -435,7 +447,7 @@ def run_estimate(
                     while len(pending) > limit:
                         chunk, get = pending.popleft()
                         lefts, rights = get()
-                        rows, ref, idx = build_rows(chunk, lefts, rights, rig, min_plane_angle)
+                        rows, ref, idx = build_rows(chunk, lefts, rights, rig, stereo)
                         for row in rows:
                             writer.write(row)
                             statuses[row["status"]] += 1

@@ -6,16 +6,15 @@ columns), and runs :func:`cgavs.vision.stereo.triangulate` once over all frames 
 with a possibly new calibration (only ``K``, ``R``, ``T`` and ``image_size`` matter: the 2D
 columns are undistorted pixels).
 
-A row is recomputed when its status is ``ok`` or ``degenerate_planes`` (or empty, for a
-hand-made file) and both cameras' ``theta, r, cx, cy`` are present; its status becomes the new
-geometry's ``ok`` / ``degenerate_planes``. A row with an ``ok``-like status but missing
+A row is recomputed when its status is ``ok``, ``degenerate_planes`` or ``inconsistent_planes``
+(or empty, for a hand-made file) and both cameras' ``theta, r, cx, cy`` are present; its status
+becomes the new geometry's. A row with an ``ok``-like status but missing
 numbers becomes ``incomplete_features``. Every other row keeps its status and 2D columns, with
 empty 3D columns.
 """
 
 from __future__ import annotations
 
-import math
 import os
 from collections import Counter
 from dataclasses import dataclass
@@ -33,10 +32,10 @@ from cgavs.io.results import (
     rows_to_arrays,
     write_results,
 )
-from cgavs.pipelines.estimate import geometry_values
-from cgavs.vision.stereo import MIN_PLANE_ANGLE, StereoRig, triangulate
+from cgavs.pipelines.estimate import failed_geometry_values, geometry_values
+from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
 
-GEOMETRY_STATUSES = frozenset({"ok", "degenerate_planes", ""})
+GEOMETRY_STATUSES = frozenset({"ok", "degenerate_planes", "inconsistent_planes", ""})
 _NEEDED = ("left_theta", "left_r", "left_cx", "left_cy", "right_theta", "right_r", "right_cx", "right_cy")
 
 
@@ -56,7 +55,7 @@ class TriangulateSummary:
 
 
 def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
-                     min_plane_angle: float = MIN_PLANE_ANGLE) -> list[dict[str, Any]]:
+                     stereo: StereoParams = StereoParams()) -> list[dict[str, Any]]:
     """New rows: the 2D columns of ``rows`` with the 3D columns recomputed (see module docstring)."""
     rig = StereoRig.from_calibration(calib)
     arr = rows_to_arrays(rows, _NEEDED)
@@ -71,7 +70,7 @@ def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
             np.column_stack([arr["right_theta"][idx], arr["right_r"][idx]]),
             np.column_stack([arr["left_cx"][idx], arr["left_cy"][idx]]),
             np.column_stack([arr["right_cx"][idx], arr["right_cy"][idx]]),
-            min_plane_angle=min_plane_angle)
+            min_plane_angle=stereo.min_plane_angle, max_plane_ratio=stereo.max_plane_ratio)
     pos = {int(j): k for k, j in enumerate(idx)}
     out = []
     for i, r in enumerate(rows):
@@ -80,9 +79,7 @@ def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
         if i in pos:
             k = pos[i]
             row["status"] = str(ref.status[k])
-            row["plane_angle_deg"] = float(ref.plane_angle[k]) * 180.0 / math.pi
-            if row["status"] == "ok":
-                row.update(geometry_values(ref, k))
+            row.update(geometry_values(ref, k) if row["status"] == "ok" else failed_geometry_values(ref, k))
         elif geo[i]:
             row["status"] = "incomplete_features"
         out.append(row)
@@ -91,13 +88,13 @@ def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
 
 def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration | str | os.PathLike[str],
                     output: str | os.PathLike[str], *, fmt: str | None = None,
-                    min_plane_angle: float = MIN_PLANE_ANGLE) -> TriangulateSummary:
+                    stereo: StereoParams = StereoParams()) -> TriangulateSummary:
     """Read ``features``, recompute, write ``output`` (atomically)."""
     if not isinstance(calib, StereoCalibration):
         calib = read_calibration(calib)
     rows = read_results(features, required=REQUIRED_COLUMNS[:3] + FEATURE_COLUMNS)
     if not rows:
         raise InputError(features, "no rows")
-    new = triangulate_rows(rows, calib, min_plane_angle)
+    new = triangulate_rows(rows, calib, stereo)
     n = write_results(output, new, fmt, image_size=tuple(calib.image_size))
     return TriangulateSummary(n, dict(Counter(r["status"] for r in new)), str(output))

@@ -25,6 +25,15 @@ Per pair (with the paper's misprints fixed):
    views say nothing about where the line is inside it) the frame gets
    ``status = 'degenerate_planes'`` and NaN geometry instead of a wild line. The test is the
    angle between the planes, ``asin |n_l x n_r|`` below ``min_plane_angle``.
+   The opposite failure, a wrong line in one image (the detector locked onto another
+   mirror axis, an occluder), makes the planes meet at a line near the cameras and at a large
+   angle: both planes contain ``L_Mref``, so their dihedral angle is at most about the angle
+   ``alpha`` that the baseline subtends at the object (exactly so for an axis perpendicular to
+   the baseline; smaller otherwise). With ``alpha`` measured at the triangulated mass centre
+   (step 5, independent of the lines), a frame with ``plane_angle > max_plane_ratio * alpha``
+   gets ``status = 'inconsistent_planes'``. On synthetic scenes correct pairs stay below
+   ``1.35 alpha`` and wrong ones are mostly above ``1.8 alpha``; the default ratio is 1.5
+   (``None`` or 0 turns the test off).
 5. ``x_Mref``: the mass centres' viewing rays ``c_l + s K_l^-1 (u_l, v_l, 1)`` and
    ``c_r + t R^T K_r^-1 (u_r, v_r, 1)``; the midpoint of their closest points, projected
    orthogonally onto ``L_Mref`` (the paper just "calculates the 3D point"; the projection
@@ -58,8 +67,19 @@ from cgavs.vision.image_lines import (
 )
 
 DEGENERATE = "degenerate_planes"
+INCONSISTENT = "inconsistent_planes"
 #: Default smallest angle between the two interpretation planes (radians): 0.5 degree.
 MIN_PLANE_ANGLE = float(np.deg2rad(0.5))
+#: Default largest ratio of the plane angle to the angle the baseline subtends at the object.
+MAX_PLANE_RATIO = 1.5
+
+
+@dataclass(frozen=True)
+class StereoParams:
+    """Thresholds of :func:`triangulate`: ``min_plane_angle`` (rad) and ``max_plane_ratio``."""
+
+    min_plane_angle: float = MIN_PLANE_ANGLE
+    max_plane_ratio: float | None = MAX_PLANE_RATIO
 
 
 @dataclass(frozen=True)
@@ -88,13 +108,14 @@ class StereoRig:
 class StereoReferences:
     """Per-frame results of :func:`triangulate` (leading axis ``N``; NaN where not ``ok``).
 
-    - ``status``: ``'ok'`` or ``'degenerate_planes'``;
+    - ``status``: ``'ok'``, ``'degenerate_planes'`` or ``'inconsistent_planes'``;
     - ``mass`` (N, 3): ``x_Mref``; ``axis`` (N, 3): unit direction of ``L_Mref``;
       ``view`` (N, 3): unit direction of ``L_Vref`` (from ``c_l`` to ``x_Mref``);
     - ``mass_raw`` (N, 3): the triangulated mass centre before projection onto ``L_Mref``;
       ``ray_gap`` (N,): distance between the two viewing rays (m); ``mass_offset`` (N,):
       distance of ``mass_raw`` from ``L_Mref`` (m);
-    - ``plane_angle`` (N,): angle between the interpretation planes (rad);
+    - ``plane_angle`` (N,): angle between the interpretation planes (rad); ``baseline_angle``
+      (N,): the angle ``alpha`` the baseline subtends at ``mass_raw`` (rad);
     - ``left_reproj``/``right_reproj`` (N, 2): ``(theta, r)`` of ``L_Mref`` in each image;
       ``left_angle``/``right_angle`` (rad) and ``left_offset``/``right_offset`` (px): against
       the detected lines (offset at the detected mass centre).
@@ -108,6 +129,7 @@ class StereoReferences:
     ray_gap: np.ndarray
     mass_offset: np.ndarray
     plane_angle: np.ndarray
+    baseline_angle: np.ndarray
     left_reproj: np.ndarray
     right_reproj: np.ndarray
     left_angle: np.ndarray
@@ -161,12 +183,15 @@ def closest_point_of_rays(o1: np.ndarray, d1: np.ndarray, o2: np.ndarray,
 
 
 def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, left_c: np.ndarray,
-                right_c: np.ndarray, *, min_plane_angle: float = MIN_PLANE_ANGLE) -> StereoReferences:
+                right_c: np.ndarray, *, min_plane_angle: float = MIN_PLANE_ANGLE,
+                max_plane_ratio: float | None = MAX_PLANE_RATIO) -> StereoReferences:
     """The 3D references of ``N`` stereo frames (see the module docstring, steps 1-7).
 
     ``left_line``/``right_line`` (N, 2): ``(theta, r)`` of the detected symmetry lines;
     ``left_c``/``right_c`` (N, 2): mass centres ``(cx, cy)``, all in undistorted pixels.
-    Frames whose planes meet at less than ``min_plane_angle`` (rad) are ``degenerate_planes``.
+    Frames whose planes meet at less than ``min_plane_angle`` (rad) are ``degenerate_planes``,
+    at more than ``max_plane_ratio`` times the baseline's angle at the mass centre
+    ``inconsistent_planes``.
     """
     left_line = np.atleast_2d(np.asarray(left_line, dtype=float))
     right_line = np.atleast_2d(np.asarray(right_line, dtype=float))
@@ -191,6 +216,13 @@ def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, l
     # step 5: mass centre
     o1, d1, o2, d2 = viewing_rays(rig, left_c, right_c)
     mass_raw, gap = closest_point_of_rays(o1, d1, o2, d2)
+    a, b = o1 - mass_raw, o2 - mass_raw
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos_alpha = np.sum(a * b, axis=1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+    alpha = np.arccos(np.clip(cos_alpha, -1.0, 1.0))
+    consistent = np.ones(n, dtype=bool)
+    if max_plane_ratio:
+        consistent = ~(np.isfinite(alpha) & (plane_angle > max_plane_ratio * alpha))
     rel = mass_raw - point
     along = np.sum(rel * direction, axis=-1)
     mass = point + along[:, None] * direction
@@ -206,7 +238,8 @@ def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, l
     ra, ro = line_angle_offset(right_line[:, 0], right_line[:, 1], rt, rr, right_c[:, 0], right_c[:, 1],
                                rig.image_size)
 
-    status = np.where(good, "ok", DEGENERATE).astype(object)
+    status = np.where(good, np.where(consistent, "ok", INCONSISTENT), DEGENERATE).astype(object)
+    good = good & consistent
 
     def m(a: np.ndarray) -> np.ndarray:
         mask = good if a.ndim == 1 else good[:, None]
@@ -214,7 +247,7 @@ def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, l
 
     return StereoReferences(
         status=status, mass=m(mass), axis=m(direction), view=m(view), mass_raw=mass_raw,
-        ray_gap=gap, mass_offset=m(mass_offset), plane_angle=plane_angle,
+        ray_gap=gap, mass_offset=m(mass_offset), plane_angle=plane_angle, baseline_angle=alpha,
         left_reproj=m(np.stack([lt, lr], axis=1)), right_reproj=m(np.stack([rt, rr], axis=1)),
         left_angle=m(la), left_offset=m(lo), right_angle=m(ra), right_offset=m(ro),
     )

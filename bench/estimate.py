@@ -1,0 +1,244 @@
+"""Speed and memory of ``cgavs estimate`` on 640x480 stereo scenes.
+
+    python bench/estimate.py                 # full run (~3-5 min on 2 cores)
+    python bench/estimate.py --quick         # fewer frames, 300-frame log
+
+Measured in the same run, as ratios against baselines:
+
+1. throughput (pairs/s) of the whole estimate (decode + per-image analysis + CGA triangulation
+   + CSV writing) over a folder of PNG pairs, ``--jobs 1`` and ``--jobs 2``, against a
+   decode-only loop over the same folder (``open_stereo_source`` iterated, nothing else);
+   also the per-image analysis alone (``analyse_image``, median ms) and the triangulation alone
+   (µs per frame, batched);
+2. peak resident memory (``VmHWM`` of a fresh process) of estimate over an MCAP log of
+   ``--mcap-frames`` frames (default 2,000) and one of a tenth of that, against a decode-only
+   pass over the same logs: memory must not grow with the log.
+
+Scenes: ``cgavs synth scenes`` (rig from ``cgavs synth rig``) when available, otherwise a
+fallback renderer (a red egg on a textured background); the output says which.
+Goal: >= 60 pairs/s on one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def make_scenes(out: Path, count: int, seed: int) -> tuple[Path, Path, str]:
+    """Scenes folder and calibration; synth if available, else the fallback."""
+    calib = out / "rig.yaml"
+    scenes = out / "scenes"
+    try:
+        subprocess.run(["cgavs", "synth", "rig", str(calib), "--seed", str(seed), "-q"], check=True,
+                       capture_output=True)
+        subprocess.run(["cgavs", "synth", "scenes", str(scenes), "--rig", str(calib), "--count", str(count),
+                        "--seed", str(seed), "-q"], check=True, capture_output=True)
+        if (scenes / "left").is_dir():
+            return scenes, calib, "cgavs synth scenes"
+    except (subprocess.CalledProcessError, FileNotFoundError):
+        pass
+    return (*_fallback(out, count, seed), "fallback egg renderer")
+
+
+def _fallback(out: Path, count: int, seed: int) -> tuple[Path, Path]:
+    from cgavs.io.calibration import CameraIntrinsics, StereoCalibration, write_calibration
+
+    size = (640, 480)
+    K = np.array([[620.0, 0, 321.0], [0, 620.0, 238.0], [0, 0, 1]])
+    R, _ = cv2.Rodrigues(np.array([0.0, -0.08, 0.0]))
+    calib = StereoCalibration(size, CameraIntrinsics(K, np.zeros(5)), CameraIntrinsics(K.copy(), np.zeros(5)),
+                              R, -R @ np.array([0.12, 0.0, 0.0]))
+    write_calibration(out / "rig.yaml", calib)
+    rng = np.random.default_rng(seed)
+    for side in ("left", "right"):
+        (out / "scenes" / side).mkdir(parents=True, exist_ok=True)
+    tex = rng.integers(60, 200, (size[1] // 8, size[0] // 8, 3)).astype(np.uint8)
+    bg = cv2.resize(tex, size, interpolation=cv2.INTER_NEAREST)
+    for i in range(count):
+        c = np.array([rng.uniform(-0.08, 0.08), rng.uniform(-0.05, 0.05), rng.uniform(0.5, 0.8)])
+        d = np.array([rng.uniform(-0.4, 0.4), -1.0, rng.uniform(-0.3, 0.3)])
+        d /= np.linalg.norm(d)
+        for side, (Rc, Tc) in (("left", (np.eye(3), np.zeros(3))), ("right", (calib.R, calib.T))):
+            pts = np.stack([c - 0.1 * d, c + 0.1 * d]) @ Rc.T + Tc
+            p = pts @ K.T
+            p = p[:, :2] / p[:, 2:]
+            u = p[1] - p[0]
+            nrm = np.array([-u[1], u[0]]) / np.linalg.norm(u)
+            s = np.linspace(-1.0, 1.0, 81)
+            w = 0.3 * np.linalg.norm(u) * np.sqrt(1 - s**2) * (1 - 0.45 * s)
+            mid = 0.5 * (p[0] + p[1]) + 0.5 * s[:, None] * u
+            poly = np.concatenate([mid + w[:, None] * nrm, (mid - w[:, None] * nrm)[::-1]])
+            img = bg.copy()
+            cv2.fillPoly(img, [np.round(poly * 16).astype(np.int32)], (30, 30, 220), cv2.LINE_AA, 4)
+            cv2.imwrite(str(out / "scenes" / side / f"{i:05d}.png"), img)
+    return out / "scenes", out / "rig.yaml"
+
+
+def folder_to_mcap(folder: Path, out: Path, frames: int, fps: float = 30.0) -> None:
+    """A Foxglove CompressedImage (PNG) log of ``frames`` pairs, cycling through the folder."""
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+    from mcap_protobuf.writer import Writer
+
+    lefts = sorted((folder / "left").iterdir())
+    rights = sorted((folder / "right").iterdir())
+    data = [(lp.read_bytes(), rp.read_bytes()) for lp, rp in zip(lefts, rights, strict=True)]
+    with open(out, "wb") as fh, Writer(fh) as w:
+        for n in range(frames):
+            t = int(round(n / fps * 1e9))
+            for topic, blob in zip(("/stereo/left/image", "/stereo/right/image"), data[n % len(data)],
+                                   strict=True):
+                msg = CompressedImage(format="png", data=blob, frame_id=topic)
+                msg.timestamp.FromNanoseconds(t)
+                w.write_message(topic, msg, log_time=t, publish_time=t)
+
+
+def decode_only(input: Path) -> int:
+    from cgavs.io.sources import open_stereo_source
+
+    n = 0
+    with open_stereo_source(input) as src:
+        for fr in src:
+            n += fr.left is not None and fr.right is not None
+    return n
+
+
+def timed(fn, *args, **kwargs) -> tuple[float, object]:
+    t0 = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return time.perf_counter() - t0, out
+
+
+_CHILD = r"""
+import json, resource, sys, time
+sys.path.insert(0, {root!r})
+mode, log, calib, out = sys.argv[1:5]
+t0 = time.perf_counter()
+if mode == "decode":
+    from cgavs.io.sources import open_stereo_source
+    n = 0
+    with open_stereo_source(log) as src:
+        for fr in src:
+            n += 1
+else:
+    from cgavs.pipelines.estimate import run_estimate
+    n = run_estimate(log, calib, out).rows
+dt = time.perf_counter() - t0
+hwm = [line for line in open("/proc/self/status") if line.startswith("VmHWM:")]
+# ru_maxrss survives fork+exec on Linux (it would report the parent's peak); VmHWM is this image's
+peak = int(hwm[0].split()[1]) / 1024 if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({{"frames": n, "seconds": dt, "maxrss_mb": peak}}))
+"""
+
+
+def child(mode: str, log: Path, calib: Path, out: Path) -> dict:
+    code = _CHILD.format(root=str(ROOT))
+    res = subprocess.run([sys.executable, "-c", code, mode, str(log), str(calib), str(out)], check=True,
+                         capture_output=True, text=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=120, help="pairs for the throughput runs")
+    ap.add_argument("--mcap-frames", type=int, default=2000, help="frames of the long log")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--quick", action="store_true", help="40 pairs, 300-frame log")
+    ap.add_argument("--keep", type=Path, default=None, help="keep the generated data here")
+    args = ap.parse_args()
+    if args.quick:
+        args.frames, args.mcap_frames = 40, 300
+
+    from cgavs.io.calibration import read_calibration
+    from cgavs.io.estimate_config import load_estimate_config
+    from cgavs.pipelines.estimate import run_estimate
+    from cgavs.vision.features import analyse_image
+    from cgavs.vision.stereo import StereoRig, triangulate
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_estimate_"))
+    try:
+        t_gen, (scenes, calib_path, how) = timed(make_scenes, tmp, args.frames, args.seed)
+        print(f"scenes: {args.frames} pairs 640x480 from {how} ({t_gen:.1f} s to make)")
+        n = args.frames
+        decode_only(scenes)  # warm the page cache
+        t_dec, _ = timed(decode_only, scenes)
+        t1, s1 = timed(run_estimate, scenes, calib_path, tmp / "r1.csv", jobs=1)
+        t2, s2 = timed(run_estimate, scenes, calib_path, tmp / "r2.csv", jobs=2)
+        same = (tmp / "r1.csv").read_bytes() == (tmp / "r2.csv").read_bytes()
+        rows = [
+            ("decode only (baseline)", n / t_dec, 1.0),
+            ("estimate --jobs 1", n / t1, t_dec / t1),
+            ("estimate --jobs 2", n / t2, t_dec / t2),
+        ]
+        print(f"\n{'throughput':28s} {'pairs/s':>9s} {'x baseline':>11s}")
+        for name, rate, ratio in rows:
+            print(f"{name:28s} {rate:9.1f} {ratio:11.3f}")
+        print(f"jobs 1 and jobs 2 outputs identical: {same}; ok pairs {s1.ok}/{s1.rows}")
+
+        # per-image analysis and triangulation alone
+        calib = read_calibration(calib_path)
+        params = load_estimate_config(None, {})
+        import dataclasses
+
+        params = dataclasses.replace(params, keep_mask=False)
+        imgs = [cv2.imread(str(p)) for p in sorted((scenes / "left").iterdir())[:30]]
+        times = []
+        for img in imgs:
+            t0 = time.perf_counter()
+            analyse_image(img, calib.left, params)
+            times.append(time.perf_counter() - t0)
+        rig = StereoRig.from_calibration(calib)
+        N = 10000
+        rng = np.random.default_rng(0)
+        ll = np.column_stack([rng.uniform(0, np.pi, N), rng.uniform(-50, 50, N)])
+        rl = ll + rng.normal(0, 0.05, (N, 2))
+        cl = rng.uniform(200, 400, (N, 2))
+        t_tri, _ = timed(triangulate, rig, ll, rl, cl, cl + [30, 0])
+        t_chunk, _ = timed(triangulate, rig, ll[:16], rl[:16], cl[:16], cl[:16] + [30, 0])
+        print(f"\nanalyse_image (one 640x480 image): median {1e3 * statistics.median(times):.2f} ms, "
+              f"max {1e3 * max(times):.2f} ms")
+        print(f"triangulate (CGA, batched): {1e6 * t_tri / N:.1f} us/frame at N={N}, "
+              f"{1e6 * t_chunk / 16:.1f} us/frame at N=16 (one chunk)")
+
+        # memory over long logs
+        short, long_ = max(1, args.mcap_frames // 10), args.mcap_frames
+        logs = {}
+        for k in (short, long_):
+            logs[k] = tmp / f"log{k}.mcap"
+            folder_to_mcap(scenes, logs[k], k)
+        print(f"\n{'peak RSS (fresh process)':28s} {'frames':>7s} {'MB':>8s} {'pairs/s':>9s}")
+        res = {}
+        for mode in ("decode", "estimate"):
+            for k in (short, long_):
+                r = child(mode, logs[k], calib_path, tmp / f"m{k}.csv")
+                res[mode, k] = r
+                print(f"{mode:28s} {k:7d} {r['maxrss_mb']:8.1f} {r['frames'] / r['seconds']:9.1f}")
+        g_est = res["estimate", long_]["maxrss_mb"] / res["estimate", short]["maxrss_mb"]
+        g_dec = res["decode", long_]["maxrss_mb"] / res["decode", short]["maxrss_mb"]
+        over = res["estimate", long_]["maxrss_mb"] / res["decode", long_]["maxrss_mb"]
+        print(f"growth {long_}/{short} frames: estimate x{g_est:.3f}, decode-only x{g_dec:.3f}; "
+              f"estimate / decode-only at {long_} frames: x{over:.2f}")
+        print(f"\ngoal >= 60 pairs/s on one core: {'met' if n / t1 >= 60 else 'NOT met'} ({n / t1:.1f})")
+    finally:
+        if args.keep:
+            shutil.copytree(tmp, args.keep, dirs_exist_ok=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    main()
