@@ -83,3 +83,43 @@ def scenes_cmd(out_dir: str, rig: str, count: int, seed: int, mcap: bool, fmt: s
     occluded = sum(1 for r in truth if min(r["left_visible"], r["right_visible"]) < 0.97)
     summary(f"wrote {out_dir}: {len(truth)} stereo frames ({occluded} partly occluded), "
             f"{len(truth) / dt:.1f} pairs/s" + (", scenes.mcap" if mcap else ""), quiet)
+
+
+@synth.command("calibration")
+@click.argument("out_dir", type=click.Path(file_okay=False))
+@click.option("--rig", "rig", required=True, type=click.Path(dir_okay=False),
+              help="Rig calibration YAML (e.g. from 'cgavs synth rig').")
+@click.option("--board", type=click.Choice(["chessboard", "charuco"]), default="chessboard",
+              show_default=True)
+@click.option("--views", type=click.IntRange(1), default=15, show_default=True, help="Stereo views.")
+@click.option("--cols", type=click.IntRange(2), default=9, show_default=True, help="Inner corners per row.")
+@click.option("--rows", type=click.IntRange(2), default=6, show_default=True,
+              help="Inner corners per column.")
+@click.option("--square", type=click.FloatRange(min=1e-4), default=0.025, show_default=True,
+              help="Square size (m).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--format", "fmt", type=click.Choice(["png", "jpg"]), default="png", show_default=True)
+@quiet_option
+def calibration_cmd(out_dir: str, rig: str, board: str, views: int, cols: int, rows: int,
+                    square: float, seed: int, fmt: str, quiet: bool) -> None:
+    """Render stereo calibration-board views with exact truth into OUT_DIR.
+
+    Boards at various distances, tilts and positions (about 20 % partly out of view), with
+    the rig's lens distortion, blur, noise and uneven lighting. Writes OUT_DIR/left/NNNN.png,
+    OUT_DIR/right/NNNN.png, OUT_DIR/rig.yaml and OUT_DIR/truth.yaml (the rig, the board and
+    every board pose with its projected corners).
+
+    \b
+    Example:
+      cgavs synth calibration views/ --rig rig.yaml --board chessboard --views 15
+      cgavs calibrate views/ --cols 9 --rows 6 --square 0.025 -o calib.yaml
+    """
+    from cgavs.commands._common import progress
+    from cgavs.pipelines.synth import synth_calibration
+
+    truth = synth_calibration(out_dir, rig, board=board, views=views, seed=seed, cols=cols, rows=rows,
+                              square=square, fmt=fmt,
+                              progress=lambda it: progress(it, total=views, desc="render", unit="view",
+                                                           quiet=quiet))
+    partial = sum(1 for v in truth["views"] if v["partial"])
+    summary(f"wrote {out_dir}: {views} stereo {board} views ({partial} partly out of view)", quiet)

@@ -112,3 +112,79 @@ def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | 
         (tmp / "truth.json").write_text(json.dumps(truth, indent=1) + "\n", encoding="utf-8")
         write_calibration(tmp / "rig.yaml", calib)
     return truth
+
+
+def synth_calibration(out_dir: str | os.PathLike[str],
+                      rig: str | os.PathLike[str] | StereoCalibration, *, board: str = "chessboard",
+                      views: int = 15, seed: int = 0, cols: int = 9, rows: int = 6,
+                      square: float = 0.025, fmt: str = "png", partial_fraction: float = 0.2,
+                      supersample: int = 3, progress: Callable | None = None) -> dict:
+    """Render ``views`` stereo board views into ``out_dir`` with ``truth.yaml`` (atomically).
+
+    ``truth.yaml``: ``rig`` (the calibration mapping), ``board`` (type, cols, rows, square,
+    ChArUco marker/dictionary), ``object_points`` (inner corners in the board frame, see
+    :mod:`cgavs.synth.board`), and ``views``: per view the image names, the board pose
+    ``R``, ``t`` (``X_left = R X_board + t``), ``partial`` and the truth corners in
+    distorted pixels for each camera (``null`` for corners outside the image).
+    """
+    import yaml
+
+    from cgavs.io.atomic import atomic_write_text
+    from cgavs.io.calibration import calibration_to_dict
+    from cgavs.synth.board import (
+        BoardSpec,
+        board_texture,
+        object_points,
+        project_corners,
+        random_board_pose,
+        render_board_view,
+    )
+    from cgavs.synth.render import Effects, Lighting
+
+    calib = rig if isinstance(rig, StereoCalibration) else read_calibration(rig)
+    if board not in ("chessboard", "charuco"):
+        raise InputError(None, f"unknown board {board!r} (expected chessboard or charuco)")
+    if views < 1:
+        raise InputError(None, f"--views must be at least 1, got {views}")
+    spec = BoardSpec(kind=board, cols=cols, rows=rows, square=square,
+                     marker=round(0.72 * square, 6))
+    tex = board_texture(spec)
+    cams = rig_cameras(calib, ss=supersample)
+    noise = NoiseBank(calib.image_size, seed + 1)
+    ext = "jpg" if fmt in ("jpg", "jpeg") else "png"
+    w, h = calib.image_size
+    n_partial = int(round(partial_fraction * views))
+    partial_views = set(np.random.default_rng([int(seed), 0xCA1]).choice(views, n_partial, replace=False)
+                        .tolist()) if n_partial else set()
+    records = []
+    items = range(views) if progress is None else progress(range(views))
+    with atomic_dir(out_dir) as tmp:
+        (tmp / "left").mkdir()
+        (tmp / "right").mkdir()
+        for i in items:
+            rng = np.random.default_rng([int(seed), int(i), 0xB0A])
+            partial = i in partial_views
+            R, t = random_board_pose(rng, cams, spec, partial=partial)
+            ldir = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.8, -0.1), -1.0])
+            light = Lighting(ldir / np.linalg.norm(ldir), rng.uniform(0.45, 0.6), rng.uniform(0.35, 0.5),
+                             (rng.uniform(-0.4, 0.4), rng.uniform(-0.4, 0.4)), rng.uniform(0.0, 0.3))
+            rec: dict = {"index": i, "partial": partial, "R": R.tolist(), "t": t.tolist()}
+            name = f"{i:04d}.{ext}"
+            for side, cam in zip(("left", "right"), cams, strict=True):
+                fx = Effects(rng.uniform(0.4, 0.9), rng.uniform(1.0, 2.5), int(rng.integers(2**31 - 1)))
+                img = render_board_view(cam, spec, tex, R, t, light, fx,
+                                        wall=float(rng.uniform(0.3, 0.5)), noise=noise)
+                (tmp / side / name).write_bytes(encode_image(img, ext))
+                px = project_corners(cam, spec, R, t)
+                inside = (px[:, 0] >= 0) & (px[:, 0] <= w - 1) & (px[:, 1] >= 0) & (px[:, 1] <= h - 1)
+                rec[f"{side}_image"] = f"{side}/{name}"
+                rec[f"{side}_corners"] = [p.tolist() if ok else None
+                                          for p, ok in zip(px, inside, strict=True)]
+                rec[f"{side}_visible"] = int(inside.sum())
+            records.append(rec)
+        truth = {"rig": calibration_to_dict(calib), "board": spec.to_dict(),
+                 "object_points": object_points(spec).tolist(), "views": records}
+        atomic_write_text(tmp / "truth.yaml", yaml.safe_dump(truth, sort_keys=False,
+                                                            default_flow_style=None, width=120))
+        write_calibration(tmp / "rig.yaml", calib)
+    return truth
