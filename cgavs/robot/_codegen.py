@@ -128,9 +128,10 @@ class Emitter:
 
     # -- compilation -------------------------------------------------------------------
     def source(self, func_name: str, args: list[str], outputs: list[float | Mono],
-               header: str = "") -> str:
+               header: str = "", inline: bool = False) -> str:
         """Python source of ``def func_name(*args): ...; return (outputs...)`` with every
-        assignment that no output depends on removed."""
+        assignment that no output depends on removed; with ``inline`` single-use temporaries
+        are folded into their reader (faster on floats, measured slower on numpy rows)."""
         outs = [self.materialise(o) for o in outputs]
         needed = {o for o in outs if isinstance(o, str)}
         kept: list[tuple[str, str]] = []
@@ -139,6 +140,8 @@ class Emitter:
                 kept.append((name, expr))
                 needed.update(_IDENT.findall(expr))
         kept.reverse()
+        if inline:
+            kept = _inline(kept, {o for o in outs if isinstance(o, str)})
         kept, outs = _allocate(kept, outs, set(args))
         body = [f"    {n} = {e}" for n, e in kept]
         ret = ", ".join(repr(o) if isinstance(o, float) else o for o in outs)
@@ -149,6 +152,29 @@ class Emitter:
         """Number of emitted lines that the outputs need (a cost measure for tests/bench)."""
         src = self.source("_f", func_args, outputs)
         return src.count("\n") - 2
+
+
+def _inline(lines: list[tuple[str, str]], keep: set[str]) -> list[tuple[str, str]]:
+    """Substitute every temporary read exactly once into its reader, ``t = a*b; u = c - t``
+    -> ``u = c - (a*b)``: fewer Python statements on the float path, the same numpy calls."""
+    uses: dict[str, int] = {}
+    for _, expr in lines:
+        for ident in _IDENT.findall(expr):
+            uses[ident] = uses.get(ident, 0) + 1
+    exprs = dict(lines)
+    order = [name for name, _ in lines]
+    inline = {n for n in order if uses.get(n, 0) == 1 and n not in keep}
+    out: list[tuple[str, str]] = []
+    for name in order:
+        if name in inline:
+            continue
+        out.append((name, _expand(exprs[name], exprs, inline)))
+    return out
+
+
+def _expand(expr: str, exprs: dict[str, str], inline: set[str]) -> str:
+    return _IDENT.sub(lambda m: (f"({_expand(exprs[m.group(0)], exprs, inline)})"
+                                 if m.group(0) in inline else m.group(0)), expr)
 
 
 def _allocate(lines: list[tuple[str, str]], outs: list, args: set[str]

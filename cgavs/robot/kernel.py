@@ -132,8 +132,9 @@ def _cross(e: Emitter, a: list, b: list) -> list:
 
 
 def kernel_args(model: RobotModel) -> list[str]:
-    """Arguments of the generated kernels: ``c{j}, s{j}`` = cos, sin of ``q_j/2`` for a
-    revolute joint, ``h{j}`` = ``q_j/2`` for a prismatic one."""
+    """Arguments of the generated batch kernels: ``c{j}, s{j}`` = cos, sin of ``f q_j`` for a
+    revolute joint, ``h{j}`` = ``f q_j`` for a prismatic one, with ``f = 1/2`` for the motor
+    form (half angles) and ``f = 1`` for the rt form (:attr:`Kernel.angle_factor`)."""
     args: list[str] = []
     for j, joint in enumerate(model.joints):
         args += [f"c{j}", f"s{j}"] if joint.type == "revolute" else [f"h{j}"]
@@ -150,22 +151,10 @@ class KernelSource:
     lines: int
 
 
-def build_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
-                 trig: bool = False, motor: bool = False) -> KernelSource:
-    """Straight-line source computing, for one or a batch of configurations,
-
-    outputs ``T`` (16, row-major 4x4 base -> end effector), ``p`` (3), ``d`` (3), then with
-    ``jacobian`` the 6 x n pose Jacobian row-major (rows dp, dd), then with ``lines`` the
-    current joint lines (eq. 20) as ``n'_j`` (3) and ``a'_j`` (3) per joint, then with
-    ``motor`` the chain motor ``M(q)`` as its dual-quaternion parts ``r`` (4), ``p`` (4).
-
-    With ``trig`` the arguments are the joint values ``q{j}`` and the kernel takes the cosines
-    and sines itself (the single-configuration path); otherwise see :func:`kernel_args`.
-    """
-    e = Emitter()
-    args = [f"q{j}" for j in range(model.n)] if trig else kernel_args(model)
-    one: tuple = ((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
-    P = one
+def _chain_motor(e: Emitter, model: RobotModel, trig: bool) -> tuple:
+    """The motor chain ``P_j = P_{j-1} M_j`` in 8 coefficients (dual quaternions); returns the
+    joint lines (n'_j, a'_j), the final ``R``, ``t`` and the chain motor ``(r, p)``."""
+    P: tuple = ((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
     axes: list[tuple[list, list]] = []
     for j, joint in enumerate(model.joints):
         n = joint.direction
@@ -175,8 +164,7 @@ def build_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
         t = _translation(e, P[0], P[1])
         n_cur = _matvec(e, R, n)
         ra = _matvec(e, R, a)
-        a_cur = [e.lin(ra[i], t[i]) for i in range(3)]
-        axes.append((n_cur, a_cur))
+        axes.append((n_cur, [e.lin(ra[i], t[i]) for i in range(3)]))
         if joint.type == "revolute":
             if trig:
                 h = e.mul(e.input(f"q{j}"), 0.5)
@@ -190,8 +178,78 @@ def build_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
             M = ((1.0, 0.0, 0.0, 0.0),
                  (0.0, e.mul(h, float(n[0])), e.mul(h, float(n[1])), e.mul(h, float(n[2]))))
         P = _dqmul(e, P, M)
-    R = _rotation(e, P[0])
-    t = _translation(e, P[0], P[1])
+    return axes, _rotation(e, P[0]), _translation(e, P[0], P[1]), P
+
+
+def _chain_rt(e: Emitter, model: RobotModel, trig: bool) -> tuple:
+    """The same chain with each prefix motor held as its action ``x -> R x + t``.
+
+    ``M_j`` turns about the q = 0 line (n_j, a_j): ``x -> Rot_j x + (a_j - Rot_j a_j)`` with
+    Rodrigues' ``Rot_j = I + sin(q) K + (1 - cos(q)) K^2`` (``K`` = cross-product matrix of
+    n_j); a prismatic one translates by ``q n_j``. Composing ``P_j = P_{j-1} M_j`` is then
+    ``R_j = R_{j-1} Rot_j``, ``t_j = R_{j-1} t_Mj + t_{j-1}``; the line sandwich of eq. (20)
+    needs exactly these: ``n'_j = R_{j-1} n_j``, ``a'_j = R_{j-1} a_j + t_{j-1}``. Fewer
+    operations than the 8-coefficient product plus the extraction of R and t at every joint
+    (measured in bench/kinematics.py), the same numbers (tests)."""
+    R: list = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    t: list = [0.0, 0.0, 0.0]
+    axes: list[tuple[list, list]] = []
+    for j, joint in enumerate(model.joints):
+        n = joint.direction
+        a = np.cross(n, np.cross(joint.point, n))
+        n_cur = _matvec(e, R, n)
+        ra = _matvec(e, R, a)
+        axes.append((n_cur, [e.lin(ra[i], t[i]) for i in range(3)]))
+        if joint.type == "revolute":
+            if trig:
+                qj = e.input(f"q{j}")
+                c, s = e.call("cos", qj), e.call("sin", qj)
+            else:
+                c, s = e.input(f"c{j}"), e.input(f"s{j}")
+            K = np.array([[0.0, -n[2], n[1]], [n[2], 0.0, -n[0]], [-n[1], n[0], 0.0]])
+            K2 = K @ K
+            omc = e.lin(1.0, e.neg(c))  # 1 - cos q
+            Rot = [[e.lin(float(i == k), e.mul(s, float(K[i, k])), e.mul(omc, float(K2[i, k])))
+                    for k in range(3)] for i in range(3)]
+            tM = [e.lin(float(a[i]), *(e.mul(Rot[i][k], -float(a[k])) for k in range(3)))
+                  for i in range(3)]
+            Rn = [[e.lin(*(e.mul(R[i][k], Rot[k][l]) for k in range(3))) for l in range(3)]
+                  for i in range(3)]
+        else:
+            qj = e.input(f"q{j}") if trig else e.input(f"h{j}")  # h = q in this form
+            tM = [e.mul(qj, float(n[i])) for i in range(3)]
+            Rn = R
+        Rt = [e.lin(*(e.mul(R[i][k], tM[k]) for k in range(3))) for i in range(3)]
+        t = [e.lin(Rt[i], t[i]) for i in range(3)]
+        R = Rn
+    return axes, R, t, None
+
+
+def build_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
+                 trig: bool = False, motor: bool = False, form: str = "rt") -> KernelSource:
+    """Straight-line source computing, for one or a batch of configurations,
+
+    outputs ``T`` (16, row-major 4x4 base -> end effector), ``p`` (3), ``d`` (3), then with
+    ``jacobian`` the 6 x n pose Jacobian row-major (rows dp, dd), then with ``lines`` the
+    current joint lines (eq. 20) as ``n'_j`` (3) and ``a'_j`` (3) per joint, then with
+    ``motor`` the chain motor ``M(q)`` as its dual-quaternion parts ``r`` (4), ``p`` (4)
+    (``form="motor"`` only).
+
+    ``form`` chooses how the prefix motors are held: ``"motor"`` (8 coefficients, the
+    dual-quaternion product) or ``"rt"`` (their action R, t; see :func:`_chain_rt`).
+    With ``trig`` the arguments are the joint values ``q{j}`` and the kernel takes the cosines
+    and sines itself (the single-configuration path); otherwise see :func:`kernel_args`.
+    """
+    e = Emitter()
+    args = [f"q{j}" for j in range(model.n)] if trig else kernel_args(model)
+    if motor and form != "motor":
+        raise ValueError("the chain motor output needs form='motor'")
+    if form == "motor":
+        axes, R, t, P = _chain_motor(e, model, trig)
+    elif form == "rt":
+        axes, R, t, P = _chain_rt(e, model, trig)
+    else:
+        raise ValueError(f"unknown kernel form {form!r}")
     rp = _matvec(e, R, model.ee_point)
     p = [e.lin(rp[i], t[i]) for i in range(3)]
     d = _matvec(e, R, model.ee_direction)
@@ -221,7 +279,7 @@ def build_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
             outputs += list(n_cur) + list(a_cur)
     if motor:
         outputs += list(P[0]) + list(P[1])
-    src = e.source("kernel", args, outputs)
+    src = e.source("kernel", args, outputs, inline=trig)
     return KernelSource(src, args, len(outputs), src.count("\n") - 2)
 
 
@@ -234,19 +292,25 @@ class Kernel:
     batch: object
     src: KernelSource
     revolute: tuple[bool, ...]
+    angle_factor: float = 1.0
 
 
 def get_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
-               motor: bool = False) -> Kernel:
-    """The compiled kernel of ``model`` (generated once per model and kind, then cached)."""
-    key = ("kernel", jacobian, lines, motor)
+               motor: bool = False, form: str | None = None) -> Kernel:
+    """The compiled kernel of ``model`` (generated once per model and kind, then cached).
+
+    ``form`` defaults to ``"rt"`` (fewest operations), ``"motor"`` when the chain motor is
+    wanted."""
+    form = form or ("motor" if motor else "rt")
+    key = ("kernel", jacobian, lines, motor, form)
     k = model._cache.get(key)
     if k is None:
-        src = build_kernel(model, jacobian, lines, motor=motor)
-        src_q = build_kernel(model, jacobian, lines, trig=True, motor=motor)
+        src = build_kernel(model, jacobian, lines, motor=motor, form=form)
+        src_q = build_kernel(model, jacobian, lines, trig=True, motor=motor, form=form)
         scalar = compile_function(src_q.source, "kernel", {"cos": math.cos, "sin": math.sin})
         batch = compile_function(src.source, "kernel", {"cos": np.cos, "sin": np.sin})
-        k = Kernel(scalar, batch, src, tuple(j.type == "revolute" for j in model.joints))
+        k = Kernel(scalar, batch, src, tuple(j.type == "revolute" for j in model.joints),
+                   0.5 if form == "motor" else 1.0)
         model._cache[key] = k
     return k
 

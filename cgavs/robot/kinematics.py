@@ -61,7 +61,7 @@ def _check_q(model: RobotModel, q: object) -> np.ndarray:
 
 def _batch_args(k: Kernel, q2: np.ndarray) -> list[np.ndarray]:
     """Kernel rows for ``q2`` (N, n): one cos/sin call over every revolute joint."""
-    h = np.multiply(q2.T, 0.5, order="C")  # (n, N), C order: contiguous rows per joint
+    h = np.multiply(q2.T, k.angle_factor, order="C")  # (n, N), contiguous rows per joint
     if all(k.revolute):
         c, s = np.cos(h), np.sin(h)
         args = []
@@ -74,13 +74,14 @@ def _batch_args(k: Kernel, q2: np.ndarray) -> list[np.ndarray]:
     return args
 
 
-def evaluate(model: RobotModel, q: object, jacobian: bool, lines: bool = False) -> np.ndarray:
+def evaluate(model: RobotModel, q: object, jacobian: bool, lines: bool = False,
+             form: str | None = None) -> np.ndarray:
     """Raw kernel outputs (..., k): T (16), p (3), d (3), [J (6n)], [lines (6n)].
 
     One configuration gives a fresh (k,) array; a batch gives a view of a component-major
     (k, N) buffer (no transposing copy), so the slices taken from it are strided views."""
     q = _check_q(model, q)
-    k = get_kernel(model, jacobian, lines)
+    k = get_kernel(model, jacobian, lines, form=form)
     if q.ndim == 1:
         return np.array(k.scalar(*q.tolist()))
     batch = q.shape[:-1]
@@ -92,8 +93,32 @@ def evaluate(model: RobotModel, q: object, jacobian: bool, lines: bool = False) 
     return np.moveaxis(buf.reshape((len(outs),) + batch), 0, -1)
 
 
+def _single(model: RobotModel, q: object, jacobian: bool) -> np.ndarray | None:
+    """The lean one-configuration path: a flat (k,) output array, or ``None`` for a batch.
+
+    Kept minimal on purpose (control loops call it every step): the cached kernel, the joint
+    values as Python floats, one array built from the returned tuple."""
+    if isinstance(q, np.ndarray):
+        if q.ndim != 1:
+            return None
+        values = q.tolist()
+    elif isinstance(q, (list, tuple)) and all(isinstance(v, (int, float)) for v in q):
+        values = q
+    else:
+        return None
+    if len(values) != model.n:
+        raise ValueError(f"{model.name}: q must have shape (..., {model.n}), got ({len(values)},)")
+    k = model._cache.get(("kernel", jacobian, False, False, "rt"))
+    if k is None:
+        k = get_kernel(model, jacobian)
+    return np.array(k.scalar(*values), dtype=float)
+
+
 def forward(model: RobotModel, q: object) -> Pose:
     """End-effector pose at ``q`` (n,) or (..., n) (eq. 16 applied to x_p and L_p)."""
+    out = _single(model, q, False)
+    if out is not None:
+        return Pose(out[16:19], out[19:22], out[:16].reshape(4, 4))
     out = evaluate(model, q, jacobian=False)
     return Pose(p=out[..., 16:19], d=out[..., 19:22],
                 T=out[..., :16].reshape(out.shape[:-1] + (4, 4)))
@@ -101,9 +126,12 @@ def forward(model: RobotModel, q: object) -> Pose:
 
 def pose_jacobian(model: RobotModel, q: object) -> PoseJacobian:
     """Pose and 6 x n pose Jacobian at ``q`` (n,) or (..., n) (eqs. 17-19)."""
+    n = model.n
+    out = _single(model, q, True)
+    if out is not None:
+        return PoseJacobian(out[16:19], out[19:22], out[22:].reshape(6, n), out[:16].reshape(4, 4))
     out = evaluate(model, q, jacobian=True)
     lead = out.shape[:-1]
-    n = model.n
     return PoseJacobian(p=out[..., 16:19], d=out[..., 19:22],
                         J=out[..., 22:22 + 6 * n].reshape(lead + (6, n)),
                         T=out[..., :16].reshape(lead + (4, 4)))
