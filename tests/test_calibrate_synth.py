@@ -1,0 +1,139 @@
+"""Calibration against synthetic truth: a known rig renders chessboard and ChArUco views.
+
+Targets (issue 4): focal lengths and principal point within 0.5 %, baseline within 0.5 %,
+rotation within 0.1 degrees, stereo RMS below 0.3 px.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from test_calibrate_render import (
+    charuco_texture,
+    chessboard_outline,
+    chessboard_texture,
+    default_rig,
+    random_poses,
+    render,
+)
+
+from cgavs.pipelines.calibrate import (
+    CalibrateOptions,
+    PairDetection,
+    calibrate_detections,
+    detect_pairs,
+)
+from cgavs.pipelines.calibrate_solve import find_outliers
+from cgavs.vision.board import BoardDetection, BoardSpec, charuco_board
+
+RIG = default_rig()
+
+
+class Frame:
+    """The fields of a StereoFrame the pipeline reads."""
+
+    def __init__(self, index: int, left: np.ndarray, right: np.ndarray) -> None:
+        self.index, self.left, self.right = index, left, right
+        self.left_name, self.right_name = f"l{index:02d}.png", f"r{index:02d}.png"
+        self.error = None
+        self.ok = True
+
+
+def _frames(tex, outline, n: int, seed: int) -> list[Frame]:
+    poses = random_poses(RIG, outline, n, seed=seed)
+    return [Frame(k, render(RIG, "left", tex, R, t, seed=2 * k),
+                  render(RIG, "right", tex, R, t, seed=2 * k + 1))
+            for k, (R, t) in enumerate(poses)]
+
+
+@pytest.fixture(scope="module")
+def chess() -> tuple[BoardSpec, list[PairDetection], tuple[int, int]]:
+    spec = BoardSpec("chessboard", 9, 6, 0.025)
+    frames = _frames(chessboard_texture(9, 6, 0.025), chessboard_outline(9, 6, 0.025), 12, 7)
+    dets, size, _ = detect_pairs(frames, spec, jobs=1)
+    return spec, dets, size
+
+
+def _rotation_error_deg(R: np.ndarray, R_true: np.ndarray) -> float:
+    return float(np.degrees(np.linalg.norm(cv2.Rodrigues(R @ R_true.T)[0])))
+
+
+def _check_truth(calib, rms_limit: float = 0.3) -> None:
+    for cam, K_true in ((calib.left, RIG.K_left), (calib.right, RIG.K_right)):
+        rel = np.abs(cam.K[[0, 1, 0, 1], [0, 1, 2, 2]] / K_true[[0, 1, 0, 1], [0, 1, 2, 2]] - 1)
+        assert rel.max() < 0.005, rel
+    base_true = float(np.linalg.norm(RIG.T))
+    assert abs(calib.baseline / base_true - 1) < 0.005
+    assert _rotation_error_deg(calib.R, RIG.R) < 0.1
+    assert calib.extra["rms"] < rms_limit
+    # the right camera centre in the left frame, -R^T T, against the rig's truth
+    np.testing.assert_allclose(calib.right_centre, -RIG.R.T @ RIG.T, atol=0.005 * base_true)
+
+
+def test_chessboard_recovers_the_rig(chess) -> None:
+    spec, dets, size = chess
+    assert size == RIG.size
+    assert all(not p.skip for p in dets)
+    calib, solution, skipped = calibrate_detections(dets, size, spec, CalibrateOptions())
+    _check_truth(calib)
+    assert skipped == [] and solution.warnings == ()
+    assert calib.extra["views"]["used"] == 12 - len(solution.dropped)
+    # the joint refinement never loses against fixed intrinsics
+    assert calib.extra["rms"] <= calib.extra["rms_fixed_intrinsics"] + 1e-12
+
+
+def test_rational_model_also_recovers_the_rig(chess) -> None:
+    spec, dets, size = chess
+    calib, _, _ = calibrate_detections(dets, size, spec, CalibrateOptions(dist_model="rational"))
+    assert calib.left.dist.size == 8 and calib.right.dist.size == 8
+    _check_truth(calib)
+
+
+def test_outlier_view_is_dropped_with_its_reason(chess) -> None:
+    spec, dets, size = chess
+    rng = np.random.default_rng(0)
+    bad = dets[4]
+    noisy = BoardDetection(bad.right.corners + rng.normal(0, 1.0, bad.right.corners.shape),
+                           bad.right.ids, bad.right.method, bad.right.image_size)
+    dets = [*dets[:4], PairDetection(bad.index, bad.name, bad.left, noisy), *dets[5:]]
+    calib, solution, _ = calibrate_detections(dets, size, spec, CalibrateOptions())
+    assert [d.name for d in solution.dropped] == [bad.name]
+    assert "right" in solution.dropped[0].reason and "median" in solution.dropped[0].reason
+    assert calib.extra["views"]["dropped"][0]["pair"] == bad.name
+    _check_truth(calib)
+
+
+def test_swapped_cameras_are_reported(chess) -> None:
+    spec, dets, size = chess
+    swapped = [PairDetection(p.index, p.name, p.right, p.left) for p in dets]
+    calib, solution, _ = calibrate_detections(swapped, size, spec, CalibrateOptions())
+    assert calib.T[0] > 0 and calib.right_centre[0] < 0
+    assert len(solution.warnings) == 1 and "swapped" in solution.warnings[0]
+    assert calib.extra["warnings"] == list(solution.warnings)
+
+
+def test_find_outliers_threshold() -> None:
+    errors = np.array([[0.2, 0.2], [0.21, 0.19], [0.19, 0.7], [0.2, 0.2], [0.2, 0.21]])
+    (row, reason, ratio), = find_outliers(errors, factor=3.0)
+    assert row == 2 and reason.startswith("right camera 0.70 px > 3 x median 0.20 px")
+    assert find_outliers(errors * 0.1, factor=3.0) == []  # all below the 0.1 px floor
+
+
+def test_charuco_partial_views_recover_the_rig() -> None:
+    """ChArUco 7x5 squares; the poses let up to a third of the board leave the image, so
+    many views are partial and the cameras see different corner subsets."""
+    spec = BoardSpec("charuco", 7, 5, 0.04, marker=0.03, dictionary="DICT_4X4_50")
+    tex = charuco_texture(charuco_board(spec), 0.04)
+    # an outline smaller than the board: views may cut off the board's edges
+    outline = np.array([[0.07, 0.06, 0], [0.21, 0.06, 0], [0.21, 0.14, 0], [0.07, 0.14, 0]])
+    frames = _frames(tex, outline, 10, 11)
+    dets, size, _ = detect_pairs(frames, spec, jobs=1)
+    full = spec.n_corners
+    used = [p for p in dets if not p.skip]
+    assert len(used) >= 8
+    partial = [p for p in used if p.left.n < full or p.right.n < full]
+    assert len(partial) >= 2, [(p.left.n, p.right.n) for p in used]
+    calib, _, _ = calibrate_detections(dets, size, spec, CalibrateOptions())
+    _check_truth(calib)
+    assert calib.extra["board"]["type"] == "charuco"
