@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterable, Iterator
 from typing import TypeVar
 
@@ -25,7 +26,7 @@ def progress(items: Iterable[T], *, total: int | None, desc: str, unit: str, qui
         return
     from tqdm import tqdm
 
-    with tqdm(items, total=total, desc=desc, unit=unit, file=click.get_text_stream("stderr"),
+    with tqdm(items, total=total, desc=desc, unit=unit, file=sys.stderr,
               leave=False, dynamic_ncols=True) as bar:
         yield from bar
 
