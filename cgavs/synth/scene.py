@@ -95,10 +95,10 @@ def _object_shape(kind: str, rng: np.random.Generator) -> Revolution | Prism:
         rn, s = R * rng.uniform(0.35, 0.45), rng.uniform(0.55, 0.65)
         return Revolution((0.0, 0.03 * H, s * H, (s + 0.18) * H, H), (0.9 * R, R, R, rn, rn))
     if kind == "cup":
-        rb, H = rng.uniform(0.025, 0.035), rng.uniform(0.08, 0.13)
+        rb, H = rng.uniform(0.024, 0.032), rng.uniform(0.10, 0.14)   # taller than wide
         return Revolution((0.0, H), (rb, rb * rng.uniform(1.2, 1.5)))
     if kind == "cone":
-        R, H = rng.uniform(0.035, 0.055), rng.uniform(0.10, 0.18)
+        R, H = rng.uniform(0.03, 0.045), rng.uniform(0.12, 0.18)     # far from equilateral
         return Revolution((0.0, H), (R, 0.0))
     if kind == "vase":
         R, H = rng.uniform(0.035, 0.05), rng.uniform(0.14, 0.22)
