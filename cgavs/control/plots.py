@@ -25,6 +25,22 @@ def _plt():
     return plt
 
 
+def envelope(t: np.ndarray, y: np.ndarray, max_points: int = 2000):
+    """Decimate ``y`` (N, k) for drawing: per bucket of samples its min and its max, so a
+    chattering signal keeps its visual band (plain striding would alias it)."""
+    n = t.size
+    if n <= max_points:
+        return t, y
+    buckets = max_points // 2
+    edges = np.linspace(0, n, buckets + 1).astype(int)
+    lo = np.minimum.reduceat(y, edges[:-1], axis=0)
+    hi = np.maximum.reduceat(y, edges[:-1], axis=0)
+    tt = np.repeat(t[edges[:-1]], 2)
+    yy = np.empty((2 * buckets, y.shape[1]))
+    yy[0::2], yy[1::2] = lo, hi
+    return tt, yy
+
+
 _LABELS = ("$p_x$ (m)", "$p_y$ (m)", "$p_z$ (m)", "$d_x$", "$d_y$", "$d_z$")
 
 
@@ -32,9 +48,11 @@ def pose_figure(t: np.ndarray, x: np.ndarray, ref: np.ndarray, title: str = ""):
     """Fig. 6: pose components (N, 6) against the tracked reference (N, 6)."""
     plt = _plt()
     fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
+    tr, rr = envelope(t, ref)
+    tx, xx = envelope(t, x)
     for k, ax in enumerate(axes.flat):
-        ax.plot(t, ref[:, k], "--", color="0.4", lw=1.2, label="reference")
-        ax.plot(t, x[:, k], color="C0", lw=1.0, label="end effector")
+        ax.plot(tr, rr[:, k], "--", color="0.4", lw=1.2, label="reference")
+        ax.plot(tx, xx[:, k], color="C0", lw=1.0, label="end effector")
         ax.set_ylabel(_LABELS[k])
         ax.grid(alpha=0.3)
     for ax in axes[1]:
@@ -48,6 +66,7 @@ def pose_figure(t: np.ndarray, x: np.ndarray, ref: np.ndarray, title: str = ""):
 def _joint_figure(t, values, limits_lo, limits_hi, ylabel, title):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(9, 4.5))
+    t, values = envelope(t, values)
     for j in range(values.shape[1]):
         line, = ax.plot(t, values[:, j], lw=1.0, label=f"joint {j + 1}")
         for lim in (limits_lo[j], limits_hi[j]):
@@ -79,6 +98,8 @@ def error_figure(t: np.ndarray, ep: np.ndarray, ed_deg: np.ndarray, title: str =
     """Position error (m) and direction error (deg), log scale."""
     plt = _plt()
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    t, e = envelope(t, np.column_stack([ep, ed_deg]))
+    ep, ed_deg = e[:, 0], e[:, 1]
     a1.semilogy(t, np.maximum(ep, 1e-12), lw=1.0)
     a1.axhline(1e-3, color="0.4", ls="--", lw=0.8, label="1 mm")
     a1.set_ylabel("position error (m)")
