@@ -116,3 +116,16 @@ def test_joint_lines_follow_the_chain(panda):
 def test_wrong_q_shape_raises(panda):
     with pytest.raises(ValueError):
         forward(panda, np.zeros(6))
+
+
+@pytest.mark.parametrize("name", ["panda", "arm7", "ptu"])
+def test_motor_and_rt_kernels_agree(name):
+    """The 8-coefficient motor kernel and the (R, t) kernel evaluate the same chain."""
+    from cgavs.robot.kinematics import evaluate
+
+    model = load_model(MODELS / f"{name}.yaml")
+    qs = _random_q(model, np.random.default_rng(7), 30)
+    for q in (qs, qs[0]):
+        a = evaluate(model, q, jacobian=True, lines=True, form="motor")
+        b = evaluate(model, q, jacobian=True, lines=True, form="rt")
+        assert np.abs(a - b).max() < 1e-12

@@ -16,6 +16,7 @@ This is the approach that ARCHITECTURE.md measured as the fastest pure-numpy opt
 
 from __future__ import annotations
 
+import ast
 import re
 from dataclasses import dataclass
 
@@ -128,10 +129,14 @@ class Emitter:
 
     # -- compilation -------------------------------------------------------------------
     def source(self, func_name: str, args: list[str], outputs: list[float | Mono],
-               header: str = "", inline: bool = False) -> str:
+               header: str = "", inline: bool = False, into: bool = False) -> str:
         """Python source of ``def func_name(*args): ...; return (outputs...)`` with every
         assignment that no output depends on removed; with ``inline`` single-use temporaries
-        are folded into their reader (faster on floats, measured slower on numpy rows)."""
+        are folded into their reader (faster on floats, measured slower on numpy rows).
+
+        With ``into`` the function is ``func_name(OUT, *args)`` for numpy rows: output ``i``
+        is computed straight into the row ``OUT[i]`` by the ufunc that makes it (``out=``),
+        constants are broadcast into their rows, and nothing is returned (no copying)."""
         outs = [self.materialise(o) for o in outputs]
         needed = {o for o in outs if isinstance(o, str)}
         kept: list[tuple[str, str]] = []
@@ -142,8 +147,22 @@ class Emitter:
         kept.reverse()
         if inline:
             kept = _inline(kept, {o for o in outs if isinstance(o, str)})
+        tail: list[tuple[int, float | str]] = []
+        if into:
+            row: dict[str, int] = {}
+            for i, o in enumerate(outs):
+                if isinstance(o, str) and o not in row and o not in args:
+                    row[o] = i
+                else:
+                    tail.append((i, o))
+            kept = [(n, _into(e, row[n]) if n in row else e) for n, e in kept]
         kept, outs = _allocate(kept, outs, set(args))
         body = [f"    {n} = {e}" for n, e in kept]
+        if into:
+            body += [f"    OUT[{i}] = {outs[i] if isinstance(o, str) else repr(o)}"
+                     for i, o in tail]
+            return (f"{header}def {func_name}(OUT, {', '.join(args)}):\n" + "\n".join(body)
+                    + "\n")
         ret = ", ".join(repr(o) if isinstance(o, float) else o for o in outs)
         return (f"{header}def {func_name}({', '.join(args)}):\n" + "\n".join(body)
                 + f"\n    return ({ret},)\n")
@@ -152,6 +171,24 @@ class Emitter:
         """Number of emitted lines that the outputs need (a cost measure for tests/bench)."""
         src = self.source("_f", func_args, outputs)
         return src.count("\n") - 2
+
+
+_UFUNCS = {ast.Add: "_np_add", ast.Sub: "_np_subtract", ast.Mult: "_np_multiply"}
+
+
+def _into(expr: str, row: int) -> str:
+    """``a - b*c`` -> ``_np_subtract(a, b*c, out=OUT[row])``: the last operation writes the
+    output row in place (the namespace must bind the ``_np_*`` ufuncs)."""
+    node = ast.parse(expr, mode="eval").body
+    out = f"out=OUT[{row}]"
+    if isinstance(node, ast.BinOp) and type(node.op) in _UFUNCS:
+        return (f"{_UFUNCS[type(node.op)]}({ast.unparse(node.left)}, "
+                f"{ast.unparse(node.right)}, {out})")
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        return f"_np_negative({ast.unparse(node.operand)}, {out})"
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and len(node.args) == 1:
+        return f"_np_{node.func.id}({ast.unparse(node.args[0])}, {out})"
+    return f"_np_copyto_row(OUT, {row}, {expr})"
 
 
 def _inline(lines: list[tuple[str, str]], keep: set[str]) -> list[tuple[str, str]]:
@@ -237,6 +274,20 @@ def _fmt_sum(monos: list[Mono], const: float) -> str:
     if const != 0.0:
         parts.append(f" + {const!r}" if const > 0 else f" - {-const!r}")
     return "".join(parts)
+
+
+def _copyto_row(out, row: int, value):  # noqa: ANN001, ANN202 - generated-code helper
+    out[row] = value
+    return out[row]
+
+
+def ufunc_namespace() -> dict:
+    """Names that ``into`` sources need (numpy ufuncs with ``out=``)."""
+    import numpy as np
+
+    return {"_np_add": np.add, "_np_subtract": np.subtract, "_np_multiply": np.multiply,
+            "_np_negative": np.negative, "_np_cos": np.cos, "_np_sin": np.sin,
+            "_np_copyto_row": _copyto_row, "cos": np.cos, "sin": np.sin}
 
 
 def compile_function(source: str, name: str, namespace: dict) -> object:

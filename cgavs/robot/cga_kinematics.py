@@ -85,9 +85,9 @@ def chain_motor(model: RobotModel, q: object) -> np.ndarray:
         from cgavs.robot.kinematics import _batch_args
 
         q2 = q.reshape(-1, model.n)
-        outs = k.batch(*_batch_args(k, q2))[-8:]
-        dq = np.stack([np.broadcast_to(o, q2.shape[:1]) for o in outs], axis=-1)
-        dq = dq.reshape(q.shape[:-1] + (8,))
+        buf = np.empty((k.src.n_out, q2.shape[0]))
+        k.batch(buf, *_batch_args(k, q2))
+        dq = buf[-8:].T.reshape(q.shape[:-1] + (8,))
     return motor_blades(dq[..., :4], dq[..., 4:])
 
 

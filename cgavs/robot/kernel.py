@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cgavs.robot._codegen import Emitter, compile_function
+from cgavs.robot._codegen import Emitter, compile_function, ufunc_namespace
 from cgavs.robot.model import RobotModel
 
 V = "float | Mono"
@@ -279,14 +279,15 @@ def build_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
             outputs += list(n_cur) + list(a_cur)
     if motor:
         outputs += list(P[0]) + list(P[1])
-    src = e.source("kernel", args, outputs, inline=trig)
+    src = e.source("kernel", args, outputs, inline=trig, into=not trig)
     return KernelSource(src, args, len(outputs), src.count("\n") - 2)
 
 
 @dataclass(frozen=True)
 class Kernel:
     """A compiled kernel: ``scalar(q0, ..., q_{n-1})`` on floats (takes the trigonometry
-    itself), ``batch(*rows)`` on numpy rows of :func:`kernel_args`."""
+    itself) returns a tuple; ``batch(OUT, *rows)`` on numpy rows of :func:`kernel_args`
+    writes the outputs into the rows of ``OUT`` (k, N)."""
 
     scalar: object
     batch: object
@@ -308,7 +309,7 @@ def get_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
         src = build_kernel(model, jacobian, lines, motor=motor, form=form)
         src_q = build_kernel(model, jacobian, lines, trig=True, motor=motor, form=form)
         scalar = compile_function(src_q.source, "kernel", {"cos": math.cos, "sin": math.sin})
-        batch = compile_function(src.source, "kernel", {"cos": np.cos, "sin": np.sin})
+        batch = compile_function(src.source, "kernel", ufunc_namespace())
         k = Kernel(scalar, batch, src, tuple(j.type == "revolute" for j in model.joints),
                    0.5 if form == "motor" else 1.0)
         model._cache[key] = k

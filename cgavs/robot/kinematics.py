@@ -86,11 +86,9 @@ def evaluate(model: RobotModel, q: object, jacobian: bool, lines: bool = False,
         return np.array(k.scalar(*q.tolist()))
     batch = q.shape[:-1]
     q2 = q.reshape(-1, model.n)
-    outs = k.batch(*_batch_args(k, q2))
-    buf = np.empty((len(outs), q2.shape[0]))
-    for i, v in enumerate(outs):
-        buf[i] = v
-    return np.moveaxis(buf.reshape((len(outs),) + batch), 0, -1)
+    buf = np.empty((k.src.n_out, q2.shape[0]))
+    k.batch(buf, *_batch_args(k, q2))
+    return np.moveaxis(buf.reshape((k.src.n_out,) + batch), 0, -1)
 
 
 def _single(model: RobotModel, q: object, jacobian: bool) -> np.ndarray | None:
