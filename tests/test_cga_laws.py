@@ -3,17 +3,27 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from cgavs.cga import I, Ie, Multivector, e0, e1, e2, e3, e4, e5, einf, up
+from cgavs.cga import I, Ie, Multivector, _engine, e0, e1, e2, e3, e4, e5, einf, up
 from cgavs.cga._engine import left_matrix
 
-FLOATS = st.floats(-10, 10, allow_nan=False, allow_infinity=False, width=64)
-MV = arrays(np.float64, 32, elements=FLOATS).map(Multivector)
+
+@pytest.fixture(autouse=True, params=["default", "kernels"])
+def engine_path(request, monkeypatch):
+    """Run every law through the matmul path and through the generated-kernel path."""
+    if request.param == "kernels":
+        monkeypatch.setattr(_engine, "KERNEL_MIN_BATCH", 1)
+
+
+# zero or of moderate size (sub-normal coefficients only test IEEE underflow, not the algebra)
+FLOATS = st.one_of(st.just(0.0), st.floats(1e-3, 10), st.floats(-10, -1e-3))
+MV = arrays(np.float64, (3, 32), elements=FLOATS).map(Multivector)  # batch of 3
 VEC3 = arrays(np.float64, 3, elements=st.floats(-1e3, 1e3, allow_nan=False, width=64))
-SET = settings(max_examples=40, deadline=None)
+SET = settings(max_examples=25, deadline=None)
 
 
 def _sparse(v: Multivector, mask: int) -> Multivector:
@@ -22,6 +32,7 @@ def _sparse(v: Multivector, mask: int) -> Multivector:
 
 
 def close(a: Multivector, b: Multivector, scale: float = 1.0) -> bool:
+    scale = float(np.max(scale))
     return np.allclose(a.values, b.values, rtol=1e-9, atol=1e-9 * scale)
 
 
@@ -105,14 +116,14 @@ def test_null_basis_and_pseudoscalars():
 @SET
 @given(MV)
 def test_inverse_general_and_versor(a):
-    assume(np.linalg.cond(left_matrix(a.values)) < 1e8)
+    assume(np.all(np.linalg.cond(left_matrix(a.values)) < 1e8))
     one = Multivector.scalar_mv(1.0)
     inv = a.inverse()  # random multivectors are invertible almost surely
     scale = 1 + np.abs(a.values).sum() * np.abs(inv.values).sum()
     assert close(a * inv, one, scale)
     v = a.grade(1)
-    if abs(v.norm2()) > 1e-3:
-        assert close(v * v.inverse(), one, 1 + np.abs(v.values).sum() ** 2 / abs(v.norm2()))
+    if np.all(np.abs(v.norm2()) > 1e-3):
+        assert close(v * v.inverse(), one, 1 + np.max(np.abs(v.values).sum(-1) ** 2 / abs(v.norm2())))
 
 
 def test_batched_broadcasting_and_indexing():

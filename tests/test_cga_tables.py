@@ -166,3 +166,26 @@ def test_involutions_against_kingdon(kalg):
     assert np.allclose((~a).values, _from_k(ka.reverse()))
     assert np.allclose(a.involute().values, _from_k(ka.involute()))
     assert np.allclose(a.conjugate().values, _from_k(ka.conjugate()))
+
+
+@pytest.mark.parametrize("kind", ["gp", "op", "ip", "lc", "rc"])
+def test_generated_kernel_path_against_matrix_representation(kind, monkeypatch):
+    """Batches >= KERNEL_MIN_BATCH run exec-generated straight-line kernels: check them too."""
+    from cgavs.cga import _engine
+
+    rng = np.random.default_rng(5)
+    n = max(_engine.KERNEL_MIN_BATCH, 1) + 3
+    a = rng.normal(size=(n, 32))
+    b = rng.normal(size=(n, 32))
+    a[:, rng.random(32) < 0.4] = 0
+    b[:, rng.random(32) < 0.4] = 0
+    got = product(a, b, kind)
+    monkeypatch.setattr(_engine, "KERNEL_MIN_BATCH", 10**9)
+    assert np.allclose(product(a, b, kind), got, atol=1e-12)
+    if kind == "gp":
+        want = matrix_to_mv(mv_to_matrix(a) @ mv_to_matrix(b))
+        assert np.allclose(got, want, atol=1e-10)
+    # broadcasting through the kernel path: (n, 1) x (1, 3) batches
+    bc = product(a[:, None, :], b[None, :3, :], kind)
+    assert bc.shape == (n, 3, 32)
+    assert np.allclose(bc[:, 1], product(a, np.broadcast_to(b[1], a.shape), kind), atol=1e-12)

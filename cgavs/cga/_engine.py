@@ -1,5 +1,14 @@
 """Sparse product engine: products of coefficient arrays from precomputed sub-tables.
 
+Two paths, both driven by the set of blades that are non-zero anywhere in each operand:
+
+* big batches: a straight-line kernel generated (once per kind and blade-set pair, cached)
+  from the sparse Cayley table, ``o[k] = a0 * b3 - a1 * b2 + ...``, run on component-major
+  rows (the result's ``values`` is a trailing-axis view of a ``(32, *batch)`` array, so chained
+  products stay component-major without transposes);
+* single items and small batches: the matmul form below.
+
+
 For a product ``a (op) b`` the engine looks at which of the 32 blades are non-zero anywhere in
 ``a`` and in ``b`` (one vectorised ``any`` over the batch), and fetches (or builds once and
 caches) the sub-table for that pair of blade sets: the list of contributing blade pairs
@@ -32,14 +41,17 @@ class _SubTable(NamedTuple):
 
 
 _CACHE: dict[tuple[str, bytes, bytes], _SubTable] = {}
+_KERNELS: dict[tuple[str, bytes, bytes], tuple] = {}
 _MAX_CACHE = 4096
+#: batches at least this big use the generated straight-line kernels
+KERNEL_MIN_BATCH = 128
 
 
 def nonzero_blades(v: np.ndarray) -> np.ndarray:
     """Boolean (32,) mask of the blades that are non-zero anywhere in the batch ``v``."""
     if v.ndim == 1:
         return v != 0
-    return np.any(v.reshape(-1, t.N_BLADES) != 0, axis=0)
+    return np.any(v != 0, axis=tuple(range(v.ndim - 1)))
 
 
 def _subtable(kind: str, ma: np.ndarray, mb: np.ndarray) -> _SubTable:
@@ -64,6 +76,42 @@ def _subtable(kind: str, ma: np.ndarray, mb: np.ndarray) -> _SubTable:
     return sub
 
 
+def _kernel(kind: str, ma: np.ndarray, mb: np.ndarray) -> tuple:
+    key = (kind, ma.tobytes(), mb.tobytes())
+    hit = _KERNELS.get(key)
+    if hit is not None:
+        return hit
+    sub = _subtable(kind, ma, mb)
+    ia0, ib0 = sub.ia0, sub.ib0
+    la = {int(g): i for i, g in enumerate(ia0)}
+    lb = {int(g): i for i, g in enumerate(ib0)}
+    s = t.SIGNS[kind]
+    lines = ["def kernel(A, B, o):"]
+    if len(ia0):
+        lines.append("    " + ", ".join(f"a{i}" for i in range(len(ia0))) + ", = A")
+    if len(ib0):
+        lines.append("    " + ", ".join(f"b{i}" for i in range(len(ib0))) + ", = B")
+    terms: dict[int, list[tuple[float, str]]] = {}
+    for i, j in zip(sub.ia.tolist(), sub.ib.tolist(), strict=True):  # build time only
+        k = int(t.PRODUCT_INDEX[i, j])
+        terms.setdefault(k, []).append((float(s[i, j]), f"a{la[i]} * b{lb[j]}"))
+    for k in sorted(terms):
+        ts = sorted(terms[k], key=lambda st: st[0] < 0)
+        if ts[0][0] < 0:
+            expr = "-(" + " + ".join(p for _, p in ts) + ")"
+        else:
+            expr = " ".join(("+ " if sg > 0 else "- ") + p for sg, p in ts)[2:]
+        lines.append(f"    o[{k}] = {expr}")
+    lines.append("    return o")
+    ns: dict = {}
+    exec(compile("\n".join(lines), f"<cga {kind} kernel>", "exec"), ns)  # noqa: S102
+    hit = (ns["kernel"], ia0, ib0)
+    if len(_KERNELS) >= _MAX_CACHE:
+        _KERNELS.clear()
+    _KERNELS[key] = hit
+    return hit
+
+
 def product(a: np.ndarray, b: np.ndarray, kind: str = "gp") -> np.ndarray:
     """Product of coefficient arrays ``a (..., 32)`` and ``b (..., 32)`` (batch broadcast).
 
@@ -73,8 +121,14 @@ def product(a: np.ndarray, b: np.ndarray, kind: str = "gp") -> np.ndarray:
     if a.ndim == 1 and b.ndim == 1:  # single items: one outer product and one matmul
         sub = _subtable(kind, a != 0, b != 0)
         return np.outer(a[sub.ia0], b[sub.ib0]).ravel() @ sub.full
-    sub = _subtable(kind, nonzero_blades(a), nonzero_blades(b))
     shape = np.broadcast_shapes(a.shape[:-1], b.shape[:-1])
+    ma, mb = nonzero_blades(a), nonzero_blades(b)
+    if int(np.prod(shape)) >= KERNEL_MIN_BATCH:
+        kernel, ia0, ib0 = _kernel(kind, ma, mb)
+        o = np.zeros((t.N_BLADES, *shape), dtype=np.float64)
+        kernel(np.moveaxis(a, -1, 0)[ia0], np.moveaxis(b, -1, 0)[ib0], o)
+        return np.moveaxis(o, 0, -1)
+    sub = _subtable(kind, ma, mb)
     res = np.zeros((*shape, t.N_BLADES), dtype=np.result_type(a, b, np.float64))
     if len(sub.out):
         res[..., sub.out] = (a[..., sub.ia] * b[..., sub.ib]) @ sub.signs
