@@ -77,3 +77,25 @@ def test_violated_conditions_are_warnings():
     w = " | ".join(r.report["warnings"])
     assert "eq. (38) violated" in w and "acts like sign" in w
     assert r.report["stability"]["satisfied"] is False
+
+
+def test_panda_plus_y_leaves_the_limits_minus_y_fits():
+    """The issue's note on the Panda: eq. (43)'s +y approach direction leaves the joint limits
+    near x = -0.2, while -y fits the whole path with margin. (From the home seed the solver
+    ends with joints 1, 2 and 4 on their limits at the worst sample; which joints bind depends
+    on the IK branch, the issue names joint 6.)"""
+    from cgavs.control import Chain, Reference, check_reachability, paper_reference, time_grid
+    from cgavs.robot import load_model
+
+    chain = Chain.from_model(load_model("configs/robots/panda.yaml"))
+    ref = paper_reference(time_grid(3.2, 0.01))
+    home = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
+    plus = check_reachability(chain, ref, home, oriented=True, samples=33, iterations=150)
+    minus_ref = Reference(ref.t, ref.x * [1, 1, 1, 1, -1, 1], ref.xdot)
+    minus = check_reachability(chain, minus_ref, home, oriented=True, samples=33,
+                               iterations=150)
+    assert not plus["reachable"] and plus["max_position_residual_m"] > 0.01
+    assert plus["worst_reference_position"][0] == pytest.approx(-0.2, abs=0.03)
+    assert plus["joints_at_limit_at_worst"]
+    assert plus["warnings"] and "not reachable" in plus["warnings"][0]
+    assert minus["reachable"] and minus["max_position_residual_m"] < 1e-9

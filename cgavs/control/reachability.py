@@ -59,6 +59,7 @@ def check_reachability(chain: Chain, reference: Reference, q0: np.ndarray, task:
     margin = np.minimum(q - lo, hi - q) / span                     # fraction of the range
     worst = int(np.argmax(ep / tol_position + ed / tol_direction_deg))
     jm = np.unravel_index(int(np.argmin(margin)), margin.shape)
+    at_limit = [int(j) + 1 for j in np.nonzero(margin[worst] < 1e-9)[0]]
     xd = reference.xdot[idx]
     qd_need = np.abs(dls_apply(J[:, rows], xd[:, rows][:, :, None], mu2)[..., 0])
     finite = np.isfinite(chain.qd_max)
@@ -67,6 +68,8 @@ def check_reachability(chain: Chain, reference: Reference, q0: np.ndarray, task:
         "samples": int(B), "reachable_fraction": float(ok.mean()), "reachable": bool(ok.all()),
         "max_position_residual_m": float(ep.max()), "max_direction_residual_deg": float(ed.max()),
         "worst_t": float(reference.t[idx[worst]]),
+        "worst_reference_position": xr[worst, :3].tolist(),
+        "joints_at_limit_at_worst": at_limit,
         "first_unreachable_t": float(reference.t[idx[np.argmin(ok)]]) if not ok.all() else None,
         "min_limit_margin_fraction": float(margin[jm]), "min_margin_joint": int(jm[1]) + 1,
         "min_margin_t": float(reference.t[idx[jm[0]]]),
@@ -79,8 +82,10 @@ def check_reachability(chain: Chain, reference: Reference, q0: np.ndarray, task:
             f"{(1 - report['reachable_fraction']) * 100:.0f}% of samples (first at "
             f"t = {report['first_unreachable_t']:g} s; worst residual "
             f"{report['max_position_residual_m'] * 1000:.3g} mm / "
-            f"{report['max_direction_residual_deg']:.3g} deg at t = {report['worst_t']:g} s; "
-            f"joint {report['min_margin_joint']} closest to its limits)")
+            f"{report['max_direction_residual_deg']:.3g} deg at t = {report['worst_t']:g} s, "
+            f"x_ref = {np.round(xr[worst, :3], 3).tolist()}"
+            + (f", joint(s) {', '.join(map(str, at_limit))} at their limits)" if at_limit
+               else ")"))
     if speed_ratio > 1:
         warnings.append(f"the reference's own motion needs {speed_ratio:.3g}x the joint speed "
                         "limits somewhere")
