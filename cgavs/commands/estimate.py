@@ -43,13 +43,17 @@ from cgavs.commands._common import output_option, progress, quiet_option, summar
               help="Largest ratio of the plane angle to the angle the baseline subtends at the mass "
                    "centre; above it (a wrong line in one image) the frame is 'inconsistent_planes'. "
                    "0 turns the test off.")
+@click.option("--redetect/--no-redetect", default=True, show_default=True,
+              help="Search an 'inconsistent_planes' frame's lines again, each camera guided by the "
+                   "other (theta window around the line the other camera predicts).")
 @output_option(help="Results file ('-' for stdout, CSV/JSONL only).")
 @quiet_option
 def estimate(input: str | None, calib: str, config: str | None, color: str | None, hsv_lower: str | None,
              hsv_upper: str | None, fmt: str | None, left: str | None, right: str | None,
              left_topic: str | None, right_topic: str | None, start: float | None, end: float | None,
              fps: float | None, tolerance: float | None, jobs: int, overlay: str | None,
-             min_plane_angle: float, max_plane_ratio: float, output: str, quiet: bool) -> None:
+             min_plane_angle: float, max_plane_ratio: float, redetect: bool, output: str,
+             quiet: bool) -> None:
     """3D symmetry references (x_Mref, L_Mref, L_Vref) of a coloured object in stereo images.
 
     INPUT is a folder with left/ and right/ (or leftNN/rightNN files), or an .mcap log
@@ -83,7 +87,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
                               left_topic=left_topic, right_topic=right_topic, start=start, end=end, fps=fps,
                               tolerance=tolerance, jobs=jobs, overlay=overlay,
                               stereo=StereoParams(math.radians(min_plane_angle), max_plane_ratio or None),
-                              progress=bar)
+                              redetect=redetect, progress=bar)
     except EstimateTruncated as exc:
         summary(exc.summary.line(), quiet)
         raise InputError(None, str(exc)) from None

@@ -57,11 +57,13 @@ REQUIRED_COLUMNS: tuple[str, ...] = (
 #: the angle the baseline subtends at the mass centre (a plane angle well above it = a wrong
 #: line in one image, ``inconsistent_planes``); ``ray_gap`` the distance
 #: (m) between the two viewing rays of the mass centres; ``mass_offset`` the distance (m) of
-#: their midpoint from ``L_Mref`` before it is projected onto the line.
+#: their midpoint from ``L_Mref`` before it is projected onto the line; ``redetected`` which
+#: camera's line was searched again guided by the other camera (0 none, 1 left, 2 right; see
+#: :mod:`cgavs.pipelines.redetect`).
 EXTRA_COLUMNS: tuple[str, ...] = (
     "left_reproj_theta", "left_reproj_r", "right_reproj_theta", "right_reproj_r",
     "left_reproj_angle_deg", "left_reproj_offset_px", "right_reproj_angle_deg", "right_reproj_offset_px",
-    "plane_angle_deg", "baseline_angle_deg", "ray_gap", "mass_offset",
+    "plane_angle_deg", "baseline_angle_deg", "ray_gap", "mass_offset", "redetected",
 )
 
 COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS + EXTRA_COLUMNS

@@ -41,6 +41,7 @@ import numpy as np
 from cgavs.errors import InputError
 from cgavs.io.calibration import CameraIntrinsics, StereoCalibration, read_calibration
 from cgavs.io.results import open_results
+from cgavs.vision.image_lines import fold_line
 from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
 
 #: Frames per chunk handed to the analysis (and to the workers with jobs >= 2).
@@ -114,7 +115,11 @@ def _features_to_side(feat: Any, want_outline: bool, camera: CameraIntrinsics) -
         return v if math.isfinite(v) else math.nan
 
     outline = _outline(feat, camera) if want_outline else None
-    return SideResult(str(feat.status), num("theta"), num("r"), num("score"), num("cx"), num("cy"), outline)
+    theta, r = num("theta"), num("r")
+    if math.isfinite(theta) and math.isfinite(r):
+        t, rr = fold_line(theta, r)  # ARCHITECTURE.md: theta in [0, pi)
+        theta, r = float(t), float(rr)
+    return SideResult(str(feat.status), theta, r, num("score"), num("cx"), num("cy"), outline)
 
 
 def _outline(feat: Any, camera: CameraIntrinsics) -> np.ndarray | None:
@@ -287,8 +292,11 @@ def _is_complete(res: SideResult | None) -> bool:
 
 
 def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideResult | None],
-               rig: StereoRig, stereo: StereoParams) -> tuple[list[dict], Any, np.ndarray]:
-    """Rows of one chunk; also the batched :class:`StereoReferences` and which frames it covers."""
+               rig: StereoRig, stereo: StereoParams,
+               redetected: dict[int, int] | None = None) -> tuple[list[dict], Any, np.ndarray]:
+    """Rows of one chunk; also the batched :class:`StereoReferences` and which frames it covers.
+
+    ``redetected`` maps chunk positions to the camera re-detected (1 left, 2 right)."""
     rows = []
     both = np.array([_is_complete(a) and _is_complete(b) for a, b in zip(lefts, rights, strict=True)],
                     dtype=bool)
@@ -318,6 +326,7 @@ def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideRe
         if i in pos:
             k = pos[i]
             status = str(ref.status[k])
+            row["redetected"] = float((redetected or {}).get(i, 0))
             if status == "ok":
                 row.update(geometry_values(ref, k))
             else:
@@ -396,6 +405,8 @@ def run_estimate(
     stereo: StereoParams = StereoParams(),
     analyser: Analyser | None = None,
     make_prior: Callable[[Any], Any] | None = None,
+    redetect: bool = True,
+    search: Any = None,
     progress: Callable[[Iterable, int | None], Iterable] | None = None,
 ) -> EstimateSummary:
     """Run the whole estimate (see the module docstring); returns the summary.
@@ -405,12 +416,15 @@ def run_estimate(
     :func:`cgavs.vision.features.analyse_image` (with ``make_prior`` :func:`features_prior`; a
     custom analyser gets its own previous features unless ``make_prior`` says otherwise);
     ``progress(iterable, total)`` wraps the frame iterator (a progress bar); ``stereo`` the
-    thresholds of the geometry (:class:`cgavs.vision.stereo.StereoParams`).
+    thresholds of the geometry (:class:`cgavs.vision.stereo.StereoParams`); ``redetect``
+    re-searches the line of an ``inconsistent_planes`` frame guided by the other camera
+    (:mod:`cgavs.pipelines.redetect`; with a custom analyser only when ``search`` is given).
     """
     calib_path = calib if not isinstance(calib, StereoCalibration) else "calibration"
     if not isinstance(calib, StereoCalibration):
         calib = read_calibration(calib)
     rig = StereoRig.from_calibration(calib)
+    default = analyser is None
     if analyser is None:
         analyser, make_prior = default_analyser(), make_prior or features_prior
         if params is None:
@@ -427,6 +441,13 @@ def run_estimate(
         from cgavs.io.overlay import OverlayWriter
 
         overlay_writer = OverlayWriter(overlay, calib)
+    redetector = None
+    if redetect and stereo.max_plane_ratio and (search is not None or default):
+        from cgavs.pipelines.redetect import Redetector, features_search
+
+        want = overlay_writer is not None
+        redetector = Redetector(search or features_search(params), calib, rig, stereo,
+                                lambda feat, cam: _features_to_side(feat, want, cam))
 
     statuses: Counter[str] = Counter()
     truncated: SourceTruncated | None = None
@@ -448,6 +469,10 @@ def run_estimate(
                         chunk, get = pending.popleft()
                         lefts, rights = get()
                         rows, ref, idx = build_rows(chunk, lefts, rights, rig, stereo)
+                        if redetector is not None:
+                            lefts, rights, which = redetector.apply(chunk, lefts, rights, rows, ref, idx)
+                            if which:
+                                rows, ref, idx = build_rows(chunk, lefts, rights, rig, stereo, which)
                         for row in rows:
                             writer.write(row)
                             statuses[row["status"]] += 1

@@ -251,3 +251,30 @@ def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, l
         left_reproj=m(np.stack([lt, lr], axis=1)), right_reproj=m(np.stack([rt, rr], axis=1)),
         left_angle=m(la), left_offset=m(lo), right_angle=m(ra), right_offset=m(ro),
     )
+
+
+def transferred_line(rig: StereoRig, side: str, other_line: np.ndarray,
+                     centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The image line in camera ``side`` most consistent with the other camera's line: ``(theta, r)``.
+
+    Of the planes through the camera centre and the viewing ray of ``centre`` (the mass centre
+    in this image, pixels (N, 2)), the one closest in dihedral angle to the other camera's
+    interpretation plane (normal ``n_o``, carried into this camera's frame: ``R^T n_r`` for the
+    left camera, ``R n_l`` for the right) has the normal ``n_o - (n_o . u) u`` (``u`` the unit
+    ray). Its image is the centre of the window in which the true line must lie: a wrong line
+    makes the plane angle exceed ``max_plane_ratio * alpha``, a correct one cannot.
+    """
+    other_line = np.atleast_2d(np.asarray(other_line, dtype=float))
+    centre = np.atleast_2d(np.asarray(centre, dtype=float))
+    if side == "left":
+        n_o = normalised_line(other_line[:, 0], other_line[:, 1], rig.K_right, rig.image_size) @ rig.R
+        K = rig.K_left
+    elif side == "right":
+        n_o = normalised_line(other_line[:, 0], other_line[:, 1], rig.K_left, rig.image_size) @ rig.R.T
+        K = rig.K_right
+    else:
+        raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+    ones = np.ones((centre.shape[0], 1))
+    u = _unit(np.concatenate([centre, ones], axis=1) @ np.linalg.inv(K).T)
+    n = n_o - np.sum(n_o * u, axis=1, keepdims=True) * u
+    return line_from_normalised(n, K, rig.image_size)
