@@ -238,8 +238,9 @@ def main() -> None:
 
             def pin_pd(qv, full=full, fk_jac=fk_jac):
                 p, d, Jg = fk_jac(full(qv))
-                Jd = np.cross(Jg[3:].T, d).T  # direction rate from the angular rows
-                return p, d, np.vstack([Jg[:3], Jd])
+                # direction rate from the angular rows: dd/dq = w x d = -[d]x w
+                S = np.array([[0.0, d[2], -d[1]], [-d[2], 0.0, d[0]], [d[1], -d[0], 0.0]])
+                return p, d, np.vstack([Jg[:3], S @ Jg[3:]])
 
     steps, dt = args.steps, 1e-3
     q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])

@@ -67,3 +67,15 @@ def test_errors_are_one_line(tmp_path):
     res = _run("kinematics", str(tmp_path / "missing.yaml"))
     assert res.exit_code == 1 and "no such file" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_export_converts_urdf_to_axis_yaml(tmp_path):
+    urdf = str(ROOT / "tests" / "data" / "robots" / "panda.urdf")
+    out = tmp_path / "panda_axes.yaml"
+    res = _run("kinematics", urdf, "--tip-link", "panda_link8", "--export", str(out), "--quiet",
+               "-o", str(tmp_path / "k.txt"))
+    assert res.exit_code == 0, res.output
+    converted = load_model(out)
+    q = np.random.default_rng(0).uniform(-2, 2, (20, 7))
+    assert np.abs(forward(converted, q).T - forward(load_model(PANDA), q).T).max() < 1e-12
+    assert np.allclose(converted.q_upper, load_model(PANDA).q_upper)

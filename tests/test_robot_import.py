@@ -232,3 +232,16 @@ def test_bad_dh_yaml(tmp_path):
     f.write_text("name: r\njoints: []\ndh: {}\n")
     with pytest.raises(ConfigError, match="not both"):
         load_model(f)
+
+
+def test_axis_yaml_round_trip_keeps_fk_and_limits():
+    import yaml
+
+    from cgavs.robot import model_from_dict, model_to_yaml
+
+    m = model_from_urdf_string(URDF_MIXED)
+    back = model_from_dict(yaml.safe_load(model_to_yaml(m)), "round-trip.yaml")
+    q = np.random.default_rng(6).uniform(-1, 1, (20, 3))
+    assert np.abs(forward(back, q).T - forward(m, q).T).max() < 1e-15
+    assert np.array_equal(back.q_lower, m.q_lower) and np.array_equal(back.qd_max, m.qd_max)
+    assert [j.type for j in back.joints] == [j.type for j in m.joints]

@@ -122,11 +122,14 @@ def _clean(a: np.ndarray) -> list:
               help="Also print the current joint-axis lines L'_j (eq. 20).")
 @click.option("--base-link", default=None, help="URDF: first link of the chain.")
 @click.option("--tip-link", default=None, help="URDF: last link of the chain (end effector).")
+@click.option("--export", "export", type=click.Path(dir_okay=False), default=None,
+              help="Also write the model in the joint-axis YAML form (converts a DH table or "
+                   "a URDF chain).")
 @output_option(required=False, help="Output file (default '-': stdout).")
 @quiet_option
 def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bool,
                as_json: bool, with_lines: bool, base_link: str | None, tip_link: str | None,
-               output: str | None, quiet: bool) -> None:
+               export: str | None, output: str | None, quiet: bool) -> None:
     """Forward kinematics and pose Jacobian of a robot model at given joint values.
 
     MODEL is a joint-axis YAML (configs/robots/*.yaml), a DH-table YAML or a URDF file.
@@ -138,9 +141,10 @@ def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bo
       cgavs kinematics configs/robots/panda.yaml --q 0,-0.3,0,-2.2,0,2,0.8
       cgavs kinematics configs/robots/ptu.yaml --q 10,5 --deg --json
       cgavs kinematics robot.urdf --tip-link tool0 --q-file run/trajectory.csv --json -o k.json
+      cgavs kinematics robot.urdf --tip-link tool0 --export configs/robots/myrobot.yaml
     """
-    from cgavs.io.atomic import atomic_open
-    from cgavs.robot import joint_lines, load_model, pose_jacobian
+    from cgavs.io.atomic import atomic_open, atomic_write_text
+    from cgavs.robot import joint_lines, load_model, model_to_yaml, pose_jacobian
 
     model = load_model(model_path, base_link=base_link, tip_link=tip_link)
     rows = [_parse_q(text, model.n, "--q") for text in qs]
@@ -177,6 +181,8 @@ def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bo
                                                                       lines.point[i]),
                               bool(within[i])) for i in range(q.shape[0])]
         text = head + "\n" + "\n\n".join(blocks) + "\n"
+    if export is not None:
+        atomic_write_text(export, model_to_yaml(model))
     with atomic_open(output or "-", "w") as fh:
         fh.write(text)
     outside = int(np.count_nonzero(~within))

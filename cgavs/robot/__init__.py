@@ -17,12 +17,12 @@ from cgavs.robot.kinematics import (
     joint_lines,
     pose_jacobian,
 )
-from cgavs.robot.loaders import load_model, model_from_dict
+from cgavs.robot.loaders import load_model, model_from_dict, model_to_dict, model_to_yaml
 from cgavs.robot.model import Joint, RobotModel
 from cgavs.robot.urdf import model_from_urdf_string
 
 __all__ = [
     "DHRow", "Joint", "JointLines", "Pose", "PoseJacobian", "RobotModel", "dh_forward",
     "forward", "joint_lines", "load_model", "model_from_dh", "model_from_dict",
-    "model_from_urdf_string", "pose_jacobian",
+    "model_from_urdf_string", "model_to_dict", "model_to_yaml", "pose_jacobian",
 ]

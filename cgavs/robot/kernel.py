@@ -35,7 +35,12 @@ the line derivative ``alpha_j = (L'_p L'_j - L'_j L'_p)/2`` (eq. 19) has the dir
 ``n'_j x d`` (0 for a prismatic joint). The 6 x n pose Jacobian of ``[p, d]`` stacks them.
 
 The kernels are generated per model by :mod:`cgavs.robot._codegen` (zeros folded away) and run
-on floats (one configuration) or numpy rows (a batch).
+on floats (one configuration) or numpy rows (a batch). Two forms of the same chain:
+``form="motor"`` multiplies the 8-coefficient motors and reads ``R``, ``t`` off every prefix
+(needed for eq. 20's lines); ``form="rt"`` (the default) holds each prefix motor as its action
+``(R, t)`` from the start, which needs about 40 % fewer operations for the Panda (106 against
+178 statements on the float path); the tests hold the two (and :mod:`cgavs.cga`'s motor
+products) equal to 1e-12.
 """
 
 from __future__ import annotations

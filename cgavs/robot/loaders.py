@@ -241,3 +241,49 @@ def load_model(path: str | os.PathLike[str], base_link: str | None = None,
     if base_link is not None or tip_link is not None:
         raise InputError(p, "base_link/tip_link apply to URDF files only")
     return model_from_dict(load_yaml(p), p)
+
+
+def model_to_dict(model: RobotModel) -> dict:
+    """The joint-axis YAML document of ``model`` (metres, radians): what an imported DH table
+    or URDF chain converts to; ``model_from_dict(model_to_dict(m))`` reproduces ``m``."""
+    def limits(j) -> dict:
+        out = {}
+        for key in ("lower", "upper", "velocity"):
+            v = getattr(j, key)
+            if math.isfinite(v):
+                out[key] = float(v)
+        return out
+
+    joints = []
+    for j in model.joints:
+        jd: dict = {"name": j.name, "type": j.type,
+                    "axis": {"point": [float(x) for x in j.point],
+                             "direction": [float(x) for x in j.direction]}}
+        lim = limits(j)
+        if lim:
+            jd["limits"] = lim
+        joints.append(jd)
+    return {
+        "name": model.name,
+        "description": model.description or f"converted from {model.source or 'a model'}",
+        "units": {"length": "m", "angle": "rad"},
+        "joints": joints,
+        "end_effector": {"point": [float(x) for x in model.ee_point],
+                         "direction": [float(x) for x in model.ee_direction],
+                         "rotation": [[float(x) for x in r] for r in model.ee_rotation]},
+    }
+
+
+def model_to_yaml(model: RobotModel) -> str:
+    """:func:`model_to_dict` as YAML text (lists of numbers in flow style)."""
+    import yaml
+
+    class _Dumper(yaml.SafeDumper):
+        pass
+
+    def _list(dumper: yaml.SafeDumper, data: list) -> yaml.Node:
+        flow = all(isinstance(v, (int, float, list)) for v in data)
+        return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+    _Dumper.add_representer(list, _list)
+    return yaml.dump(model_to_dict(model), Dumper=_Dumper, sort_keys=False, width=100)
