@@ -221,3 +221,46 @@ def test_truncated_source_keeps_rows(tmp_path, monkeypatch):
     with pytest.raises(EstimateTruncated, match=r"log.mcap: truncated at byte 1234; kept the 3 rows"):
         run_estimate(scenes, calib, out, analyser=fake_analyser)
     assert [r["frame"] for r in read_results(out)] == [0, 1, 2]
+
+
+def wrong_left_analyser(image, camera, params, prior=None):
+    """The fake analyser, but the left camera's line is turned by 50 degrees about the centre
+    (a detector locked onto another axis); the right camera is fine."""
+    f = fake_analyser(image, camera, params, prior)
+    if f.status != "ok" or camera.K[0, 2] != LEFT_CX:
+        return f
+    theta = (f.theta + math.radians(50)) % math.pi
+    u0, v0 = (SIZE[0] - 1) / 2, (SIZE[1] - 1) / 2
+    r = (f.cx - u0) * math.cos(theta) + (f.cy - v0) * math.sin(theta)
+    return FakeFeatures("ok", theta, r, f.score, f.cx, f.cy, f.mask)
+
+
+def fake_search(image, camera, theta, cx, cy, window_deg):
+    """Re-detection: the honest second-moment line if it lies in the window, else no_symmetry."""
+    f = fake_analyser(image, camera, None)
+    d = abs((f.theta - theta + math.pi / 2) % math.pi - math.pi / 2)
+    return f if math.degrees(d) <= window_deg else FakeFeatures("no_symmetry", cx=f.cx, cy=f.cy)
+
+
+LEFT_CX = 160.5  # make_calib(): both cameras share K, so tell them apart by a tweak below
+
+
+def test_redetection_recovers_a_wrong_line(tmp_path):
+    from cgavs.io.calibration import read_calibration
+
+    scenes, calib_path, truth = make_scenes(tmp_path, n=5)
+    calib = read_calibration(calib_path)
+    K_r = calib.right.K.copy()
+    K_r[0, 2] = LEFT_CX + 1e-9  # a different principal point, same images to 1e-9 px
+    calib = StereoCalibration(calib.image_size, calib.left, CameraIntrinsics(K_r, calib.right.dist),
+                              calib.R, calib.T)
+    plain = tmp_path / "plain.csv"
+    run_estimate(scenes, calib, plain, analyser=wrong_left_analyser, redetect=False)
+    assert all(r["status"] == "inconsistent_planes" for r in read_results(plain))
+    fixed = tmp_path / "fixed.csv"
+    summary = run_estimate(scenes, calib, fixed, analyser=wrong_left_analyser, search=fake_search)
+    rows = read_results(fixed)
+    assert summary.ok == 5 and [r["redetected"] for r in rows] == [1.0] * 5
+    for row, (_c, d) in zip(rows, truth, strict=True):
+        axis = np.array([row["axis_dx"], row["axis_dy"], row["axis_dz"]])
+        assert math.degrees(math.acos(min(1.0, abs(axis @ d)))) < 3.0

@@ -188,6 +188,27 @@ def test_wrong_line_in_one_image_is_inconsistent():
     assert np.all(off.status == "ok")
 
 
+def test_transferred_line_predicts_the_true_line():
+    """The line the other camera predicts passes through this camera's mass centre and lies
+    within the re-detection window (max_plane_ratio * alpha) of the true line."""
+    from cgavs.vision.stereo import transferred_line
+
+    rig = make_rig()
+    rng = np.random.default_rng(8)
+    mass, d = random_scene(rng, 60)
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    ref = triangulate(rig, ll, rl, lc, rc)
+    u0, v0 = (SIZE[0] - 1) / 2, (SIZE[1] - 1) / 2
+    for side, truth, centre, other in (("left", ll, lc, rl), ("right", rl, rc, ll)):
+        t, r = transferred_line(rig, side, other, centre)
+        dist = (centre[:, 0] - u0) * np.cos(t) + (centre[:, 1] - v0) * np.sin(t) - r
+        assert np.max(np.abs(dist)) < 1e-9
+        dt = np.abs(np.mod(t - truth[:, 0] + np.pi / 2, np.pi) - np.pi / 2)
+        assert np.all(dt <= 1.5 * ref.baseline_angle)
+    with pytest.raises(ValueError):
+        transferred_line(rig, "middle", rl, lc)
+
+
 def test_degenerate_threshold_is_the_plane_angle():
     rig = make_rig()
     rng = np.random.default_rng(11)
