@@ -127,6 +127,10 @@ def _matvec(e: Emitter, R: list[list], v: np.ndarray) -> list:
     return [e.lin(*(e.mul(R[i][k], float(v[k])) for k in range(3))) for i in range(3)]
 
 
+def _matvec_values(e: Emitter, R: list[list], v: list) -> list:
+    return [e.lin(*(e.mul(R[i][k], v[k]) for k in range(3))) for i in range(3)]
+
+
 def _cross(e: Emitter, a: list, b: list) -> list:
     m = e.mul
     return [
@@ -192,8 +196,9 @@ def _chain_rt(e: Emitter, model: RobotModel, trig: bool) -> tuple:
     ``M_j`` turns about the q = 0 line (n_j, a_j): ``x -> Rot_j x + (a_j - Rot_j a_j)`` with
     Rodrigues' ``Rot_j = I + sin(q) K + (1 - cos(q)) K^2`` (``K`` = cross-product matrix of
     n_j); a prismatic one translates by ``q n_j``. Composing ``P_j = P_{j-1} M_j`` is then
-    ``R_j = R_{j-1} Rot_j``, ``t_j = R_{j-1} t_Mj + t_{j-1}``; the line sandwich of eq. (20)
-    needs exactly these: ``n'_j = R_{j-1} n_j``, ``a'_j = R_{j-1} a_j + t_{j-1}``. Fewer
+    ``R_j = R_{j-1} Rot_j``, ``t_j = R_{j-1} (a_j - Rot_j a_j) + t_{j-1} = a'_j - R_j a_j``;
+    the line sandwich of eq. (20) needs exactly these: ``n'_j = R_{j-1} n_j``,
+    ``a'_j = R_{j-1} a_j + t_{j-1}``. Fewer
     operations than the 8-coefficient product plus the extraction of R and t at every joint
     (measured in bench/kinematics.py), the same numbers (tests)."""
     R: list = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
@@ -216,17 +221,15 @@ def _chain_rt(e: Emitter, model: RobotModel, trig: bool) -> tuple:
             omc = e.lin(1.0, e.neg(c))  # 1 - cos q
             Rot = [[e.lin(float(i == k), e.mul(s, float(K[i, k])), e.mul(omc, float(K2[i, k])))
                     for k in range(3)] for i in range(3)]
-            tM = [e.lin(float(a[i]), *(e.mul(Rot[i][k], -float(a[k])) for k in range(3)))
-                  for i in range(3)]
-            Rn = [[e.lin(*(e.mul(R[i][k], Rot[k][l]) for k in range(3))) for l in range(3)]
-                  for i in range(3)]
+            R = [[e.lin(*(e.mul(R[i][k], Rot[k][l]) for k in range(3))) for l in range(3)]
+                 for i in range(3)]
+            # t_j = R_{j-1} (a - Rot a) + t_{j-1} = a'_j - R_j a: reuses the joint line's point
+            Ra = _matvec(e, R, a)
+            t = [e.sub(axes[-1][1][i], Ra[i]) for i in range(3)]
         else:
             qj = e.input(f"q{j}") if trig else e.input(f"h{j}")  # h = q in this form
-            tM = [e.mul(qj, float(n[i])) for i in range(3)]
-            Rn = R
-        Rt = [e.lin(*(e.mul(R[i][k], tM[k]) for k in range(3))) for i in range(3)]
-        t = [e.lin(Rt[i], t[i]) for i in range(3)]
-        R = Rn
+            Rt = _matvec_values(e, R, [e.mul(qj, float(n[i])) for i in range(3)])
+            t = [e.lin(Rt[i], t[i]) for i in range(3)]
     return axes, R, t, None
 
 
