@@ -9,6 +9,7 @@ Public API (see docs/robot.md)::
 """
 
 from cgavs.robot.dh import DHRow, dh_forward, model_from_dh
+from cgavs.robot.ik import IKResult, solve_pose
 from cgavs.robot.kinematics import (
     JointLines,
     Pose,
@@ -22,7 +23,8 @@ from cgavs.robot.model import Joint, RobotModel
 from cgavs.robot.urdf import model_from_urdf_string
 
 __all__ = [
-    "DHRow", "Joint", "JointLines", "Pose", "PoseJacobian", "RobotModel", "dh_forward",
+    "DHRow", "IKResult", "Joint", "JointLines", "Pose", "PoseJacobian", "RobotModel", "dh_forward",
     "forward", "joint_lines", "load_model", "model_from_dh", "model_from_dict",
     "model_from_urdf_string", "model_to_dict", "model_to_yaml", "pose_jacobian",
+    "solve_pose",
 ]
