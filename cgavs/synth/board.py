@@ -146,9 +146,7 @@ def render_board_view(cam: ViewCamera, spec: BoardSpec, tex: BoardTexture, R: np
         if noise is not None and noise.size == cam.size:
             nz = noise.window(fx.noise_seed)
         else:
-            nz = np.empty_like(img)
-            cv2.setRNGSeed(int(fx.noise_seed) & 0x7FFFFFFF)
-            cv2.randn(nz, 0.0, 1.0)
+            nz = np.random.default_rng(int(fx.noise_seed)).standard_normal(img.shape, np.float32)
         return cv2.addWeighted(img, 1.0, nz, float(fx.noise_sigma), 0.0, dtype=cv2.CV_8U)
     return cv2.convertScaleAbs(img)
 

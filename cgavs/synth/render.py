@@ -12,7 +12,7 @@ normalised image point ``(x_n, y_n, 1) ~ G (a, b, 1)`` with ``G = [R e1 | R e2 |
 so its texture coordinates are the homography ``G^-1`` of the (distorted pixels') rays,
 evaluated at half resolution (the wall is out of focus) and upsampled. Then the uneven
 illumination field, Gaussian blur and Gaussian noise are applied (noise from a
-:class:`NoiseBank` crop or OpenCV's RNG, both seeded, so a seed gives the same bytes).
+:class:`NoiseBank` window or numpy's generator, both seeded, so a seed gives the same bytes).
 Colours are BGR in ``[0, 1]`` until the final ``uint8`` conversion.
 """
 
@@ -111,12 +111,13 @@ class NoiseBank:
 
 
 def _shade(n: np.ndarray, v: np.ndarray, light: Lighting, mat: Material) -> np.ndarray:
+    """Blinn-Phong colours ``(N, 3)`` for unit normals ``n`` and unit eye directions ``v``."""
     ldir = np.asarray(light.direction, np.float32)
     ldir = ldir / np.linalg.norm(ldir)
-    ndl = np.clip(n @ ldir, 0.0, None)
+    ndl = np.maximum(n @ ldir, 0.0)
     hv = v + ldir
-    hv /= np.maximum(np.linalg.norm(hv, axis=1, keepdims=True), 1e-12)
-    spec = mat.specular * np.clip((n * hv).sum(1), 0.0, None) ** mat.shininess * (ndl > 0)
+    nh = np.einsum("ij,ij->i", n, hv) / np.sqrt(np.einsum("ij,ij->i", hv, hv) + 1e-12)
+    spec = (mat.specular * np.maximum(nh, 0.0) ** mat.shininess) * (ndl > 0)
     albedo = np.asarray(mat.bgr, np.float32)
     return albedo[None] * (light.ambient + light.diffuse * ndl)[:, None] + spec[:, None]
 
@@ -194,7 +195,7 @@ def render_view(cam: ViewCamera, bodies: Sequence[Body], bg: Background, light: 
             continue
         n_l = (n_o[win] @ body.R.T).astype(np.float32)
         v = -(d_c[win] @ cam.R.astype(np.float32))       # towards the eye, left frame
-        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        v /= np.sqrt(np.einsum("ij,ij->i", v, v))[:, None]
         ys, xs = np.divmod(np.flatnonzero(win), shp[1])
         ys += y0
         xs += x0
@@ -213,9 +214,7 @@ def render_view(cam: ViewCamera, bodies: Sequence[Body], bg: Background, light: 
         if noise is not None and noise.size == cam.size:
             nz = noise.window(fx.noise_seed)
         else:
-            nz = np.empty_like(img)
-            cv2.setRNGSeed(int(fx.noise_seed) & 0x7FFFFFFF)
-            cv2.randn(nz, 0.0, 1.0)
+            nz = np.random.default_rng(int(fx.noise_seed)).standard_normal(img.shape, np.float32)
         out = cv2.addWeighted(img, 1.0, nz, float(fx.noise_sigma), 0.0, dtype=cv2.CV_8U)  # rounds, saturates
     else:
         out = cv2.convertScaleAbs(img)

@@ -21,6 +21,7 @@ convention) and ``*_segment`` (the projected ends, undistorted pixels).
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -175,31 +176,39 @@ def _place_object(rng: np.random.Generator, cams: tuple[ViewCamera, ViewCamera],
 
 
 def _background_texture(rng: np.random.Generator, avoid: float, hues: list[int]) -> np.ndarray:
-    n = 256
-    base = np.array(hsv_to_bgr(rng.uniform(0, 180), rng.uniform(0, 40), rng.uniform(110, 200)))
+    """A 256x256 clutter texture: mostly unsaturated shapes, a few of the distractor hues.
+
+    Nothing saturated lies within 35 OpenCV-H units of the object hue ``avoid``.
+    """
+    n, k = 256, int(rng.integers(30, 50))
+    h = rng.uniform(0, 180, k)
+    s = rng.uniform(0, 60, k)
+    pick = (rng.random(k) < 0.12) & bool(hues)
+    if hues:
+        h = np.where(pick, np.asarray(hues, float)[rng.integers(len(hues), size=k)], h)
+        s = np.where(pick, rng.uniform(120, 230, k), s)
+    dh = np.abs(h - avoid) % 180
+    s = np.where((np.minimum(dh, 180 - dh) < 35) & (s > 60), 40.0, s)
+    hsv = np.stack([np.round(h) % 180, np.round(s), np.round(rng.uniform(50, 235, k))], -1)
+    cols = cv2.cvtColor(hsv.astype(np.uint8)[None], cv2.COLOR_HSV2BGR)[0].tolist()
+    geo = rng.integers(0, n, (k, 4))
+    sizes = rng.integers(3, 60, (k, 2))
+    kinds = rng.integers(4, size=k)
+    angles = rng.uniform(0, 180, k)
+    base = hsv_to_bgr(rng.uniform(0, 180), rng.uniform(0, 40), rng.uniform(110, 200))
     tex = np.empty((n, n, 3), np.uint8)
-    tex[:] = np.round(base * 255).astype(np.uint8)
-    for _ in range(int(rng.integers(30, 50))):
-        h = rng.uniform(0, 180)
-        s = rng.uniform(0, 60)
-        if rng.random() < 0.12 and hues:
-            h, s = float(hues[int(rng.integers(len(hues)))]), rng.uniform(120, 230)
-        if _hue_dist(h, avoid) < 35 and s > 60:
-            s = 40
-        col = tuple(int(round(255 * v)) for v in hsv_to_bgr(h, s, rng.uniform(50, 235)))
-        x, y = (int(v) for v in rng.integers(0, n, 2))
-        k = int(rng.integers(4))
-        if k == 0:
-            w, hh = (int(v) for v in rng.integers(5, 60, 2))
-            cv2.rectangle(tex, (x, y), (x + w, y + hh), col, -1)
-        elif k == 1:
-            cv2.circle(tex, (x, y), int(rng.integers(3, 30)), col, -1, cv2.LINE_AA)
-        elif k == 2:
-            x2, y2 = (int(v) for v in rng.integers(0, n, 2))
-            cv2.line(tex, (x, y), (x2, y2), col, int(rng.integers(1, 5)), cv2.LINE_AA)
+    tex[:] = np.round(np.asarray(base) * 255).astype(np.uint8)
+    for col, (x, y, x2, y2), (a, b), kind, ang in zip(cols, geo.tolist(), sizes.tolist(), kinds, angles,
+                                                      strict=True):
+        col = tuple(int(c) for c in col)
+        if kind == 0:
+            cv2.rectangle(tex, (x, y), (x + a, y + b), col, -1)
+        elif kind == 1:
+            cv2.circle(tex, (x, y), a // 2 + 2, col, -1, cv2.LINE_AA)
+        elif kind == 2:
+            cv2.line(tex, (x, y), (x2, y2), col, 1 + b // 15, cv2.LINE_AA)
         else:
-            axes = (int(rng.integers(4, 35)), int(rng.integers(4, 35)))
-            cv2.ellipse(tex, (x, y), axes, float(rng.uniform(0, 180)), 0, 360, col, -1, cv2.LINE_AA)
+            cv2.ellipse(tex, (x, y), (a // 2 + 2, b // 2 + 2), float(ang), 0, 360, col, -1, cv2.LINE_AA)
     return tex
 
 
@@ -288,11 +297,26 @@ def random_scene(calib: StereoCalibration, cams: tuple[ViewCamera, ViewCamera],
     return Scene(obj, tuple(bodies), bg, light, fx, occluder)  # type: ignore[arg-type]
 
 
+_POOL: ThreadPoolExecutor | None = None
+
+
 def render_scene(scene: Scene, cams: tuple[ViewCamera, ViewCamera],
-                 noise: NoiseBank | None = None) -> tuple[RenderedView, RenderedView]:
-    """Render the left and right views of ``scene``."""
-    return tuple(render_view(cam, scene.bodies, scene.background, scene.light, fx, noise)  # type: ignore[return-value]
-                 for cam, fx in zip(cams, scene.effects, strict=True))
+                 noise: NoiseBank | None = None, threads: bool = True) -> tuple[RenderedView, RenderedView]:
+    """Render the left and right views of ``scene``.
+
+    With ``threads`` the two views render in two threads (numpy and OpenCV release the
+    GIL in their array loops); the views are independent, so the bytes are the same.
+    """
+    global _POOL
+    args = [(cam, scene.bodies, scene.background, scene.light, fx, noise)
+            for cam, fx in zip(cams, scene.effects, strict=True)]
+    if not threads:
+        return tuple(render_view(*a) for a in args)  # type: ignore[return-value]
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="cgavs-synth")
+    left = _POOL.submit(render_view, *args[0])
+    right = render_view(*args[1])
+    return left.result(), right
 
 
 def scene_truth(scene: Scene, cams: tuple[ViewCamera, ViewCamera]) -> dict:
