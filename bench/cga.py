@@ -9,6 +9,7 @@ clifford when they are installed, as ratios to cgavs' fast path. Also `import cg
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import time
@@ -51,10 +52,10 @@ def import_time() -> tuple[float, float]:
 
 class Table:
     def __init__(self) -> None:
-        self.rows: list[tuple[str, str, float, float | None]] = []
+        self.rows: dict[str, float] = {}
 
     def add(self, section: str, name: str, per_item_s: float, ref_s: float | None) -> None:
-        self.rows.append((section, name, per_item_s, ref_s))
+        self.rows[name] = per_item_s
         ratio = "" if ref_s is None else f"{per_item_s / ref_s:9.1f}x"
         print(f"  {name:<46s} {per_item_s * 1e6:11.4f} µs/item {ratio}", flush=True)
 
@@ -179,8 +180,44 @@ def main() -> None:
         except ImportError:
             print("  clifford not installed")
 
-    print("\ntargets: batched sandwich < 0.18 µs/item, single motor product < 10 µs, "
-          "import < 200 ms")
+    summary(tab.rows)
+
+
+# reference speeds quoted in issue 2 for this kind of machine (unloaded)
+ISSUE_REF = {"kingdon M >> X (array-valued)": 0.18e-6, "kingdon A * B": 47e-6,
+             "clifford A * B": 13.5e-6}
+
+
+def summary(rows: dict[str, float]) -> None:
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"\nsummary (load average {load:.1f} on {os.cpu_count()} cores; ratios from the same "
+          "run cancel most of the machine load):")
+    pairs = [
+        ("batched sandwich, motor per point", "cgavs apply_motor_to_points, motor per point",
+         "kingdon M >> X (array-valued)"),
+        ("batched sandwich, component-major", "cgavs apply_motor_to_points_cm (component-major)",
+         "kingdon M >> X (array-valued)"),
+        ("batched sandwich, generic Multivector", "cgavs Multivector M * X * ~M (sparse engine)",
+         "kingdon M >> X (array-valued)"),
+        ("batched motor*motor", "cgavs motor_product (compact (...,8))",
+         "kingdon M1 * M2 (array-valued)"),
+        ("batched motor*motor, generic Multivector", "cgavs Multivector M1 * M2 (sparse engine)",
+         "kingdon M1 * M2 (array-valued)"),
+        ("single motor product", "cgavs motor_product(a (8,), b (8,))", "kingdon A * B"),
+        ("single motor product", "cgavs motor_product(a (8,), b (8,))", "clifford A * B"),
+        ("single Multivector product", "cgavs Multivector A * B", "kingdon A * B"),
+        ("single Multivector product", "cgavs Multivector A * B", "clifford A * B"),
+    ]
+    for label, ours, theirs in pairs:
+        if ours in rows and theirs in rows:
+            r = rows[theirs] / rows[ours]
+            line = (f"  {label:<42s} {r:6.2f}x faster than {theirs.split()[0]}")
+            if theirs in ISSUE_REF:
+                line += (f"  (at the issue's reference {ISSUE_REF[theirs] * 1e6:g} µs for "
+                         f"{theirs.split()[0]}: ~{ISSUE_REF[theirs] / r * 1e6:.3g} µs)")
+            print(line)
+    print("targets: batched sandwich < 0.18 µs/item, single motor product < 10 µs, "
+          "import cgavs.cga < 200 ms")
 
 
 if __name__ == "__main__":

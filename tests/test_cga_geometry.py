@@ -345,3 +345,15 @@ def test_circle_center_normal_radius():
     # a fourth point on the circle is incident: X ^ C = 0
     x4 = c + r[:, None] * (np.cos(0.1) * u + np.sin(0.1) * v)
     assert np.allclose((up(x4) ^ C).values, 0, atol=1e-9)
+
+
+def test_results_are_immutable_named_tuples():
+    res = line_plucker(line_through([1.0, 0, 0], [0, 0, 2.0]))
+    assert np.allclose(res.direction, [0, 0, 1]) and np.allclose(res.moment, [0, -1, 0])
+    d, m = res
+    assert d is res.direction
+    with pytest.raises(AttributeError):
+        res.direction = d
+    rt = motor_to_rt(translator([1.0, 2.0, 3.0]))
+    assert np.allclose(rt.t, [1, 2, 3]) and np.allclose(rt.R, np.eye(3))
+    assert np.allclose(plane_normal_distance(plane([0, 0, 1], 2.0)).distance, 2.0)

@@ -11,6 +11,11 @@ from __future__ import annotations
 
 from ._tables import BLADE_INDEX, BLADES
 from .entities import (
+    CircleParams,
+    PlaneHesse,
+    Plucker,
+    PointPairPoints,
+    SphereParams,
     circle,
     circle_center_normal_radius,
     down,
@@ -35,6 +40,7 @@ from .entities import (
 from .motors import (
     IDENTITY_MOTOR,
     MOTOR_BLADES,
+    RigidTransform,
     apply_motor_to_lines,
     apply_motor_to_lines_cm,
     apply_motor_to_planes,
@@ -91,4 +97,5 @@ __all__ = [
     "bivector_exp", "motor_log", "line_motor",
     "motor_product_cm", "apply_motor_to_points_cm", "apply_motor_to_lines_cm",
     "apply_motor_to_planes_cm",
+    "Plucker", "PlaneHesse", "SphereParams", "CircleParams", "PointPairPoints", "RigidTransform",
 ]

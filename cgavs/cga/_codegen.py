@@ -188,7 +188,9 @@ def _poly_expr(p: Poly) -> str:
         else:
             terms.append(f"{_num(c)} * {prod}")
     s = " + ".join(terms).replace("+ -", "- ")
-    if common != 1:
+    if common == -1:
+        s = f"-({s})"
+    elif common != 1:
         s = f"{_num(common)} * ({s})"
     return s
 
@@ -243,13 +245,27 @@ def emit_sandwich(fname: str, doc: str, m_names: list[str], x_names: list[str],
                 forms[qname] = q
             terms.append(f"{qname} * {xv}" if xv else qname)
         out_exprs.append(" + ".join(terms) if terms else "0.0")
-    for m in sorted({mm for q in [*forms.values(), weight] for mm in q}):
+    # pair products; an off-diagonal pair whose coefficients are all even is computed as
+    # (2 m_i) m_j, so the forms need no "2.0 *" (the doubled factors are computed once)
+    used = sorted({mm for q in [*forms.values(), weight] for mm in q})
+    even = {mm: all(q[mm].denominator == 1 and q[mm].numerator % 2 == 0
+                    for q in [*forms.values(), weight] if mm in q) for mm in used}
+    doubled = sorted({mm[0] for mm in used if len(mm) == 2 and even[mm]})
+    for v in doubled:
+        body.append(f"    {v}x2 = {v} + {v}")
+    scale: dict[tuple[str, ...], Fraction] = {}
+    for m in used:
         if len(m) == 2:
             pairs[m] = f"{m[0]}{m[1]}"
-            body.append(f"    {m[0]}{m[1]} = {m[0]} * {m[1]}")
+            if even[m]:
+                body.append(f"    {m[0]}{m[1]} = {m[0]}x2 * {m[1]}")
+                scale[m] = Fraction(2)
+            else:
+                body.append(f"    {m[0]}{m[1]} = {m[0]} * {m[1]}")
 
     def qexpr(q: Poly) -> str:
-        return _poly_expr({(pairs[mm],) if mm in pairs else mm: c for mm, c in q.items()})
+        return _poly_expr({(pairs[mm],) if mm in pairs else mm: c / scale.get(mm, 1)
+                           for mm, c in q.items()})
 
     for name, q in forms.items():
         body.append(f"    {name} = {qexpr(q)}")

@@ -10,6 +10,8 @@ Conventions (ARCHITECTURE.md): ``einf = e4 + e5``, ``e0 = (e5 - e4)/2``, ``einf|
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from . import _tables as t
@@ -21,6 +23,39 @@ _BIV_D = [t.BLADE_INDEX[n] for n in ("e23", "e13", "e12")]
 _BIV_D_SIGN = np.array([1.0, -1.0, 1.0])
 _BIV_I4 = [t.BLADE_INDEX[f"e{i}4"] for i in (1, 2, 3)]
 _BIV_I5 = [t.BLADE_INDEX[f"e{i}5"] for i in (1, 2, 3)]
+
+class Plucker(NamedTuple):
+    """Normalised Plücker coordinates of a directed line: ``|direction| = 1``,
+    ``moment = p x direction`` for any point ``p`` on the line."""
+
+    direction: np.ndarray
+    moment: np.ndarray
+
+
+class PlaneHesse(NamedTuple):
+    """Hesse form ``normal·x = distance`` with a unit ``normal``."""
+
+    normal: np.ndarray
+    distance: np.ndarray
+
+
+class SphereParams(NamedTuple):
+    center: np.ndarray
+    radius: np.ndarray
+
+
+class CircleParams(NamedTuple):
+    center: np.ndarray
+    normal: np.ndarray
+    radius: np.ndarray
+
+
+class PointPairPoints(NamedTuple):
+    """The two points of a pair ``A ^ B``: ``first = a``, ``second = b``."""
+
+    first: np.ndarray
+    second: np.ndarray
+
 
 einf = basis_blade("e4") + basis_blade("e5")
 e0 = (basis_blade("e5") - basis_blade("e4")) * 0.5
@@ -87,7 +122,7 @@ def sphere_from_points(a, b, c, d) -> Multivector:
     return up(a) ^ up(b) ^ up(c) ^ up(d)
 
 
-def sphere_center_radius(S: Multivector) -> tuple[np.ndarray, np.ndarray]:
+def sphere_center_radius(S: Multivector) -> SphereParams:
     """Centre (..., 3) and radius of IPNS (grade 1) or OPNS (grade 4) spheres.
 
     ``S`` normalised by ``w = -S|einf``: ``c = S_E / w``, ``r² = S·S / w²``; an imaginary sphere
@@ -99,7 +134,7 @@ def sphere_center_radius(S: Multivector) -> tuple[np.ndarray, np.ndarray]:
     c = v[..., _E] / w[..., None]
     r2 = (S | S).scalar() / (w * w)
     with np.errstate(invalid="ignore"):
-        return c, np.sqrt(r2)
+        return SphereParams(c, np.sqrt(r2))
 
 
 def plane(normal: np.ndarray | list, distance: np.ndarray | float) -> Multivector:
@@ -123,7 +158,7 @@ def plane_from_points(a, b, c) -> Multivector:
     return up(a) ^ up(b) ^ up(c) ^ einf
 
 
-def plane_normal_distance(P: Multivector) -> tuple[np.ndarray, np.ndarray]:
+def plane_normal_distance(P: Multivector) -> PlaneHesse:
     """Unit normal (..., 3) and Hesse distance of IPNS (grade 1) or OPNS (grade 4) planes.
 
     ``P = s (n + delta einf)`` -> ``(n, delta)``, orientation kept (``s > 0`` along ``P_E``).
@@ -134,7 +169,7 @@ def plane_normal_distance(P: Multivector) -> tuple[np.ndarray, np.ndarray]:
     with np.errstate(invalid="ignore", divide="ignore"):
         n = v[..., _E] / nn[..., None]
         d = 0.5 * (v[..., _E4] + v[..., _E5]) / nn
-    return n, d
+    return PlaneHesse(n, d)
 
 
 def line(direction: np.ndarray | list, moment: np.ndarray | list) -> Multivector:
@@ -169,7 +204,7 @@ def line_from_points(a: np.ndarray | list, b: np.ndarray | list) -> Multivector:
     return up(a) ^ up(b) ^ einf
 
 
-def line_plucker(L: Multivector) -> tuple[np.ndarray, np.ndarray]:
+def line_plucker(L: Multivector) -> Plucker:
     """Normalised Plücker ``(d, m)``, ``|d| = 1``, ``m = p x d``, of IPNS or OPNS lines.
 
     A degenerate line (``d = 0``) gives NaNs.
@@ -180,7 +215,7 @@ def line_plucker(L: Multivector) -> tuple[np.ndarray, np.ndarray]:
     m = 0.5 * (v[..., _BIV_I4] + v[..., _BIV_I5])
     nd = np.linalg.norm(d, axis=-1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return d / nd, m / nd
+        return Plucker(d / nd, m / nd)
 
 
 def line_point(L: Multivector) -> np.ndarray:
@@ -194,7 +229,7 @@ def point_pair(a: np.ndarray | list, b: np.ndarray | list) -> Multivector:
     return up(a) ^ up(b)
 
 
-def point_pair_points(P: Multivector) -> tuple[np.ndarray, np.ndarray]:
+def point_pair_points(P: Multivector) -> PointPairPoints:
     """The two points of OPNS point pairs (eq. 7, with this basis' signs).
 
     ``p± = (P ± sqrt(P·P)) (-einf⌋P)^-1``, then ``down``; for ``P = A ^ B`` the ``+`` root is
@@ -210,7 +245,7 @@ def point_pair_points(P: Multivector) -> tuple[np.ndarray, np.ndarray]:
     finv = f * (1.0 / (f | f).scalar())
     plus = ((P + Multivector.scalar_mv(s)) * finv).grade(1)
     minus = ((P - Multivector.scalar_mv(s)) * finv).grade(1)
-    return down(minus), down(plus)
+    return PointPairPoints(down(minus), down(plus))
 
 
 def circle(a: np.ndarray | list, b: np.ndarray | list, c: np.ndarray | list) -> Multivector:
@@ -218,7 +253,7 @@ def circle(a: np.ndarray | list, b: np.ndarray | list, c: np.ndarray | list) -> 
     return up(a) ^ up(b) ^ up(c)
 
 
-def circle_center_normal_radius(C: Multivector) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def circle_center_normal_radius(C: Multivector) -> CircleParams:
     """Centre, unit normal of the carrier plane and radius of OPNS circles (grade 3).
 
     Carrier plane ``C* ^ einf`` (OPNS) gives the normal; the centre is ``C einf C`` (a point,
@@ -231,7 +266,7 @@ def circle_center_normal_radius(C: Multivector) -> tuple[np.ndarray, np.ndarray,
     ec = einf.lc(C)
     r2 = -(C | C).scalar() / (ec | ec).scalar()
     with np.errstate(invalid="ignore"):
-        return centre, n, np.sqrt(r2)
+        return CircleParams(centre, n, np.sqrt(r2))
 
 
 def meet_planes(p1: Multivector, p2: Multivector) -> Multivector:

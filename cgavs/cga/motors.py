@@ -17,6 +17,8 @@ the rotor norm ``M ~M`` so unnormalised motors act as rigid motions too.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from . import _generated as g
@@ -61,6 +63,13 @@ def _single(a: np.ndarray, b: np.ndarray, ka: int, kb: int) -> bool:
 
 def _join_cm(cols: tuple) -> np.ndarray:
     return np.stack(np.broadcast_arrays(*cols), axis=0)
+
+
+class RigidTransform(NamedTuple):
+    """``x -> R x + t``: ``R`` (..., 3, 3), ``t`` (..., 3)."""
+
+    R: np.ndarray
+    t: np.ndarray
 
 
 def motor_array(M: Multivector) -> np.ndarray:
@@ -153,7 +162,7 @@ def apply_motor_to_planes(m: np.ndarray, planes: np.ndarray) -> np.ndarray:
     return _join(g.sandwich_planes(*_split(m, 8, "motor"), *_split(planes, 4, "planes")))
 
 
-def motor_array_to_rt(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def motor_array_to_rt(m: np.ndarray) -> RigidTransform:
     """Rotation matrices ``(..., 3, 3)`` and translations ``(..., 3)`` with ``x -> R x + t``."""
     m = np.asarray(m, dtype=np.float64)
     w, x, y, z = m[..., 0], -m[..., 3], m[..., 2], -m[..., 1]
@@ -167,7 +176,7 @@ def motor_array_to_rt(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         axis=-1,
     ).reshape(*m.shape[:-1], 3, 3) / n2[..., None, None]
     tvec = apply_motor_to_points(m, np.zeros(3))
-    return R, tvec
+    return RigidTransform(R, tvec)
 
 
 def motor_array_from_rt(R: np.ndarray, t: np.ndarray) -> np.ndarray:

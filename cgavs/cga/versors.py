@@ -71,7 +71,7 @@ def motor_from_rt(R: np.ndarray, tvec: np.ndarray) -> Multivector:
     return mo.motor_multivector(mo.motor_array_from_rt(R, tvec))
 
 
-def motor_to_rt(M: Multivector) -> tuple[np.ndarray, np.ndarray]:
+def motor_to_rt(M: Multivector) -> mo.RigidTransform:
     """``(R, t)`` of a motor (any non-zero scale): ``M(up(x)) ~ up(R x + t)``."""
     return mo.motor_array_to_rt(mo.motor_array(M))
 
