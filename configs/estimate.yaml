@@ -35,10 +35,12 @@ symmetry:
   coarse_row_width: 4.0           # row width of the coarse pass (pixels)
   coarse_r_step: 2.0              # r bin of the coarse pass (pixels)
   coarse_max_points: 400          # pixels used by the coarse pass (uniform subsample)
-  coarse_candidates: 2            # coarse peaks refined by a fine pass
-  coarse_keep_ratio: 0.6          # a further coarse peak is refined only if it has this fraction of the best
+  coarse_candidates: 4            # coarse peaks refined by a fine pass
+  coarse_keep_ratio: 0.3          # a further coarse peak is refined only if it has this fraction of the best
   fine_window_deg: 2.0            # half width of each fine pass around a coarse peak (degrees)
-  refine: midpoints               # none | midpoints (fit the line to the midpoints of the winning pairs)
+  refine: homology                # none | midpoints (line through the winning pairs' midpoints) | homology (then minimise the perspective mirror distance, see cgavs/vision/refine.py)
+  rerank: homology                # none | reflection | homology: pick the candidate line whose mirror map (plain or perspective) best maps the edges onto themselves
+  rerank_cap: 5.0                 # distance cap of the mirror-map cost (pixels)
   min_score: 0.05                 # a peak with a lower normalised score gives status no_symmetry
 
 tracking:

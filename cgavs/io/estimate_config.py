@@ -71,13 +71,18 @@ _SYM_DOC = {
     "coarse_candidates": "coarse peaks refined by a fine pass",
     "coarse_keep_ratio": "a further coarse peak is refined only if it has this fraction of the best",
     "fine_window_deg": "half width of each fine pass around a coarse peak (degrees)",
-    "refine": "none | midpoints (fit the line to the midpoints of the winning pairs)",
+    "refine": "none | midpoints (line through the winning pairs' midpoints) | homology (then "
+              "minimise the perspective mirror distance, see cgavs/vision/refine.py)",
+    "rerank": "none | reflection | homology: pick the candidate line whose mirror map (plain or "
+              "perspective) best maps the edges onto themselves",
+    "rerank_cap": "distance cap of the mirror-map cost (pixels)",
     "min_score": "a peak with a lower normalised score gives status no_symmetry",
 }
 
 
 def _sym_field(f) -> Field:
-    checks = {"refine": _one_of("none", "midpoints"), "gradient_power": _non_negative,
+    checks = {"refine": _one_of("none", "midpoints", "homology"),
+              "rerank": _one_of("none", "reflection", "homology"), "gradient_power": _non_negative,
               "blur_sigma": _non_negative, "min_edge_angle_deg": _non_negative, "min_score": _non_negative,
               "min_pair_dist": _non_negative}
     typ = {float: float, int: int, str: str}[type(f.default)]

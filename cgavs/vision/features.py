@@ -26,8 +26,9 @@ import numpy as np
 
 from cgavs.vision.edges import edge_pixels
 from cgavs.vision.lens import get_lut
+from cgavs.vision.refine import edge_field, rank_lines, refine_line
 from cgavs.vision.segmentation import mass_centre, segment
-from cgavs.vision.symmetry import detect_symmetry
+from cgavs.vision.symmetry import detect_symmetry, fold_line
 
 if TYPE_CHECKING:  # the core does not import io at run time (layers point down)
     from cgavs.io.calibration import CameraIntrinsics
@@ -110,9 +111,21 @@ def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateP
                           window_deg=window if prior_theta is not None else None)
     if res is None:
         return ImageFeatures(status="no_symmetry", **base)
-    status = "ok" if res.score >= params.symmetry.min_score else "no_symmetry"
-    if not (math.isfinite(res.theta) and math.isfinite(res.r)):
+    sp = params.symmetry
+    theta, r, score = res.theta, res.r, res.score
+    if sp.rerank != "none" or sp.refine == "homology":
+        Kh = np.asarray(camera.K, dtype=np.float64) if "homology" in (sp.rerank, sp.refine) else None
+        field = edge_field(ux.astype(np.float64), uy.astype(np.float64))
+        if sp.rerank != "none" and len(res.candidates) > 1:
+            Kr = Kh if sp.rerank == "homology" else None
+            costs = rank_lines(field, [(c[0], c[1]) for c in res.candidates], Kr, (w, h), sp.rerank_cap)
+            theta, r, score = res.candidates[int(np.argmin(costs))]
+        if sp.refine == "homology":
+            theta, r, _ = refine_line(field, theta, r, Kh, (w, h), sp.rerank_cap)
+            theta, r = fold_line(theta, r)
+    status = "ok" if score >= sp.min_score else "no_symmetry"
+    if not (math.isfinite(theta) and math.isfinite(r)):
         status = "no_symmetry"
-    return ImageFeatures(status=status, theta=res.theta, r=res.r, score=res.score,
+    return ImageFeatures(status=status, theta=theta, r=r, score=score,
                          n_used=res.n_used, subsampled=res.subsampled, n_pairs=res.n_pairs,
                          theta0=res.theta0, r0=res.r0, **base)

@@ -29,15 +29,16 @@ from cgavs.vision.lens import UndistortLUT
 
 HSV = tuple[int, int, int]
 
-#: Colour presets: ``name -> (lower, upper)`` in OpenCV HSV. Red wraps through H = 0.
+#: Colour presets: ``name -> (lower, upper)`` in OpenCV HSV. Red wraps through H = 0. The low
+#: ``V`` bound (30) keeps the shaded side of a lit object; ``S >= 80`` keeps out greys.
 COLOR_PRESETS: dict[str, tuple[HSV, HSV]] = {
-    "red": ((170, 100, 60), (10, 255, 255)),
-    "orange": ((10, 100, 60), (25, 255, 255)),
-    "yellow": ((25, 100, 60), (35, 255, 255)),
-    "green": ((40, 80, 50), (85, 255, 255)),
-    "cyan": ((85, 80, 50), (100, 255, 255)),
-    "blue": ((100, 100, 50), (130, 255, 255)),
-    "magenta": ((140, 80, 60), (170, 255, 255)),
+    "red": ((170, 80, 30), (10, 255, 255)),
+    "orange": ((10, 80, 30), (25, 255, 255)),
+    "yellow": ((25, 80, 30), (35, 255, 255)),
+    "green": ((40, 80, 30), (85, 255, 255)),
+    "cyan": ((85, 80, 30), (100, 255, 255)),
+    "blue": ((100, 80, 30), (130, 255, 255)),
+    "magenta": ((140, 80, 30), (170, 255, 255)),
 }
 
 

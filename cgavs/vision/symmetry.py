@@ -44,7 +44,7 @@ blurred accumulator) and then, with ``refine='midpoints'``, by a weighted total-
 line through the midpoints of the pairs that voted for it (a few reweighted passes). With a prior
 angle and ``window`` set, only the fine search around the prior is run (the authors' tracker).
 
-``score`` is the peak's vote mass (``+- 1.5 r_step`` around it, best of the three angle bins
+``score`` is the peak's vote mass (``+- 2`` r bins around it, best of the three angle bins
 around it) divided by half the number of pixels used: about the fraction of edge pixels that
 have a mirror partner (1 for a perfectly symmetric edge map, clipped to 1).
 """
@@ -77,10 +77,12 @@ class SymmetryParams:
     coarse_row_width: float = 4.0
     coarse_r_step: float = 2.0
     coarse_max_points: int = 400
-    coarse_candidates: int = 2
-    coarse_keep_ratio: float = 0.6
+    coarse_candidates: int = 4
+    coarse_keep_ratio: float = 0.3
     fine_window_deg: float = 2.0
-    refine: str = "midpoints"
+    refine: str = "homology"
+    rerank: str = "homology"
+    rerank_cap: float = 5.0
     min_score: float = 0.05
 
 
@@ -99,7 +101,9 @@ class Pairs:
 class SymmetryResult:
     """The detected line ``(theta, r)`` (ARCHITECTURE.md convention), its ``score``, the pixel
     counts (``n_points`` given, ``n_used`` after subsampling, ``subsampled``), ``n_pairs`` that
-    supported the final line, and the accumulator peak before refinement ``(theta0, r0)``."""
+    supported the final line, the accumulator peak before refinement ``(theta0, r0)``, and
+    ``candidates``: ``(theta, r, score)`` of the best line of every fine window, strongest vote
+    first (the first is ``(theta, r, score)``)."""
 
     theta: float
     r: float
@@ -110,6 +114,7 @@ class SymmetryResult:
     n_pairs: int
     theta0: float
     r0: float
+    candidates: tuple[tuple[float, float, float], ...] = ()
 
 
 def fold_line(theta: float, r: float) -> tuple[float, float]:
@@ -455,30 +460,31 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     acc, pairs = vote(Xs, Ys, Ps, thetas, r_step=p.r_step, r_max=rho, row_width=p.row_width,
                       min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
                       gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg,
-                      return_pairs=p.refine == "midpoints")
+                      return_pairs=p.refine in ("midpoints", "homology"))
     # windows of separate centres are separate accumulators: cut where the indices jump
     cuts = np.flatnonzero(np.diff(idx) > 1) + 1
-    best = None
-    for seg in np.split(np.arange(idx.size), cuts):
-        sub_acc = acc[seg]
-        pk = peaks(sub_acc, 1, wrap=False, sigma=p.blur_sigma)
-        if pk and (best is None or pk[0][2] > best[1][2]):
-            best = (seg, pk[0])
-    if best is None:
-        return None
-    seg, (k, j, _, dk, dj) = best
     nr = acc.shape[1]
-    theta0 = float(thetas[seg[k]] + dk * step)
-    r0 = float((j + dj - (nr - 1) // 2) * p.r_step)
-    mass = _peak_mass(acc[seg], k, j, max(int(round(1.5)), 1), wrap=False)
-    score = min(mass / (0.5 * n_used), 1.0)
-    theta, r, n_pairs = theta0, r0, 0
-    if p.refine == "midpoints" and pairs is not None:
-        theta, r, n_pairs = fit_midpoints(pairs, thetas, theta0, r0, band=3.0 * p.r_step,
-                                          angle_band=1.5 * step)
-        if n_pairs == 0:
-            theta, r = theta0, r0
-    theta, r = fold_line(theta, r)
-    theta0, r0 = fold_line(theta0, r0)
+    found = []
+    for seg in np.split(np.arange(idx.size), cuts):
+        pk = peaks(acc[seg], 1, wrap=False, sigma=p.blur_sigma)
+        if not pk:
+            continue
+        k, j, value, dk, dj = pk[0]
+        theta0 = float(thetas[seg[k]] + dk * step)
+        r0 = float((j + dj - (nr - 1) // 2) * p.r_step)
+        score = min(_peak_mass(acc[seg], k, j, 2, wrap=False) / (0.5 * n_used), 1.0)
+        theta, r, n_pairs = theta0, r0, 0
+        if p.refine in ("midpoints", "homology") and pairs is not None:
+            theta, r, n_pairs = fit_midpoints(pairs, thetas, theta0, r0, band=3.0 * p.r_step,
+                                              angle_band=1.5 * step)
+            if n_pairs == 0:
+                theta, r = theta0, r0
+        found.append((value, fold_line(theta, r), fold_line(theta0, r0), score, n_pairs))
+    if not found:
+        return None
+    found.sort(key=lambda f: -f[0])
+    _, (theta, r), (theta0, r0), score, n_pairs = found[0]
+    cands = tuple((f[1][0], f[1][1], f[3]) for f in found)
     return SymmetryResult(theta=theta, r=r, score=score, n_points=n_points, n_used=n_used,
-                          subsampled=sub, n_pairs=n_pairs, theta0=theta0, r0=r0)
+                          subsampled=sub, n_pairs=n_pairs, theta0=theta0, r0=r0,
+                          candidates=cands)

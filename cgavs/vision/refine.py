@@ -1,0 +1,130 @@
+"""Perspective-aware check and refinement of a symmetry line: the harmonic homology.
+
+The outline of a surface of revolution seen by a pinhole camera (and that of a mirror-symmetric
+object seen from a point of its mirror plane) is not mirror-symmetric about the image ``l`` of
+the axis, but invariant under the *harmonic homology* (Wong, Mendonca & Cipolla, 2003)
+
+    W = I - 2 v l^T / (v^T l),     v = K K^T l,
+
+with ``l`` the line in homogeneous pixel coordinates and ``v`` the vanishing point of the normal
+of the plane through the camera centre and the axis (``K^T l`` is that normal). ``W`` fixes every
+point of ``l``, is an involution (``W W = I``), and becomes the plain reflection about ``l`` when
+``v`` is at infinity in the direction normal to ``l`` (axis through the principal point's
+vertical plane, or an orthographic camera).
+
+Measure: ``cost(l) = mean_i min(D(W x_i), cap)``, with ``x_i`` the (undistorted) edge pixels and
+``D`` the distance transform of the same pixels rasterised in the undistorted image (sampled
+bilinearly); the cap bounds the effect of occluded or unmatched parts. :func:`rank_lines`
+picks the best of several candidate lines, :func:`refine_line` minimises the cost over
+``(theta, r)`` by a few rounds of a 3x3 pattern search with a parabolic finish.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EdgeField:
+    """Edge pixels ``(x, y)`` (absolute undistorted pixels) and the distance transform of their
+    rasterisation over the box ``(x0, y0)`` + ``dt.shape``."""
+
+    x: np.ndarray
+    y: np.ndarray
+    dt: np.ndarray
+    x0: int
+    y0: int
+
+
+def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8) -> EdgeField:
+    """Rasterise the points (rounded) and take the L2 distance transform of the box around them."""
+    x0 = int(math.floor(float(x.min()))) - margin
+    y0 = int(math.floor(float(y.min()))) - margin
+    w = int(math.ceil(float(x.max()))) + margin - x0 + 1
+    h = int(math.ceil(float(y.max()))) + margin - y0 + 1
+    img = np.full((h, w), 255, np.uint8)
+    img[np.rint(y - y0).astype(int), np.rint(x - x0).astype(int)] = 0
+    dt = cv2.distanceTransform(img, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return EdgeField(np.asarray(x, np.float64), np.asarray(y, np.float64), dt, x0, y0)
+
+
+def homology(theta: float, r: float, K: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``W`` (3x3) for the line ``(theta, r)`` (ARCHITECTURE.md convention, image ``size`` = (w, h))."""
+    u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
+    c, s = math.cos(theta), math.sin(theta)
+    line = np.array([c, s, -(u0 * c + v0 * s) - r])
+    v = K @ (K.T @ line)
+    return np.eye(3) - 2.0 * np.outer(v, line) / float(v @ line)
+
+
+def reflection(theta: float, r: float, size: tuple[int, int]) -> np.ndarray:
+    """The plain mirror about the line, as a 3x3 matrix (the orthographic limit of :func:`homology`)."""
+    u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
+    c, s = math.cos(theta), math.sin(theta)
+    line = np.array([c, s, -(u0 * c + v0 * s) - r])
+    v = np.array([c, s, 0.0])
+    return np.eye(3) - 2.0 * np.outer(v, line)
+
+
+def costs(field: EdgeField, Ws: np.ndarray, cap: float) -> np.ndarray:
+    """Mean capped distance (pixels) of the edge pixels mapped by each of ``Ws`` (m, 3, 3) from
+    the edge set, one ``cv2.remap`` for all of them."""
+    P = np.stack([field.x, field.y, np.ones_like(field.x)])  # (3, n)
+    M = Ws @ P  # (m, 3, n)
+    mx = (M[:, 0] / M[:, 2] - field.x0).astype(np.float32)
+    my = (M[:, 1] / M[:, 2] - field.y0).astype(np.float32)
+    d = cv2.remap(field.dt, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                  borderValue=cap)
+    return np.minimum(d, cap).mean(axis=1)
+
+
+def _maps(lines: list[tuple[float, float]], K: np.ndarray | None, size: tuple[int, int]) -> np.ndarray:
+    return np.stack([homology(th, r, K, size) if K is not None else reflection(th, r, size)
+                     for th, r in lines])
+
+
+def rank_lines(field: EdgeField, lines: list[tuple[float, float]], K: np.ndarray | None,
+               size: tuple[int, int], cap: float) -> np.ndarray:
+    """The cost of each candidate line (``K=None``: plain reflections)."""
+    return costs(field, _maps(lines, K, size), cap)
+
+
+def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
+                size: tuple[int, int], cap: float, step_theta: float = math.radians(0.3),
+                step_r: float = 0.75, rounds: int = 4) -> tuple[float, float, float]:
+    """Minimise the cost near ``(theta, r)``: 3x3 pattern search (move to the best neighbour, or
+    halve the steps when the centre is best), then a separable parabola through the last 3x3
+    whose centre was best. Returns ``(theta, r, cost)``."""
+    offs = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+    last = None
+    for _ in range(rounds):
+        lines = [(theta + a * step_theta, r + b * step_r) for a, b in offs]
+        g = rank_lines(field, lines, K, size, cap).reshape(3, 3)
+        a, b = np.unravel_index(int(np.argmin(g)), g.shape)
+        if (a, b) == (1, 1):
+            last = (g, step_theta, step_r, theta, r)
+            step_theta *= 0.5
+            step_r *= 0.5
+        else:
+            theta += (a - 1) * step_theta
+            r += (b - 1) * step_r
+    if last is not None and last[3:] == (theta, r):  # the centre has not moved since
+        g, st, sr = last[:3]
+
+        def vertex(fm: float, f0: float, fp: float) -> float:
+            den = fm - 2 * f0 + fp
+            return 0.0 if den <= 0 else float(np.clip(0.5 * (fm - fp) / den, -1, 1))
+        theta += vertex(g[0, 1], g[1, 1], g[2, 1]) * st
+        r += vertex(g[1, 0], g[1, 1], g[1, 2]) * sr
+    best = float(rank_lines(field, [(theta, r)], K, size, cap)[0])
+    return theta, r, best
+
+
+def line_cost(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
+              size: tuple[int, int], cap: float) -> float:
+    """The cost of one line (``K=None``: the plain reflection)."""
+    return float(rank_lines(field, [(theta, r)], K, size, cap)[0])
