@@ -46,18 +46,44 @@ def default_rig(baseline: float = 0.12) -> Rig:
     return Rig(K_l, d_l, K_r, d_r, R, T)
 
 
-def _rays(rig: Rig, side: str, ss: int) -> np.ndarray:
-    """Normalised image coordinates ``(H*ss, W*ss, 2)`` of every supersampled pixel centre."""
+def exact_rays(K: np.ndarray, dist: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """Normalised coordinates ``(N, 2)`` of distorted pixels ``(N, 2)`` (iterative inverse)."""
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12)
+    und = cv2.undistortPoints(pixels.reshape(-1, 1, 2).astype(np.float64), K, dist, None, None,
+                              None, crit)
+    return und.reshape(-1, 2)
+
+
+def _upsample(coarse: np.ndarray, step: int, n: int, axis: int) -> np.ndarray:
+    """Cubic Lagrange interpolation along ``axis`` from nodes ``k*step`` (``k = -1, 0, ...``,
+    stored from index 0) to the ``n`` points ``0..n-1``; exact for cubics."""
+    j = np.arange(n)
+    k, t = j // step, (j % step) / step
+    w = np.stack([-t * (t - 1) * (t - 2) / 6, (t + 1) * (t - 1) * (t - 2) / 2,
+                  -(t + 1) * t * (t - 2) / 2, (t + 1) * t * (t - 1) / 6])
+    c = np.moveaxis(coarse, axis, 0)
+    out = sum(w[m].reshape(-1, *[1] * (c.ndim - 1)) * c[k + m] for m in range(4))
+    return np.moveaxis(out, 0, axis)
+
+
+def _rays(rig: Rig, side: str, ss: int, step: int = 4) -> np.ndarray:
+    """Normalised image coordinates ``(H*ss, W*ss, 2)`` of every supersampled pixel centre.
+
+    The inverse distortion is exact (:func:`exact_rays`) on every ``step``-th supersampled
+    pixel and cubic (Lagrange) in between: the field is smooth, so that is good to
+    ~1e-5 px (tested), and 16x cheaper.
+    """
     key = (side, ss)
     if key not in rig._rays:
         K, dist = (rig.K_left, rig.dist_left) if side == "left" else (rig.K_right, rig.dist_right)
         w, h = rig.size
-        u = (np.arange(w * ss) + 0.5) / ss - 0.5
-        v = (np.arange(h * ss) + 0.5) / ss - 0.5
-        grid = np.stack(np.meshgrid(u, v), axis=-1).reshape(-1, 1, 2)
-        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12)
-        und = cv2.undistortPoints(grid, K, dist, None, None, None, crit)
-        rig._rays[key] = und.reshape(h * ss, w * ss, 2)
+        nx, ny = w * ss // step + 4, h * ss // step + 4          # nodes from -1 to beyond
+        cu = ((np.arange(nx) - 1) * step + 0.5) / ss - 0.5
+        cv = ((np.arange(ny) - 1) * step + 0.5) / ss - 0.5
+        grid = np.stack(np.meshgrid(cu, cv), axis=-1).reshape(-1, 2)
+        coarse = exact_rays(K, dist, grid).reshape(ny, nx, 2)
+        rows = _upsample(coarse, step, h * ss, axis=0)
+        rig._rays[key] = _upsample(rows, step, w * ss, axis=1)
     return rig._rays[key]
 
 
@@ -153,7 +179,18 @@ def chessboard_outline(cols: int, rows: int, square: float) -> np.ndarray:
     return np.array([[lo, lo, 0], [hx, lo, 0], [hx, hy, 0], [lo, hy, 0]])
 
 
-# --- the renderer's own check: what it draws is where projectPoints says -----------------
+# --- the renderer's own checks --------------------------------------------------------------
+
+def test_interpolated_rays_match_the_exact_inverse() -> None:
+    rig = default_rig()
+    rays = _rays(rig, "left", 2)
+    rng = np.random.default_rng(0)
+    iy, ix = rng.integers(0, rays.shape[0], 500), rng.integers(0, rays.shape[1], 500)
+    px = np.stack([(ix + 0.5) / 2 - 0.5, (iy + 0.5) / 2 - 0.5], axis=1)
+    err_px = np.abs(rays[iy, ix] - exact_rays(rig.K_left, rig.dist_left, px)).max() * 600
+    assert err_px < 1e-5
+
+
 
 def test_rendered_corners_are_where_projectpoints_puts_them() -> None:
     """Corners found in rendered images sit on the projected truth (both cameras, both

@@ -18,13 +18,14 @@ from test_calibrate_render import (
     render,
 )
 
+from cgavs.errors import InputError
 from cgavs.pipelines.calibrate import (
     CalibrateOptions,
     PairDetection,
     calibrate_detections,
     detect_pairs,
 )
-from cgavs.pipelines.calibrate_solve import find_outliers
+from cgavs.pipelines.calibrate_solve import View, find_outliers, solve
 from cgavs.vision.board import BoardDetection, BoardSpec, charuco_board
 
 RIG = default_rig()
@@ -137,3 +138,15 @@ def test_charuco_partial_views_recover_the_rig() -> None:
     calib, _, _ = calibrate_detections(dets, size, spec, CalibrateOptions())
     _check_truth(calib)
     assert calib.extra["board"]["type"] == "charuco"
+
+
+def test_degenerate_views_give_an_error_not_a_calibration() -> None:
+    """Five copies of one fronto-parallel, perspective-free view: OpenCV 'converges' to an
+    absurd camera (RMS ~1e11 px); that must be refused."""
+    spec = BoardSpec("chessboard", 9, 6, 1.0)
+    obj = spec.object_points()
+    img = obj[:, :2] * 30 + 100
+    views = [View(f"v{k}", obj, img, obj, img + [50, 0], obj, img, img + [50, 0])
+             for k in range(5)]
+    with pytest.raises(InputError, match="stereo RMS .* px over 2 px"):
+        solve(views, (640, 480))

@@ -58,6 +58,8 @@ def _board_from_config(path: str, cli: dict) -> dict:
               help="Fewest usable pairs to calibrate from (at least 3).")
 @click.option("--outlier-factor", type=float, default=3.0, show_default=True,
               help="Drop views whose error exceeds this times the median.")
+@click.option("--max-rms", type=float, default=2.0, show_default=True,
+              help="Refuse a calibration whose stereo RMS (px) is above this.")
 @click.option("--jobs", "-j", type=int, default=0, show_default=True,
               help="Worker processes for corner detection; 0 = all CPUs when it pays off.")
 @click.option("--report", "report_dir", type=click.Path(),
@@ -69,7 +71,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
               cols: int | None, rows: int | None, square: float | None, marker: float | None,
               dictionary: str | None, legacy: bool | None, detector: str | None,
               board_config: str | None, dist_model: str, min_pairs: int,
-              outlier_factor: float, jobs: int, report_dir: str | None, output: str,
+              outlier_factor: float, max_rms: float, jobs: int, report_dir: str | None, output: str,
               quiet: bool) -> None:
     """Calibrate a stereo rig from chessboard or ChArUco image pairs.
 
@@ -111,7 +113,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
     if not outlier_factor > 1:
         raise InputError(None, f"--outlier-factor must be > 1, got {outlier_factor}")
     options = CalibrateOptions(dist_model=dist_model, min_pairs=min_pairs,
-                               outlier_factor=outlier_factor, jobs=jobs)
+                               outlier_factor=outlier_factor, jobs=jobs, max_rms=max_rms)
 
     def bar(items, total):
         return progress(items, total=total, desc="detecting", unit="pair", quiet=quiet)

@@ -48,6 +48,7 @@ class CalibrateOptions:
     outlier_factor: float = 3.0
     jobs: int = 0
     joint: bool = True
+    max_rms: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -311,7 +312,8 @@ def calibrate_detections(detections: list[PairDetection], size: tuple[int, int] 
                          f"least {options.min_pairs}; skipped {reasons}{more}")
     views = [make_view(p, spec) for p in usable]
     solution = solve(views, size, dist_model=options.dist_model, min_pairs=options.min_pairs,
-                     factor=options.outlier_factor, joint=options.joint, where=where)
+                     factor=options.outlier_factor, joint=options.joint,
+                     max_rms=options.max_rms, where=where)
     calib = build_calibration(solution, size, spec, options, detections, skipped)
     return calib, solution, skipped
 

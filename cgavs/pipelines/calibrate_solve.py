@@ -175,12 +175,23 @@ def fit_stereo(views: list[View], size: tuple[int, int], left: CameraFit, right:
         joint=used_joint)
 
 
-def _fit_all(views: list[View], size: tuple[int, int], dist_model: str, joint: bool
-             ) -> tuple[CameraFit, CameraFit, StereoFit]:
-    left = fit_camera([v.obj_left for v in views], [v.img_left for v in views], size, dist_model)
-    right = fit_camera([v.obj_right for v in views], [v.img_right for v in views], size,
-                       dist_model)
-    return left, right, fit_stereo(views, size, left, right, dist_model, joint)
+def _fit_all(views: list[View], size: tuple[int, int], dist_model: str, joint: bool,
+             where: str | None = None) -> tuple[CameraFit, CameraFit, StereoFit]:
+    try:
+        left = fit_camera([v.obj_left for v in views], [v.img_left for v in views], size,
+                          dist_model)
+        right = fit_camera([v.obj_right for v in views], [v.img_right for v in views], size,
+                           dist_model)
+        fits = left, right, fit_stereo(views, size, left, right, dist_model, joint)
+    except cv2.error as exc:
+        msg = " ".join(str(exc).split())[-160:]
+        raise InputError(where, f"OpenCV could not calibrate from these {len(views)} views "
+                         f"(too few or degenerate board poses?): {msg}") from None
+    values = [fits[0].K, fits[1].K, fits[2].R, fits[2].T, fits[2].per_view]
+    if not all(np.all(np.isfinite(v)) for v in values):
+        raise InputError(where, f"calibration from these {len(views)} views diverged "
+                         "(non-finite result); add views with the board tilted and moved about")
+    return fits
 
 
 _COLUMNS = ("left camera", "right camera", "stereo left", "stereo right")
@@ -205,17 +216,37 @@ def find_outliers(errors: np.ndarray, factor: float = 3.0, floor_px: float = 0.1
     return out
 
 
+def _check_sane(stereo: StereoFit, size: tuple[int, int], max_rms: float, n: int,
+                where: str | None) -> None:
+    hint = ("degenerate board poses (tilt the board and move it about), wrong --cols/--rows, "
+            "or left and right images not taken at the same time?")
+    if not stereo.rms <= max_rms:
+        raise InputError(where, f"stereo RMS {stereo.rms:.3g} px over {max_rms:g} px from {n} "
+                         f"views: {hint}")
+    w, h = size
+    for side, K in (("left", stereo.K_left), ("right", stereo.K_right)):
+        cx, cy = K[0, 2], K[1, 2]
+        if not (0 <= cx <= w and 0 <= cy <= h and K[0, 0] > 0 and K[1, 1] > 0):
+            raise InputError(where, f"{side} camera: principal point ({cx:.4g}, {cy:.4g}) outside "
+                             f"the {w}x{h} image: {hint}")
+
+
 def solve(views: list[View], size: tuple[int, int], *, dist_model: str = "5",
           min_pairs: int = 5, factor: float = 3.0, floor_px: float = 0.1,
-          max_rounds: int = 3, joint: bool = True, where: str | None = None) -> Solution:
-    """Calibrate the rig from ``views`` (see the module docstring)."""
+          max_rounds: int = 3, joint: bool = True, max_rms: float = 2.0,
+          where: str | None = None) -> Solution:
+    """Calibrate the rig from ``views`` (see the module docstring).
+
+    A result that cannot be a camera is an :class:`InputError`, never a calibration: stereo
+    RMS above ``max_rms`` px, or a principal point outside the image.
+    """
     if dist_model not in DIST_MODELS:
         raise InputError(where, f"unknown distortion model {dist_model!r} (known: 5, rational)")
     if len(views) < min_pairs:
         raise InputError(where, f"only {len(views)} usable pairs, need at least {min_pairs}")
     used = list(views)
     dropped: list[Dropped] = []
-    left, right, stereo = _fit_all(used, size, dist_model, joint)
+    left, right, stereo = _fit_all(used, size, dist_model, joint, where)
     for rnd in range(1, max_rounds + 1):
         errors = np.column_stack([left.per_view, right.per_view, stereo.per_view])
         outliers = find_outliers(errors, factor, floor_px)[: max(0, len(used) - min_pairs)]
@@ -224,7 +255,8 @@ def solve(views: list[View], size: tuple[int, int], *, dist_model: str = "5",
         bad = {i for i, _, _ in outliers}
         dropped += [Dropped(used[i].name, reason, rnd) for i, reason, _ in outliers]
         used = [v for i, v in enumerate(used) if i not in bad]
-        left, right, stereo = _fit_all(used, size, dist_model, joint)
+        left, right, stereo = _fit_all(used, size, dist_model, joint, where)
+    _check_sane(stereo, size, max_rms, len(used), where)
     warnings = []
     centre = -stereo.R.T @ stereo.T
     if centre[0] < 0:

@@ -1,0 +1,177 @@
+"""``cgavs calibrate`` from the command line: inputs, skips, and bad input.
+
+Bad input ends with exit 1 and exactly one line ``cgavs: error: ...`` on stderr, and a file
+already at the output path is left as it was; a bad pair inside a good input is skipped and
+reported. Images are rendered from a known rig (tests/test_calibrate_render.py).
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from test_calibrate_render import (
+    chessboard_outline,
+    chessboard_texture,
+    default_rig,
+    random_poses,
+    render,
+)
+
+from cgavs.cli import cli
+from cgavs.io.calibration import read_calibration
+
+OLD = "old calibration, must survive\n"
+BOARD = ["--cols", "9", "--rows", "6", "--square", "0.025", "--jobs", "1"]
+QBOARD = [*BOARD, "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def pairs() -> list[tuple[np.ndarray, np.ndarray]]:
+    """Eight rendered pairs of a 9x6 chessboard."""
+    rig = default_rig()
+    tex = chessboard_texture(9, 6, 0.025)
+    poses = random_poses(rig, chessboard_outline(9, 6, 0.025), 8, seed=5)
+    return [(render(rig, "left", tex, R, t, seed=k), render(rig, "right", tex, R, t, seed=k + 50))
+            for k, (R, t) in enumerate(poses)]
+
+
+def _folder(root: Path, pairs, blank_right: tuple[int, ...] = (), blank_both: tuple[int, ...] = ()
+            ) -> Path:
+    """``root/left/NN.png`` and ``root/right/NN.png``."""
+    for side in ("left", "right"):
+        (root / side).mkdir(parents=True, exist_ok=True)
+    blank = np.full_like(pairs[0][0], 128)
+    for k, (left, right) in enumerate(pairs):
+        cv2.imwrite(str(root / "left" / f"{k:02d}.png"), blank if k in blank_both else left)
+        cv2.imwrite(str(root / "right" / f"{k:02d}.png"),
+                    blank if k in blank_right or k in blank_both else right)
+    return root
+
+
+def _run(args: list[str], out: Path):
+    out.write_text(OLD)
+    return CliRunner().invoke(cli, ["calibrate", *args, "-o", str(out)])
+
+
+def _assert_one_line_error(result, out: Path, *fragments: str) -> str:
+    """(Runs use --quiet: without a terminal, tqdm's bar would add lines of its own.)"""
+    assert result.exit_code == 1, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("cgavs: error: ")
+    assert "Traceback" not in result.output
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+    assert out.read_text() == OLD
+    return lines[0]
+
+
+def test_folder_calibrates_and_reports_a_one_sided_pair(tmp_path, pairs) -> None:
+    data = _folder(tmp_path / "in", pairs[:7], blank_right=(3,))
+    (data / "left" / "notes.txt").write_text("not an image")       # ignored
+    out = tmp_path / "calib.yaml"
+    result = _run([str(data), *BOARD, "--quiet"], out)
+    assert result.exit_code == 0, result.output
+    calib = read_calibration(out)
+    assert calib.extra["views"]["used"] == 6
+    assert calib.extra["views"]["skipped"] == [
+        {"pair": "03.png|03.png", "reason": "board in the left image only"}]
+    # without --quiet the skip is reported on stderr, then the summary line
+    result = _run([str(data), *BOARD], out)
+    err = result.stderr.strip().splitlines()
+    assert "cgavs: skipped 03.png|03.png: board in the left image only" in err
+    assert err[-1].startswith("calibrated 6 pairs (0 dropped as outliers, 1 skipped)")
+
+
+def test_globs_and_truncated_or_fake_images(tmp_path, pairs) -> None:
+    data = _folder(tmp_path / "in", pairs[:7])
+    png = data / "right" / "02.png"
+    png.write_bytes(png.read_bytes()[: png.stat().st_size // 2])   # truncated
+    (data / "left" / "05.png").write_text("this is text, not a PNG")  # fake image
+    out = tmp_path / "calib.yaml"
+    result = _run(["--left", str(data / "left" / "*.png"), "--right",
+                   str(data / "right" / "*.png"), *BOARD, "--min-pairs", "5"], out)
+    assert result.exit_code == 0, result.output
+    skipped = read_calibration(out).extra["views"]["skipped"]
+    assert [s["pair"] for s in skipped] == ["02.png|02.png", "05.png|05.png"]
+    assert "02.png unreadable or corrupt" in skipped[0]["reason"]
+    assert "05.png unreadable or corrupt" in skipped[1]["reason"]
+
+
+def test_no_board_in_any_pair(tmp_path, pairs) -> None:
+    small = [(cv2.resize(a, (160, 120)), cv2.resize(b, (160, 120))) for a, b in pairs[:3]]
+    data = _folder(tmp_path / "in", small, blank_both=(0, 1, 2))  # small: fast to search
+    out = tmp_path / "calib.yaml"
+    _assert_one_line_error(_run([str(data), *QBOARD], out), out,
+                           "no 9x6 chessboard found in any of the 3 pairs")
+
+
+def test_too_few_usable_pairs(tmp_path, pairs) -> None:
+    data = _folder(tmp_path / "in", pairs[:6], blank_right=(0, 1, 2))
+    out = tmp_path / "calib.yaml"
+    _assert_one_line_error(_run([str(data), *QBOARD], out), out,
+                           "only 3 usable pairs of 6, need at least 5",
+                           "board in the left image only")
+
+
+def test_image_sizes_differ(tmp_path, pairs) -> None:
+    data = _folder(tmp_path / "in", pairs[:6])
+    small = cv2.resize(pairs[4][1], (320, 240))
+    cv2.imwrite(str(data / "right" / "04.png"), small)
+    out = tmp_path / "calib.yaml"
+    _assert_one_line_error(_run([str(data), *QBOARD], out), out,
+                           "04.png: image size 320x240 differs from 640x480")
+
+
+def test_mcap_input(tmp_path, pairs) -> None:
+    from cgavs.io.mcap_write import open_image_mcap
+
+    log = tmp_path / "pairs.mcap"
+    with open_image_mcap(log) as w:
+        for k, (left, right) in enumerate(pairs[:6]):
+            stamp = 1_700_000_000_000_000_000 + k * 100_000_000
+            w.write_raw("/cam/left", stamp, left)
+            w.write_compressed("/cam/right", stamp, right, fmt="png")
+    out = tmp_path / "calib.yaml"
+    result = _run([str(log), "--left-topic", "/cam/left", "--right-topic", "/cam/right", *BOARD,
+                   "--quiet"], out)
+    assert result.exit_code == 0, result.output
+    assert read_calibration(out).extra["views"]["used"] == 6
+    # an unknown topic is one line
+    result = _run([str(log), "--left-topic", "/nope", "--right-topic", "/cam/right", *QBOARD], out)
+    _assert_one_line_error(result, out, "/nope")
+
+
+def test_board_config_file(tmp_path, pairs) -> None:
+    data = _folder(tmp_path / "in", pairs[:6])
+    cfg = tmp_path / "board.yaml"
+    cfg.write_text("type: chessboard\ncols: 9\nrows: 6\nsquare: 0.025\n")
+    out = tmp_path / "calib.yaml"
+    result = _run([str(data), "--board-config", str(cfg), "--jobs", "1", "--quiet"], out)
+    assert result.exit_code == 0, result.output
+    board = read_calibration(out).extra["board"]
+    assert (board["type"], board["cols"], board["rows"], board["square"]) == (
+        "chessboard", 9, 6, 0.025)
+    cfg.write_text("type: chessboard\ncols: 9\nrows: 6\nsquare: 0.025\nsqare: 1\n")
+    _assert_one_line_error(_run([str(data), "--board-config", str(cfg), "--quiet"], out), out,
+                           "board.yaml: sqare: unknown key")
+    cfg.write_text("type: charuco\ncols: 7\nrows: 5\nsquare: 0.04\n")
+    _assert_one_line_error(_run([str(data), "--board-config", str(cfg), "--quiet"], out), out,
+                           "marker")
+
+
+def test_usage_and_missing_input(tmp_path) -> None:
+    out = tmp_path / "calib.yaml"
+    result = _run(["somewhere", "--rows", "6", "--square", "0.025"], out)
+    assert result.exit_code == 2 and "--cols" in result.output
+    assert out.read_text() == OLD
+    _assert_one_line_error(_run([str(tmp_path / "missing"), *QBOARD], out), out, "missing")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    _assert_one_line_error(_run([str(empty), *QBOARD], out), out)
+    shutil.rmtree(empty)
