@@ -146,3 +146,13 @@ def test_norm_and_normalized():
     assert np.isclose(x.normalized().norm(), 1.0)
     assert np.isclose(x.scalar(), 0.0)
     assert np.isclose((e1 * e2 + 2.0).norm(), np.sqrt(5.0))
+
+
+def test_pickle_and_copy_roundtrip():
+    import copy
+    import pickle
+
+    a = Multivector(np.random.default_rng(2).normal(size=(4, 32)))
+    b = pickle.loads(pickle.dumps(a * a))
+    assert np.array_equal(b.values, (a * a).values)
+    assert np.array_equal(copy.deepcopy(a).values, a.values)

@@ -45,6 +45,9 @@ class Multivector:
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("Multivector is immutable")
 
+    def __reduce__(self) -> tuple:
+        return (Multivector, (np.ascontiguousarray(self.values),))
+
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_blades(cls, coeffs: dict[str, Any], shape: tuple[int, ...] = ()) -> Multivector:
@@ -89,18 +92,20 @@ class Multivector:
 
     # ------------------------------------------------------------------ products
     def _bin(self, other: Any, kind: str) -> Multivector:
-        o = _coerce(other)
+        o = other if type(other) is Multivector else _coerce(other)
         if o is None:
             return NotImplemented
-        return Multivector(_engine.product(self.values, o.values, kind))
+        return _wrap(_engine.product(self.values, o.values, kind))
 
     def _rbin(self, other: Any, kind: str) -> Multivector:
         o = _coerce(other)
         if o is None:
             return NotImplemented
-        return Multivector(_engine.product(o.values, self.values, kind))
+        return _wrap(_engine.product(o.values, self.values, kind))
 
     def __mul__(self, other: Any) -> Multivector:
+        if type(other) is Multivector:
+            return _wrap(_engine.product(self.values, other.values, "gp"))
         if _is_scalar_like(other):
             return Multivector(self.values * np.asarray(other, dtype=np.float64)[..., None])
         return self._bin(other, "gp")
@@ -175,7 +180,7 @@ class Multivector:
     # ------------------------------------------------------------------ involutions
     def __invert__(self) -> Multivector:
         """Reverse ``~A`` (eq. 8)."""
-        return Multivector(self.values * t.REVERSE_SIGN)
+        return _wrap(self.values * t.REVERSE_SIGN)
 
     def reverse(self) -> Multivector:
         """Reverse ``~A = sum_r (-1)^(r(r-1)/2) <A>_r`` (eq. 8)."""
@@ -275,6 +280,13 @@ class Multivector:
 
 
 BLADES = t.BLADES
+
+
+def _wrap(v: np.ndarray) -> Multivector:
+    """Internal constructor for arrays already known to be float64 (..., 32)."""
+    obj = object.__new__(Multivector)
+    object.__setattr__(obj, "values", v)
+    return obj
 
 
 def _canon(name: str) -> str:
