@@ -1,4 +1,5 @@
-"""Real data no one here made: OpenCV's 13 stereo chessboard pairs (tests/data/opencv_stereo).
+"""Real data no one here made: OpenCV's 13 stereo chessboard pairs (tests/data/opencv_stereo),
+and six pairs of the Barry-Liang set whose left/right look swapped (tests/data/barryliang_stereo).
 
 Oracle: plain OpenCV (``calibrateCamera`` per camera, then ``stereoCalibrate`` with fixed
 intrinsics) on the same detections, computed in the test, and the reference figures of
@@ -22,6 +23,7 @@ from cgavs.pipelines.calibrate import CalibrateOptions, calibrate_detections, de
 from cgavs.vision.board import BoardSpec
 
 DATA = Path(__file__).parent / "data" / "opencv_stereo"
+SWAPPED = Path(__file__).parent / "data" / "barryliang_stereo"
 SPEC = BoardSpec("chessboard", 9, 6, 1.0)
 
 
@@ -112,3 +114,17 @@ def test_motor_moves_right_camera_points_into_the_left_frame(tmp_path) -> None:
     np.testing.assert_allclose(back, X_l, atol=1e-9)
     # and the right camera centre (origin of the right frame) lands at -R^T T
     np.testing.assert_allclose(cga.down(M(cga.up(np.zeros(3)))), calib.right_centre, atol=1e-12)
+
+
+def test_swapped_real_rig_is_reported(tmp_path) -> None:
+    out = tmp_path / "calib.yaml"
+    result = CliRunner().invoke(cli, ["calibrate", str(SWAPPED), "--cols", "9", "--rows", "6",
+                                      "--square", "1", "--quiet", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cgavs: warning: the right camera is to the "
+                                                   "LEFT") and "swapped" in lines[0]
+    calib = read_calibration(out)
+    assert calib.T[0] > 0 and calib.right_centre[0] < 0
+    assert calib.extra["warnings"] == [lines[0].removeprefix("cgavs: warning: ")]
+    assert calib.extra["rms"] < 0.3
