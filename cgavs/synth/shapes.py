@@ -22,6 +22,7 @@ volume ``pi H (r0^2 + r0 r1 + r1^2) / 3`` and centroid ``H (r0^2 + 2 r0 r1 + 3 r
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -163,8 +164,15 @@ class Prism:
         h = self.height / 2
         return np.array([[0.0, P[:, 1].min(), h], [0.0, P[:, 1].max(), h]])
 
+    @functools.cached_property
+    def _planes(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._compute_planes()
+
     def planes(self) -> tuple[np.ndarray, np.ndarray]:
         """Outward face normals ``(K, 3)`` and offsets ``(K,)``: inside is ``n . x <= h``."""
+        return self._planes
+
+    def _compute_planes(self) -> tuple[np.ndarray, np.ndarray]:
         P = np.asarray(self.polygon, float)
         E = np.roll(P, -1, axis=0) - P
         n2 = np.stack([E[:, 1], -E[:, 0]], 1)            # outward for counter-clockwise order
@@ -194,21 +202,33 @@ class Prism:
         return np.array([c2[0], c2[1], self.height / 2]), rad
 
     def intersect(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        normals, offsets = (v.astype(d.dtype) for v in self.planes())
-        num = offsets - normals @ o                      # (K,) >= 0 when o is inside plane k
-        den = d @ normals.T                              # (N, K)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tk = num[None] / den
-        entering = den < 0
-        exiting = den > 0
-        parallel_out = (~entering & ~exiting) & (num[None] < 0)
-        t_in = np.where(entering, tk, -np.inf)
-        k_in = np.argmax(t_in, axis=1)
-        t_enter = t_in[np.arange(len(d)), k_in]
-        t_exit = np.where(exiting, tk, np.inf).min(axis=1)
-        hit = (t_enter <= t_exit) & (t_enter > _EPS) & ~parallel_out.any(axis=1)
+        """Slab method: ``t_enter = max`` over entering planes, ``t_exit = min`` over exiting ones.
+
+        Plane ``k`` (``n_k . x <= h_k``) is crossed at ``t_k = (h_k - n_k . o) / (n_k . d)``,
+        entering when ``n_k . d < 0``. A ray parallel to a plane it is outside of misses.
+        """
+        normals, offsets = self.planes()
+        N = len(d)
+        t_enter = np.full(N, -np.inf, d.dtype)
+        t_exit = np.full(N, np.inf, d.dtype)
+        k_in = np.zeros(N, np.int8)
+        miss = np.zeros(N, bool)
+        dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
+        for k, (nk, hk) in enumerate(zip(normals, offsets, strict=True)):
+            num = float(hk - nk @ o)
+            den = dx * float(nk[0]) + dy * float(nk[1]) + dz * float(nk[2])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tk = num / den
+            ent = den < 0
+            better = ent & (tk > t_enter)
+            t_enter = np.where(better, tk, t_enter)
+            k_in[better] = k
+            t_exit = np.where((den > 0) & (tk < t_exit), tk, t_exit)
+            if num < 0:
+                miss |= den == 0
+        hit = (t_enter <= t_exit) & (t_enter > _EPS) & ~miss
         t = np.where(hit, t_enter, np.inf)
-        return t, normals[k_in]
+        return t, normals.astype(d.dtype)[k_in]
 
 
 @dataclass(frozen=True)
