@@ -102,6 +102,8 @@ def test_vector_products_decompose(a, b):
 
 
 def test_null_basis_and_pseudoscalars():
+    assert close(up(np.zeros(3)), e0)  # the origin is e0 = (e5 - e4)/2
+    assert close(einf, e4 + e5) and close(e0, (e5 - e4) * 0.5)
     assert np.isclose((einf * einf).values, 0).all()
     assert np.isclose((e0 * e0).values, 0).all()
     assert (einf | e0).scalar() == -1.0
