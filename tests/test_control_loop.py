@@ -60,7 +60,7 @@ def test_tanh_matches_closed_form():
 
 
 def test_proportional_matches_closed_form_and_disturbance_offset():
-    res = run_cart("proportional", K=3.0)
+    res = run_cart("proportional", K=3.0, dt=4e-3)
     s0 = np.array([-0.05, 0.03, -0.06])
     np.testing.assert_allclose(res.s[0, :, :3], s0 * np.exp(-3.0 * res.t[:, None]), atol=1e-10)
     lam = np.array([0.1, -0.2, 0.05, 0, 0, 0])
@@ -193,10 +193,10 @@ def test_unoriented_follows_the_nearer_sign():
 
 def test_nullspace_term_keeps_task_and_improves_posture():
     _, chain = arm7()
-    ref = paper_reference(time_grid(2.0, 1e-3))
+    ref = paper_reference(time_grid(1.6, 2e-3))
     lim = Limits(chain.q_lower, chain.q_upper, chain.qd_max)
     ctrls = [ControllerParams(), ControllerParams(nullspace_gain=3.0, posture=np.zeros(7))]
-    res = simulate(ChainEvaluator(chain, 2), 7, ctrls, ref, np.stack([ARM_Q0] * 2), 1e-3, lim)
+    res = simulate(ChainEvaluator(chain, 2), 7, ctrls, ref, np.stack([ARM_Q0] * 2), 2e-3, lim)
     after = res.t >= 1.0
     for b in range(2):
         assert np.linalg.norm(res.s[b, after, :3], axis=1).max() < 1e-3

@@ -134,11 +134,20 @@ def test_ptu_optical_axis_converges_to_view_line_from_references(tmp_path):
     assert m["reference"]["valid_rows"] == 18
 
 
-def test_shipped_ptu_config_runs(tmp_path):
-    res = invoke(ROOT / "configs" / "ptu_tracking.yaml", "-o", tmp_path / "p", "--quiet")
+def test_shipped_ptu_config_converges():
+    from cgavs.pipelines.simulate import load_config, run_group
+
+    cfg = load_config(ROOT / "configs" / "ptu_tracking.yaml",
+                      overrides=[("duration", 3.0), ("output.plots", False)])
+    run = run_group([cfg])[0][0]
+    assert run.report["reference"]["valid_rows"] == 77           # 4 failed frames skipped
+    assert run.report["metrics"]["direction_error"]["max_after_deg"] < 0.5
+    assert run.report["reachability"]["reachable"]
+
+
+def test_quiet_prints_nothing(tmp_path):
+    res = invoke(write_cfg(tmp_path, duration=0.1), "-o", tmp_path / "q", "--quiet")
     assert res.exit_code == 0 and res.output == ""
-    m = json.loads((tmp_path / "p" / "metrics.json").read_text())
-    assert m["metrics"]["direction_error"]["max_after_deg"] < 0.5
 
 
 @pytest.mark.parametrize("over,needle", [

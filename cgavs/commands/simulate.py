@@ -47,6 +47,7 @@ def simulate(config: str, output: str, references: str | None, sweeps: tuple[str
                      f"{m['after_s']:g} s")
     more = f" (+{len(result.runs) - 6} more)" if len(result.runs) > 6 else ""
     r0 = result.runs[0].report
-    summary(f"simulate: {len(result.runs)} run(s), {r0['robot']} {r0['law']} "
+    laws = "/".join(dict.fromkeys(r.report["law"] for r in result.runs))
+    summary(f"simulate: {len(result.runs)} run(s), {r0['robot']} {laws} "
             f"{r0['steps']} steps, loop {result.wall_time:.2f} s; " + "; ".join(parts) + more
             + f" -> {result.output}", quiet)

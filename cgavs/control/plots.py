@@ -25,7 +25,7 @@ def _plt():
     return plt
 
 
-def envelope(t: np.ndarray, y: np.ndarray, max_points: int = 2000):
+def envelope(t: np.ndarray, y: np.ndarray, max_points: int = 1200):
     """Decimate ``y`` (N, k) for drawing: per bucket of samples its min and its max, so a
     chattering signal keeps its visual band (plain striding would alias it)."""
     n = t.size
