@@ -44,6 +44,7 @@ class Emitter:
         self._count = 0
         self._prefix = prefix
         self._memo: dict[str, str] = {}
+        self._lin: dict[str, tuple[dict[str, float], float]] = {}  # name -> (terms, constant)
 
     # -- variables ---------------------------------------------------------------------
     def _new(self, expr: str) -> Mono:
@@ -109,8 +110,14 @@ class Emitter:
             if monos[0].coef < 0:  # lead with a plus sign
                 g = -g
                 monos = [Mono(-m.coef, m.name) for m in monos]
-            return Mono(g, self._new(_fmt_sum(monos, 0.0)).name, const)
-        return Mono(1.0, self._new(_fmt_sum(monos, 0.0)).name, const)
+            return Mono(g, self._new_lin(monos, 0.0).name, const)
+        return Mono(1.0, self._new_lin(monos, 0.0).name, const)
+
+    def _new_lin(self, monos: list[Mono], const: float) -> Mono:
+        """Emit a linear combination and remember its terms (for :func:`_merge_linear`)."""
+        out = self._new(_fmt_sum(monos, const))
+        self._lin.setdefault(out.name, ({m.name: m.coef for m in monos}, const))
+        return out
 
     def sub(self, a: float | Mono, b: float | Mono) -> float | Mono:
         return self.lin(a, self.neg(b))
@@ -125,7 +132,7 @@ class Emitter:
             return a
         if a.coef == 1.0 and a.off == 0.0:
             return a.name
-        return self._new(_fmt_sum([Mono(a.coef, a.name)], a.off)).name
+        return self._new_lin([Mono(a.coef, a.name)], a.off).name
 
     # -- compilation -------------------------------------------------------------------
     def source(self, func_name: str, args: list[str], outputs: list[float | Mono],
@@ -145,6 +152,7 @@ class Emitter:
                 kept.append((name, expr))
                 needed.update(_IDENT.findall(expr))
         kept.reverse()
+        kept = _merge_linear(kept, self._lin, {o for o in outs if isinstance(o, str)})
         if inline:
             kept = _inline(kept, {o for o in outs if isinstance(o, str)})
         tail: list[tuple[int, float | str]] = []
@@ -171,6 +179,42 @@ class Emitter:
         """Number of emitted lines that the outputs need (a cost measure for tests/bench)."""
         src = self.source("_f", func_args, outputs)
         return src.count("\n") - 2
+
+
+def _merge_linear(lines: list[tuple[str, str]], lin: dict[str, tuple[dict[str, float], float]],
+                  keep: set[str]) -> list[tuple[str, str]]:
+    """Flatten a linear combination read only once into the linear combination that reads it,
+    collecting equal terms: ``u = 0.5*a + b; v = u - 0.5*a`` -> ``v = b``. Exact up to the
+    rounding of the collected coefficients (tests compare to 1e-12)."""
+    uses: dict[str, int] = {}
+    for _, expr in lines:
+        for ident in _IDENT.findall(expr):
+            uses[ident] = uses.get(ident, 0) + 1
+    for k in keep:
+        uses[k] = uses.get(k, 0) + 1
+    merged: dict[str, tuple[dict[str, float], float]] = {}
+    absorbed: set[str] = set()
+    out: list[tuple[str, str]] = []
+    for name, expr in lines:
+        if name not in lin:
+            out.append((name, expr))
+            continue
+        terms, const = lin[name]
+        coefs: dict[str, float] = {}
+        for t, c in terms.items():
+            if t in merged and uses.get(t, 0) == 1 and t not in keep:
+                inner, k0 = merged[t]
+                absorbed.add(t)
+                const += c * k0
+                for u, cu in inner.items():
+                    coefs[u] = coefs.get(u, 0.0) + c * cu
+            else:
+                coefs[t] = coefs.get(t, 0.0) + c
+        coefs = {t: c for t, c in coefs.items() if c != 0.0}
+        merged[name] = (coefs, const)
+        monos = [Mono(c, t) for t, c in coefs.items()]
+        out.append((name, _fmt_sum(monos, const) if monos else repr(const)))
+    return [(n, e) for n, e in out if n not in absorbed]
 
 
 _UFUNCS = {ast.Add: "_np_add", ast.Sub: "_np_subtract", ast.Mult: "_np_multiply"}
