@@ -41,6 +41,7 @@ class ViewCamera:
     t: np.ndarray
     rays: np.ndarray
     ss: int = 1
+    rays_half: np.ndarray | None = None   # every second pixel centre (u, v odd), for blurry layers
 
     @property
     def centre_left(self) -> np.ndarray:
@@ -65,9 +66,11 @@ def make_view_camera(K: np.ndarray, dist: np.ndarray, size: tuple[int, int],
         Kinv = np.linalg.inv(K)
         norm = (pts.reshape(-1, 2) @ Kinv[:2, :2].T + Kinv[:2, 2]).reshape(-1, 1, 2)
     rays = norm.reshape(h * ss, w * ss, 2).astype(np.float32)
+    half = rays[1::2, 1::2] if ss == 1 else rays[ss::2 * ss, ss::2 * ss]
     return ViewCamera(K=np.asarray(K, float), dist=dist, size=(w, h),
                       R=np.eye(3) if R is None else np.asarray(R, float),
-                      t=np.zeros(3) if t is None else np.asarray(t, float), rays=rays, ss=ss)
+                      t=np.zeros(3) if t is None else np.asarray(t, float), rays=rays, ss=ss,
+                      rays_half=np.ascontiguousarray(half))
 
 
 def project(cam: ViewCamera, X_left: np.ndarray, distort: bool = True) -> np.ndarray:

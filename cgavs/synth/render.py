@@ -143,8 +143,10 @@ def render_background(cam: ViewCamera, bg: Background, light: Lighting) -> np.nd
     Evaluated at half resolution and upsampled (the wall is out of focus).
     """
     Hm, n_c, _ = _plane_homography(cam, bg)
-    rays = cam.rays[1::2, 1::2] if cam.ss == 1 else cam.rays[cam.ss::2 * cam.ss, cam.ss::2 * cam.ss]
-    rays = np.ascontiguousarray(rays)
+    rays = cam.rays_half
+    if rays is None:
+        rays = cam.rays[1::2, 1::2] if cam.ss == 1 else cam.rays[cam.ss::2 * cam.ss, cam.ss::2 * cam.ss]
+        rays = np.ascontiguousarray(rays)
     maps = cv2.perspectiveTransform(rays.reshape(-1, 1, 2), Hm).reshape(rays.shape)
     tex = cv2.remap(bg.texture, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
     ldir = np.asarray(light.direction, float)
