@@ -51,10 +51,21 @@ def image_line_opns(n: np.ndarray) -> cga.Multivector:
     return cga.line_from_points(q0, q1)
 
 
+_MOTORS: dict[bytes, cga.Multivector] = {}
+
+
 def camera_motor(R: np.ndarray, T: np.ndarray) -> cga.Multivector:
-    """``M`` with ``M(up(X_r)) = up(R^T (X_r - T))``: right-camera coordinates to the left frame."""
-    R = np.asarray(R, dtype=float)
-    return cga.motor_from_rt(R.T, -R.T @ np.asarray(T, dtype=float))
+    """``M`` with ``M(up(X_r)) = up(R^T (X_r - T))``: right-camera coordinates to the left frame
+    (cached per calibration: a run triangulates many chunks with the same rig)."""
+    R = np.ascontiguousarray(R, dtype=float)
+    T = np.ascontiguousarray(T, dtype=float).reshape(3)
+    key = R.tobytes() + T.tobytes()
+    M = _MOTORS.get(key)
+    if M is None:
+        if len(_MOTORS) > 16:
+            _MOTORS.clear()
+        M = _MOTORS[key] = cga.motor_from_rt(R.T, -R.T @ T)
+    return M
 
 
 def interpretation_plane(centre: cga.Multivector, line_opns: cga.Multivector) -> cga.Multivector:
