@@ -11,8 +11,9 @@ Measures, in one run on one core:
 - a 10,000-step resolved-rate loop ``q += dt J^+ K (x_ref - x)`` (the shape of the paper's
   controller) with each library's FK + Jacobian and the same numpy pseudo-inverse, and with a
   6x6 damped least-squares solve instead of the SVD pseudo-inverse.
-Times are the best of ``--repeat`` runs (the machine is shared); ratios are against the
-numpy 4x4 baseline and against pinocchio when present.
+Times are CPU times of this process (``time.process_time``), the best of ``--repeat`` runs,
+because the machine is shared; ratios are against the numpy 4x4 baseline and against
+pinocchio when present, measured in the same run.
 """
 
 from __future__ import annotations
@@ -35,14 +36,17 @@ PANDA_MDH = [(0.0, 0.333, 0.0), (0.0, 0.0, -np.pi / 2), (0.0, 0.316, np.pi / 2),
 FLANGE = 0.107
 
 
+CLOCK = time.process_time  # CPU time of this process: less disturbed on a shared machine
+
+
 def best(f, number: int, repeat: int) -> float:
-    """Best time per call (s) of ``f()`` over ``repeat`` batches of ``number`` calls."""
+    """Best CPU time per call (s) of ``f()`` over ``repeat`` batches of ``number`` calls."""
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         for _ in range(number):
             f()
-        times.append((time.perf_counter() - t0) / number)
+        times.append((CLOCK() - t0) / number)
     return min(times)
 
 
@@ -192,7 +196,8 @@ def main() -> None:
     assert np.allclose(Jb, pose_jacobian(model, Q[:50]).J)
 
     rows: list[tuple[str, float, float]] = []  # (label, s per config, baseline s per config)
-    print(f"Franka Panda, 7 joints; single calls and batches of {args.n}; best of {r}")
+    print(f"Franka Panda, 7 joints; single calls and batches of {args.n}; best of {r} "
+          "(CPU time)")
     forward(model, q), pose_jacobian(model, q), pose_jacobian(model, Q)  # warm the caches
     s_fk = best(lambda: forward(model, q), 2000, r)
     s_fkj = best(lambda: pose_jacobian(model, q), 2000, r)
@@ -202,7 +207,8 @@ def main() -> None:
     n_batch = best(lambda: np4x4_batch(Q), 2, r) / args.n
     print(f"  cgavs forward, single            {s_fk * 1e6:9.2f} us/call")
     print(f"  cgavs forward + Jacobian, single {s_fkj * 1e6:9.2f} us/call"
-          f"   numpy 4x4 chain {n_single * 1e6:8.2f} us/call  ({n_single / s_fkj:5.1f}x)")
+          f"   numpy 4x4 chain {n_single * 1e6:8.2f} us/call  (cgavs {n_single / s_fkj:5.1f}x "
+          "faster)")
     from cgavs.robot.kinematics import evaluate
 
     m_single = best(lambda: evaluate(model, q, True, form="motor"), 2000, r)
@@ -211,7 +217,8 @@ def main() -> None:
           f"{1 / m_batch / 1e6:.2f} M configs/s batched; the default holds motors as R, t)")
     print(f"  cgavs forward, batched           {1 / b_fk / 1e6:9.2f} M configs/s")
     print(f"  cgavs forward + Jacobian, batch  {1 / b_fkj / 1e6:9.2f} M configs/s"
-          f"   numpy 4x4 chain {1 / n_batch / 1e6:8.3f} M configs/s  ({n_batch / b_fkj:5.1f}x)")
+          f"   numpy 4x4 chain {1 / n_batch / 1e6:8.3f} M configs/s  (cgavs "
+          f"{n_batch / b_fkj:5.1f}x faster)")
     rows.append(("cgavs", s_fkj, n_single))
 
     others = {}
@@ -225,8 +232,8 @@ def main() -> None:
         fk_jac(qq)
         t = best(lambda qq=qq, f=fk_jac: f(qq), 2000, r)
         others[name] = (full, fk_jac, t)
-        print(f"  {name:32s} {t * 1e6:9.2f} us/call (FK + Jacobian, single; cgavs is "
-              f"{t / s_fkj:5.2f}x its speed single, batched cgavs {t / b_fkj:6.1f}x)")
+        print(f"  {name:32s} {t * 1e6:9.2f} us/call (FK + Jacobian, single); time ratio "
+              f"cgavs/{name.split()[0]}: single {s_fkj / t:6.2f}, batched {b_fkj / t:7.4f}")
 
     # pinocchio's pose must be cgavs' pose (the same URDF chain)
     pin_pd = None
