@@ -8,31 +8,25 @@ clifford when they are installed, as ratios to cgavs' fast path. Also `import cg
 
 from __future__ import annotations
 
-import argparse
 import os
-import subprocess
-import sys
-import time
-from collections.abc import Callable
 
-import numpy as np
+# single-threaded BLAS: idle OpenBLAS worker threads spin after a matmul/einsum and steal the CPU
+# from whatever is timed next on a small machine
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1]))
 
 import cgavs.cga as cga  # noqa: E402
 from cgavs.cga import _tables  # noqa: E402
-
-
-def best(fn: Callable[[], object], repeat: int = 7, number: int = 1) -> float:
-    """Best wall time of ``number`` calls, in seconds per call."""
-    fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - t0) / number)
-    return min(times)
 
 
 def import_time() -> tuple[float, float]:
@@ -51,113 +45,124 @@ def import_time() -> tuple[float, float]:
 
 
 class Table:
-    def __init__(self) -> None:
-        self.rows: dict[str, float] = {}
+    """Collects candidates per section and times them interleaved (round-robin), so that a
+    load spike on this shared machine hits every candidate alike; reports the best round."""
 
-    def add(self, section: str, name: str, per_item_s: float, ref_s: float | None) -> None:
-        self.rows[name] = per_item_s
-        ratio = "" if ref_s is None else f"{per_item_s / ref_s:9.1f}x"
-        print(f"  {name:<46s} {per_item_s * 1e6:11.4f} µs/item {ratio}", flush=True)
+    def __init__(self, rounds: int) -> None:
+        self.rows: dict[str, float] = {}
+        self.rounds = rounds
+        self.pending: list[tuple[str, Callable[[], object], int, int]] = []
+
+    def add(self, name: str, fn: Callable[[], object], items: int, number: int = 1) -> None:
+        self.pending.append((name, fn, items, number))
+
+    def run(self) -> None:
+        best_t = {name: float("inf") for name, *_ in self.pending}
+        for _name, fn, _, _ in self.pending:
+            fn()  # warm-up (kingdon code generation, clifford JIT, kernel caches)
+        for _ in range(self.rounds):
+            for name, fn, _items, number in self.pending:
+                t0 = time.perf_counter()
+                for _ in range(number):
+                    fn()
+                best_t[name] = min(best_t[name], (time.perf_counter() - t0) / number)
+        ref = None
+        for name, _fn, items, _number in self.pending:
+            per = best_t[name] / items
+            self.rows[name] = per
+            ref = per if ref is None else ref
+            print(f"  {name:<50s} {per * 1e6:11.4f} µs/item {per / ref:8.2f}x", flush=True)
+        self.pending = []
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--n", type=int, default=100_000, help="batch size (default 100000)")
+    ap.add_argument("--rounds", type=int, default=10, help="interleaved timing rounds (default 10)")
     ap.add_argument("--no-clifford", action="store_true", help="skip clifford (slow import/JIT)")
     args = ap.parse_args()
     n = args.n
     rng = np.random.default_rng(0)
-    q, r = np.linalg.qr(rng.normal(size=(n, 3, 3)))
+    q, _ = np.linalg.qr(rng.normal(size=(n, 3, 3)))
     q[np.linalg.det(q) < 0, :, 0] *= -1
     motors = cga.motor_array_from_rt(q, rng.normal(size=(n, 3)))
     motors2 = motors[::-1].copy()
     pts = rng.normal(size=(n, 3))
     one = motors[0]
-    tab = Table()
+    mcm, m2cm, pcm = (np.ascontiguousarray(v.T) for v in (motors, motors2, pts))
+    tab = Table(args.rounds)
     dense = _tables.dense_table("gp")
+    m_small = 2000
+    Mmv, M2mv, Xmv = cga.motor_multivector(motors), cga.motor_multivector(motors2), cga.up(pts)
+    Mv, M2v, Xv = Mmv.values[:m_small], M2mv.values[:m_small], Xmv.values[:m_small]
+    Mr = (~Mmv).values[:m_small]
 
     np_t, cga_t = import_time()
     print(f"import numpy: {np_t * 1e3:.1f} ms; import cgavs.cga on top: {cga_t * 1e3:.1f} ms "
           f"(total {(np_t + cga_t) * 1e3:.1f} ms; target < 200 ms)")
 
-    # ------------------------------------------------------------------ sandwich of points
-    print(f"\nmotor sandwich of {n} points (down(M up(x) ~M)):")
-    ref = best(lambda: cga.apply_motor_to_points(motors, pts)) / n
-    tab.add("sandwich", "cgavs apply_motor_to_points, motor per point", ref, None)
-    mcm, pcm = np.ascontiguousarray(motors.T), np.ascontiguousarray(pts.T)
-    tab.add("sandwich", "cgavs apply_motor_to_points_cm (component-major)",
-            best(lambda: cga.motors.apply_motor_to_points_cm(mcm, pcm)) / n, ref)
-    tab.add("sandwich", "cgavs apply_motor_to_points, one motor",
-            best(lambda: cga.apply_motor_to_points(one, pts)) / n, ref)
-    Mmv = cga.motor_multivector(motors)
-    Xmv = cga.up(pts)
-    tab.add("sandwich", "cgavs Multivector M * X * ~M (sparse engine)",
-            best(lambda: Mmv * Xmv * ~Mmv, repeat=3) / n, ref)
-    m_small = 2000
-    Mv, Xv = Mmv.values[:m_small], Xmv.values[:m_small]
-    Mr = (~Mmv).values[:m_small]
-
-    def dense_sandwich():
-        y = np.einsum("ni,nj,ijk->nk", Mv, Xv, dense, optimize=True)
-        return np.einsum("ni,nj,ijk->nk", y, Mr, dense, optimize=True)
-
-    tab.add("sandwich", f"dense 32^3 einsum (on {m_small} items)",
-            best(dense_sandwich, repeat=3) / m_small, ref)
     kalg = None
     try:
         import kingdon
 
         kalg = kingdon.Algebra(4, 1)
         mk = (0, 3, 5, 6, 9, 10, 12, 17, 18, 20, 15, 23)  # motor blades as bitmasks
-        Mfull = Mmv.values
-        Mk = kalg.multivector(values=Mfull[:, _tables.INDEX_OF_MASK[list(mk)]].T.copy(), keys=mk)
         pk = (1, 2, 4, 8, 16)
-        Xk = kalg.multivector(values=Xmv.values[:, _tables.INDEX_OF_MASK[list(pk)]].T.copy(),
-                              keys=pk)
-        tab.add("sandwich", "kingdon M >> X (array-valued)", best(lambda: Mk >> Xk, repeat=3) / n,
-                ref)
+        ik, ip = _tables.INDEX_OF_MASK[list(mk)], _tables.INDEX_OF_MASK[list(pk)]
+        Mk = kalg.multivector(values=Mmv.values[:, ik].T.copy(), keys=mk)
+        M2k = kalg.multivector(values=M2mv.values[:, ik].T.copy(), keys=mk)
+        Xk = kalg.multivector(values=Xmv.values[:, ip].T.copy(), keys=pk)
     except ImportError:
-        print("  kingdon not installed")
+        print("kingdon not installed")
+
+    # ------------------------------------------------------------------ sandwich of points
+    print(f"\nmotor sandwich of {n} points (cgavs: down(M up(x) ~M) -> x'; kingdon: M >> X):")
+    tab.add("cgavs apply_motor_to_points, motor per point",
+            lambda: cga.apply_motor_to_points(motors, pts), n)
+    tab.add("cgavs apply_motor_to_points_cm (component-major)",
+            lambda: cga.apply_motor_to_points_cm(mcm, pcm), n)
+    tab.add("cgavs apply_motor_to_points, one motor", lambda: cga.apply_motor_to_points(one, pts),
+            n)
+    tab.add("cgavs Multivector M * X * ~M (sparse engine)", lambda: Mmv * Xmv * ~Mmv, n)
+
+    def dense_sandwich():
+        y = np.einsum("ni,nj,ijk->nk", Mv, Xv, dense, optimize=True)
+        return np.einsum("ni,nj,ijk->nk", y, Mr, dense, optimize=True)
+
+    tab.add(f"dense 32^3 einsum (on {m_small} items)", dense_sandwich, m_small)
+    if kalg is not None:
+        tab.add("kingdon M >> X (array-valued)", lambda: Mk >> Xk, n)
+    tab.run()
 
     # ------------------------------------------------------------------ motor * motor
     print(f"\nmotor * motor, {n} pairs:")
-    refm = best(lambda: cga.motor_product(motors, motors2)) / n
-    tab.add("product", "cgavs motor_product (compact (...,8))", refm, None)
-    m2cm = np.ascontiguousarray(motors2.T)
-    tab.add("product", "cgavs motor_product_cm (component-major)",
-            best(lambda: cga.motors.motor_product_cm(mcm, m2cm)) / n, refm)
-    M2mv = cga.motor_multivector(motors2)
-    tab.add("product", "cgavs Multivector M1 * M2 (sparse engine)",
-            best(lambda: Mmv * M2mv, repeat=3) / n, refm)
-    M2v = M2mv.values[:m_small]
-    tab.add("product", f"dense 32^3 einsum (on {m_small} items)",
-            best(lambda: np.einsum("ni,nj,ijk->nk", Mv, M2v, dense, optimize=True), repeat=3)
-            / m_small, refm)
+    tab.add("cgavs motor_product (compact (...,8))", lambda: cga.motor_product(motors, motors2), n)
+    tab.add("cgavs motor_product_cm (component-major)", lambda: cga.motor_product_cm(mcm, m2cm), n)
+    tab.add("cgavs Multivector M1 * M2 (sparse engine)", lambda: Mmv * M2mv, n)
+    tab.add(f"dense 32^3 einsum (on {m_small} items) ",
+            lambda: np.einsum("ni,nj,ijk->nk", Mv, M2v, dense, optimize=True), m_small)
     if kalg is not None:
-        M2k = kalg.multivector(values=M2mv.values[:, _tables.INDEX_OF_MASK[list(mk)]].T.copy(),
-                               keys=mk)
-        tab.add("product", "kingdon M1 * M2 (array-valued)", best(lambda: Mk * M2k, repeat=3) / n,
-                refm)
+        tab.add("kingdon M1 * M2 (array-valued)", lambda: Mk * M2k, n)
+    tab.run()
 
     # ------------------------------------------------------------------ single item
-    print("\nsingle motor * motor (per-call overhead):")
+    print("\nsingle items (per-call overhead):")
     a, b = motors[0], motors[1]
-    refs = best(lambda: cga.motor_product(a, b), repeat=5, number=2000)
-    tab.add("single", "cgavs motor_product(a (8,), b (8,))", refs, None)
     A, B = cga.motor_multivector(a), cga.motor_multivector(b)
-    tab.add("single", "cgavs Multivector A * B", best(lambda: A * B, repeat=5, number=2000), refs)
-    tab.add("single", "cgavs apply_motor_to_points(a, x (3,))",
-            best(lambda: cga.apply_motor_to_points(a, pts[0]), repeat=5, number=2000), refs)
     Xs = cga.up(pts[0])
-    tab.add("single", "cgavs Multivector A * X * ~A",
-            best(lambda: A * Xs * ~A, repeat=5, number=1000), refs)
-    tab.add("single", "dense 32^3 einsum A * B",
-            best(lambda: np.einsum("i,j,ijk->k", A.values, B.values, dense, optimize=True),
-                 repeat=5, number=200), refs)
+    tab.add("cgavs motor_product(a (8,), b (8,))", lambda: cga.motor_product(a, b), 1, 300)
+    tab.add("cgavs Multivector A * B", lambda: A * B, 1, 300)
+    tab.add("cgavs apply_motor_to_points(a, x (3,))",
+            lambda: cga.apply_motor_to_points(a, pts[0]), 1, 300)
+    tab.add("cgavs Multivector A * X * ~A", lambda: A * Xs * ~A, 1, 300)
+    tab.add("dense 32^3 einsum A * B",
+            lambda: np.einsum("i,j,ijk->k", A.values, B.values, dense, optimize=True), 1, 30)
     if kalg is not None:
-        ka = kalg.multivector(values=A.values[_tables.INDEX_OF_MASK[list(mk)]], keys=mk)
-        kb = kalg.multivector(values=B.values[_tables.INDEX_OF_MASK[list(mk)]], keys=mk)
-        tab.add("single", "kingdon A * B", best(lambda: ka * kb, repeat=5, number=500), refs)
+        ka = kalg.multivector(values=A.values[ik], keys=mk)
+        kb = kalg.multivector(values=B.values[ik], keys=mk)
+        kx = kalg.multivector(values=Xs.values[ip], keys=pk)
+        tab.add("kingdon A * B", lambda: ka * kb, 1, 100)
+        tab.add("kingdon A >> X", lambda: ka >> kx, 1, 100)
     if not args.no_clifford:
         try:
             t0 = time.perf_counter()
@@ -169,17 +174,16 @@ def main() -> None:
             assert list(lay.names)[1:6] == ["e1", "e2", "e3", "e4", "e5"]
             ca = clifford.MultiVector(lay, A.values.copy())
             cb = clifford.MultiVector(lay, B.values.copy())
+            cx = clifford.MultiVector(lay, Xs.values.copy())
             t0 = time.perf_counter()
             _ = ca * cb
             t_first = time.perf_counter() - t0
             print(f"  (clifford: import g3c {t_imp:.2f} s, first product {t_first:.2f} s)")
-            tab.add("single", "clifford A * B", best(lambda: ca * cb, repeat=5, number=500), refs)
-            cx = clifford.MultiVector(lay, Xs.values.copy())
-            tab.add("single", "clifford A * X * ~A",
-                    best(lambda: ca * cx * ~ca, repeat=5, number=300), refs)
+            tab.add("clifford A * B", lambda: ca * cb, 1, 100)
+            tab.add("clifford A * X * ~A", lambda: ca * cx * ~ca, 1, 100)
         except ImportError:
             print("  clifford not installed")
-
+    tab.run()
     summary(tab.rows)
 
 
@@ -207,6 +211,10 @@ def summary(rows: dict[str, float]) -> None:
         ("single motor product", "cgavs motor_product(a (8,), b (8,))", "clifford A * B"),
         ("single Multivector product", "cgavs Multivector A * B", "kingdon A * B"),
         ("single Multivector product", "cgavs Multivector A * B", "clifford A * B"),
+        ("single point sandwich", "cgavs apply_motor_to_points(a, x (3,))", "kingdon A >> X"),
+        ("single point sandwich, Multivector", "cgavs Multivector A * X * ~A", "kingdon A >> X"),
+        ("single point sandwich, Multivector", "cgavs Multivector A * X * ~A",
+         "clifford A * X * ~A"),
     ]
     for label, ours, theirs in pairs:
         if ours in rows and theirs in rows:

@@ -24,6 +24,9 @@ _BIV_D_SIGN = np.array([1.0, -1.0, 1.0])
 _BIV_I4 = [t.BLADE_INDEX[f"e{i}4"] for i in (1, 2, 3)]
 _BIV_I5 = [t.BLADE_INDEX[f"e{i}5"] for i in (1, 2, 3)]
 
+ArrayLike = np.ndarray | list | tuple
+
+
 class Plucker(NamedTuple):
     """Normalised Plücker coordinates of a directed line: ``|direction| = 1``,
     ``moment = p x direction`` for any point ``p`` on the line."""
@@ -61,7 +64,7 @@ einf = basis_blade("e4") + basis_blade("e5")
 e0 = (basis_blade("e5") - basis_blade("e4")) * 0.5
 
 
-def _vec3(x: np.ndarray | list, name: str = "x") -> np.ndarray:
+def _vec3(x: ArrayLike, name: str = "x") -> np.ndarray:
     a = np.asarray(x, dtype=np.float64)
     if a.ndim == 0 or a.shape[-1] != 3:
         raise ValueError(f"{name} needs a trailing axis of 3, got shape {a.shape}")
@@ -76,7 +79,7 @@ def _ipns(X: Multivector, grade: int) -> Multivector:
     return X.undual()
 
 
-def up(x: np.ndarray | list) -> Multivector:
+def up(x: ArrayLike) -> Multivector:
     """Conformal point ``X = x + x²/2 einf + e0`` (eq. 3), ``x`` of shape (..., 3)."""
     x = _vec3(x)
     h = 0.5 * np.sum(x * x, axis=-1)
@@ -110,14 +113,14 @@ def down(X: Multivector) -> np.ndarray:
     return X.values[..., _E] / point_weight(X)[..., None]
 
 
-def sphere(center: np.ndarray | list, radius: np.ndarray | float) -> Multivector:
+def sphere(center: ArrayLike, radius: np.ndarray | float) -> Multivector:
     """IPNS sphere ``S = up(c) - r²/2 einf``; ``up(x)|S = (r² - |x - c|²)/2``."""
     c = _vec3(center, "center")
     r = np.asarray(radius, dtype=np.float64)
     return up(c) - einf * (0.5 * r * r)
 
 
-def sphere_from_points(a, b, c, d) -> Multivector:
+def sphere_from_points(a: ArrayLike, b: ArrayLike, c: ArrayLike, d: ArrayLike) -> Multivector:
     """OPNS sphere through four points ``A ^ B ^ C ^ D``."""
     return up(a) ^ up(b) ^ up(c) ^ up(d)
 
@@ -137,7 +140,7 @@ def sphere_center_radius(S: Multivector) -> SphereParams:
         return SphereParams(c, np.sqrt(r2))
 
 
-def plane(normal: np.ndarray | list, distance: np.ndarray | float) -> Multivector:
+def plane(normal: ArrayLike, distance: np.ndarray | float) -> Multivector:
     """IPNS plane ``P = n + delta einf`` of the points with ``n·x = delta`` (Hesse form).
 
     ``normal`` is normalised (``distance`` stays the Hesse distance along the unit normal).
@@ -153,7 +156,7 @@ def plane(normal: np.ndarray | list, distance: np.ndarray | float) -> Multivecto
     return Multivector(v)
 
 
-def plane_from_points(a, b, c) -> Multivector:
+def plane_from_points(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> Multivector:
     """OPNS plane ``A ^ B ^ C ^ einf`` through three points."""
     return up(a) ^ up(b) ^ up(c) ^ einf
 
@@ -172,7 +175,7 @@ def plane_normal_distance(P: Multivector) -> PlaneHesse:
     return PlaneHesse(n, d)
 
 
-def line(direction: np.ndarray | list, moment: np.ndarray | list) -> Multivector:
+def line(direction: ArrayLike, moment: ArrayLike) -> Multivector:
     """IPNS (standard form) line from Plücker coordinates (eq. 5, corrected).
 
     ``L = d Ie + m ^ einf = d Ie - einf m`` with ``d`` the direction and ``m = p x d`` the
@@ -188,7 +191,7 @@ def line(direction: np.ndarray | list, moment: np.ndarray | list) -> Multivector
     return Multivector(v)
 
 
-def line_through(point: np.ndarray | list, direction: np.ndarray | list) -> Multivector:
+def line_through(point: ArrayLike, direction: ArrayLike) -> Multivector:
     """IPNS line through ``point`` along unit ``direction``: ``line(d, p x d)``."""
     p = _vec3(point, "point")
     d = _vec3(direction, "direction")
@@ -196,7 +199,7 @@ def line_through(point: np.ndarray | list, direction: np.ndarray | list) -> Mult
     return line(d, np.cross(p, d))
 
 
-def line_from_points(a: np.ndarray | list, b: np.ndarray | list) -> Multivector:
+def line_from_points(a: ArrayLike, b: ArrayLike) -> Multivector:
     """OPNS line ``L* = A ^ B ^ einf`` (eq. 4), directed from ``a`` to ``b``.
 
     ``undual(L*) = |b - a| line(d, p x d)`` with ``d = (b - a)/|b - a|``.
@@ -224,7 +227,7 @@ def line_point(L: Multivector) -> np.ndarray:
     return np.cross(d, m)
 
 
-def point_pair(a: np.ndarray | list, b: np.ndarray | list) -> Multivector:
+def point_pair(a: ArrayLike, b: ArrayLike) -> Multivector:
     """OPNS point pair ``P* = A ^ B`` (eq. 6)."""
     return up(a) ^ up(b)
 
@@ -248,7 +251,7 @@ def point_pair_points(P: Multivector) -> PointPairPoints:
     return PointPairPoints(down(minus), down(plus))
 
 
-def circle(a: np.ndarray | list, b: np.ndarray | list, c: np.ndarray | list) -> Multivector:
+def circle(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> Multivector:
     """OPNS circle ``C* = A ^ B ^ C`` through three points."""
     return up(a) ^ up(b) ^ up(c)
 
