@@ -107,22 +107,24 @@ def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateP
     Y = uy - np.float32((h - 1) / 2)
     window = params.tracking.theta_window_deg
     prior_theta = prior.theta if prior is not None and window is not None else None
-    res = detect_symmetry(X, Y, edges.psi, params.symmetry, prior_theta=prior_theta,
-                          window_deg=window if prior_theta is not None else None)
+    sp = params.symmetry
+    Kh = np.asarray(camera.K, dtype=np.float64)
+    field = edge_field(ux.astype(np.float64), uy.astype(np.float64)) \
+        if sp.rerank != "none" or sp.refine == "homology" else None
+    verify = None
+    if field is not None and sp.rerank != "none":
+        Kr = Kh if sp.rerank == "homology" else None
+
+        def verify(lines: list[tuple[float, float]]) -> np.ndarray:
+            return rank_lines(field, lines, Kr, (w, h), sp.rerank_cap)
+    res = detect_symmetry(X, Y, edges.psi, sp, prior_theta=prior_theta,
+                          window_deg=window if prior_theta is not None else None, verify=verify)
     if res is None:
         return ImageFeatures(status="no_symmetry", **base)
-    sp = params.symmetry
     theta, r, score = res.theta, res.r, res.score
-    if sp.rerank != "none" or sp.refine == "homology":
-        Kh = np.asarray(camera.K, dtype=np.float64) if "homology" in (sp.rerank, sp.refine) else None
-        field = edge_field(ux.astype(np.float64), uy.astype(np.float64))
-        if sp.rerank != "none" and len(res.candidates) > 1:
-            Kr = Kh if sp.rerank == "homology" else None
-            costs = rank_lines(field, [(c[0], c[1]) for c in res.candidates], Kr, (w, h), sp.rerank_cap)
-            theta, r, score = res.candidates[int(np.argmin(costs))]
-        if sp.refine == "homology":
-            theta, r, _ = refine_line(field, theta, r, Kh, (w, h), sp.rerank_cap)
-            theta, r = fold_line(theta, r)
+    if field is not None and sp.refine == "homology":
+        theta, r, _ = refine_line(field, theta, r, Kh, (w, h), sp.rerank_cap)
+        theta, r = fold_line(theta, r)
     status = "ok" if score >= sp.min_score else "no_symmetry"
     if not (math.isfinite(theta) and math.isfinite(r)):
         status = "no_symmetry"

@@ -52,6 +52,7 @@ have a mirror partner (1 for a perfectly symmetric edge map, clipped to 1).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -420,10 +421,16 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
 
 
 def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params: SymmetryParams,
-                    prior_theta: float | None = None, window_deg: float | None = None
+                    prior_theta: float | None = None, window_deg: float | None = None,
+                    verify: Callable[[list[tuple[float, float]]], np.ndarray] | None = None
                     ) -> SymmetryResult | None:
     """Detect the dominant symmetry line of edge pixels at ``(X, Y)`` (relative to the image
-    centre, undistorted) with gradient angles ``psi``; ``None`` without any mirror pair."""
+    centre, undistorted) with gradient angles ``psi``; ``None`` without any mirror pair.
+
+    ``verify`` (optional) maps candidate lines ``[(theta, r), ...]`` to costs (lower = more
+    symmetric, e.g. :func:`cgavs.vision.refine.rank_lines`): then the coarse candidates are
+    compared by their best cost over a 5x5 neighbourhood (+- half a coarse angle bin, +- two
+    coarse r bins) instead of by their votes, and only the winner gets a fine pass."""
     p = params
     n_points = int(np.asarray(X).size)
     Xs, Ys, Ps, sub = subsample(np.asarray(X), np.asarray(Y), np.asarray(psi) if psi is not None
@@ -450,9 +457,17 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
         pk = peaks(acc_c, p.coarse_candidates, wrap=True, sigma=p.blur_sigma)
         if not pk:
             return None
-        # a weaker coarse peak is only refined if it comes close to the best one
-        centres = [cth[k] + dk * (math.pi / n_coarse) for k, _, v, dk, _ in pk
-                   if v >= p.coarse_keep_ratio * pk[0][2]]
+        # a weaker coarse peak is only considered if it comes close to the best one
+        nrc = acc_c.shape[1]
+        cands = [(cth[k] + dk * (math.pi / n_coarse), (j + dj - (nrc - 1) // 2) * p.coarse_r_step)
+                 for k, j, v, dk, dj in pk if v >= p.coarse_keep_ratio * pk[0][2]]
+        if verify is not None and len(cands) > 1:
+            offs = np.linspace(-1.0, 1.0, 5)
+            grid = [(th + a * cstep / 2, r + b * 2 * p.coarse_r_step) for th, r in cands
+                    for a in offs for b in offs]
+            cost = np.asarray(verify(grid), dtype=np.float64).reshape(len(cands), 25).min(axis=1)
+            cands = [cands[int(np.argmin(cost))]]
+        centres = [th for th, _ in cands]
     # fine grids: bins on the global grid theta = i * step around each centre, merged
     idx = np.unique(np.concatenate([np.arange(-half_w, half_w + 1) + int(round(cen / step))
                                     for cen in centres]))

@@ -1,0 +1,104 @@
+"""The harmonic homology (cgavs/vision/refine.py) and the perspective refinement it drives."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from vision_render import profile, render
+
+from cgavs.io.calibration import CameraIntrinsics
+from cgavs.io.estimate_config import load_estimate_config
+from cgavs.vision.features import analyse_image
+from cgavs.vision.refine import edge_field, homology, line_cost, reflection
+
+K = np.array([[520.0, 0, 322.0], [0, 520.0, 236.0], [0, 0, 1]])
+SIZE = (640, 480)
+
+
+def hline(theta: float, r: float) -> np.ndarray:
+    u0, v0 = (SIZE[0] - 1) / 2, (SIZE[1] - 1) / 2
+    return np.array([math.cos(theta), math.sin(theta), -(u0 * math.cos(theta) + v0 * math.sin(theta)) - r])
+
+
+@pytest.mark.parametrize("theta,r", [(0.3, 20.0), (2.0, -75.0), (1e-4, 5.0)])
+def test_homology_is_an_involution_fixing_the_line(theta: float, r: float) -> None:
+    W = homology(theta, r, K, SIZE)
+    np.testing.assert_allclose(W @ W, np.eye(3), atol=1e-12)
+    line = hline(theta, r)
+    # points of the line are fixed: x = foot + s t
+    u0, v0 = (SIZE[0] - 1) / 2, (SIZE[1] - 1) / 2
+    n, t = np.array([math.cos(theta), math.sin(theta)]), np.array([-math.sin(theta), math.cos(theta)])
+    for s in (-200.0, 0.0, 150.0):
+        p = np.append(np.array([u0, v0]) + r * n + s * t, 1.0)
+        q = W @ p
+        np.testing.assert_allclose(q[:2] / q[2], p[:2], atol=1e-9)
+    # the vertex v = K K^T l is mapped to itself too (eigenvalue -1), and W maps lines through v
+    # to themselves: x, W x and v are collinear
+    v = K @ K.T @ line
+    np.testing.assert_allclose(W @ v, -v, atol=1e-9 * np.abs(v).max())
+    x = np.array([100.0, 50.0, 1.0])
+    assert abs(np.linalg.det(np.stack([x, W @ x, v]))) < 1e-6 * np.linalg.norm(v) * 1e4
+    # camera whose principal point lies on the line: v is at infinity along the normal and W is
+    # the plain mirror
+    Kc = K.copy()
+    Kc[0, 2], Kc[1, 2] = u0 + r * n[0], v0 + r * n[1]
+    np.testing.assert_allclose(homology(theta, r, Kc, SIZE), reflection(theta, r, SIZE), atol=1e-9)
+
+
+def perspective_kite(seed: int) -> tuple[np.ndarray, tuple[float, float]]:
+    """A planar kite in 3D whose mirror plane contains the camera centre, seen strongly tilted:
+    its image is exactly invariant under the harmonic homology of the projected axis, and not
+    under the reflection. Returns (outline pixels, truth line)."""
+    rng = np.random.default_rng(seed)
+    C = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.1, 0.1), 0.55])
+    e1 = np.cross(C, rng.normal(size=3))
+    e1 /= np.linalg.norm(e1)
+    d0 = np.array([rng.uniform(-0.5, 0.5), -1.0, rng.uniform(-1.2, 1.2)])
+    e2 = d0 - (d0 @ e1) * e1
+    e2 /= np.linalg.norm(e2)
+    pts = profile("kite", n=600) * 0.0011
+    X = C + pts[:, :1] * e1 + pts[:, 1:] * e2
+    pix = (K @ X.T).T
+    pix = pix[:, :2] / pix[:, 2:]
+    a, b = K @ C, K @ (C + 0.1 * e2)
+    a, b = a[:2] / a[2], b[:2] / b[2]
+    t = (b - a) / np.linalg.norm(b - a)
+    n = np.array([-t[1], t[0]])
+    theta = math.atan2(n[1], n[0]) % math.pi
+    n = np.array([math.cos(theta), math.sin(theta)])
+    r = float((a - np.array([(SIZE[0] - 1) / 2, (SIZE[1] - 1) / 2])) @ n)
+    return pix, (theta, r)
+
+
+def angle_err(theta: float, truth: float) -> float:
+    return abs(math.degrees((theta - truth + math.pi / 2) % math.pi - math.pi / 2))
+
+
+def test_homology_cost_prefers_the_true_axis() -> None:
+    pix, (tt, rt) = perspective_kite(0)
+    dense = np.concatenate([np.linspace(pix[i], pix[(i + 1) % len(pix)], 4, endpoint=False)
+                            for i in range(len(pix))])
+    field = edge_field(dense[:, 0], dense[:, 1])
+    at_truth = line_cost(field, tt, rt, K, SIZE, 5.0)
+    assert at_truth < 0.3  # exact invariance up to the rasterisation
+    assert line_cost(field, tt, rt, None, SIZE, 5.0) > 2 * at_truth  # the mirror does worse
+    assert line_cost(field, tt + math.radians(1), rt, K, SIZE, 5.0) > at_truth + 0.3
+
+
+def test_homology_refinement_beats_the_plain_detector() -> None:
+    cam = CameraIntrinsics(K, np.zeros(5))
+    plain = load_estimate_config(None, {"symmetry.refine": "midpoints", "symmetry.rerank": "reflection"})
+    persp = load_estimate_config(None, {})
+    e_plain, e_persp = [], []
+    for seed in range(8):
+        pix, (tt, rt) = perspective_kite(seed)
+        img = render(outline=pix, seed=seed)
+        a = analyse_image(img, cam, plain)
+        b = analyse_image(img, cam, persp)
+        assert a.ok and b.ok
+        e_plain.append(angle_err(a.theta, tt))
+        e_persp.append(angle_err(b.theta, tt))
+    assert np.median(e_persp) < 0.25
+    assert np.median(e_persp) < 0.5 * np.median(e_plain), (e_plain, e_persp)
