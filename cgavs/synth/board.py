@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from cgavs.errors import GeometryError
 from cgavs.synth.geometry import ViewCamera
 from cgavs.synth.render import Effects, Lighting, NoiseBank
 
@@ -203,4 +204,5 @@ def random_board_pose(rng: np.random.Generator, cams: tuple[ViewCamera, ViewCame
                 return R, t
             if not partial and all(outline_in):
                 return R, t
-    raise RuntimeError("could not place the board in view")  # pragma: no cover
+    raise GeometryError(f"could not place a {spec.cols}x{spec.rows} board of {spec.square * 1000:g} mm "
+                        "squares in view of both cameras at 0.3-0.75 m (board too large or too small?)")
