@@ -129,7 +129,9 @@ def make_pygafro():
         J = robot.getEEGeometricJacobian(q)
         return M, J
 
-    return "pygafro", (lambda q7: np.asarray(q7, float)), fk_jac
+    # pygafro's built-in Panda ends at the hand's TCP, not at the flange: the same 7-joint work
+    # plus a fixed offset, so its timing compares; its pose is not checked against cgavs.
+    return "pygafro (own Panda model, hand TCP)", (lambda q7: np.asarray(q7, float)), fk_jac
 
 
 def make_rtb():
@@ -140,6 +142,10 @@ def make_rtb():
 
     def fk_jac(q):
         return robot.fkine(q), robot.jacob0(q)
+
+    q = np.array([0.1, -0.3, 0.2, -2.0, 0.1, 1.8, 0.5])  # same pose as cgavs' model
+    model = load_model(ROOT / "configs" / "robots" / "panda.yaml")
+    assert np.allclose(robot.fkine(q).A, forward(model, q).T)
 
     return "roboticstoolbox " + rtb.__version__, (lambda q7: np.asarray(q7, float)), fk_jac
 
@@ -232,8 +238,8 @@ def main() -> None:
         fk_jac(qq)
         t = best(lambda qq=qq, f=fk_jac: f(qq), 2000, r)
         others[name] = (full, fk_jac, t)
-        print(f"  {name:32s} {t * 1e6:9.2f} us/call (FK + Jacobian, single); time ratio "
-              f"cgavs/{name.split()[0]}: single {s_fkj / t:6.2f}, batched {b_fkj / t:7.4f}")
+        print(f"  {name}: {t * 1e6:.2f} us/call (FK + Jacobian, single); time ratio "
+              f"cgavs/{name.split()[0]}: single {s_fkj / t:.2f}, batched {b_fkj / t:.4f}")
 
     # pinocchio's pose must be cgavs' pose (the same URDF chain)
     pin_pd = None
