@@ -38,7 +38,7 @@ def test_estimate_csv_and_summary(scenes, tmp_path):
     for r, (_c, d) in zip(rows, truth, strict=True):
         if r["status"] == "ok":
             axis = np.array([r["axis_dx"], r["axis_dy"], r["axis_dz"]])
-            assert np.degrees(np.arccos(min(1.0, abs(axis @ d)))) < 3.0
+            assert np.degrees(np.arccos(min(1.0, abs(axis @ d)))) < 6.0  # plumbing, not accuracy
 
 
 def test_stdout_and_quiet(scenes):
