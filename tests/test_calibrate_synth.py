@@ -6,6 +6,8 @@ rotation within 0.1 degrees, stereo RMS below 0.3 px.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -150,3 +152,37 @@ def test_degenerate_views_give_an_error_not_a_calibration() -> None:
              for k in range(5)]
     with pytest.raises(InputError, match="stereo RMS .* px over 2 px"):
         solve(views, (640, 480))
+
+
+def test_views_from_cgavs_synth_calibration_recover_their_truth(tmp_path) -> None:
+    """A second, independent renderer (owner 6's ``cgavs synth calibration``, with uneven
+    lighting and partly visible boards): calibrate its views and compare with truth.yaml;
+    the only pairs skipped are the ones truth.yaml marks as partial."""
+    from click.testing import CliRunner
+
+    from cgavs.cli import cli
+    from cgavs.io.calibration import calibration_from_dict, read_calibration
+    from cgavs.io.config import load_yaml
+
+    runner = CliRunner()
+    rig, views, out = tmp_path / "rig.yaml", tmp_path / "views", tmp_path / "calib.yaml"
+    assert runner.invoke(cli, ["synth", "rig", str(rig), "--quiet"]).exit_code == 0
+    result = runner.invoke(cli, ["synth", "calibration", str(views), "--rig", str(rig),
+                                 "--views", "8", "--seed", "1", "--quiet"])
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(cli, ["calibrate", str(views), "--cols", "9", "--rows", "6",
+                                 "--square", "0.025", "--jobs", "1", "--quiet", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    truth = load_yaml(views / "truth.yaml")
+    true_rig = calibration_from_dict(truth["rig"])
+    calib = read_calibration(out)
+    for cam, ref in ((calib.left, true_rig.left), (calib.right, true_rig.right)):
+        idx = ([0, 1, 0, 1], [0, 1, 2, 2])
+        assert np.abs(cam.K[idx] / ref.K[idx] - 1).max() < 0.005
+    assert abs(calib.baseline / true_rig.baseline - 1) < 0.005
+    assert _rotation_error_deg(calib.R, true_rig.R) < 0.1
+    assert calib.extra["rms"] < 0.3
+    partial = {Path(v["left_image"]).name for v in truth["views"] if v["partial"]}
+    skipped = {s["pair"].split("|")[0] for s in calib.extra["views"]["skipped"]}
+    assert skipped <= partial
+    assert calib.extra["views"]["used"] >= 5
