@@ -190,3 +190,16 @@ def test_bad_sweep_and_missing_config(tmp_path):
     assert "controller.gain: unknown key" in line
     line = one_error_line(invoke(tmp_path / "none.yaml", "-o", tmp_path / "o"))
     assert "none.yaml: no such file" in line
+
+
+def test_robot_with_zero_length_axis(tmp_path):
+    robot = tmp_path / "bad_robot.yaml"
+    robot.write_text(yaml.safe_dump({
+        "name": "bad", "joints": [
+            {"name": "j1", "type": "revolute", "axis": {"point": [0, 0, 0], "direction": [0, 0, 1]}},
+            {"name": "j2", "type": "revolute", "axis": {"point": [0, 0, 0.3],
+                                                        "direction": [0, 0, 0]}}],
+        "end_effector": {"point": [0.5, 0, 0.3], "direction": [1, 0, 0]}}))
+    cfg = write_cfg(tmp_path, robot=str(robot), initial_q=[0.0, 0.0])
+    line = one_error_line(invoke(cfg, "-o", tmp_path / "o"))
+    assert "bad_robot.yaml" in line and "joints[1]" in line and "zero" in line

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import click
 
 from cgavs.commands._common import output_option, quiet_option, summary
@@ -28,7 +30,24 @@ def simulate(config: str, output: str, references: str | None, sweeps: tuple[str
     """
     from cgavs.pipelines.simulate import run_simulate
 
-    result = run_simulate(config, output, references, sweeps)
+    bars = []
+
+    def progress(total: int):
+        if quiet:
+            return None
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc="simulate", unit="step", file=sys.stderr,
+                   leave=False, dynamic_ncols=True, mininterval=0.5,
+                   disable=None)  # None: no bar when stderr is not a terminal
+        bars.append(bar)
+        return bar.update
+
+    try:
+        result = run_simulate(config, output, references, sweeps, progress)
+    finally:
+        for bar in bars:
+            bar.close()
     if quiet:
         return
     for r in result.runs:

@@ -36,6 +36,7 @@ from cgavs.control.laws import ControllerParams, damping_squared, dls_apply
 from cgavs.control.references import Reference
 
 INTEGRATORS = ("rk4", "euler")
+PROGRESS_EVERY = 500
 VELOCITY_MODES = ("scale", "clip", "off")
 
 Kinematics = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -87,14 +88,16 @@ def _per_run(values, B: int, width: int | None = None) -> np.ndarray:
 
 def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams],
              reference: Reference, q0: np.ndarray, dt: float, limits: Limits,
-             disturbance: np.ndarray | None = None, integrator: str = "rk4") -> SimulationResult:
+             disturbance: np.ndarray | None = None, integrator: str = "rk4",
+             progress: Callable[[int], None] | None = None) -> SimulationResult:
     """Run ``B = len(controllers)`` closed loops in one batch.
 
     ``kinematics(q (B, n)) -> p (B, 3), d (B, 3), J (B, 6, n)`` (e.g. a
     :class:`cgavs.control.chain.ChainEvaluator` for batch ``B``); ``reference`` sampled on
     the half-step grid ``k dt / 2`` (``2N + 1`` samples for ``N`` steps); ``q0`` (B, n);
     ``disturbance`` ``None`` or (B, 2N + 1, 6) on the same grid. All controllers must share
-    ``law``, ``task``, ``oriented`` and ``feedforward``.
+    ``law``, ``task``, ``oriented`` and ``feedforward``. ``progress(k)`` is called with the
+    number of steps done since its last call, every :data:`PROGRESS_EVERY` steps.
     """
     if integrator not in INTEGRATORS:
         raise ValueError(f"unknown integrator {integrator!r}")
@@ -242,6 +245,8 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
     t0 = time.perf_counter()
     h2, h6 = dt / 2, dt / 6
     for k in range(steps):
+        if progress is not None and k and k % PROGRESS_EVERY == 0:
+            progress(PROGRESS_EVERY)
         i = 2 * k
         if integrator == "euler":
             y += dt * f(i, y, 1)
@@ -263,6 +268,8 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
                 np.clip(qv, q_lo, q_hi, out=qv)
     f(2 * steps, y, 1)
     wall = time.perf_counter() - t0
+    if progress is not None:
+        progress(steps - (steps - 1) // PROGRESS_EVERY * PROGRESS_EVERY if steps else 0)
 
     t = np.arange(N1) * dt
     q_hist = out_q.transpose(1, 0, 2)
@@ -277,7 +284,8 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
 def simulate_scalar(kernel: Callable[..., Sequence[float]], n: int, ctrl: ControllerParams,
                     reference: Reference, q0: np.ndarray, dt: float, limits: Limits,
                     disturbance: np.ndarray | None = None, integrator: str = "rk4",
-                    kin_offset: int = 16) -> SimulationResult:
+                    kin_offset: int = 16,
+                    progress: Callable[[int], None] | None = None) -> SimulationResult:
     """One run on the scalar fast path (:mod:`cgavs.control.scalar`); same maths and result
     as :func:`simulate` with ``B = 1``.
 
@@ -339,6 +347,8 @@ def simulate_scalar(kernel: Callable[..., Sequence[float]], n: int, ctrl: Contro
     t0 = time.perf_counter()
     euler = integrator == "euler"
     for k in range(steps):
+        if progress is not None and k and k % PROGRESS_EVERY == 0:
+            progress(PROGRESS_EVERY)
         i = 2 * k
         k1 = deriv(i, y, True)
         if euler:
@@ -359,6 +369,8 @@ def simulate_scalar(kernel: Callable[..., Sequence[float]], n: int, ctrl: Contro
                     hp_counts[j] += 1
     deriv(2 * steps, y, True)
     wall = time.perf_counter() - t0
+    if progress is not None:
+        progress(steps - (steps - 1) // PROGRESS_EVERY * PROGRESS_EVERY if steps else 0)
     vel_hits[:] = hv_counts
     pos_hits[:] = hp_counts
     t = np.arange(steps + 1) * dt

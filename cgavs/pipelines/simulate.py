@@ -410,7 +410,8 @@ def _scalar_kernel(model):
         return None
 
 
-def run_group(cfgs: Sequence[SimConfig]) -> tuple[list[RunOutput], float]:
+def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None = None
+              ) -> tuple[list[RunOutput], float]:
     """Simulate configs that differ only in :data:`BATCHABLE` keys in one batch.
 
     Returns the runs and the wall time of the loop (s).
@@ -441,10 +442,11 @@ def run_group(cfgs: Sequence[SimConfig]) -> tuple[list[RunOutput], float]:
         ctrls[0].manipulability_threshold == 0 else None
     if kernel is not None:
         result = simulate_scalar(kernel, n, ctrls[0], reference, q0[0], d0["dt"], limits,
-                                 lam[0] if np.any(lam) else None, d0["integrator"])
+                                 lam[0] if np.any(lam) else None, d0["integrator"],
+                                 progress=progress)
     else:
         result = simulate(ChainEvaluator(chain, len(cfgs)), n, ctrls, reference, q0, d0["dt"],
-                          limits, lam if np.any(lam) else None, d0["integrator"])
+                          limits, lam if np.any(lam) else None, d0["integrator"], progress)
     runs = []
     for b, cfg in enumerate(cfgs):
         m = cfg.data["metrics"]
@@ -634,10 +636,23 @@ class SimulateSummary:
     output: Path
 
 
+def total_steps(cfgs: Sequence[SimConfig]) -> int:
+    """Time steps the batched groups of ``cfgs`` will take (for a progress bar)."""
+    groups: dict[str, SimConfig] = {}
+    for c in cfgs:
+        groups.setdefault(_group_key(c), c)
+    return sum(int(round(c.data["duration"] / c.data["dt"])) for c in groups.values())
+
+
 def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
                  references: str | os.PathLike[str] | None = None,
-                 sweeps: Sequence[str] = ()) -> SimulateSummary:
-    """The whole command: configs (one, or the sweep's product), batched runs, the folder."""
+                 sweeps: Sequence[str] = (),
+                 progress: Callable[[int, int], Callable[[int], None] | None] | None = None
+                 ) -> SimulateSummary:
+    """The whole command: configs (one, or the sweep's product), batched runs, the folder.
+
+    ``progress(total_steps)``, when given, returns a callback ``update(steps_done)``.
+    """
     from cgavs.io.atomic import atomic_dir, atomic_write_text
 
     parsed = parse_sweeps(sweeps)
@@ -657,8 +672,9 @@ def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
         groups.setdefault(_group_key(c), []).append(i)
     runs: list[RunOutput | None] = [None] * len(cfgs)
     wall = 0.0
+    update = progress(total_steps(cfgs)) if progress is not None else None
     for idx in groups.values():
-        outs, w = run_group([cfgs[i] for i in idx])
+        outs, w = run_group([cfgs[i] for i in idx], update)
         wall += w
         for i, o in zip(idx, outs, strict=True):
             runs[i] = o
