@@ -112,11 +112,19 @@ def _single(model: RobotModel, q: object, jacobian: bool) -> np.ndarray | None:
     return np.array(k.scalar(*values), dtype=float)
 
 
+def _fast(cls: type, **fields: np.ndarray):  # noqa: ANN202 - returns an instance of cls
+    """Instantiate a frozen dataclass without its ``__init__`` (whose ``object.__setattr__``
+    per field costs ~2 us, half of the lean path's overhead); same object otherwise."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
+
+
 def forward(model: RobotModel, q: object) -> Pose:
     """End-effector pose at ``q`` (n,) or (..., n) (eq. 16 applied to x_p and L_p)."""
     out = _single(model, q, False)
     if out is not None:
-        return Pose(out[16:19], out[19:22], out[:16].reshape(4, 4))
+        return _fast(Pose, p=out[16:19], d=out[19:22], T=out[:16].reshape(4, 4))
     out = evaluate(model, q, jacobian=False)
     return Pose(p=out[..., 16:19], d=out[..., 19:22],
                 T=out[..., :16].reshape(out.shape[:-1] + (4, 4)))
@@ -127,7 +135,8 @@ def pose_jacobian(model: RobotModel, q: object) -> PoseJacobian:
     n = model.n
     out = _single(model, q, True)
     if out is not None:
-        return PoseJacobian(out[16:19], out[19:22], out[22:].reshape(6, n), out[:16].reshape(4, 4))
+        return _fast(PoseJacobian, p=out[16:19], d=out[19:22], J=out[22:].reshape(6, n),
+                     T=out[:16].reshape(4, 4))
     out = evaluate(model, q, jacobian=True)
     lead = out.shape[:-1]
     return PoseJacobian(p=out[..., 16:19], d=out[..., 19:22],
