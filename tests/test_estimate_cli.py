@@ -96,3 +96,19 @@ def test_help_has_example():
     for cmd in ("estimate", "triangulate"):
         res = run(cmd, "--help")
         assert res.exit_code == 0 and "Example:" in res.output and "cgavs " + cmd in res.output
+
+
+def test_globs_and_overlay_with_mask_outline(scenes, tmp_path):
+    _, folder, calib, _ = scenes
+    out, ov = tmp_path / "refs.csv", tmp_path / "ov"
+    res = run("estimate", "--left", f"{folder}/left/*.png", "--right", f"{folder}/right/*.png",
+              "--calib", calib, "--overlay", ov, "-q", "-o", out)
+    assert res.exit_code == 0, res.output
+    assert len(read_results(out)) == 5 and len(list(ov.iterdir())) == 5
+    import cv2
+
+    img = cv2.imread(str(ov / "000000.png"))
+    yellow = (img[..., 2] > 200) & (img[..., 1] > 200) & (img[..., 0] < 80)
+    assert yellow.sum() > 50  # the mask outline is drawn
+    res = run("estimate", folder, "--left", f"{folder}/left/*.png", "--calib", calib, "-o", out)
+    assert res.exit_code == 2
