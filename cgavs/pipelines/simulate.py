@@ -292,6 +292,8 @@ def _read_reference_file(cfg: SimConfig, t: np.ndarray):
                                f"{', '.join(dcols)}) among {len(rows)}")
     stamps = arr["stamp"][ok]
     pts = np.stack([arr[c][ok] for c in pcols], -1)
+    from cgavs.control.references import Reference
+
     dirs = np.stack([arr[c][ok] for c in dcols], -1)
     if np.any(np.linalg.norm(dirs, axis=1) < 1e-9):
         raise InputError(path, f"a valid row has a zero {kind} direction")
@@ -303,8 +305,6 @@ def _read_reference_file(cfg: SimConfig, t: np.ndarray):
     info = {"file": str(path), "rows": len(rows), "valid_rows": int(ok.sum()),
             "stamp_start": float(stamps.min()), "stamp_end": float(stamps.max()),
             "direction_columns": kind}
-    from cgavs.control.references import Reference
-
     return Reference(t, reference.x, reference.xdot, reference.source), info
 
 
@@ -396,17 +396,25 @@ class RunOutput:
 
 
 def _scalar_kernel(model):
-    """The robot package's generated scalar FK + Jacobian kernel (``p`` at 16, ``d``, then
-    ``J``), or ``None`` if unavailable (then the batched numpy path runs)."""
+    """The robot package's generated scalar FK + Jacobian kernel (outputs ``T`` (16), ``p``,
+    ``d``, then ``J`` row-major), or ``None`` when unavailable or when its outputs do not match
+    :class:`cgavs.control.chain.ChainEvaluator` at a test configuration (then the batched
+    numpy path runs: same results, slower)."""
+    from cgavs.control.chain import Chain, fk_jacobian
+
+    n = model.n
     try:
         from cgavs.robot.kernel import get_kernel
 
         k = get_kernel(model, True)
-        out = k.scalar(*([0.0] * model.n))
-        if len(out) < 22 + 6 * model.n:
+        q = np.linspace(0.3, -0.4, n)
+        out = np.asarray(k.scalar(*q.tolist()), dtype=float)
+        p, d, J = fk_jacobian(Chain.from_model(model), q)
+        expect = np.concatenate([p, d, J.ravel()])
+        if out.shape[0] < 22 + 6 * n or not np.allclose(out[16:22 + 6 * n], expect, atol=1e-9):
             return None
         return k.scalar
-    except Exception:  # noqa: BLE001 - an optional fast path
+    except Exception:  # noqa: BLE001 - an optional fast path; the batched path is the fallback
         return None
 
 
@@ -491,7 +499,8 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
             "feedforward": ctrls[b].feedforward, "K": ctrls[b].K.tolist(),
             "epsilon": ctrls[b].epsilon, "integrator": d0["integrator"], "dt": d0["dt"],
             "duration": d0["duration"], "steps": int(result.t.size - 1),
-            "controlled_rows": rows, "reference": ref_info,
+            "controlled_rows": rows, "loop_path": "scalar" if kernel is not None else "batched",
+            "batch_size": len(cfgs), "reference": ref_info,
             "disturbance": {"kind": dists[b].kind, "amplitude": dists[b].amplitude.tolist(),
                             "bound": dists[b].bound},
             "stability": stab, "reachability": reach, "metrics": met, "warnings": warnings,
