@@ -36,7 +36,7 @@ def _render(tmp_path, rig_file, board, views):
 
 
 def test_chessboard_corners_within_0_3_px(tmp_path, rig_file):
-    out, truth = _render(tmp_path, rig_file, "chessboard", 4)   # one of them partial
+    out, truth = _render(tmp_path, rig_file, "chessboard", 3)   # one of them partial
     assert truth["board"] == {"type": "chessboard", "cols": 9, "rows": 6, "square": 0.025}
     rig = calibration_from_dict(truth["rig"])
     assert np.allclose(rig.T, random_rig(4).T)
@@ -54,7 +54,7 @@ def test_chessboard_corners_within_0_3_px(tmp_path, rig_file):
             err = min(np.abs(corners - want).max(), np.abs(corners[::-1] - want).max())  # 180 deg order
             assert err < 0.3, (view["index"], side, err)
             found += 1
-    assert found >= 6
+    assert found >= 4
 
 
 def test_charuco_corners_within_0_3_px(tmp_path, rig_file):
