@@ -20,8 +20,6 @@ import ast
 import re
 from dataclasses import dataclass
 
-Value = "float | Mono"
-
 
 @dataclass(frozen=True)
 class Mono:

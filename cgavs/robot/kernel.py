@@ -50,11 +50,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cgavs.robot._codegen import Emitter, compile_function, ufunc_namespace
+from cgavs.robot._codegen import Emitter, Mono, compile_function, ufunc_namespace
 from cgavs.robot.model import RobotModel
 
-V = "float | Mono"
-Quat = tuple  # (w, x, y, z) of values
+Quat = tuple  # (w, x, y, z) of code values (float | Mono)
 
 
 def _qmul(e: Emitter, a: Quat, b: Quat) -> Quat:
@@ -101,7 +100,7 @@ def _rotation(e: Emitter, r: Quat) -> list[list]:
     xy, xz, yz = m(x, y), m(x, z), m(y, z)
     wx, wy, wz = m(w, x), m(w, y), m(w, z)
 
-    def s2(*t: V) -> V:
+    def s2(*t: float | Mono) -> float | Mono:
         return e.lin(*(e.mul(2.0, v) for v in t))
 
     return [
