@@ -80,6 +80,8 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100_000, help="batch size (default 100000)")
     ap.add_argument("--rounds", type=int, default=10, help="interleaved timing rounds (default 10)")
     ap.add_argument("--no-clifford", action="store_true", help="skip clifford (slow import/JIT)")
+    ap.add_argument("--no-tuned", action="store_true",
+                    help="skip the re-run with cga.tune_allocator()")
     args = ap.parse_args()
     n = args.n
     rng = np.random.default_rng(0)
@@ -145,6 +147,24 @@ def main() -> None:
         tab.add("kingdon M1 * M2 (array-valued)", lambda: Mk * M2k, n)
     tab.run()
 
+    # ------------------------------------------------------------------ tuned allocator
+    if not args.no_tuned and cga.tune_allocator():
+        print(f"\nsame batches after cga.tune_allocator() (glibc keeps freed blocks; all "
+              f"libraries benefit), {n} items:")
+        tab.add("[tuned] cgavs apply_motor_to_points, motor per point",
+                lambda: cga.apply_motor_to_points(motors, pts), n)
+        tab.add("[tuned] cgavs apply_motor_to_points_cm (component-major)",
+                lambda: cga.apply_motor_to_points_cm(mcm, pcm), n)
+        tab.add("[tuned] cgavs Multivector M * X * ~M (sparse engine)", lambda: Mmv * Xmv * ~Mmv, n)
+        tab.add("[tuned] cgavs motor_product (compact (...,8))",
+                lambda: cga.motor_product(motors, motors2), n)
+        tab.add("[tuned] cgavs motor_product_cm (component-major)",
+                lambda: cga.motor_product_cm(mcm, m2cm), n)
+        if kalg is not None:
+            tab.add("[tuned] kingdon M >> X (array-valued)", lambda: Mk >> Xk, n)
+            tab.add("[tuned] kingdon M1 * M2 (array-valued)", lambda: Mk * M2k, n)
+        tab.run()
+
     # ------------------------------------------------------------------ single item
     print("\nsingle items (per-call overhead):")
     a, b = motors[0], motors[1]
@@ -188,8 +208,9 @@ def main() -> None:
 
 
 # reference speeds quoted in issue 2 for this kind of machine (unloaded)
-ISSUE_REF = {"kingdon M >> X (array-valued)": 0.18e-6, "kingdon A * B": 47e-6,
-             "clifford A * B": 13.5e-6}
+ISSUE_REF = {"kingdon M >> X (array-valued)": 0.18e-6,
+             "[tuned] kingdon M >> X (array-valued)": 0.18e-6,
+             "kingdon A * B": 47e-6, "clifford A * B": 13.5e-6}
 
 
 def summary(rows: dict[str, float]) -> None:
@@ -203,8 +224,19 @@ def summary(rows: dict[str, float]) -> None:
          "kingdon M >> X (array-valued)"),
         ("batched sandwich, generic Multivector", "cgavs Multivector M * X * ~M (sparse engine)",
          "kingdon M >> X (array-valued)"),
+        ("[tuned] batched sandwich, motor per point",
+         "[tuned] cgavs apply_motor_to_points, motor per point",
+         "[tuned] kingdon M >> X (array-valued)"),
+        ("[tuned] batched sandwich, component-major",
+         "[tuned] cgavs apply_motor_to_points_cm (component-major)",
+         "[tuned] kingdon M >> X (array-valued)"),
         ("batched motor*motor", "cgavs motor_product (compact (...,8))",
          "kingdon M1 * M2 (array-valued)"),
+        ("[tuned] batched motor*motor", "[tuned] cgavs motor_product (compact (...,8))",
+         "[tuned] kingdon M1 * M2 (array-valued)"),
+        ("[tuned] batched motor*motor, component-major",
+         "[tuned] cgavs motor_product_cm (component-major)",
+         "[tuned] kingdon M1 * M2 (array-valued)"),
         ("batched motor*motor, generic Multivector", "cgavs Multivector M1 * M2 (sparse engine)",
          "kingdon M1 * M2 (array-valued)"),
         ("single motor product", "cgavs motor_product(a (8,), b (8,))", "kingdon A * B"),
@@ -219,10 +251,11 @@ def summary(rows: dict[str, float]) -> None:
     for label, ours, theirs in pairs:
         if ours in rows and theirs in rows:
             r = rows[theirs] / rows[ours]
-            line = (f"  {label:<42s} {r:6.2f}x faster than {theirs.split()[0]}")
+            who = theirs.replace("[tuned] ", "").split()[0]
+            line = f"  {label:<46s} {r:6.2f}x as fast as {who}"
             if theirs in ISSUE_REF:
                 line += (f"  (at the issue's reference {ISSUE_REF[theirs] * 1e6:g} µs for "
-                         f"{theirs.split()[0]}: ~{ISSUE_REF[theirs] / r * 1e6:.3g} µs)")
+                         f"{who}: ~{ISSUE_REF[theirs] / r * 1e6:.3g} µs)")
             print(line)
     print("targets: batched sandwich < 0.18 µs/item, single motor product < 10 µs, "
           "import cgavs.cga < 200 ms")

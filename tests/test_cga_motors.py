@@ -166,3 +166,17 @@ def test_single_item_paths_match_batched():
     assert np.allclose(cga.motor_product(m[0], m[1]), cga.motor_product(m[:1], m[1:])[0])
     with pytest.raises(ValueError):
         cga.apply_motor_to_points(m[0], np.zeros(4))
+
+
+def test_tune_allocator_in_subprocess():
+    """Process-wide setting: exercised in a child process; results must not change."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np, cgavs.cga as c; m = np.random.default_rng(0).normal(size=(300, 8)); "
+        "x = np.ones((300, 3)); a = c.apply_motor_to_points(m, x); ok = c.tune_allocator(); "
+        "b = c.apply_motor_to_points(m, x); assert np.array_equal(a, b); print(ok)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() in ("True", "False")

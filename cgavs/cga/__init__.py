@@ -9,6 +9,7 @@ Full API and conventions table: docs/cga.md. Fast batched motor kernels: ``cgavs
 
 from __future__ import annotations
 
+from ._alloc import tune_allocator
 from ._tables import BLADE_INDEX, BLADES
 from .entities import (
     CircleParams,
@@ -97,5 +98,6 @@ __all__ = [
     "bivector_exp", "motor_log", "line_motor",
     "motor_product_cm", "apply_motor_to_points_cm", "apply_motor_to_lines_cm",
     "apply_motor_to_planes_cm",
+    "tune_allocator",
     "Plucker", "PlaneHesse", "SphereParams", "CircleParams", "PointPairPoints", "RigidTransform",
 ]
