@@ -141,7 +141,8 @@ def arm7():
 
 @pytest.mark.parametrize("law,kw", [("tanh", {}), ("sign", {}), ("proportional", {"K": 5.0}),
                                     ("super_twisting", {}), ("tanh", {"feedforward": True}),
-                                    ("tanh", {"nullspace_gain": 2.0}), ("tanh", {"task": "position"})])
+                                    ("tanh", {"nullspace_gain": 2.0}), ("tanh", {"task": "position"}),
+                                    ("tanh", {"task": "look_at", "feedforward": True})])
 def test_scalar_path_equals_batched_path(law, kw):
     from cgavs.robot.kernel import get_kernel
 
@@ -201,3 +202,26 @@ def test_nullspace_term_keeps_task_and_improves_posture():
     for b in range(2):
         assert np.linalg.norm(res.s[b, after, :3], axis=1).max() < 1e-3
     assert np.linalg.norm(res.q[1, -1]) < np.linalg.norm(res.q[0, -1]) - 0.05
+
+
+def test_look_at_puts_the_object_on_the_optical_axis():
+    """PTU, task look_at: the end-effector line (the optical axis, through the camera centre
+    p) must end passing through the reference point m: the line L_Vref of eq. (29)."""
+    from cgavs.robot import load_model
+
+    model = load_model("configs/robots/ptu.yaml")
+    chain = Chain.from_model(model)
+    t = time_grid(1.5, 2e-3)
+    m = np.stack([1.2 + 0 * t, 0.3 + 0.1 * np.sin(2 * t), 0.4 + 0 * t], -1)
+    mdot = np.stack([0 * t, 0.2 * np.cos(2 * t), 0 * t], -1)
+    ref = Reference(t, np.concatenate([m, np.tile([1.0, 0, 0], (t.size, 1))], -1),
+                    np.concatenate([mdot, np.zeros((t.size, 3))], -1))
+    lim = Limits(chain.q_lower, chain.q_upper, chain.qd_max)
+    ctrl = ControllerParams(task="look_at", feedforward=True)
+    res = simulate(ChainEvaluator(chain, 1), 2, [ctrl], ref, np.zeros((1, 2)), 2e-3, lim)
+    p, d = res.x[0, :, :3], res.x[0, :, 3:]
+    mm = m[::2]
+    dist = np.linalg.norm(np.cross(mm - p, d), axis=1)     # distance of m from the line
+    after = res.t >= 0.5
+    assert dist[0] > 0.3 and dist[after].max() < 1e-4
+    assert np.all(np.einsum("ij,ij->i", mm - p, d)[after] > 0)   # in front of the camera

@@ -143,6 +143,10 @@ def test_shipped_ptu_config_converges():
     assert run.report["reference"]["valid_rows"] == 77           # 4 failed frames skipped
     assert run.report["metrics"]["direction_error"]["max_after_deg"] < 0.5
     assert run.report["reachability"]["reachable"]
+    # the optical axis (p, d) passes through the object's mass point: it is L_Vref
+    p, d, m = run.x[:, :3], run.x[:, 3:], run.ref[:, :3]
+    dist = np.linalg.norm(np.cross(m - p, d), axis=1)
+    assert dist[run.t >= 1.0].max() < 1e-3 and dist[0] > 0.05
 
 
 def test_quiet_prints_nothing(tmp_path):

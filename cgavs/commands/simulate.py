@@ -60,7 +60,7 @@ def simulate(config: str, output: str, references: str | None, sweeps: tuple[str
         errs = []
         if task in ("pose", "position"):
             errs.append(f"pos rms {m['position_error']['rms_after_m'] * 1000:.3g} mm")
-        if task in ("pose", "direction"):
+        if task in ("pose", "direction", "look_at"):
             errs.append(f"dir rms {m['direction_error']['rms_after_deg']:.3g} deg")
         parts.append(f"{(r.cfg.label + ' ') if r.cfg.label else ''}{', '.join(errs)} after "
                      f"{m['after_s']:g} s")

@@ -29,6 +29,13 @@ tracking a direction), computed with one small linear solve per step, never an S
 damping grows near singularities (Nakamura and Hanafusa): with the manipulability
 ``w = sqrt(det(J J^T))``, ``mu^2 = mu_min^2 + mu_max^2 (1 - w / w0)^2`` for ``w < w0``.
 
+Look-at task (``task: look_at``, the pan-tilt unit of eq. 29): the end-effector line must
+pass through the reference point ``m = p_ref``, i.e. ``d`` must equal the viewing direction
+``u = (m - p) / r``, ``r = |m - p|``, from the current end-effector point (the camera
+centre): ``s_d = d - u``; since ``u`` depends on ``q``, the task Jacobian is
+``J_d + (I - u u^T) J_p / r`` and the feed-forward ``du/dt|_m = (I - u u^T) mdot / r``.
+Then the line ``(p, d)`` converges to ``L_Vref = m ^ c ^ einf`` itself. Always oriented.
+
 Unoriented tracking (default): a symmetry axis has no sign, so the reference direction used
 at each instant is ``sigma d_ref`` with ``sigma = sign(d . d_ref)`` (the nearer of
 ``+-d_ref``); ``oriented: true`` keeps ``sigma = 1``.
@@ -42,7 +49,8 @@ import numpy as np
 
 _EYE = [np.eye(k) for k in range(33)]
 LAWS = ("tanh", "sign", "proportional", "super_twisting")
-TASKS = {"pose": (0, 1, 2, 3, 4, 5), "position": (0, 1, 2), "direction": (3, 4, 5)}
+TASKS = {"pose": (0, 1, 2, 3, 4, 5), "position": (0, 1, 2), "direction": (3, 4, 5),
+         "look_at": (3, 4, 5)}
 
 try:  # the gufuncs behind numpy.linalg, without its per-call Python checks (5x faster here)
     from numpy.linalg import _umath_linalg as _ul

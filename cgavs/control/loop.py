@@ -115,7 +115,8 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
     law = c0.law
     sta = law == "super_twisting"
     ff = c0.feedforward
-    oriented = c0.oriented
+    look_at = c0.task == "look_at"
+    oriented = c0.oriented or look_at
     K = np.stack([c.K[rows] for c in controllers])                      # (B, m)
     eps = _per_run([c.epsilon for c in controllers], B)[:, None]
     k1 = _per_run([c.sta_k1 for c in controllers], B)[:, None]
@@ -167,18 +168,31 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
         X[:, :3] = p
         X[:, 3:] = d
         xr = ref_x[i]
-        if oriented:
+        if look_at:  # d_ref = u = (m - p) / r, the viewing direction from p to m
+            w = xr[:3] - p
+            r = np.sqrt((w * w).sum(-1))[:, None]
+            u_ = w / r
+            xr_eff = np.concatenate([np.broadcast_to(xr[:3], (B, 3)), u_], -1)
+            s = X - xr_eff
+            st = s[:, 3:]
+            Pu = np.eye(3) - u_[:, :, None] * u_[:, None, :]
+            Jt = J[:, 3:] + (Pu @ J[:, :3]) / r[:, :, None]
+            mdot = ref_xd[i][:3]
+            xrd_eff = np.concatenate([np.broadcast_to(mdot, (B, 3)),
+                                      (Pu @ mdot) / r], -1)
+        elif oriented:
             xr_eff = np.broadcast_to(xr, (B, 6))
             xrd_eff = ref_xd[i]
         else:  # sigma = sign(d . d_ref), +1 on a tie
             sig6[:, 3:] = np.copysign(1.0, d @ xr[3:])[:, None]
             xr_eff = xr * sig6
             xrd_eff = ref_xd[i] * sig6
-        s = X - xr_eff
-        if full:
-            st, Jt = s, J
-        else:
-            st, Jt = s[:, rows], J[:, rows]
+        if not look_at:
+            s = X - xr_eff
+            if full:
+                st, Jt = s, J
+            else:
+                st, Jt = s[:, rows], J[:, rows]
         if law == "tanh":
             v = K * np.tanh(eps * st)
         elif law == "sign":

@@ -34,24 +34,37 @@ def check_reachability(chain: Chain, reference: Reference, q0: np.ndarray, task:
     q = np.broadcast_to(np.asarray(q0, float), (B, chain.n)).copy()
     lo, hi = chain.q_lower, chain.q_upper
     mu2 = np.full(B, 1e-4)
+    look_at = task == "look_at"
+
+    def task_jacobian(p, d, J):
+        """Targets (B, 6) and the Jacobian of the controlled rows at the current pose."""
+        target = xr.copy()
+        if look_at:  # d must point from p to the reference point: u = (m - p) / r
+            w = xr[:, :3] - p
+            r = np.linalg.norm(w, axis=1)[:, None]
+            u = w / r
+            target[:, 3:] = u
+            Pu = np.eye(3) - u[:, :, None] * u[:, None, :]
+            return target, J[:, 3:] + (Pu @ J[:, :3]) / r[:, :, None]
+        if not oriented:
+            target[:, 3:] *= np.copysign(1.0, np.einsum("ij,ij->i", d, xr[:, 3:]))[:, None]
+        return target, J[:, rows]
+
     for _ in range(iterations):
         p, d, J = ev(q)
         x = np.concatenate([p, d], -1)
-        target = xr.copy()
-        if not oriented:
-            target[:, 3:] *= np.copysign(1.0, np.einsum("ij,ij->i", d, xr[:, 3:]))[:, None]
+        target, Jt = task_jacobian(p, d, J)
         err = (target - x)[:, rows]
-        dq = dls_apply(J[:, rows], err[:, :, None], mu2)[..., 0]
+        dq = dls_apply(Jt, err[:, :, None], mu2)[..., 0]
         step = np.abs(dq).max(axis=1, keepdims=True)
         q = np.clip(q + dq * np.minimum(1.0, 0.5 / np.maximum(step, 1e-12)), lo, hi)
     p, d, J = ev(q)
     x = np.concatenate([p, d], -1)
-    if not oriented:
-        xr[:, 3:] *= np.copysign(1.0, np.einsum("ij,ij->i", d, xr[:, 3:]))[:, None]
+    xr, Jt = task_jacobian(p, d, J)
     s = x - xr
     if task == "position":
         s[:, 3:] = 0.0
-    elif task == "direction":
+    elif task in ("direction", "look_at"):
         s[:, :3] = 0.0
     ep, ed = errors(s)
     ok = (ep < tol_position) & (ed < tol_direction_deg)
@@ -61,7 +74,7 @@ def check_reachability(chain: Chain, reference: Reference, q0: np.ndarray, task:
     jm = np.unravel_index(int(np.argmin(margin)), margin.shape)
     at_limit = [int(j) + 1 for j in np.nonzero(margin[worst] < 1e-9)[0]]
     xd = reference.xdot[idx]
-    qd_need = np.abs(dls_apply(J[:, rows], xd[:, rows][:, :, None], mu2)[..., 0])
+    qd_need = np.abs(dls_apply(Jt, xd[:, rows][:, :, None], mu2)[..., 0])
     finite = np.isfinite(chain.qd_max)
     speed_ratio = float(np.max(qd_need[:, finite] / chain.qd_max[finite])) if finite.any() else 0.0
     report = {

@@ -48,15 +48,24 @@ def generate_step_source(n: int, ctrl: ControllerParams, q_lower: np.ndarray,
     po, do, jo = kin_offset, kin_offset + 3, kin_offset + 6
     for j in range(n):
         a(f"    q{j} = y[{j}]")
-    if ctrl.oriented:
+    look_at = ctrl.task == "look_at"
+    if ctrl.oriented or look_at:
         a("    sg = 1.0")
     else:
         a(f"    sg = 1.0 if (o[{do}]*xr[3] + o[{do + 1}]*xr[4] + o[{do + 2}]*xr[5]) >= 0.0 "
           "else -1.0")
+    if look_at:  # viewing direction u = (m - p) / r from the end-effector point to m
+        for i in range(3):
+            a(f"    w{i} = xr[{i}] - o[{po + i}]")
+        a("    ir = 1.0/sqrt(w0*w0 + w1*w1 + w2*w2)")
+        for i in range(3):
+            a(f"    r{i} = xr[{i}]")
+            a(f"    r{i + 3} = w{i}*ir")
     for i in range(6):
         src = f"o[{po + i}]" if i < 3 else f"o[{do + i - 3}]"
-        ref = f"xr[{i}]" if i < 3 else f"sg*xr[{i}]"
-        a(f"    r{i} = {ref}")
+        if not look_at:
+            ref = f"xr[{i}]" if i < 3 else f"sg*xr[{i}]"
+            a(f"    r{i} = {ref}")
         a(f"    s{i} = {src} - r{i}")
     for k, i in enumerate(rows):
         Ki = _lit(ctrl.K[i])
@@ -69,9 +78,18 @@ def generate_step_source(n: int, ctrl: ControllerParams, q_lower: np.ndarray,
         else:
             a(f"    g{k} = (1.0 if s{i} > 0.0 else (-1.0 if s{i} < 0.0 else 0.0))")
             a(f"    v{k} = {_lit(ctrl.sta_k1)}*sqrt(abs(s{i}))*g{k} + y[{n + k}]")
-        if ctrl.feedforward:
+        if ctrl.feedforward and look_at:   # (I - u u^T) mdot / r
+            a(f"    v{k} -= ir*(xd[{i - 3}] - r{i}*(r3*xd[0] + r4*xd[1] + r5*xd[2]))")
+        elif ctrl.feedforward:
             a(f"    v{k} -= {'sg*' if i >= 3 else ''}xd[{i}]")
     J = [[f"o[{jo + i * n + j}]" for j in range(n)] for i in rows]
+    if look_at:  # J_d + (I - u u^T) J_p / r
+        for j in range(n):
+            a(f"    t{j} = r3*o[{jo + j}] + r4*o[{jo + n + j}] + r5*o[{jo + 2 * n + j}]")
+            for i in range(3):
+                a(f"    L{i}_{j} = o[{jo + (3 + i) * n + j}] + ir*(o[{jo + i * n + j}] - "
+                  f"r{3 + i}*t{j})")
+        J = [[f"L{i}_{j}" for j in range(n)] for i in range(3)]
     use_null = ctrl.nullspace_gain != 0
     if use_null:
         bounded = np.isfinite(q_lower) & np.isfinite(q_upper)

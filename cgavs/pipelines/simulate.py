@@ -118,7 +118,7 @@ def schema() -> dict:
             "epsilon": F(float, 50.0, _pos, doc="sigmoid slope of eq. (40)"),
             "feedforward": F(bool, False, doc="add J+ xdot_ref"),
             "oriented": F(bool, False, doc="track +d_ref only (default: nearer of +-d_ref)"),
-            "task": F(str, "pose", _one_of("pose", "position", "direction")),
+            "task": F(str, "pose", _one_of("pose", "position", "direction", "look_at")),
             "damping": F(float, 1e-3, _pos, doc="DLS damping mu_min"),
             "damping_max": F(float, 0.05, _nonneg, doc="extra DLS damping at singularities"),
             "manipulability_threshold": F(float, 0.0, _nonneg, doc="w0 (0: constant damping)"),
