@@ -5,10 +5,11 @@
     python bench/symmetry.py --quick         # fewer repetitions
 
 Printed, per edge-set size:
-* vote: the whole detector (``detect_symmetry``: coarse pass, fine windows, midpoint fit) in ms
-  per image, and the baseline: a straightforward per-angle loop of the same vote (180 bins of 1
-  degree over [0, pi), rows of 1 px, every pixel, ``np.lexsort`` per angle, pairs by offsets
-  within rows) followed by the same peak picking; the ratio baseline/ours;
+* vote: the whole detector (``detect_symmetry``: coarse pass, candidates ranked by the mirror
+  cost of the edge set, one band-limited fine pass, midpoint fit) in ms per image, and the
+  baseline: a straightforward per-angle loop of the same vote (180 bins of 1 degree over
+  [0, pi), rows of 1 px, every pixel, ``np.lexsort`` per angle, pairs by offsets within rows)
+  followed by the same peak picking; the ratio baseline/ours;
 * angle error: median |d theta| (degrees) over many axis angles, ours and the baseline's.
 Then full ``analyse_image`` time (segmentation, edges, undistortion, detection, homology
 re-ranking and refinement) on 640x480 renders, and optionally per-camera 2D line errors on
@@ -39,6 +40,7 @@ from vision_render import line_of, outline_pixels, render  # noqa: E402
 from cgavs.io.calibration import CameraIntrinsics  # noqa: E402
 from cgavs.io.estimate_config import load_estimate_config  # noqa: E402
 from cgavs.vision.features import analyse_image  # noqa: E402
+from cgavs.vision.refine import edge_field, rank_lines  # noqa: E402
 from cgavs.vision.symmetry import SymmetryParams, detect_symmetry, fold_line, peaks, r_bins  # noqa: E402
 
 W, H = 640, 480
@@ -115,6 +117,13 @@ def baseline_detect(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, p: SymmetryPa
     return fold_line((k + dk) * math.pi / n_theta, j + dj - (nr - 1) // 2)
 
 
+def ours_detect(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, p: SymmetryParams):
+    """The detector as analyse_image runs it on an edge set: coarse candidates ranked by the
+    mirror cost of the edge set (plain reflection: these edge sets have no camera)."""
+    field = edge_field(X + U0, Y + V0)
+    return detect_symmetry(X, Y, psi, p, verify=lambda lines: rank_lines(field, lines, None, (W, H), 5.0))
+
+
 def err_deg(theta: float, truth: float) -> float:
     return abs(math.degrees((theta - truth + math.pi / 2) % math.pi - math.pi / 2))
 
@@ -138,11 +147,11 @@ def bench_votes(quick: bool) -> None:
     for n in (1500, 3000, 5000):
         sets = [edge_set(n, th, seed=i) for i, th in enumerate(angles)]
         X0, Y0, psi0, _ = sets[0]
-        ours = best_time(lambda: detect_symmetry(X0, Y0, psi0, p), reps)  # noqa: B023
+        ours = best_time(lambda: ours_detect(X0, Y0, psi0, p), reps)  # noqa: B023
         base = best_time(lambda: baseline_detect(X0, Y0, psi0, p), max(reps // 3, 2))  # noqa: B023
         e_ours, e_base, sub = [], [], False
         for X, Y, psi, (tt, _) in sets:
-            res = detect_symmetry(X, Y, psi, p)
+            res = ours_detect(X, Y, psi, p)
             sub |= res.subsampled
             e_ours.append(err_deg(res.theta, tt))
             e_base.append(err_deg(baseline_detect(X, Y, psi, p)[0], tt))

@@ -69,8 +69,9 @@ _SYM_DOC = {
     "coarse_r_step": "r bin of the coarse pass (pixels)",
     "coarse_max_points": "pixels used by the coarse pass (uniform subsample)",
     "coarse_candidates": "coarse peaks refined by a fine pass",
-    "coarse_keep_ratio": "a further coarse peak is refined only if it has this fraction of the best",
+    "coarse_keep_ratio": "a further coarse peak is a candidate only with this fraction of the best votes",
     "fine_window_deg": "half width of each fine pass around a coarse peak (degrees)",
+    "fine_band": "fine pass: only pairs with midpoints this close to the coarse line (px, 0: all)",
     "refine": "none | midpoints (line through the winning pairs' midpoints) | homology (then "
               "minimise the perspective mirror distance, see cgavs/vision/refine.py)",
     "rerank": "none | reflection | homology: pick the candidate line whose mirror map (plain or "
@@ -84,7 +85,7 @@ def _sym_field(f) -> Field:
     checks = {"refine": _one_of("none", "midpoints", "homology"),
               "rerank": _one_of("none", "reflection", "homology"), "gradient_power": _non_negative,
               "blur_sigma": _non_negative, "min_edge_angle_deg": _non_negative, "min_score": _non_negative,
-              "min_pair_dist": _non_negative}
+              "min_pair_dist": _non_negative, "fine_band": _non_negative}
     typ = {float: float, int: int, str: str}[type(f.default)]
     return Field(typ, f.default, checks.get(f.name, _positive), doc=_SYM_DOC.get(f.name, ""))
 

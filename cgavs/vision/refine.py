@@ -13,7 +13,7 @@ point of ``l``, is an involution (``W W = I``), and becomes the plain reflection
 vertical plane, or an orthographic camera).
 
 Measure: ``cost(l) = mean_i min(D(W x_i), cap)``, with ``x_i`` the (undistorted) edge pixels and
-``D`` the distance transform of the same pixels rasterised in the undistorted image (sampled
+``D`` the distance transform (5x5 mask) of the same pixels rasterised in the undistorted image (sampled
 bilinearly); the cap bounds the effect of occluded or unmatched parts. :func:`rank_lines`
 picks the best of several candidate lines, :func:`refine_line` minimises the cost over
 ``(theta, r)`` by a few rounds of a 3x3 pattern search with a parabolic finish.
@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from cgavs.vision.symmetry import subsample
 
 
 @dataclass(frozen=True)
@@ -40,16 +42,20 @@ class EdgeField:
     y0: int
 
 
-def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8) -> EdgeField:
-    """Rasterise the points (rounded) and take the L2 distance transform of the box around them."""
+def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 800) -> EdgeField:
+    """Rasterise the points (rounded) and take the L2 distance transform of the box around them;
+    the cost maps at most ``max_points`` of them (a position-hash subsample, order-independent),
+    the distance transform uses all."""
     x0 = int(math.floor(float(x.min()))) - margin
     y0 = int(math.floor(float(y.min()))) - margin
     w = int(math.ceil(float(x.max()))) + margin - x0 + 1
     h = int(math.ceil(float(y.max()))) + margin - y0 + 1
     img = np.full((h, w), 255, np.uint8)
     img[np.rint(y - y0).astype(int), np.rint(x - x0).astype(int)] = 0
-    dt = cv2.distanceTransform(img, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    return EdgeField(np.asarray(x, np.float64), np.asarray(y, np.float64), dt, x0, y0)
+    dt = cv2.distanceTransform(img, cv2.DIST_L2, cv2.DIST_MASK_5)
+    xs, ys, _, _ = subsample(np.asarray(x, np.float64), np.asarray(y, np.float64),
+                             np.zeros(np.size(x), np.float32), max_points)
+    return EdgeField(xs, ys, dt, x0, y0)
 
 
 def homology(theta: float, r: float, K: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -83,8 +89,19 @@ def costs(field: EdgeField, Ws: np.ndarray, cap: float) -> np.ndarray:
 
 
 def _maps(lines: list[tuple[float, float]], K: np.ndarray | None, size: tuple[int, int]) -> np.ndarray:
-    return np.stack([homology(th, r, K, size) if K is not None else reflection(th, r, size)
-                     for th, r in lines])
+    """:func:`homology` (or :func:`reflection` with ``K=None``) of many lines at once, (m, 3, 3)."""
+    th = np.array([ln[0] for ln in lines], dtype=np.float64)
+    r = np.array([ln[1] for ln in lines], dtype=np.float64)
+    u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
+    c, s = np.cos(th), np.sin(th)
+    L = np.stack([c, s, -(u0 * c + v0 * s) - r], axis=1)  # (m, 3)
+    if K is None:
+        V = np.stack([c, s, np.zeros_like(c)], axis=1)
+        den = np.ones_like(c)
+    else:
+        V = L @ (K @ K.T).T
+        den = np.einsum("ij,ij->i", V, L)
+    return np.eye(3)[None] - 2.0 * V[:, :, None] * L[:, None, :] / den[:, None, None]
 
 
 def rank_lines(field: EdgeField, lines: list[tuple[float, float]], K: np.ndarray | None,

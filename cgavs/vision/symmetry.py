@@ -81,6 +81,7 @@ class SymmetryParams:
     coarse_candidates: int = 4
     coarse_keep_ratio: float = 0.3
     fine_window_deg: float = 2.0
+    fine_band: float = 12.0
     refine: str = "homology"
     rerank: str = "homology"
     rerank_cap: float = 5.0
@@ -189,16 +190,53 @@ def _pairs_in_rows(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_
     return i[ok], j[ok]
 
 
+def _pairs_in_band(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_q: int, dmax_q: int,
+                   n_rows: int, centre_q: np.ndarray, band_q: int) -> tuple[np.ndarray, np.ndarray]:
+    """Like :func:`_pairs_in_rows`, but only pairs with ``|a_i + a_j - centre_q[k]| <= band_q``
+    (midpoint within the band around the line of angle bin ``k``).
+
+    The partner of ``i`` must lie in its row with ``a_j`` in
+    ``[max(c - a_i - band, a_i + dmin), min(c - a_i + band, a_i + dmax)]``: one contiguous range
+    of the sorted keys, found with two ``searchsorted``; the cost is then about one partner per
+    pixel instead of every pair of a row (dense edge maps)."""
+    m = srt.size
+    if m < 2:
+        e = np.empty(0, np.int64)
+        return e, e
+    g = (srt >> shift_g).astype(np.int64)
+    av = ((srt >> b_psi) & mask_a).astype(np.int64)
+    c = centre_q[g // n_rows]
+    lo_a = np.maximum(c - av - band_q, av + dmin_q)
+    hi_a = np.minimum(c - av + band_q, av + dmax_q)
+    top = (1 << b_psi) - 1
+    key_lo = (g << shift_g) | (np.clip(lo_a, 0, mask_a) << b_psi)
+    key_hi = (g << shift_g) | (np.clip(hi_a, 0, mask_a) << b_psi) | top
+    lo = np.searchsorted(srt, key_lo.astype(srt.dtype), side="left")
+    hi = np.searchsorted(srt, key_hi.astype(srt.dtype), side="right")
+    cnt = np.where((lo_a <= hi_a) & (hi_a >= 0) & (lo_a <= mask_a), hi - lo, 0)
+    cnt = np.maximum(cnt, 0)
+    tot = int(cnt.sum())
+    nz = np.flatnonzero(cnt)
+    cn = cnt[nz]
+    i = np.repeat(nz, cn)
+    j = np.arange(tot) - np.repeat(np.cumsum(cn) - cn - lo[nz], cn)
+    return i, j
+
+
 def vote(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, thetas: np.ndarray, *,
          r_step: float, r_max: float, row_width: float, min_dist: float, max_dist: float,
          gradient_power: float = 0.0, min_edge_angle: float = 0.0, a_quant: int = 4,
-         return_pairs: bool = False
+         return_pairs: bool = False, band_point: tuple[float, float] | None = None,
+         band: float = 0.0
          ) -> tuple[np.ndarray, Pairs | None]:
     """Hough accumulator ``(len(thetas), r_bins(r_max, r_step))`` (float64) of mirror pairs.
 
     ``X, Y``: pixel positions relative to the image centre; ``psi``: gradient angles (needed
     when ``gradient_power > 0`` or ``min_edge_angle > 0``); ``thetas``: the angle bins (radians,
-    any values). A pixel takes part in bin ``theta_k`` only if its edge direction makes at least
+    any values). With ``band_point`` ``m``, only pairs whose midpoint is within ``band`` px of
+    the line through ``m`` at each angle (``r = m . n_k``) are formed and voted (see
+    :func:`_pairs_in_band`), which is what the fine pass around one candidate line needs.
+    A pixel takes part in bin ``theta_k`` only if its edge direction makes at least
     ``min_edge_angle`` degrees with the pair direction ``n_k``, i.e.
     ``|cos(psi - theta_k)| >= sin(min_edge_angle)``: pixels of an edge that runs along a row
     would pair with each other and smear the accumulator (and cost quadratic time). Positions
@@ -260,7 +298,13 @@ def vote(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, thetas: np.ndarra
             cs = np.abs(np.stack([c, s], 1) @ G)
             key = key[cs >= edge_cos]
         srt = np.sort(key.ravel())
-        i, j = _pairs_in_rows(srt, shift_g, b_psi, mask_a, dmin_q, dmax_q)
+        if band_point is None:
+            i, j = _pairs_in_rows(srt, shift_g, b_psi, mask_a, dmin_q, dmax_q)
+        else:
+            rk = band_point[0] * np.cos(th) + band_point[1] * np.sin(th)
+            centre_q = np.rint(2.0 * (rk + rho) * a_quant).astype(np.int64)
+            i, j = _pairs_in_band(srt, shift_g, b_psi, mask_a, dmin_q, dmax_q, n_rows, centre_q,
+                                  int(math.ceil(2.0 * band * a_quant)))
         if i.size == 0:
             continue
         g = srt[i] >> shift_g
@@ -429,7 +473,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
 
     ``verify`` (optional) maps candidate lines ``[(theta, r), ...]`` to costs (lower = more
     symmetric, e.g. :func:`cgavs.vision.refine.rank_lines`): then the coarse candidates are
-    compared by their best cost over a 5x5 neighbourhood (+- half a coarse angle bin, +- two
+    compared by their best cost over a 3x3 neighbourhood (+- half a coarse angle bin, +- two
     coarse r bins) instead of by their votes, and only the winner gets a fine pass."""
     p = params
     n_points = int(np.asarray(X).size)
@@ -441,6 +485,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     rho = float(np.hypot(Xs, Ys).max()) + 1.0
     step = math.radians(p.theta_step_deg)
     half_w = int(round(math.radians(p.fine_window_deg) / step))
+    band_point = None
     if prior_theta is not None and window_deg is not None:
         half_w = max(int(round(math.radians(window_deg) / step)), 1)
         centres = [prior_theta]
@@ -462,12 +507,17 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
         cands = [(cth[k] + dk * (math.pi / n_coarse), (j + dj - (nrc - 1) // 2) * p.coarse_r_step)
                  for k, j, v, dk, dj in pk if v >= p.coarse_keep_ratio * pk[0][2]]
         if verify is not None and len(cands) > 1:
-            offs = np.linspace(-1.0, 1.0, 5)
             grid = [(th + a * cstep / 2, r + b * 2 * p.coarse_r_step) for th, r in cands
-                    for a in offs for b in offs]
-            cost = np.asarray(verify(grid), dtype=np.float64).reshape(len(cands), 25).min(axis=1)
+                    for a in (-1, 0, 1) for b in (-1, 0, 1)]
+            cost = np.asarray(verify(grid), dtype=np.float64).reshape(len(cands), 9).min(axis=1)
             cands = [cands[int(np.argmin(cost))]]
         centres = [th for th, _ in cands]
+        if len(cands) == 1 and p.fine_band > 0:
+            th_c, r_c = cands[0]
+            n_c = np.array([math.cos(th_c), math.sin(th_c)])
+            c_e = np.array([float(np.mean(Xs)), float(np.mean(Ys))])
+            foot = c_e - (float(c_e @ n_c) - r_c) * n_c
+            band_point = (float(foot[0]), float(foot[1]))
     # fine grids: bins on the global grid theta = i * step around each centre, merged
     idx = np.unique(np.concatenate([np.arange(-half_w, half_w + 1) + int(round(cen / step))
                                     for cen in centres]))
@@ -475,7 +525,8 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     acc, pairs = vote(Xs, Ys, Ps, thetas, r_step=p.r_step, r_max=rho, row_width=p.row_width,
                       min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
                       gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg,
-                      return_pairs=p.refine in ("midpoints", "homology"))
+                      return_pairs=p.refine in ("midpoints", "homology"),
+                      band_point=band_point, band=p.fine_band)
     # windows of separate centres are separate accumulators: cut where the indices jump
     cuts = np.flatnonzero(np.diff(idx) > 1) + 1
     nr = acc.shape[1]
