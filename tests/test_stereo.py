@@ -256,6 +256,22 @@ def test_axis_against_euclidean_plane_normals():
     assert np.max(np.linalg.norm(np.cross(u, ref.axis), axis=1)) < 1e-9
 
 
+def test_frames_do_not_depend_on_their_batch():
+    """Bit-identical numbers whether a frame is triangulated alone, in a chunk or in a big
+    batch (estimate triangulates per chunk, triangulate a whole file: same bytes)."""
+    rig = make_rig()
+    rng = np.random.default_rng(12)
+    mass, d = random_scene(rng, 200)
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    ll = ll + rng.normal(0, 0.01, ll.shape)
+    big = triangulate(rig, ll, rl, lc, rc)
+    for n in (1, 3, 16, 150):
+        for i in range(0, 200, 37):
+            part = triangulate(rig, ll[i:i + n], rl[i:i + n], lc[i:i + n], rc[i:i + n])
+            for name in ("mass", "axis", "view", "plane_angle", "left_reproj", "right_reproj", "ray_gap"):
+                np.testing.assert_array_equal(getattr(part, name), getattr(big, name)[i:i + n])
+
+
 def test_single_frame_and_shapes():
     rig = make_rig()
     mass, d = np.array([[0.0, 0.0, 0.6]]), np.array([[0.0, 1.0, 0.0]])

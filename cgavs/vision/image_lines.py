@@ -16,6 +16,18 @@ from __future__ import annotations
 import numpy as np
 
 
+def rowmat(v: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``v @ M`` for row vectors ``v`` (..., 3) and a 3x3 ``M``, written out term by term.
+
+    Unlike ``@`` (BLAS kernels chosen by the batch size), every row gets the same rounding
+    whatever the batch, so a frame's numbers do not depend on the frames batched with it
+    (``estimate`` triangulates per chunk, ``triangulate`` a whole file: same bytes).
+    """
+    v = np.asarray(v, dtype=float)
+    M = np.asarray(M, dtype=float)
+    return v[..., 0:1] * M[0] + v[..., 1:2] * M[1] + v[..., 2:3] * M[2]
+
+
 def image_centre(image_size: tuple[int, int]) -> tuple[float, float]:
     """``(u0, v0) = ((w - 1)/2, (h - 1)/2)`` of an image of ``image_size = (w, h)``."""
     w, h = image_size
@@ -62,14 +74,14 @@ def normalised_line(theta: np.ndarray, r: np.ndarray, K: np.ndarray,
     Also the unit normal of the plane through the camera centre and the line, oriented so
     that its pixel-line normal ``(cos theta, sin theta)`` is kept.
     """
-    n = pixel_line(theta, r, image_size) @ np.asarray(K, dtype=float)  # l^T K = (K^T l)^T
+    n = rowmat(pixel_line(theta, r, image_size), K)  # l^T K = (K^T l)^T
     return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
 
 def line_from_normalised(n: np.ndarray, K: np.ndarray,
                          image_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """``(theta, r)`` of the image of the normalised-plane line ``n`` (..., 3): ``l = K^{-T} n``."""
-    l = np.asarray(n, dtype=float) @ np.linalg.inv(np.asarray(K, dtype=float))  # row form of K^{-T} n
+    l = rowmat(n, np.linalg.inv(np.asarray(K, dtype=float)))  # row form of K^{-T} n
     return line_from_pixel(l, image_size)
 
 

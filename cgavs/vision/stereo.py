@@ -55,7 +55,7 @@ oriented towards ``+x``, then ``+z``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -64,12 +64,15 @@ from cgavs.vision.image_lines import (
     line_angle_offset,
     line_from_normalised,
     normalised_line,
+    rowmat,
 )
 
 DEGENERATE = "degenerate_planes"
 INCONSISTENT = "inconsistent_planes"
 #: Default smallest angle between the two interpretation planes (radians): 0.5 degree.
 MIN_PLANE_ANGLE = float(np.deg2rad(0.5))
+#: Smallest batch handed to cgavs.cga (its straight-line kernels are exact per item from 128 up).
+_MIN_BATCH = 128
 #: Default largest ratio of the plane angle to the angle the baseline subtends at the object.
 MAX_PLANE_RATIO = 1.5
 
@@ -161,8 +164,8 @@ def viewing_rays(rig: StereoRig, left_c: np.ndarray, right_c: np.ndarray) -> tup
     """Origins and unit directions (left frame) of the rays through pixels ``left_c``, ``right_c`` (N, 2)."""
     n = left_c.shape[0]
     ones = np.ones((n, 1))
-    dl = np.concatenate([left_c, ones], axis=1) @ np.linalg.inv(rig.K_left).T
-    dr = np.concatenate([right_c, ones], axis=1) @ np.linalg.inv(rig.K_right).T @ rig.R  # R^T K^-1 p
+    dl = rowmat(np.concatenate([left_c, ones], axis=1), np.linalg.inv(rig.K_left).T)
+    dr = rowmat(np.concatenate([right_c, ones], axis=1), np.linalg.inv(rig.K_right).T @ rig.R)  # R^T K^-1 p
     return np.zeros((n, 3)), _unit(dl), np.broadcast_to(rig.right_centre, (n, 3)), _unit(dr)
 
 
@@ -201,6 +204,22 @@ def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, l
     for name, a in (("right_line", right_line), ("left_c", left_c), ("right_c", right_c)):
         if a.shape != (n, 2):
             raise ValueError(f"{name}: expected shape ({n}, 2), got {a.shape}")
+    if n < _MIN_BATCH:
+        # cgavs.cga takes other (BLAS-backed) code paths for small batches, whose rounding
+        # depends on the batch size; padding with copies of the first frame keeps every frame's
+        # numbers bit-identical whatever it is batched with (estimate per chunk = triangulate)
+        pad = np.zeros(_MIN_BATCH - n, dtype=int)
+        idx = np.concatenate([np.arange(n), pad])
+        full = _triangulate(rig, left_line[idx], right_line[idx], left_c[idx], right_c[idx],
+                            min_plane_angle, max_plane_ratio)
+        return StereoReferences(**{f.name: getattr(full, f.name)[:n] for f in fields(StereoReferences)})
+    return _triangulate(rig, left_line, right_line, left_c, right_c, min_plane_angle, max_plane_ratio)
+
+
+def _triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, left_c: np.ndarray,
+                 right_c: np.ndarray, min_plane_angle: float,
+                 max_plane_ratio: float | None) -> StereoReferences:
+    n = left_line.shape[0]
 
     # step 1: lines on the normalised image planes (unit normals of the interpretation planes
     # in each camera's own frame)
@@ -267,14 +286,14 @@ def transferred_line(rig: StereoRig, side: str, other_line: np.ndarray,
     other_line = np.atleast_2d(np.asarray(other_line, dtype=float))
     centre = np.atleast_2d(np.asarray(centre, dtype=float))
     if side == "left":
-        n_o = normalised_line(other_line[:, 0], other_line[:, 1], rig.K_right, rig.image_size) @ rig.R
+        n_o = rowmat(normalised_line(other_line[:, 0], other_line[:, 1], rig.K_right, rig.image_size), rig.R)
         K = rig.K_left
     elif side == "right":
-        n_o = normalised_line(other_line[:, 0], other_line[:, 1], rig.K_left, rig.image_size) @ rig.R.T
+        n_o = rowmat(normalised_line(other_line[:, 0], other_line[:, 1], rig.K_left, rig.image_size), rig.R.T)
         K = rig.K_right
     else:
         raise ValueError(f"side must be 'left' or 'right', got {side!r}")
     ones = np.ones((centre.shape[0], 1))
-    u = _unit(np.concatenate([centre, ones], axis=1) @ np.linalg.inv(K).T)
+    u = _unit(rowmat(np.concatenate([centre, ones], axis=1), np.linalg.inv(K).T))
     n = n_o - np.sum(n_o * u, axis=1, keepdims=True) * u
     return line_from_normalised(n, K, rig.image_size)
