@@ -37,7 +37,7 @@ class _SubTable(NamedTuple):
     signs: np.ndarray  # (pairs, len(out))
     ia0: np.ndarray  # non-zero blades of a
     ib0: np.ndarray  # non-zero blades of b
-    full: np.ndarray  # (len(ia0) * len(ib0), 32): outer(a[ia0], b[ib0]).ravel() @ full
+    full: np.ndarray  # (pairs, 32): (a[ia] * b[ib]) @ full, single-item path
 
 
 _CACHE: dict[tuple[str, bytes, bytes], _SubTable] = {}
@@ -67,8 +67,8 @@ def _subtable(kind: str, ma: np.ndarray, mb: np.ndarray) -> _SubTable:
     out = np.unique(k[pa, pb])
     signs = np.zeros((len(pa), len(out)))
     signs[np.arange(len(pa)), np.searchsorted(out, k[pa, pb])] = s[pa, pb]
-    full = np.zeros((len(ia0) * len(ib0), t.N_BLADES))
-    full[pa * len(ib0) + pb, k[pa, pb]] = s[pa, pb]
+    full = np.zeros((len(pa), t.N_BLADES))
+    full[np.arange(len(pa)), k[pa, pb]] = s[pa, pb]
     sub = _SubTable(ia0[pa], ib0[pb], out, signs, ia0, ib0, full)
     if len(_CACHE) >= _MAX_CACHE:
         _CACHE.clear()
@@ -118,9 +118,9 @@ def product(a: np.ndarray, b: np.ndarray, kind: str = "gp") -> np.ndarray:
     ``kind``: ``gp`` geometric, ``op`` outer, ``ip`` symmetric inner, ``lc``/``rc`` left/right
     contraction, ``sp`` scalar product.
     """
-    if a.ndim == 1 and b.ndim == 1:  # single items: one outer product and one matmul
+    if a.ndim == 1 and b.ndim == 1:  # single items: two gathers, one multiply, one matmul
         sub = _subtable(kind, a != 0, b != 0)
-        return np.outer(a[sub.ia0], b[sub.ib0]).ravel() @ sub.full
+        return (a[sub.ia] * b[sub.ib]) @ sub.full
     shape = np.broadcast_shapes(a.shape[:-1], b.shape[:-1])
     ma, mb = nonzero_blades(a), nonzero_blades(b)
     if int(np.prod(shape)) >= KERNEL_MIN_BATCH:
