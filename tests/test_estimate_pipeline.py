@@ -264,3 +264,15 @@ def test_redetection_recovers_a_wrong_line(tmp_path):
     for row, (_c, d) in zip(rows, truth, strict=True):
         axis = np.array([row["axis_dx"], row["axis_dy"], row["axis_dz"]])
         assert math.degrees(math.acos(min(1.0, abs(axis @ d)))) < 3.0
+
+
+def test_triangulate_reproduces_chunked_estimate_bytes(tmp_path, monkeypatch):
+    import cgavs.pipelines.estimate as est
+    from cgavs.pipelines.triangulate import run_triangulate
+
+    monkeypatch.setattr(est, "CHUNK", 4)
+    scenes, calib, _ = make_scenes(tmp_path, n=11, blank={(5, "left")})
+    a, b = tmp_path / "est.csv", tmp_path / "tri.csv"
+    run_estimate(scenes, calib, a, analyser=fake_analyser)
+    summary = run_triangulate(a, calib, b)
+    assert summary.rows == 11 and a.read_bytes() == b.read_bytes()
