@@ -96,3 +96,11 @@ def test_prior_window_and_nearest_component() -> None:
     windowed = load_estimate_config(None, {"tracking.theta_window_deg": 5.0})
     f = analyse_image(img, PINHOLE, windowed, Prior(theta=0.2 + math.radians(3), cx=c1[0], cy=c1[1]))
     assert f.ok and abs(angle_err(f.theta, 0.2)) < 0.3
+
+
+def test_nan_prior_is_ignored() -> None:
+    img = render("bottle", (320, 240), 0.4, seed=4)
+    windowed = load_estimate_config(None, {"tracking.theta_window_deg": 5.0})
+    base = analyse_image(img, PINHOLE, windowed)
+    f = analyse_image(img, PINHOLE, windowed, Prior(theta=float("nan"), cx=float("nan"), cy=float("nan")))
+    assert f.ok and (f.theta, f.r, f.cx) == (base.theta, base.r, base.cx)

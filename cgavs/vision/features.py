@@ -41,7 +41,7 @@ NAN = float("nan")
 class Prior:
     """What the previous frame knew: its line angle ``theta`` (radians, for the optional angle
     window ``tracking.theta_window_deg``) and its mass centre ``(cx, cy)`` (undistorted pixels,
-    to pick the component nearest to it). Any of them may be ``None``."""
+    to pick the component nearest to it). Any of them may be ``None`` or NaN (ignored)."""
 
     theta: float | None = None
     cx: float | None = None
@@ -80,6 +80,10 @@ class ImageFeatures:
         return self.status == "ok"
 
 
+def _finite(v: float | None) -> bool:
+    return v is not None and math.isfinite(v)
+
+
 def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateParams,
                   prior: Prior | None = None) -> ImageFeatures:
     """Symmetry line and mass centre of the object of ``params.segmentation``'s colour in one
@@ -90,8 +94,8 @@ def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateP
     seg = params.segmentation
     lut = get_lut(camera.K, camera.dist, (h, w))
     near = None
-    if prior is not None and prior.cx is not None and prior.cy is not None and seg.component == "nearest":
-        near = (prior.cx, prior.cy)
+    if (prior is not None and seg.component == "nearest" and _finite(prior.cx) and _finite(prior.cy)):
+        near = (float(prior.cx), float(prior.cy))
     comp = segment(image, seg.hsv_lower, seg.hsv_upper, seg.open_px, seg.close_px, seg.min_area_px,
                    near, lut, coarse_first=seg.coarse_first)
     if comp is None:
@@ -106,7 +110,8 @@ def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateP
     X = ux - np.float32((w - 1) / 2)
     Y = uy - np.float32((h - 1) / 2)
     window = params.tracking.theta_window_deg
-    prior_theta = prior.theta if prior is not None and window is not None else None
+    prior_theta = float(prior.theta) if prior is not None and window is not None and _finite(prior.theta) \
+        else None
     sp = params.symmetry
     Kh = np.asarray(camera.K, dtype=np.float64)
     field = edge_field(ux.astype(np.float64), uy.astype(np.float64)) \
