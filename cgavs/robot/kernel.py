@@ -38,9 +38,9 @@ The kernels are generated per model by :mod:`cgavs.robot._codegen` (zeros folded
 on floats (one configuration) or numpy rows (a batch). Two forms of the same chain:
 ``form="motor"`` multiplies the 8-coefficient motors and reads ``R``, ``t`` off every prefix
 (needed for eq. 20's lines); ``form="rt"`` (the default) holds each prefix motor as its action
-``(R, t)`` from the start, which needs about 40 % fewer operations for the Panda (106 against
-178 statements on the float path); the tests hold the two (and :mod:`cgavs.cga`'s motor
-products) equal to 1e-12.
+``(R, t)`` from the start, which needs about 40 % fewer operations for the Panda (115 against
+192 statements on the float path, 234 against 384 batched); the tests hold the two (and
+:mod:`cgavs.cga`'s motor products) equal to 1e-12.
 """
 
 from __future__ import annotations
