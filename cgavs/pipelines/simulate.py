@@ -471,7 +471,13 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
         if np.any(outside[b]):
             warnings.append("initial_q outside the joint limits at joint(s) "
                             + ", ".join(str(j + 1) for j in np.nonzero(outside[b])[0])
-                            + " (clamped)")
+                            + (" (clamped)" if limits.position else ""))
+        if ref_info.get("kind") == "file":
+            span = ref_info["stamp_end"] - ref_info["stamp_start"] - cfg.data["reference"][
+                "time_offset"]
+            if cfg.data["duration"] > span + 1e-9:
+                warnings.append(f"the run lasts {cfg.data['duration'] - span:.3g} s beyond the "
+                                "last reference sample (its value is held)")
         s = result.s[b]
         rows = list(ctrls[b].rows)
         s_ctrl = s.copy()
@@ -591,7 +597,12 @@ COMPARISON_COLUMNS = ("run", "law", "K", "epsilon", "pos_err_rms_after_m", "pos_
 
 def comparison_csv(runs: Sequence[RunOutput]) -> str:
     """One row per run: the sweep's comparison table."""
-    lines = [",".join(COMPARISON_COLUMNS)]
+    import csv
+    import io
+
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(COMPARISON_COLUMNS)
     for r in runs:
         rep, m = r.report, r.report["metrics"]
         vals = [r.cfg.label or "run", rep["law"], "/".join(f"{k:g}" for k in rep["K"]),
@@ -602,9 +613,9 @@ def comparison_csv(runs: Sequence[RunOutput]) -> str:
                 m["peak_joint_speed"]["max_rad_s"], m["limit_hits"]["velocity_total"],
                 m["limit_hits"]["position_total"], rep["stability"].get("satisfied"),
                 len(rep["warnings"])]
-        lines.append(",".join("" if v is None else (f"{v:.6g}" if isinstance(v, float)
-                                                     else str(v)) for v in vals))
-    return "\n".join(lines) + "\n"
+        writer.writerow(["" if v is None else (f"{v:.6g}" if isinstance(v, float) else str(v))
+                         for v in vals])
+    return buf.getvalue()
 
 
 def parse_sweeps(specs: Sequence[str]) -> list[tuple[str, list[Any]]]:
@@ -631,9 +642,12 @@ def parse_sweeps(specs: Sequence[str]) -> list[tuple[str, list[Any]]]:
 
 
 def _label(items: Sequence[tuple[str, Any]]) -> str:
-    text = "_".join(f"{k.split('.')[-1]}={json.dumps(v) if isinstance(v, list) else v}"
-                    for k, v in items)
-    return "".join(ch if ch.isalnum() or ch in "=._-" else "-" for ch in text)
+    """Folder name of one sweep combination: ``epsilon=10_K=3``, ``initial_q=0,0.5,1``."""
+    def text(v: Any) -> str:
+        return ",".join(map(text, v)) if isinstance(v, list) else str(v)
+
+    label = "_".join(f"{k.split('.')[-1]}={text(v)}" for k, v in items)
+    return "".join(ch if ch.isalnum() or ch in "=._-," else "-" for ch in label)
 
 
 @dataclass(frozen=True)
