@@ -245,3 +245,36 @@ def test_axis_yaml_round_trip_keeps_fk_and_limits():
     assert np.abs(forward(back, q).T - forward(m, q).T).max() < 1e-15
     assert np.array_equal(back.q_lower, m.q_lower) and np.array_equal(back.qd_max, m.qd_max)
     assert [j.type for j in back.joints] == [j.type for j in m.joints]
+
+
+def _craig(a, d, alpha, theta):
+    ca, sa, ct, st = np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta)
+    return np.array([[ct, -st, 0, a], [st * ca, ct * ca, -sa, -d * sa],
+                     [st * sa, ct * sa, ca, d * ca], [0, 0, 0, 1]])
+
+
+def test_modified_dh_with_prismatic_joint_and_offsets(tmp_path):
+    f = tmp_path / "mdh.yaml"
+    f.write_text("name: scara_like\nunits: {length: mm, angle: deg}\ndh:\n"
+                 "  convention: modified\n  joints:\n"
+                 "    - {a: 0, d: 300, alpha: 0, theta: 10}\n"
+                 "    - {a: 250, d: 0, alpha: 0, theta: -20}\n"
+                 "    - {type: prismatic, a: 200, d: 50, alpha: 180,"
+                 " limits: {lower: 0, upper: 150, velocity: 500}}\n"
+                 "    - {a: 0, d: 0, alpha: 30, theta: 5}\n"
+                 "  tool: {a: 10, d: 80, alpha: 0, theta: 45}\n"
+                 "  base: {translation: [100, 0, 0]}\n")
+    m = load_model(f)
+    assert [j.type for j in m.joints] == ["revolute", "revolute", "prismatic", "revolute"]
+    assert np.allclose(m.q_upper[2], 0.15) and np.allclose(m.qd_max[2], 0.5)
+    deg = np.pi / 180
+    rows = [(0, 0.3, 0, 10 * deg), (0.25, 0, 0, -20 * deg), (0.2, 0.05, 180 * deg, 0),
+            (0, 0, 30 * deg, 5 * deg)]
+    rng = np.random.default_rng(8)
+    for _ in range(10):
+        q = rng.uniform(-1, 1, 4) * [1, 1, 0.1, 1]
+        T = _h(t=(0.1, 0, 0))
+        for (a, d, al, th), qi, ty in zip(rows, q, [j.type for j in m.joints], strict=True):
+            T = T @ (_craig(a, d + qi, al, th) if ty == "prismatic" else _craig(a, d, al, th + qi))
+        T = T @ _craig(0.01, 0.08, 0, 45 * deg)
+        assert np.abs(forward(m, q).T - T).max() < 1e-12
