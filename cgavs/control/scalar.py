@@ -45,26 +45,31 @@ def generate_step_source(n: int, ctrl: ControllerParams, q_lower: np.ndarray,
     L: list[str] = []
     a = L.append
     a("def step(o, y, xr, xd, lam):")
-    po, do, jo = kin_offset, kin_offset + 3, kin_offset + 6
-    for j in range(n):
-        a(f"    q{j} = y[{j}]")
+    po, jo = kin_offset, kin_offset + 6
+    # unpack once into locals (a tuple subscript per use costs more than the arithmetic)
+    a("    " + ", ".join(f"q{j}" for j in range(n)) + (", = " if n == 1 else " = ")
+      + f"y[:{n}]")
+    a("    " + ", ".join(f"P{i}" for i in range(3)) + ", " + ", ".join(f"D{i}" for i in range(3))
+      + f" = o[{po}:{po + 6}]")
+    a("    " + ", ".join(f"J{i}_{j}" for i in range(6) for j in range(n))
+      + f" = o[{jo}:{jo + 6 * n}]")
+    a("    xr0, xr1, xr2, xr3, xr4, xr5 = xr")
     look_at = ctrl.task == "look_at"
     if ctrl.oriented or look_at:
         a("    sg = 1.0")
     else:
-        a(f"    sg = 1.0 if (o[{do}]*xr[3] + o[{do + 1}]*xr[4] + o[{do + 2}]*xr[5]) >= 0.0 "
-          "else -1.0")
+        a("    sg = 1.0 if (D0*xr3 + D1*xr4 + D2*xr5) >= 0.0 else -1.0")
     if look_at:  # viewing direction u = (m - p) / r from the end-effector point to m
         for i in range(3):
-            a(f"    w{i} = xr[{i}] - o[{po + i}]")
+            a(f"    w{i} = xr{i} - P{i}")
         a("    ir = 1.0/sqrt(w0*w0 + w1*w1 + w2*w2)")
         for i in range(3):
-            a(f"    r{i} = xr[{i}]")
+            a(f"    r{i} = xr{i}")
             a(f"    r{i + 3} = w{i}*ir")
     for i in range(6):
-        src = f"o[{po + i}]" if i < 3 else f"o[{do + i - 3}]"
+        src = f"P{i}" if i < 3 else f"D{i - 3}"
         if not look_at:
-            ref = f"xr[{i}]" if i < 3 else f"sg*xr[{i}]"
+            ref = f"xr{i}" if i < 3 else f"sg*xr{i}"
             a(f"    r{i} = {ref}")
         a(f"    s{i} = {src} - r{i}")
     for k, i in enumerate(rows):
@@ -82,13 +87,12 @@ def generate_step_source(n: int, ctrl: ControllerParams, q_lower: np.ndarray,
             a(f"    v{k} -= ir*(xd[{i - 3}] - r{i}*(r3*xd[0] + r4*xd[1] + r5*xd[2]))")
         elif ctrl.feedforward:
             a(f"    v{k} -= {'sg*' if i >= 3 else ''}xd[{i}]")
-    J = [[f"o[{jo + i * n + j}]" for j in range(n)] for i in rows]
+    J = [[f"J{i}_{j}" for j in range(n)] for i in rows]
     if look_at:  # J_d + (I - u u^T) J_p / r
         for j in range(n):
-            a(f"    t{j} = r3*o[{jo + j}] + r4*o[{jo + n + j}] + r5*o[{jo + 2 * n + j}]")
+            a(f"    t{j} = r3*J0_{j} + r4*J1_{j} + r5*J2_{j}")
             for i in range(3):
-                a(f"    L{i}_{j} = o[{jo + (3 + i) * n + j}] + ir*(o[{jo + i * n + j}] - "
-                  f"r{3 + i}*t{j})")
+                a(f"    L{i}_{j} = J{3 + i}_{j} + ir*(J{i}_{j} - r{3 + i}*t{j})")
         J = [[f"L{i}_{j}" for j in range(n)] for i in range(3)]
     use_null = ctrl.nullspace_gain != 0
     if use_null:
