@@ -20,8 +20,10 @@ number of samples at which that joint's velocity limit was binding (for ``scale`
 joint that set the scale) and at which its position limit zeroed a velocity or ``q``
 was clamped.
 
-Everything is batched over ``B`` simulations that share the robot, the grid and the law
-(``--sweep`` of gains, ``epsilon``, initial ``q``, disturbances), at about the cost of one.
+:func:`simulate` is batched over ``B`` simulations that share the robot, the grid and the
+law (``--sweep`` of gains, ``epsilon``, initial ``q``, disturbances): the numpy calls per step
+are the same for any ``B`` (8 runs cost about 2.4 single batched runs).
+:func:`simulate_scalar` is the single-run fast path (:mod:`cgavs.control.scalar`).
 """
 
 from __future__ import annotations
