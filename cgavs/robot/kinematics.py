@@ -1,7 +1,7 @@
 """Forward and differential kinematics of the end-effector pose ``[p, d]`` (eqs. 16-20).
 
 ``forward(model, q)`` and ``pose_jacobian(model, q)`` accept ``q`` of shape ``(n,)`` (one
-configuration: the lean path, generated code on Python floats, a few microseconds) or
+configuration: the lean path, generated code on Python floats, ~10-20 us here) or
 ``(..., n)`` (a batch: the same generated code on component-major numpy rows). See
 :mod:`cgavs.robot.kernel` for the motor algebra, the equations and the sign conventions.
 
