@@ -171,9 +171,13 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
         mask = clean_mask(hsv_mask(image, lower, upper), open_px, close_px)
         return select_component(mask, min_area, near, lut)
     h, w = image.shape[:2]
-    small = image[::2, ::2]
-    ms = clean_mask(hsv_mask(np.ascontiguousarray(small), lower, upper), max(open_px // 2, 0),
-                    max(close_px // 2, 0))
+    # every second pixel: image[::2, ::2] (nearest-neighbour halving is the same and faster for
+    # even sizes)
+    if h % 2 == 0 and w % 2 == 0:
+        small = cv2.resize(image, (w // 2, h // 2), interpolation=cv2.INTER_NEAREST)
+    else:
+        small = np.ascontiguousarray(image[::2, ::2])
+    ms = clean_mask(hsv_mask(small, lower, upper), max(open_px // 2, 0), max(close_px // 2, 0))
     got = _select_in(ms, min_area, near, lut, scale=2.0)
     if got is None:
         return None

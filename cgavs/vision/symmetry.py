@@ -440,6 +440,8 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
     a, b, w0 = pairs.a[sel], pairs.b[sel], pairs.w[sel]
     mx = a * c - b * s
     my = a * s + b * c
+    near = np.abs(mx * math.cos(theta) + my * math.sin(theta) - r) <= band
+    mx, my, w0 = mx[near], my[near], w0[near]
     n_used = 0
     for _ in range(iterations):
         nx, ny = math.cos(theta), math.sin(theta)
