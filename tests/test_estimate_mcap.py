@@ -95,9 +95,10 @@ def test_truncated_mcap_keeps_rows(scenes, tmp_path):
 def test_unknown_topic_is_fatal(scenes, tmp_path):
     _, _, calib, log = scenes
     res = CliRunner().invoke(cli, ["estimate", str(log), "--calib", str(calib), "--left-topic", "/nope",
-                                   "--right-topic", "/stereo/right/image", "-o", str(tmp_path / "x.csv")])
+                                   "--right-topic", "/stereo/right/image", "-o", str(tmp_path / "x.csv"),
+                                   "--overlay", str(tmp_path / "ov")])
     assert res.exit_code == 1 and "/nope" in res.output and "cgavs: error:" in res.output
-    assert not (tmp_path / "x.csv").exists()
+    assert list(tmp_path.iterdir()) == []  # no results, no overlay folder, no temporary left over
 
 
 def test_mcap_results_output(scenes, tmp_path):

@@ -452,8 +452,15 @@ def run_estimate(
     statuses: Counter[str] = Counter()
     truncated: SourceTruncated | None = None
     where = input if input is not None else left
-    with open_stereo_source(input, left=left, right=right, left_topic=left_topic, right_topic=right_topic,
-                            start=start, end=end, fps=fps, tolerance=tolerance) as source:
+    try:
+        source = open_stereo_source(input, left=left, right=right, left_topic=left_topic,
+                                    right_topic=right_topic, start=start, end=end, fps=fps,
+                                    tolerance=tolerance)
+    except BaseException:
+        if overlay_writer is not None:
+            overlay_writer.abort()
+        raise
+    with source:
         total = source.length_hint
         frames_iter: Iterable = iter(source)
         if progress is not None:
@@ -509,10 +516,8 @@ def run_estimate(
     summary = EstimateSummary(count, dict(statuses), description, stats, str(output),
                               truncated=str(truncated) if truncated is not None else None)
     if truncated is not None:
-        last = f", last stamp {truncated.stamp:.6f} s" if truncated.stamp is not None else ""
         raise EstimateTruncated(getattr(truncated, "path", where),
-                                f"{truncated.message}; kept the {count} rows before it{last} in {output}",
-                                summary)
+                                f"{truncated.message}; kept the {count} rows before it in {output}", summary)
     return summary
 
 
