@@ -7,6 +7,8 @@ closed-form derivatives of eq. (43).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -26,6 +28,8 @@ from cgavs.control import (
     stability_check,
     time_grid,
 )
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 RNG = np.random.default_rng(7)
 
@@ -80,7 +84,7 @@ def test_chain_matches_robot_package():
     from cgavs.robot import load_model, pose_jacobian
 
     for name in ("panda", "arm7", "ptu"):
-        model = load_model(f"configs/robots/{name}.yaml")
+        model = load_model(CONFIGS / "robots" / f"{name}.yaml")
         chain = Chain.from_model(model)
         q = RNG.uniform(-1, 1, size=(20, model.n))
         p, d, J = fk_jacobian(chain, q)

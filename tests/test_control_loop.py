@@ -10,6 +10,8 @@ controlled rows: position. Closed forms for a constant reference s(0) = s0:
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -24,6 +26,8 @@ from cgavs.control import (
     time_grid,
 )
 from cgavs.control.loop import simulate_scalar
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 
 def cartesian(qd_max=np.inf, q_upper=np.inf) -> Chain:
@@ -135,7 +139,7 @@ ARM_Q0 = np.array([1.0, -1.3, 1.0, 1.7, 0.8, 0.6, 0.0])
 def arm7():
     from cgavs.robot import load_model
 
-    model = load_model("configs/robots/arm7.yaml")
+    model = load_model(CONFIGS / "robots" / "arm7.yaml")
     return model, Chain.from_model(model)
 
 
@@ -177,7 +181,7 @@ def test_batch_equals_separate_runs():
 def test_unoriented_follows_the_nearer_sign():
     from cgavs.robot import load_model
 
-    model = load_model("configs/robots/ptu.yaml")
+    model = load_model(CONFIGS / "robots" / "ptu.yaml")
     chain = Chain.from_model(model)
     dref = np.array([-0.5, np.sqrt(0.75), 0.0])                 # 120 deg from the start
     ref = constant_reference(1.0, 2e-3, np.r_[0, 0, 0, dref])
@@ -209,7 +213,7 @@ def test_look_at_puts_the_object_on_the_optical_axis():
     p) must end passing through the reference point m: the line L_Vref of eq. (29)."""
     from cgavs.robot import load_model
 
-    model = load_model("configs/robots/ptu.yaml")
+    model = load_model(CONFIGS / "robots" / "ptu.yaml")
     chain = Chain.from_model(model)
     t = time_grid(1.5, 2e-3)
     m = np.stack([1.2 + 0 * t, 0.3 + 0.1 * np.sin(2 * t), 0.4 + 0 * t], -1)

@@ -9,13 +9,17 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from cgavs.control.metrics import errors
 from cgavs.pipelines.simulate import load_config, run_group
 
-PAPER = "configs/paper_section6.yaml"
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+
+PAPER = CONFIGS / "paper_section6.yaml"
 
 
 def run(overrides=(), label=""):
@@ -87,7 +91,7 @@ def test_panda_plus_y_leaves_the_limits_minus_y_fits():
     from cgavs.control import Chain, Reference, check_reachability, paper_reference, time_grid
     from cgavs.robot import load_model
 
-    chain = Chain.from_model(load_model("configs/robots/panda.yaml"))
+    chain = Chain.from_model(load_model(CONFIGS / "robots" / "panda.yaml"))
     ref = paper_reference(time_grid(3.2, 0.01))
     home = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
     plus = check_reachability(chain, ref, home, oriented=True, samples=33, iterations=150)
