@@ -128,11 +128,11 @@ def test_random_products_against_matrix_representation():
     assert np.allclose(got, want, atol=1e-10)
 
 
-kingdon = pytest.importorskip("kingdon")
-
-
 @pytest.fixture(scope="module")
 def kalg():
+    """kingdon as a second, test-only oracle (in the test extra); the matrix-representation
+    tests above do not depend on it."""
+    kingdon = pytest.importorskip("kingdon")
     return kingdon.Algebra(4, 1)
 
 
