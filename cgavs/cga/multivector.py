@@ -203,9 +203,11 @@ class Multivector:
         return Multivector(self.values * keep)
 
     def even(self) -> Multivector:
+        """Even part ``<A>_0 + <A>_2 + <A>_4``."""
         return self.grade(0, 2, 4)
 
     def odd(self) -> Multivector:
+        """Odd part ``<A>_1 + <A>_3 + <A>_5``."""
         return self.grade(1, 3, 5)
 
     def grades(self, tol: float = 0.0) -> tuple[int, ...]:
@@ -266,6 +268,7 @@ class Multivector:
 
     # ------------------------------------------------------------------ misc
     def allclose(self, other: Any, rtol: float = 1e-9, atol: float = 1e-9) -> bool:
+        """``np.allclose`` of the coefficients (batch shapes broadcast)."""
         return bool(np.allclose(self.values, _coerce(other).values, rtol=rtol, atol=atol))
 
     def __repr__(self) -> str:
