@@ -38,7 +38,7 @@ symmetry:
   coarse_candidates: 4            # coarse peaks refined by a fine pass
   coarse_keep_ratio: 0.3          # a further coarse peak is a candidate only with this fraction of the best votes
   fine_window_deg: 2.0            # half width of each fine pass around a coarse peak (degrees)
-  fine_band: 12.0                 # fine pass: only pairs with midpoints this close to the coarse line (px, 0: all)
+  fine_band: 8.0                  # fine pass: only pairs with midpoints this close to the coarse line (px, 0: all)
   refine: homology                # none | midpoints (line through the winning pairs' midpoints) | homology (then minimise the perspective mirror distance, see cgavs/vision/refine.py)
   rerank: homology                # none | reflection | homology: pick the candidate line whose mirror map (plain or perspective) best maps the edges onto themselves
   rerank_cap: 5.0                 # distance cap of the mirror-map cost (pixels)

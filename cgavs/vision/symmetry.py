@@ -81,7 +81,7 @@ class SymmetryParams:
     coarse_candidates: int = 4
     coarse_keep_ratio: float = 0.3
     fine_window_deg: float = 2.0
-    fine_band: float = 12.0
+    fine_band: float = 8.0
     refine: str = "homology"
     rerank: str = "homology"
     rerank_cap: float = 5.0
@@ -476,7 +476,8 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     ``verify`` (optional) maps candidate lines ``[(theta, r), ...]`` to costs (lower = more
     symmetric, e.g. :func:`cgavs.vision.refine.rank_lines`): then the coarse candidates are
     compared by their best cost over a 3x3 neighbourhood (+- half a coarse angle bin, +- two
-    coarse r bins) instead of by their votes, and only the winner gets a fine pass."""
+    coarse r bins) instead of by their votes, and only the best line of those neighbourhoods gets
+    a fine pass."""
     p = params
     n_points = int(np.asarray(X).size)
     Xs, Ys, Ps, sub = subsample(np.asarray(X), np.asarray(Y), np.asarray(psi) if psi is not None
@@ -511,8 +512,8 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
         if verify is not None and len(cands) > 1:
             grid = [(th + a * cstep / 2, r + b * 2 * p.coarse_r_step) for th, r in cands
                     for a in (-1, 0, 1) for b in (-1, 0, 1)]
-            cost = np.asarray(verify(grid), dtype=np.float64).reshape(len(cands), 9).min(axis=1)
-            cands = [cands[int(np.argmin(cost))]]
+            cost = np.asarray(verify(grid), dtype=np.float64)
+            cands = [grid[int(np.argmin(cost))]]  # the best neighbour of the best candidate
         centres = [th for th, _ in cands]
         if len(cands) == 1 and p.fine_band > 0:
             th_c, r_c = cands[0]
