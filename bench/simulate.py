@@ -171,6 +171,12 @@ def main() -> None:
     except ImportError:
         print("  (roboticstoolbox not available)")
 
+    Q = np.random.default_rng(1).uniform(-1, 1, (10_000, n))
+    ev = ChainEvaluator(chain, Q.shape[0])
+    t, _ = best(lambda: ev(Q), r)
+    print(f"  control's batched FK + pose Jacobian (ChainEvaluator): {Q.shape[0] / t / 1e6:.2f} M "
+          "configurations/s over 10,000 (bench/kinematics.py times cgavs.robot's kernels)")
+
     base = rows.get(next((k for k in rows if "pinv" in k), ""), None)
     print(f"{'loop':58s} {'wall (s)':>9s} {'us/step':>8s} {'vs pin+pinv':>11s}")
     for k, t in rows.items():
