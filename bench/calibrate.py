@@ -60,8 +60,9 @@ def best(fn, repeat: int) -> tuple[float, object]:
 
 def bench_set(name: str, frames: list, spec: BoardSpec, repeat: int) -> tuple:
     n = len(frames)
-    t1, (dets, size, _) = best(lambda: detect_pairs(frames, spec, jobs=1), repeat)
-    t2, (dets2, _, _) = best(lambda: detect_pairs(frames, spec, jobs=2), repeat)
+    t1, found = best(lambda: detect_pairs(frames, spec, jobs=1), repeat)
+    t2, found2 = best(lambda: detect_pairs(frames, spec, jobs=2), repeat)
+    dets, size, dets2 = found.pairs, found.image_size, found2.pairs
     assert all(np.array_equal(a.left.corners, b.left.corners) for a, b in zip(dets, dets2,
                                                                              strict=True))
     sb = BoardSpec(spec.kind, spec.cols, spec.rows, spec.square, detector="sb")

@@ -175,3 +175,27 @@ def test_usage_and_missing_input(tmp_path) -> None:
     empty.mkdir()
     _assert_one_line_error(_run([str(empty), *QBOARD], out), out)
     shutil.rmtree(empty)
+
+
+def test_truncated_mcap_calibrates_from_the_frames_before_the_cut(tmp_path, pairs) -> None:
+    from cgavs.io.mcap_write import open_image_mcap
+
+    log = tmp_path / "pairs.mcap"
+    with open_image_mcap(log) as w:
+        for k, (left, right) in enumerate(pairs):
+            stamp = 1_700_000_000_000_000_000 + k * 100_000_000
+            w.write_raw("/cam/left", stamp, left)
+            w.write_raw("/cam/right", stamp, right)
+    data = log.read_bytes()
+    log.write_bytes(data[: int(len(data) * 0.85)])       # the last pair(s) and the index lost
+    out = tmp_path / "calib.yaml"
+    result = _run([str(log), *QBOARD], out)
+    assert result.exit_code == 0, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cgavs: warning: ") and "truncated" in lines[0]
+    calib = read_calibration(out)
+    assert 5 <= calib.extra["views"]["used"] < len(pairs)
+    assert "truncated" in calib.extra["warnings"][0]
+    # cut so early that too few pairs remain: an error, and the old file stays
+    log.write_bytes(data[: int(len(data) * 0.3)])
+    _assert_one_line_error(_run([str(log), *QBOARD], out), out, "need at least 5", "truncated")

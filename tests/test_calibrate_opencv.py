@@ -30,8 +30,8 @@ SPEC = BoardSpec("chessboard", 9, 6, 1.0)
 @pytest.fixture(scope="module")
 def detections():
     with open_stereo_source(DATA) as source:
-        dets, size, _ = detect_pairs(source, SPEC, jobs=2, expected=len(source))
-    return dets, size
+        found = detect_pairs(source, SPEC, jobs=2, expected=len(source))
+    return found.pairs, found.image_size
 
 
 def _plain_opencv(dets, size):
@@ -52,7 +52,7 @@ def test_all_pairs_detected_in_two_processes(detections) -> None:
     # the same corners in one process
     with open_stereo_source(DATA) as source:
         frames = list(islice(source, 3))
-    serial, _, _ = detect_pairs(frames, SPEC, jobs=1)
+    serial = detect_pairs(frames, SPEC, jobs=1).pairs
     for a, b in zip(serial, dets[:3], strict=False):
         np.testing.assert_array_equal(a.left.corners, b.left.corners)
         np.testing.assert_array_equal(a.right.corners, b.right.corners)

@@ -54,8 +54,8 @@ def _frames(tex, outline, n: int, seed: int) -> list[Frame]:
 def chess() -> tuple[BoardSpec, list[PairDetection], tuple[int, int]]:
     spec = BoardSpec("chessboard", 9, 6, 0.025)
     frames = _frames(chessboard_texture(9, 6, 0.025), chessboard_outline(9, 6, 0.025), 12, 7)
-    dets, size, _ = detect_pairs(frames, spec, jobs=1)
-    return spec, dets, size
+    found = detect_pairs(frames, spec, jobs=1)
+    return spec, list(found.pairs), found.image_size
 
 
 def _rotation_error_deg(R: np.ndarray, R_true: np.ndarray) -> float:
@@ -131,7 +131,8 @@ def test_charuco_partial_views_recover_the_rig() -> None:
     # an outline smaller than the board: views may cut off the board's edges
     outline = np.array([[0.07, 0.06, 0], [0.21, 0.06, 0], [0.21, 0.14, 0], [0.07, 0.14, 0]])
     frames = _frames(tex, outline, 10, 11)
-    dets, size, _ = detect_pairs(frames, spec, jobs=1)
+    found = detect_pairs(frames, spec, jobs=1)
+    dets, size = found.pairs, found.image_size
     full = spec.n_corners
     used = [p for p in dets if not p.skip]
     assert len(used) >= 8

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,6 +29,7 @@ import numpy as np
 
 from cgavs.errors import InputError
 from cgavs.io.calibration import CameraIntrinsics, StereoCalibration
+from cgavs.io.source_types import SourceTruncated
 from cgavs.pipelines.calibrate_solve import Solution, View, solve
 from cgavs.vision.board import BoardDetection, BoardSpec, align_pair, detect_board, to_grey
 
@@ -64,6 +65,18 @@ class PairDetection:
 
 
 @dataclass(frozen=True)
+class DetectionSet:
+    """:func:`detect_pairs` result: one :class:`PairDetection` per frame, the common image
+    size (``None`` if no image was readable), one pair's grey images (for the report), and
+    why reading stopped early (a truncated log), if it did."""
+
+    pairs: tuple[PairDetection, ...]
+    image_size: tuple[int, int] | None
+    sample: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    stopped: str | None = None
+
+
+@dataclass(frozen=True)
 class CalibrationRun:
     """What a calibration produced: the calibration, the detections and the solution.
 
@@ -81,7 +94,7 @@ class CalibrationRun:
 
     @property
     def warnings(self) -> tuple[str, ...]:
-        return self.solution.warnings
+        return tuple(self.calibration.extra["warnings"])
 
     def summary(self) -> str:
         """The one summary line of ``cgavs calibrate``."""
@@ -139,44 +152,72 @@ def _parallel_map(fn: Callable, jobs_iter: Iterable, jobs: int, chunk: int,
         yield from map(fn, it)
         return
     import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
 
     # Not "fork": a child forked after OpenCV has started its thread pool can deadlock.
     # A fork server starts clean, imports OpenCV once and forks the workers from there.
+    # Workers that cannot start (e.g. a __main__ read from stdin cannot be re-imported)
+    # break the pool; detection then goes on in this process rather than hang or fail.
     methods = mp.get_all_start_methods()
     ctx = mp.get_context("forkserver" if "forkserver" in methods else "spawn")
     if "forkserver" in methods:
         ctx.set_forkserver_preload(["cgavs.vision.board"])
-    with ctx.Pool(jobs, initializer=_init_worker) as pool:
-        batch: list = []
-        for item in it:
-            batch.append(item)
-            if len(batch) >= chunk:
-                yield from pool.map(fn, batch)
-                batch = []
-        if batch:
-            yield from pool.map(fn, batch)
+    pool: ProcessPoolExecutor | None = ProcessPoolExecutor(jobs, mp_context=ctx,
+                                                           initializer=_init_worker)
+    try:
+        for batch in _batches(it, chunk):
+            out = None
+            if pool is not None:
+                try:
+                    out = list(pool.map(fn, batch))
+                except BrokenProcessPool:
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    pool = None
+            yield from out if out is not None else map(fn, batch)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _batches(items: Iterator, n: int) -> Iterator[list]:
+    """Lists of ``n`` consecutive items (the last one shorter)."""
+    batch: list = []
+    for item in items:
+        batch.append(item)
+        if len(batch) >= n:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
 
 
 def detect_pairs(frames: Iterable[Any], spec: BoardSpec, *, jobs: int = 1,
                  expected: int | None = None, on_pair: Callable[[], None] | None = None
-                 ) -> tuple[list[PairDetection], tuple[int, int] | None, tuple | None]:
+                 ) -> DetectionSet:
     """Detect the board in every :class:`StereoFrame` of ``frames``.
 
     ``jobs``: worker processes (0 = automatic, see :func:`_parallel_map`); ``expected``:
-    the number of frames if known.
-
-    Returns the detections (one per frame, in order), the common image size and one
-    pair's grey images (for the report). Raises :class:`InputError` when image sizes differ.
+    the number of frames if known. A source that stops early (:class:`SourceTruncated`, a
+    truncated log) ends the pass; the frames before it count and ``stopped`` says why.
+    Raises :class:`InputError` when image sizes differ.
     """
     size: tuple[int, int] | None = None
     first: str = ""
-    results: list[PairDetection] = []
     bad: dict[int, tuple[str, str]] = {}
     sample: list = []
 
+    stopped: list[str] = []
+
+    def frames_until_stop() -> Iterator[Any]:
+        try:
+            yield from frames
+        except SourceTruncated as exc:
+            stopped.append(exc.message)
+
     def jobs_of() -> Iterator[tuple]:
         nonlocal size, first
-        for frame in frames:
+        for frame in frames_until_stop():
             name = pair_name(frame.left_name, frame.right_name)
             if not frame.ok:
                 bad[frame.index] = (name, _read_problem(frame))
@@ -208,8 +249,9 @@ def detect_pairs(frames: Iterable[Any], spec: BoardSpec, *, jobs: int = 1,
         detected[index] = PairDetection(index, name, None, None, reason)
         if on_pair is not None:
             on_pair()
-    results = [detected[i] for i in sorted(detected)]
-    return results, size, (sample[0] if sample else None)
+    results = tuple(detected[i] for i in sorted(detected))
+    return DetectionSet(results, size, sample[0] if sample else None,
+                        stopped[0] if stopped else None)
 
 
 def _read_problem(frame: Any) -> str:
@@ -258,7 +300,8 @@ def motor_coefficients(R: np.ndarray, T: np.ndarray) -> dict[str, Any]:
 
 def build_calibration(solution: Solution, size: tuple[int, int], spec: BoardSpec,
                       options: CalibrateOptions, detections: list[PairDetection],
-                      skipped: list[tuple[str, str]]) -> StereoCalibration:
+                      skipped: list[tuple[str, str]], notes: tuple[str, ...] = ()
+                      ) -> StereoCalibration:
     """The :class:`StereoCalibration` with the report in ``extra`` (ARCHITECTURE.md)."""
     s = solution.stereo
     R, T = s.R, s.T
@@ -281,7 +324,7 @@ def build_calibration(solution: Solution, size: tuple[int, int], spec: BoardSpec
             "skipped": [{"pair": n, "reason": r} for n, r in skipped],
             "total": len(detections),
         },
-        "warnings": list(solution.warnings),
+        "warnings": [*notes, *solution.warnings],
     }
     return StereoCalibration(
         image_size=size,
@@ -290,10 +333,14 @@ def build_calibration(solution: Solution, size: tuple[int, int], spec: BoardSpec
         R=R, T=T, extra=extra)
 
 
-def calibrate_detections(detections: list[PairDetection], size: tuple[int, int] | None,
-                         spec: BoardSpec, options: CalibrateOptions, where: str | None = None
+def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, int] | None,
+                         spec: BoardSpec, options: CalibrateOptions, where: str | None = None,
+                         stopped: str | None = None
                          ) -> tuple[StereoCalibration, Solution, list[tuple[str, str]]]:
-    """Solve from detections; errors for no board at all or too few usable pairs."""
+    """Solve from detections; errors for no board at all or too few usable pairs.
+
+    ``stopped``: why reading ended early (a truncated log), reported in the error or kept
+    as a warning in the file."""
     if not detections:
         raise InputError(where, "no image pairs found")
     if size is None:
@@ -306,15 +353,21 @@ def calibrate_detections(detections: list[PairDetection], size: tuple[int, int] 
         raise InputError(where, f"no {what} found in any of the {len(detections)} pairs "
                          "(check --board, --cols/--rows)")
     if len(usable) < options.min_pairs:
-        reasons = "; ".join(f"{n}: {r}" for n, r in skipped[:3])
-        more = f" (+{len(skipped) - 3} more)" if len(skipped) > 3 else ""
-        raise InputError(where, f"only {len(usable)} usable pairs of {len(detections)}, need at "
-                         f"least {options.min_pairs}; skipped {reasons}{more}")
+        msg = (f"only {len(usable)} usable pairs of {len(detections)}, need at least "
+               f"{options.min_pairs}")
+        if skipped:
+            more = f" (+{len(skipped) - 3} more)" if len(skipped) > 3 else ""
+            msg += "; skipped " + "; ".join(f"{n}: {r}" for n, r in skipped[:3]) + more
+        if stopped:
+            msg += f"; {stopped}"
+        raise InputError(where, msg)
     views = [make_view(p, spec) for p in usable]
     solution = solve(views, size, dist_model=options.dist_model, min_pairs=options.min_pairs,
                      factor=options.outlier_factor, joint=options.joint,
                      max_rms=options.max_rms, where=where)
-    calib = build_calibration(solution, size, spec, options, detections, skipped)
+    notes = (f"{stopped}; calibrated from the {len(detections)} pairs before it",
+             ) if stopped else ()
+    calib = build_calibration(solution, size, spec, options, detections, skipped, notes)
     return calib, solution, skipped
 
 
@@ -341,11 +394,12 @@ def calibrate(inputs: tuple[str, ...] | list[str], spec: BoardSpec, options: Cal
         frames: Iterable = source
         if progress is not None:
             frames = progress(source, source.length_hint)
-        detections, size, sample = detect_pairs(frames, spec, jobs=max(0, options.jobs),
-                                                expected=source.length_hint)
-    calib, solution, skipped = calibrate_detections(detections, size, spec, options, where)
-    return CalibrationRun(calib, solution, tuple(detections), tuple(skipped), size, where,
-                          sample)
+        found = detect_pairs(frames, spec, jobs=max(0, options.jobs),
+                             expected=source.length_hint)
+    calib, solution, skipped = calibrate_detections(found.pairs, found.image_size, spec, options,
+                                                    where, found.stopped)
+    return CalibrationRun(calib, solution, found.pairs, tuple(skipped), found.image_size, where,
+                          found.sample)
 
 
 def default_jobs() -> int:
