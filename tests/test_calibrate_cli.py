@@ -162,7 +162,10 @@ def test_board_config_file(tmp_path, pairs) -> None:
                            "board.yaml: sqare: unknown key")
     cfg.write_text("type: charuco\ncols: 7\nrows: 5\nsquare: 0.04\n")
     _assert_one_line_error(_run([str(data), "--board-config", str(cfg), "--quiet"], out), out,
-                           "marker")
+                           "board.yaml: marker: a ChArUco board needs a marker size")
+    cfg.write_text("type: checkers\ncols: 7\nrows: 5\nsquare: 0.04\n")
+    _assert_one_line_error(_run([str(data), "--board-config", str(cfg), "--quiet"], out), out,
+                           "board.yaml: board: unknown board type 'checkers'")
 
 
 def test_usage_and_missing_input(tmp_path) -> None:

@@ -107,7 +107,12 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
     spec_args = {"kind": board.pop("type", "chessboard"), **board}
     if "detector" not in spec_args:
         spec_args["detector"] = "classic"
-    spec = BoardSpec(**spec_args)
+    try:
+        spec = BoardSpec(**spec_args)
+    except ConfigError as exc:
+        if board_config:  # name the file the bad value came from
+            raise InputError(board_config, exc.message) from None
+        raise
     if jobs < 0:
         raise InputError(None, f"--jobs must be 0 (automatic) or more, got {jobs}")
     if not outlier_factor > 1:
