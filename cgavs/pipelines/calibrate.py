@@ -193,8 +193,7 @@ def _batches(items: Iterator, n: int) -> Iterator[list]:
 
 
 def detect_pairs(frames: Iterable[Any], spec: BoardSpec, *, jobs: int = 1,
-                 expected: int | None = None, on_pair: Callable[[], None] | None = None
-                 ) -> DetectionSet:
+                 expected: int | None = None) -> DetectionSet:
     """Detect the board in every :class:`StereoFrame` of ``frames``.
 
     ``jobs``: worker processes (0 = automatic, see :func:`_parallel_map`); ``expected``:
@@ -206,8 +205,8 @@ def detect_pairs(frames: Iterable[Any], spec: BoardSpec, *, jobs: int = 1,
     first: str = ""
     bad: dict[int, tuple[str, str]] = {}
     sample: list = []
-
     stopped: list[str] = []
+    order: list[tuple[int, str]] = []
 
     def frames_until_stop() -> Iterator[Any]:
         try:
@@ -236,19 +235,14 @@ def detect_pairs(frames: Iterable[Any], spec: BoardSpec, *, jobs: int = 1,
             order.append((frame.index, name))
             yield left, right, spec
 
-    order: list[tuple[int, str]] = []
     outputs = _parallel_map(_detect_pair, jobs_of(), jobs, chunk=4 * max(jobs, 2),
                             expected=expected)
     detected: dict[int, PairDetection] = {}
     for k, (a, b, flipped) in enumerate(outputs):
         index, name = order[k]
         detected[index] = PairDetection(index, name, a, b, _skip_reason(a, b, spec), flipped)
-        if on_pair is not None:
-            on_pair()
     for index, (name, reason) in bad.items():
         detected[index] = PairDetection(index, name, None, None, reason)
-        if on_pair is not None:
-            on_pair()
     results = tuple(detected[i] for i in sorted(detected))
     return DetectionSet(results, size, sample[0] if sample else None,
                         stopped[0] if stopped else None)
