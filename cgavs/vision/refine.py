@@ -112,7 +112,7 @@ def rank_lines(field: EdgeField, lines: list[tuple[float, float]], K: np.ndarray
 
 def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
                 size: tuple[int, int], cap: float, step_theta: float = math.radians(0.3),
-                step_r: float = 0.75, rounds: int = 4) -> tuple[float, float, float]:
+                step_r: float = 0.75, rounds: int = 6) -> tuple[float, float, float]:
     """Minimise the cost near ``(theta, r)``: 3x3 pattern search (move to the best neighbour, or
     halve the steps when the centre is best), then a separable parabola through the last 3x3
     whose centre was best. Returns ``(theta, r, cost)``."""

@@ -77,7 +77,7 @@ class SymmetryParams:
     coarse_theta_step_deg: float = 3.0
     coarse_row_width: float = 4.0
     coarse_r_step: float = 2.0
-    coarse_max_points: int = 400
+    coarse_max_points: int = 1000
     coarse_candidates: int = 4
     coarse_keep_ratio: float = 0.3
     fine_window_deg: float = 2.0
