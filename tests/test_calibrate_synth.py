@@ -18,6 +18,7 @@ from test_calibrate_render import (
     default_rig,
     random_poses,
     render,
+    truth_corners,
 )
 
 from cgavs.errors import InputError
@@ -187,3 +188,24 @@ def test_views_from_cgavs_synth_calibration_recover_their_truth(tmp_path) -> Non
     skipped = {s["pair"].split("|")[0] for s in calib.extra["views"]["skipped"]}
     assert skipped <= partial
     assert calib.extra["views"]["used"] >= 5
+
+
+@pytest.mark.parametrize(("cols", "rows"), [(9, 6), (7, 7)])
+def test_align_pair_undoes_every_re_reading_of_the_grid(cols: int, rows: int) -> None:
+    """The right view read from another corner (turned or mirrored id grid; quarter turns
+    only for a square board) is put back in the left view's order."""
+    from cgavs.vision.board import _grid_orders, align_pair
+
+    spec = BoardSpec("chessboard", cols, rows, 0.025)
+    (R_b, t_b), = random_poses(RIG, chessboard_outline(cols, rows, 0.025), 1, seed=9)
+    obj = spec.object_points()
+    left = BoardDetection(truth_corners(RIG, "left", obj, R_b, t_b), np.arange(obj.shape[0]),
+                          "classic", RIG.size)
+    right_true = truth_corners(RIG, "right", obj, R_b, t_b)
+    orders = _grid_orders(cols, rows)
+    assert len(orders) == (8 if cols == rows else 4)
+    for k, order in enumerate(orders):
+        right = BoardDetection(right_true[order], left.ids, "classic", RIG.size)
+        fixed, changed = align_pair(left, right, spec)
+        np.testing.assert_array_equal(fixed.corners, right_true)
+        assert changed == (k != 0)

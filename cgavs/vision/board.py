@@ -20,9 +20,10 @@ Detection (:func:`detect_board`) never raises for an image without a board; it r
 - ChArUco: ``cv2.aruco.CharucoDetector`` (markers, then corner interpolation and sub-pixel
   refinement inside OpenCV); at least ``min_corners`` corners that are not all on one line.
 
-A chessboard whose inner corners are ``odd x even`` is not symmetric under a half turn for
-a human, but OpenCV's two detectors may still start from opposite ends in two images of the
-same board; :func:`align_pair` reverses one view when the two disagree.
+OpenCV's two chessboard detectors may start a board from different corners in two images
+of the same board (seen on the OpenCV set: SB and classic disagree on pairs 01 and 05), so
+:func:`align_pair` re-reads the right view's grid to agree with the left one's, including
+the quarter turns of a square grid.
 """
 
 from __future__ import annotations
@@ -261,22 +262,39 @@ def detect_board(image: np.ndarray, spec: BoardSpec) -> BoardDetection:
     return _charuco(grey, spec)
 
 
+def _grid_orders(cols: int, rows: int) -> list[np.ndarray]:
+    """Index arrays that re-read a ``rows x cols`` corner grid from each possible start and
+    direction (identity first): turns and mirror images of the grid that keep its shape
+    (four; eight for a square grid)."""
+    grid = np.arange(cols * rows).reshape(rows, cols)
+    turns = (0, 1, 2, 3) if cols == rows else (0, 2)
+    return [np.rot90(g, k).ravel() for g in (grid, grid[:, ::-1]) for k in turns]
+
+
 def align_pair(left: BoardDetection, right: BoardDetection, spec: BoardSpec
                ) -> tuple[BoardDetection, bool]:
     """Make the right view's chessboard corner order agree with the left one's.
 
-    Two detections of one full chessboard either agree or run in opposite directions (a
-    half turn of the id grid). The vector from the first to the last corner points the
-    same way in two cameras that look at the board from similar directions; when the two
-    vectors disagree (negative dot product) the right view is reversed. ChArUco ids are
-    unique, so nothing changes. Returns the (possibly reversed) right view and whether it was.
+    Two detections of one full chessboard agree or differ by a turn or a mirror image of the
+    id grid (quarter turns only for a square grid). Of the possible re-readings of the right
+    view, the one whose first-row and first-to-last-corner directions best match the left
+    view's (sum of cosines) is kept: two cameras of a rig see the board from similar
+    directions. ChArUco ids are unique, so nothing changes. Returns the (possibly re-ordered)
+    right view and whether it was re-ordered.
     """
     if spec.kind != "chessboard" or not (left.found and right.found):
         return right, False
-    a = left.corners[-1] - left.corners[0]
-    b = right.corners[-1] - right.corners[0]
-    if float(a @ b) >= 0:
+
+    def directions(c: np.ndarray) -> np.ndarray:
+        v = np.stack([c[-1] - c[0], c[spec.cols - 1] - c[0]])
+        return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+
+    ref = directions(left.corners)
+    orders = _grid_orders(spec.cols, spec.rows)
+    scores = [float(np.sum(ref * directions(right.corners[o]))) for o in orders]
+    best = int(np.argmax(scores))
+    if best == 0:
         return right, False
-    flipped = BoardDetection(right.corners[::-1].copy(), right.ids, right.method,
-                             right.image_size, right.reason)
-    return flipped, True
+    turned = BoardDetection(right.corners[orders[best]].copy(), right.ids, right.method,
+                            right.image_size, right.reason)
+    return turned, True
