@@ -32,14 +32,15 @@ from cgavs.vision.symmetry import subsample
 
 @dataclass(frozen=True)
 class EdgeField:
-    """Edge pixels ``(x, y)`` (absolute undistorted pixels) and the distance transform of their
-    rasterisation over the box ``(x0, y0)`` + ``dt.shape``."""
+    """Edge pixels ``(x, y)`` (absolute undistorted pixels, the mapped subset) and the distance
+    transform of the rasterisation of all of them over the box ``(x0, y0)`` + ``dt.shape``."""
 
     x: np.ndarray
     y: np.ndarray
     dt: np.ndarray
     x0: int
     y0: int
+    homogeneous: np.ndarray  # (3, n): the mapped pixels as columns (x, y, 1)
 
 
 def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 800) -> EdgeField:
@@ -55,7 +56,7 @@ def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 
     dt = cv2.distanceTransform(img, cv2.DIST_L2, cv2.DIST_MASK_5)
     xs, ys, _, _ = subsample(np.asarray(x, np.float64), np.asarray(y, np.float64),
                              np.zeros(np.size(x), np.float32), max_points)
-    return EdgeField(xs, ys, dt, x0, y0)
+    return EdgeField(xs, ys, dt, x0, y0, np.stack([xs, ys, np.ones_like(xs)]))
 
 
 def homology(theta: float, r: float, K: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -79,10 +80,10 @@ def reflection(theta: float, r: float, size: tuple[int, int]) -> np.ndarray:
 def costs(field: EdgeField, Ws: np.ndarray, cap: float) -> np.ndarray:
     """Mean capped distance (pixels) of the edge pixels mapped by each of ``Ws`` (m, 3, 3) from
     the edge set, one ``cv2.remap`` for all of them."""
-    P = np.stack([field.x, field.y, np.ones_like(field.x)])  # (3, n)
-    M = Ws @ P  # (m, 3, n)
-    mx = (M[:, 0] / M[:, 2] - field.x0).astype(np.float32)
-    my = (M[:, 1] / M[:, 2] - field.y0).astype(np.float32)
+    M = Ws @ field.homogeneous  # (m, 3, n)
+    iz = 1.0 / M[:, 2]
+    mx = (M[:, 0] * iz - field.x0).astype(np.float32)
+    my = (M[:, 1] * iz - field.y0).astype(np.float32)
     d = cv2.remap(field.dt, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                   borderValue=cap)
     return np.minimum(d, cap).mean(axis=1)
