@@ -48,8 +48,9 @@ class BoardSpec:
     ``kind``: ``"chessboard"`` (``cols x rows`` inner corners) or ``"charuco"`` (``cols x rows``
     squares). ``square``: side of a square in metres (sets the unit of the calibration).
     ``marker``: ChArUco marker side (metres); ``dictionary``: an OpenCV ArUco dictionary name
-    such as ``DICT_4X4_50``; ``legacy``: OpenCV's pre-4.6 ChArUco layout (boards with an even
-    number of rows made by old OpenCV versions). ``detector``: chessboard detector order.
+    such as ``DICT_4X4_50`` (``4x4_50`` is accepted too); ``legacy``: OpenCV's pre-4.6
+    ChArUco layout (boards with an even number of rows made by old OpenCV versions).
+    ``detector``: chessboard detector order.
     """
 
     kind: str = "chessboard"
@@ -63,6 +64,9 @@ class BoardSpec:
     min_corners: int = 6
 
     def __post_init__(self) -> None:
+        name = str(self.dictionary)
+        if not name.startswith("DICT_"):  # accept "5x5_100" as DICT_5X5_100
+            object.__setattr__(self, "dictionary", "DICT_" + name.upper())
         check_board(self)
 
     @property
@@ -105,7 +109,7 @@ def check_board(spec: BoardSpec, path: str | None = None) -> None:
     if spec.kind not in BOARD_TYPES:
         raise ConfigError(path, "board", f"unknown board type {spec.kind!r} (known: "
                           + ", ".join(BOARD_TYPES) + ")")
-    low = 3 if spec.kind == "chessboard" else 3
+    low = 3
     if spec.cols < low or spec.rows < low:
         raise ConfigError(path, "cols/rows", f"a {spec.kind} needs at least {low}x{low}, "
                           f"got {spec.cols}x{spec.rows}")
