@@ -78,6 +78,7 @@ class SymmetryParams:
     coarse_row_width: float = 4.0
     coarse_r_step: float = 2.0
     coarse_max_points: int = 1000
+    coarse_min_points: int = 600
     coarse_candidates: int = 4
     coarse_keep_ratio: float = 0.3
     fine_window_deg: float = 2.0
@@ -496,8 +497,10 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
         cstep = math.radians(p.coarse_theta_step_deg)
         n_coarse = max(int(round(math.pi / cstep)), 1)
         cth = np.arange(n_coarse) * (math.pi / n_coarse)
-        # about one pixel per coarse row and outline crossing: spacing ~ coarse_row_width
-        n_c = min(p.coarse_max_points, max(int(n_used / max(p.coarse_row_width, 1.0)), 64))
+        # about one pixel per coarse row and outline crossing (spacing ~ coarse_row_width), but
+        # never fewer than coarse_min_points: a sparse coarse pass misses small objects' axes
+        n_c = min(p.coarse_max_points,
+                  max(int(n_used / max(p.coarse_row_width, 1.0)), p.coarse_min_points))
         Xc, Yc, Pc, _ = subsample(Xs, Ys, Ps, n_c)
         acc_c, _ = vote(Xc, Yc, Pc, cth, r_step=p.coarse_r_step, r_max=rho, row_width=p.coarse_row_width,
                         min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
