@@ -72,12 +72,19 @@ def test_no_worse_than_plain_opencv_on_the_same_detections(detections) -> None:
     assert calib.right_centre[0] > 0 and solution.warnings == ()
 
 
-def test_cli_writes_a_calibration_that_round_trips(tmp_path) -> None:
-    out = tmp_path / "calib.yaml"
-    report = tmp_path / "report"
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    """One ``cgavs calibrate`` run in one process, with a report."""
+    tmp = tmp_path_factory.mktemp("cli")
+    out, report = tmp / "calib.yaml", tmp / "report"
     result = CliRunner().invoke(cli, ["calibrate", str(DATA), "--cols", "9", "--rows", "6",
                                       "--square", "0.025", "--jobs", "1", "--report",
                                       str(report), "-o", str(out)])
+    return result, out, report
+
+
+def test_cli_writes_a_calibration_that_round_trips(cli_run) -> None:
+    result, out, report = cli_run
     assert result.exit_code == 0, result.output
     summary = result.stderr.strip().splitlines()[-1]
     assert summary.startswith("calibrated 13 pairs") and "stereo" in summary
@@ -92,15 +99,20 @@ def test_cli_writes_a_calibration_that_round_trips(tmp_path) -> None:
         assert (report / name).stat().st_size > 1000
 
 
-def test_motor_moves_right_camera_points_into_the_left_frame(tmp_path) -> None:
+def test_motor_moves_right_camera_points_into_the_left_frame(tmp_path, cli_run) -> None:
     """The written motor M satisfies down(M up(x_r) ~M) = R^T (x_r - T), checked with the
-    file's own R and T on points expressed first in the left frame (X_r = R X_l + T)."""
+    file's own R and T on points expressed first in the left frame (X_r = R X_l + T).
+    The file comes from two worker processes and must equal the one-process file byte for
+    byte (same input and options, same bytes)."""
     from cgavs import cga
 
     out = tmp_path / "calib.yaml"
     result = CliRunner().invoke(cli, ["calibrate", str(DATA), "--cols", "9", "--rows", "6",
-                                      "--square", "0.025", "--quiet", "-o", str(out)])
+                                      "--square", "0.025", "--jobs", "2", "--quiet", "-o",
+                                      str(out)])
     assert result.exit_code == 0, result.output
+    assert result.stderr == ""
+    assert out.read_bytes() == cli_run[1].read_bytes()
     calib = read_calibration(out)
     motor = calib.extra["motor"]
     values = np.zeros(32)
