@@ -7,10 +7,13 @@ occluder, the cross axis of a squat object). Each camera in turn is assumed wron
 searched again, only within ``+-(max_plane_ratio * alpha + margin)`` of the line that the other
 camera's plane predicts through this camera's mass centre
 (:func:`cgavs.vision.stereo.transferred_line`), using the detector's own prior/theta-window
-interface (the authors' tracking mode). Each new pair is triangulated; the consistent one whose
-re-detected line has the higher score wins, and the row records which camera was re-detected
-(column ``redetected``: 0 none, 1 left, 2 right). The per-camera prior chains are not changed,
-so the output does not depend on ``--jobs``.
+interface (the authors' tracking mode). The camera whose first detection scored lower is searched
+first (the likelier wrong one; searching the confident one again tends to find a line that agrees
+with the wrong one); the other only if that gives no consistent pair. A re-detected pair must
+also agree with the mass centres (triangulated centroid within ``MAX_MASS_OFFSET`` of
+``L_Mref``). The row records which
+camera was re-detected (column ``redetected``: 0 none, 1 left, 2 right). The per-camera prior
+chains are not changed, so the output does not depend on ``--jobs``.
 """
 
 from __future__ import annotations
@@ -31,6 +34,10 @@ Search = Callable[[np.ndarray, Any, float, float, float, float], Any]
 
 #: Extra half width (degrees) of the re-detection window beyond ``max_plane_ratio * alpha``.
 MARGIN_DEG = 2.0
+#: A re-detected pair must also put the triangulated mass centre within this distance (m) of
+#: ``L_Mref``. On 200 synthetic frames the re-detections that ended on a wrong axis in both
+#: cameras were mostly 50-150 mm off, the right ones below 35 mm (one occluded one at 96 mm).
+MAX_MASS_OFFSET = 0.045
 
 
 def features_search(params: Any) -> Search:
@@ -54,6 +61,7 @@ class Redetector:
     rig: StereoRig
     stereo: StereoParams
     to_side: Callable[[Any, Any], Any]  # (features, camera) -> SideResult
+    max_mass_offset: float | None = MAX_MASS_OFFSET
 
     def apply(self, frames: list, lefts: list, rights: list, rows: list[dict],
               ref: Any, idx: np.ndarray) -> tuple[list, list, dict[int, int]]:
@@ -72,7 +80,14 @@ class Redetector:
                 continue
             window = math.degrees(ratio * alpha) + MARGIN_DEG
             best = None
-            for side, code in (("left", 1), ("right", 2)):
+            # the camera with the less confident first detection is the likelier wrong one: search
+            # it again first, and the other only if that gives no consistent pair
+            sl = lefts[i].score if math.isfinite(lefts[i].score) else 0.0
+            sr = rights[i].score if math.isfinite(rights[i].score) else 0.0
+            order = (("left", 1), ("right", 2)) if sl <= sr else (("right", 2), ("left", 1))
+            for side, code in order:
+                if best is not None:
+                    break
                 mine, other = (lefts[i], rights[i]) if side == "left" else (rights[i], lefts[i])
                 theta0, _r0 = transferred_line(self.rig, side, [[other.theta, other.r]], [[mine.cx, mine.cy]])
                 camera = self.calib.left if side == "left" else self.calib.right
@@ -87,11 +102,11 @@ class Redetector:
                                   max_plane_ratio=ratio)
                 if tri.status[0] != "ok":
                     continue
-                score = new.score if math.isfinite(new.score) else 0.0
-                if best is None or score > best[0]:
-                    best = (score, side, code, new)
+                if self.max_mass_offset is not None and not tri.mass_offset[0] <= self.max_mass_offset:
+                    continue
+                best = (side, code, new)
             if best is not None:
-                _s, side, code, new = best
+                side, code, new = best
                 if side == "left":
                     lefts[i] = new
                 else:
