@@ -74,6 +74,7 @@ def _assert_one_line_error(result, out: Path, *fragments: str) -> str:
 def test_folder_calibrates_and_reports_a_one_sided_pair(tmp_path, pairs) -> None:
     data = _folder(tmp_path / "in", pairs[:7], blank_right=(3,))
     (data / "left" / "notes.txt").write_text("not an image")       # ignored
+    cv2.imwrite(str(data / "left" / "99.png"), pairs[7][0])         # no partner: a warning
     out = tmp_path / "calib.yaml"
     result = _run([str(data), *BOARD, "--quiet"], out)
     assert result.exit_code == 0, result.output
@@ -81,6 +82,7 @@ def test_folder_calibrates_and_reports_a_one_sided_pair(tmp_path, pairs) -> None
     assert calib.extra["views"]["used"] == 6
     assert calib.extra["views"]["skipped"] == [
         {"pair": "03.png|03.png", "reason": "board in the left image only"}]
+    assert calib.extra["warnings"] == ["1 left and 0 right images had no partner and were not used"]
     # without --quiet the skip is reported on stderr, then the summary line
     result = _run([str(data), *BOARD], out)
     err = result.stderr.strip().splitlines()

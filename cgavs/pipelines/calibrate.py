@@ -329,12 +329,12 @@ def build_calibration(solution: Solution, size: tuple[int, int], spec: BoardSpec
 
 def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, int] | None,
                          spec: BoardSpec, options: CalibrateOptions, where: str | None = None,
-                         stopped: str | None = None
+                         stopped: str | None = None, notes: tuple[str, ...] = ()
                          ) -> tuple[StereoCalibration, Solution, list[tuple[str, str]]]:
     """Solve from detections; errors for no board at all or too few usable pairs.
 
     ``stopped``: why reading ended early (a truncated log), reported in the error or kept
-    as a warning in the file."""
+    as a warning in the file; ``notes``: other warnings about the input for the file."""
     if not detections:
         raise InputError(where, "no image pairs found")
     if size is None:
@@ -359,8 +359,8 @@ def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, i
     solution = solve(views, size, dist_model=options.dist_model, min_pairs=options.min_pairs,
                      factor=options.outlier_factor, joint=options.joint,
                      max_rms=options.max_rms, where=where)
-    notes = (f"{stopped}; calibrated from the {len(detections)} pairs before it",
-             ) if stopped else ()
+    if stopped:
+        notes = (f"{stopped}; calibrated from the {len(detections)} pairs before it", *notes)
     calib = build_calibration(solution, size, spec, options, detections, skipped, notes)
     return calib, solution, skipped
 
@@ -390,8 +390,13 @@ def calibrate(inputs: tuple[str, ...] | list[str], spec: BoardSpec, options: Cal
             frames = progress(source, source.length_hint)
         found = detect_pairs(frames, spec, jobs=max(0, options.jobs),
                              expected=source.length_hint)
+        stats = source.stats
+    notes: tuple[str, ...] = ()
+    if stats.unpaired_left or stats.unpaired_right:
+        notes = (f"{stats.unpaired_left} left and {stats.unpaired_right} right images had no "
+                 "partner and were not used",)
     calib, solution, skipped = calibrate_detections(found.pairs, found.image_size, spec, options,
-                                                    where, found.stopped)
+                                                    where, found.stopped, notes)
     return CalibrationRun(calib, solution, found.pairs, tuple(skipped), found.image_size, where,
                           found.sample)
 
