@@ -123,6 +123,21 @@ def timed(fn, *args, **kwargs) -> tuple[float, object]:
     return time.perf_counter() - t0, out
 
 
+def cpu_timed(fn, *args, **kwargs) -> tuple[float, float, object]:
+    """Wall seconds, CPU seconds (this process + reaped children, e.g. the --jobs workers), result.
+
+    On a shared machine the wall time depends on the other load; CPU time much less so."""
+    import resource
+
+    def cpu() -> float:
+        s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
+
+    c0, t0 = cpu(), time.perf_counter()
+    out = fn(*args, **kwargs)
+    return time.perf_counter() - t0, cpu() - c0, out
+
+
 _CHILD = r"""
 import json, resource, sys, time
 sys.path.insert(0, {root!r})
@@ -141,7 +156,8 @@ dt = time.perf_counter() - t0
 hwm = [line for line in open("/proc/self/status") if line.startswith("VmHWM:")]
 # ru_maxrss survives fork+exec on Linux (it would report the parent's peak); VmHWM is this image's
 peak = int(hwm[0].split()[1]) / 1024 if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps({{"frames": n, "seconds": dt, "maxrss_mb": peak}}))
+ru = resource.getrusage(resource.RUSAGE_SELF)
+print(json.dumps({{"frames": n, "seconds": dt, "cpu": ru.ru_utime + ru.ru_stime, "maxrss_mb": peak}}))
 """
 
 
@@ -175,19 +191,24 @@ def main() -> None:
         print(f"scenes: {args.frames} pairs 640x480 from {how} ({t_gen:.1f} s to make)")
         n = args.frames
         decode_only(scenes)  # warm the page cache
-        t_dec, _ = timed(decode_only, scenes)
-        t1, s1 = timed(run_estimate, scenes, calib_path, tmp / "r1.csv", jobs=1)
-        t2, s2 = timed(run_estimate, scenes, calib_path, tmp / "r2.csv", jobs=2)
+        # warm the imports, lens tables and CGA kernels (one-off costs, not per pair)
+        run_estimate(None, calib_path, tmp / "warm.csv", left=str(scenes / "left" / "000*.png"),
+                     right=str(scenes / "right" / "000*.png"))
+        t_dec, c_dec, _ = cpu_timed(decode_only, scenes)
+        t1, c1, s1 = cpu_timed(run_estimate, scenes, calib_path, tmp / "r1.csv", jobs=1)
+        t2, c2, s2 = cpu_timed(run_estimate, scenes, calib_path, tmp / "r2.csv", jobs=2)
         same = (tmp / "r1.csv").read_bytes() == (tmp / "r2.csv").read_bytes()
         rows = [
-            ("decode only (baseline)", n / t_dec, 1.0),
-            ("estimate --jobs 1", n / t1, t_dec / t1),
-            ("estimate --jobs 2", n / t2, t_dec / t2),
+            ("decode only (baseline)", n / t_dec, t_dec / t_dec, n / c_dec, c_dec / c_dec),
+            ("estimate --jobs 1", n / t1, t_dec / t1, n / c1, c_dec / c1),
+            ("estimate --jobs 2", n / t2, t_dec / t2, n / c2, c_dec / c2),
         ]
-        print(f"\n{'throughput':28s} {'pairs/s':>9s} {'x baseline':>11s}")
-        for name, rate, ratio in rows:
-            print(f"{name:28s} {rate:9.1f} {ratio:11.3f}")
-        print(f"jobs 1 and jobs 2 outputs identical: {same}; ok pairs {s1.ok}/{s1.rows}")
+        print(f"load average at start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+        print(f"\n{'throughput':24s} {'pairs/s':>8s} {'x base':>7s} {'pairs/CPU-s':>12s} {'x base':>7s}")
+        for name, rate, ratio, crate, cratio in rows:
+            print(f"{name:24s} {rate:8.1f} {ratio:7.3f} {crate:12.1f} {cratio:7.3f}")
+        print(f"jobs 1 and jobs 2 outputs identical: {same}; ok pairs {s1.ok}/{s1.rows}; "
+              f"one core's worth (pairs per CPU-second, jobs 1): {n / c1:.1f}")
 
         # per-image analysis and triangulation alone
         calib = read_calibration(calib_path)
@@ -198,19 +219,29 @@ def main() -> None:
         imgs = [cv2.imread(str(p)) for p in sorted((scenes / "left").iterdir())[:30]]
         times = []
         for img in imgs:
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             analyse_image(img, calib.left, params)
-            times.append(time.perf_counter() - t0)
+            times.append(time.process_time() - t0)
+        t0 = time.process_time()
+        for p in sorted((scenes / "left").iterdir())[:30]:
+            cv2.imread(str(p))
+        t_png = (time.process_time() - t0) / 30
         rig = StereoRig.from_calibration(calib)
         N = 10000
         rng = np.random.default_rng(0)
         ll = np.column_stack([rng.uniform(0, np.pi, N), rng.uniform(-50, 50, N)])
         rl = ll + rng.normal(0, 0.05, (N, 2))
         cl = rng.uniform(200, 400, (N, 2))
-        t_tri, _ = timed(triangulate, rig, ll, rl, cl, cl + [30, 0])
-        t_chunk, _ = timed(triangulate, rig, ll[:16], rl[:16], cl[:16], cl[:16] + [30, 0])
-        print(f"\nanalyse_image (one 640x480 image): median {1e3 * statistics.median(times):.2f} ms, "
-              f"max {1e3 * max(times):.2f} ms")
+        _w, t_tri, _ = cpu_timed(triangulate, rig, ll, rl, cl, cl + [30, 0])
+
+        def chunks(k: int = 50) -> None:
+            for _ in range(k):
+                triangulate(rig, ll[:16], rl[:16], cl[:16], cl[:16] + [30, 0])
+
+        _w, t_chunk, _ = cpu_timed(chunks)
+        t_chunk /= 50
+        print(f"\nper image (CPU): PNG decode {1e3 * t_png:.2f} ms; analyse_image median "
+              f"{1e3 * statistics.median(times):.2f} ms, max {1e3 * max(times):.2f} ms")
         print(f"triangulate (CGA, batched): {1e6 * t_tri / N:.1f} us/frame at N={N}, "
               f"{1e6 * t_chunk / 16:.1f} us/frame at N=16 (one chunk)")
 
@@ -220,19 +251,22 @@ def main() -> None:
         for k in (short, long_):
             logs[k] = tmp / f"log{k}.mcap"
             folder_to_mcap(scenes, logs[k], k)
-        print(f"\n{'peak RSS (fresh process)':28s} {'frames':>7s} {'MB':>8s} {'pairs/s':>9s}")
+        print(f"\n{'peak RSS (fresh process)':28s} {'frames':>7s} {'MB':>8s} {'pairs/s':>9s} "
+              f"{'pairs/CPU-s':>12s}")
         res = {}
         for mode in ("decode", "estimate"):
             for k in (short, long_):
                 r = child(mode, logs[k], calib_path, tmp / f"m{k}.csv")
                 res[mode, k] = r
-                print(f"{mode:28s} {k:7d} {r['maxrss_mb']:8.1f} {r['frames'] / r['seconds']:9.1f}")
+                print(f"{mode:28s} {k:7d} {r['maxrss_mb']:8.1f} {r['frames'] / r['seconds']:9.1f} "
+                      f"{r['frames'] / r['cpu']:12.1f}")
         g_est = res["estimate", long_]["maxrss_mb"] / res["estimate", short]["maxrss_mb"]
         g_dec = res["decode", long_]["maxrss_mb"] / res["decode", short]["maxrss_mb"]
         over = res["estimate", long_]["maxrss_mb"] / res["decode", long_]["maxrss_mb"]
         print(f"growth {long_}/{short} frames: estimate x{g_est:.3f}, decode-only x{g_dec:.3f}; "
               f"estimate / decode-only at {long_} frames: x{over:.2f}")
-        print(f"\ngoal >= 60 pairs/s on one core: {'met' if n / t1 >= 60 else 'NOT met'} ({n / t1:.1f})")
+        print(f"\ngoal >= 60 pairs/s on one core: {'met' if n / c1 >= 60 else 'NOT met'} "
+              f"({n / c1:.1f} pairs per CPU-second, {n / t1:.1f} pairs/s wall at this load)")
     finally:
         if args.keep:
             shutil.copytree(tmp, args.keep, dirs_exist_ok=True)
