@@ -32,7 +32,7 @@ symmetry:
   blur_sigma: 1.0                 # Gaussian blur of the accumulator before peak picking (bins)
   max_points: 5000                # more edge pixels than this: a uniform subsample is voted (and reported)
   coarse_theta_step_deg: 3.0      # angle bin of the global coarse pass (degrees)
-  coarse_row_width: 4.0           # row width of the coarse pass (pixels)
+  coarse_row_width: 2.0           # row width of the coarse pass (pixels)
   coarse_r_step: 2.0              # r bin of the coarse pass (pixels)
   coarse_max_points: 1000         # at most this many pixels in the coarse pass (uniform subsample)
   coarse_min_points: 600          # the coarse pass keeps 1/coarse_row_width of the pixels, but at least this many

@@ -43,7 +43,7 @@ class EdgeField:
     homogeneous: np.ndarray  # (3, n): the mapped pixels as columns (x, y, 1)
 
 
-def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 800) -> EdgeField:
+def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 400) -> EdgeField:
     """Rasterise the points (rounded) and take the L2 distance transform of the box around them;
     the cost maps at most ``max_points`` of them (a position-hash subsample, order-independent),
     the distance transform uses all."""

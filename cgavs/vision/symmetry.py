@@ -75,7 +75,7 @@ class SymmetryParams:
     blur_sigma: float = 1.0
     max_points: int = 5000
     coarse_theta_step_deg: float = 3.0
-    coarse_row_width: float = 4.0
+    coarse_row_width: float = 2.0
     coarse_r_step: float = 2.0
     coarse_max_points: int = 1000
     coarse_min_points: int = 600
