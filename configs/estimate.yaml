@@ -36,6 +36,7 @@ symmetry:
   coarse_r_step: 2.0              # r bin of the coarse pass (pixels)
   coarse_max_points: 1000         # at most this many pixels in the coarse pass (uniform subsample)
   coarse_min_points: 600          # the coarse pass keeps 1/coarse_row_width of the pixels, but at least this many
+  coarse_band: 0.3                # coarse pass: only pairs with midpoints within this x rms radius of a line through the centroid (0: all)
   coarse_candidates: 4            # coarse peaks refined by a fine pass
   coarse_keep_ratio: 0.3          # a further coarse peak is a candidate only with this fraction of the best votes
   fine_window_deg: 2.0            # half width of each fine pass around a coarse peak (degrees)

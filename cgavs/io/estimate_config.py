@@ -69,6 +69,8 @@ _SYM_DOC = {
     "coarse_r_step": "r bin of the coarse pass (pixels)",
     "coarse_max_points": "at most this many pixels in the coarse pass (uniform subsample)",
     "coarse_min_points": "the coarse pass keeps 1/coarse_row_width of the pixels, but at least this many",
+    "coarse_band": "coarse pass: only pairs with midpoints within this x rms radius of a line "
+                   "through the centroid (0: all)",
     "coarse_candidates": "coarse peaks refined by a fine pass",
     "coarse_keep_ratio": "a further coarse peak is a candidate only with this fraction of the best votes",
     "fine_window_deg": "half width of each fine pass around a coarse peak (degrees)",
@@ -86,7 +88,8 @@ def _sym_field(f) -> Field:
     checks = {"refine": _one_of("none", "midpoints", "homology"),
               "rerank": _one_of("none", "reflection", "homology"), "gradient_power": _non_negative,
               "blur_sigma": _non_negative, "min_edge_angle_deg": _non_negative, "min_score": _non_negative,
-              "min_pair_dist": _non_negative, "fine_band": _non_negative}
+              "min_pair_dist": _non_negative, "fine_band": _non_negative,
+              "coarse_band": _non_negative}
     typ = {float: float, int: int, str: str}[type(f.default)]
     return Field(typ, f.default, checks.get(f.name, _positive), doc=_SYM_DOC.get(f.name, ""))
 

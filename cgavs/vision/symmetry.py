@@ -79,6 +79,7 @@ class SymmetryParams:
     coarse_r_step: float = 2.0
     coarse_max_points: int = 1000
     coarse_min_points: int = 600
+    coarse_band: float = 0.3
     coarse_candidates: int = 4
     coarse_keep_ratio: float = 0.3
     fine_window_deg: float = 2.0
@@ -502,9 +503,19 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
         n_c = min(p.coarse_max_points,
                   max(int(n_used / max(p.coarse_row_width, 1.0)), p.coarse_min_points))
         Xc, Yc, Pc, _ = subsample(Xs, Ys, Ps, n_c)
+        # a mirror axis passes through the centroid of a symmetric edge set: with
+        # coarse_band > 0 only pairs whose midpoint is within coarse_band * (rms radius) of the
+        # line through the centroid are voted
+        cband = None
+        if p.coarse_band > 0:
+            cx_, cy_ = float(np.mean(Xc)), float(np.mean(Yc))
+            rms = float(np.sqrt(np.mean((Xc - cx_) ** 2 + (Yc - cy_) ** 2)))
+            cband = ((cx_, cy_), max(p.coarse_band * rms, 10.0))
         acc_c, _ = vote(Xc, Yc, Pc, cth, r_step=p.coarse_r_step, r_max=rho, row_width=p.coarse_row_width,
                         min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
-                        gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg)
+                        gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg,
+                        band_point=None if cband is None else cband[0],
+                        band=0.0 if cband is None else cband[1])
         pk = peaks(acc_c, p.coarse_candidates, wrap=True, sigma=p.blur_sigma)
         if not pk:
             return None
