@@ -197,10 +197,12 @@ def _pairs_in_band(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_
     """Like :func:`_pairs_in_rows`, but only pairs with ``|a_i + a_j - centre_q[k]| <= band_q``
     (midpoint within the band around the line of angle bin ``k``).
 
-    The partner of ``i`` must lie in its row with ``a_j`` in
-    ``[max(c - a_i - band, a_i + dmin), min(c - a_i + band, a_i + dmax)]``: one contiguous range
-    of the sorted keys, found with two ``searchsorted``; the cost is then about one partner per
-    pixel instead of every pair of a row (dense edge maps)."""
+    The partners of ``i`` lie in its row with ``a_j`` in ``[c - a_i - band, c - a_i + band]``:
+    one contiguous range of the sorted keys (two ``searchsorted``), of which those after ``i``
+    are listed (each pair once) and kept if ``dmin <= a_j - a_i <= dmax``; the cost is then about
+    one partner per pixel instead of every pair of a row (dense edge maps). The bounds
+    ``c - a_i +- band`` decrease along a row, so they are searched in reversed-row order, where
+    they are sorted (sorted needles make ``searchsorted`` several times faster)."""
     m = srt.size
     if m < 2:
         e = np.empty(0, np.int64)
@@ -208,20 +210,32 @@ def _pairs_in_band(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_
     g = (srt >> shift_g).astype(np.int64)
     av = ((srt >> b_psi) & mask_a).astype(np.int64)
     c = centre_q[g // n_rows]
-    lo_a = np.maximum(c - av - band_q, av + dmin_q)
-    hi_a = np.minimum(c - av + band_q, av + dmax_q)
+    idx = np.arange(m)
+    starts = np.concatenate([[0], np.flatnonzero(g[1:] != g[:-1]) + 1])
+    lengths = np.diff(np.concatenate([starts, [m]]))
+    perm = np.repeat(2 * starts + lengths - 1, lengths) - idx  # each row reversed
     top = (1 << b_psi) - 1
-    key_lo = (g << shift_g) | (np.clip(lo_a, 0, mask_a) << b_psi)
-    key_hi = (g << shift_g) | (np.clip(hi_a, 0, mask_a) << b_psi) | top
-    lo = np.searchsorted(srt, key_lo.astype(srt.dtype), side="left")
-    hi = np.searchsorted(srt, key_hi.astype(srt.dtype), side="right")
-    cnt = np.where((lo_a <= hi_a) & (hi_a >= 0) & (lo_a <= mask_a), hi - lo, 0)
-    cnt = np.maximum(cnt, 0)
+    base = g << shift_g
+    dt = srt.dtype
+
+    def keys(a_field: np.ndarray, fill: int = 0) -> np.ndarray:
+        return (base | (np.clip(a_field, 0, mask_a) << b_psi) | fill).astype(dt)
+
+    lo1 = np.empty(m, np.int64)
+    hi1 = np.empty(m, np.int64)
+    lo1[perm] = np.searchsorted(srt, keys(c - av - band_q)[perm], side="left")
+    hi1[perm] = np.searchsorted(srt, keys(c - av + band_q, top)[perm], side="right")
+    ok = (c - av + band_q >= 0) & (c - av - band_q <= mask_a)
+    lo = np.maximum(lo1, idx + 1)  # partners after i (so each pair once) ...
+    cnt = np.maximum(np.where(ok, hi1 - lo, 0), 0)
     tot = int(cnt.sum())
     nz = np.flatnonzero(cnt)
     cn = cnt[nz]
     i = np.repeat(nz, cn)
     j = np.arange(tot) - np.repeat(np.cumsum(cn) - cn - lo[nz], cn)
+    d = av[j] - av[i]  # ... at a pair distance within [dmin, dmax]
+    keep = (d >= dmin_q) & (d <= dmax_q)
+    i, j = i[keep], j[keep]
     return i, j
 
 
