@@ -10,7 +10,9 @@ Printed, per edge-set size:
   baseline: a straightforward per-angle loop of the same vote (180 bins of 1 degree over
   [0, pi), rows of 1 px, every pixel, ``np.lexsort`` per angle, pairs by offsets within rows)
   followed by the same peak picking; the ratio baseline/ours;
-* angle error: median |d theta| (degrees) over many axis angles, ours and the baseline's.
+* angle error: median |d theta| (degrees) over many axis angles, ours and the baseline's;
+* the baseline's own work (one full 180-bin vote of all pixels) done by the vectorised
+  ``vote``: the speed-up of the implementation alone, same pairs and votes.
 Then full ``analyse_image`` time (segmentation, edges, undistortion, detection, homology
 re-ranking and refinement) on 640x480 renders, and optionally per-camera 2D line errors on
 ``cgavs synth scenes`` (perspective, shading, occlusion), plain detector vs the defaults.
@@ -41,7 +43,7 @@ from cgavs.io.calibration import CameraIntrinsics  # noqa: E402
 from cgavs.io.estimate_config import load_estimate_config  # noqa: E402
 from cgavs.vision.features import analyse_image  # noqa: E402
 from cgavs.vision.refine import edge_field, rank_lines  # noqa: E402
-from cgavs.vision.symmetry import SymmetryParams, detect_symmetry, fold_line, peaks, r_bins  # noqa: E402
+from cgavs.vision.symmetry import SymmetryParams, detect_symmetry, fold_line, peaks, r_bins, vote  # noqa: E402
 
 W, H = 640, 480
 U0, V0 = (W - 1) / 2, (H - 1) / 2
@@ -143,12 +145,17 @@ def bench_votes(quick: bool) -> None:
     reps = 5 if quick else 15
     angles = np.linspace(0.01, math.pi - 0.01, 8 if quick else 24)
     print("edge pixels | ours ms (median/min) | baseline ms (median/min) | speed-up | "
-          "angle err ours / baseline (median deg) | subsampled")
+          "angle err ours / baseline (median deg) | subsampled | same full vote vectorised ms (x)")
     for n in (1500, 3000, 5000):
         sets = [edge_set(n, th, seed=i) for i, th in enumerate(angles)]
         X0, Y0, psi0, _ = sets[0]
         ours = best_time(lambda: ours_detect(X0, Y0, psi0, p), reps)  # noqa: B023
         base = best_time(lambda: baseline_detect(X0, Y0, psi0, p), max(reps // 3, 2))  # noqa: B023
+        full_thetas = np.arange(180) * (math.pi / 180)
+        same = best_time(lambda: vote(X0, Y0, psi0, full_thetas, r_step=1.0, r_max=1e4,  # noqa: B023
+                                      row_width=1.0, min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
+                                      gradient_power=p.gradient_power,
+                                      min_edge_angle=p.min_edge_angle_deg), reps)
         e_ours, e_base, sub = [], [], False
         for X, Y, psi, (tt, _) in sets:
             res = ours_detect(X, Y, psi, p)
@@ -157,7 +164,8 @@ def bench_votes(quick: bool) -> None:
             e_base.append(err_deg(baseline_detect(X, Y, psi, p)[0], tt))
         print(f"{n:11d} | {ours[0]:7.2f} / {ours[1]:6.2f} | {base[0]:8.2f} / {base[1]:7.2f} | "
               f"{base[0] / ours[0]:6.1f}x | {np.median(e_ours):.3f} / {np.median(e_base):.3f} "
-              f"({np.median(e_base) / max(np.median(e_ours), 1e-9):.1f}x) | {sub}")
+              f"({np.median(e_base) / max(np.median(e_ours), 1e-9):.1f}x) | {sub} | "
+              f"{same[0]:.2f} ({base[0] / same[0]:.1f}x)")
 
 
 def bench_images(quick: bool) -> None:
