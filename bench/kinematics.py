@@ -28,7 +28,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cgavs.robot import forward, load_model, pose_jacobian  # noqa: E402
+from cgavs.io.robot_model import load_model  # noqa: E402
+from cgavs.robot import forward, pose_jacobian  # noqa: E402
 
 PANDA_MDH = [(0.0, 0.333, 0.0), (0.0, 0.0, -np.pi / 2), (0.0, 0.316, np.pi / 2),
              (0.0825, 0.0, np.pi / 2), (-0.0825, 0.384, -np.pi / 2), (0.0, 0.0, np.pi / 2),

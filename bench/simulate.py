@@ -41,8 +41,9 @@ from cgavs.control import (  # noqa: E402
     time_grid,
 )
 from cgavs.control.loop import simulate_scalar  # noqa: E402
+from cgavs.io.robot_model import load_model  # noqa: E402
 from cgavs.pipelines.simulate import _scalar_kernel, load_config  # noqa: E402
-from cgavs.robot import load_model, pose_jacobian  # noqa: E402
+from cgavs.robot import pose_jacobian  # noqa: E402
 
 
 def best(f, repeat: int) -> tuple[float, object]:

@@ -81,7 +81,8 @@ def test_jacobian_finite_differences(prismatic):
 
 
 def test_chain_matches_robot_package():
-    from cgavs.robot import load_model, pose_jacobian
+    from cgavs.io.robot_model import load_model
+    from cgavs.robot import pose_jacobian
 
     for name in ("panda", "arm7", "ptu"):
         model = load_model(CONFIGS / "robots" / f"{name}.yaml")

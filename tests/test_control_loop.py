@@ -137,7 +137,7 @@ ARM_Q0 = np.array([1.0, -1.3, 1.0, 1.7, 0.8, 0.6, 0.0])
 
 
 def arm7():
-    from cgavs.robot import load_model
+    from cgavs.io.robot_model import load_model
 
     model = load_model(CONFIGS / "robots" / "arm7.yaml")
     return model, Chain.from_model(model)
@@ -179,7 +179,7 @@ def test_batch_equals_separate_runs():
 
 
 def test_unoriented_follows_the_nearer_sign():
-    from cgavs.robot import load_model
+    from cgavs.io.robot_model import load_model
 
     model = load_model(CONFIGS / "robots" / "ptu.yaml")
     chain = Chain.from_model(model)
@@ -211,7 +211,7 @@ def test_nullspace_term_keeps_task_and_improves_posture():
 def test_look_at_puts_the_object_on_the_optical_axis():
     """PTU, task look_at: the end-effector line (the optical axis, through the camera centre
     p) must end passing through the reference point m: the line L_Vref of eq. (29)."""
-    from cgavs.robot import load_model
+    from cgavs.io.robot_model import load_model
 
     model = load_model(CONFIGS / "robots" / "ptu.yaml")
     chain = Chain.from_model(model)

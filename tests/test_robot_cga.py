@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from cgavs import cga
+from cgavs.io.robot_model import load_model
 from cgavs.robot import cga_kinematics as ck
-from cgavs.robot import forward, joint_lines, load_model, model_from_urdf_string, pose_jacobian
+from cgavs.robot import forward, joint_lines, model_from_urdf_string, pose_jacobian
 
 ROOT = Path(__file__).resolve().parents[1]
 

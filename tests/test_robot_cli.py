@@ -9,7 +9,8 @@ import numpy as np
 from click.testing import CliRunner
 
 from cgavs.cli import cli
-from cgavs.robot import forward, load_model
+from cgavs.io.robot_model import load_model
+from cgavs.robot import forward
 
 ROOT = Path(__file__).resolve().parents[1]
 PANDA = str(ROOT / "configs" / "robots" / "panda.yaml")

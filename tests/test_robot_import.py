@@ -9,14 +9,8 @@ import numpy as np
 import pytest
 
 from cgavs.errors import ConfigError, InputError
-from cgavs.robot import (
-    DHRow,
-    forward,
-    load_model,
-    model_from_dh,
-    model_from_urdf_string,
-    pose_jacobian,
-)
+from cgavs.io.robot_model import load_model
+from cgavs.robot import DHRow, forward, model_from_dh, model_from_urdf_string, pose_jacobian
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "robots"
@@ -237,7 +231,7 @@ def test_bad_dh_yaml(tmp_path):
 def test_axis_yaml_round_trip_keeps_fk_and_limits():
     import yaml
 
-    from cgavs.robot import model_from_dict, model_to_yaml
+    from cgavs.io.robot_model import model_from_dict, model_to_yaml
 
     m = model_from_urdf_string(URDF_MIXED)
     back = model_from_dict(yaml.safe_load(model_to_yaml(m)), "round-trip.yaml")

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cgavs.robot import forward, joint_lines, load_model, pose_jacobian
+from cgavs.io.robot_model import load_model
+from cgavs.robot import forward, joint_lines, pose_jacobian
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "configs" / "robots"

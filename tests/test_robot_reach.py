@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cgavs.robot import forward, load_model
+from cgavs.io.robot_model import load_model
+from cgavs.robot import forward
 from cgavs.robot.ik import solve_pose
 
 ROOT = Path(__file__).resolve().parents[1]

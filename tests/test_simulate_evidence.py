@@ -89,7 +89,7 @@ def test_panda_plus_y_leaves_the_limits_minus_y_fits():
     ends with joints 1, 2 and 4 on their limits at the worst sample; which joints bind depends
     on the IK branch, the issue names joint 6.)"""
     from cgavs.control import Chain, Reference, check_reachability, paper_reference, time_grid
-    from cgavs.robot import load_model
+    from cgavs.io.robot_model import load_model
 
     chain = Chain.from_model(load_model(CONFIGS / "robots" / "panda.yaml"))
     ref = paper_reference(time_grid(3.2, 0.01))

@@ -144,7 +144,8 @@ def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bo
       cgavs kinematics robot.urdf --tip-link tool0 --export configs/robots/myrobot.yaml
     """
     from cgavs.io.atomic import atomic_open, atomic_write_text
-    from cgavs.robot import joint_lines, load_model, model_to_yaml, pose_jacobian
+    from cgavs.io.robot_model import load_model, model_to_yaml
+    from cgavs.robot import joint_lines, pose_jacobian
 
     model = load_model(model_path, base_link=base_link, tip_link=tip_link)
     rows = [_parse_q(text, model.n, "--q") for text in qs]

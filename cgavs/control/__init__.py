@@ -1,7 +1,7 @@
 """Pose-tracking control in the paper's form (Sections V-VI): laws, references, the loop.
 
     from cgavs.control import Chain, ChainEvaluator, ControllerParams, Limits, simulate
-    chain = Chain.from_model(load_model("configs/robots/arm7.yaml"))
+    chain = Chain.from_model(load_model("configs/robots/arm7.yaml"))  # cgavs.io.robot_model
     ref = paper_reference(time_grid(10.0, 1e-3))               # eq. (43), half-step grid
     res = simulate(ChainEvaluator(chain, 1), chain.n, [ControllerParams()], ref, q0[None],
                    1e-3, Limits(chain.q_lower, chain.q_upper, chain.qd_max))

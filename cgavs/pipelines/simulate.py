@@ -1,7 +1,7 @@
 """``cgavs simulate``: a robot, a controller and a reference in, a trajectory folder out.
 
 Flow: read and validate the YAML config (every key in :data:`SCHEMA`), load the robot
-(``cgavs.robot.load_model``), build the reference on the integrator's half-step grid (the
+(``cgavs.io.robot_model.load_model``), build the reference on the integrator's half-step grid (the
 paper's eq. 43, expressions of ``t``, or a ``cgavs estimate`` references file), check
 eq. (38), the discretisation bound and the reference's reachability up front, run the loop
 (batched over ``--sweep`` values where they are batchable), then write per run
@@ -429,7 +429,7 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
     from cgavs.control.metrics import run_metrics, stability_check
     from cgavs.control.reachability import check_reachability
     from cgavs.control.references import time_grid
-    from cgavs.robot import load_model
+    from cgavs.io.robot_model import load_model
 
     c0 = cfgs[0]
     d0 = c0.data

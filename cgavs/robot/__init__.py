@@ -2,7 +2,8 @@
 
 Public API (see docs/robot.md)::
 
-    from cgavs.robot import load_model, forward, pose_jacobian
+    from cgavs.io.robot_model import load_model     # the file readers live in cgavs.io
+    from cgavs.robot import forward, pose_jacobian
     model = load_model("configs/robots/panda.yaml")     # YAML axes, DH YAML or URDF
     pose = forward(model, q)          # Pose(p (...,3), d (...,3), T (...,4,4))
     pj = pose_jacobian(model, q)      # PoseJacobian(p, d, J (...,6,n), T)
@@ -18,13 +19,12 @@ from cgavs.robot.kinematics import (
     joint_lines,
     pose_jacobian,
 )
-from cgavs.robot.loaders import load_model, model_from_dict, model_to_dict, model_to_yaml
 from cgavs.robot.model import Joint, RobotModel
 from cgavs.robot.urdf import model_from_urdf_string
 
 __all__ = [
     "DHRow", "IKResult", "Joint", "JointLines", "Pose", "PoseJacobian", "RobotModel", "dh_forward",
-    "forward", "joint_lines", "load_model", "model_from_dh", "model_from_dict",
-    "model_from_urdf_string", "model_to_dict", "model_to_yaml", "pose_jacobian",
+    "forward", "joint_lines", "model_from_dh",
+    "model_from_urdf_string", "pose_jacobian",
     "solve_pose",
 ]

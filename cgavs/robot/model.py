@@ -13,7 +13,7 @@ Sign conventions (the same everywhere in :mod:`cgavs.robot`):
 - the forward kinematics is ``M(q) = M_1 M_2 ... M_n`` (eq. 16), every joint moving about its
   q = 0 axis, so joint j's current axis is ``L'_j = M_1...M_{j-1} L_j ~M_{j-1}...~M_1`` (eq. 20).
 
-Units: every array is in metres, radians, m/s and rad/s; :func:`cgavs.robot.load_model`
+Units: every array is in metres, radians, m/s and rad/s; :func:`cgavs.io.robot_model.load_model`
 converts a file's declared units.
 """
 
