@@ -11,6 +11,12 @@ detector runs on those positions. The mass centre is the centroid of the undisto
 (mask pixels moved the same way, weighted by the map's area scale). The ``mask`` diagnostic stays
 in raw pixels (for overlays on the raw image).
 
+Detection: :func:`cgavs.vision.symmetry.detect_symmetry` on the undistorted edge pixels, its
+coarse candidates ranked (``symmetry.rerank``) by the mirror cost of the edge set under the
+harmonic homology of each line (``homology``, perspective-correct for solids of revolution; or
+the plain ``reflection``), and with ``symmetry.refine: homology`` the line is then refined by
+minimising that cost (:mod:`cgavs.vision.refine`).
+
 Status values: ``ok``; ``no_object`` (no component of at least ``min_area`` pixels);
 ``no_edges`` (fewer than 10 edge pixels); ``no_symmetry`` (no mirror pair, or score below
 ``symmetry.min_score``).

@@ -26,23 +26,39 @@ about a line with normal angle ``theta`` gives ``2 theta + pi - psi``, so a mirr
 ``psi_i + psi_j = 2 theta + pi`` and gets the weight ``((1 - cos(psi_i + psi_j - 2 theta))/2)**p``
 (1 for a perfect mirror pair, 0 for an anti-symmetric one; ``p = 0`` switches it off).
 
+Pruning: a pixel takes part in angle bin ``theta_k`` only if its edge crosses the rows at
+``>= min_edge_angle`` (``|cos(psi - theta_k)| >= sin(min_edge_angle)``): otherwise the pixels of
+a straight edge lying along a row pair with each other (a rectangle's long sides would vote for
+the perpendicular axis, and cost quadratic time).
+
 Vectorisation: for a chunk of angles the pixels' ``(angle, row, a, psi)`` are packed into one
 integer key per (angle, pixel) and sorted once (``np.sort``), so every row is a run of keys
-ordered by ``a``; the pairs are the neighbours at offsets 1, 2, ... inside a run, enumerated
-with a shrinking candidate set that stops as soon as ``a_j - a_i > max_dist``. Pairing therefore
-depends only on the pixels' positions, never on their input order, and no pixel or pair is
-dropped; when there are more than ``max_points`` pixels a uniform subsample (a stride over the
-pixels sorted by position, so order-independent too) is used and reported.
+ordered by ``a``; all pairs of all runs are listed at once from per-element partner counts
+(``np.repeat``), or, with a band (below), from two ``searchsorted`` per pixel. Pairing depends
+only on the pixels' positions, never on their input order, and no pixel or pair is dropped;
+when there are more than ``max_points`` pixels a uniform subsample (the smallest position
+hashes, so order-independent too) is used and reported.
 
 Search
 ------
-``coarse-to-fine``: a global accumulator over all of ``[0, pi)`` at ``coarse_theta_step`` with
-wide rows and at most ``coarse_max_points`` pixels; its best peaks (non-maximum suppressed,
-blurred with theta wrap) seed fine accumulators ``+- fine_window`` around each at
-``theta_step`` with all pixels. The best fine peak is refined to sub-bin precision (parabola on the
-blurred accumulator) and then, with ``refine='midpoints'``, by a weighted total-least-squares
-line through the midpoints of the pairs that voted for it (a few reweighted passes). With a prior
-angle and ``window`` set, only the fine search around the prior is run (the authors' tracker).
+1. Coarse: all of ``[0, pi)`` at ``coarse_theta_step`` with ``coarse_row_width`` rows on a
+   subsample (``1/coarse_row_width`` of the pixels, at least ``coarse_min_points``, at most
+   ``coarse_max_points``); with ``coarse_band`` only pairs whose midpoint lies within
+   ``coarse_band`` rms radii of the line through the pixels' centroid (a mirror axis passes
+   through the centroid of a symmetric set). Its ``coarse_candidates`` best peaks
+   (non-maximum suppressed, blurred with the theta wrap, at least ``coarse_keep_ratio`` of the
+   best) are the candidates.
+2. With ``verify`` (``analyse_image`` passes the perspective mirror cost of
+   :mod:`cgavs.vision.refine`), the candidates are compared by the best cost in a 3x3
+   neighbourhood each, and the best line found seeds one fine pass; without it every candidate
+   gets a fine pass and the strongest vote wins.
+3. Fine: ``+- fine_window`` at ``theta_step`` with ``row_width`` rows and all pixels; with one
+   seed line only the pairs whose midpoint is within ``fine_band`` of it. Peak with a parabola
+   sub-bin offset, then (``refine`` = ``midpoints`` or ``homology``) a weighted
+   total-least-squares line through the midpoints of the pairs that voted for it (three
+   reweighted passes with a shrinking band).
+With a prior angle and a window, only the fine pass over ``prior +- window`` is run (the
+authors' tracker).
 
 ``score`` is the peak's vote mass (``+- 2`` r bins around it, best of the three angle bins
 around it) divided by half the number of pixels used: about the fraction of edge pixels that
