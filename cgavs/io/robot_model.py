@@ -1,7 +1,8 @@
 """Reading robot model files: the joint-axis YAML, DH tables as YAML, and URDF.
 
 It lives in :mod:`cgavs.io` so that :mod:`cgavs.robot` stays pure (no file I/O); it validates
-with :mod:`cgavs.io.config` so that every mistake is one line naming the file and the dotted key (``joints[2].axis.direction: axis has zero length``).
+with :mod:`cgavs.io.config` so that every mistake is one line naming the file and the dotted key
+(``joints[2].axis.direction: axis has zero length``).
 
 Joint-axis YAML (the paper's form, eq. 20)::
 
