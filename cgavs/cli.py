@@ -58,6 +58,10 @@ class LazyGroup(click.Group):
             if _debug(ctx):
                 raise
             _fail("interrupted")
+        except BrokenPipeError:
+            # `cgavs estimate ... -o - | head`: the reader went away; stop quietly like cat does.
+            _silence_stdout()
+            sys.exit(1)
         except Exception as exc:  # noqa: BLE001 - the last line of defence of a CLI
             if _debug(ctx):
                 raise
@@ -67,6 +71,15 @@ class LazyGroup(click.Group):
 def _debug(ctx: click.Context) -> bool:
     root = ctx.find_root()
     return bool((root.obj or {}).get("debug")) or os.environ.get("CGAVS_DEBUG") == "1"
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's final flush cannot raise again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def _fail(message: str) -> None:

@@ -87,3 +87,21 @@ def test_console_script_runs():
     out = subprocess.run([sys.executable, "-m", "cgavs.cli", "--version"], capture_output=True,
                          text=True, check=True)
     assert __version__ in out.stdout
+
+
+def test_broken_pipe_is_quiet(tmp_path):
+    """Piping a table into a reader that exits early gives no traceback and no error line."""
+    script = ("import click, sys\n"
+              "from cgavs import cli as c\n"
+              "@click.command('flood')\n"
+              "def flood():\n"
+              "    for i in range(200000):\n"
+              "        click.echo('x' * 50)\n"
+              "c.cli.add_command(flood)\n"
+              "sys.argv = ['cgavs', 'flood']\n"
+              "c.main()\n")
+    proc = subprocess.run(f"{sys.executable} -c \"{script}\" | head -n 1", shell=True,
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.stdout == "x" * 50 + "\n"
+    assert "Traceback" not in proc.stderr
+    assert "error" not in proc.stderr
