@@ -17,7 +17,6 @@ calibration made by another tool can be typed in by hand. Floats are written wit
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -26,53 +25,12 @@ import yaml
 from cgavs.errors import InputError
 from cgavs.io.atomic import atomic_write_text
 from cgavs.io.config import load_yaml
+from cgavs.vision.camera import CameraIntrinsics, StereoCalibration
 
-
-@dataclass(frozen=True)
-class CameraIntrinsics:
-    """Pinhole intrinsics ``K`` (3x3) and OpenCV distortion coefficients ``dist``."""
-
-    K: np.ndarray
-    dist: np.ndarray
-
-    @property
-    def fx(self) -> float:
-        return float(self.K[0, 0])
-
-    @property
-    def fy(self) -> float:
-        return float(self.K[1, 1])
-
-    @property
-    def principal_point(self) -> tuple[float, float]:
-        return float(self.K[0, 2]), float(self.K[1, 2])
-
-
-@dataclass(frozen=True)
-class StereoCalibration:
-    """A calibrated stereo rig; the left camera frame is the world frame.
-
-    ``R``, ``T`` follow OpenCV: a point with coordinates ``X_l`` in the left camera frame has
-    ``X_r = R @ X_l + T`` in the right one, so ``X_l = R.T @ (X_r - T)`` and the right
-    camera centre in the left frame is ``-R.T @ T``.
-    """
-
-    image_size: tuple[int, int]
-    left: CameraIntrinsics
-    right: CameraIntrinsics
-    R: np.ndarray
-    T: np.ndarray
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def right_centre(self) -> np.ndarray:
-        """Right camera centre in the left (world) frame, ``-R^T T``."""
-        return -self.R.T @ self.T
-
-    @property
-    def baseline(self) -> float:
-        """Distance between the camera centres, ``|T|``."""
-        return float(np.linalg.norm(self.T))
+__all__ = [
+    "CameraIntrinsics", "StereoCalibration", "calibration_from_dict", "calibration_to_dict",
+    "dump_calibration", "read_calibration", "write_calibration",
+]
 
 
 def _matrix(data: Any, shape: tuple[int, ...], path: Any, key: str) -> np.ndarray:

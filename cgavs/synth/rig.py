@@ -1,6 +1,6 @@
 """A plausible random stereo rig (``cgavs synth rig``).
 
-The rig is returned as a :class:`~cgavs.io.calibration.StereoCalibration` with OpenCV's
+The rig is returned as a :class:`~cgavs.vision.camera.StereoCalibration` with OpenCV's
 conventions: pinhole ``K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]``, distortion
 ``[k1, k2, p1, p2, k3]`` (Brown-Conrady, mild barrel), and stereo extrinsics
 ``X_r = R @ X_l + T``. The right camera sits ``b`` metres to the right of the left one
@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from cgavs.io.calibration import CameraIntrinsics, StereoCalibration
+from cgavs.vision.camera import CameraIntrinsics, StereoCalibration
 
 
 def _camera(rng: np.random.Generator, width: int, height: int, f: float) -> CameraIntrinsics:

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from cgavs.io.calibration import StereoCalibration
 from cgavs.synth.geometry import ViewCamera, line_through, make_view_camera, project, rotation_from_z
 from cgavs.synth.render import (
     Background,
@@ -40,6 +39,7 @@ from cgavs.synth.render import (
     render_view,
 )
 from cgavs.synth.shapes import Prism, Revolution, Sphere
+from cgavs.vision.camera import StereoCalibration
 
 #: colour name -> OpenCV hue (0..179), each inside ``cgavs estimate``'s preset of that name
 HUES: dict[str, int] = {"red": 0, "orange": 17, "yellow": 30, "green": 60, "cyan": 92,

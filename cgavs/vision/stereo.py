@@ -96,7 +96,7 @@ class StereoRig:
     T: np.ndarray
 
     @classmethod
-    def from_calibration(cls, calib) -> StereoRig:  # noqa: ANN001 - cgavs.io.calibration.StereoCalibration
+    def from_calibration(cls, calib) -> StereoRig:  # noqa: ANN001 - cgavs.vision.camera.StereoCalibration
         """Take ``image_size``, ``K`` (both cameras), ``R``, ``T`` of a ``StereoCalibration``."""
         return cls(tuple(calib.image_size), np.asarray(calib.left.K, float), np.asarray(calib.right.K, float),
                    np.asarray(calib.R, float), np.asarray(calib.T, float).reshape(3))
