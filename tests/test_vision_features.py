@@ -104,3 +104,12 @@ def test_nan_prior_is_ignored() -> None:
     base = analyse_image(img, PINHOLE, windowed)
     f = analyse_image(img, PINHOLE, windowed, Prior(theta=float("nan"), cx=float("nan"), cy=float("nan")))
     assert f.ok and (f.theta, f.r, f.cx) == (base.theta, base.r, base.cx)
+
+
+def test_subsampling_reported_by_analyse_image() -> None:
+    img = render("bottle", (320, 240), 0.9, size=1.3, seed=6)
+    full = analyse_image(img, PINHOLE, PARAMS)
+    few = analyse_image(img, PINHOLE, load_estimate_config(None, {"symmetry.max_points": 300}))
+    assert not full.subsampled and full.n_used == full.n_edges > 300
+    assert few.subsampled and few.n_used == 300 and few.n_edges == full.n_edges
+    assert few.ok and abs(angle_err(few.theta, 0.9)) < 0.5
