@@ -164,12 +164,13 @@ def test_fast_vote_equals_pairwise_definition() -> None:
     assert ref.sum() > 100
 
 
-def test_band_limited_vote_matches_the_full_vote_inside_the_band() -> None:
+@pytest.mark.parametrize("clutter", [0, 800, 5000])  # sparse rows (filtered row pairs) ... crowded
+def test_band_limited_vote_matches_the_full_vote_inside_the_band(clutter: int) -> None:
     X, Y, psi = mirrored_outline(0.7, -20.0, seed=6)
     rng = np.random.default_rng(2)
-    X = np.concatenate([X, rng.uniform(-150, 150, 800)])  # clutter makes rows crowded
-    Y = np.concatenate([Y, rng.uniform(-150, 150, 800)])
-    psi = np.concatenate([psi, rng.uniform(-np.pi, np.pi, 800).astype(np.float32)])
+    X = np.concatenate([X, rng.uniform(-100, 100, clutter)])
+    Y = np.concatenate([Y, rng.uniform(-100, 100, clutter)])
+    psi = np.concatenate([psi, rng.uniform(-np.pi, np.pi, clutter).astype(np.float32)])
     thetas = 0.7 + np.radians(np.arange(-4, 5) * 0.5)
     m = (-20.0 * math.cos(0.7) + 30 * -math.sin(0.7), -20.0 * math.sin(0.7) + 30 * math.cos(0.7))
     kw = dict(r_step=1.0, r_max=400.0, row_width=1.0, min_dist=5.0, max_dist=1000.0,
@@ -184,4 +185,6 @@ def test_band_limited_vote_matches_the_full_vote_inside_the_band() -> None:
         outside = np.abs(centres - rk) > 11.5
         np.testing.assert_allclose(band[k, inside], full[k, inside])
         assert band[k, outside].sum() == 0
-    assert band.sum() < 0.5 * full.sum()
+    assert band.sum() > 0
+    if clutter:
+        assert band.sum() < 0.5 * full.sum()

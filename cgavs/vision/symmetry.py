@@ -216,7 +216,9 @@ def _pairs_in_band(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_
     The partners of ``i`` lie in its row with ``a_j`` in ``[c - a_i - band, c - a_i + band]``:
     one contiguous range of the sorted keys (two ``searchsorted``), of which those after ``i``
     are listed (each pair once) and kept if ``dmin <= a_j - a_i <= dmax``; the cost is then about
-    one partner per pixel instead of every pair of a row (dense edge maps). The bounds
+    one partner per pixel instead of every pair of a row (dense edge maps; for sparse rows, fewer
+    than about 4 pairs per pixel, the pairs of :func:`_pairs_in_rows` are filtered instead, with
+    the same result). The bounds
     ``c - a_i +- band`` decrease along a row, so they are searched in reversed-row order, where
     they are sorted (sorted needles make ``searchsorted`` several times faster)."""
     m = srt.size
@@ -225,10 +227,15 @@ def _pairs_in_band(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_
         return e, e
     g = (srt >> shift_g).astype(np.int64)
     av = ((srt >> b_psi) & mask_a).astype(np.int64)
-    c = centre_q[g // n_rows]
-    idx = np.arange(m)
     starts = np.concatenate([[0], np.flatnonzero(g[1:] != g[:-1]) + 1])
     lengths = np.diff(np.concatenate([starts, [m]]))
+    if int((lengths * (lengths - 1)).sum()) <= 8 * m:
+        # sparse rows (an outline): listing every pair of a row and testing the band is cheaper
+        i, j = _pairs_in_rows(srt, shift_g, b_psi, mask_a, dmin_q, dmax_q)
+        inside = np.abs(av[i] + av[j] - centre_q[g[i] // n_rows]) <= band_q
+        return i[inside], j[inside]
+    c = centre_q[g // n_rows]
+    idx = np.arange(m)
     perm = np.repeat(2 * starts + lengths - 1, lengths) - idx  # each row reversed
     top = (1 << b_psi) - 1
     base = g << shift_g
