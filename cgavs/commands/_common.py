@@ -11,23 +11,35 @@ import click
 T = TypeVar("T")
 
 
-def output_option(required: bool = True, help: str = "Output file ('-' for stdout).") -> click.Option:
-    """``-o/--output PATH``; tables accept ``-`` for stdout."""
-    return click.option("-o", "--output", "output", required=required, type=click.Path(), help=help)
+def _no_stdout(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    if value == "-":
+        raise click.BadParameter("this output is a folder; '-' (stdout) is for tables only")
+    return value
+
+
+def output_option(required: bool = True, help: str = "Output file ('-' for stdout).",
+                  folder: bool = False) -> click.Option:
+    """``-o/--output PATH``; tables accept ``-`` for stdout, a ``folder`` output refuses it
+    (a usage error, exit 2)."""
+    return click.option("-o", "--output", "output", required=required,
+                        type=click.Path(file_okay=not folder), callback=_no_stdout if folder else None,
+                        help=help)
 
 
 quiet_option = click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
 
 
 def progress(items: Iterable[T], *, total: int | None, desc: str, unit: str, quiet: bool) -> Iterator[T]:
-    """Wrap ``items`` in a tqdm bar on stderr (nothing when ``quiet``)."""
+    """Wrap ``items`` in a tqdm bar on stderr (nothing when ``quiet`` or when stderr is not a
+    terminal: a log file or a pipe then gets only the summary and error lines, not the
+    bar's carriage-return frames)."""
     if quiet:
         yield from items
         return
     from tqdm import tqdm
 
     with tqdm(items, total=total, desc=desc, unit=unit, file=sys.stderr,
-              leave=False, dynamic_ncols=True) as bar:
+              leave=False, dynamic_ncols=True, disable=None) as bar:
         yield from bar
 
 

@@ -42,8 +42,9 @@ def _board_from_config(path: str, cli: dict) -> dict:
               default=None, help="Board type [default: chessboard].")
 @click.option("--cols", type=int, help="Inner corners across (chessboard) or squares (ChArUco).")
 @click.option("--rows", type=int, help="Inner corners down (chessboard) or squares (ChArUco).")
-@click.option("--square", type=float, help="Square side, metres (sets the unit of T).")
-@click.option("--marker", type=float, help="ChArUco marker side, metres.")
+@click.option("--square", type=click.FloatRange(0, min_open=True),
+              help="Square side, metres (sets the unit of T).")
+@click.option("--marker", type=click.FloatRange(0, min_open=True), help="ChArUco marker side, metres.")
 @click.option("--dictionary", help="ChArUco ArUco dictionary [default: DICT_4X4_50].")
 @click.option("--legacy", is_flag=True, default=None,
               help="ChArUco board in OpenCV's pre-4.6 layout.")
@@ -54,13 +55,13 @@ def _board_from_config(path: str, cli: dict) -> dict:
               help=f"YAML file with the board ({_BOARD_SCHEMA_DOC}).")
 @click.option("--dist-model", type=click.Choice(["5", "rational"]), default="5",
               show_default=True, help="Distortion: 5 coefficients or the rational 8.")
-@click.option("--min-pairs", type=int, default=5, show_default=True,
+@click.option("--min-pairs", type=click.IntRange(3), default=5, show_default=True,
               help="Fewest usable pairs to calibrate from (at least 3).")
-@click.option("--outlier-factor", type=float, default=3.0, show_default=True,
+@click.option("--outlier-factor", type=click.FloatRange(1, min_open=True), default=3.0, show_default=True,
               help="Drop views whose error exceeds this times the median.")
-@click.option("--max-rms", type=float, default=2.0, show_default=True,
+@click.option("--max-rms", type=click.FloatRange(0, min_open=True), default=2.0, show_default=True,
               help="Refuse a calibration whose stereo RMS (px) is above this.")
-@click.option("--jobs", "-j", type=int, default=0, show_default=True,
+@click.option("--jobs", "-j", type=click.IntRange(0), default=0, show_default=True,
               help="Worker processes for corner detection; 0 = all CPUs when it pays off.")
 @click.option("--report", "report_dir", type=click.Path(),
               help="Folder for PNG plots: per-view errors, coverage, rectified pair.")
@@ -89,6 +90,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
           --board charuco --cols 7 --rows 5 --square 0.04 --marker 0.03 -o calib.yaml
     """
     from cgavs.errors import InputError
+    from cgavs.io.atomic import check_output
     from cgavs.io.calibration import write_calibration
     from cgavs.pipelines.calibrate import CalibrateOptions
     from cgavs.pipelines.calibrate import calibrate as run
@@ -112,11 +114,11 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
     except ConfigError as exc:
         if board_config:  # name the file the bad value came from
             raise InputError(board_config, exc.message) from None
-        raise
-    if jobs < 0:
-        raise InputError(None, f"--jobs must be 0 (automatic) or more, got {jobs}")
-    if not outlier_factor > 1:
-        raise InputError(None, f"--outlier-factor must be > 1, got {outlier_factor}")
+        # every value came from the command line: a usage error (exit 2) naming the option
+        raise click.UsageError(f"--{exc.message}") from None
+    check_output(output)  # a bad -o fails now, not after the detection
+    if report_dir:
+        check_output(report_dir, folder=True)
     options = CalibrateOptions(dist_model=dist_model, min_pairs=min_pairs,
                                outlier_factor=outlier_factor, jobs=jobs, max_rms=max_rms)
 

@@ -20,6 +20,8 @@ def _parse_q(text: str, n: int, what: str) -> list[float]:
         raise click.BadParameter(f"{what}: expected {n} numbers, got {text!r}") from None
     if len(values) != n:
         raise click.BadParameter(f"{what}: expected {n} numbers, got {len(values)}")
+    if not all(np.isfinite(values)):
+        raise click.BadParameter(f"{what}: joint values must be finite, got {text!r}")
     return values
 
 
@@ -35,8 +37,10 @@ def _read_q_file(path: str, n: int, names: tuple[str, ...]) -> np.ndarray:
     """Rows of joint values: plain numbers (comma or whitespace separated, ``#`` comments), or
     a CSV with a header naming columns ``q1..qn`` or the joint names (e.g. trajectory.csv)."""
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise InputError(p, "no such file")
+    if p.is_dir():
+        raise InputError(p, "is a folder, not a file of configurations")
     try:
         lines = p.read_text(encoding="utf-8").splitlines()
     except (OSError, UnicodeDecodeError) as exc:
@@ -69,6 +73,8 @@ def _read_q_file(path: str, n: int, names: tuple[str, ...]) -> np.ndarray:
             raise InputError(p, f"line {lineno}: not a number in {ln!r}") from None
         if len(values) != n:
             raise InputError(p, f"line {lineno}: expected {n} joint values, got {len(values)}")
+        if not all(np.isfinite(values)):
+            raise InputError(p, f"line {lineno}: joint values must be finite, got {ln!r}")
         out.append(values)
     if not out:
         raise InputError(p, "no configurations in the file")
@@ -156,7 +162,7 @@ def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bo
         q = np.zeros((1, model.n))
     if deg:
         q = np.where(model.revolute, np.deg2rad(q), q)
-    if not np.all(np.isfinite(q)):
+    if not np.all(np.isfinite(q)):  # finite values in degrees overflowing is all that is left
         raise InputError(q_file, "joint values must be finite")
     pj = pose_jacobian(model, q)
     lines = joint_lines(model, q) if with_lines else None

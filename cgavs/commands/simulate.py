@@ -11,7 +11,7 @@ from cgavs.commands._common import output_option, quiet_option, summary
 
 @click.command("simulate")
 @click.argument("config", type=click.Path(dir_okay=False))
-@output_option(help="Output folder (trajectory.csv, metrics.json, PNG plots).")
+@output_option(help="Output folder (trajectory.csv, metrics.json, PNG plots).", folder=True)
 @click.option("--references", type=click.Path(dir_okay=False), default=None,
               help="References file from 'cgavs estimate' (overrides reference.*).")
 @click.option("--sweep", "sweeps", multiple=True, metavar="KEY=V1,V2,...",

@@ -7,6 +7,26 @@ import click
 from cgavs.commands._common import quiet_option, summary
 
 
+def _output_option(folder: bool) -> click.Option:
+    """``-o/--output``, the same as the positional OUTPUT (every other command takes ``-o``)."""
+    return click.option("-o", "--output", "output_opt", default=None,
+                        type=click.Path(file_okay=not folder, dir_okay=folder),
+                        help="Same as the positional " + ("OUT_DIR." if folder else "OUTPUT."))
+
+
+def _one_output(positional: str | None, option: str | None, name: str) -> str:
+    """The output given either way (both only if they agree); a usage error otherwise.
+    A folder output (``OUT_DIR``) cannot be ``-``."""
+    if positional is None and option is None:
+        raise click.UsageError(f"give the output: {name} or -o/--output")
+    if positional is not None and option is not None and positional != option:
+        raise click.UsageError(f"two outputs given: {name} {positional!r} and -o {option!r}")
+    out = positional if positional is not None else option
+    if name == "OUT_DIR" and out == "-":
+        raise click.UsageError("OUT_DIR is a folder; '-' (stdout) is for tables only")
+    return out
+
+
 @click.group()
 def synth() -> None:
     """Synthetic data with exact ground truth.
@@ -20,29 +40,32 @@ def synth() -> None:
 
 
 @synth.command("rig")
-@click.argument("output", type=click.Path(dir_okay=False))
+@click.argument("output", required=False, type=click.Path(dir_okay=False))
+@_output_option(folder=False)
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
 @click.option("--width", type=click.IntRange(16), default=640, show_default=True)
 @click.option("--height", type=click.IntRange(16), default=480, show_default=True)
 @quiet_option
-def rig_cmd(output: str, seed: int, width: int, height: int, quiet: bool) -> None:
-    """Write a plausible random stereo rig (calibration YAML) to OUTPUT.
+def rig_cmd(output: str | None, output_opt: str | None, seed: int, width: int, height: int,
+            quiet: bool) -> None:
+    """Write a plausible random stereo rig (calibration YAML) to OUTPUT ('-': stdout).
 
     \b
     Example:
       cgavs synth rig rig.yaml --seed 1
+      cgavs synth rig -o rig.yaml --seed 1
     """
-    from cgavs.io.calibration import read_calibration
     from cgavs.pipelines.synth import synth_rig
 
-    synth_rig(output, seed=seed, width=width, height=height)
-    calib = read_calibration(output)
+    output = _one_output(output, output_opt, "OUTPUT")
+    calib = synth_rig(output, seed=seed, width=width, height=height)
     summary(f"wrote {output}: {width}x{height} rig, fx {calib.left.fx:.1f}/{calib.right.fx:.1f} px, "
             f"baseline {calib.baseline * 100:.1f} cm", quiet)
 
 
 @synth.command("scenes")
-@click.argument("out_dir", type=click.Path(file_okay=False))
+@click.argument("out_dir", required=False, type=click.Path(file_okay=False))
+@_output_option(folder=True)
 @click.option("--rig", "rig", required=True, type=click.Path(dir_okay=False),
               help="Rig calibration YAML (e.g. from 'cgavs synth rig').")
 @click.option("--count", type=click.IntRange(1), default=20, show_default=True, help="Stereo frames.")
@@ -57,8 +80,8 @@ def rig_cmd(output: str, seed: int, width: int, height: int, quiet: bool) -> Non
               type=click.Choice(["red", "orange", "yellow", "green", "cyan", "blue", "magenta", "random"]),
               help="Object colour (the estimate presets), or random per frame.")
 @quiet_option
-def scenes_cmd(out_dir: str, rig: str, count: int, seed: int, mcap: bool, fmt: str, fps: float,
-               occlusion: float, colour: str, quiet: bool) -> None:
+def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int, seed: int,
+               mcap: bool, fmt: str, fps: float, occlusion: float, colour: str, quiet: bool) -> None:
     """Render stereo frames of a coloured symmetric object with exact truth into OUT_DIR.
 
     Writes OUT_DIR/left/NNNN.png, OUT_DIR/right/NNNN.png, OUT_DIR/truth.json (one object
@@ -68,11 +91,14 @@ def scenes_cmd(out_dir: str, rig: str, count: int, seed: int, mcap: bool, fmt: s
     \b
     Example:
       cgavs synth scenes scenes/ --rig rig.yaml --count 20 --seed 3 --mcap
+      cgavs synth scenes --rig rig.yaml --count 5 -o scenes/
     """
     import time
 
     from cgavs.commands._common import progress
     from cgavs.pipelines.synth import synth_scenes
+
+    out_dir = _one_output(out_dir, output_opt, "OUT_DIR")
 
     t0 = time.perf_counter()
     truth = synth_scenes(out_dir, rig, count=count, seed=seed, mcap=mcap, fmt=fmt, fps=fps,
@@ -86,7 +112,8 @@ def scenes_cmd(out_dir: str, rig: str, count: int, seed: int, mcap: bool, fmt: s
 
 
 @synth.command("calibration")
-@click.argument("out_dir", type=click.Path(file_okay=False))
+@click.argument("out_dir", required=False, type=click.Path(file_okay=False))
+@_output_option(folder=True)
 @click.option("--rig", "rig", required=True, type=click.Path(dir_okay=False),
               help="Rig calibration YAML (e.g. from 'cgavs synth rig').")
 @click.option("--board", type=click.Choice(["chessboard", "charuco"]), default="chessboard",
@@ -100,8 +127,8 @@ def scenes_cmd(out_dir: str, rig: str, count: int, seed: int, mcap: bool, fmt: s
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
 @click.option("--format", "fmt", type=click.Choice(["png", "jpg"]), default="png", show_default=True)
 @quiet_option
-def calibration_cmd(out_dir: str, rig: str, board: str, views: int, cols: int, rows: int,
-                    square: float, seed: int, fmt: str, quiet: bool) -> None:
+def calibration_cmd(out_dir: str | None, output_opt: str | None, rig: str, board: str, views: int,
+                    cols: int, rows: int, square: float, seed: int, fmt: str, quiet: bool) -> None:
     """Render stereo calibration-board views with exact truth into OUT_DIR.
 
     Boards at various distances, tilts and positions (about 20 % partly out of view), with
@@ -116,6 +143,8 @@ def calibration_cmd(out_dir: str, rig: str, board: str, views: int, cols: int, r
     """
     from cgavs.commands._common import progress
     from cgavs.pipelines.synth import synth_calibration
+
+    out_dir = _one_output(out_dir, output_opt, "OUT_DIR")
 
     truth = synth_calibration(out_dir, rig, board=board, views=views, seed=seed, cols=cols, rows=rows,
                               square=square, fmt=fmt,

@@ -18,6 +18,33 @@ from typing import IO
 from cgavs.errors import InputError
 
 
+def check_output(path: str | os.PathLike[str], *, folder: bool = False) -> Path:
+    """Raise :class:`InputError` unless ``path`` can become an output file (or ``folder``).
+
+    The checks :func:`atomic_open` and :func:`atomic_dir` make before they write; a command
+    that works a long time before writing calls it first, so a bad ``-o`` fails at once.
+    ``-`` (stdout) passes for a file and is refused for a folder.
+    """
+    if str(path) == "-":
+        if folder:
+            raise InputError("-", "an output folder cannot be stdout; give a folder name")
+        return Path("-")
+    target = Path(path)
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        raise InputError(target, f"cannot write: folder {str(parent)!r} does not exist")
+    if folder and target.is_dir():
+        here, there = Path.cwd().resolve(), target.resolve()
+        if there == here or there in here.parents:
+            raise InputError(target, "is the current folder or one of its parents; "
+                                     "give a new folder's name")
+    if folder and target.exists() and not target.is_dir():
+        raise InputError(target, "exists and is not a folder")
+    if not folder and target.is_dir():
+        raise InputError(target, "is a folder; give a file name")
+    return target
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iterator[IO]:
     """Open a temporary file for writing; on success rename it to ``path``.
@@ -30,10 +57,8 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iter
         yield stream
         stream.flush()
         return
-    target = Path(path)
+    target = check_output(path)
     parent = target.parent if str(target.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputError(target, f"cannot write: folder {str(parent)!r} does not exist")
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent)
     try:
         with os.fdopen(fd, mode, **kwargs) as fh:
@@ -64,19 +89,22 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
 def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Build an output folder in a temporary sibling, then move it into place.
 
-    An existing folder at ``path`` is replaced only once the new one is complete.
+    An existing folder at ``path`` is replaced only once the new one is complete, and only
+    when it looks like an earlier output of the same kind (see :func:`_foreign_entry`): a
+    folder that holds anything else (``-o ~/project`` by mistake) is an :class:`InputError`
+    and stays as it was, never deleted.
     """
-    target = Path(path)
+    target = check_output(path, folder=True)
     parent = target.parent if str(target.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputError(target, f"cannot write: folder {str(parent)!r} does not exist")
-    if target.exists() and not target.is_dir():
-        raise InputError(target, "exists and is not a folder")
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))
     try:
         yield tmp
         os.chmod(tmp, 0o755)
         if target.exists():
+            foreign = _foreign_entry(target, tmp)
+            if foreign is not None:
+                raise InputError(target, f"exists and holds {foreign!r}, which this output would "
+                                         "not replace; remove the folder or choose a new one")
             old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
             os.replace(target, old / "x")
             os.replace(tmp, target)
@@ -86,3 +114,22 @@ def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _foreign_entry(old: Path, new: Path) -> str | None:
+    """The first entry of the existing folder ``old`` that the new output ``new`` would not
+    account for, else ``None``.
+
+    An entry is accounted for when ``new`` has an entry of the same name, or when it is a
+    file whose suffix (``.png``, ``.csv``, ...) is one of the suffixes of ``new``'s files (an
+    earlier run with other frame counts or plot names).
+    """
+    names = {p.name for p in new.iterdir()}
+    suffixes = {p.suffix for p in new.iterdir() if p.is_file() and p.suffix}
+    for entry in sorted(old.iterdir()):
+        if entry.name in names:
+            continue
+        if entry.is_file() and not entry.is_symlink() and entry.suffix in suffixes:
+            continue
+        return entry.name
+    return None

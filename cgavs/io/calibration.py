@@ -78,6 +78,8 @@ def calibration_from_dict(data: Any, path: str | os.PathLike[str] | None = None)
     if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
         raise InputError(path, "R: not a rotation matrix")
     T = _matrix(data["T"], (3,), path, "T")
+    if not np.linalg.norm(T) > 0:  # both cameras at one point: nothing can be triangulated
+        raise InputError(path, "T: zero baseline (the two cameras coincide)")
     extra = {k: v for k, v in data.items() if k not in ("image_size", "left", "right", "R", "T")}
     return StereoCalibration(
         image_size=(int(size[0]), int(size[1])),

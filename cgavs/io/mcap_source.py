@@ -446,6 +446,8 @@ class McapStereoSource(StereoSource):
                 right_name=f"{self.right_topic}@{event.right_time}",
                 error=combine_errors(left_err, right_err),
                 right_stamp=event.right_time / 1e9,
+                left_path=str(self.path),
+                right_path=str(self.path),
             )
             c.paired += 1
             yield frame

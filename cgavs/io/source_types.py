@@ -29,6 +29,8 @@ class StereoFrame:
     ``'corrupt_left'``, ``'corrupt_both'`` or ``'unreadable_right'`` (the good side, if
     any, is still there). ``left_name``/``right_name`` name the file (or
     ``topic@log_time_ns`` for MCAP). ``right_stamp`` is the right image's own time.
+    ``left_path``/``right_path`` are the file each image came from (the image file for
+    folders and globs, the log for MCAP), for error messages that name the file.
     """
 
     index: int
@@ -39,6 +41,8 @@ class StereoFrame:
     right_name: str
     error: str | None = None
     right_stamp: float | None = None
+    left_path: str | None = None
+    right_path: str | None = None
 
     @property
     def ok(self) -> bool:

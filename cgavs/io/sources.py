@@ -129,6 +129,8 @@ class FolderSource(StereoSource):
                 right_name=right_path.name,
                 error=combine_errors(left_err, right_err),
                 right_stamp=self._stamp(i),
+                left_path=str(left_path),
+                right_path=str(right_path),
             )
 
 

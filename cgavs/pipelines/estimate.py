@@ -34,6 +34,7 @@ from collections import Counter, deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -344,10 +345,13 @@ def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideRe
 
 def _check_size(frame: Any, calib: StereoCalibration, calib_path: Any) -> None:
     w, h = calib.image_size
-    for img, name in ((frame.left, frame.left_name), (frame.right, frame.right_name)):
+    for img, name, path in ((frame.left, frame.left_name, getattr(frame, "left_path", None)),
+                            (frame.right, frame.right_name, getattr(frame, "right_path", None))):
         if img is not None and (img.shape[1], img.shape[0]) != (w, h):
-            raise InputError(name, f"image size {img.shape[1]}x{img.shape[0]} does not match the "
-                                   f"calibration's {w}x{h} ({calib_path})")
+            # name the file: the image itself, or the log and the message in it (MCAP)
+            where = f"{name}: " if path and Path(path).name != name else ""
+            raise InputError(path or name, f"{where}image size {img.shape[1]}x{img.shape[0]} does "
+                                           f"not match the calibration's {w}x{h} ({calib_path})")
 
 
 def _chunks(frames: Iterator, size: int) -> Iterator[list]:

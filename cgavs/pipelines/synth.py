@@ -20,7 +20,6 @@ import contextlib
 import json
 import os
 from collections.abc import Callable
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -38,10 +37,11 @@ RIGHT_TOPIC = "/stereo/right/image_raw/compressed"
 
 
 def synth_rig(output: str | os.PathLike[str], *, seed: int = 0, width: int = 640,
-              height: int = 480) -> Path:
-    """Write a random plausible rig (calibration YAML) to ``output``."""
-    write_calibration(output, random_rig(seed, width, height))
-    return Path(output)
+              height: int = 480) -> StereoCalibration:
+    """Write a random plausible rig (calibration YAML) to ``output`` (``-``: stdout); returns it."""
+    calib = random_rig(seed, width, height)
+    write_calibration(output, calib)
+    return calib
 
 
 def encode_image(image: np.ndarray, fmt: str) -> bytes:

@@ -59,6 +59,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from cgavs.errors import GeometryError
 from cgavs.vision import _stereo_cga
 from cgavs.vision.image_lines import (
     line_angle_offset,
@@ -201,6 +202,9 @@ def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, l
     left_c = np.atleast_2d(np.asarray(left_c, dtype=float))
     right_c = np.atleast_2d(np.asarray(right_c, dtype=float))
     n = left_line.shape[0]
+    if not np.linalg.norm(rig.T) > 0:
+        raise GeometryError("the stereo rig has a zero baseline (T = 0): the two cameras coincide "
+                            "and nothing can be triangulated")
     for name, a in (("right_line", right_line), ("left_c", left_c), ("right_c", right_c)):
         if a.shape != (n, 2):
             raise ValueError(f"{name}: expected shape ({n}, 2), got {a.shape}")

@@ -1,0 +1,316 @@
+"""Bad input across the commands: one line ``cgavs: error: <file>: <problem>``, exit 1 (2 for
+usage errors), no traceback, and nothing already written is lost.
+
+Each test here was a bug found by the CLI audit; the test fails on the code before the fix.
+Runs are in-process (click's CliRunner) and small (3 sample pairs, 20 simulation steps).
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from cgavs.cli import cli
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLE = REPO / "sample_data"
+ROBOTS = REPO / "configs" / "robots"
+
+
+def run(*args: str, cwd: Path | None = None):
+    """Invoke ``cgavs ARGS`` (stderr kept apart; CGAVS_DEBUG off)."""
+    runner = CliRunner(env={"CGAVS_DEBUG": None})
+    if cwd is None:
+        return runner.invoke(cli, [str(a) for a in args])
+    import os
+
+    old = os.getcwd()
+    os.chdir(cwd)
+    try:
+        return runner.invoke(cli, [str(a) for a in args])
+    finally:
+        os.chdir(old)
+
+
+def one_error(result, exit_code: int = 1) -> str:
+    """The single stderr line of a failed run (asserting there is exactly one, no traceback)."""
+    assert result.exit_code == exit_code, (result.exit_code, result.stderr)
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1, lines
+    assert "Traceback" not in result.stderr
+    assert lines[0].startswith("cgavs: error: "), lines
+    return lines[0]
+
+
+@pytest.fixture()
+def scenes(tmp_path: Path) -> Path:
+    """Three stereo pairs of the sample scenes in ``tmp_path/sc``."""
+    out = tmp_path / "sc"
+    for side in ("left", "right"):
+        (out / side).mkdir(parents=True)
+        for name in ("0000.jpg", "0001.jpg", "0002.jpg"):
+            shutil.copy(SAMPLE / "scenes" / side / name, out / side / name)
+    return out
+
+
+SIM_CONFIG = """\
+robot: {robot}
+initial_q: [0.3, -0.2]
+duration: 0.2
+dt: 0.01
+controller: {{law: tanh, K: 7.5, epsilon: 5.0, task: look_at, feedforward: true}}
+reference: {{kind: file, file: {refs}, direction_columns: view,
+  rotation: [[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]],
+  translation: [0.03, 0.06, 0.12]}}
+metrics: {{after: 0.1}}
+output: {{plots: false}}
+"""
+
+
+@pytest.fixture()
+def sim_config(tmp_path: Path) -> Path:
+    cfg = tmp_path / "sim.yaml"
+    cfg.write_text(SIM_CONFIG.format(robot=ROBOTS / "ptu.yaml",
+                                     refs=REPO / "configs" / "data" / "ptu_refs.csv"))
+    return cfg
+
+
+# --------------------------------------------------------------------------------------------
+# output folders and files
+
+
+def test_simulate_into_a_foreign_folder_refuses_and_keeps_it(tmp_path, sim_config):
+    """Before: ``-o`` naming an existing folder replaced it wholesale (a project folder given
+    by mistake was deleted)."""
+    proj = tmp_path / "proj"
+    (proj / "src").mkdir(parents=True)
+    (proj / "notes.txt").write_text("important")
+    line = one_error(run("simulate", sim_config, "-o", proj, "--quiet"))
+    assert line == (f"cgavs: error: {proj}: exists and holds 'notes.txt', which this output would "
+                    "not replace; remove the folder or choose a new one")
+    assert (proj / "notes.txt").read_text() == "important" and (proj / "src").is_dir()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["proj", "sim.yaml"]  # no temp left
+
+
+def test_simulate_into_the_current_folder_refuses(tmp_path, sim_config):
+    """Before: ``-o .`` failed with 'unexpected OSError'; ``-o ../here`` deleted the cwd."""
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "keep.txt").write_text("x")
+    for out in (".", "../work"):
+        line = one_error(run("simulate", sim_config, "-o", out, "-q", cwd=work))
+        assert line == (f"cgavs: error: {out}: is the current folder or one of its parents; "
+                        "give a new folder's name")
+    assert sorted(p.name for p in work.iterdir()) == ["keep.txt"]
+
+
+def test_simulate_rerun_replaces_its_own_output(tmp_path, sim_config):
+    out = tmp_path / "run"
+    assert run("simulate", sim_config, "-o", out, "-q").exit_code == 0
+    first = (out / "trajectory.csv").read_bytes()
+    result = run("simulate", sim_config, "-o", out, "-q")
+    assert result.exit_code == 0 and result.stderr == ""
+    assert (out / "trajectory.csv").read_bytes() == first  # same input, same bytes
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "trajectory.csv"]
+
+
+def test_simulate_output_dash_is_a_usage_error(tmp_path, sim_config):
+    """Before: ``-o -`` made a folder named '-'."""
+    result = run("simulate", sim_config, "-o", "-", cwd=tmp_path)
+    assert result.exit_code == 2
+    assert "'-' (stdout) is for tables only" in result.stderr
+    assert not (tmp_path / "-").exists()
+
+
+@pytest.mark.parametrize("command", ["estimate", "kinematics", "triangulate"])
+def test_output_that_is_a_folder_is_one_line(command, tmp_path, scenes):
+    """Before: 'unexpected IsADirectoryError ... .sc.xxxx.tmp -> sc' after all the work."""
+    refs = tmp_path / "refs.csv"
+    if command == "triangulate":
+        assert run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", "-o", refs, "-q").exit_code == 0
+    args = {"estimate": ["estimate", scenes, "--calib", SAMPLE / "rig.yaml"],
+            "kinematics": ["kinematics", ROBOTS / "ptu.yaml"],
+            "triangulate": ["triangulate", refs, "--calib", SAMPLE / "rig.yaml"]}[command]
+    line = one_error(run(*args, "-o", scenes, "-q"))
+    assert line == f"cgavs: error: {scenes}: is a folder; give a file name"
+    assert sorted(p.name for p in scenes.iterdir()) == ["left", "right"]
+
+
+# --------------------------------------------------------------------------------------------
+# progress bars and the summary line
+
+
+def test_no_progress_bar_frames_when_stderr_is_not_a_terminal(tmp_path, scenes):
+    """Before: tqdm wrote its carriage-return frames into a redirected stderr, on the same
+    line as the summary (and before the error line)."""
+    result = run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", "-o", tmp_path / "r.csv")
+    assert result.exit_code == 0
+    assert result.stderr == f"3 pairs: 3 ok, 0 failed -> {tmp_path / 'r.csv'}\n"
+    quiet = run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", "-o", tmp_path / "q.csv", "-q")
+    assert quiet.exit_code == 0 and quiet.stderr == ""
+    assert (tmp_path / "q.csv").read_bytes() == (tmp_path / "r.csv").read_bytes()
+
+
+# --------------------------------------------------------------------------------------------
+# estimate / triangulate / synth: calibrations and image sizes
+
+
+def _small_copy(src: Path, dst: Path) -> None:
+    import cv2
+
+    img = cv2.imread(str(src))
+    cv2.imwrite(str(dst), cv2.resize(img, (320, 240)))
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_image_size_error_names_the_image_file(tmp_path, scenes, jobs):
+    """Before: the message named only '0001.jpg' (left or right? which folder?)."""
+    _small_copy(scenes / "right" / "0001.jpg", scenes / "right" / "0001.jpg")
+    out = tmp_path / "refs.csv"
+    out.write_text("PRECIOUS")
+    line = one_error(run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", "-o", out, "-j", jobs))
+    assert line == (f"cgavs: error: {scenes / 'right' / '0001.jpg'}: image size 320x240 does not "
+                    f"match the calibration's 640x480 ({SAMPLE / 'rig.yaml'})")
+    assert out.read_text() == "PRECIOUS"
+
+
+def test_image_size_error_in_an_mcap_names_the_log_and_message(tmp_path):
+    rig = yaml.safe_load((SAMPLE / "rig.yaml").read_text())
+    rig["image_size"] = [320, 240]
+    calib = tmp_path / "rig320.yaml"
+    calib.write_text(yaml.safe_dump(rig))
+    log = SAMPLE / "log" / "scenes.mcap"
+    line = one_error(run("estimate", log, "--calib", calib, "-o", tmp_path / "r.csv"))
+    assert line.startswith(f"cgavs: error: {log}: /stereo/left/image_raw@")
+    assert line.endswith(f"image size 640x480 does not match the calibration's 320x240 ({calib})")
+
+
+@pytest.fixture()
+def zero_baseline(tmp_path: Path) -> Path:
+    rig = yaml.safe_load((SAMPLE / "rig.yaml").read_text())
+    rig["T"] = [0.0, 0.0, 0.0]
+    path = tmp_path / "t0.yaml"
+    path.write_text(yaml.safe_dump(rig))
+    return path
+
+
+@pytest.mark.parametrize("command", ["estimate", "triangulate", "synth"])
+def test_zero_baseline_calibration_is_refused(command, tmp_path, scenes, zero_baseline):
+    """Before: T = 0 gave 'ok' rows with every mass centre at the origin (and synth rendered
+    scenes from it)."""
+    refs = tmp_path / "refs.csv"
+    assert run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", "-o", refs, "-q").exit_code == 0
+    before = refs.read_bytes()
+    args = {"estimate": ["estimate", scenes, "--calib", zero_baseline, "-o", refs],
+            "triangulate": ["triangulate", refs, "--calib", zero_baseline, "-o", refs],
+            "synth": ["synth", "scenes", tmp_path / "s", "--rig", zero_baseline, "--count", "1"]}
+    line = one_error(run(*args[command]))
+    assert line == f"cgavs: error: {zero_baseline}: T: zero baseline (the two cameras coincide)"
+    assert refs.read_bytes() == before and not (tmp_path / "s").exists()
+
+
+def test_triangulate_core_refuses_a_zero_baseline_rig():
+    from cgavs.errors import GeometryError
+    from cgavs.vision.stereo import StereoRig, triangulate
+
+    K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    rig = StereoRig((640, 480), K, K, np.eye(3), np.zeros(3))
+    with pytest.raises(GeometryError, match="zero baseline"):
+        triangulate(rig, [[0.1, 5.0]], [[0.1, -5.0]], [[320.0, 240.0]], [[300.0, 240.0]])
+
+
+# --------------------------------------------------------------------------------------------
+# kinematics
+
+
+def test_kinematics_non_finite_q_is_a_usage_error():
+    """Before: exit 1 with 'cgavs: error: joint values must be finite' (no option, no file)."""
+    result = run("kinematics", ROBOTS / "ptu.yaml", "--q", "nan,0")
+    assert result.exit_code == 2
+    assert "--q: joint values must be finite, got 'nan,0'" in result.stderr
+
+
+def test_kinematics_non_finite_q_file_names_file_and_line(tmp_path):
+    qf = tmp_path / "q.txt"
+    qf.write_text("0.1, 0.2\ninf, 0.3\n")
+    line = one_error(run("kinematics", ROBOTS / "ptu.yaml", "--q-file", qf))
+    assert line == f"cgavs: error: {qf}: line 2: joint values must be finite, got 'inf, 0.3'"
+
+
+# --------------------------------------------------------------------------------------------
+# synth: -o/--output like every other command, '-' for the rig
+
+
+def test_synth_accepts_dash_o_like_the_positional(tmp_path):
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    assert run("synth", "rig", a, "--seed", "3", "-q").exit_code == 0
+    result = run("synth", "rig", "-o", b, "--seed", "3")
+    assert result.exit_code == 0 and result.stderr.startswith(f"wrote {b}: 640x480 rig")
+    assert a.read_bytes() == b.read_bytes()
+    scenes = run("synth", "scenes", "--rig", a, "--count", "1", "-o", tmp_path / "s", "-q")
+    assert scenes.exit_code == 0 and sorted(p.name for p in (tmp_path / "s").iterdir()) == [
+        "left", "rig.yaml", "right", "truth.json"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["rig", "a.yaml", "-o", "b.yaml"], "two outputs given: OUTPUT 'a.yaml' and -o 'b.yaml'"),
+    (["rig"], "give the output: OUTPUT or -o/--output"),
+    (["scenes", "-", "--rig", "r.yaml"], "OUT_DIR is a folder; '-' (stdout) is for tables only"),
+    (["calibration", "--rig", "r.yaml", "-o", "-"],
+     "OUT_DIR is a folder; '-' (stdout) is for tables only"),
+])
+def test_synth_output_usage_errors(tmp_path, args, message):
+    result = run("synth", *args, cwd=tmp_path)
+    assert result.exit_code == 2 and message in result.stderr
+    assert sorted(tmp_path.iterdir()) == []
+
+
+def test_synth_rig_to_stdout(tmp_path):
+    """Before: the YAML went to stdout, then 'cgavs: error: -: no such file' and exit 1."""
+    result = run("synth", "rig", "-", "--seed", "1", "-q")
+    assert result.exit_code == 0 and result.stderr == ""
+    assert result.stdout == (SAMPLE / "rig.yaml").read_text()
+
+
+# --------------------------------------------------------------------------------------------
+# calibrate: bad options are usage errors, a bad -o fails before the detection
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--square", "-1"], "Invalid value for '--square': -1.0 is not in the range x>0."),
+    (["--cols", "1"], "--cols/rows: a chessboard needs at least 3x3, got 1x6"),
+    (["--board", "charuco"], "--marker: a ChArUco board needs a marker size"),
+    (["--jobs", "-1"], "Invalid value for '--jobs' / '-j': -1 is not in the range x>=0."),
+    (["--outlier-factor", "0.5"], "Invalid value for '--outlier-factor': 0.5 is not in the range x>1."),
+    (["--min-pairs", "1"], "Invalid value for '--min-pairs': 1 is not in the range x>=3."),
+])
+def test_calibrate_bad_option_values_are_usage_errors(tmp_path, extra, message):
+    """Before: exit 1 with e.g. 'cgavs: error: square: must be > 0, got -1.0'."""
+    args = ["calibrate", SAMPLE / "calibration", "--cols", "9", "--rows", "6", "--square", "0.025",
+            *extra, "-o", tmp_path / "c.yaml"]
+    result = run(*args)
+    assert result.exit_code == 2, result.stderr
+    assert message in result.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_calibrate_bad_output_fails_before_detecting(tmp_path, monkeypatch):
+    """Before: the missing output folder was found only after the whole corner detection."""
+    import cgavs.pipelines.calibrate as pipeline
+
+    def no_detection(*args, **kwargs):
+        raise AssertionError("detection ran before the output was checked")
+
+    monkeypatch.setattr(pipeline, "calibrate", no_detection)
+    base = ["calibrate", SAMPLE / "calibration", "--cols", "9", "--rows", "6", "--square", "0.025"]
+    line = one_error(run(*base, "-o", tmp_path / "nodir" / "c.yaml"))
+    assert line == (f"cgavs: error: {tmp_path / 'nodir' / 'c.yaml'}: cannot write: folder "
+                    f"'{tmp_path / 'nodir'}' does not exist")
+    (tmp_path / "report.txt").write_text("x")
+    line = one_error(run(*base, "--report", tmp_path / "report.txt", "-o", tmp_path / "c.yaml"))
+    assert line == f"cgavs: error: {tmp_path / 'report.txt'}: exists and is not a folder"
