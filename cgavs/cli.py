@@ -33,8 +33,37 @@ COMMANDS: dict[str, str] = {
 }
 
 
+#: name -> the one-line help shown by ``cgavs --help``, so that listing the commands imports
+#: none of them (numpy alone costs ~0.25 s). tests/test_cli_frame.py keeps it equal to each
+#: command's own first docstring line.
+SHORT_HELP: dict[str, str] = {
+    "calibrate": "Calibrate a stereo rig from chessboard or ChArUco image pairs.",
+    "estimate": "3D symmetry references (x_Mref, L_Mref, L_Vref) of a coloured object in stereo images.",
+    "evaluate": "Score RESULTS (estimate CSV/JSONL) against TRUTH (truth.json or its folder).",
+    "kinematics": "Forward kinematics and pose Jacobian of a robot model at given joint values.",
+    "simulate": "Simulate a robot tracking a pose reference with a sliding-mode controller.",
+    "synth": "Synthetic data with exact ground truth.",
+    "triangulate": "Recompute x_Mref, L_Mref and L_Vref of every row of FEATURES (an estimate results "
+                   "file) from its 2D columns, e.g. with a new calibration.",
+}
+
+
 class LazyGroup(click.Group):
     """A click group that imports a subcommand's module only when needed."""
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """List the commands from :data:`SHORT_HELP` without importing them."""
+        rows = []
+        for name in self.list_commands(ctx):
+            if name in SHORT_HELP:
+                rows.append((name, SHORT_HELP[name]))
+                continue
+            cmd = self.get_command(ctx, name)
+            if cmd is not None and not cmd.hidden:
+                rows.append((name, cmd.get_short_help_str(limit=formatter.width - 6 - len(name))))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(set(super().list_commands(ctx)) | set(COMMANDS))

@@ -105,3 +105,20 @@ def test_broken_pipe_is_quiet(tmp_path):
     assert proc.stdout == "x" * 50 + "\n"
     assert "Traceback" not in proc.stderr
     assert "error" not in proc.stderr
+
+
+def test_short_help_matches_each_command():
+    """The static listing used by `cgavs --help` says what each command's docstring says."""
+    ctx = click.Context(cli_module.cli)
+    assert set(cli_module.SHORT_HELP) == set(cli_module.COMMANDS)
+    for name, text in cli_module.SHORT_HELP.items():
+        cmd = cli_module.cli.get_command(ctx, name)
+        assert cmd.get_short_help_str(limit=1000) == text, name
+
+
+def test_top_level_help_imports_no_command():
+    code = ("import sys\nfrom cgavs import cli\n"
+            "try:\n    cli.cli.main(['--help'], prog_name='cgavs')\nexcept SystemExit:\n    pass\n"
+            "print('numpy' in sys.modules, any(m.startswith('cgavs.commands.') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "False False"
