@@ -314,3 +314,51 @@ def test_calibrate_bad_output_fails_before_detecting(tmp_path, monkeypatch):
     (tmp_path / "report.txt").write_text("x")
     line = one_error(run(*base, "--report", tmp_path / "report.txt", "-o", tmp_path / "c.yaml"))
     assert line == f"cgavs: error: {tmp_path / 'report.txt'}: exists and is not a folder"
+
+
+def test_calibrate_size_mismatch_names_both_image_paths(tmp_path):
+    """Before: 'cgavs: error: 0000.jpg: image size 320x240 differs from 640x480 of 0000.jpg'."""
+    import cv2
+
+    data = tmp_path / "pairs"
+    for side in ("left", "right"):
+        (data / side).mkdir(parents=True)
+        for name in ("0000.jpg", "0003.jpg"):
+            shutil.copy(SAMPLE / "calibration" / side / name, data / side / name)
+    small = cv2.resize(cv2.imread(str(data / "right" / "0000.jpg")), (320, 240))
+    cv2.imwrite(str(data / "right" / "0000.jpg"), small)
+    out = tmp_path / "c.yaml"
+    out.write_text("PRECIOUS")
+    line = one_error(run("calibrate", data, "--cols", "9", "--rows", "6", "--square", "0.025",
+                         "--jobs", "1", "-o", out))
+    assert line == (f"cgavs: error: {data / 'right' / '0000.jpg'}: image size 320x240 differs from "
+                    f"640x480 of {data / 'left' / '0000.jpg'} (all images of a calibration must "
+                    "have one size)")
+    assert out.read_text() == "PRECIOUS"
+
+
+# --------------------------------------------------------------------------------------------
+# simulate --sweep
+
+
+@pytest.mark.parametrize("spec", ["controller.K", "controller.K="])
+def test_malformed_sweep_is_a_usage_error(tmp_path, sim_config, spec):
+    """Before: exit 1 with 'cgavs: error: --sweep ...' (a command-line mistake)."""
+    result = run("simulate", sim_config, "-o", tmp_path / "sw", "--sweep", spec)
+    assert result.exit_code == 2
+    assert f"Invalid value for '--sweep': {spec!r}: expected KEY=V1,V2,..." in result.stderr
+
+
+def test_bad_sweep_value_says_it_came_from_the_command_line(tmp_path, sim_config):
+    """Before: '<config>: controller.K: expected a number ...', blaming a file that is fine."""
+    line = one_error(run("simulate", sim_config, "-o", tmp_path / "sw", "--sweep",
+                         "controller.K=1,abc"))
+    assert line == (f"cgavs: error: {sim_config}: controller.K: expected a number or a list, "
+                    "got 'abc' (from --sweep)")
+
+
+def test_sweep_rerun_with_other_values_replaces_the_earlier_sweep(tmp_path, sim_config):
+    out = tmp_path / "sw"
+    assert run("simulate", sim_config, "-o", out, "-q", "--sweep", "controller.epsilon=1,2").exit_code == 0
+    assert run("simulate", sim_config, "-o", out, "-q", "--sweep", "controller.epsilon=3").exit_code == 0
+    assert sorted(p.name for p in out.iterdir()) == ["comparison.csv", "epsilon=3"]

@@ -9,12 +9,24 @@ import click
 from cgavs.commands._common import output_option, quiet_option, summary
 
 
+def _check_sweeps(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> tuple[str, ...]:
+    """A malformed ``--sweep`` is a usage error (exit 2), before any file is read."""
+    from cgavs.errors import InputError
+    from cgavs.pipelines.simulate import parse_sweeps
+
+    try:
+        parse_sweeps(value)
+    except InputError as exc:
+        raise click.BadParameter(exc.message.removeprefix("--sweep ")) from None
+    return value
+
+
 @click.command("simulate")
 @click.argument("config", type=click.Path(dir_okay=False))
 @output_option(help="Output folder (trajectory.csv, metrics.json, PNG plots).", folder=True)
 @click.option("--references", type=click.Path(dir_okay=False), default=None,
               help="References file from 'cgavs estimate' (overrides reference.*).")
-@click.option("--sweep", "sweeps", multiple=True, metavar="KEY=V1,V2,...",
+@click.option("--sweep", "sweeps", multiple=True, metavar="KEY=V1,V2,...", callback=_check_sweeps,
               help="Run one simulation per value (repeat for a product); batchable keys "
                    "(gains, epsilon, initial_q, disturbance) run in one vectorised batch.")
 @quiet_option

@@ -120,16 +120,25 @@ def _foreign_entry(old: Path, new: Path) -> str | None:
     """The first entry of the existing folder ``old`` that the new output ``new`` would not
     account for, else ``None``.
 
-    An entry is accounted for when ``new`` has an entry of the same name, or when it is a
-    file whose suffix (``.png``, ``.csv``, ...) is one of the suffixes of ``new``'s files (an
-    earlier run with other frame counts or plot names).
+    An entry is accounted for when ``new`` has an entry of the same name; or when it is a file
+    whose suffix (``.png``, ``.csv``, ...) some file of ``new`` has (an earlier run with other
+    frame counts or plot names); or when it is a folder, ``new`` has folders too and every
+    file under it has such a suffix (the runs of an earlier sweep with other values).
     """
     names = {p.name for p in new.iterdir()}
-    suffixes = {p.suffix for p in new.iterdir() if p.is_file() and p.suffix}
+    files = [p for p in new.rglob("*") if p.is_file()]
+    suffixes = {p.suffix for p in files if p.suffix}
+    has_dirs = any(p.is_dir() for p in new.iterdir())
+
+    def known_file(p: Path) -> bool:
+        return p.is_file() and not p.is_symlink() and p.suffix in suffixes
+
     for entry in sorted(old.iterdir()):
-        if entry.name in names:
+        if entry.name in names or known_file(entry):
             continue
-        if entry.is_file() and not entry.is_symlink() and entry.suffix in suffixes:
+        if (entry.is_dir() and not entry.is_symlink() and has_dirs
+                and all(known_file(p) or (p.is_dir() and not p.is_symlink())
+                        for p in entry.rglob("*"))):
             continue
         return entry.name
     return None

@@ -23,6 +23,7 @@ import os
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -221,13 +222,13 @@ def detect_pairs(frames: Iterable[Any], spec: BoardSpec, *, jobs: int = 1,
             if not frame.ok:
                 bad[frame.index] = (name, _read_problem(frame))
                 continue
-            for img, img_name in ((frame.left, frame.left_name), (frame.right, frame.right_name)):
+            for img, side in ((frame.left, "left"), (frame.right, "right")):
                 s = (int(img.shape[1]), int(img.shape[0]))
                 if size is None:
-                    size, first = s, img_name
+                    size, first = s, _image_file(frame, side)
                 elif s != size:
-                    raise InputError(img_name, f"image size {s[0]}x{s[1]} differs from "
-                                     f"{size[0]}x{size[1]} of {first} (all images of a "
+                    raise InputError(_image_file(frame, side), f"image size {s[0]}x{s[1]} differs "
+                                     f"from {size[0]}x{size[1]} of {first} (all images of a "
                                      "calibration must have one size)")
             left, right = to_grey(frame.left), to_grey(frame.right)
             if not sample:
@@ -248,12 +249,22 @@ def detect_pairs(frames: Iterable[Any], spec: BoardSpec, *, jobs: int = 1,
                         stopped[0] if stopped else None)
 
 
+def _image_file(frame: Any, side: str) -> str:
+    """The file one image of ``frame`` came from, as error messages name it: the image's own
+    path (folders, globs), or ``log.mcap: topic@time`` (MCAP)."""
+    name = getattr(frame, f"{side}_name")
+    path = getattr(frame, f"{side}_path", None)
+    if not path or Path(path).name == name:
+        return path or name
+    return f"{path}: {name}"
+
+
 def _read_problem(frame: Any) -> str:
     sides = []
     if frame.left is None:
-        sides.append(f"{frame.left_name} unreadable or corrupt")
+        sides.append(f"left image {frame.left_name} unreadable or corrupt")
     if frame.right is None:
-        sides.append(f"{frame.right_name} unreadable or corrupt")
+        sides.append(f"right image {frame.right_name} unreadable or corrupt")
     return "; ".join(sides) or str(frame.error)
 
 

@@ -266,7 +266,14 @@ def load_config(path: str | os.PathLike[str], references: str | os.PathLike[str]
             _set_dotted(raw, key, value)
         except ConfigError as exc:
             raise ConfigError(p, key, exc.message.split(": ", 1)[-1]) from None
-    return parse_config(raw, p, references, label)
+    try:
+        return parse_config(raw, p, references, label)
+    except ConfigError as exc:
+        swept = [k for k, _ in overrides if exc.key == k or exc.key.startswith(k + ".")]
+        if not swept:
+            raise
+        # the bad value came from the command line, not from the file: say so
+        raise ConfigError(p, exc.key, f"{exc.message.split(': ', 1)[-1]} (from --sweep)") from None
 
 
 # --------------------------------------------------------------------------------------------
