@@ -362,3 +362,50 @@ def test_sweep_rerun_with_other_values_replaces_the_earlier_sweep(tmp_path, sim_
     assert run("simulate", sim_config, "-o", out, "-q", "--sweep", "controller.epsilon=1,2").exit_code == 0
     assert run("simulate", sim_config, "-o", out, "-q", "--sweep", "controller.epsilon=3").exit_code == 0
     assert sorted(p.name for p in out.iterdir()) == ["comparison.csv", "epsilon=3"]
+
+
+# --------------------------------------------------------------------------------------------
+# special output paths (never replaced by a rename)
+
+
+def test_output_to_a_fifo_is_written_in_place(tmp_path):
+    """Before: an existing non-regular output (a FIFO; as root also /dev/null, /dev/stdout) was
+    replaced by a regular file through the atomic rename."""
+    import os
+    import threading
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got: list[bytes] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    reader.start()
+    result = run("kinematics", ROBOTS / "ptu.yaml", "--q", "0,0", "-o", fifo, "-q")
+    reader.join(timeout=10)
+    assert result.exit_code == 0, result.stderr
+    assert fifo.is_fifo()
+    assert got and got[0].startswith(b"# ptu: 2 joints")
+
+
+def test_output_through_a_symlink_keeps_the_link(tmp_path):
+    real, link = tmp_path / "real.txt", tmp_path / "link.txt"
+    real.write_text("old")
+    link.symlink_to(real.name)
+    assert run("kinematics", ROBOTS / "ptu.yaml", "-o", link, "-q").exit_code == 0
+    assert link.is_symlink() and real.read_text().startswith("# ptu: 2 joints")
+
+
+def test_unwritable_output_folder_is_one_line(tmp_path, monkeypatch):
+    """Before: 'unexpected PermissionError: ... .k.txt.xxxx.tmp' (e.g. -o /sys/k.txt)."""
+    import tempfile
+
+    def denied(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", denied)
+    monkeypatch.setattr(tempfile, "mkdtemp", denied)
+    out = tmp_path / "k.txt"
+    line = one_error(run("kinematics", ROBOTS / "ptu.yaml", "-o", out))
+    assert line == f"cgavs: error: {out}: cannot write in folder '{tmp_path}': Permission denied"
+    line = one_error(run("simulate", REPO / "configs" / "ptu_tracking.yaml", "-o", tmp_path / "r"))
+    assert line == (f"cgavs: error: {tmp_path / 'r'}: cannot write in folder '{tmp_path}': "
+                    "Permission denied")

@@ -45,12 +45,26 @@ def check_output(path: str | os.PathLike[str], *, folder: bool = False) -> Path:
     return target
 
 
+def _in_place(target: Path) -> bool:
+    """True for outputs that must be written as they are, not renamed over (see atomic_open)."""
+    if not os.path.lexists(target):
+        return False
+    if not target.is_file():  # a device, a FIFO, a socket (or a link to one)
+        return True
+    top = Path(os.path.abspath(target)).parts[1:2]
+    return top in (("dev",), ("proc",))
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iterator[IO]:
     """Open a temporary file for writing; on success rename it to ``path``.
 
-    ``path == "-"`` writes to stdout (text or binary per ``mode``) instead.
-    On any exception the temporary file is removed and ``path`` is untouched.
+    ``path == "-"`` writes to stdout (text or binary per ``mode``) instead. An existing path
+    that is not a regular file (``/dev/null``, a FIFO) or lives in ``/dev`` or ``/proc``
+    (``/dev/stdout``, ``/dev/fd/3``) is opened and written as it is, never replaced by a
+    rename; a symbolic link elsewhere keeps pointing where it did (its target is replaced).
+    On any exception the temporary file is removed and ``path`` is untouched. A folder that
+    cannot be written in (permissions, a read-only file system) is an :class:`InputError`.
     """
     if str(path) == "-":
         stream = sys.stdout.buffer if "b" in mode else sys.stdout
@@ -58,8 +72,22 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iter
         stream.flush()
         return
     target = check_output(path)
+    if _in_place(target):
+        try:
+            special = open(target, mode, **kwargs)  # noqa: SIM115 - closed by the with below
+        except OSError as exc:
+            raise InputError(target, f"cannot write: {exc.strerror or exc}") from None
+        with special as fh:
+            yield fh
+        return
+    if target.is_symlink():  # replace the file the link points to; the link stays
+        target = Path(os.path.realpath(target))
     parent = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent)
+    except OSError as exc:
+        raise InputError(target, f"cannot write in folder {str(parent)!r}: "
+                                 f"{exc.strerror or exc}") from None
     try:
         with os.fdopen(fd, mode, **kwargs) as fh:
             yield fh
@@ -96,7 +124,11 @@ def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
     """
     target = check_output(path, folder=True)
     parent = target.parent if str(target.parent) else Path(".")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))
+    except OSError as exc:
+        raise InputError(target, f"cannot write in folder {str(parent)!r}: "
+                                 f"{exc.strerror or exc}") from None
     try:
         yield tmp
         os.chmod(tmp, 0o755)
