@@ -409,3 +409,28 @@ def test_unwritable_output_folder_is_one_line(tmp_path, monkeypatch):
     line = one_error(run("simulate", REPO / "configs" / "ptu_tracking.yaml", "-o", tmp_path / "r"))
     assert line == (f"cgavs: error: {tmp_path / 'r'}: cannot write in folder '{tmp_path}': "
                     "Permission denied")
+
+
+def test_duplicate_joint_names_are_refused(tmp_path):
+    """Before: two joints named 'pan' were accepted (--q-file columns and plots use names)."""
+    model = yaml.safe_load((ROBOTS / "ptu.yaml").read_text())
+    model["joints"][1]["name"] = "pan"
+    path = tmp_path / "dup.yaml"
+    path.write_text(yaml.safe_dump(model))
+    line = one_error(run("kinematics", path))
+    assert line == f"cgavs: error: {path}: joints[1].name: duplicate joint name 'pan' (also joints[0])"
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("--fps", "0", "Invalid value for '--fps': expected a finite number > 0, got 0.0"),
+    ("--fps", "nan", "Invalid value for '--fps': expected a finite number > 0, got nan"),
+    ("--tolerance", "-1", "Invalid value for '--tolerance': expected a finite number >= 0, got -1.0"),
+    ("--start", "nan", "Invalid value for '--start': expected a finite number, got nan"),
+])
+def test_estimate_bad_numeric_options_are_usage_errors(tmp_path, scenes, option, value, message):
+    """Before: exit 1 with 'cgavs: error: fps must be positive, got 0.0' (no option named;
+    --start nan ran and reported 'no stereo pairs')."""
+    result = run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", option, value, "-o",
+                 tmp_path / "r.csv")
+    assert result.exit_code == 2 and message in result.stderr
+    assert not (tmp_path / "r.csv").exists()

@@ -9,6 +9,22 @@ import click
 from cgavs.commands._common import output_option, progress, quiet_option, summary
 
 
+def _number(minimum: float | None = None, strict: bool = False):  # noqa: ANN202 - a click callback
+    """A click callback: the option, if given, must be a finite number (``> minimum`` when
+    ``strict``, else ``>= minimum``); otherwise a usage error (exit 2)."""
+    def check(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+        if value is None:
+            return value
+        bad = not math.isfinite(value) or (minimum is not None and (
+            value <= minimum if strict else value < minimum))
+        if bad:
+            need = "a finite number" if minimum is None else (
+                f"a finite number {'>' if strict else '>='} {minimum:g}")
+            raise click.BadParameter(f"expected {need}, got {value}")
+        return value
+    return check
+
+
 @click.command("estimate")
 @click.argument("input", required=False, type=click.Path())
 @click.option("--calib", "calib", required=True, type=click.Path(dir_okay=False),
@@ -26,10 +42,12 @@ from cgavs.commands._common import output_option, progress, quiet_option, summar
 @click.option("--right", default=None, help="Glob (or folder) of right images, instead of INPUT.")
 @click.option("--left-topic", default=None, help="MCAP topic of the left camera.")
 @click.option("--right-topic", default=None, help="MCAP topic of the right camera.")
-@click.option("--start", type=float, default=None, help="Start time (s; MCAP: from the log start).")
-@click.option("--end", type=float, default=None, help="End time (s, exclusive).")
-@click.option("--fps", type=float, default=None, help="Frame rate of image folders (sets the stamps).")
-@click.option("--tolerance", type=float, default=None,
+@click.option("--start", type=float, default=None, callback=_number(),
+              help="Start time (s; MCAP: from the log start).")
+@click.option("--end", type=float, default=None, callback=_number(), help="End time (s, exclusive).")
+@click.option("--fps", type=float, default=None, callback=_number(0, strict=True),
+              help="Frame rate of image folders (sets the stamps).")
+@click.option("--tolerance", type=float, default=None, callback=_number(0),
               help="MCAP left/right pairing tolerance (s; default half the median frame period).")
 @click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True,
               help="Processes: 2 runs the left and right cameras in parallel (same output bytes).")

@@ -179,6 +179,7 @@ def model_from_dict(data: Any, path: str | os.PathLike[str] | None = None) -> Ro
         joints.append(Joint(name=j["name"] or f"joint{i + 1}", type=j["type"],
                             point=np.array(j["axis"]["point"], float) * length,
                             direction=np.array(j["axis"]["direction"], float), **lim))
+    _unique_names([j.name for j in joints], path, "joints")
     ee = validate(top["end_effector"], _EE, path, "end_effector.")
     try:
         return RobotModel(name=top["name"], joints=tuple(joints),
@@ -188,6 +189,16 @@ def model_from_dict(data: Any, path: str | os.PathLike[str] | None = None) -> Ro
                           source=src)
     except ValueError as exc:
         raise ConfigError(path, "end_effector", str(exc)) from None
+
+
+def _unique_names(names: list[str], path: Any, key: str) -> None:
+    """Joint names must differ: ``--q-file`` columns and the plots are looked up by name."""
+    seen: dict[str, int] = {}
+    for i, name in enumerate(names):
+        if name in seen:
+            raise ConfigError(path, f"{key}[{i}].name",
+                              f"duplicate joint name {name!r} (also {key}[{seen[name]}])")
+        seen[name] = i
 
 
 def _dh_model(top: dict, path: Any, length: float, angle: float) -> RobotModel:
@@ -207,6 +218,7 @@ def _dh_model(top: dict, path: Any, length: float, angle: float) -> RobotModel:
         rows.append(DHRow(a=j["a"] * length, d=j["d"] * length, alpha=j["alpha"] * angle,
                           theta=j["theta"] * angle, type=j["type"],
                           name=j["name"] or f"joint{i + 1}", **lim))
+    _unique_names([r.name for r in rows], path, "dh.joints")
     tool = None
     if dh["tool"] is not None:
         t = validate(dh["tool"], _DH_TOOL, path, "dh.tool.")
