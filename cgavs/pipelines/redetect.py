@@ -12,8 +12,19 @@ first (the likelier wrong one; searching the confident one again tends to find a
 with the wrong one); the other only if that gives no consistent pair. A re-detected pair must
 also agree with the mass centres (triangulated centroid within ``MAX_MASS_OFFSET`` of
 ``L_Mref``). The row records which
-camera was re-detected (column ``redetected``: 0 none, 1 left, 2 right). The per-camera prior
-chains are not changed, so the output does not depend on ``--jobs``.
+camera was re-detected (column ``redetected``: 0 none, 1 left, 2 right, 3 both). The per-camera
+prior chains are not changed, so the output does not depend on ``--jobs``.
+
+Joint candidates first (when the search offers ``analyse``, as :func:`features_search` does):
+both images are analysed again without a window and each camera's coarse candidates
+(:attr:`cgavs.vision.features.ImageFeatures.alternatives`, its detected line first) are paired
+across the cameras. Every pair is triangulated; those consistent under a loosened ratio
+(coarse lines are +-1.5 degrees) are tried in order of the summed perspective mirror cost: a
+candidate other than the detected line is re-detected in a +-``JOINT_WINDOW_DEG`` window around
+it, and the first pair that passes the full test (ratio and mass offset) wins. This recovers
+frames in which *both* first lines are wrong (an occluder cut both silhouettes), which the
+one-camera-at-a-time search cannot: it only looks near the line the other, wrong, camera
+predicts. Without a consistent joint pair the one-camera search below runs as before.
 """
 
 from __future__ import annotations
@@ -38,18 +49,56 @@ MARGIN_DEG = 2.0
 #: ``L_Mref``. On 200 synthetic frames the re-detections that ended on a wrong axis in both
 #: cameras were mostly 50-150 mm off, the right ones below 35 mm (one occluded one at 96 mm).
 MAX_MASS_OFFSET = 0.045
+#: Half width (degrees) of the re-detection window around a coarse joint candidate.
+JOINT_WINDOW_DEG = 2.0
+#: Coarse candidate pairs are screened with ``max_plane_ratio`` times this (their lines are only
+#: known to a coarse bin).
+JOINT_SCREEN = 1.5
+#: At most this many screened pairs are re-detected and tested in full.
+JOINT_TRIES = 3
 
 
-def features_search(params: Any) -> Search:
-    """A :data:`Search` over :func:`cgavs.vision.features.analyse_image` with a theta window."""
-    from cgavs.vision.features import Prior, analyse_image
+@dataclass(frozen=True)
+class FeatureSearch:
+    """A :data:`Search` over :func:`cgavs.vision.features.analyse_image` with a theta window
+    (``__call__``), and ``analyse(image, camera, cx, cy)``: the global search (no window) whose
+    ``alternatives`` feed the joint step."""
 
-    def search(image: np.ndarray, camera: Any, theta: float, cx: float, cy: float, window_deg: float) -> Any:
-        tracking = dataclasses.replace(params.tracking, theta_window_deg=float(window_deg))
-        p = dataclasses.replace(params, tracking=tracking)
+    params: Any
+
+    def __call__(self, image: np.ndarray, camera: Any, theta: float, cx: float, cy: float,
+                 window_deg: float) -> Any:
+        from cgavs.vision.features import Prior, analyse_image
+
+        tracking = dataclasses.replace(self.params.tracking, theta_window_deg=float(window_deg))
+        p = dataclasses.replace(self.params, tracking=tracking)
         return analyse_image(image, camera, p, prior=Prior(theta=float(theta), cx=float(cx), cy=float(cy)))
 
-    return search
+    def analyse(self, image: np.ndarray, camera: Any, cx: float, cy: float) -> Any:
+        from cgavs.vision.features import Prior, analyse_image
+
+        tracking = dataclasses.replace(self.params.tracking, theta_window_deg=None)
+        p = dataclasses.replace(self.params, tracking=tracking)
+        return analyse_image(image, camera, p, prior=Prior(cx=float(cx), cy=float(cy)))
+
+
+def features_search(params: Any) -> FeatureSearch:
+    """A :class:`FeatureSearch` over :func:`cgavs.vision.features.analyse_image`."""
+    return FeatureSearch(params)
+
+
+def _candidates(feat: Any) -> list[tuple[float, float, float, bool]]:
+    """``(theta, r, cost, is_detected_line)``: the detected line, then its other coarse candidates
+    (those not within 2 degrees and 6 px of it)."""
+    if getattr(feat, "status", None) != "ok" or not math.isfinite(getattr(feat, "cost", math.nan)):
+        return []
+    out = [(float(feat.theta), float(feat.r), float(feat.cost), True)]
+    for th, r, c in getattr(feat, "alternatives", ()):
+        d = abs((th - feat.theta + math.pi / 2) % math.pi - math.pi / 2)
+        dr = r - feat.r if abs(th - feat.theta) < math.pi / 2 else r + feat.r  # folded: r flips at the wrap
+        if not (d < math.radians(2.0) and abs(dr) < 6):
+            out.append((float(th), float(r), float(c), False))
+    return out
 
 
 @dataclass(frozen=True)
@@ -62,6 +111,49 @@ class Redetector:
     stereo: StereoParams
     to_side: Callable[[Any, Any], Any]  # (features, camera) -> SideResult
     max_mass_offset: float | None = MAX_MASS_OFFSET
+
+    def _consistent(self, a: Any, b: Any, ratio: float, mass: bool) -> bool:
+        tri = triangulate(self.rig, [[a.theta, a.r]], [[b.theta, b.r]], [[a.cx, a.cy]], [[b.cx, b.cy]],
+                          min_plane_angle=self.stereo.min_plane_angle, max_plane_ratio=ratio)
+        if tri.status[0] != "ok":
+            return False
+        limit = self.max_mass_offset
+        return not (mass and limit is not None and not tri.mass_offset[0] <= limit)
+
+    def _joint(self, frame: Any, left: Any, right: Any, ratio: float) -> tuple[Any, Any, int] | None:
+        """The joint step of the module docstring: ``(left, right, code)`` or None."""
+        analyse = getattr(self.search, "analyse", None)
+        if analyse is None or not all(math.isfinite(v) for v in (left.cx, left.cy, right.cx, right.cy)):
+            return None
+        fl = analyse(frame.left, self.calib.left, left.cx, left.cy)
+        fr = analyse(frame.right, self.calib.right, right.cx, right.cy)
+        cl, cr = _candidates(fl), _candidates(fr)
+        if not cl or not cr:
+            return None
+        pl = [(a, b) for a in range(len(cl)) for b in range(len(cr))]
+        lines_l = np.array([cl[a][:2] for a, _ in pl])
+        lines_r = np.array([cr[b][:2] for _, b in pl])
+        n = len(pl)
+        tri = triangulate(self.rig, lines_l, lines_r, np.tile([[fl.cx, fl.cy]], (n, 1)),
+                          np.tile([[fr.cx, fr.cy]], (n, 1)), min_plane_angle=self.stereo.min_plane_angle,
+                          max_plane_ratio=ratio * JOINT_SCREEN)
+        ok = [q for q in range(n) if tri.status[q] == "ok"]
+        ok.sort(key=lambda q: cl[pl[q][0]][2] + cr[pl[q][1]][2])
+        for q in ok[:JOINT_TRIES]:
+            a, b = pl[q]
+            got = []
+            for cand, feat, image, camera in ((cl[a], fl, frame.left, self.calib.left),
+                                               (cr[b], fr, frame.right, self.calib.right)):
+                if not cand[3]:
+                    feat = self.search(image, camera, cand[0], feat.cx, feat.cy, JOINT_WINDOW_DEG)
+                side = self.to_side(feat, camera)
+                if side.status != "ok" or not (math.isfinite(side.theta) and math.isfinite(side.r)):
+                    break
+                got.append(side)
+            if len(got) == 2 and self._consistent(got[0], got[1], ratio, True):
+                code = (0 if cl[a][3] else 1) + (0 if cr[b][3] else 2)
+                return got[0], got[1], code
+        return None
 
     def apply(self, frames: list, lefts: list, rights: list, rows: list[dict],
               ref: Any, idx: np.ndarray) -> tuple[list, list, dict[int, int]]:
@@ -77,6 +169,10 @@ class Redetector:
                 continue
             alpha = float(ref.baseline_angle[k])
             if not math.isfinite(alpha):
+                continue
+            joint = self._joint(frames[i], lefts[i], rights[i], ratio)
+            if joint is not None:
+                lefts[i], rights[i], which[i] = joint
                 continue
             window = math.degrees(ratio * alpha) + MARGIN_DEG
             best = None

@@ -63,7 +63,12 @@ class ImageFeatures:
     pixels); ``area``: component area in raw pixels; ``n_edges``: edge pixels found,
     ``n_used``: used by the vote, ``subsampled``: ``n_used < n_edges``; ``n_pairs``: pairs
     supporting the refined line; ``theta0, r0``: the accumulator peak before refinement;
-    ``mask``: the selected component as a full-size ``uint8`` mask in *raw* pixels (or None).
+    ``mask``: the selected component as a full-size ``uint8`` mask in *raw* pixels (or None);
+    ``cost``: the perspective mirror cost of the final line (mean capped distance in pixels of
+    the edge pixels mapped by its harmonic homology, :mod:`cgavs.vision.refine`; NaN unless
+    ``symmetry.refine: homology``); ``alternatives``: ``(theta, r, cost)`` of the coarse
+    candidates of the global search (coarse precision, lowest cost first; see
+    :attr:`cgavs.vision.symmetry.SymmetryResult.coarse`), for a stereo caller to weigh.
     """
 
     status: str
@@ -80,6 +85,8 @@ class ImageFeatures:
     theta0: float = NAN
     r0: float = NAN
     mask: np.ndarray | None = None
+    cost: float = NAN
+    alternatives: tuple[tuple[float, float, float], ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -133,12 +140,13 @@ def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateP
     if res is None:
         return ImageFeatures(status="no_symmetry", **base)
     theta, r, score = res.theta, res.r, res.score
+    cost = NAN
     if field is not None and sp.refine == "homology":
-        theta, r, _ = refine_line(field, theta, r, Kh, (w, h), sp.rerank_cap)
+        theta, r, cost = refine_line(field, theta, r, Kh, (w, h), sp.rerank_cap)
         theta, r = fold_line(theta, r)
     status = "ok" if score >= sp.min_score else "no_symmetry"
     if not (math.isfinite(theta) and math.isfinite(r)):
         status = "no_symmetry"
     return ImageFeatures(status=status, theta=theta, r=r, score=score,
                          n_used=res.n_used, subsampled=res.subsampled, n_pairs=res.n_pairs,
-                         theta0=res.theta0, r0=res.r0, **base)
+                         theta0=res.theta0, r0=res.r0, cost=cost, alternatives=res.coarse, **base)

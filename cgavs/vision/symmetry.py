@@ -123,7 +123,10 @@ class SymmetryResult:
     counts (``n_points`` given, ``n_used`` after subsampling, ``subsampled``), ``n_pairs`` that
     supported the final line, the accumulator peak before refinement ``(theta0, r0)``, and
     ``candidates``: ``(theta, r, score)`` of the best line of every fine window, strongest vote
-    first (the first is ``(theta, r, score)``)."""
+    first (the first is ``(theta, r, score)``); ``coarse``: ``(theta, r, cost)`` of every
+    coarse candidate (the best of its 3x3 neighbourhood by the ``verify`` cost, lowest cost
+    first; empty without ``verify`` or with a single candidate), for a caller that weighs the
+    alternatives with other evidence (e.g. the other camera of a stereo pair)."""
 
     theta: float
     r: float
@@ -135,6 +138,7 @@ class SymmetryResult:
     theta0: float
     r0: float
     candidates: tuple[tuple[float, float, float], ...] = ()
+    coarse: tuple[tuple[float, float, float], ...] = ()
 
 
 def fold_line(theta: float, r: float) -> tuple[float, float]:
@@ -518,6 +522,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     coarse r bins) instead of by their votes, and only the best line of those neighbourhoods gets
     a fine pass."""
     p = params
+    coarse: tuple[tuple[float, float, float], ...] = ()
     n_points = int(np.asarray(X).size)
     Xs, Ys, Ps, sub = subsample(np.asarray(X), np.asarray(Y), np.asarray(psi) if psi is not None
                                 else np.zeros(n_points, np.float32), p.max_points)
@@ -564,6 +569,10 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
             grid = [(th + a * cstep / 2, r + b * 2 * p.coarse_r_step) for th, r in cands
                     for a in (-1, 0, 1) for b in (-1, 0, 1)]
             cost = np.asarray(verify(grid), dtype=np.float64)
+            best9 = cost.reshape(len(cands), 9)
+            arg9 = np.argmin(best9, axis=1)
+            coarse = tuple(sorted(((*fold_line(*grid[9 * q + int(arg9[q])]), float(best9[q, arg9[q]]))
+                                   for q in range(len(cands))), key=lambda c: c[2]))
             cands = [grid[int(np.argmin(cost))]]  # the best neighbour of the best candidate
         centres = [th for th, _ in cands]
         if len(cands) == 1 and p.fine_band > 0:
@@ -607,4 +616,4 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     cands = tuple((f[1][0], f[1][1], f[3]) for f in found)
     return SymmetryResult(theta=theta, r=r, score=score, n_points=n_points, n_used=n_used,
                           subsampled=sub, n_pairs=n_pairs, theta0=theta0, r0=r0,
-                          candidates=cands)
+                          candidates=cands, coarse=coarse)
