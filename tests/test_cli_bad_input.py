@@ -434,3 +434,22 @@ def test_estimate_bad_numeric_options_are_usage_errors(tmp_path, scenes, option,
                  tmp_path / "r.csv")
     assert result.exit_code == 2 and message in result.stderr
     assert not (tmp_path / "r.csv").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# YAML: a key given twice
+
+
+def test_duplicate_yaml_key_is_an_error(tmp_path, sim_config):
+    """Before: PyYAML kept the last 'duration' silently (the run ignored the line above it)."""
+    text = sim_config.read_text().replace("duration: 0.2\n", "duration: 0.2\nduration: 5\n")
+    cfg = tmp_path / "dup.yaml"
+    cfg.write_text(text)
+    line = one_error(run("simulate", cfg, "-o", tmp_path / "run"))
+    assert line == f"cgavs: error: {cfg}: invalid YAML at line 4: duplicate key 'duration'"
+    rig = (SAMPLE / "rig.yaml").read_text() + "rms: 0.5\n"
+    calib = tmp_path / "rig.yaml"
+    calib.write_text(rig)
+    line = one_error(run("synth", "scenes", tmp_path / "s", "--rig", calib, "--count", "1"))
+    assert line.startswith(f"cgavs: error: {calib}: invalid YAML at line ")
+    assert line.endswith(": duplicate key 'rms'")
