@@ -453,3 +453,36 @@ def test_duplicate_yaml_key_is_an_error(tmp_path, sim_config):
     line = one_error(run("synth", "scenes", tmp_path / "s", "--rig", calib, "--count", "1"))
     assert line.startswith(f"cgavs: error: {calib}: invalid YAML at line ")
     assert line.endswith(": duplicate key 'rms'")
+
+
+# --------------------------------------------------------------------------------------------
+# estimate --overlay
+
+
+def test_overlay_into_a_foreign_folder_fails_first_and_keeps_the_results(tmp_path, scenes):
+    """Before: the results file was replaced, then the overlay folder failed (exit 1 with the
+    earlier results lost)."""
+    out = tmp_path / "refs.csv"
+    out.write_text("PRECIOUS")
+    ov = tmp_path / "ov"
+    ov.mkdir()
+    (ov / "notes.md").write_text("mine")
+    line = one_error(run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", "-o", out,
+                         "--overlay", ov))
+    assert line == (f"cgavs: error: {ov}: exists and holds 'notes.md', which this output would not "
+                    "replace; remove the folder or choose a new one")
+    assert out.read_text() == "PRECIOUS"
+    assert sorted(p.name for p in ov.iterdir()) == ["notes.md"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ov", "refs.csv", "sc"]
+
+
+def test_overlay_rerun_replaces_its_pngs_and_dash_is_a_usage_error(tmp_path, scenes):
+    ov = tmp_path / "ov"
+    args = ["estimate", scenes, "--calib", SAMPLE / "rig.yaml", "-o", tmp_path / "r.csv", "-q"]
+    assert run(*args, "--overlay", ov).exit_code == 0
+    (scenes / "left" / "0002.jpg").unlink()
+    (scenes / "right" / "0002.jpg").unlink()
+    assert run(*args, "--overlay", ov).exit_code == 0
+    assert sorted(p.name for p in ov.iterdir()) == ["000000.png", "000001.png"]
+    result = run(*args, "--overlay", "-")
+    assert result.exit_code == 2 and "'-' (stdout) is for tables only" in result.stderr

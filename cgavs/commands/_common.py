@@ -11,7 +11,8 @@ import click
 T = TypeVar("T")
 
 
-def _no_stdout(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+def no_stdout(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """click callback of a folder option: ``-`` (stdout) is a usage error."""
     if value == "-":
         raise click.BadParameter("this output is a folder; '-' (stdout) is for tables only")
     return value
@@ -22,7 +23,7 @@ def output_option(required: bool = True, help: str = "Output file ('-' for stdou
     """``-o/--output PATH``; tables accept ``-`` for stdout, a ``folder`` output refuses it
     (a usage error, exit 2)."""
     return click.option("-o", "--output", "output", required=required,
-                        type=click.Path(file_okay=not folder), callback=_no_stdout if folder else None,
+                        type=click.Path(file_okay=not folder), callback=no_stdout if folder else None,
                         help=help)
 
 

@@ -6,7 +6,7 @@ import math
 
 import click
 
-from cgavs.commands._common import output_option, progress, quiet_option, summary
+from cgavs.commands._common import no_stdout, output_option, progress, quiet_option, summary
 
 
 def _number(minimum: float | None = None, strict: bool = False):  # noqa: ANN202 - a click callback
@@ -51,7 +51,7 @@ def _number(minimum: float | None = None, strict: bool = False):  # noqa: ANN202
               help="MCAP left/right pairing tolerance (s; default half the median frame period).")
 @click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True,
               help="Processes: 2 runs the left and right cameras in parallel (same output bytes).")
-@click.option("--overlay", type=click.Path(file_okay=False), default=None,
+@click.option("--overlay", type=click.Path(file_okay=False), default=None, callback=no_stdout,
               help="Folder for per-frame overlay PNGs (mask outline, detected and reprojected lines, "
                    "mass centre).")
 @click.option("--min-plane-angle", type=click.FloatRange(0.0, 90.0), default=0.5, show_default=True,

@@ -7,11 +7,12 @@ existed before is kept until the new one is complete.
 from __future__ import annotations
 
 import contextlib
+import fnmatch
 import os
 import shutil
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
@@ -114,15 +115,23 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
 
 
 @contextlib.contextmanager
-def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
+def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = ()) -> Iterator[Path]:
     """Build an output folder in a temporary sibling, then move it into place.
 
     An existing folder at ``path`` is replaced only once the new one is complete, and only
     when it looks like an earlier output of the same kind (see :func:`_foreign_entry`): a
     folder that holds anything else (``-o ~/project`` by mistake) is an :class:`InputError`
-    and stays as it was, never deleted.
+    and stays as it was, never deleted. ``expect`` (glob patterns such as ``"*.png"``) names
+    every entry an earlier output can have; given, a folder with anything else fails at once,
+    before any work is done.
     """
     target = check_output(path, folder=True)
+    patterns = tuple(expect)
+    if patterns and target.is_dir():
+        for entry in sorted(target.iterdir()):
+            if not any(fnmatch.fnmatchcase(entry.name, p) for p in patterns):
+                raise InputError(target, f"exists and holds {entry.name!r}, which this output "
+                                         "would not replace; remove the folder or choose a new one")
     parent = target.parent if str(target.parent) else Path(".")
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))

@@ -76,7 +76,7 @@ class OverlayWriter:
 
     def __init__(self, path: str | os.PathLike[str], calib: StereoCalibration) -> None:
         self.calib = calib
-        self._ctx = atomic_dir(path)
+        self._ctx = atomic_dir(path, expect=("*.png",))
         self.dir = self._ctx.__enter__()
         self.count = 0
 

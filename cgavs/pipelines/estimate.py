@@ -507,6 +507,11 @@ def run_estimate(
                 if writer.count == 0 and truncated is None:
                     raise InputError(where, f"no stereo pairs in {source.description}")
                 count = writer.count
+                if overlay_writer is not None:
+                    # move the overlays into place before the results file: if that fails,
+                    # the run fails with the earlier results file untouched
+                    done, overlay_writer = overlay_writer, None
+                    done.finish()
         except BaseException:
             if overlay_writer is not None:
                 overlay_writer.abort()
@@ -515,8 +520,6 @@ def run_estimate(
             analysis.close()
         stats = source.stats.as_dict()
         description = source.description
-    if overlay_writer is not None:
-        overlay_writer.finish()
     summary = EstimateSummary(count, dict(statuses), description, stats, str(output),
                               truncated=str(truncated) if truncated is not None else None)
     if truncated is not None:
