@@ -314,6 +314,13 @@ def test_calibrate_bad_output_fails_before_detecting(tmp_path, monkeypatch):
     (tmp_path / "report.txt").write_text("x")
     line = one_error(run(*base, "--report", tmp_path / "report.txt", "-o", tmp_path / "c.yaml"))
     assert line == f"cgavs: error: {tmp_path / 'report.txt'}: exists and is not a folder"
+    report = tmp_path / "report"
+    report.mkdir()
+    (report / "thesis.tex").write_text("mine")
+    line = one_error(run(*base, "--report", report, "-o", tmp_path / "c.yaml"))
+    assert line == (f"cgavs: error: {report}: exists and holds 'thesis.tex', which this output "
+                    "would not replace; remove the folder or choose a new one")
+    assert (report / "thesis.tex").read_text() == "mine"
 
 
 def test_calibrate_size_mismatch_names_both_image_paths(tmp_path):

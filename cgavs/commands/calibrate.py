@@ -118,7 +118,9 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
         raise click.UsageError(f"--{exc.message}") from None
     check_output(output)  # a bad -o fails now, not after the detection
     if report_dir:
-        check_output(report_dir, folder=True)
+        from cgavs.pipelines.calibrate_report import REPORT_FILES
+
+        check_output(report_dir, folder=True, expect=REPORT_FILES)
     options = CalibrateOptions(dist_model=dist_model, min_pairs=min_pairs,
                                outlier_factor=outlier_factor, jobs=jobs, max_rms=max_rms)
 

@@ -19,12 +19,14 @@ from typing import IO
 from cgavs.errors import InputError
 
 
-def check_output(path: str | os.PathLike[str], *, folder: bool = False) -> Path:
+def check_output(path: str | os.PathLike[str], *, folder: bool = False,
+                 expect: Iterable[str] = ()) -> Path:
     """Raise :class:`InputError` unless ``path`` can become an output file (or ``folder``).
 
     The checks :func:`atomic_open` and :func:`atomic_dir` make before they write; a command
     that works a long time before writing calls it first, so a bad ``-o`` fails at once.
-    ``-`` (stdout) passes for a file and is refused for a folder.
+    ``-`` (stdout) passes for a file and is refused for a folder. ``expect``: see
+    :func:`atomic_dir`.
     """
     if str(path) == "-":
         if folder:
@@ -43,6 +45,12 @@ def check_output(path: str | os.PathLike[str], *, folder: bool = False) -> Path:
         raise InputError(target, "exists and is not a folder")
     if not folder and target.is_dir():
         raise InputError(target, "is a folder; give a file name")
+    patterns = tuple(expect)
+    if folder and patterns and target.is_dir():
+        for entry in sorted(target.iterdir()):
+            if not any(fnmatch.fnmatchcase(entry.name, p) for p in patterns):
+                raise InputError(target, f"exists and holds {entry.name!r}, which this output "
+                                         "would not replace; remove the folder or choose a new one")
     return target
 
 
@@ -125,13 +133,7 @@ def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = ()) -> Iter
     every entry an earlier output can have; given, a folder with anything else fails at once,
     before any work is done.
     """
-    target = check_output(path, folder=True)
-    patterns = tuple(expect)
-    if patterns and target.is_dir():
-        for entry in sorted(target.iterdir()):
-            if not any(fnmatch.fnmatchcase(entry.name, p) for p in patterns):
-                raise InputError(target, f"exists and holds {entry.name!r}, which this output "
-                                         "would not replace; remove the folder or choose a new one")
+    target = check_output(path, folder=True, expect=expect)
     parent = target.parent if str(target.parent) else Path(".")
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))

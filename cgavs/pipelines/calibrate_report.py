@@ -85,6 +85,10 @@ def rectify_pair(run: CalibrationRun, left: np.ndarray, right: np.ndarray,
     return pair
 
 
+#: What a report folder holds (an existing folder with anything else is not replaced).
+REPORT_FILES = ("*.png",)
+
+
 def write_report(folder: str | os.PathLike[str], run: CalibrationRun) -> None:
     """Write the three PNGs into ``folder`` (replaced as a whole)."""
     import matplotlib
@@ -92,7 +96,7 @@ def write_report(folder: str | os.PathLike[str], run: CalibrationRun) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    with atomic_dir(folder) as tmp:
+    with atomic_dir(folder, expect=REPORT_FILES) as tmp:
         _per_view(run, str(tmp / "per_view_errors.png"), plt)
         _coverage(run, str(tmp / "coverage.png"), plt)
         if run.sample is not None:
