@@ -493,3 +493,13 @@ def test_overlay_rerun_replaces_its_pngs_and_dash_is_a_usage_error(tmp_path, sce
     assert sorted(p.name for p in ov.iterdir()) == ["000000.png", "000001.png"]
     result = run(*args, "--overlay", "-")
     assert result.exit_code == 2 and "'-' (stdout) is for tables only" in result.stderr
+
+
+@pytest.mark.parametrize("command", ["estimate", "calibrate"])
+def test_folder_with_left_but_no_right_says_so(tmp_path, scenes, command):
+    """Before: 'cgavs: error: sc: empty folder' for a folder holding left/ with images."""
+    shutil.rmtree(scenes / "right")
+    args = {"estimate": ["--calib", SAMPLE / "rig.yaml"],
+            "calibrate": ["--cols", "9", "--rows", "6", "--square", "0.025"]}[command]
+    line = one_error(run(command, scenes, *args, "-o", tmp_path / "out"))
+    assert line == f"cgavs: error: {scenes}: has a left/ sub-folder but no right/ sub-folder"

@@ -165,6 +165,11 @@ def find_image_pairs(
         if not folder.is_dir():
             raise InputError(folder, "not a folder (expected left/ and right/ or an .mcap log)")
         sides = _side_folders(folder)
+        subdirs = {p.name.lower() for p in folder.iterdir() if p.is_dir()}
+        if (sides is None and subdirs & {"left", "right"}
+                and not any(is_image_file(p) for p in _visible_files(folder))):
+            have, missing = ("left", "right") if "left" in subdirs else ("right", "left")
+            raise InputError(folder, f"has a {have}/ sub-folder but no {missing}/ sub-folder")
         if sides is not None:
             left_images, skip_l = _images_in(sides[0])
             right_images, skip_r = _images_in(sides[1])
