@@ -503,3 +503,12 @@ def test_folder_with_left_but_no_right_says_so(tmp_path, scenes, command):
             "calibrate": ["--cols", "9", "--rows", "6", "--square", "0.025"]}[command]
     line = one_error(run(command, scenes, *args, "-o", tmp_path / "out"))
     assert line == f"cgavs: error: {scenes}: has a left/ sub-folder but no right/ sub-folder"
+
+
+def test_estimate_start_past_the_end_says_why_there_are_no_pairs(tmp_path, scenes):
+    """Before: 'sc: no stereo pairs in sc: 3 image pairs (matched by name)' (which contradicts
+    itself unless you remember --start)."""
+    line = one_error(run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", "--start", "50",
+                         "-o", tmp_path / "r.csv"))
+    assert line == (f"cgavs: error: {scenes}: no stereo pairs between --start and --end (6 images "
+                    f"outside them) in {scenes}: 3 image pairs (matched by name)")

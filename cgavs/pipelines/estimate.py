@@ -505,6 +505,11 @@ def run_estimate(
                     drain(1 if analysis.jobs > 1 else 0)
                 drain(0)
                 if writer.count == 0 and truncated is None:
+                    dropped = source.stats.dropped
+                    if dropped and (start is not None or end is not None):
+                        raise InputError(where, f"no stereo pairs between --start and --end "
+                                                f"({dropped} images outside them) in "
+                                                f"{source.description}")
                     raise InputError(where, f"no stereo pairs in {source.description}")
                 count = writer.count
                 if overlay_writer is not None:
