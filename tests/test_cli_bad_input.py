@@ -384,7 +384,7 @@ def test_output_to_a_fifo_is_written_in_place(tmp_path):
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
     got: list[bytes] = []
-    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()), daemon=True)
     reader.start()
     result = run("kinematics", ROBOTS / "ptu.yaml", "--q", "0,0", "-o", fifo, "-q")
     reader.join(timeout=10)
