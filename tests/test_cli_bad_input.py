@@ -512,3 +512,15 @@ def test_estimate_start_past_the_end_says_why_there_are_no_pairs(tmp_path, scene
                          "-o", tmp_path / "r.csv"))
     assert line == (f"cgavs: error: {scenes}: no stereo pairs between --start and --end (6 images "
                     f"outside them) in {scenes}: 3 image pairs (matched by name)")
+
+
+def test_two_outputs_on_stdout_are_usage_errors(tmp_path, scenes):
+    """Before: triangulate --format mcap -o - was exit 1 (estimate: 2); kinematics --export -
+    interleaved the YAML with the table on stdout."""
+    refs = tmp_path / "refs.csv"
+    assert run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", "-o", refs, "-q").exit_code == 0
+    result = run("triangulate", refs, "--calib", SAMPLE / "rig.yaml", "--format", "mcap", "-o", "-")
+    assert result.exit_code == 2 and "--format mcap needs a file for -o" in result.stderr
+    result = run("kinematics", ROBOTS / "ptu.yaml", "--export", "-")
+    assert result.exit_code == 2 and "--export - and the output both go to stdout" in result.stderr
+    assert result.stdout == ""

@@ -153,6 +153,9 @@ def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bo
     from cgavs.io.robot_model import load_model, model_to_yaml
     from cgavs.robot import joint_lines, pose_jacobian
 
+    if export == "-" and (output or "-") == "-":
+        raise click.UsageError("--export - and the output both go to stdout; give -o FILE or "
+                               "an --export file")
     model = load_model(model_path, base_link=base_link, tip_link=tip_link)
     rows = [_parse_q(text, model.n, "--q") for text in qs]
     q = np.array(rows, dtype=float).reshape(-1, model.n)

@@ -36,6 +36,9 @@ def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: flo
     from cgavs.pipelines.triangulate import run_triangulate
     from cgavs.vision.stereo import StereoParams
 
+    if fmt == "mcap" and output == "-":
+        raise click.UsageError("--format mcap needs a file for -o")
+
     stereo = StereoParams(math.radians(min_plane_angle), max_plane_ratio or None)
     result = run_triangulate(features, calib, output, fmt=fmt, stereo=stereo)
     summary(result.line(), quiet)
