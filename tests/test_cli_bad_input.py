@@ -524,3 +524,17 @@ def test_two_outputs_on_stdout_are_usage_errors(tmp_path, scenes):
     result = run("kinematics", ROBOTS / "ptu.yaml", "--export", "-")
     assert result.exit_code == 2 and "--export - and the output both go to stdout" in result.stderr
     assert result.stdout == ""
+
+
+@pytest.mark.parametrize("command", ["estimate", "calibrate"])
+def test_mcap_cut_before_its_first_image_says_truncated(tmp_path, command):
+    """Before: 'found 0 image topics, expected exactly 2; choose with --left-topic/...'
+    (the log is cut, no topic choice can help)."""
+    log = tmp_path / "cut.mcap"
+    log.write_bytes((SAMPLE / "log" / "scenes.mcap").read_bytes()[:100])
+    args = {"estimate": ["--calib", SAMPLE / "rig.yaml"],
+            "calibrate": ["--cols", "9", "--rows", "6", "--square", "0.025"]}[command]
+    line = one_error(run(command, log, *args, "-o", tmp_path / "out"))
+    assert line.startswith(f"cgavs: error: {log}: truncated or corrupt MCAP: 0 image topics found "
+                           "before the damage (index: ")
+    assert not (tmp_path / "out").exists()

@@ -113,6 +113,7 @@ class _Log:
         self.offset: int | None = None  # byte offset reached by the last read
         self.data_complete = False  # linear read: the DataEnd record was reached
         self.dropped = 0  # linear read: messages on the topics outside the time range
+        self.scan_problem: str | None = None  # linear topic scan: why it stopped early
 
     def start_ns(self) -> int | None:
         """Log time of the first message according to the summary, if there is one."""
@@ -139,8 +140,8 @@ class _Log:
                         schemas[schema.id] = schema
                     if n >= _SCAN_MESSAGES:
                         break
-            except Exception:  # noqa: BLE001 - a damaged log: use what was found so far
-                pass
+            except Exception as exc:  # noqa: BLE001 - a damaged log: use what was found so far
+                self.scan_problem = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         found = []
         for channel in channels.values():
             schema = schemas.get(channel.schema_id)
@@ -313,6 +314,12 @@ class McapStereoSource(StereoSource):
             if left == right:
                 raise InputError(self.path, f"left and right topic are the same: {left}")
             return left, right, ""
+        if len(names) < 2 and self.log.scan_problem is not None:
+            raise InputError(
+                self.path,
+                f"truncated or corrupt MCAP: {len(names)} image topics found before the damage "
+                f"(index: {self.log.index_problem}; reading stopped: {self.log.scan_problem})",
+            )
         if len(names) != 2:
             raise InputError(
                 self.path,
