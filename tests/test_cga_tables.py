@@ -132,7 +132,7 @@ def test_random_products_against_matrix_representation():
 def kalg():
     """kingdon as a second, test-only oracle (in the test extra); the matrix-representation
     tests above do not depend on it."""
-    kingdon = pytest.importorskip("kingdon")
+    import kingdon  # the test extra installs it: a missing oracle fails, it does not skip
     return kingdon.Algebra(4, 1)
 
 

@@ -520,8 +520,8 @@ def test_real_opencv_mcap_subset_matches_the_jpeg_files():
 
 
 def test_reads_logs_written_by_cgavs_own_writer(tmp_path):
-    """Interop with cgavs.io.mcap_write (synth's writer), when it is there."""
-    mcap_write = pytest.importorskip("cgavs.io.mcap_write")
+    """Interop with cgavs.io.mcap_write (synth's writer)."""
+    from cgavs.io import mcap_write
     images = [random_bgr(seed=i) for i in range(6)]
     path = tmp_path / "own.mcap"
     with mcap_write.open_image_mcap(path) as w:
