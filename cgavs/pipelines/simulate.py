@@ -404,25 +404,35 @@ class RunOutput:
 
 def _scalar_kernel(model):
     """The robot package's generated scalar FK + Jacobian kernel (outputs ``T`` (16), ``p``,
-    ``d``, then ``J`` row-major), or ``None`` when unavailable or when its outputs do not match
-    :class:`cgavs.control.chain.ChainEvaluator` at a test configuration (then the batched
-    numpy path runs: same results, slower)."""
+    ``d``, then ``J`` row-major), checked against
+    :class:`cgavs.control.chain.ChainEvaluator` at a test configuration.
+
+    Returns ``None`` only when the robot package says it has no kernel for this model
+    (``NotImplementedError``): then the batched numpy path runs (same maths, slower).
+    A kernel that disagrees with the chain (beyond 1e-9) is a bug, not a reason to fall
+    back silently: it raises ``RuntimeError`` (an internal error, shown with its traceback).
+    """
     from cgavs.control.chain import Chain, fk_jacobian
+    from cgavs.robot.kernel import get_kernel
 
     n = model.n
     try:
-        from cgavs.robot.kernel import get_kernel
-
         k = get_kernel(model, True)
-        q = np.linspace(0.3, -0.4, n)
-        out = np.asarray(k.scalar(*q.tolist()), dtype=float)
-        p, d, J = fk_jacobian(Chain.from_model(model), q)
-        expect = np.concatenate([p, d, J.ravel()])
-        if out.shape[0] < 22 + 6 * n or not np.allclose(out[16:22 + 6 * n], expect, atol=1e-9):
-            return None
-        return k.scalar
-    except Exception:  # noqa: BLE001 - an optional fast path; the batched path is the fallback
+    except NotImplementedError:  # a model the code generator does not cover
         return None
+    q = np.linspace(0.3, -0.4, n)
+    out = np.asarray(k.scalar(*q.tolist()), dtype=float)
+    p, d, J = fk_jacobian(Chain.from_model(model), q)
+    expect = np.concatenate([p, d, J.ravel()])
+    if out.shape[0] < 22 + 6 * n:
+        raise RuntimeError(f"internal error: the scalar kernel of {model.name!r} returned "
+                           f"{out.shape[0]} values, expected at least {22 + 6 * n}")
+    got = out[16:22 + 6 * n]
+    if not np.allclose(got, expect, rtol=0.0, atol=1e-9):
+        worst = float(np.max(np.abs(got - expect)))
+        raise RuntimeError(f"internal error: the scalar kernel of {model.name!r} disagrees "
+                           f"with control.chain by {worst:.3g} at q = {q.round(3).tolist()}")
+    return k.scalar
 
 
 def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None = None
@@ -709,7 +719,8 @@ def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
         for i, o in zip(idx, outs, strict=True):
             runs[i] = o
     done = [r for r in runs if r is not None]
-    with atomic_dir(output) as tmp:
+    # an earlier run's folder may have plots this one does not, or other sweep runs ("K=3")
+    with atomic_dir(output, replaces=("*.png", "*=*")) as tmp:
         if parsed:
             for r in done:
                 sub = tmp / r.cfg.label
