@@ -428,6 +428,11 @@ def run_estimate(
     if not isinstance(calib, StereoCalibration):
         calib = read_calibration(calib)
     rig = StereoRig.from_calibration(calib)
+    import cv2
+
+    # the per-image work is small: OpenCV's thread pool cost more CPU than it saved (analyse_image
+    # 14.3 -> 10.0 CPU ms per 640x480 image single-threaded); --jobs parallelises (fork inherits)
+    cv2.setNumThreads(1)
     default = analyser is None
     if analyser is None:
         analyser, make_prior = default_analyser(), make_prior or features_prior
