@@ -75,6 +75,9 @@ import cv2
 import numpy as np
 
 _TWO_PI = 2.0 * math.pi
+#: Rows with fewer than about this many (ordered) pairs per pixel are listed in full and then
+#: band-filtered; denser ones use the searchsorted band path (see :func:`_pairs_in_band`).
+_SPARSE_PAIRS = 8
 
 
 @dataclass(frozen=True)
@@ -185,7 +188,8 @@ def subsample(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, max_points: int
     return X[pick], Y[pick], psi[pick], True
 
 
-def _pairs_in_rows(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_q: int, dmax_q: int
+def _pairs_in_rows(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_q: int, dmax_q: int,
+                   runs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs ``i < j`` of the sorted keys in the same row (key bits above ``shift_g``) with
     ``dmin_q <= a_j - a_i <= dmax_q`` (``a``: the bits between ``b_psi`` and ``shift_g``).
@@ -193,15 +197,19 @@ def _pairs_in_rows(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_
     Without loops: a row of ``L`` keys starting at ``s`` gives its element of rank ``q`` the
     ``L - 1 - q`` partners after it; ``np.repeat`` over those counts lists every pair of every
     row once (``i``), and ``j = i + 1 + (position within i's run)``. The distance test is applied
-    to the listed pairs, so nothing depends on the order of the pixels within a row."""
+    to the listed pairs, so nothing depends on the order of the pixels within a row. ``runs``:
+    ``(a values, run starts, run lengths)`` when the caller has them already."""
     m = srt.size
     if m < 2:
         e = np.empty(0, np.int64)
         return e, e
-    g = srt >> shift_g
-    av = (srt >> b_psi) & mask_a
-    starts = np.concatenate([[0], np.flatnonzero(g[1:] != g[:-1]) + 1])
-    lengths = np.diff(np.concatenate([starts, [m]]))
+    if runs is None:
+        g = srt >> shift_g
+        av = (srt >> b_psi) & mask_a
+        starts = np.concatenate([[0], np.flatnonzero(g[1:] != g[:-1]) + 1])
+        lengths = np.diff(np.concatenate([starts, [m]]))
+    else:
+        av, starts, lengths = runs
     idx = np.arange(m)
     cnt = np.repeat(lengths + starts - 1, lengths) - idx  # partners after each element
     tot = int(cnt.sum())
@@ -233,9 +241,9 @@ def _pairs_in_band(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_
     av = ((srt >> b_psi) & mask_a).astype(np.int64)
     starts = np.concatenate([[0], np.flatnonzero(g[1:] != g[:-1]) + 1])
     lengths = np.diff(np.concatenate([starts, [m]]))
-    if int((lengths * (lengths - 1)).sum()) <= 8 * m:
+    if int((lengths * (lengths - 1)).sum()) <= _SPARSE_PAIRS * m:
         # sparse rows (an outline): listing every pair of a row and testing the band is cheaper
-        i, j = _pairs_in_rows(srt, shift_g, b_psi, mask_a, dmin_q, dmax_q)
+        i, j = _pairs_in_rows(srt, shift_g, b_psi, mask_a, dmin_q, dmax_q, (av, starts, lengths))
         inside = np.abs(av[i] + av[j] - centre_q[g[i] // n_rows]) <= band_q
         return i[inside], j[inside]
     c = centre_q[g // n_rows]
