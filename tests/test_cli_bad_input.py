@@ -538,3 +538,27 @@ def test_mcap_cut_before_its_first_image_says_truncated(tmp_path, command):
     assert line.startswith(f"cgavs: error: {log}: truncated or corrupt MCAP: 0 image topics found "
                            "before the damage (index: ")
     assert not (tmp_path / "out").exists()
+
+
+def test_simulate_never_replaces_a_folder_of_csv_files(tmp_path, sim_config):
+    """A folder of the user's CSV files is not an earlier simulate output, although simulate
+    writes CSV files too (it must share a name such as trajectory.csv)."""
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "refs.csv").write_text("frame,stamp\n")
+    line = one_error(run("simulate", sim_config, "-o", data, "-q"))
+    assert line == (f"cgavs: error: {data}: exists and holds 'refs.csv', which this output would "
+                    "not replace; remove the folder or choose a new one")
+    assert sorted(p.name for p in data.iterdir()) == ["refs.csv"]
+
+
+def test_simulate_rerun_without_plots_or_sweep_replaces_the_earlier_run(tmp_path, sim_config):
+    out = tmp_path / "run"
+    plots = tmp_path / "plots.yaml"
+    plots.write_text(sim_config.read_text().replace("plots: false", "plots: true"))
+    assert run("simulate", plots, "-o", out, "-q").exit_code == 0
+    assert any(p.suffix == ".png" for p in out.iterdir())
+    assert run("simulate", sim_config, "-o", out, "-q", "--sweep", "controller.K=1,2").exit_code == 0
+    result = run("simulate", sim_config, "-o", out, "-q")
+    assert result.exit_code == 0, result.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "trajectory.csv"]

@@ -123,7 +123,8 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
 
 
 @contextlib.contextmanager
-def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = ()) -> Iterator[Path]:
+def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = (),
+               replaces: Iterable[str] = ()) -> Iterator[Path]:
     """Build an output folder in a temporary sibling, then move it into place.
 
     An existing folder at ``path`` is replaced only once the new one is complete, and only
@@ -131,9 +132,11 @@ def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = ()) -> Iter
     folder that holds anything else (``-o ~/project`` by mistake) is an :class:`InputError`
     and stays as it was, never deleted. ``expect`` (glob patterns such as ``"*.png"``) names
     every entry an earlier output can have; given, a folder with anything else fails at once,
-    before any work is done.
+    before any work is done. ``replaces``: more patterns of entries an earlier output of the
+    same command may have had that this one lacks (plots turned off, other sweep folders).
     """
     target = check_output(path, folder=True, expect=expect)
+    patterns = (*expect, *replaces)
     parent = target.parent if str(target.parent) else Path(".")
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))
@@ -144,7 +147,7 @@ def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = ()) -> Iter
         yield tmp
         os.chmod(tmp, 0o755)
         if target.exists():
-            foreign = _foreign_entry(target, tmp)
+            foreign = _foreign_entry(target, tmp, patterns)
             if foreign is not None:
                 raise InputError(target, f"exists and holds {foreign!r}, which this output would "
                                          "not replace; remove the folder or choose a new one")
@@ -159,14 +162,17 @@ def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = ()) -> Iter
         raise
 
 
-def _foreign_entry(old: Path, new: Path) -> str | None:
+def _foreign_entry(old: Path, new: Path, patterns: tuple[str, ...] = ()) -> str | None:
     """The first entry of the existing folder ``old`` that the new output ``new`` would not
-    account for, else ``None``.
+    account for (or the reason it does not look like an earlier output), else ``None``.
 
-    An entry is accounted for when ``new`` has an entry of the same name; or when it is a file
-    whose suffix (``.png``, ``.csv``, ...) some file of ``new`` has (an earlier run with other
-    frame counts or plot names); or when it is a folder, ``new`` has folders too and every
-    file under it has such a suffix (the runs of an earlier sweep with other values).
+    An entry is accounted for when ``new`` has an entry of the same name, or its name matches
+    one of ``patterns``; or when it is a file whose suffix (``.png``, ``.csv``, ...) some file
+    of ``new`` has (an earlier run with other frame counts); or when it is a folder, ``new``
+    has folders too and every file under it has such a suffix (an earlier sweep's runs). With
+    ``patterns`` (the caller described its output), a non-empty ``old`` must also share at
+    least one name or pattern with ``new``: a folder of CSV files is not an earlier simulate
+    output just because simulate writes CSV files.
     """
     names = {p.name for p in new.iterdir()}
     files = [p for p in new.rglob("*") if p.is_file()]
@@ -176,12 +182,18 @@ def _foreign_entry(old: Path, new: Path) -> str | None:
     def known_file(p: Path) -> bool:
         return p.is_file() and not p.is_symlink() and p.suffix in suffixes
 
-    for entry in sorted(old.iterdir()):
-        if entry.name in names or known_file(entry):
+    def named(p: Path) -> bool:
+        return p.name in names or any(fnmatch.fnmatchcase(p.name, pat) for pat in patterns)
+
+    entries = sorted(old.iterdir())
+    for entry in entries:
+        if named(entry) or known_file(entry):
             continue
         if (entry.is_dir() and not entry.is_symlink() and has_dirs
                 and all(known_file(p) or (p.is_dir() and not p.is_symlink())
                         for p in entry.rglob("*"))):
             continue
         return entry.name
+    if patterns and entries and not any(named(e) for e in entries):
+        return entries[0].name
     return None
