@@ -126,6 +126,27 @@ def switching(law: str, s: np.ndarray, epsilon: np.ndarray | float) -> np.ndarra
     raise ValueError(f"unknown law {law!r}")
 
 
+def look_at_task(p: np.ndarray, d: np.ndarray, J: np.ndarray, m: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The look-at task (PTU, eq. 29): error, task Jacobian and what the feed-forward needs.
+
+    ``p``, ``d`` (B, 3): end-effector point and line direction; ``J`` (B, 6, n) the pose
+    Jacobian (rows dp/dq, then dd/dq); ``m`` (3,) or (B, 3) the point to look at. With
+    ``w = m - p``, ``r = |w|`` and the viewing direction ``u = w / r``:
+
+        s_d = d - u,     ds_d/dq = J_d + (I - u u^T) J_p / r
+
+    (``du/dq = -(I - u u^T) dp/dq / r``, so the minus signs cancel). Returns ``s_d`` (B, 3),
+    the task Jacobian (B, 3, n), ``u`` (B, 3), ``r`` (B, 1) and ``P = I - u u^T`` (B, 3, 3).
+    """
+    w = m - p
+    r = np.sqrt((w * w).sum(-1))[:, None]
+    u = w / r
+    P = np.eye(3) - u[:, :, None] * u[:, None, :]
+    Jt = J[:, 3:] + (P @ J[:, :3]) / r[:, :, None]
+    return d - u, Jt, u, r, P
+
+
 def damping_squared(J: np.ndarray, mu_min: np.ndarray, mu_max: np.ndarray,
                     w0: np.ndarray) -> np.ndarray:
     """``mu^2`` (B,) of the damped inverse from the manipulability ``sqrt(det(J J^T))``.

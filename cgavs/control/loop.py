@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cgavs.control.laws import ControllerParams, damping_squared, dls_apply
+from cgavs.control.laws import ControllerParams, damping_squared, dls_apply, look_at_task
 from cgavs.control.references import Reference
 
 INTEGRATORS = ("rk4", "euler")
@@ -171,14 +171,8 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
         X[:, 3:] = d
         xr = ref_x[i]
         if look_at:  # d_ref = u = (m - p) / r, the viewing direction from p to m
-            w = xr[:3] - p
-            r = np.sqrt((w * w).sum(-1))[:, None]
-            u_ = w / r
+            st, Jt, u_, r, Pu = look_at_task(p, d, J, xr[:3])
             xr_eff = np.concatenate([np.broadcast_to(xr[:3], (B, 3)), u_], -1)
-            s = X - xr_eff
-            st = s[:, 3:]
-            Pu = np.eye(3) - u_[:, :, None] * u_[:, None, :]
-            Jt = J[:, 3:] + (Pu @ J[:, :3]) / r[:, :, None]
             mdot = ref_xd[i][:3]
             xrd_eff = np.concatenate([np.broadcast_to(mdot, (B, 3)),
                                       (Pu @ mdot) / r], -1)
