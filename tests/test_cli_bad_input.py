@@ -136,9 +136,11 @@ def test_output_that_is_a_folder_is_one_line(command, tmp_path, scenes):
     args = {"estimate": ["estimate", scenes, "--calib", SAMPLE / "rig.yaml"],
             "kinematics": ["kinematics", ROBOTS / "ptu.yaml"],
             "triangulate": ["triangulate", refs, "--calib", SAMPLE / "rig.yaml"]}[command]
-    line = one_error(run(*args, "-o", scenes, "-q"))
-    assert line == f"cgavs: error: {scenes}: is a folder; give a file name"
-    assert sorted(p.name for p in scenes.iterdir()) == ["left", "right"]
+    folder = tmp_path / "outdir"
+    folder.mkdir()
+    line = one_error(run(*args, "-o", folder, "-q"))
+    assert line == f"cgavs: error: {folder}: is a folder; give a file name"
+    assert list(folder.iterdir()) == []
 
 
 # --------------------------------------------------------------------------------------------
@@ -562,3 +564,31 @@ def test_simulate_rerun_without_plots_or_sweep_replaces_the_earlier_run(tmp_path
     result = run("simulate", sim_config, "-o", out, "-q")
     assert result.exit_code == 0, result.stderr
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "trajectory.csv"]
+
+
+# --------------------------------------------------------------------------------------------
+# -o naming one of the command's inputs
+
+
+def test_output_that_is_an_input_is_a_usage_error(tmp_path, scenes):
+    """Before: 'estimate --calib c.yaml -o c.yaml' replaced the calibration with the results,
+    'evaluate refs.csv ... -o refs.csv' the results with the report (both exit 0)."""
+    calib = tmp_path / "c.yaml"
+    shutil.copy(SAMPLE / "rig.yaml", calib)
+    refs = tmp_path / "refs.csv"
+    assert run("estimate", scenes, "--calib", calib, "-o", refs, "-q").exit_code == 0
+    before = {p: p.read_bytes() for p in (calib, refs)}
+    truth = SAMPLE / "scenes" / "truth.json"
+    cases = [
+        (["estimate", scenes, "--calib", calib, "-o", calib], "is also the calibration"),
+        (["triangulate", refs, "--calib", calib, "-o", calib], "is also the calibration"),
+        (["evaluate", refs, truth, "--allow-missing", "-o", refs], "is also the results file"),
+        (["kinematics", ROBOTS / "ptu.yaml", "--q-file", refs, "-o", refs], "is also the q file"),
+    ]
+    for args, message in cases:
+        result = run(*args)
+        assert result.exit_code == 2, (args, result.stderr)
+        assert message in result.stderr
+    assert {p: p.read_bytes() for p in (calib, refs)} == before
+    # triangulating a results file in place stays allowed (same kind of file, atomic)
+    assert run("triangulate", refs, "--calib", calib, "-o", refs, "-q").exit_code == 0

@@ -18,6 +18,19 @@ def no_stdout(ctx: click.Context, param: click.Parameter, value: str | None) -> 
     return value
 
 
+def distinct_output(output: str | None, **inputs: str | None) -> None:
+    """A usage error when ``output`` is the same file as one of ``inputs`` (``role=path``):
+    ``-o calib.yaml`` next to ``--calib calib.yaml`` would replace the calibration."""
+    import os
+
+    if output is None or output == "-" or not os.path.exists(output):
+        return
+    for role, path in inputs.items():
+        if path and path != "-" and os.path.exists(path) and os.path.samefile(output, path):
+            raise click.UsageError(f"-o {output!r} is also the {role.replace('_', ' ')}; "
+                                   "write the output to another file")
+
+
 def output_option(required: bool = True, help: str = "Output file ('-' for stdout).",
                   folder: bool = False) -> click.Option:
     """``-o/--output PATH``; tables accept ``-`` for stdout, a ``folder`` output refuses it

@@ -6,7 +6,7 @@ import math
 
 import click
 
-from cgavs.commands._common import no_stdout, output_option, progress, quiet_option, summary
+from cgavs.commands._common import distinct_output, no_stdout, output_option, progress, quiet_option, summary
 
 
 def _number(minimum: float | None = None, strict: bool = False):  # noqa: ANN202 - a click callback
@@ -93,6 +93,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
         raise click.UsageError("give INPUT or --left/--right, not both")
     if fmt == "mcap" and output == "-":
         raise click.UsageError("--format mcap needs a file for -o")
+    distinct_output(output, calibration=calib, estimate_config=config, input=input)
     overrides = {k: v for k, v in (("color", color), ("hsv_lower", hsv_lower), ("hsv_upper", hsv_upper))
                  if v is not None}
     params = load_params(config, overrides)

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from cgavs.commands._common import quiet_option, summary
+from cgavs.commands._common import distinct_output, quiet_option, summary
 
 
 @click.command("evaluate")
@@ -37,6 +37,7 @@ def evaluate(results: str, truth: str, as_json: bool, match_by: str, allow_missi
     from cgavs.io.atomic import atomic_write_text
     from cgavs.pipelines.evaluate import evaluate_files, format_table
 
+    distinct_output(output, results_file=results, truth_file=truth)
     report = evaluate_files(results, truth, match_by=match_by, allow_missing=allow_missing)
     text = json.dumps(report, indent=1) + "\n" if as_json else format_table(report)
     if output == "-":
