@@ -52,7 +52,13 @@ LAWS = ("tanh", "sign", "proportional", "super_twisting")
 TASKS = {"pose": (0, 1, 2, 3, 4, 5), "position": (0, 1, 2), "direction": (3, 4, 5),
          "look_at": (3, 4, 5)}
 
-try:  # the gufuncs behind numpy.linalg, without its per-call Python checks (5x faster here)
+# The gufuncs behind numpy.linalg, without its per-call Python checks (5x faster for these
+# tiny systems). They skip numpy's error wrapper: a singular or NaN system gives NaN, not
+# LinAlgError. The systems here are J J^T + mu^2 I with mu > 0 (never singular for finite J);
+# a non-finite result is caught by the loop (cgavs.control.loop.NonFiniteControlError).
+# The public functions are the fallback on numpy builds without the private module (tests
+# run the loop with them: same results).
+try:
     from numpy.linalg import _umath_linalg as _ul
 
     _solve = _ul.solve

@@ -36,12 +36,32 @@ import numpy as np
 
 from cgavs.control.laws import ControllerParams, damping_squared, dls_apply, look_at_task
 from cgavs.control.references import Reference
+from cgavs.errors import GeometryError
 
 INTEGRATORS = ("rk4", "euler")
 PROGRESS_EVERY = 500
 VELOCITY_MODES = ("scale", "clip", "off")
 
 Kinematics = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+class NonFiniteControlError(GeometryError):
+    """The closed loop produced a non-finite joint velocity or angle (NaN or inf).
+
+    Raised instead of returning a trajectory full of NaN: e.g. a look-at point on the camera
+    centre (``r = |m - p| = 0``), a non-finite reference, or a diverging loop."""
+
+
+def _first_non_finite(u: np.ndarray, q: np.ndarray, dt: float) -> None:
+    """Raise :class:`NonFiniteControlError` naming the first sample (and run) where ``u``
+    or ``q`` (N + 1, B, n) is not finite."""
+    bad = ~(np.isfinite(u).all(axis=-1) & np.isfinite(q).all(axis=-1))
+    if bad.any():
+        k, b = np.argwhere(bad)[0]
+        raise NonFiniteControlError(
+            f"the control became non-finite at t = {k * dt:.6g} s (run {b + 1} of "
+            f"{bad.shape[1]}): a singular task (a look-at point on the camera centre?), a "
+            "non-finite reference or a diverging loop")
 
 
 @dataclass(frozen=True)
@@ -254,30 +274,33 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
 
     t0 = time.perf_counter()
     h2, h6 = dt / 2, dt / 6
-    for k in range(steps):
-        if progress is not None and k and k % PROGRESS_EVERY == 0:
-            progress(PROGRESS_EVERY)
-        i = 2 * k
-        if integrator == "euler":
-            y += dt * f(i, y, 1)
-        else:
-            k1_ = f(i, y, 1).copy()
-            k2_ = f(i + 1, y + h2 * k1_, 0).copy()
-            k3_ = f(i + 1, y + h2 * k2_, 0).copy()
-            k4_ = f(i + 2, y + dt * k3_, 0)
-            k2_ += k3_
-            k2_ *= 2.0
-            k2_ += k1_
-            k2_ += k4_
-            y += h6 * k2_
-        if pos_lim:
-            qv = y[:, :n]
-            if (qv < q_lo).any() or (qv > q_hi).any():
-                clamped = (qv < q_lo) | (qv > q_hi)
-                pos_hits[clamped] += 1
-                np.clip(qv, q_lo, q_hi, out=qv)
-    f(2 * steps, y, 1)
+    # NaN/inf (a singular task) is checked after the loop: _first_non_finite
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for k in range(steps):
+            if progress is not None and k and k % PROGRESS_EVERY == 0:
+                progress(PROGRESS_EVERY)
+            i = 2 * k
+            if integrator == "euler":
+                y += dt * f(i, y, 1)
+            else:
+                k1_ = f(i, y, 1).copy()
+                k2_ = f(i + 1, y + h2 * k1_, 0).copy()
+                k3_ = f(i + 1, y + h2 * k2_, 0).copy()
+                k4_ = f(i + 2, y + dt * k3_, 0)
+                k2_ += k3_
+                k2_ *= 2.0
+                k2_ += k1_
+                k2_ += k4_
+                y += h6 * k2_
+            if pos_lim:
+                qv = y[:, :n]
+                if (qv < q_lo).any() or (qv > q_hi).any():
+                    clamped = (qv < q_lo) | (qv > q_hi)
+                    pos_hits[clamped] += 1
+                    np.clip(qv, q_lo, q_hi, out=qv)
+        f(2 * steps, y, 1)
     wall = time.perf_counter() - t0
+    _first_non_finite(out_u, out_q, dt)
     if progress is not None:
         progress(steps - (steps - 1) // PROGRESS_EVERY * PROGRESS_EVERY if steps else 0)
 
@@ -356,28 +379,33 @@ def simulate_scalar(kernel: Callable[..., Sequence[float]], n: int, ctrl: Contro
 
     t0 = time.perf_counter()
     euler = integrator == "euler"
-    for k in range(steps):
-        if progress is not None and k and k % PROGRESS_EVERY == 0:
-            progress(PROGRESS_EVERY)
-        i = 2 * k
-        k1 = deriv(i, y, True)
-        if euler:
-            y = [a + dt * b for a, b in zip(y, k1, strict=True)]
-        else:
-            k2 = deriv(i + 1, [a + h2 * b for a, b in zip(y, k1, strict=True)], False)
-            k3 = deriv(i + 1, [a + h2 * b for a, b in zip(y, k2, strict=True)], False)
-            k4 = deriv(i + 2, [a + dt * b for a, b in zip(y, k3, strict=True)], False)
-            y = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
-                 for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)]
-        if pos_lim:
-            for j in range(n):
-                if y[j] < lo[j]:
-                    y[j] = lo[j]
-                    hp_counts[j] += 1
-                elif y[j] > hi[j]:
-                    y[j] = hi[j]
-                    hp_counts[j] += 1
-    deriv(2 * steps, y, True)
+    try:
+        for k in range(steps):
+            if progress is not None and k and k % PROGRESS_EVERY == 0:
+                progress(PROGRESS_EVERY)
+            i = 2 * k
+            k1 = deriv(i, y, True)
+            if euler:
+                y = [a + dt * b for a, b in zip(y, k1, strict=True)]
+            else:
+                k2 = deriv(i + 1, [a + h2 * b for a, b in zip(y, k1, strict=True)], False)
+                k3 = deriv(i + 1, [a + h2 * b for a, b in zip(y, k2, strict=True)], False)
+                k4 = deriv(i + 2, [a + dt * b for a, b in zip(y, k3, strict=True)], False)
+                y = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
+                     for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)]
+            if pos_lim:
+                for j in range(n):
+                    if y[j] < lo[j]:
+                        y[j] = lo[j]
+                        hp_counts[j] += 1
+                    elif y[j] > hi[j]:
+                        y[j] = hi[j]
+                        hp_counts[j] += 1
+        deriv(2 * steps, y, True)
+    except (ZeroDivisionError, ValueError, OverflowError) as exc:  # 1/r, sqrt(<0) on floats
+        raise NonFiniteControlError(
+            f"the control became non-finite near t = {max(len(rec_u) - 1, 0) * dt:.6g} s: {exc} "
+            "(a singular task, e.g. a look-at point on the camera centre?)") from exc
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(steps - (steps - 1) // PROGRESS_EVERY * PROGRESS_EVERY if steps else 0)
@@ -385,6 +413,7 @@ def simulate_scalar(kernel: Callable[..., Sequence[float]], n: int, ctrl: Contro
     pos_hits[:] = hp_counts
     t = np.arange(steps + 1) * dt
     Q = np.array(rec_q)[None]
+    _first_non_finite(np.array(rec_u, dtype=float)[:, None], Q[0][:, None], dt)
     X = np.array(rec_x, dtype=float)[None]
     Rf = np.array(rec_r)[None]
     lam_hist = (disturbance[::2][None] if use_dist else np.zeros((1, steps + 1, 6)))
