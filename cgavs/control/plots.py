@@ -1,5 +1,9 @@
 """Figures like the paper's Figs. 6-8, as matplotlib figures (Agg); the pipeline saves them.
 
+The figures are :class:`matplotlib.figure.Figure` objects with their own
+:class:`~matplotlib.backends.backend_agg.FigureCanvasAgg`: no pyplot, no global backend
+switch, no figure registry to close (importing this module changes nothing process-wide).
+
 * :func:`pose_figure` (Fig. 6): the six pose components ``p_x..d_z`` against the reference;
 * :func:`joint_velocity_figure` (Fig. 7): the control ``u = qdot`` with the speed limits;
 * :func:`joint_angle_figure` (Fig. 8): the joint angles with the position limits;
@@ -16,13 +20,14 @@ import io
 import numpy as np
 
 
-def _plt():
-    import matplotlib
+def _subplots(nrows: int = 1, ncols: int = 1, **kw):
+    """A new Agg-backed figure and its axes (``Figure.subplots`` arguments in ``kw``)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
+    fig = Figure(figsize=kw.pop("figsize", None))
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, **kw)
 
 
 def envelope(t: np.ndarray, y: np.ndarray, max_points: int = 1200):
@@ -46,8 +51,7 @@ _LABELS = ("$p_x$ (m)", "$p_y$ (m)", "$p_z$ (m)", "$d_x$", "$d_y$", "$d_z$")
 
 def pose_figure(t: np.ndarray, x: np.ndarray, ref: np.ndarray, title: str = ""):
     """Fig. 6: pose components (N, 6) against the tracked reference (N, 6)."""
-    plt = _plt()
-    fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
+    fig, axes = _subplots(2, 3, figsize=(11, 5.5), sharex=True)
     tr, rr = envelope(t, ref)
     tx, xx = envelope(t, x)
     for k, ax in enumerate(axes.flat):
@@ -64,8 +68,7 @@ def pose_figure(t: np.ndarray, x: np.ndarray, ref: np.ndarray, title: str = ""):
 
 
 def _joint_figure(t, values, limits_lo, limits_hi, ylabel, title):
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig, ax = _subplots(figsize=(9, 4.5))
     t, values = envelope(t, values)
     for j in range(values.shape[1]):
         line, = ax.plot(t, values[:, j], lw=1.0, label=f"joint {j + 1}")
@@ -96,8 +99,7 @@ def joint_angle_figure(t: np.ndarray, q: np.ndarray, q_lower: np.ndarray, q_uppe
 
 def error_figure(t: np.ndarray, ep: np.ndarray, ed_deg: np.ndarray, title: str = ""):
     """Position error (m) and direction error (deg), log scale."""
-    plt = _plt()
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    fig, (a1, a2) = _subplots(2, 1, figsize=(9, 5), sharex=True)
     t, e = envelope(t, np.column_stack([ep, ed_deg]))
     ep, ed_deg = e[:, 0], e[:, 1]
     a1.semilogy(t, np.maximum(ep, 1e-12), lw=1.0)
@@ -117,9 +119,7 @@ def error_figure(t: np.ndarray, ep: np.ndarray, ed_deg: np.ndarray, title: str =
 
 
 def figure_png(fig) -> bytes:
-    """Render ``fig`` to PNG bytes (deterministic: no date metadata) and close it."""
-    plt = _plt()
+    """Render ``fig`` to PNG bytes (deterministic: no date or software metadata)."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
-    plt.close(fig)
     return buf.getvalue()
