@@ -14,7 +14,7 @@ from cgavs.cga._engine import left_matrix
 
 @pytest.fixture(autouse=True, params=["default", "kernels"])
 def engine_path(request, monkeypatch):
-    """Run every law through the matmul path and through the generated-kernel path."""
+    """Run every law through the small-batch per-term sums and through the generated kernels."""
     if request.param == "kernels":
         monkeypatch.setattr(_engine, "KERNEL_MIN_BATCH", 1)
 

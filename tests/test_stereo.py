@@ -265,10 +265,12 @@ def test_frames_do_not_depend_on_their_batch():
     ll, rl, lc, rc = views(rig, mass, d, mass)
     ll = ll + rng.normal(0, 0.01, ll.shape)
     big = triangulate(rig, ll, rl, lc, rc)
-    for n in (1, 3, 16, 150):
+    for n in (1, 2, 3, 5, 16, 127, 128, 150):  # no padding inside: cgavs.cga is batch-exact
         for i in range(0, 200, 37):
             part = triangulate(rig, ll[i:i + n], rl[i:i + n], lc[i:i + n], rc[i:i + n])
-            for name in ("mass", "axis", "view", "plane_angle", "left_reproj", "right_reproj", "ray_gap"):
+            for name in ("mass", "axis", "view", "plane_angle", "left_reproj", "right_reproj", "ray_gap",
+                         "mass_offset", "baseline_angle", "left_angle", "left_offset", "right_angle",
+                         "right_offset"):
                 np.testing.assert_array_equal(getattr(part, name), getattr(big, name)[i:i + n])
 
 

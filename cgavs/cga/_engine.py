@@ -1,28 +1,35 @@
 """Sparse product engine: products of coefficient arrays from precomputed sub-tables.
 
-Two paths, both driven by the set of blades that are non-zero anywhere in each operand:
-
-* big batches: a straight-line kernel generated (once per kind and blade-set pair, cached)
-  from the sparse Cayley table, ``o[k] = a0 * b3 - a1 * b2 + ...``, run on component-major
-  rows (the result's ``values`` is a trailing-axis view of a ``(32, *batch)`` array, so chained
-  products stay component-major without transposes);
-* single items and small batches: the matmul form below.
-
-
 For a product ``a (op) b`` the engine looks at which of the 32 blades are non-zero anywhere in
-``a`` and in ``b`` (one vectorised ``any`` over the batch), and fetches (or builds once and
-caches) the sub-table for that pair of blade sets: the list of contributing blade pairs
-``(i, j)`` and a ``(pairs, outputs)`` matrix of signs. The product is then
+``a`` and in ``b`` (one vectorised ``any`` over the batch) and fetches (or builds once and
+caches) the contributing blade pairs ``(i, j)`` for that pair of blade sets. Each output
+coefficient is then ONE fixed sum, the same for every batch size:
 
-    out[..., K] = (a[..., I] * b[..., J]) @ S
+    o[k] = s_0 a_i0 b_j0 + s_1 a_i1 b_j1 + ...     (signs s = +-1; positive terms first,
+                                                    then the negative ones, added left to right)
 
-— one gather, one multiply and one small matmul, whatever the batch shape. A point times a
-motor costs 5 x 12 pairs instead of 32 x 32. No Python loop over blades or batch items runs at
-call time.
+evaluated by three paths that perform exactly the same IEEE operations per item (products
+``a_i * b_j``, negation, additions in that order; no matmul, no FMA, no pairwise summation),
+so an item's result does not depend on what it is batched with (bit-identical whether alone
+or at any position of a batch of any size; zero blades that are non-zero elsewhere in the
+batch only add exact zeros):
+
+* single items: a straight-line kernel generated from the sparse Cayley table
+  (``o[k] = a0 * b3 - a1 * b2 + ...``), run on plain Python floats;
+* small batches (< ``KERNEL_MIN_BATCH``): the same sums vectorised over the terms — one
+  gather-multiply for all pair products, then one in-place addition per term position
+  (outputs sorted by their number of terms, so every step is a contiguous slice);
+* big batches: the generated kernel run on component-major numpy rows (the result's
+  ``values`` is a trailing-axis view of a ``(32, *batch)`` array, so chained products stay
+  component-major without transposes).
+
+A point times a motor costs 5 x 12 pairs instead of 32 x 32. No Python loop over batch items
+runs at call time.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -30,108 +37,125 @@ import numpy as np
 from . import _tables as t
 
 
-class _SubTable(NamedTuple):
-    ia: np.ndarray
-    ib: np.ndarray
-    out: np.ndarray
-    signs: np.ndarray  # (pairs, len(out))
-    ia0: np.ndarray  # non-zero blades of a
+class _Plan(NamedTuple):
+    """Everything one (kind, blades of a, blades of b) pattern needs, built once and cached."""
+
+    kernel: object  # generated straight-line kernel(A rows, B rows, o) for numpy rows
+    floats: object  # the same expressions on two lists of 32 floats -> list of 32 floats
+    ia0: np.ndarray  # non-zero blades of a (kernel argument rows)
     ib0: np.ndarray  # non-zero blades of b
-    full: np.ndarray  # (pairs, 32): (a[ia] * b[ib]) @ full, single-item path
+    ia: np.ndarray  # small-batch path: pair (i, j) of every term, step-major order
+    ib: np.ndarray
+    signs: np.ndarray | None  # +-1 per term (None: all +1)
+    out: np.ndarray  # output blades, sorted by decreasing number of terms
+    steps: tuple  # ((offset, count), ...): term position p of the first `count` outputs
 
 
-_CACHE: dict[tuple[str, bytes, bytes], _SubTable] = {}
-_KERNELS: dict[tuple[str, bytes, bytes], tuple] = {}
+_CACHE: dict[tuple[str, bytes, bytes], _Plan] = {}
 _MAX_CACHE = 4096
-#: batches at least this big use the generated straight-line kernels
+#: batches at least this big run the generated kernels on numpy rows (smaller ones the
+#: vectorised per-term sums; both compute each item by the same float operations)
 KERNEL_MIN_BATCH = 128
 
 
 def nonzero_blades(v: np.ndarray) -> np.ndarray:
     """Boolean (32,) mask of the blades that are non-zero anywhere in the batch ``v``."""
+    nz = v != 0
     if v.ndim == 1:
-        return v != 0
-    return np.any(v != 0, axis=tuple(range(v.ndim - 1)))
+        return nz
+    return np.logical_or.reduce(nz, axis=0 if v.ndim == 2 else tuple(range(v.ndim - 1)))
 
 
-def _subtable(kind: str, ma: np.ndarray, mb: np.ndarray) -> _SubTable:
-    key = (kind, ma.tobytes(), mb.tobytes())
-    sub = _CACHE.get(key)
-    if sub is not None:
-        return sub
-    ia0 = np.flatnonzero(ma)
-    ib0 = np.flatnonzero(mb)
+def _terms(kind: str, ia0: np.ndarray, ib0: np.ndarray) -> dict[int, list[tuple[int, int, float]]]:
+    """Per output blade ``k``: its terms ``(i, j, sign)`` in summation order (positive first)."""
     s = t.SIGNS[kind][np.ix_(ia0, ib0)]
     k = t.PRODUCT_INDEX[np.ix_(ia0, ib0)]
-    pa, pb = np.nonzero(s)
-    out = np.unique(k[pa, pb])
-    signs = np.zeros((len(pa), len(out)))
-    signs[np.arange(len(pa)), np.searchsorted(out, k[pa, pb])] = s[pa, pb]
-    full = np.zeros((len(pa), t.N_BLADES))
-    full[np.arange(len(pa)), k[pa, pb]] = s[pa, pb]
-    sub = _SubTable(ia0[pa], ib0[pb], out, signs, ia0, ib0, full)
-    if len(_CACHE) >= _MAX_CACHE:
-        _CACHE.clear()
-    _CACHE[key] = sub
-    return sub
+    pa, pb = np.nonzero(s)  # row-major: ordered by (i, j)
+    terms: dict[int, list[tuple[int, int, float]]] = {}
+    for x, y in zip(pa.tolist(), pb.tolist(), strict=True):  # build time only
+        terms.setdefault(int(k[x, y]), []).append((int(ia0[x]), int(ib0[y]), float(s[x, y])))
+    return {kk: sorted(v, key=lambda term: term[2] < 0) for kk, v in terms.items()}
 
 
-def _kernel(kind: str, ma: np.ndarray, mb: np.ndarray) -> tuple:
+def _plan(kind: str, ma: np.ndarray, mb: np.ndarray) -> _Plan:
     key = (kind, ma.tobytes(), mb.tobytes())
-    hit = _KERNELS.get(key)
+    hit = _CACHE.get(key)
     if hit is not None:
         return hit
-    sub = _subtable(kind, ma, mb)
-    ia0, ib0 = sub.ia0, sub.ib0
-    la = {int(g): i for i, g in enumerate(ia0)}
-    lb = {int(g): i for i, g in enumerate(ib0)}
-    s = t.SIGNS[kind]
-    lines = ["def kernel(A, B, o):"]
-    if len(ia0):
-        lines.append("    " + ", ".join(f"a{i}" for i in range(len(ia0))) + ", = A")
-    if len(ib0):
-        lines.append("    " + ", ".join(f"b{i}" for i in range(len(ib0))) + ", = B")
-    terms: dict[int, list[tuple[float, str]]] = {}
-    for i, j in zip(sub.ia.tolist(), sub.ib.tolist(), strict=True):  # build time only
-        k = int(t.PRODUCT_INDEX[i, j])
-        terms.setdefault(k, []).append((float(s[i, j]), f"a{la[i]} * b{lb[j]}"))
+    ia0 = np.flatnonzero(ma)
+    ib0 = np.flatnonzero(mb)
+    terms = _terms(kind, ia0, ib0)
+    # the kernel: o[k] = p0 + p1 - p2 ... (or -p0 - p1 ... when all are negative), left to right
+    exprs = {}
     for k in sorted(terms):
-        ts = sorted(terms[k], key=lambda st: st[0] < 0)
-        if ts[0][0] < 0:
-            expr = "-(" + " + ".join(p for _, p in ts) + ")"
-        else:
-            expr = " ".join(("+ " if sg > 0 else "- ") + p for sg, p in ts)[2:]
-        lines.append(f"    o[{k}] = {expr}")
-    lines.append("    return o")
+        ts = terms[k]
+        expr = " ".join(("+ " if sg > 0 else "- ") + f"a{i} * b{j}" for i, j, sg in ts)
+        exprs[k] = expr[2:] if ts[0][2] > 0 else "-" + expr[2:]  # "-a0 * b3" is (-a0) * b3
+    # rows kernel (numpy rows of the non-zero blades) and float kernel (two lists of 32 floats):
+    # the same expressions, so the same operations per item
+    rows = ["def kernel(A, B, o):"]
+    if len(ia0):
+        rows.append("    " + ", ".join(f"a{i}" for i in ia0.tolist()) + ", = A")
+    if len(ib0):
+        rows.append("    " + ", ".join(f"b{j}" for j in ib0.tolist()) + ", = B")
+    rows += [f"    o[{k}] = {e}" for k, e in exprs.items()] + ["    return o"]
+    flt = ["def floats(A, B):",
+           "    " + ", ".join(f"a{i}" for i in range(t.N_BLADES)) + ", = A",
+           "    " + ", ".join(f"b{j}" for j in range(t.N_BLADES)) + ", = B",
+           "    return [" + ", ".join(exprs.get(k, "0.0") for k in range(t.N_BLADES)) + "]"]
     ns: dict = {}
-    exec(compile("\n".join(lines), f"<cga {kind} kernel>", "exec"), ns)  # noqa: S102
-    hit = (ns["kernel"], ia0, ib0)
-    if len(_KERNELS) >= _MAX_CACHE:
-        _KERNELS.clear()
-    _KERNELS[key] = hit
-    return hit
+    src = "\n".join(rows) + "\n\n" + "\n".join(flt)
+    exec(compile(src, f"<cga {kind} kernel>", "exec"), ns)  # noqa: S102
+    # the same sums, step-major: step p adds term p of every output that has more than p terms
+    out = sorted(terms, key=lambda kk: -len(terms[kk]))
+    counts = [len(terms[kk]) for kk in out]
+    order: list[tuple[int, int, float]] = []
+    steps = []
+    for p in range(counts[0] if counts else 0):
+        c = sum(1 for n in counts if n > p)
+        steps.append((len(order), c))
+        order.extend(terms[kk][p] for kk in out[:c])
+    signs = np.array([sg for _, _, sg in order])
+    plan = _Plan(
+        ns["kernel"], ns["floats"], ia0, ib0,
+        np.array([i for i, _, _ in order], dtype=np.intp),
+        np.array([j for _, j, _ in order], dtype=np.intp),
+        None if np.all(signs > 0) else signs,
+        np.array(out, dtype=np.intp), tuple(steps),
+    )
+    if len(_CACHE) >= _MAX_CACHE:
+        _CACHE.clear()
+    _CACHE[key] = plan
+    return plan
 
 
 def product(a: np.ndarray, b: np.ndarray, kind: str = "gp") -> np.ndarray:
     """Product of coefficient arrays ``a (..., 32)`` and ``b (..., 32)`` (batch broadcast).
 
     ``kind``: ``gp`` geometric, ``op`` outer, ``ip`` symmetric inner, ``lc``/``rc`` left/right
-    contraction, ``sp`` scalar product.
+    contraction, ``sp`` scalar product. Each item's result is bit-identical whatever the batch
+    it comes in (see the module docstring).
     """
-    if a.ndim == 1 and b.ndim == 1:  # single items: two gathers, one multiply, one matmul
-        sub = _subtable(kind, a != 0, b != 0)
-        return (a[sub.ia] * b[sub.ib]) @ sub.full
-    shape = np.broadcast_shapes(a.shape[:-1], b.shape[:-1])
-    ma, mb = nonzero_blades(a), nonzero_blades(b)
-    if int(np.prod(shape)) >= KERNEL_MIN_BATCH:
-        kernel, ia0, ib0 = _kernel(kind, ma, mb)
+    if a.ndim == 1 and b.ndim == 1:  # single items: the kernel on Python floats
+        return np.array(_plan(kind, a != 0, b != 0).floats(a.tolist(), b.tolist()))
+    shape = a.shape[:-1]
+    if b.shape[:-1] != shape:
+        shape = np.broadcast_shapes(shape, b.shape[:-1])
+    plan = _plan(kind, nonzero_blades(a), nonzero_blades(b))
+    if math.prod(shape) >= KERNEL_MIN_BATCH:
         o = np.zeros((t.N_BLADES, *shape), dtype=np.float64)
-        kernel(np.moveaxis(a, -1, 0)[ia0], np.moveaxis(b, -1, 0)[ib0], o)
+        plan.kernel(np.moveaxis(a, -1, 0)[plan.ia0], np.moveaxis(b, -1, 0)[plan.ib0], o)
         return np.moveaxis(o, 0, -1)
-    sub = _subtable(kind, ma, mb)
-    res = np.zeros((*shape, t.N_BLADES), dtype=np.result_type(a, b, np.float64))
-    if len(sub.out):
-        res[..., sub.out] = (a[..., sub.ia] * b[..., sub.ib]) @ sub.signs
+    res = np.zeros((*shape, t.N_BLADES), dtype=np.float64)
+    if plan.steps:
+        p = a[..., plan.ia] * b[..., plan.ib]
+        if plan.signs is not None:
+            p *= plan.signs  # exact: -(a_i b_j)
+        off, c = plan.steps[0]
+        acc = p[..., :c]  # term 0 of every output (step 0 covers all of them)
+        for off, c in plan.steps[1:]:  # loop over term positions, not over items
+            acc[..., :c] += p[..., off:off + c]
+        res[..., plan.out] = acc
     return res
 
 

@@ -55,7 +55,7 @@ oriented towards ``+x``, then ``+z``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -72,8 +72,6 @@ DEGENERATE = "degenerate_planes"
 INCONSISTENT = "inconsistent_planes"
 #: Default smallest angle between the two interpretation planes (radians): 0.5 degree.
 MIN_PLANE_ANGLE = float(np.deg2rad(0.5))
-#: Smallest batch handed to cgavs.cga (its straight-line kernels are exact per item from 128 up).
-_MIN_BATCH = 128
 #: Default largest ratio of the plane angle to the angle the baseline subtends at the object.
 MAX_PLANE_RATIO = 1.5
 
@@ -208,15 +206,6 @@ def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, l
     for name, a in (("right_line", right_line), ("left_c", left_c), ("right_c", right_c)):
         if a.shape != (n, 2):
             raise ValueError(f"{name}: expected shape ({n}, 2), got {a.shape}")
-    if n < _MIN_BATCH:
-        # cgavs.cga takes other (BLAS-backed) code paths for small batches, whose rounding
-        # depends on the batch size; padding with copies of the first frame keeps every frame's
-        # numbers bit-identical whatever it is batched with (estimate per chunk = triangulate)
-        pad = np.zeros(_MIN_BATCH - n, dtype=int)
-        idx = np.concatenate([np.arange(n), pad])
-        full = _triangulate(rig, left_line[idx], right_line[idx], left_c[idx], right_c[idx],
-                            min_plane_angle, max_plane_ratio)
-        return StereoReferences(**{f.name: getattr(full, f.name)[:n] for f in fields(StereoReferences)})
     return _triangulate(rig, left_line, right_line, left_c, right_c, min_plane_angle, max_plane_ratio)
 
 
