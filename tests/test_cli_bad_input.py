@@ -592,3 +592,22 @@ def test_output_that_is_an_input_is_a_usage_error(tmp_path, scenes):
     assert {p: p.read_bytes() for p in (calib, refs)} == before
     # triangulating a results file in place stays allowed (same kind of file, atomic)
     assert run("triangulate", refs, "--calib", calib, "-o", refs, "-q").exit_code == 0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--color", "purple"], "--color: unknown colour 'purple' (presets: red,"),
+    (["--hsv-lower", "1,2,3", "--hsv-upper", "500,1,1"], "--hsv-upper: H must be in 0..179"),
+])
+def test_estimate_bad_colour_options_are_usage_errors(tmp_path, scenes, args, message):
+    """Before: exit 1 ('cgavs: error: --color: ...'), the code of a bad file."""
+    result = run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", *args, "-o", tmp_path / "r.csv")
+    assert result.exit_code == 2 and message in result.stderr
+    assert not (tmp_path / "r.csv").exists()
+
+
+def test_estimate_bad_colour_in_the_config_file_stays_a_file_error(tmp_path, scenes):
+    cfg = tmp_path / "e.yaml"
+    cfg.write_text("segmentation: {color: purple}\n")
+    line = one_error(run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", "--config", cfg,
+                         "-o", tmp_path / "r.csv"))
+    assert line.startswith(f"cgavs: error: {cfg}: segmentation.color: unknown colour 'purple'")

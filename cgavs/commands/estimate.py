@@ -83,7 +83,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
       cgavs estimate scenes/ --calib calib.yaml --color red -o refs.csv
       cgavs estimate run.mcap --calib calib.yaml --format mcap -o refs.mcap --jobs 2
     """
-    from cgavs.errors import InputError
+    from cgavs.errors import ConfigError, InputError
     from cgavs.pipelines.estimate import EstimateTruncated, load_params, run_estimate
     from cgavs.vision.stereo import StereoParams
 
@@ -96,7 +96,12 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
     distinct_output(output, calibration=calib, estimate_config=config, input=input)
     overrides = {k: v for k, v in (("color", color), ("hsv_lower", hsv_lower), ("hsv_upper", hsv_upper))
                  if v is not None}
-    params = load_params(config, overrides)
+    try:
+        params = load_params(config, overrides)
+    except ConfigError as exc:
+        if exc.path is None and exc.key.startswith("--"):  # a bad --color/--hsv-*: usage, exit 2
+            raise click.UsageError(exc.message) from None
+        raise
 
     def bar(items, total):
         return progress(items, total=total, desc="estimate", unit="pair", quiet=quiet)
