@@ -82,7 +82,7 @@ def test_bad_input_one_line_errors(scenes, tmp_path):
     res = run("estimate", tmp_path, "--calib", calib, "-o", tmp_path / "x.csv")
     assert res.exit_code == 1 and "cgavs: error:" in res.output
     res = run("estimate", folder, "--calib", calib, "--color", "mauve", "-o", tmp_path / "x.csv")
-    assert res.exit_code == 1 and "mauve" in res.output
+    assert res.exit_code == 2 and "mauve" in res.output  # a bad option value: a usage error
     res = run("estimate", "--calib", calib, "-o", tmp_path / "x.csv")
     assert res.exit_code == 2
     bad = tmp_path / "bad.csv"
