@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+if TYPE_CHECKING:
+    from cgavs.robot.model import RobotModel
 
-def chain_arrays(model) -> dict:
+
+def chain_arrays(model: RobotModel) -> dict:
     """Keyword arguments of :meth:`Chain.create` from a :class:`cgavs.robot.RobotModel`."""
     joints = model.joints
     return dict(

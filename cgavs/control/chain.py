@@ -33,8 +33,13 @@ broadcast outer product contracted with the Levi-Civita tensor in one matmul.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:
+    from cgavs.robot.model import RobotModel
 
 # Levi-Civita tensor flattened so that (a outer b).reshape(9) @ _EPS = a x b.
 _EPS = np.zeros((9, 3))
@@ -77,8 +82,10 @@ class Chain:
         return int(self.revolute.shape[0])
 
     @classmethod
-    def create(cls, revolute, points, axes, ee_point, ee_direction, q_lower=None,
-               q_upper=None, qd_max=None, name: str = "chain") -> Chain:
+    def create(cls, revolute: ArrayLike, points: ArrayLike, axes: ArrayLike,
+               ee_point: ArrayLike, ee_direction: ArrayLike, q_lower: ArrayLike | None = None,
+               q_upper: ArrayLike | None = None, qd_max: ArrayLike | None = None,
+               name: str = "chain") -> Chain:
         """Build a chain from array-likes, normalising directions and filling limits."""
         rev = np.asarray(revolute, dtype=bool).reshape(-1)
         n = rev.shape[0]
@@ -99,7 +106,7 @@ class Chain:
                    lim(qd_max, np.inf), name)
 
     @classmethod
-    def from_model(cls, model) -> Chain:
+    def from_model(cls, model: RobotModel) -> Chain:
         """Adapt a :class:`cgavs.robot.RobotModel` (joint lines at q = 0, limits)."""
         from cgavs.control._model_adapter import chain_arrays
 

@@ -16,11 +16,15 @@ Nothing is written here: :func:`figure_png` renders a figure to PNG bytes.
 from __future__ import annotations
 
 import io
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
-def _subplots(nrows: int = 1, ncols: int = 1, **kw):
+
+def _subplots(nrows: int = 1, ncols: int = 1, **kw: object) -> tuple[Figure, Any]:
     """A new Agg-backed figure and its axes (``Figure.subplots`` arguments in ``kw``)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -30,7 +34,8 @@ def _subplots(nrows: int = 1, ncols: int = 1, **kw):
     return fig, fig.subplots(nrows, ncols, **kw)
 
 
-def envelope(t: np.ndarray, y: np.ndarray, max_points: int = 1200):
+def envelope(t: np.ndarray, y: np.ndarray, max_points: int = 1200
+             ) -> tuple[np.ndarray, np.ndarray]:
     """Decimate ``y`` (N, k) for drawing: per bucket of samples its min and its max, so a
     chattering signal keeps its visual band (plain striding would alias it)."""
     n = t.size
@@ -49,7 +54,7 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = 1200):
 _LABELS = ("$p_x$ (m)", "$p_y$ (m)", "$p_z$ (m)", "$d_x$", "$d_y$", "$d_z$")
 
 
-def pose_figure(t: np.ndarray, x: np.ndarray, ref: np.ndarray, title: str = ""):
+def pose_figure(t: np.ndarray, x: np.ndarray, ref: np.ndarray, title: str = "") -> Figure:
     """Fig. 6: pose components (N, 6) against the tracked reference (N, 6)."""
     fig, axes = _subplots(2, 3, figsize=(11, 5.5), sharex=True)
     tr, rr = envelope(t, ref)
@@ -67,7 +72,8 @@ def pose_figure(t: np.ndarray, x: np.ndarray, ref: np.ndarray, title: str = ""):
     return fig
 
 
-def _joint_figure(t, values, limits_lo, limits_hi, ylabel, title):
+def _joint_figure(t: np.ndarray, values: np.ndarray, limits_lo: np.ndarray,
+                  limits_hi: np.ndarray, ylabel: str, title: str) -> Figure:
     fig, ax = _subplots(figsize=(9, 4.5))
     t, values = envelope(t, values)
     for j in range(values.shape[1]):
@@ -84,20 +90,22 @@ def _joint_figure(t, values, limits_lo, limits_hi, ylabel, title):
     return fig
 
 
-def joint_velocity_figure(t: np.ndarray, u: np.ndarray, qd_max: np.ndarray, title: str = ""):
+def joint_velocity_figure(t: np.ndarray, u: np.ndarray, qd_max: np.ndarray, title: str = ""
+                          ) -> Figure:
     """Fig. 7: joint velocities (N, n) with the speed limits dotted."""
     return _joint_figure(t, u, -qd_max, qd_max, "joint velocity u (rad/s)",
                          title or "Control: joint velocities (cf. Fig. 7)")
 
 
 def joint_angle_figure(t: np.ndarray, q: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray,
-                       title: str = ""):
+                       title: str = "") -> Figure:
     """Fig. 8: joint angles (N, n) with the position limits dotted."""
     return _joint_figure(t, q, q_lower, q_upper, "joint angle q (rad)",
                          title or "Joint angles (cf. Fig. 8)")
 
 
-def error_figure(t: np.ndarray, ep: np.ndarray, ed_deg: np.ndarray, title: str = ""):
+def error_figure(t: np.ndarray, ep: np.ndarray, ed_deg: np.ndarray, title: str = ""
+                 ) -> Figure:
     """Position error (m) and direction error (deg), log scale."""
     fig, (a1, a2) = _subplots(2, 1, figsize=(9, 5), sharex=True)
     t, e = envelope(t, np.column_stack([ep, ed_deg]))
@@ -118,7 +126,7 @@ def error_figure(t: np.ndarray, ep: np.ndarray, ed_deg: np.ndarray, title: str =
     return fig
 
 
-def figure_png(fig) -> bytes:
+def figure_png(fig: Figure) -> bytes:
     """Render ``fig`` to PNG bytes (deterministic: no date or software metadata)."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})

@@ -19,6 +19,7 @@ loop. The maths is exactly that of the batched path (tests compare the two to 1e
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -199,7 +200,7 @@ def generate_step_source(n: int, ctrl: ControllerParams, q_lower: np.ndarray,
     return "\n".join(L) + "\n"
 
 
-def compile_step(source: str):
+def compile_step(source: str) -> Callable[..., tuple]:
     """Compile generated step source (our own text, never user input) into a function."""
     namespace = {"tanh": math.tanh, "sqrt": math.sqrt, "abs": abs}
     exec(compile(source, "<cgavs.control.scalar step>", "exec"), namespace)  # noqa: S102

@@ -25,12 +25,15 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 
 from cgavs.errors import ConfigError, InputError
+
+if TYPE_CHECKING:
+    from cgavs.control.references import Reference
 
 # --------------------------------------------------------------------------------------------
 # configuration
@@ -315,8 +318,9 @@ def _read_reference_file(cfg: SimConfig, t: np.ndarray):
     return Reference(t, reference.x, reference.xdot, reference.source), info
 
 
-def build_reference(cfg: SimConfig, t: np.ndarray):
-    """The reference on the grid ``t`` and a JSON-ready description of it."""
+def build_reference(cfg: SimConfig, t: np.ndarray) -> tuple[Reference, dict]:
+    """The reference on the grid ``t`` (:class:`cgavs.control.references.Reference`) and a
+    JSON-ready description of it."""
     from cgavs.control.expressions import ExpressionError
     from cgavs.control.references import expression_reference, paper_reference
 

@@ -135,14 +135,23 @@ class RobotModel:
 
     @cached_property
     def q_lower(self) -> np.ndarray:
+        """Lower position limits (n,), read-only, in joint order: rad for revolute joints, m
+        for prismatic ones; ``-inf`` where unlimited. Sign: ``q_j`` is the right-handed
+        rotation angle about the joint's ``+direction`` (motor ``exp(-q_j/2 L_j)``, eq. 15)
+        or the displacement along ``+direction``; ``q = 0`` is the configuration the joint
+        lines and the end effector are given at."""
         return _frozen_array([j.lower for j in self.joints], (self.n,))
 
     @cached_property
     def q_upper(self) -> np.ndarray:
+        """Upper position limits (n,), read-only, same units and sign as :attr:`q_lower`
+        (``q_lower <= q <= q_upper``); ``+inf`` where unlimited."""
         return _frozen_array([j.upper for j in self.joints], (self.n,))
 
     @cached_property
     def qd_max(self) -> np.ndarray:
+        """Speed limits (n,), read-only: symmetric, ``|qdot_j| <= qd_max_j`` (rad/s or m/s),
+        positive; ``+inf`` where unlimited."""
         return _frozen_array([j.velocity for j in self.joints], (self.n,))
 
     @property
