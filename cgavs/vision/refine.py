@@ -90,19 +90,27 @@ def costs(field: EdgeField, Ws: np.ndarray, cap: float) -> np.ndarray:
 
 
 def _maps(lines: list[tuple[float, float]], K: np.ndarray | None, size: tuple[int, int]) -> np.ndarray:
-    """:func:`homology` (or :func:`reflection` with ``K=None``) of many lines at once, (m, 3, 3)."""
-    th = np.array([ln[0] for ln in lines], dtype=np.float64)
-    r = np.array([ln[1] for ln in lines], dtype=np.float64)
+    """:func:`homology` (or :func:`reflection` with ``K=None``) of many lines at once, (m, 3, 3):
+    ``I - 2 v l^T / (v^T l)`` built in place (the 3x3 pattern search calls it ~8 times per image,
+    where numpy's per-call overhead is most of the cost)."""
+    ln = np.asarray(lines, dtype=np.float64).reshape(-1, 2)
+    th, r = ln[:, 0], ln[:, 1]
     u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
     c, s = np.cos(th), np.sin(th)
-    L = np.stack([c, s, -(u0 * c + v0 * s) - r], axis=1)  # (m, 3)
+    L = np.empty((th.size, 3))
+    L[:, 0], L[:, 1], L[:, 2] = c, s, -(u0 * c + v0 * s) - r
     if K is None:
-        V = np.stack([c, s, np.zeros_like(c)], axis=1)
+        V = L.copy()
+        V[:, 2] = 0.0
         den = np.ones_like(c)
     else:
         V = L @ (K @ K.T).T
-        den = np.einsum("ij,ij->i", V, L)
-    return np.eye(3)[None] - 2.0 * V[:, :, None] * L[:, None, :] / den[:, None, None]
+        den = (V * L).sum(axis=1)
+    out = V[:, :, None] * L[:, None, :] * (-2.0 / den)[:, None, None]
+    out[:, 0, 0] += 1.0
+    out[:, 1, 1] += 1.0
+    out[:, 2, 2] += 1.0
+    return out
 
 
 def rank_lines(field: EdgeField, lines: list[tuple[float, float]], K: np.ndarray | None,
