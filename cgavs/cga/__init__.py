@@ -9,6 +9,7 @@ Full API and conventions table: docs/cga.md. Fast batched motor kernels: ``cgavs
 
 from __future__ import annotations
 
+from . import entities as _entities
 from ._alloc import tune_allocator
 from ._tables import BLADE_INDEX, BLADES
 from .entities import (
@@ -78,10 +79,12 @@ e2 = basis_blade("e2")
 e3 = basis_blade("e3")
 e4 = basis_blade("e4")
 e5 = basis_blade("e5")
-einf = e4 + e5
-e0 = (e5 - e4) * 0.5
+einf = _entities.einf  # e4 + e5
+e0 = _entities.e0  # (e5 - e4) / 2
 I = basis_blade("e12345")  # noqa: E741
 Ie = basis_blade("e123")
+# every module constant (these, the tables, IDENTITY_MOTOR) has read-only values: an in-place
+# edit would change the algebra for every user (basis_blade returns read-only blades too)
 
 __all__ = [
     "BLADES", "BLADE_INDEX", "Multivector", "basis_blade",

@@ -87,3 +87,9 @@ def dense_table(kind: str = "gp") -> np.ndarray:
     i, j = np.meshgrid(np.arange(N_BLADES), np.arange(N_BLADES), indexing="ij")
     t[i, j, PRODUCT_INDEX] = SIGNS[kind]
     return t
+
+
+# the tables are shared by every product: read-only
+for _a in (_POP, MASKS, INDEX_OF_MASK, GRADES, PRODUCT_INDEX, PRODUCT_SIGN, REVERSE_SIGN,
+           INVOLUTION_SIGN, CONJUGATE_SIGN, *SIGNS.values(), *KIND_MASKS.values()):
+    _a.setflags(write=False)

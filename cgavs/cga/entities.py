@@ -15,12 +15,13 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _tables as t
-from .multivector import Multivector, basis_blade
+from .multivector import Multivector, basis_blade, frozen
 
 _E = [t.BLADE_INDEX[f"e{i}"] for i in (1, 2, 3)]
 _E4, _E5 = t.BLADE_INDEX["e4"], t.BLADE_INDEX["e5"]
 _BIV_D = [t.BLADE_INDEX[n] for n in ("e23", "e13", "e12")]
 _BIV_D_SIGN = np.array([1.0, -1.0, 1.0])
+_BIV_D_SIGN.setflags(write=False)
 _BIV_I4 = [t.BLADE_INDEX[f"e{i}4"] for i in (1, 2, 3)]
 _BIV_I5 = [t.BLADE_INDEX[f"e{i}5"] for i in (1, 2, 3)]
 
@@ -60,8 +61,8 @@ class PointPairPoints(NamedTuple):
     second: np.ndarray
 
 
-einf = basis_blade("e4") + basis_blade("e5")
-e0 = (basis_blade("e5") - basis_blade("e4")) * 0.5
+einf = frozen(basis_blade("e4") + basis_blade("e5"))
+e0 = frozen((basis_blade("e5") - basis_blade("e4")) * 0.5)
 
 
 def _vec3(x: ArrayLike, name: str = "x") -> np.ndarray:

@@ -41,6 +41,8 @@ for _k, _names in enumerate(
 _EYE8 = np.eye(8)
 _REV8 = np.array([1.0, -1, -1, -1, -1, -1, -1, 1])
 IDENTITY_MOTOR = _EYE8[0].copy()
+for _a in (_TO32, _FROM32, _EYE8, _REV8, IDENTITY_MOTOR):  # module constants are read-only
+    _a.setflags(write=False)
 
 
 def _split(a: np.ndarray, k: int, name: str) -> list:

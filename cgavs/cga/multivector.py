@@ -326,10 +326,18 @@ def _coerce(x: Any) -> Multivector | None:
 
 
 def basis_blade(name: str) -> Multivector:
-    """Unit basis blade by name (``"e12"``, ``"e31"`` = ``-e13``)."""
+    """Unit basis blade by name (``"e12"``, ``"e31"`` = ``-e13``); read-only ``values``."""
     v = np.zeros(t.N_BLADES)
     v[t.BLADE_INDEX[_canon(name)]] = _name_sign(name)
-    return Multivector(v)
+    return frozen(Multivector(v))
+
+
+def frozen(mv: Multivector) -> Multivector:
+    """``mv`` with read-only ``values`` (module constants: an in-place edit would change the
+    algebra for every user; ``Multivector(arr)`` keeps a view of ``arr``, so only freeze
+    arrays nobody else holds)."""
+    mv.values.setflags(write=False)
+    return mv
 
 
 I = basis_blade("e12345")
