@@ -237,6 +237,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--scenes", type=int, default=0, help="also evaluate N synth scenes")
     args = ap.parse_args()
+    import cv2
+
+    cv2.setNumThreads(1)  # as cgavs estimate runs it (its thread pool costs more CPU than it saves)
     bench_votes(args.quick)
     bench_images(args.quick)
     if args.scenes:
