@@ -556,10 +556,8 @@ def test_simulate_never_replaces_a_folder_of_csv_files(tmp_path, sim_config):
 
 def test_simulate_rerun_without_plots_or_sweep_replaces_the_earlier_run(tmp_path, sim_config):
     out = tmp_path / "run"
-    plots = tmp_path / "plots.yaml"
-    plots.write_text(sim_config.read_text().replace("plots: false", "plots: true"))
-    assert run("simulate", plots, "-o", out, "-q").exit_code == 0
-    assert any(p.suffix == ".png" for p in out.iterdir())
+    assert run("simulate", sim_config, "-o", out, "-q").exit_code == 0
+    (out / "errors.png").write_bytes(b"an earlier run's plot (plots: true; drawing one is slow)")
     assert run("simulate", sim_config, "-o", out, "-q", "--sweep", "controller.K=1,2").exit_code == 0
     result = run("simulate", sim_config, "-o", out, "-q")
     assert result.exit_code == 0, result.stderr
