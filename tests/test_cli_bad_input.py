@@ -609,3 +609,16 @@ def test_estimate_bad_colour_in_the_config_file_stays_a_file_error(tmp_path, sce
     line = one_error(run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", "--config", cfg,
                          "-o", tmp_path / "r.csv"))
     assert line.startswith(f"cgavs: error: {cfg}: segmentation.color: unknown colour 'purple'")
+
+
+def test_simulate_bad_output_fails_before_the_run(tmp_path, sim_config, monkeypatch):
+    """Before: '-o missing/run' failed only after every run of the sweep had been simulated."""
+    import cgavs.pipelines.simulate as pipeline
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("simulated before the output was checked")
+
+    monkeypatch.setattr(pipeline, "run_group", no_run)
+    out = tmp_path / "missing" / "run"
+    line = one_error(run("simulate", sim_config, "-o", out))
+    assert line == f"cgavs: error: {out}: cannot write: folder '{out.parent}' does not exist"

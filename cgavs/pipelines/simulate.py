@@ -486,7 +486,7 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
         warnings = list(stab.pop("warnings"))
         reach = None
         if cfg.data["reachability"]["check"]:
-            reach = check_reachability(chain, reference, q0[b], ctrls[b].task,
+            reach = check_reachability(model, reference, q0[b], ctrls[b].task,
                                        ctrls[b].oriented, cfg.data["reachability"]["samples"])
             warnings += reach.pop("warnings")
         if np.any(outside[b]):
@@ -697,10 +697,11 @@ def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
 
     ``progress(total_steps)``, when given, returns a callback ``update(steps_done)``.
     """
-    from cgavs.io.atomic import atomic_dir, atomic_write_text
+    from cgavs.io.atomic import atomic_dir, atomic_write_text, check_output
 
     parsed = parse_sweeps(sweeps)
     cfg_path = Path(config)
+    check_output(output, folder=True)  # a bad -o fails before the runs, not after them
     if parsed:
         combos = list(itertools.product(*[[(k, v) for v in vals] for k, vals in parsed]))
         cfgs = [load_config(cfg_path, references, list(c), _label(c)) for c in combos]
