@@ -320,3 +320,24 @@ def test_segment_in_image():
     np.testing.assert_allclose(seg[0], [319.5, 0, 319.5, 479])
     np.testing.assert_allclose(np.sort(seg[1][[0, 2]]), [0, 639])
     assert np.all(np.isnan(seg[2]))
+
+
+def test_camera_motor_is_the_one_right_to_left_motor():
+    """``camera_motor`` (used by triangulation and written by calibrate) maps right-camera
+    points to the left frame, ``X_l = R^T (X_r - T)`` (numpy truth); the calibration file's
+    blades/coefficients rebuild the same motor."""
+    from cgavs import cga
+    from cgavs.pipelines.calibrate import motor_coefficients
+    from cgavs.vision.stereo import camera_motor
+
+    rig = make_rig(baseline=0.2, yaw=0.3)
+    x_r = np.random.default_rng(4).normal(size=(20, 3))
+    want = (x_r - rig.T) @ rig.R  # rows of R^T (x_r - T)
+    M = camera_motor(rig.R, rig.T.reshape(3, 1))  # OpenCV's (3, 1) T is accepted
+    np.testing.assert_allclose(cga.down(M(cga.up(x_r))), want, atol=1e-12)
+    with pytest.raises(ValueError, match="read-only"):
+        M.values[0] = 2.0  # cached and shared between callers
+    coeffs = motor_coefficients(rig.R, rig.T)
+    F = cga.Multivector.from_blades(dict(zip(coeffs["blades"], coeffs["coefficients"], strict=True)))
+    np.testing.assert_array_equal(F.values, M.values)
+    np.testing.assert_allclose(cga.down(F(cga.up(x_r))), want, atol=1e-12)

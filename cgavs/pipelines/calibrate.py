@@ -13,8 +13,8 @@ common ChArUco corners) is skipped with its reason; the whole run fails with one
 usable, or when image sizes differ.
 
 The motor written to the file maps right-camera coordinates to the left (world) frame,
-``X_l = R^T (X_r - T)`` (the right camera's pose in the left frame), as CGA coefficients of
-:func:`cgavs.cga.motor_from_rt`.
+``X_l = R^T (X_r - T)`` (the right camera's pose in the left frame), as the CGA coefficients
+of :func:`cgavs.vision.stereo.camera_motor` (the motor triangulation uses).
 """
 
 from __future__ import annotations
@@ -292,11 +292,12 @@ def make_view(p: PairDetection, spec: BoardSpec) -> View:
 
 
 def motor_coefficients(R: np.ndarray, T: np.ndarray) -> dict[str, Any]:
-    """The CGA motor taking right-camera points to the left frame: ``X_l = R^T (X_r - T)``."""
+    """The file form of :func:`cgavs.vision.stereo.camera_motor` (right-camera points to the
+    left frame, ``X_l = R^T (X_r - T)``): its even blades and coefficients."""
     from cgavs import cga
+    from cgavs.vision.stereo import camera_motor
 
-    M = cga.motor_from_rt(R.T, -R.T @ T)
-    values = np.asarray(M.values, float)
+    values = np.asarray(camera_motor(R, T).values, float)
     even = [i for i, b in enumerate(cga.BLADES) if (len(b) - 1) % 2 == 0 or b == "1"]
     return {"maps": "right camera frame -> left camera frame: down(M up(x_r) ~M) = R^T (x_r - T)",
             "blades": [str(cga.BLADES[i]) for i in even],

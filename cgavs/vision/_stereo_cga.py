@@ -55,8 +55,13 @@ _MOTORS: dict[bytes, cga.Multivector] = {}
 
 
 def camera_motor(R: np.ndarray, T: np.ndarray) -> cga.Multivector:
-    """``M`` with ``M(up(X_r)) = up(R^T (X_r - T))``: right-camera coordinates to the left frame
-    (cached per calibration: a run triangulates many chunks with the same rig)."""
+    """``M`` with ``M(up(X_r)) = up(R^T (X_r - T))``: right-camera coordinates to the left frame.
+
+    ``R``, ``T``: OpenCV stereo extrinsics (``X_r = R X_l + T``); eqs. (22)-(25). The one place
+    this motor is built (``cgavs.vision.stereo.camera_motor``; the calibration file's ``motor``
+    is written from it). Cached per calibration (a run triangulates many chunks with the same
+    rig), so the result is read-only.
+    """
     R = np.ascontiguousarray(R, dtype=float)
     T = np.ascontiguousarray(T, dtype=float).reshape(3)
     key = R.tobytes() + T.tobytes()
@@ -65,6 +70,7 @@ def camera_motor(R: np.ndarray, T: np.ndarray) -> cga.Multivector:
         if len(_MOTORS) > 16:
             _MOTORS.clear()
         M = _MOTORS[key] = cga.motor_from_rt(R.T, -R.T @ T)
+        M.values.setflags(write=False)
     return M
 
 

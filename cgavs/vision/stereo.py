@@ -61,6 +61,7 @@ import numpy as np
 
 from cgavs.errors import GeometryError
 from cgavs.vision import _stereo_cga
+from cgavs.vision._stereo_cga import camera_motor as camera_motor  # public: right -> left motor
 from cgavs.vision.image_lines import (
     line_angle_offset,
     line_from_normalised,
