@@ -2,8 +2,10 @@
 
 Before a run, the reference is sampled at ``samples`` times and every sample is solved at
 once (one batch) by damped Newton steps ``q <- clamp(q + J^+ (x_ref - x))`` from the
-initial configuration, with the joint positions clamped to their limits and, when
-unoriented, the nearer of ``+-d_ref``. A sample is *reachable* when the residual ends below
+initial configuration (:func:`cgavs.robot.ik.descend`, the robot package's IK iteration, with
+this module's task residual; ``J^+`` damped with ``lambda = 0.01``, steps of at most 0.5 rad),
+with the joint positions clamped to their limits and, when unoriented, the nearer of
+``+-d_ref``. A sample is *reachable* when the residual ends below
 ``tol_position`` and ``tol_direction_deg`` on the controlled rows. The report gives the worst
 residual and where it occurs, the closest approach of any joint to its limits along the
 solutions (the Panda with eq. (43)'s ``+y`` approach direction ends on joint 6's limit near
@@ -16,23 +18,37 @@ from __future__ import annotations
 
 import numpy as np
 
-from cgavs.control.chain import Chain, ChainEvaluator
+from cgavs.control.chain import Chain
 from cgavs.control.laws import TASKS, dls_apply
 from cgavs.control.metrics import errors
 from cgavs.control.references import Reference
+from cgavs.robot.ik import descend
+from cgavs.robot.kinematics import pose_jacobian
+from cgavs.robot.model import Joint, RobotModel
 
 
-def check_reachability(chain: Chain, reference: Reference, q0: np.ndarray, task: str = "pose",
-                       oriented: bool = False, samples: int = 101, iterations: int = 60,
-                       tol_position: float = 1e-3, tol_direction_deg: float = 0.5) -> dict:
-    """Reachability report (JSON-ready) of ``reference`` for ``chain`` from ``q0`` (n,)."""
+def model_from_chain(chain: Chain) -> RobotModel:
+    """The :class:`cgavs.robot.RobotModel` of a :class:`Chain` (joints ``joint1..n``)."""
+    joints = tuple(Joint(f"joint{j + 1}", "revolute" if chain.revolute[j] else "prismatic",
+                         chain.points[j], chain.axes[j], float(chain.q_lower[j]),
+                         float(chain.q_upper[j]), float(chain.qd_max[j]))
+                   for j in range(chain.n))
+    return RobotModel(chain.name, joints, chain.ee_point, chain.ee_direction)
+
+
+def check_reachability(chain: Chain | RobotModel, reference: Reference, q0: np.ndarray,
+                       task: str = "pose", oriented: bool = False, samples: int = 101,
+                       iterations: int = 60, tol_position: float = 1e-3,
+                       tol_direction_deg: float = 0.5) -> dict:
+    """Reachability report (JSON-ready) of ``reference`` for a robot (a model, or a
+    :class:`Chain`) from ``q0`` (n,)."""
+    model = chain if isinstance(chain, RobotModel) else model_from_chain(chain)
     rows = list(TASKS[task])
     idx = np.unique(np.linspace(0, reference.t.size - 1, samples).round().astype(int))
     xr = reference.x[idx].copy()
     B = idx.size
-    ev = ChainEvaluator(chain, B)
-    q = np.broadcast_to(np.asarray(q0, float), (B, chain.n)).copy()
-    lo, hi = chain.q_lower, chain.q_upper
+    q = np.broadcast_to(np.asarray(q0, float), (B, model.n)).copy()
+    lo, hi = model.q_lower, model.q_upper
     mu2 = np.full(B, 1e-4)
     look_at = task == "look_at"
 
@@ -50,15 +66,13 @@ def check_reachability(chain: Chain, reference: Reference, q0: np.ndarray, task:
             target[:, 3:] *= np.copysign(1.0, np.einsum("ij,ij->i", d, xr[:, 3:]))[:, None]
         return target, J[:, rows]
 
-    for _ in range(iterations):
-        p, d, J = ev(q)
-        x = np.concatenate([p, d], -1)
+    def residual(p, d, J):
         target, Jt = task_jacobian(p, d, J)
-        err = (target - x)[:, rows]
-        dq = dls_apply(Jt, err[:, :, None], mu2)[..., 0]
-        step = np.abs(dq).max(axis=1, keepdims=True)
-        q = np.clip(q + dq * np.minimum(1.0, 0.5 / np.maximum(step, 1e-12)), lo, hi)
-    p, d, J = ev(q)
+        return (target - np.concatenate([p, d], -1))[:, rows], Jt
+
+    q = descend(model, q, residual, lo, hi, iterations, damping=0.01, max_step=0.5)
+    pj = pose_jacobian(model, q)
+    p, d, J = pj.p, pj.d, pj.J
     x = np.concatenate([p, d], -1)
     xr, Jt = task_jacobian(p, d, J)
     s = x - xr
@@ -75,8 +89,8 @@ def check_reachability(chain: Chain, reference: Reference, q0: np.ndarray, task:
     at_limit = [int(j) + 1 for j in np.nonzero(margin[worst] < 1e-9)[0]]
     xd = reference.xdot[idx]
     qd_need = np.abs(dls_apply(Jt, xd[:, rows][:, :, None], mu2)[..., 0])
-    finite = np.isfinite(chain.qd_max)
-    speed_ratio = float(np.max(qd_need[:, finite] / chain.qd_max[finite])) if finite.any() else 0.0
+    finite = np.isfinite(model.qd_max)
+    speed_ratio = float(np.max(qd_need[:, finite] / model.qd_max[finite])) if finite.any() else 0.0
     report = {
         "samples": int(B), "reachable_fraction": float(ok.mean()), "reachable": bool(ok.all()),
         "max_position_residual_m": float(ep.max()), "max_direction_residual_deg": float(ed.max()),

@@ -11,6 +11,7 @@ has no sign), whichever the solver reaches with the smaller error.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,20 +37,46 @@ def _limits(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def _descend(model: RobotModel, q: np.ndarray, target: np.ndarray, lo: np.ndarray,
-             hi: np.ndarray, iterations: int, damping: float, max_step: float
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """DLS iterations on a batch (..., n); returns q, position and direction errors."""
-    eye = np.eye(6) * damping**2
+Residual = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def descend(model: RobotModel, q: np.ndarray, residual: Residual, lo: np.ndarray,
+            hi: np.ndarray, iterations: int, damping: float, max_step: float) -> np.ndarray:
+    """Damped least-squares (Levenberg) iterations on a batch ``q`` (..., n), within limits.
+
+    ``residual(p, d, J) -> (e (..., m), Je (..., m, n))``: the task error still to correct
+    (``target - f(q)``) and the Jacobian of ``f`` (e.g. the full pose: ``e = x_ref - [p, d]``,
+    ``Je = J``; any subset of rows; or a task whose target moves with ``q``). Each step is
+    ``dq = Je^+ e`` with ``Je^+ = Je^T (Je Je^T + lambda^2 I)^-1`` (``m <= n``) or
+    ``(Je^T Je + lambda^2 I)^-1 Je^T`` (the same matrix, smaller system), scaled down so that
+    ``max_j |dq_j| <= max_step``, then ``q`` is clamped into ``[lo, hi]``. Returns ``q``.
+    The one IK iteration of the package: :func:`solve_pose` and the control layer's
+    reachability check both use it.
+    """
+    lam2 = damping**2
     for _ in range(iterations):
         pj = pose_jacobian(model, q)
-        e = target - np.concatenate([pj.p, pj.d], axis=-1)
-        J = pj.J
-        y = np.linalg.solve(J @ np.swapaxes(J, -1, -2) + eye, e[..., None])
-        dq = (np.swapaxes(J, -1, -2) @ y)[..., 0]
+        e, Je = residual(pj.p, pj.d, pj.J)
+        m, n = Je.shape[-2:]
+        JeT = np.swapaxes(Je, -1, -2)
+        if m <= n:
+            dq = (JeT @ np.linalg.solve(Je @ JeT + lam2 * np.eye(m), e[..., None]))[..., 0]
+        else:
+            dq = np.linalg.solve(JeT @ Je + lam2 * np.eye(n), (JeT @ e[..., None]))[..., 0]
         step = np.max(np.abs(dq), axis=-1, keepdims=True)
         dq = dq * np.minimum(1.0, max_step / np.maximum(step, 1e-300))
         q = np.clip(q + dq, lo, hi)
+    return q
+
+
+def _descend(model: RobotModel, q: np.ndarray, target: np.ndarray, lo: np.ndarray,
+             hi: np.ndarray, iterations: int, damping: float, max_step: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Full-pose DLS on a batch (..., n); returns q, position and direction errors."""
+    def pose_residual(p, d, J):
+        return target - np.concatenate([p, d], axis=-1), J
+
+    q = descend(model, q, pose_residual, lo, hi, iterations, damping, max_step)
     pose = pose_jacobian(model, q)
     perr = np.linalg.norm(pose.p - target[..., :3], axis=-1)
     derr = np.arctan2(np.linalg.norm(np.cross(pose.d, target[..., 3:]), axis=-1),
