@@ -341,3 +341,23 @@ def test_camera_motor_is_the_one_right_to_left_motor():
     F = cga.Multivector.from_blades(dict(zip(coeffs["blades"], coeffs["coefficients"], strict=True)))
     np.testing.assert_array_equal(F.values, M.values)
     np.testing.assert_allclose(cga.down(F(cga.up(x_r))), want, atol=1e-12)
+
+
+def test_fold_line_scalars_are_floats_equal_to_the_array_form():
+    """The one ``fold_line`` (also the symmetry search's): scalar calls give Python floats with
+    the array form's values; truth: theta in [0, pi), same line (theta + k pi, (-1)^k r)."""
+    rng = np.random.default_rng(9)
+    th = np.concatenate([rng.uniform(-20, 20, 200), [0.0, np.pi, -np.pi, 2 * np.pi, np.pi - 1e-17, 1e-300]])
+    r = rng.normal(0, 50, th.size)
+    ta, ra = fold_line(th, r)
+    assert np.all((ta >= 0) & (ta < np.pi))
+    k = np.round((ta - th) / np.pi)
+    np.testing.assert_allclose(ta, th + k * np.pi, atol=1e-12)
+    np.testing.assert_array_equal(ra, np.where(k % 2 == 0, r, -r))
+    for i in range(th.size):
+        ts, rs = fold_line(float(th[i]), float(r[i]))
+        assert type(ts) is float and type(rs) is float
+        assert (ts, rs) == (ta[i], ra[i])
+    assert fold_line(3, 2) == (3.0, 2.0)
+    tn, rn = fold_line(float("nan"), 1.0)  # not finite: the array path (NaN, no exception)
+    assert np.isnan(tn)

@@ -13,6 +13,8 @@ the normal of the interpretation plane through the camera centre and the line
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -34,8 +36,19 @@ def image_centre(image_size: tuple[int, int]) -> tuple[float, float]:
     return (w - 1) / 2.0, (h - 1) / 2.0
 
 
-def fold_line(theta: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bring ``(theta, r)`` to ``theta`` in ``[0, pi)``: ``(theta + k pi, (-1)^k r)``."""
+def fold_line(theta: np.ndarray | float, r: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """Bring ``(theta, r)`` to ``theta`` in ``[0, pi)``: ``(theta + k pi, (-1)^k r)``.
+
+    Arrays in, arrays out; two finite real scalars in, two Python floats out (the same
+    operations on ``math`` floats: the symmetry search folds one candidate at a time).
+    """
+    if isinstance(theta, int | float) and isinstance(r, int | float) and math.isfinite(theta):
+        k = math.floor(theta / math.pi)
+        t = theta - k * math.pi
+        if t >= math.pi:  # rounding can leave t == pi
+            t -= math.pi
+            k += 1
+        return float(t), float(-r if k % 2 else r)
     theta = np.asarray(theta, dtype=float)
     r = np.asarray(r, dtype=float)
     k = np.floor(theta / np.pi)

@@ -74,6 +74,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from cgavs.vision.image_lines import fold_line  # one fold_line (floats in -> floats out)
+
 _TWO_PI = 2.0 * math.pi
 #: Rows with fewer than about this many (ordered) pairs per pixel are listed in full and then
 #: band-filtered; denser ones use the searchsorted band path (see :func:`_pairs_in_band`).
@@ -142,18 +144,6 @@ class SymmetryResult:
     r0: float
     candidates: tuple[tuple[float, float, float], ...] = ()
     coarse: tuple[tuple[float, float, float], ...] = ()
-
-
-def fold_line(theta: float, r: float) -> tuple[float, float]:
-    """``(theta, r)`` with ``theta`` folded into ``[0, pi)`` (``r`` flips sign when folding)."""
-    k = math.floor(theta / math.pi)
-    theta -= k * math.pi
-    if k % 2:
-        r = -r
-    if theta >= math.pi:  # rounding
-        theta -= math.pi
-        r = -r
-    return theta, r
 
 
 def r_bins(r_max: float, r_step: float) -> int:
