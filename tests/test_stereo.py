@@ -361,3 +361,20 @@ def test_fold_line_scalars_are_floats_equal_to_the_array_form():
     assert fold_line(3, 2) == (3.0, 2.0)
     tn, rn = fold_line(float("nan"), 1.0)  # not finite: the array path (NaN, no exception)
     assert np.isnan(tn)
+
+
+def test_rig_from_calibration_is_typed_and_takes_the_calibration():
+    import typing
+
+    from cgavs.vision.camera import CameraIntrinsics, StereoCalibration
+
+    hints = typing.get_type_hints(StereoRig.from_calibration)
+    assert hints["calib"] is StereoCalibration and hints["return"] is StereoRig
+    rig = make_rig()
+    calib = StereoCalibration(SIZE, CameraIntrinsics(rig.K_left, np.zeros(5)),
+                              CameraIntrinsics(rig.K_right, np.zeros(5)), rig.R, rig.T.reshape(3, 1))
+    got = StereoRig.from_calibration(calib)
+    assert got.image_size == SIZE and got.T.shape == (3,)
+    for name in ("K_left", "K_right", "R", "T"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(rig, name))
+    np.testing.assert_allclose(calib.right_centre.reshape(3), got.right_centre, atol=1e-15)

@@ -62,6 +62,7 @@ import numpy as np
 from cgavs.errors import GeometryError
 from cgavs.vision import _stereo_cga
 from cgavs.vision._stereo_cga import camera_motor as camera_motor  # public: right -> left motor
+from cgavs.vision.camera import StereoCalibration
 from cgavs.vision.image_lines import (
     line_angle_offset,
     line_from_normalised,
@@ -96,7 +97,7 @@ class StereoRig:
     T: np.ndarray
 
     @classmethod
-    def from_calibration(cls, calib) -> StereoRig:  # noqa: ANN001 - cgavs.vision.camera.StereoCalibration
+    def from_calibration(cls, calib: StereoCalibration) -> StereoRig:
         """Take ``image_size``, ``K`` (both cameras), ``R``, ``T`` of a ``StereoCalibration``."""
         return cls(tuple(calib.image_size), np.asarray(calib.left.K, float), np.asarray(calib.right.K, float),
                    np.asarray(calib.R, float), np.asarray(calib.T, float).reshape(3))
