@@ -58,7 +58,7 @@ REQUIRED_COLUMNS: tuple[str, ...] = (
 #: line in one image, ``inconsistent_planes``); ``ray_gap`` the distance
 #: (m) between the two viewing rays of the mass centres; ``mass_offset`` the distance (m) of
 #: their midpoint from ``L_Mref`` before it is projected onto the line; ``redetected`` which
-#: camera's line was searched again guided by the other camera (0 none, 1 left, 2 right; see
+#: camera's line was searched again guided by the other camera (0 none, 1 left, 2 right, 3 both; see
 #: :mod:`cgavs.pipelines.redetect`).
 EXTRA_COLUMNS: tuple[str, ...] = (
     "left_reproj_theta", "left_reproj_r", "right_reproj_theta", "right_reproj_r",

@@ -10,8 +10,9 @@ camera's plane predicts through this camera's mass centre
 interface (the authors' tracking mode). The camera whose first detection scored lower is searched
 first (the likelier wrong one; searching the confident one again tends to find a line that agrees
 with the wrong one); the other only if that gives no consistent pair. A re-detected pair must
-also agree with the mass centres (triangulated centroid within ``MAX_MASS_OFFSET`` of
-``L_Mref``). The row records which
+also agree with the mass centres (triangulated centroid within ``MAX_MASS_OFFSET`` times its
+distance from the left camera centre of ``L_Mref``: a ratio, so the rule does not depend on the
+calibration's length unit). The row records which
 camera was re-detected (column ``redetected``: 0 none, 1 left, 2 right, 3 both). The per-camera
 prior chains are not changed, so the output does not depend on ``--jobs``.
 
@@ -45,10 +46,11 @@ Search = Callable[[np.ndarray, Any, float, float, float, float], Any]
 
 #: Extra half width (degrees) of the re-detection window beyond ``max_plane_ratio * alpha``.
 MARGIN_DEG = 2.0
-#: A re-detected pair must also put the triangulated mass centre within this distance (m) of
-#: ``L_Mref``. On 200 synthetic frames the re-detections that ended on a wrong axis in both
-#: cameras were mostly 50-150 mm off, the right ones below 35 mm (one occluded one at 96 mm).
-MAX_MASS_OFFSET = 0.045
+#: A re-detected pair must also put the triangulated mass centre within this fraction of its
+#: distance from the left camera centre of ``L_Mref`` (unit-free). On 200 synthetic frames at
+#: 0.5-0.8 m the re-detections that ended on a wrong axis in both cameras were mostly 50-150 mm
+#: off, the right ones below 35 mm (one occluded one at 96 mm); 0.07 is 35-56 mm there.
+MAX_MASS_OFFSET = 0.07
 #: Half width (degrees) of the re-detection window around a coarse joint candidate.
 JOINT_WINDOW_DEG = 2.0
 #: Coarse candidate pairs are screened with ``max_plane_ratio`` times this (their lines are only
@@ -117,8 +119,15 @@ class Redetector:
                           min_plane_angle=self.stereo.min_plane_angle, max_plane_ratio=ratio)
         if tri.status[0] != "ok":
             return False
-        limit = self.max_mass_offset
-        return not (mass and limit is not None and not tri.mass_offset[0] <= limit)
+        return not mass or self._mass_agrees(tri)
+
+    def _mass_agrees(self, tri: Any) -> bool:
+        """``mass_offset <= max_mass_offset * |mass_raw|`` (the centroid ray midpoint's depth
+        scale; always true when the limit is None)."""
+        if self.max_mass_offset is None:
+            return True
+        limit = self.max_mass_offset * float(np.linalg.norm(tri.mass_raw[0]))
+        return bool(tri.mass_offset[0] <= limit)
 
     def _joint(self, frame: Any, left: Any, right: Any, ratio: float) -> tuple[Any, Any, int] | None:
         """The joint step of the module docstring: ``(left, right, code)`` or None."""
@@ -198,7 +207,7 @@ class Redetector:
                                   max_plane_ratio=ratio)
                 if tri.status[0] != "ok":
                     continue
-                if self.max_mass_offset is not None and not tri.mass_offset[0] <= self.max_mass_offset:
+                if not self._mass_agrees(tri):
                     continue
                 best = (side, code, new)
             if best is not None:
