@@ -122,3 +122,17 @@ def test_top_level_help_imports_no_command():
             "print('numpy' in sys.modules, any(m.startswith('cgavs.commands.') for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "False False"
+
+
+def test_plane_test_defaults_are_the_core_defaults():
+    """estimate and triangulate show the defaults StereoParams really uses."""
+    import math
+
+    from cgavs.vision.stereo import StereoParams
+
+    ctx = click.Context(cli_module.cli)
+    for name in ("estimate", "triangulate"):
+        params = {p.name: p for p in cli_module.cli.get_command(ctx, name).params}
+        expected = math.degrees(StereoParams().min_plane_angle)
+        assert params["min_plane_angle"].default == pytest.approx(expected)
+        assert params["max_plane_ratio"].default == StereoParams().max_plane_ratio

@@ -61,3 +61,22 @@ def summary(message: str, quiet: bool = False) -> None:
     """The one summary line a command prints at the end, on stderr."""
     if not quiet:
         click.echo(message, err=True)
+
+
+def plane_test_options(func):  # noqa: ANN001, ANN201 - a click decorator
+    """``--min-plane-angle`` and ``--max-plane-ratio`` (estimate and triangulate), with the
+    defaults of :class:`cgavs.vision.stereo.StereoParams`."""
+    import math
+
+    from cgavs.vision.stereo import MAX_PLANE_RATIO, MIN_PLANE_ANGLE
+
+    func = click.option(
+        "--max-plane-ratio", type=click.FloatRange(0.0), default=MAX_PLANE_RATIO, show_default=True,
+        help="Largest ratio of the plane angle to the angle the baseline subtends at the mass "
+             "centre; above it (a wrong line in one image) the frame is 'inconsistent_planes'. "
+             "0 turns the test off.")(func)
+    return click.option(
+        "--min-plane-angle", type=click.FloatRange(0.0, 90.0),
+        default=round(math.degrees(MIN_PLANE_ANGLE), 9), show_default=True,
+        help="Smallest angle (degrees) between the two interpretation planes; below it the "
+             "frame is 'degenerate_planes'.")(func)

@@ -6,7 +6,15 @@ import math
 
 import click
 
-from cgavs.commands._common import distinct_output, no_stdout, output_option, progress, quiet_option, summary
+from cgavs.commands._common import (
+    distinct_output,
+    no_stdout,
+    output_option,
+    plane_test_options,
+    progress,
+    quiet_option,
+    summary,
+)
 
 
 def _number(minimum: float | None = None, strict: bool = False):  # noqa: ANN202 - a click callback
@@ -54,13 +62,7 @@ def _number(minimum: float | None = None, strict: bool = False):  # noqa: ANN202
 @click.option("--overlay", type=click.Path(file_okay=False), default=None, callback=no_stdout,
               help="Folder for per-frame overlay PNGs (mask outline, detected and reprojected lines, "
                    "mass centre).")
-@click.option("--min-plane-angle", type=click.FloatRange(0.0, 90.0), default=0.5, show_default=True,
-              help="Smallest angle (degrees) between the two interpretation planes; below it the "
-                   "frame is 'degenerate_planes'.")
-@click.option("--max-plane-ratio", type=click.FloatRange(0.0), default=1.5, show_default=True,
-              help="Largest ratio of the plane angle to the angle the baseline subtends at the mass "
-                   "centre; above it (a wrong line in one image) the frame is 'inconsistent_planes'. "
-                   "0 turns the test off.")
+@plane_test_options
 @click.option("--redetect/--no-redetect", default=True, show_default=True,
               help="Search an 'inconsistent_planes' frame's lines again, each camera guided by the "
                    "other (theta window around the line the other camera predicts).")

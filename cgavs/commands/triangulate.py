@@ -6,7 +6,7 @@ import math
 
 import click
 
-from cgavs.commands._common import distinct_output, output_option, quiet_option, summary
+from cgavs.commands._common import distinct_output, output_option, plane_test_options, quiet_option, summary
 
 
 @click.command("triangulate")
@@ -15,13 +15,7 @@ from cgavs.commands._common import distinct_output, output_option, quiet_option,
               help="Stereo calibration YAML (image_size, K, R, T are used).")
 @click.option("--format", "fmt", type=click.Choice(["csv", "jsonl", "mcap"]), default=None,
               help="Output format (default: from the output's suffix, else csv).")
-@click.option("--min-plane-angle", type=click.FloatRange(0.0, 90.0), default=0.5, show_default=True,
-              help="Smallest angle (degrees) between the two interpretation planes; below it the "
-                   "frame is 'degenerate_planes'.")
-@click.option("--max-plane-ratio", type=click.FloatRange(0.0), default=1.5, show_default=True,
-              help="Largest ratio of the plane angle to the angle the baseline subtends at the mass "
-                   "centre; above it (a wrong line in one image) the frame is 'inconsistent_planes'. "
-                   "0 turns the test off.")
+@plane_test_options
 @output_option()
 @quiet_option
 def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: float, max_plane_ratio: float,
