@@ -112,3 +112,39 @@ def test_globs_and_overlay_with_mask_outline(scenes, tmp_path):
     assert yellow.sum() > 50  # the mask outline is drawn
     res = run("estimate", folder, "--left", f"{folder}/left/*.png", "--calib", calib, "-o", out)
     assert res.exit_code == 2
+
+
+def test_image_size_columns_and_triangulate_size_check(scenes, tmp_path):
+    """estimate records the image size of the 2D columns (CSV, JSONL, MCAP); triangulate refuses
+    a calibration of another image_size (the line centre (w-1)/2, (h-1)/2 moves) with one line
+    naming the file, and accepts a file without those columns as before."""
+    _, folder, calib, _ = scenes
+    data = yaml.safe_load(calib.read_text())
+    w, h = data["image_size"]
+    outs = {}
+    for fmt in ("csv", "jsonl", "mcap"):
+        outs[fmt] = tmp_path / f"refs.{fmt}"
+        res = run("estimate", folder, "--calib", calib, "-q", "--format", fmt, "-o", outs[fmt])
+        assert res.exit_code == 0, res.output
+        rows = read_results(outs[fmt])
+        assert [(r["image_w"], r["image_h"]) for r in rows] == [(w, h)] * 5, fmt
+    header = outs["csv"].read_text().splitlines()[0].split(",")
+    assert header[-2:] == ["image_w", "image_h"] and header.index("redetected") == len(header) - 3
+    data["image_size"] = [w + 2, h]  # same K, R, T: only the image centre moves
+    calib2 = tmp_path / "calib_wide.yaml"
+    calib2.write_text(yaml.safe_dump(data))
+    for fmt, path in outs.items():
+        target = tmp_path / f"tri_{fmt}.csv"
+        res = run("triangulate", path, "--calib", calib2, "-o", target)
+        assert res.exit_code == 1, (fmt, res.output)
+        lines = res.output.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"cgavs: error: {path}: "), lines
+        assert f"{w}x{h}" in lines[0] and f"{w + 2}x{h}" in lines[0]
+        assert not target.exists()
+    # an older / hand-made file without the columns: accepted, as before
+    old = tmp_path / "old.csv"
+    text = outs["csv"].read_text().splitlines()
+    old.write_text("\n".join(",".join(line.split(",")[:-2]) for line in text) + "\n")
+    res = run("triangulate", old, "--calib", calib2, "-o", tmp_path / "old_tri.csv")
+    assert res.exit_code == 0, res.output
+    assert [(r["image_w"], r["image_h"]) for r in read_results(tmp_path / "old_tri.csv")] == [(w + 2, h)] * 5

@@ -7,7 +7,7 @@ Columns (ARCHITECTURE.md, in this order)::
     view_dx, view_dy, view_dz
 
 then the extra columns :data:`EXTRA_COLUMNS` (reprojection of ``L_Mref`` into both images,
-eqs. 30-31, and geometry diagnostics; see :mod:`cgavs.vision.stereo`). 2D columns are in
+eqs. 30-31, geometry diagnostics, see :mod:`cgavs.vision.stereo`; then the image size). 2D columns are in
 undistorted pixels with ARCHITECTURE.md's line convention, 3D columns in metres in the left
 camera frame. A missing number is an empty CSV field / JSON ``null``.
 
@@ -60,11 +60,17 @@ REQUIRED_COLUMNS: tuple[str, ...] = (
 #: their midpoint from ``L_Mref`` before it is projected onto the line; ``redetected`` which
 #: camera's line was searched again guided by the other camera (0 none, 1 left, 2 right, 3 both; see
 #: :mod:`cgavs.pipelines.redetect`).
-EXTRA_COLUMNS: tuple[str, ...] = (
+DIAGNOSTIC_COLUMNS: tuple[str, ...] = (
     "left_reproj_theta", "left_reproj_r", "right_reproj_theta", "right_reproj_r",
     "left_reproj_angle_deg", "left_reproj_offset_px", "right_reproj_angle_deg", "right_reproj_offset_px",
     "plane_angle_deg", "baseline_angle_deg", "ray_gap", "mass_offset", "redetected",
 )
+#: ``image_w, image_h``: the size (pixels) of the images the 2D columns were measured in. The
+#: line convention's centre ``(u0, v0) = ((w-1)/2, (h-1)/2)`` depends on it, so ``triangulate``
+#: refuses a calibration of another ``image_size``. Optional on reading (older or hand-made
+#: files have no such columns).
+IMAGE_COLUMNS: tuple[str, ...] = ("image_w", "image_h")
+EXTRA_COLUMNS: tuple[str, ...] = DIAGNOSTIC_COLUMNS + IMAGE_COLUMNS
 
 COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS + EXTRA_COLUMNS
 #: Columns holding floats (everything but ``frame`` and ``status``).
@@ -72,7 +78,7 @@ FLOAT_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS if c not in ("frame", 
 #: The per-camera 2D columns that ``triangulate`` reads.
 FEATURE_COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS[3:13]
 #: The columns that ``triangulate`` recomputes.
-GEOMETRY_COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS[13:] + EXTRA_COLUMNS
+GEOMETRY_COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS[13:] + DIAGNOSTIC_COLUMNS
 
 FORMATS = ("csv", "jsonl", "mcap")
 

@@ -477,6 +477,7 @@ def run_estimate(
         analysis = _Analysis(analyser, calib, params, max(1, int(jobs)), overlay_writer is not None,
                              make_prior)
         try:
+            image_w, image_h = (float(v) for v in calib.image_size)
             with open_results(output, fmt, image_size=tuple(calib.image_size)) as writer:
                 pending: deque = deque()
 
@@ -490,6 +491,9 @@ def run_estimate(
                             if which:
                                 rows, ref, idx = build_rows(chunk, lefts, rights, rig, stereo, which)
                         for row in rows:
+                            # the size the 2D columns were measured in (checked against the
+                            # calibration by _check_size), so triangulate can check its calibration
+                            row["image_w"], row["image_h"] = image_w, image_h
                             writer.write(row)
                             statuses[row["status"]] += 1
                         if overlay_writer is not None:

@@ -2,7 +2,8 @@
 
 Reads a results file (CSV, JSONL or MCAP written by ``estimate``, or a hand-made CSV with at
 least ``frame, stamp, status`` and the per-camera ``*_theta, *_r, *_score, *_cx, *_cy``
-columns), and runs :func:`cgavs.vision.stereo.triangulate` once over all frames (batched),
+columns), checks the images' ``image_w, image_h`` (when present) against the calibration's
+``image_size``, and runs :func:`cgavs.vision.stereo.triangulate` once over all frames (batched),
 with a possibly new calibration (only ``K``, ``R``, ``T`` and ``image_size`` matter: the 2D
 columns are undistorted pixels).
 
@@ -27,6 +28,7 @@ from cgavs.io.calibration import StereoCalibration, read_calibration
 from cgavs.io.results import (
     FEATURE_COLUMNS,
     GEOMETRY_COLUMNS,
+    IMAGE_COLUMNS,
     REQUIRED_COLUMNS,
     read_results,
     rows_to_arrays,
@@ -76,6 +78,7 @@ def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
     for i, r in enumerate(rows):
         row = {c: r.get(c) for c in REQUIRED_COLUMNS[:3] + FEATURE_COLUMNS}
         row.update({c: None for c in GEOMETRY_COLUMNS})
+        row["image_w"], row["image_h"] = (float(v) for v in calib.image_size)
         if i in pos:
             k = pos[i]
             row["status"] = str(ref.status[k])
@@ -87,15 +90,37 @@ def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
     return out
 
 
+def check_image_size(rows: list[dict[str, Any]], calib: StereoCalibration, path: Any,
+                     calib_name: str = "calibration") -> None:
+    """Refuse rows measured in images of another size than ``calib.image_size``.
+
+    The 2D lines are relative to the image centre ``(u0, v0) = ((w-1)/2, (h-1)/2)``, so a
+    calibration for another size would move every line and give wrong 3D silently. Rows without
+    ``image_w, image_h`` (older or hand-made files) are not checked."""
+    w, h = (float(v) for v in calib.image_size)
+    for r in rows:
+        rw, rh = (r.get(c) for c in IMAGE_COLUMNS)
+        if rw is None and rh is None:
+            continue
+        if rw != w or rh != h:
+            def size(v: Any) -> str:
+                return "?" if v is None else f"{v:g}"
+            raise InputError(path, f"frame {r['frame']}: measured in {size(rw)}x{size(rh)} images "
+                                   f"(image_w, image_h), the calibration is for {w:g}x{h:g} "
+                                   f"({calib_name})")
+
+
 def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration | str | os.PathLike[str],
                     output: str | os.PathLike[str], *, fmt: str | None = None,
                     stereo: StereoParams = StereoParams()) -> TriangulateSummary:
     """Read ``features``, recompute, write ``output`` (atomically)."""
+    calib_name = "calibration" if isinstance(calib, StereoCalibration) else str(calib)
     if not isinstance(calib, StereoCalibration):
         calib = read_calibration(calib)
     rows = read_results(features, required=REQUIRED_COLUMNS[:3] + FEATURE_COLUMNS)
     if not rows:
         raise InputError(features, "no rows")
+    check_image_size(rows, calib, features, calib_name)
     new = triangulate_rows(rows, calib, stereo)
     n = write_results(output, new, fmt, image_size=tuple(calib.image_size))
     return TriangulateSummary(n, dict(Counter(r["status"] for r in new)), str(output))
