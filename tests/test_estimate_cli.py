@@ -148,3 +148,18 @@ def test_image_size_columns_and_triangulate_size_check(scenes, tmp_path):
     res = run("triangulate", old, "--calib", calib2, "-o", tmp_path / "old_tri.csv")
     assert res.exit_code == 0, res.output
     assert [(r["image_w"], r["image_h"]) for r in read_results(tmp_path / "old_tri.csv")] == [(w + 2, h)] * 5
+
+
+def test_triangulate_refuses_a_duplicate_frame(scenes, tmp_path):
+    """Like cgavs evaluate: a frame given twice is one line naming the file and the frame."""
+    _, folder, calib, _ = scenes
+    out = tmp_path / "refs.csv"
+    assert run("estimate", folder, "--calib", calib, "-q", "-o", out).exit_code == 0
+    lines = out.read_text().splitlines()
+    lines[4] = "1" + lines[4][lines[4].index(","):]            # frame 3's row says frame 1
+    out.write_text("\n".join(lines) + "\n")
+    res = run("triangulate", out, "--calib", calib, "-o", tmp_path / "t.csv")
+    assert res.exit_code == 1
+    err = res.output.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"cgavs: error: {out}: ") and "frame 1 appears twice" in err[0]
+    assert not (tmp_path / "t.csv").exists()

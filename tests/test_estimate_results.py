@@ -137,3 +137,15 @@ def test_write_failure_leaves_nothing(tmp_path):
     with pytest.raises(RuntimeError):
         write_results(p, rows())
     assert not p.exists() and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("fmt", ["csv", "jsonl"])
+def test_duplicate_frame_is_an_input_error(tmp_path, fmt):
+    """triangulate / simulate --references / evaluate read through read_results: a frame
+    given twice is refused, naming the file and the first repeated frame."""
+    rows = [{"frame": f, "stamp": 0.1 * k, "status": "ok"} for k, f in enumerate([0, 1, 2, 1, 0])]
+    p = tmp_path / f"dup.{fmt}"
+    write_results(p, rows)
+    with pytest.raises(InputError) as err:
+        read_results(p)
+    assert err.value.path == str(p) and "frame 1 appears twice (rows 2 and 4)" in str(err.value)

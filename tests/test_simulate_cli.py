@@ -207,3 +207,49 @@ def test_robot_with_zero_length_axis(tmp_path):
     cfg = write_cfg(tmp_path, robot=str(robot), initial_q=[0.0, 0.0])
     line = one_error_line(invoke(cfg, "-o", tmp_path / "o"))
     assert "bad_robot.yaml" in line and "joints[1]" in line and "zero" in line
+
+
+def _ptu_cfg(tmp_path: Path) -> Path:
+    cfg = tmp_path / "ptu.yaml"
+    cfg.write_text(yaml.safe_dump({
+        "robot": str(ROOT / "configs" / "robots" / "ptu.yaml"), "duration": 0.2, "dt": 0.002,
+        "controller": {"task": "direction", "oriented": True},
+        "reference": {"kind": "file", "file": "unused.csv", "direction_columns": "view",
+                      "rotation": PTU_R, "translation": [0.03, 0.06, 0.12]},
+        "output": {"plots": False}}))
+    return cfg
+
+
+def test_references_with_a_duplicate_frame_refused(tmp_path):
+    """As cgavs evaluate does: a frame given twice is one line naming the file and the frame."""
+    refs = tmp_path / "refs.csv"
+    write_refs(refs, np.array([0, 0, 1.0]))
+    lines = refs.read_text().splitlines()
+    lines[8] = "4" + lines[8][lines[8].index(","):]     # row of frame 7 now says frame 4
+    refs.write_text("\n".join(lines) + "\n")
+    line = one_error_line(invoke(_ptu_cfg(tmp_path), "--references", refs, "-o", tmp_path / "o"))
+    assert line.startswith(f"cgavs: error: {refs}: ") and "frame 4 appears twice" in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_references_with_non_finite_stamps_are_reported(tmp_path):
+    """ok rows without a usable stamp are left out, and said so (stderr and metrics.json),
+    not dropped silently."""
+    refs = tmp_path / "refs.csv"
+    write_refs(refs, np.array([0, 0, 1.0]))
+    lines = refs.read_text().splitlines()
+    for k, stamp in ((5, "nan"), (9, ""), (12, "inf")):          # data rows: frame k at line k+1
+        f = lines[k + 1].split(",")
+        f[1] = stamp
+        lines[k + 1] = ",".join(f)
+    refs.write_text("\n".join(lines) + "\n")
+    for quiet in ((),):
+        out = tmp_path / f"o{len(quiet)}"
+        res = invoke(_ptu_cfg(tmp_path), "--references", refs, "-o", out, *quiet)
+        assert res.exit_code == 0, res.output
+        warned = [ln for ln in res.output.splitlines() if ln.startswith("cgavs: warning:")]
+        assert any("3 ok row(s)" in ln and str(refs) in ln and "stamp" in ln for ln in warned), \
+            res.output
+        m = json.loads((out / "metrics.json").read_text())
+        assert m["reference"]["nonfinite_stamps"] == 3 and m["reference"]["valid_rows"] == 15
+        assert any("3 ok row(s)" in w for w in m["warnings"])

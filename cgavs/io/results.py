@@ -313,7 +313,8 @@ def _checked_row(obj: Mapping[str, Any], path: Any, where: str) -> Row:
 def read_results(path: str | os.PathLike[str], fmt: str | None = None,
                  required: Sequence[str] = REQUIRED_COLUMNS) -> list[Row]:
     """Read a results file written by :func:`write_results` (or by hand: CSV with at least
-    ``required`` columns; missing optional columns read as ``None``)."""
+    ``required`` columns; missing optional columns read as ``None``). A ``frame`` given twice is
+    an :class:`InputError` (see :func:`check_unique_frames`)."""
     p = Path(path)
     if not p.exists():
         raise InputError(p, "no such file")
@@ -323,14 +324,26 @@ def read_results(path: str | os.PathLike[str], fmt: str | None = None,
     if kind == "mcap":
         from cgavs.io._results_mcap import read_mcap_rows
 
-        return [_checked_row(r, p, f"message {i}") for i, r in enumerate(read_mcap_rows(p))]
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(p, f"cannot read: {exc}") from None
-    if kind == "jsonl":
-        return _read_jsonl(p, text, required)
-    return _read_csv(p, text, required)
+        rows = [_checked_row(r, p, f"message {i}") for i, r in enumerate(read_mcap_rows(p))]
+    else:
+        try:
+            text = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(p, f"cannot read: {exc}") from None
+        rows = _read_jsonl(p, text, required) if kind == "jsonl" else _read_csv(p, text, required)
+    check_unique_frames(rows, p)
+    return rows
+
+
+def check_unique_frames(rows: Sequence[Mapping[str, Any]], path: Any) -> None:
+    """One row per frame: the first repeated ``frame`` (in file order) is an :class:`InputError`
+    (``triangulate``, ``simulate --references`` and ``evaluate`` all read through here)."""
+    seen: dict[int, int] = {}
+    for i, r in enumerate(rows, start=1):
+        f = int(r["frame"])
+        if f in seen:
+            raise InputError(path, f"frame {f} appears twice (rows {seen[f]} and {i})")
+        seen[f] = i
 
 
 def rows_to_arrays(rows: Sequence[Mapping[str, Any]],

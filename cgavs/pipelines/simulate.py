@@ -297,6 +297,10 @@ def _read_reference_file(cfg: SimConfig, t: np.ndarray):
     status = np.array([str(r.get("status", "")) for r in rows])
     ok = (status == "ok") & np.isfinite(np.stack([arr[c] for c in arr], -1)).all(-1) \
         if rows else np.zeros(0, bool)
+    # ok rows with the pose but no finite stamp cannot be placed in time: dropped, and reported
+    no_stamp = int(np.sum((status == "ok") & ~np.isfinite(arr["stamp"])
+                          & np.isfinite(np.stack([arr[c] for c in (*pcols, *dcols)], -1)).all(-1))) \
+        if rows else 0
     if not np.any(ok):
         raise InputError(path, f"no valid rows (status ok with stamp, {', '.join(pcols)} and "
                                f"{', '.join(dcols)}) among {len(rows)}")
@@ -314,7 +318,7 @@ def _read_reference_file(cfg: SimConfig, t: np.ndarray):
     reference = sampled_reference(t + t0, stamps, pts, dirs, source=str(path))
     info = {"file": str(path), "rows": len(rows), "valid_rows": int(ok.sum()),
             "stamp_start": float(stamps.min()), "stamp_end": float(stamps.max()),
-            "direction_columns": kind}
+            "direction_columns": kind, "nonfinite_stamps": no_stamp}
     return Reference(t, reference.x, reference.xdot, reference.source), info
 
 
@@ -499,6 +503,9 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
             if cfg.data["duration"] > span + 1e-9:
                 warnings.append(f"the run lasts {cfg.data['duration'] - span:.3g} s beyond the "
                                 "last reference sample (its value is held)")
+            if ref_info.get("nonfinite_stamps"):
+                warnings.append(f"{ref_info['nonfinite_stamps']} ok row(s) of {ref_info['file']} "
+                                "have an empty or non-finite stamp and were left out")
         s = result.s[b]
         rows = list(ctrls[b].rows)
         s_ctrl = s.copy()
