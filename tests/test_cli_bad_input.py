@@ -114,7 +114,9 @@ def test_simulate_rerun_replaces_its_own_output(tmp_path, sim_config):
     assert run("simulate", sim_config, "-o", out, "-q").exit_code == 0
     first = (out / "trajectory.csv").read_bytes()
     result = run("simulate", sim_config, "-o", out, "-q")
-    assert result.exit_code == 0 and result.stderr == ""
+    # --quiet leaves only the run's own warnings (docs/cli.md): no error about the folder
+    assert result.exit_code == 0
+    assert all(ln.startswith("cgavs: warning: ") for ln in result.stderr.splitlines()), result.stderr
     assert (out / "trajectory.csv").read_bytes() == first  # same input, same bytes
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "trajectory.csv"]
 

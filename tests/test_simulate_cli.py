@@ -149,9 +149,15 @@ def test_shipped_ptu_config_converges():
     assert dist[run.t >= 1.0].max() < 1e-3 and dist[0] > 0.05
 
 
-def test_quiet_prints_nothing(tmp_path):
+def test_quiet_prints_only_warnings(tmp_path):
+    """--quiet hides the bar and the summary, never a warning (one rule for every command,
+    docs/cli.md); this run binds the joint speed limits, which is a warning."""
+    loud = invoke(write_cfg(tmp_path, duration=0.1), "-o", tmp_path / "l")
     res = invoke(write_cfg(tmp_path, duration=0.1), "-o", tmp_path / "q", "--quiet")
-    assert res.exit_code == 0 and res.output == ""
+    assert res.exit_code == 0 and loud.exit_code == 0
+    warnings = [ln for ln in loud.output.splitlines() if ln.startswith("cgavs: warning: ")]
+    assert warnings and loud.output.splitlines()[-1].startswith("simulate: ")
+    assert res.output.splitlines() == warnings
 
 
 @pytest.mark.parametrize("over,needle", [
@@ -233,8 +239,8 @@ def test_references_with_a_duplicate_frame_refused(tmp_path):
 
 
 def test_references_with_non_finite_stamps_are_reported(tmp_path):
-    """ok rows without a usable stamp are left out, and said so (stderr and metrics.json),
-    not dropped silently."""
+    """ok rows without a usable stamp are left out, and said so (stderr, also with --quiet,
+    which hides only the bar and the summary; and metrics.json), not dropped silently."""
     refs = tmp_path / "refs.csv"
     write_refs(refs, np.array([0, 0, 1.0]))
     lines = refs.read_text().splitlines()
@@ -243,7 +249,7 @@ def test_references_with_non_finite_stamps_are_reported(tmp_path):
         f[1] = stamp
         lines[k + 1] = ",".join(f)
     refs.write_text("\n".join(lines) + "\n")
-    for quiet in ((),):
+    for quiet in ((), ("--quiet",)):
         out = tmp_path / f"o{len(quiet)}"
         res = invoke(_ptu_cfg(tmp_path), "--references", refs, "-o", out, *quiet)
         assert res.exit_code == 0, res.output
@@ -253,3 +259,4 @@ def test_references_with_non_finite_stamps_are_reported(tmp_path):
         m = json.loads((out / "metrics.json").read_text())
         assert m["reference"]["nonfinite_stamps"] == 3 and m["reference"]["valid_rows"] == 15
         assert any("3 ok row(s)" in w for w in m["warnings"])
+        assert any(ln.startswith("simulate: ") for ln in res.output.splitlines()) == (not quiet)

@@ -40,7 +40,11 @@ def output_option(required: bool = True, help: str = "Output file ('-' for stdou
                         help=help)
 
 
-quiet_option = click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
+#: The one rule for every command: ``--quiet`` hides the progress bar, the summary line and
+#: per-item notes (calibrate's ``skipped``/``dropped`` lines); ``cgavs: warning:`` lines
+#: (:func:`warn`) and errors always go to stderr.
+quiet_option = click.option("-q", "--quiet", is_flag=True,
+                            help="No progress bar or summary (warnings are still printed).")
 
 
 def progress(items: Iterable[T], *, total: int | None, desc: str, unit: str, quiet: bool) -> Iterator[T]:
@@ -61,6 +65,12 @@ def summary(message: str, quiet: bool = False) -> None:
     """The one summary line a command prints at the end, on stderr."""
     if not quiet:
         click.echo(message, err=True)
+
+
+def warn(message: str) -> None:
+    """A ``cgavs: warning: ...`` line on stderr, printed also with ``--quiet`` (see
+    :data:`quiet_option`): a warning such as calibrate's left/right swap must not be lost."""
+    click.echo(f"cgavs: warning: {message}", err=True)
 
 
 def plane_test_options(func):  # noqa: ANN001, ANN201 - a click decorator

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from cgavs.commands._common import distinct_output, output_option, progress, quiet_option, summary
+from cgavs.commands._common import distinct_output, output_option, progress, quiet_option, summary, warn
 from cgavs.errors import ConfigError
 
 _BOARD_SCHEMA_DOC = "type, cols, rows, square, marker, dictionary, legacy, detector, min_corners"
@@ -142,5 +142,5 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
         if not quiet:
             click.echo(f"cgavs: dropped {d.name}: {d.reason}", err=True)
     for warning in result.warnings:
-        click.echo(f"cgavs: warning: {warning}", err=True)
+        warn(warning)  # also with --quiet
     summary(result.summary(), quiet)

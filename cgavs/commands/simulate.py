@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from cgavs.commands._common import output_option, quiet_option, summary
+from cgavs.commands._common import output_option, quiet_option, summary, warn
 
 
 def _check_sweeps(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> tuple[str, ...]:
@@ -60,12 +60,12 @@ def simulate(config: str, output: str, references: str | None, sweeps: tuple[str
     finally:
         for bar in bars:
             bar.close()
-    if quiet:
-        return
-    for r in result.runs:
+    for r in result.runs:  # warnings also with --quiet (one rule for every command)
         tag = f"{r.cfg.label}: " if r.cfg.label else ""
         for w in r.report["warnings"]:
-            click.echo(f"cgavs: warning: {tag}{w}", err=True)
+            warn(f"{tag}{w}")
+    if quiet:
+        return
     parts = []
     for r in result.runs[:6]:
         m, task = r.report["metrics"], r.report["task"]
