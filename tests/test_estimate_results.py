@@ -149,3 +149,14 @@ def test_duplicate_frame_is_an_input_error(tmp_path, fmt):
     with pytest.raises(InputError) as err:
         read_results(p)
     assert err.value.path == str(p) and "frame 1 appears twice (rows 2 and 4)" in str(err.value)
+
+
+@pytest.mark.parametrize("fmt,text", [("csv", "stamp,status\n0.5,ok\n"),
+                                      ("jsonl", '{"stamp":0.5,"status":"ok"}\n')])
+def test_missing_frame_column_is_an_input_error(tmp_path, fmt, text):
+    """Before: a file without ``frame`` read with a ``required`` that omits it (as simulate's
+    reference reader does) raised KeyError('frame')."""
+    p = tmp_path / f"noframe.{fmt}"
+    p.write_text(text)
+    with pytest.raises(InputError, match="frame"):
+        read_results(p, required=("stamp", "status"))

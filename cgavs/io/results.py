@@ -321,6 +321,8 @@ def read_results(path: str | os.PathLike[str], fmt: str | None = None,
     if p.is_dir():
         raise InputError(p, "is a folder, expected a results file")
     kind = guess_format(p, fmt)
+    # every row needs its frame (normalise_row, the duplicate check), whatever the caller asks
+    required = ("frame", *(c for c in required if c != "frame"))
     if kind == "mcap":
         from cgavs.io._results_mcap import read_mcap_rows
 
