@@ -101,3 +101,18 @@ def test_edge_pixels_lie_on_the_outline(method: str, source: str) -> None:
                                             False) for x, y, p in zip(e.x[::7], e.y[::7], e.psi[::7],
                                                                       strict=True)])
     assert np.mean(inward > 0) > 0.9
+
+
+def test_nearest_ignores_specks_next_to_the_prior() -> None:
+    """A speck of the object's colour next to the previous centre must not win over the object
+    (it did: the coarse search chose it and the full-resolution check then found nothing)."""
+    big = outline_pixels("bottle", (200, 240), 0.0, size=1.2)
+    speck = outline_pixels("ellipse", (500, 240), 0.0, size=0.12)
+    img = render(outline=[big, speck], seed=1, clutter=0)
+    lo, hi = COLOR_PRESETS["red"]
+    mask = clean_mask(hsv_mask(img, lo, hi), 3, 5)
+    areas = sorted(int(a) for a in cv2.connectedComponentsWithStats(mask)[2][1:, cv2.CC_STAT_AREA])
+    assert areas[0] >= 200 and areas[0] < 0.1 * areas[-1]  # the speck qualifies by min_area alone
+    for coarse in (True, False):
+        comp = segment(img, lo, hi, 3, 5, 200, near=(500.0, 240.0), coarse_first=coarse)
+        assert comp is not None and abs(comp.bbox[0] + comp.bbox[2] / 2 - 200) < 20, coarse

@@ -29,6 +29,12 @@ from cgavs.vision.lens import UndistortLUT
 
 HSV = tuple[int, int, int]
 
+#: ``component: nearest`` only considers components with at least this share of the largest
+#: qualifying component's area: the object, not a speck of its colour in the clutter that
+#: happens to lie next to the previous frame's centre (seen on synthetic scenes: a 50-pixel
+#: blob was chosen over a 14,000-pixel vase and then failed the full-resolution check).
+NEAREST_MIN_SHARE = 0.1
+
 #: Colour presets: ``name -> (lower, upper)`` in OpenCV HSV. Red wraps through H = 0. The low
 #: ``V`` bound (30) keeps the shaded side of a lit object; ``S >= 80`` keeps out greys.
 COLOR_PRESETS: dict[str, tuple[HSV, HSV]] = {
@@ -97,8 +103,9 @@ def select_component(mask: np.ndarray, min_area: int, near: tuple[float, float] 
                      lut: UndistortLUT | None = None) -> Component | None:
     """The largest 8-connected component of ``mask`` with at least ``min_area`` pixels, or, when
     ``near`` (an undistorted pixel position, e.g. the previous frame's mass centre) is given, the
-    qualifying component whose (undistorted) centroid is nearest to it. ``None`` if none
-    qualifies."""
+    qualifying component whose (undistorted) centroid is nearest to it, among those with at least
+    :data:`NEAREST_MIN_SHARE` of the largest one's area (so a speck of the object's colour next to
+    the previous position does not win over the object). ``None`` if none qualifies."""
     n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
     if n <= 1:
         return None
@@ -109,6 +116,7 @@ def select_component(mask: np.ndarray, min_area: int, near: tuple[float, float] 
     if near is None or ok.size == 1:
         pick = ok[np.argmax(areas[ok])]
     else:
+        ok = ok[areas[ok] >= NEAREST_MIN_SHARE * areas[ok].max()]
         c = cents[1:][ok]
         if lut is not None:
             c = lut.undistort_points(c)
@@ -137,7 +145,8 @@ def mass_centre(comp: Component, lut: UndistortLUT | None) -> tuple[float, float
 def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None,
                lut: UndistortLUT | None, offset: tuple[int, int] = (0, 0), scale: float = 1.0
                ) -> tuple[int, np.ndarray, np.ndarray] | None:
-    """Label ``mask`` and pick a component (largest, or centroid nearest ``near``); returns
+    """Label ``mask`` and pick a component (largest, or centroid nearest ``near`` among those of at
+    least :data:`NEAREST_MIN_SHARE` of the largest area); returns
     ``(label, labels, stats)`` or None. Centroids are mapped to full-resolution raw pixels by
     ``(c + offset) * scale`` before the distance test."""
     n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
@@ -150,6 +159,7 @@ def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None
     if near is None or ok.size == 1:
         pick = ok[np.argmax(areas[ok])]
     else:
+        ok = ok[areas[ok] >= NEAREST_MIN_SHARE * areas[ok].max()]
         c = (cents[1:][ok] + np.asarray(offset, float)) * scale + (scale - 1) / 2
         if lut is not None:
             c = lut.undistort_points(c)
