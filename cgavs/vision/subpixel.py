@@ -1,0 +1,97 @@
+"""Sub-pixel edge positions: move integer edge pixels to the colour-gradient maximum.
+
+The edge pixels of :mod:`cgavs.vision.edges` come from the binary component mask, so they sit on
+the integer grid and on one side of the true outline (Canny's tie-break between the two pixels
+of a step): +-0.5 px of position noise, which becomes ~0.1-0.3 deg of line-angle noise for a
+100-pixel object and, through the small angle between the two back-projected planes of a stereo
+rig, several times that in 3D. The image itself knows better: the object's outline is where the
+colour changes fastest across it.
+
+For an edge pixel ``p`` with gradient angle ``psi`` (unit normal ``n = (cos psi, sin psi)``,
+image axes x right, y down) the colour-gradient strength across the edge is sampled at
+``t = -reach .. reach`` pixels along the normal,
+
+    g(t) = sum_c (n . grad I_c(p + t n))^2      (c = B, G, R; grey: one channel),
+
+with ``grad`` the 3x3 Sobel derivative of the image smoothed by a Gaussian of ``sigma`` px, and
+bilinear sampling (``cv2.remap``). The sample ``t_k`` of largest ``g`` (inner samples only) and a
+parabola through ``g(t_k - 1), g(t_k), g(t_k + 1)`` give the offset ``t* = t_k + delta``
+(``|delta| <= 0.5``; no curvature: ``delta = 0``), and the sub-pixel position is ``p + t* n``.
+The search stays within ``reach`` px of the mask's edge, so other objects' edges further away
+do not pull the outline.
+
+:func:`undistort_points_lut` then maps these real-valued raw positions to undistorted ones by
+bilinear interpolation of the per-camera tables of :mod:`cgavs.vision.lens`.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from cgavs.vision.lens import UndistortLUT
+
+
+def subpixel_edges(image: np.ndarray, x: np.ndarray, y: np.ndarray, psi: np.ndarray, *,
+                   sigma: float = 1.0, reach: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-pixel positions ``(xs, ys)`` (float64 raw pixels) of the edge pixels ``(x, y)`` with
+    gradient angles ``psi`` (radians) in ``image`` (BGR ``uint8`` HxWx3 or grey HxW), see the
+    module docstring. Works on the box around the pixels only."""
+    x = np.asarray(x)
+    y = np.asarray(y)
+    n = x.size
+    if n == 0:
+        return x.astype(np.float64), y.astype(np.float64)
+    h, w = image.shape[:2]
+    pad = reach + 3
+    x0, y0 = max(int(x.min()) - pad, 0), max(int(y.min()) - pad, 0)
+    x1, y1 = min(int(x.max()) + pad + 1, w), min(int(y.max()) + pad + 1, h)
+    roi = image[y0:y1, x0:x1].astype(np.float32)
+    if sigma > 0:
+        roi = cv2.GaussianBlur(roi, (0, 0), sigma)
+    gx = cv2.Sobel(roi, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(roi, cv2.CV_32F, 0, 1, ksize=3)
+    c = np.cos(np.asarray(psi, np.float64)).astype(np.float32)
+    s = np.sin(np.asarray(psi, np.float64)).astype(np.float32)
+    ts = np.arange(-reach, reach + 1, dtype=np.float32)
+    sx = (x - x0).astype(np.float32)[:, None] + ts[None, :] * c[:, None]
+    sy = (y - y0).astype(np.float32)[:, None] + ts[None, :] * s[:, None]
+    GX = cv2.remap(gx, sx, sy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    GY = cv2.remap(gy, sx, sy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    if GX.ndim == 3:  # colour: sum of the channels' squared derivatives across the edge
+        g = np.square(GX * c[:, None, None] + GY * s[:, None, None]).sum(axis=2)
+    else:
+        g = np.square(GX * c[:, None] + GY * s[:, None])
+    k = np.clip(np.argmax(g, axis=1), 1, ts.size - 2)
+    rows = np.arange(n)
+    fm, f0, fp = g[rows, k - 1], g[rows, k], g[rows, k + 1]
+    den = fm - 2.0 * f0 + fp
+    curved = den < 0
+    delta = np.zeros(n, np.float64)
+    delta[curved] = np.clip(0.5 * (fm[curved] - fp[curved]) / den[curved], -0.5, 0.5)
+    t = ts[k].astype(np.float64) + delta
+    return x + t * c.astype(np.float64), y + t * s.astype(np.float64)
+
+
+def undistort_points_lut(lut: UndistortLUT, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Undistorted positions of real-valued raw pixel positions: bilinear interpolation (float64)
+    of the tables of ``lut`` (exact at pixel centres, where it equals ``lut.lookup``; positions
+    outside the image are clamped to it and shifted by their distance from it)."""
+    x = np.asarray(x, np.float64)
+    y = np.asarray(y, np.float64)
+    if lut.identity:
+        return x, y
+    h, w = lut.ux.shape
+    xc = np.clip(x, 0.0, w - 1.0)
+    yc = np.clip(y, 0.0, h - 1.0)
+    i0 = np.minimum(np.floor(xc).astype(np.int64), w - 2)
+    j0 = np.minimum(np.floor(yc).astype(np.int64), h - 2)
+    fx = xc - i0
+    fy = yc - j0
+
+    def interp(t: np.ndarray) -> np.ndarray:
+        top = t[j0, i0] * (1.0 - fx) + t[j0, i0 + 1] * fx
+        bottom = t[j0 + 1, i0] * (1.0 - fx) + t[j0 + 1, i0 + 1] * fx
+        return top * (1.0 - fy) + bottom * fy
+    # beyond the border the table is extended linearly from its last cells (clip + offset)
+    return interp(lut.ux) + (x - xc), interp(lut.uy) + (y - yc)
