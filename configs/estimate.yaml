@@ -20,6 +20,8 @@ edges:
   canny_low: 50.0                 # Canny low threshold
   canny_high: 150.0               # Canny high threshold
   sobel_threshold: 0.25           # Sobel: fraction of the largest gradient magnitude
+  subpixel: true                  # move edge pixels to the colour-gradient maximum across the edge
+  subpixel_sigma: 1.0             # Gaussian smoothing before the sub-pixel search (pixels)
 
 symmetry:
   theta_step_deg: 0.5             # fine angle bin (degrees)

@@ -119,6 +119,10 @@ SCHEMA: dict[str, Any] = {
         "canny_high": Field(float, _EDGE.canny_high, _non_negative, doc="Canny high threshold"),
         "sobel_threshold": Field(float, _EDGE.sobel_threshold, _positive,
                                  doc="Sobel: fraction of the largest gradient magnitude"),
+        "subpixel": Field(bool, _EDGE.subpixel, None,
+                          doc="move edge pixels to the colour-gradient maximum across the edge"),
+        "subpixel_sigma": Field(float, _EDGE.subpixel_sigma, _non_negative,
+                                doc="Gaussian smoothing before the sub-pixel search (pixels)"),
     },
     "symmetry": {f.name: _sym_field(f) for f in fields(SymmetryParams)},
     "tracking": {

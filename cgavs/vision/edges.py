@@ -12,7 +12,9 @@ Two sources and two operators, chosen in the config (``edges.source``, ``edges.m
 
 Each edge pixel also gets its gradient angle ``psi = atan2(gy, gx)`` (radians, image axes:
 x right, y down) from a 5x5 Sobel of the same source, used by the detector's mirror weighting.
-Positions are integer *raw* pixels; :mod:`cgavs.vision.lens` moves them to undistorted ones.
+Positions are integer *raw* pixels; with ``edges.subpixel`` (default) ``analyse_image`` moves
+them to the colour-gradient maximum across the edge (:mod:`cgavs.vision.subpixel`), then
+:mod:`cgavs.vision.lens` tables move them to undistorted ones.
 """
 
 from __future__ import annotations
@@ -30,13 +32,16 @@ _PAD = 3
 @dataclass(frozen=True)
 class EdgeParams:
     """See the module docstring; thresholds are on 8-bit grey levels (Canny) or a fraction of
-    the largest gradient magnitude (Sobel)."""
+    the largest gradient magnitude (Sobel); ``subpixel``/``subpixel_sigma``: see
+    :mod:`cgavs.vision.subpixel` (applied by ``analyse_image``)."""
 
     method: str = "canny"
     source: str = "mask"
     canny_low: float = 50.0
     canny_high: float = 150.0
     sobel_threshold: float = 0.25
+    subpixel: bool = True
+    subpixel_sigma: float = 1.0
 
 
 @dataclass(frozen=True)

@@ -5,11 +5,12 @@ are *undistorted* pixels (the ideal pinhole image with the same ``K``) in ARCHIT
 convention ``(x - u0) cos(theta) + (y - v0) sin(theta) = r``, ``(u0, v0) = ((w-1)/2, (h-1)/2)``.
 
 How distortion is handled: the image is segmented and edge-filtered as it is (raw pixels);
-the integer edge pixels are then moved to their undistorted positions through a per-camera
-look-up table built with ``cv2.undistortPoints(P=K)`` (:mod:`cgavs.vision.lens`), and the
-detector runs on those positions. The mass centre is the centroid of the undistorted silhouette
-(mask pixels moved the same way, weighted by the map's area scale). The ``mask`` diagnostic stays
-in raw pixels (for overlays on the raw image).
+the integer edge pixels are moved to the colour-gradient maximum across the edge
+(``edges.subpixel``, :mod:`cgavs.vision.subpixel`), then to their undistorted positions through a
+per-camera look-up table built with ``cv2.undistortPoints(P=K)`` (:mod:`cgavs.vision.lens`;
+bilinear between pixel centres), and the detector runs on those positions. The mass centre is
+the centroid of the undistorted silhouette (mask pixels moved the same way, weighted by the
+map's area scale). The ``mask`` diagnostic stays in raw pixels (for overlays on the raw image).
 
 Detection: :func:`cgavs.vision.symmetry.detect_symmetry` on the undistorted edge pixels, its
 coarse candidates ranked (``symmetry.rerank``) by the mirror cost of the edge set under the
@@ -34,6 +35,7 @@ from cgavs.vision.edges import edge_pixels
 from cgavs.vision.lens import get_lut
 from cgavs.vision.refine import edge_field, rank_lines, refine_line
 from cgavs.vision.segmentation import mass_centre, segment
+from cgavs.vision.subpixel import subpixel_edges, undistort_points_lut
 from cgavs.vision.symmetry import detect_symmetry, fold_line
 
 if TYPE_CHECKING:  # the core does not import io at run time (layers point down)
@@ -119,9 +121,13 @@ def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateP
     base = dict(cx=cx, cy=cy, area=comp.area, n_edges=edges.count, mask=full)
     if edges.count < 10:
         return ImageFeatures(status="no_edges", **base)
-    ux, uy = lut.lookup(edges.x, edges.y)
-    X = ux - np.float32((w - 1) / 2)
-    Y = uy - np.float32((h - 1) / 2)
+    if params.edges.subpixel:
+        sx, sy = subpixel_edges(image, edges.x, edges.y, edges.psi, sigma=params.edges.subpixel_sigma)
+        ux, uy = undistort_points_lut(lut, sx, sy)
+    else:
+        ux, uy = lut.lookup(edges.x, edges.y)
+    X = (ux - (w - 1) / 2).astype(np.float32)
+    Y = (uy - (h - 1) / 2).astype(np.float32)
     window = params.tracking.theta_window_deg
     prior_theta = float(prior.theta) if prior is not None and window is not None and _finite(prior.theta) \
         else None
