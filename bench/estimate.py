@@ -5,18 +5,27 @@
 
 Measured in the same run, as ratios against baselines:
 
-1. throughput (pairs/s) of the whole estimate (decode + per-image analysis + CGA triangulation
-   + CSV writing) over a folder of PNG pairs, ``--jobs 1`` and ``--jobs 2``, against a
-   decode-only loop over the same folder (``open_stereo_source`` iterated, nothing else);
-   also the per-image analysis alone (``analyse_image``, median ms) and the triangulation alone
-   (µs per frame, batched);
-2. peak resident memory (``VmHWM`` of a fresh process) of estimate over an MCAP log of
+1. throughput of the whole estimate (decode + per-image analysis + re-detection + CGA
+   triangulation + CSV writing), ``--jobs 1`` and ``--jobs 2``, in pairs/s (wall) and pairs per
+   CPU-second (this process + the reaped ``--jobs`` workers: on a shared machine the wall time
+   depends on the other load, CPU time much less), for two inputs of the same scenes, each
+   against a decode-only loop over the same input (``open_stereo_source`` iterated, nothing
+   else):
+   (a) the folder of PNG pairs (PNG decoding is part of the cost),
+   (b) an MCAP log of raw ``sensor_msgs/msg/Image`` ``bgr8`` messages (``cgavs.io.mcap_write``,
+   zstd chunks as mcap writes them by default: no image decoding, only chunk decompression);
+   the outputs of folder and log must be byte-identical (and jobs 1 = jobs 2);
+2. where a pair's CPU time goes: one ``--jobs 1`` run over (b) under ``cProfile`` (which
+   inflates Python-heavy steps; the shares, not the absolute numbers, are the point);
+3. the per-image analysis alone (``analyse_image``, median ms) and the triangulation alone
+   (us per frame, batched);
+4. peak resident memory (``VmHWM`` of a fresh process) of estimate over an MCAP log of
    ``--mcap-frames`` frames (default 2,000) and one of a tenth of that, against a decode-only
    pass over the same logs: memory must not grow with the log.
 
 Scenes: ``cgavs synth scenes`` (rig from ``cgavs synth rig``) when available, otherwise a
 fallback renderer (a red egg on a textured background); the output says which.
-Goal: >= 60 pairs/s on one core.
+Goal: >= 60 pairs/s on one core (pairs per CPU-second of ``--jobs 1``), reported per input.
 """
 
 from __future__ import annotations
@@ -107,6 +116,21 @@ def folder_to_mcap(folder: Path, out: Path, frames: int, fps: float = 30.0) -> N
                 w.write_message(topic, msg, log_time=t, publish_time=t)
 
 
+def folder_to_raw_mcap(folder: Path, out: Path, fps: float = 10.0) -> None:
+    """The folder's pairs as raw ``sensor_msgs/msg/Image`` (``bgr8``) messages, log time
+    ``n / fps`` (at 10 fps these stamps equal the folder's ``--fps 10`` ones bit for bit)."""
+    from cgavs.io.images import read_image, to_bgr
+    from cgavs.io.mcap_write import open_image_mcap
+
+    lefts = sorted((folder / "left").iterdir())
+    rights = sorted((folder / "right").iterdir())
+    with open_image_mcap(out) as w:
+        for n, (lp, rp) in enumerate(zip(lefts, rights, strict=True)):
+            t = int(round(n / fps * 1e9))
+            w.write_raw("/stereo/left/image", t, to_bgr(read_image(lp)))
+            w.write_raw("/stereo/right/image", t, to_bgr(read_image(rp)))
+
+
 def decode_only(input: Path) -> int:
     from cgavs.io.sources import open_stereo_source
 
@@ -168,6 +192,52 @@ def child(mode: str, log: Path, calib: Path, out: Path) -> dict:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
+#: What :func:`stage_profile` reports: (label, function), cumulative time of each (nested ones are
+#: parts of the ones above them).
+STAGES = (
+    ("decode (source iteration)", "cgavs/io/mcap_source.py", "__iter__"),
+    ("  chunk decompression (zstd)", "~",
+     "<method 'decompress' of 'zstandard.backend_c.ZstdDecompressor' objects>"),
+    ("analyse_image (all calls)", "cgavs/vision/features.py", "analyse_image"),
+    ("  segment", "cgavs/vision/segmentation.py", "segment"),
+    ("  mass_centre", "cgavs/vision/segmentation.py", "mass_centre"),
+    ("  edge_pixels", "cgavs/vision/edges.py", "edge_pixels"),
+    ("  subpixel_edges", "cgavs/vision/subpixel.py", "subpixel_edges"),
+    ("  edge_field", "cgavs/vision/refine.py", "edge_field"),
+    ("  detect_symmetry", "cgavs/vision/symmetry.py", "detect_symmetry"),
+    ("    rank_lines (all calls)", "cgavs/vision/refine.py", "rank_lines"),
+    ("  refine_line", "cgavs/vision/refine.py", "refine_line"),
+    ("re-detection (Redetector.apply)", "cgavs/pipelines/redetect.py", "apply"),
+    ("build_rows (with triangulate)", "cgavs/pipelines/estimate.py", "build_rows"),
+    ("triangulate (all calls)", "cgavs/vision/stereo.py", "triangulate"),
+    ("results writer", "cgavs/io/results.py", "write"),
+)
+
+
+def stage_profile(log: Path, calib: Path, n: int) -> None:
+    """Cumulative CPU per stage of one ``--jobs 1`` estimate over ``log``, under cProfile."""
+    import cProfile
+    import pstats
+
+    from cgavs.pipelines.estimate import run_estimate
+
+    prof = cProfile.Profile(time.process_time)
+    prof.enable()
+    run_estimate(log, calib, log.with_suffix(".prof.csv"))
+    prof.disable()
+    st = pstats.Stats(prof).stats  # {(file, line, name): (cc, nc, tt, ct, callers)}
+    total = max(v[3] for v in st.values())
+    print(f"\nwhere a pair's CPU goes (raw MCAP, --jobs 1, cProfile: {1e3 * total / n:.1f} ms per pair "
+          f"in total, profiling overhead included)")
+    print(f"{'stage':36s} {'calls':>6s} {'ms/pair':>8s} {'share':>6s}")
+    for label, file, func in STAGES:
+        hits = [(v[1], v[3]) for (f, _line, name), v in st.items()
+                if name == func and (file == "~" and f == "~" or f.endswith(file))]
+        if hits:
+            calls, ct = sum(h[0] for h in hits), sum(h[1] for h in hits)
+            print(f"{label:36s} {calls:6d} {1e3 * ct / n:8.2f} {100 * ct / total:5.1f}%")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=120, help="pairs for the throughput runs")
@@ -194,21 +264,33 @@ def main() -> None:
         # warm the imports, lens tables and CGA kernels (one-off costs, not per pair)
         run_estimate(None, calib_path, tmp / "warm.csv", left=str(scenes / "left" / "000*.png"),
                      right=str(scenes / "right" / "000*.png"))
-        t_dec, c_dec, _ = cpu_timed(decode_only, scenes)
-        t1, c1, s1 = cpu_timed(run_estimate, scenes, calib_path, tmp / "r1.csv", jobs=1)
-        t2, c2, s2 = cpu_timed(run_estimate, scenes, calib_path, tmp / "r2.csv", jobs=2)
-        same = (tmp / "r1.csv").read_bytes() == (tmp / "r2.csv").read_bytes()
-        rows = [
-            ("decode only (baseline)", n / t_dec, t_dec / t_dec, n / c_dec, c_dec / c_dec),
-            ("estimate --jobs 1", n / t1, t_dec / t1, n / c1, c_dec / c1),
-            ("estimate --jobs 2", n / t2, t_dec / t2, n / c2, c_dec / c2),
-        ]
+        raw_log = tmp / "raw.mcap"
+        folder_to_raw_mcap(scenes, raw_log, fps=10.0)
+        decode_only(raw_log)
+        inputs = (("PNG folder", scenes, {"fps": 10.0}), ("raw MCAP (bgr8 Image)", raw_log, {}))
+        rows, outs, goal = [], {}, {}
+        for label, src, kw in inputs:
+            t_dec, c_dec, _ = cpu_timed(decode_only, src)
+            rows.append((label, "decode only (baseline)", n / t_dec, 1.0, n / c_dec, 1.0))
+            for jobs in (1, 2):
+                out = tmp / f"{'raw' if src == raw_log else 'png'}_j{jobs}.csv"
+                t, c, summ = cpu_timed(run_estimate, src, calib_path, out, jobs=jobs, **kw)
+                outs[label, jobs] = (out.read_bytes(), summ)
+                rows.append((label, f"estimate --jobs {jobs}", n / t, t_dec / t, n / c, c_dec / c))
+                if jobs == 1:
+                    goal[label] = (n / c, n / t, n / c_dec)
         print(f"load average at start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-        print(f"\n{'throughput':24s} {'pairs/s':>8s} {'x base':>7s} {'pairs/CPU-s':>12s} {'x base':>7s}")
-        for name, rate, ratio, crate, cratio in rows:
-            print(f"{name:24s} {rate:8.1f} {ratio:7.3f} {crate:12.1f} {cratio:7.3f}")
-        print(f"jobs 1 and jobs 2 outputs identical: {same}; ok pairs {s1.ok}/{s1.rows}; "
-              f"one core's worth (pairs per CPU-second, jobs 1): {n / c1:.1f}")
+        print(f"\n{'input':22s} {'throughput':24s} {'pairs/s':>8s} {'x base':>7s} {'pairs/CPU-s':>12s} "
+              f"{'x base':>7s}")
+        for label, name, rate, ratio, crate, cratio in rows:
+            print(f"{label:22s} {name:24s} {rate:8.1f} {ratio:7.3f} {crate:12.1f} {cratio:7.3f}")
+        png1, s1 = outs["PNG folder", 1]
+        same_jobs = all(outs[lab, 1][0] == outs[lab, 2][0] for lab, _s, _k in inputs)
+        same_input = png1 == outs["raw MCAP (bgr8 Image)", 1][0]
+        print(f"jobs 1 and jobs 2 outputs identical: {same_jobs}; PNG folder and raw MCAP outputs "
+              f"identical: {same_input}; ok pairs {s1.ok}/{s1.rows}")
+
+        stage_profile(raw_log, calib_path, n)
 
         # per-image analysis and triangulation alone
         calib = read_calibration(calib_path)
@@ -265,8 +347,10 @@ def main() -> None:
         over = res["estimate", long_]["maxrss_mb"] / res["decode", long_]["maxrss_mb"]
         print(f"growth {long_}/{short} frames: estimate x{g_est:.3f}, decode-only x{g_dec:.3f}; "
               f"estimate / decode-only at {long_} frames: x{over:.2f}")
-        print(f"\ngoal >= 60 pairs/s on one core: {'met' if n / c1 >= 60 else 'NOT met'} "
-              f"({n / c1:.1f} pairs per CPU-second, {n / t1:.1f} pairs/s wall at this load)")
+        for label, (crate, rate, dec) in goal.items():
+            print(f"\ngoal >= 60 pairs/s on one core, {label}: {'met' if crate >= 60 else 'NOT met'} "
+                  f"({crate:.1f} pairs per CPU-second, {rate:.1f} pairs/s wall at this load; decoding "
+                  f"alone allows {dec:.1f} pairs per CPU-second)")
     finally:
         if args.keep:
             shutil.copytree(tmp, args.keep, dirs_exist_ok=True)

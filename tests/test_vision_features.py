@@ -113,3 +113,25 @@ def test_subsampling_reported_by_analyse_image() -> None:
     assert not full.subsampled and full.n_used == full.n_edges > 300
     assert few.subsampled and few.n_used == 300 and few.n_edges == full.n_edges
     assert few.ok and abs(angle_err(few.theta, 0.9)) < 0.5
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_sobel_at_points_equals_opencv(seed: int) -> None:
+    """``edges.sobel5_at`` gives exactly ``cv2.Sobel(ksize=5)``'s float32 values at the points,
+    also within 2 px of the image border (OpenCV's reflect-101 border)."""
+    import cv2
+
+    from cgavs.vision.edges import sobel5_at
+
+    rng = np.random.default_rng(seed)
+    src = rng.integers(0, 256, (37 + seed, 53), dtype=np.uint8)
+    if seed % 2:
+        src = np.where(src > 128, 255, 0).astype(np.uint8)  # binary, like the mask source
+    ys, xs = np.mgrid[:src.shape[0], :src.shape[1]]
+    pick = rng.random(src.shape) < 0.3
+    pick[0, :] = pick[-1, :] = pick[:, 0] = pick[:, -1] = True
+    xs, ys = xs[pick].astype(np.int32), ys[pick].astype(np.int32)
+    gx, gy = sobel5_at(src, xs, ys)
+    want_x = cv2.Sobel(src, cv2.CV_32F, 1, 0, ksize=5)[ys, xs]
+    want_y = cv2.Sobel(src, cv2.CV_32F, 0, 1, ksize=5)[ys, xs]
+    assert gx.dtype == np.float32 and np.array_equal(gx, want_x) and np.array_equal(gy, want_y)

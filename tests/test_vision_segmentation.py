@@ -116,3 +116,83 @@ def test_nearest_ignores_specks_next_to_the_prior() -> None:
     for coarse in (True, False):
         comp = segment(img, lo, hi, 3, 5, 200, near=(500.0, 240.0), coarse_first=coarse)
         assert comp is not None and abs(comp.bbox[0] + comp.bbox[2] / 2 - 200) < 20, coarse
+
+
+def _speckle(rng: np.random.Generator, shape: tuple[int, int], density: float) -> np.ndarray:
+    return np.where(rng.random(shape) < density, 255, 0).astype(np.uint8)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_fast_labelling_equals_opencv_on_the_whole_mask(seed: int) -> None:
+    """``_label`` (labelled inside the box of the non-zero pixels, 16-bit labels when they fit)
+    gives OpenCV's labels, stats and centroids of the whole mask, in the same numbering."""
+    from cgavs.vision.segmentation import _label
+
+    rng = np.random.default_rng(seed)
+    h, w = (240, 320) if seed % 2 else (241, 317)  # odd sizes too
+    mask = np.zeros((h, w), np.uint8)
+    y0, x0 = int(rng.integers(0, 60)) | 1, int(rng.integers(0, 80)) | 1  # odd box origin
+    mask[y0:y0 + 90, x0:x0 + 150] = _speckle(rng, (90, 150), 0.1 + 0.05 * seed)
+    if seed >= 3:  # a second cluster far away, and a pixel on the last row/column
+        mask[200:230, 250:300] = _speckle(rng, (30, 50), 0.5)
+        mask[h - 1, w - 1] = 255
+    n0, lab0, st0, c0 = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    n1, lab1, st1, c1 = _label(mask)
+    assert n0 > 20 and n1 == n0
+    assert np.array_equal(lab1.astype(np.int64), lab0.astype(np.int64))
+    assert np.array_equal(st1[1:], st0[1:])
+    np.testing.assert_allclose(c1[1:], c0[1:], rtol=0, atol=1e-9)
+
+
+def test_fast_labelling_many_components_and_empty() -> None:
+    """More components than 16 bits hold (isolated pixels every other pixel of 640x480): 32-bit
+    labels; an empty mask: background only."""
+    from cgavs.vision.segmentation import _label
+
+    mask = np.zeros((480, 640), np.uint8)
+    mask[::2, ::2] = 255
+    n, lab, st, _ = _label(mask)
+    assert n == 240 * 320 + 1 and lab.dtype == np.int32 and lab.max() == 240 * 320
+    assert np.all(st[1:, cv2.CC_STAT_AREA] == 1)
+    n, lab, st, _ = _label(np.zeros((48, 64), np.uint8))
+    assert n == 1 and lab.shape == (48, 64) and not lab.any()
+
+
+def test_coarse_first_keeps_parts_lost_at_half_resolution() -> None:
+    """A part of the object whose every even-coordinate pixel is off (a fine dither: red except at
+    (even x, even y)) is invisible at half resolution but solid after the full-resolution clean-up.
+    When it sticks out of the coarse box the box is not allowed to cut the component: the result
+    is that of the full-resolution path."""
+    img = np.full((240, 320, 3), 90, np.uint8)
+    red = bgr_of_hue(0)
+    cv2.circle(img, (100, 120), 40, red, -1)
+    arm = np.zeros((240, 320), bool)
+    arm[110:131, 139:230] = True  # 90 px to the right of the disc, 21 px tall
+    yy, xx = np.mgrid[:240, :320]
+    arm &= ~((yy % 2 == 0) & (xx % 2 == 0))
+    img[arm] = red
+    lo, hi = COLOR_PRESETS["red"]
+    small = clean_mask(hsv_mask(np.ascontiguousarray(img[::2, ::2]), lo, hi), 1, 2)
+    assert not small[55:65, 75:115].any()  # the arm is invisible at half resolution
+    full = segment(img, lo, hi, 3, 5, 200, coarse_first=False)
+    coarse = segment(img, lo, hi, 3, 5, 200, coarse_first=True)
+    assert full is not None and full.bbox[0] + full.bbox[2] > 220  # the arm is part of it
+    assert coarse is not None and coarse.bbox == full.bbox and coarse.area == full.area
+    assert np.array_equal(coarse.roi_mask, full.roi_mask)
+
+
+def test_mass_centre_matches_the_definition() -> None:
+    """The undistorted centroid, summed over the mask pixels by hand (float64), matches."""
+    from cgavs.vision.segmentation import Component
+
+    K = np.array([[500.0, 0, 160], [0, 500, 120], [0, 0, 1]])
+    lut = get_lut(K, np.array([-0.3, 0.1, 0.001, -0.002, 0.0]), (240, 320))
+    rng = np.random.default_rng(3)
+    roi = np.where(rng.random((50, 70)) < 0.6, 255, 0).astype(np.uint8)
+    comp = Component(bbox=(200, 150, 70, 50), area=int(np.count_nonzero(roi)), roi_mask=roi)
+    ys, xs = np.nonzero(roi)
+    ys, xs = ys + 150, xs + 200
+    j = lut.jac[ys, xs].astype(np.float64)
+    want = ((lut.ux[ys, xs] * j).sum() / j.sum(), (lut.uy[ys, xs] * j).sum() / j.sum())
+    got = mass_centre(comp, lut)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-3)

@@ -20,6 +20,7 @@ Conventions
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -46,6 +47,38 @@ COLOR_PRESETS: dict[str, tuple[HSV, HSV]] = {
     "blue": ((100, 80, 30), (130, 255, 255)),
     "magenta": ((140, 80, 30), (170, 255, 255)),
 }
+
+
+def _label(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """``cv2.connectedComponentsWithStats(mask, connectivity=8)`` of an 8-bit mask, faster and
+    with the same components, labels, stats and centroids (except row 0, the background, which
+    describes the labelled box): labelled only inside the bounding box of the non-zero pixels
+    (its origin rounded down to even coordinates, so OpenCV's 2x2-block scan, and with it the
+    label numbering, is unchanged), with 16-bit labels when they cannot overflow (an 8-connected
+    mask of ``h x w`` pixels has at most ``ceil(h/2) ceil(w/2)`` components; with statistics
+    OpenCV labels 3x faster in 16 than in 32 bits). ``labels`` is full size, 0 outside the box."""
+    x, y, bw, bh = cv2.boundingRect(mask)
+    if bw == 0 or bh == 0:  # empty: label the whole (all-zero) mask
+        x, y, bw, bh = 0, 0, mask.shape[1], mask.shape[0]
+    x0, y0 = x - x % 2, y - y % 2
+    x1, y1 = x + bw, y + bh
+    sub = mask[y0:y1, x0:x1]
+    ltype = cv2.CV_16U if ((y1 - y0 + 1) // 2) * ((x1 - x0 + 1) // 2) < 65535 else cv2.CV_32S
+    n, lab_sub, stats, cents = cv2.connectedComponentsWithStats(sub, connectivity=8, ltype=ltype)
+    if (x0, y0, x1, y1) == (0, 0, mask.shape[1], mask.shape[0]) or n <= 1:
+        return n, lab_sub, stats, cents
+    labels = np.zeros(mask.shape, lab_sub.dtype)
+    labels[y0:y1, x0:x1] = lab_sub
+    stats[1:, cv2.CC_STAT_LEFT] += x0
+    stats[1:, cv2.CC_STAT_TOP] += y0
+    cents[1:] += (x0, y0)
+    return n, labels, stats, cents
+
+
+def _component_mask(labels: np.ndarray, label: int, bbox: tuple[int, int, int, int]) -> np.ndarray:
+    """``uint8`` 0/255 mask of ``labels == label`` inside ``bbox`` (x, y, w, h)."""
+    x, y, w, h = bbox
+    return cv2.compare(labels[y:y + h, x:x + w], label, cv2.CMP_EQ)
 
 
 def hsv_mask(image: np.ndarray, lower: HSV, upper: HSV) -> np.ndarray:
@@ -106,7 +139,7 @@ def select_component(mask: np.ndarray, min_area: int, near: tuple[float, float] 
     qualifying component whose (undistorted) centroid is nearest to it, among those with at least
     :data:`NEAREST_MIN_SHARE` of the largest one's area (so a speck of the object's colour next to
     the previous position does not win over the object). ``None`` if none qualifies."""
-    n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    n, labels, stats, cents = _label(mask)
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
@@ -123,8 +156,8 @@ def select_component(mask: np.ndarray, min_area: int, near: tuple[float, float] 
         d2 = (c[:, 0] - near[0]) ** 2 + (c[:, 1] - near[1]) ** 2
         pick = ok[np.argmin(d2)]
     x, y, w, h, area = (int(v) for v in stats[pick + 1])
-    roi = labels[y:y + h, x:x + w] == pick + 1
-    return Component(bbox=(x, y, w, h), area=area, roi_mask=roi.astype(np.uint8) * 255)
+    return Component(bbox=(x, y, w, h), area=area,
+                     roi_mask=_component_mask(labels, int(pick) + 1, (x, y, w, h)))
 
 
 def mass_centre(comp: Component, lut: UndistortLUT | None) -> tuple[float, float]:
@@ -134,10 +167,14 @@ def mass_centre(comp: Component, lut: UndistortLUT | None) -> tuple[float, float
     if lut is None or lut.identity:
         m = cv2.moments(comp.roi_mask, binaryImage=True)
         return x + m["m10"] / m["m00"], y + m["m01"] / m["m00"]
-    sel = comp.roi_mask.astype(bool)
-    ux = lut.ux[y:y + h, x:x + w][sel]
-    uy = lut.uy[y:y + h, x:x + w][sel]
-    jac = lut.jac[y:y + h, x:x + w][sel]
+    pts = cv2.findNonZero(comp.roi_mask)  # row-major, like a boolean mask (np.nonzero is 5x slower)
+    if pts is None:
+        return math.nan, math.nan
+    pts = pts.reshape(-1, 2)
+    idx = (pts[:, 1] + y) * lut.ux.shape[1] + (pts[:, 0] + x)
+    ux = lut.ux.ravel().take(idx)
+    uy = lut.uy.ravel().take(idx)
+    jac = lut.jac.ravel().take(idx)
     s = float(jac.sum())
     return float(ux @ jac) / s, float(uy @ jac) / s
 
@@ -149,7 +186,7 @@ def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None
     least :data:`NEAREST_MIN_SHARE` of the largest area); returns
     ``(label, labels, stats)`` or None. Centroids are mapped to full-resolution raw pixels by
     ``(c + offset) * scale`` before the distance test."""
-    n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    n, labels, stats, cents = _label(mask)
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
@@ -196,21 +233,31 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
     margin = 4 + max(open_px, close_px)
     x0, y0 = max(2 * sx - margin, 0), max(2 * sy - margin, 0)
     x1, y1 = min(2 * (sx + sw) + margin, w), min(2 * (sy + sh) + margin, h)
-    mask = clean_mask(hsv_mask(image[y0:y1, x0:x1], lower, upper), open_px, close_px)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    if n <= 1:
-        return None
-    # full-resolution labels under the coarse component's pixels (at even coordinates)
-    coarse = labels_s[(y0 + 1) // 2:(y1 + 1) // 2, (x0 + 1) // 2:(x1 + 1) // 2] == lab
-    ys, xs = np.nonzero(coarse)
-    yy = 2 * (ys + (y0 + 1) // 2) - y0
-    xx = 2 * (xs + (x0 + 1) // 2) - x0
-    inside = (yy < labels.shape[0]) & (xx < labels.shape[1])
-    votes = np.bincount(labels[yy[inside], xx[inside]], minlength=n)
-    votes[0] = 0
-    pick = int(np.argmax(votes))
-    if votes[pick] == 0 or stats[pick, cv2.CC_STAT_AREA] < min_area:
-        return None
-    bx, by, bw, bh, area = (int(v) for v in stats[pick])
-    roi = labels[by:by + bh, bx:bx + bw] == pick
-    return Component(bbox=(bx + x0, by + y0, bw, bh), area=area, roi_mask=roi.astype(np.uint8) * 255)
+    while True:
+        mask = clean_mask(hsv_mask(image[y0:y1, x0:x1], lower, upper), open_px, close_px)
+        n, labels, stats, _ = _label(mask)
+        if n <= 1:
+            return None
+        # full-resolution labels under the coarse component's pixels: the box's pixels at even
+        # coordinates are the coarse grid
+        oy, ox = y0 % 2, x0 % 2
+        coarse = labels_s[(y0 + 1) // 2:(y1 + 1) // 2, (x0 + 1) // 2:(x1 + 1) // 2]
+        fine = labels[oy::2, ox::2]
+        if coarse.shape != fine.shape:  # (never for halved images; kept as the old bounds check)
+            rows, cols = min(coarse.shape[0], fine.shape[0]), min(coarse.shape[1], fine.shape[1])
+            coarse, fine = coarse[:rows, :cols], fine[:rows, :cols]
+        votes = np.bincount(fine[coarse == lab], minlength=n)
+        votes[0] = 0
+        pick = int(np.argmax(votes))
+        if votes[pick] == 0 or stats[pick, cv2.CC_STAT_AREA] < min_area:
+            return None
+        bx, by, bw, bh, area = (int(v) for v in stats[pick])
+        # a component cut by the box (a part thinner than the coarse grid, lost at half
+        # resolution, sticking out of the margin): redo on the whole image
+        cut = (bx == 0 < x0) or (by == 0 < y0) or (bx + bw == x1 - x0 and x1 < w) or \
+            (by + bh == y1 - y0 and y1 < h)
+        if not cut:
+            break
+        x0, y0, x1, y1 = 0, 0, w, h
+    return Component(bbox=(bx + x0, by + y0, bw, bh), area=area,
+                     roi_mask=_component_mask(labels, pick, (bx, by, bw, bh)))
