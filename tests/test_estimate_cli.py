@@ -163,3 +163,30 @@ def test_triangulate_refuses_a_duplicate_frame(scenes, tmp_path):
     err = res.output.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"cgavs: error: {out}: ") and "frame 1 appears twice" in err[0]
     assert not (tmp_path / "t.csv").exists()
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+def test_grey_images_give_one_warning(scenes, tmp_path, channels):
+    """Grey images (single-channel, or B = G = R) cannot be colour-segmented: every pair is
+    no_object_both, and one ``cgavs: warning:`` line says why (also with --quiet)."""
+    import cv2
+
+    _, folder, calib, _ = scenes
+    for side in ("left", "right"):
+        (tmp_path / "grey" / side).mkdir(parents=True)
+        for p in sorted((folder / side).iterdir()):
+            g = cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2GRAY)
+            cv2.imwrite(str(tmp_path / "grey" / side / p.name), g if channels == 1 else cv2.merge([g, g, g]))
+    for quiet in ((), ("-q",)):
+        res = run("estimate", tmp_path / "grey", "--calib", calib, "--color", "red", "-o", tmp_path / "g.csv",
+                  *quiet)
+        assert res.exit_code == 0, res.output
+        warnings = [ln for ln in res.stderr.splitlines() if ln.startswith("cgavs: warning:")]
+        assert len(warnings) == 1 and "no colour" in warnings[0] and "left and right" in warnings[0]
+        assert {r["status"] for r in read_results(tmp_path / "g.csv")} == {"no_object_both"}
+
+
+def test_colour_images_with_a_black_frame_give_no_warning(scenes, tmp_path):
+    _, folder, calib, _ = scenes  # frame 3 right is all black (no_object_right)
+    res = run("estimate", folder, "--calib", calib, "--color", "red", "-o", tmp_path / "c.csv")
+    assert res.exit_code == 0 and "warning" not in res.stderr

@@ -14,6 +14,7 @@ from cgavs.commands._common import (
     progress,
     quiet_option,
     summary,
+    warn,
 )
 
 
@@ -115,6 +116,10 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
                               stereo=StereoParams(math.radians(min_plane_angle), max_plane_ratio or None),
                               redetect=redetect, progress=bar)
     except EstimateTruncated as exc:
+        for w in exc.summary.warnings:
+            warn(w)
         summary(exc.summary.line(), quiet)
         raise InputError(None, str(exc)) from None
+    for w in result.warnings:
+        warn(w)
     summary(result.line(), quiet)

@@ -75,6 +75,8 @@ class EstimateSummary:
     source_stats: dict[str, Any] = field(default_factory=dict)
     output: str = ""
     truncated: str | None = None
+    #: ``cgavs: warning:`` lines for the command to print (e.g. grey images, :class:`GreyCheck`)
+    warnings: tuple[str, ...] = ()
 
     @property
     def ok(self) -> int:
@@ -339,6 +341,47 @@ def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideRe
     return rows, ref, idx
 
 
+def is_grey(image: np.ndarray) -> bool:
+    """No colour at all: a single-channel image, or B == G == R at every pixel (a sparse sample
+    is compared first, so a colour image costs microseconds)."""
+    if image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 1):
+        return True
+    for view in (image[::16, ::16], image):
+        b, g, r = view[..., 0], view[..., 1], view[..., 2]
+        if not (np.array_equal(b, g) and np.array_equal(g, r)):
+            return False
+    return True
+
+
+class GreyCheck:
+    """Watches each camera's images until one has colour; a camera whose images were all grey and
+    gave ``no_object`` gets one warning line (:meth:`warning`): HSV colour segmentation cannot
+    work on grey images. A black or grey frame among colour ones (lens cap) is not warned about."""
+
+    def __init__(self) -> None:
+        self.colour = {"left": False, "right": False}
+        self.failed = {"left": 0, "right": 0}
+        self.seen = {"left": 0, "right": 0}
+
+    def add(self, side: str, image: np.ndarray | None, res: SideResult | None) -> None:
+        if self.colour[side] or image is None or res is None:
+            return
+        if not is_grey(image):
+            self.colour[side] = True
+            return
+        self.seen[side] += 1
+        self.failed[side] += res.status == "no_object"
+
+    def warning(self) -> str | None:
+        sides = [s for s in ("left", "right") if not self.colour[s] and self.failed[s]]
+        if not sides:
+            return None
+        which = " and ".join(sides)
+        counts = ", ".join(f"{self.failed[s]} of {self.seen[s]} {s}" for s in sides)
+        return (f"the {which} images carry no colour (grey): HSV colour segmentation cannot find the "
+                f"object in them (no_object: {counts})")
+
+
 # --------------------------------------------------------------------------------------------
 # the run
 
@@ -459,6 +502,7 @@ def run_estimate(
                                 lambda feat, cam: _features_to_side(feat, want, cam))
 
     statuses: Counter[str] = Counter()
+    grey = GreyCheck()  # grey images: one warning at the end
     truncated: SourceTruncated | None = None
     where = input if input is not None else left
     try:
@@ -485,6 +529,9 @@ def run_estimate(
                     while len(pending) > limit:
                         chunk, get = pending.popleft()
                         lefts, rights = get()
+                        for fr, a, b in zip(chunk, lefts, rights, strict=True):
+                            grey.add("left", fr.left, a)
+                            grey.add("right", fr.right, b)
                         rows, ref, idx = build_rows(chunk, lefts, rights, rig, stereo)
                         if redetector is not None:
                             lefts, rights, which = redetector.apply(chunk, lefts, rights, rows, ref, idx)
@@ -534,8 +581,10 @@ def run_estimate(
             analysis.close()
         stats = source.stats.as_dict()
         description = source.description
+    warning = grey.warning()
     summary = EstimateSummary(count, dict(statuses), description, stats, str(output),
-                              truncated=str(truncated) if truncated is not None else None)
+                              truncated=str(truncated) if truncated is not None else None,
+                              warnings=(warning,) if warning else ())
     if truncated is not None:
         raise EstimateTruncated(getattr(truncated, "path", where),
                                 f"{truncated.message}; kept the {count} rows before it in {output}", summary)
