@@ -135,3 +135,38 @@ def test_sobel_at_points_equals_opencv(seed: int) -> None:
     want_x = cv2.Sobel(src, cv2.CV_32F, 1, 0, ksize=5)[ys, xs]
     want_y = cv2.Sobel(src, cv2.CV_32F, 0, 1, ksize=5)[ys, xs]
     assert gx.dtype == np.float32 and np.array_equal(gx, want_x) and np.array_equal(gy, want_y)
+
+
+def _fields(f: ImageFeatures) -> tuple:
+    return (f.status, f.theta, f.r, f.score, f.cx, f.cy, f.area, f.n_edges, f.n_used, f.n_pairs, f.theta0,
+            f.r0, f.cost, f.alternatives)
+
+
+def test_reuse_analyses_gives_the_same_results_and_skips_the_edge_work(monkeypatch) -> None:
+    """Inside ``reuse_analyses`` a second analysis of the same image (another prior centre, a theta
+    window, as the stereo re-detection asks) returns exactly what it returns outside it, and the
+    edge pixels are found once per image and component; another image object is analysed anew."""
+    import cgavs.vision.features as features
+
+    c1, c2 = (180.0, 240.0), (470.0, 240.0)
+    img = render(outline=[outline_pixels("bottle", c1, 0.2, size=0.9),
+                          outline_pixels("bottle", c2, 1.2, size=1.0)], seed=2)
+    windowed = load_estimate_config(None, {"tracking.theta_window_deg": 5.0})
+    calls = [(PARAMS, Prior(cx=c1[0], cy=c1[1])), (PARAMS, Prior(cx=c1[0] + 3, cy=c1[1] - 2)),
+             (windowed, Prior(theta=0.2 + math.radians(3), cx=c1[0], cy=c1[1])),
+             (windowed, Prior(theta=0.2 - math.radians(4), cx=c1[0], cy=c1[1])),
+             (PARAMS, Prior(cx=c2[0], cy=c2[1])), (PARAMS, None)]
+    plain = [_fields(analyse_image(img, PINHOLE, p, prior)) for p, prior in calls]
+    counted = []
+    real = features.edge_pixels
+    monkeypatch.setattr(features, "edge_pixels", lambda *a, **k: counted.append(1) or real(*a, **k))
+    with features.reuse_analyses():
+        reused = [_fields(analyse_image(img, PINHOLE, p, prior)) for p, prior in calls]
+        assert len(counted) == 2  # one per component (left and right bottle)
+        other = img.copy()
+        assert _fields(analyse_image(other, PINHOLE, PARAMS, calls[0][1])) == plain[0]
+        assert len(counted) == 3
+    assert reused == plain
+    assert features._REUSE is None  # forgotten outside the block
+    analyse_image(img, PINHOLE, PARAMS)
+    assert len(counted) == 4

@@ -487,6 +487,7 @@ def run_estimate(
 
         params = dataclasses.replace(params, keep_mask=overlay is not None)  # masks cost time
     from cgavs.io.sources import SourceTruncated, open_stereo_source
+    from cgavs.vision.features import reuse_analyses
 
     overlay_writer = None
     if overlay is not None:
@@ -556,10 +557,14 @@ def run_estimate(
                         truncated = exc
 
                 for chunk in _chunks(frames_checked(), CHUNK):
-                    job = analysis.submit([f.left for f in chunk], [f.right for f in chunk])
-                    pending.append((chunk, job))
-                    drain(1 if analysis.jobs > 1 else 0)
-                drain(0)
+                    # the chunks' images are not modified: a re-detection's analyses of an image
+                    # reuse the work of the first one (identical results, see reuse_analyses)
+                    with reuse_analyses():
+                        job = analysis.submit([f.left for f in chunk], [f.right for f in chunk])
+                        pending.append((chunk, job))
+                        drain(1 if analysis.jobs > 1 else 0)
+                with reuse_analyses():
+                    drain(0)
                 if writer.count == 0 and truncated is None:
                     dropped = source.stats.dropped
                     if dropped and (start is not None or end is not None):

@@ -26,6 +26,8 @@ Status values: ``ok``; ``no_object`` (no component of at least ``min_area`` pixe
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -99,6 +101,74 @@ def _finite(v: float | None) -> bool:
     return v is not None and math.isfinite(v)
 
 
+@dataclass
+class _Prepared:
+    """What :func:`analyse_image` computes from the image and its component before the search:
+    ``early`` a finished ``no_edges`` result, else the detector's inputs."""
+
+    image: np.ndarray
+    camera: object
+    roi_mask: np.ndarray
+    base: dict
+    early: ImageFeatures | None = None
+    X: np.ndarray | None = None
+    Y: np.ndarray | None = None
+    psi: np.ndarray | None = None
+    field: object = None
+    found: ImageFeatures | None = None  # the result of the global search (no theta window)
+
+
+#: ``{key: _Prepared}`` while :func:`reuse_analyses` is active, else None.
+_REUSE: dict | None = None
+
+
+@contextmanager
+def reuse_analyses() -> Iterator[None]:
+    """Within this block :func:`analyse_image` remembers, per image object and selected
+    component, everything it computed after the segmentation: a second call on the same image
+    (another prior, or a theta window, as the stereo re-detection makes) that selects the same
+    component skips the mass centre, edges, sub-pixel positions and edge field, and a second
+    global search (no theta window) returns the first one's result. The results are exactly
+    those of the calls without it. The caller promises not to modify the images inside the
+    block (the estimate pipeline holds one chunk of frames there); leaving it forgets everything."""
+    global _REUSE
+    previous, _REUSE = _REUSE, {}
+    try:
+        yield
+    finally:
+        _REUSE = previous
+
+
+def _reuse_key(image: np.ndarray, camera: object, params: EstimateParams, bbox: tuple) -> tuple:
+    # everything after the segmentation depends on these (the segmentation parameters and the
+    # prior only choose the component; the tracking window is handled by the caller)
+    return (id(image), id(camera), params.edges, params.symmetry, params.keep_mask, bbox)
+
+
+def _prepare(image: np.ndarray, camera: CameraIntrinsics, params: EstimateParams, comp, lut) -> _Prepared:
+    h, w = image.shape[:2]
+    cx, cy = mass_centre(comp, lut)
+    full = comp.full_mask((h, w)) if params.keep_mask else None
+    edges = edge_pixels(image, comp, params.edges)
+    base = dict(cx=cx, cy=cy, area=comp.area, n_edges=edges.count, mask=full)
+    prep = _Prepared(image, camera, comp.roi_mask, base)
+    if edges.count < 10:
+        prep.early = ImageFeatures(status="no_edges", **base)
+        return prep
+    if params.edges.subpixel:
+        sx, sy = subpixel_edges(image, edges.x, edges.y, edges.psi, sigma=params.edges.subpixel_sigma)
+        ux, uy = undistort_points_lut(lut, sx, sy)
+    else:
+        ux, uy = lut.lookup(edges.x, edges.y)
+    prep.X = (ux - (w - 1) / 2).astype(np.float32)
+    prep.Y = (uy - (h - 1) / 2).astype(np.float32)
+    prep.psi = edges.psi
+    sp = params.symmetry
+    prep.field = edge_field(ux.astype(np.float64), uy.astype(np.float64)) \
+        if sp.rerank != "none" or sp.refine == "homology" else None
+    return prep
+
+
 def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateParams,
                   prior: Prior | None = None) -> ImageFeatures:
     """Symmetry line and mass centre of the object of ``params.segmentation``'s colour in one
@@ -115,40 +185,52 @@ def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateP
                    near, lut, coarse_first=seg.coarse_first)
     if comp is None:
         return ImageFeatures(status="no_object")
-    cx, cy = mass_centre(comp, lut)
-    full = comp.full_mask((h, w)) if params.keep_mask else None
-    edges = edge_pixels(image, comp, params.edges)
-    base = dict(cx=cx, cy=cy, area=comp.area, n_edges=edges.count, mask=full)
-    if edges.count < 10:
-        return ImageFeatures(status="no_edges", **base)
-    if params.edges.subpixel:
-        sx, sy = subpixel_edges(image, edges.x, edges.y, edges.psi, sigma=params.edges.subpixel_sigma)
-        ux, uy = undistort_points_lut(lut, sx, sy)
-    else:
-        ux, uy = lut.lookup(edges.x, edges.y)
-    X = (ux - (w - 1) / 2).astype(np.float32)
-    Y = (uy - (h - 1) / 2).astype(np.float32)
     window = params.tracking.theta_window_deg
     prior_theta = float(prior.theta) if prior is not None and window is not None and _finite(prior.theta) \
         else None
+    prep = None
+    if _REUSE is not None:
+        key = _reuse_key(image, camera, params, comp.bbox)
+        prep = _REUSE.get(key)
+        if prep is not None and not (prep.image is image and prep.camera is camera
+                                     and np.array_equal(prep.roi_mask, comp.roi_mask)):
+            prep = None
+    if prep is None:
+        prep = _prepare(image, camera, params, comp, lut)
+        if _REUSE is not None:
+            _REUSE[key] = prep
+    if prep.early is not None:
+        return prep.early
+    if prior_theta is None and prep.found is not None:
+        return prep.found
+    found = _search(prep, camera, params, prior_theta, window, (w, h))
+    if prior_theta is None:
+        prep.found = found
+    return found
+
+
+def _search(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams, prior_theta: float | None,
+            window: float | None, size: tuple[int, int]) -> ImageFeatures:
+    """The detector, the candidates' ranking and the refinement on prepared edge pixels."""
     sp = params.symmetry
     Kh = np.asarray(camera.K, dtype=np.float64)
-    field = edge_field(ux.astype(np.float64), uy.astype(np.float64)) \
-        if sp.rerank != "none" or sp.refine == "homology" else None
+    field = prep.field
     verify = None
     if field is not None and sp.rerank != "none":
         Kr = Kh if sp.rerank == "homology" else None
 
         def verify(lines: list[tuple[float, float]]) -> np.ndarray:
-            return rank_lines(field, lines, Kr, (w, h), sp.rerank_cap)
-    res = detect_symmetry(X, Y, edges.psi, sp, prior_theta=prior_theta,
+            return rank_lines(field, lines, Kr, size, sp.rerank_cap)
+    # copies: the prepared arrays may serve another call (reuse_analyses)
+    res = detect_symmetry(prep.X.copy(), prep.Y.copy(), prep.psi.copy(), sp, prior_theta=prior_theta,
                           window_deg=window if prior_theta is not None else None, verify=verify)
+    base = prep.base
     if res is None:
         return ImageFeatures(status="no_symmetry", **base)
     theta, r, score = res.theta, res.r, res.score
     cost = NAN
     if field is not None and sp.refine == "homology":
-        theta, r, cost = refine_line(field, theta, r, Kh, (w, h), sp.rerank_cap)
+        theta, r, cost = refine_line(field, theta, r, Kh, size, sp.rerank_cap)
         theta, r = fold_line(theta, r)
     status = "ok" if score >= sp.min_score else "no_symmetry"
     if not (math.isfinite(theta) and math.isfinite(r)):
