@@ -70,6 +70,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -264,11 +265,190 @@ def _pairs_in_band(srt: np.ndarray, shift_g: int, b_psi: int, mask_a: int, dmin_
     return i, j
 
 
+#: Mirror gate (see the module docstring): the mirror-invariant gradient angle
+#: ``u = arccos(sin(psi - theta_k))`` is quantised into levels of ``tol / _GATE``; a pair votes
+#: only if its two levels differ by at most ``_GATE`` and the pixels' ``cos(psi - theta_k)``
+#: have opposite signs. Classes are ``2 * _GATE`` levels wide.
+_GATE = 4
+#: ``psi - theta_k`` is taken in cells of ``2 pi / _PHI_CELLS`` (``round(psi / eps) - round(theta / eps)``)
+_PHI_CELLS = 4096
+#: mirror gate used by :func:`detect_symmetry` (degrees; ``None`` would switch it off)
+MIRROR_TOL_DEG = 20.0
+_STATS: list | None = None  # debugging: (K, n, + keys with partners, listed pairs, kept pairs) per vote
+
+
+@lru_cache(maxsize=32)
+def mirror_table(tol_deg: float, min_edge_angle: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """Per cell ``m`` of the relative gradient angle ``phi = psi - theta = m * 2 pi / _PHI_CELLS``:
+    ``minus`` (``cos(phi) < 0``), whether the pixel is used (``|cos(phi)| >= sin(min_edge_angle)``),
+    its level ``q = floor(arccos(sin(phi)) / delta)`` (a mirror pair has equal levels and opposite
+    ``minus``), its class ``q // (2 _GATE) + 1`` and the neighbouring class nearer to ``q`` (where
+    a ``-`` pixel gets its copy). Returns ``(minus, used, q, cls, nb, delta)``, ``delta = tol /
+    _GATE`` (radians); read-only (cached)."""
+    delta = math.radians(tol_deg) / _GATE
+    phi = np.arange(_PHI_CELLS) * (_TWO_PI / _PHI_CELLS)
+    ga, gb = np.cos(phi), np.sin(phi)
+    minus = ga < 0
+    used = np.abs(ga) >= math.sin(math.radians(min_edge_angle))
+    q = np.floor(np.arccos(np.clip(gb, -1.0, 1.0)) / delta).astype(np.int64)
+    cls = q // (2 * _GATE) + 1
+    nb = np.where(q % (2 * _GATE) < _GATE, cls - 1, cls + 1)
+    for arr in (minus, used, q, cls, nb):
+        arr.setflags(write=False)
+    return minus, used, q, cls, nb, delta
+
+
+@lru_cache(maxsize=32)
+def _or_tables(tol_deg: float, min_edge_angle: float, s_s: int, dtype: str) -> tuple[np.ndarray, np.ndarray]:
+    """OR-tables over the phi cells for the keys of :func:`_vote_mirror` (sign bits at ``s_s``,
+    class bits at ``s_s + 2``): class, sign and level-in-class bits of a pixel's key and of its
+    copy (``-`` pixels only), ``-1`` where there is none."""
+    minus, used, q, cls, nb, _ = mirror_table(tol_deg, min_edge_angle)
+    s_c = s_s + 2
+    level = q - 2 * _GATE * (cls - 1) + _GATE  # 0..15: the gate compares these within a class
+    t1 = np.where(used, (cls << s_c) | (minus.astype(np.int64) << s_s) | level, -1)
+    t2 = np.where(used & minus, (nb << s_c) | (1 << s_s) | (q - 2 * _GATE * (nb - 1) + _GATE), -1)
+    t1, t2 = t1.astype(dtype), t2.astype(dtype)
+    t1.setflags(write=False)
+    t2.setflags(write=False)
+    return t1, t2
+
+
+def phi_cells(psi: np.ndarray, thetas: np.ndarray) -> np.ndarray:
+    """``(len(thetas), len(psi))`` int32 cells of ``psi - theta`` for :func:`mirror_table`."""
+    eps = _TWO_PI / _PHI_CELLS
+    pq = np.floor(np.asarray(psi, np.float64) * (1.0 / eps) + 0.5).astype(np.int32)
+    tq = np.floor(np.asarray(thetas, np.float64) * (1.0 / eps) + 0.5).astype(np.int32)
+    cells = pq[None, :] - tq[:, None]
+    cells &= _PHI_CELLS - 1
+    return cells
+
+
+def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarray, *, r_step: float,
+                 r_max: float, row_width: float, min_dist: float, max_dist: float, gradient_power: float,
+                 min_edge_angle: float, a_quant: int, return_pairs: bool,
+                 band_point: tuple[float, float] | None, band: float, tol_deg: float
+                 ) -> tuple[np.ndarray, Pairs | None]:
+    """:func:`vote` with the mirror gate (``tol_deg``), see the module docstring ("Mirror gate").
+
+    Per angle bin and pixel one key ``row | class | sign | a | level-in-class`` (int32 when it
+    fits), plus a copy in the nearer neighbouring class for pixels with ``cos(psi - theta) < 0``
+    (``-``); unused pixels and slots are ``-1``. Each angle's keys are sorted on their own
+    (``np.sort(axis=1)``, no angle bits needed). A run of ``+`` keys followed by the run of ``-``
+    keys of the same row and class gives all its ``+ x -`` pairs (``np.repeat`` over run
+    lengths); a pair is kept if ``min <= |a_i - a_j| <= max``, its levels differ by at most
+    ``_GATE`` and (with a band) its midpoint is in the band. Every pair of opposite signs and
+    levels within the gate is listed exactly once: the ``+`` pixel's class is that of the ``-``
+    pixel or of its copy, never both."""
+    K, n = thetas.size, X.size
+    nr = r_bins(r_max, r_step)
+    acc = np.zeros(K * nr, dtype=np.float64)
+    empty = Pairs(np.empty(0, np.int64), np.empty(0), np.empty(0), np.empty(0))
+    rho = int(math.ceil(float(np.sqrt(X.astype(np.float64) ** 2 + Y.astype(np.float64) ** 2).max()))) + 1
+    m_bin = 2 * a_quant * r_step
+    m_int = abs(m_bin - round(m_bin)) < 1e-9 and round(m_bin) % 2 == 0
+    m_bin = int(round(m_bin))
+    half = (nr - 1) // 2
+    n_rows = int(2 * rho / row_width) + 2
+    n_a = int(math.ceil(2 * rho * a_quant)) + 2
+    dmin_q = max(int(math.ceil(min_dist * a_quant - 1e-9)), 1)
+    dmax_q = min(int(math.floor(max_dist * a_quant + 1e-9)), n_a)
+    cls, delta = mirror_table(float(tol_deg), float(min_edge_angle))[3::2]
+    b_a = int(n_a).bit_length()
+    s_s = 4 + b_a  # bits 0-3: level within the class (+ _GATE), then a, then 2 sign bits
+    s_c = s_s + 2  # sign bits 00 (+) or 01 (-): a + run and the - run of its row and class differ
+    s_r = s_c + int(cls.max() + 1).bit_length()  # by 1 in the run code, any other neighbours by more
+    top = s_r + int(n_rows - 1).bit_length()
+    dtype = np.int32 if top <= 31 else np.int64
+    udt = np.uint32 if top <= 31 else np.uint64  # x.view(udt) <= b: 0 <= x <= b in one test
+    t1, t2 = _or_tables(float(tol_deg), float(min_edge_angle), s_s, np.dtype(dtype).str)
+    # (a + rho) a_quant + 1/2 and (b + rho) / row_width, both >= 0 (truncation == floor); np.einsum,
+    # not @: OpenBLAS would wake threads for these thin products, which costs more than the product
+    c, s = np.cos(thetas), np.sin(thetas)
+    R = np.empty((2 * K, 3))
+    R[:K, 0], R[:K, 1], R[:K, 2] = c * a_quant, s * a_quant, rho * a_quant + 0.5
+    R[K:, 0], R[K:, 1], R[K:, 2] = -s / row_width, c / row_width, rho / row_width
+    ab = np.einsum("ij,jk->ik", R.astype(np.float32), np.stack([X, Y, np.ones(n, np.float32)])).astype(dtype)
+    base = ab[K:] << s_r
+    base |= ab[:K] << 4
+    cells = phi_cells(psi, thetas)
+    W = 2 * n + 1  # the extra -1 makes every angle's sorted keys start with a -1 run
+    keys = np.empty((K, W), dtype)
+    np.bitwise_or(base, np.take(t1, cells), out=keys[:, :n])
+    np.bitwise_or(base, np.take(t2, cells), out=keys[:, n:2 * n])
+    keys[:, 2 * n] = -1
+    keys.sort(axis=1)
+    srt = keys.ravel()
+    g = srt >> s_s  # run code: row, class, sign (-1 for unused)
+    starts = np.flatnonzero(g[1:] != g[:-1]) + 1
+    gs = g[starts]
+    starts = np.append(starts, srt.size)
+    blk = np.flatnonzero(np.diff(gs) == 1)  # a + run followed by its - run
+    if blk.size == 0:
+        return acc.reshape(K, nr), (empty if return_pairs else None)
+    ps_ = starts[blk]
+    pl = starts[blk + 1] - ps_
+    ml = starts[blk + 2] - starts[blk + 1]
+    cpl = np.cumsum(pl)
+    E = int(cpl[-1])
+    eb = np.repeat(np.arange(blk.size), pl)  # + key -> its block
+    elem = np.arange(E) + np.take(ps_ - (cpl - pl), eb)  # the + keys with partners
+    ecnt = np.take(ml, eb)
+    cec = np.cumsum(ecnt)
+    tot = int(cec[-1])
+    jb = np.take(starts[blk + 1], eb) - (cec - ecnt)
+    ve = np.take(srt, elem)
+    low = (1 << s_s) - 1
+    pe = ve & low  # a << 4 | level
+    r = np.repeat(np.arange(E), ecnt)  # pair -> its + key
+    j = np.arange(tot) + np.take(jb, r)  # pair -> its - key
+    pi = np.take(pe, r)
+    pj = np.take(srt, j) & low
+    aj = pj >> 4
+    asum = (pi >> 4) + aj
+    d = asum - 2 * aj  # a_i - a_j
+    np.abs(d, out=d)
+    d -= dmin_q
+    ok = d.view(udt) <= dmax_q - dmin_q
+    dq = (pi & 15) - (pj & 15)
+    dq += _GATE
+    ok &= dq.view(udt) <= 2 * _GATE
+    ke = ((elem + 0.5) * (1.0 / W)).astype(np.intp)  # angle bin of each + key
+    if band_point is not None:
+        rk = band_point[0] * c + band_point[1] * s
+        bq = int(math.ceil(2.0 * band * a_quant))
+        ce = np.rint(2.0 * (rk + rho) * a_quant).astype(dtype)[ke] - (pe >> 4) - bq
+        dc = aj - np.take(ce, r)  # a_i + a_j - centre + bq
+        ok &= dc.view(udt) <= 2 * bq
+    sel = np.flatnonzero(ok)
+    if _STATS is not None:
+        _STATS.append((K, n, E, tot, sel.size))
+    asum, dq, rs = np.take(asum, sel), np.take(dq, sel), np.take(r, sel)
+    kk = np.take(ke, rs)
+    if m_int:
+        rb = (asum + (m_bin // 2 - 2 * a_quant * rho)) // m_bin + half
+    else:
+        rb = np.floor((asum * (0.5 / a_quant) - rho) / r_step + 0.5).astype(np.int64) + half
+    if r_max < rho:
+        okr = (rb >= 0) & (rb < nr)
+        rs, asum, kk, rb, dq = rs[okr], asum[okr], kk[okr], rb[okr], dq[okr]
+    flat = kk * nr + rb
+    w = np.take((0.5 * (1.0 + np.cos(np.arange(-_GATE, _GATE + 1) * delta))) ** gradient_power, dq)
+    acc += np.bincount(flat, weights=w, minlength=K * nr)
+    pairs = None
+    if return_pairs:
+        amid = asum * (0.5 / a_quant) - rho
+        bmid = ((np.take(ve, rs) >> s_r) + 0.5) * row_width - rho
+        pairs = Pairs(kk, amid, bmid, w)
+    return acc.reshape(K, nr), pairs
+
+
 def vote(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, thetas: np.ndarray, *,
          r_step: float, r_max: float, row_width: float, min_dist: float, max_dist: float,
          gradient_power: float = 0.0, min_edge_angle: float = 0.0, a_quant: int = 4,
          return_pairs: bool = False, band_point: tuple[float, float] | None = None,
-         band: float = 0.0
+         band: float = 0.0, mirror_tol_deg: float | None = None
          ) -> tuple[np.ndarray, Pairs | None]:
     """Hough accumulator ``(len(thetas), r_bins(r_max, r_step))`` (float64) of mirror pairs.
 
@@ -292,6 +472,11 @@ def vote(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, thetas: np.ndarra
     empty = Pairs(np.empty(0, np.int64), np.empty(0), np.empty(0), np.empty(0))
     if n < 2 or K == 0:
         return acc.reshape(K, nr), (empty if return_pairs else None)
+    if mirror_tol_deg is not None and psi is not None:
+        return _vote_mirror(X, Y, psi, thetas, r_step=r_step, r_max=r_max, row_width=row_width,
+                            min_dist=min_dist, max_dist=max_dist, gradient_power=gradient_power,
+                            min_edge_angle=min_edge_angle, a_quant=a_quant, return_pairs=return_pairs,
+                            band_point=band_point, band=band, tol_deg=mirror_tol_deg)
     use_grad = gradient_power > 0 and psi is not None
     rho = int(math.ceil(float(np.sqrt(X.astype(np.float64) ** 2 + Y.astype(np.float64) ** 2).max()))) + 1
     clip = r_max < rho
@@ -470,39 +655,42 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
     A pair voted at angle ``thetas[k]`` with midpoint ``(a, b)`` in that bin's rotated frame, i.e.
     at ``a n_k + b t_k`` relative to the image centre. Pairs whose angle is within
     ``angle_band`` (radians) of ``theta`` and whose midpoint is within ``band`` px of the current
-    line are kept; the line is refitted (principal axis of the weighted midpoints) and the band
-    halved, ``iterations`` times. Returns ``(theta, r, n_pairs)`` (unfolded)."""
+    line are kept; the line is refitted (principal axis of the weighted midpoints, closed form
+    for the 2x2 covariance) and the band halved, ``iterations`` times. Returns
+    ``(theta, r, n_pairs)`` (unfolded)."""
+    thetas = np.asarray(thetas, dtype=np.float64)
     dth = np.angle(np.exp(2j * (thetas - theta))) / 2  # per bin, angle difference modulo pi
-    sel = (np.abs(dth) <= angle_band)[pairs.k]
-    if not np.any(sel):
+    sel = np.flatnonzero(np.take(np.abs(dth) <= angle_band, pairs.k))
+    if sel.size == 0:
         return theta, r, 0
-    tk = thetas[pairs.k[sel]]
-    c, s = np.cos(tk), np.sin(tk)
-    a, b, w0 = pairs.a[sel], pairs.b[sel], pairs.w[sel]
+    k = np.take(pairs.k, sel)
+    c, s = np.take(np.cos(thetas), k), np.take(np.sin(thetas), k)
+    a, b, w0 = np.take(pairs.a, sel), np.take(pairs.b, sel), np.take(pairs.w, sel)
     mx = a * c - b * s
     my = a * s + b * c
-    near = np.abs(mx * math.cos(theta) + my * math.sin(theta) - r) <= band
-    mx, my, w0 = mx[near], my[near], w0[near]
+    near = np.flatnonzero(np.abs(mx * math.cos(theta) + my * math.sin(theta) - r) <= band)
+    mx, my, w0 = np.take(mx, near), np.take(my, near), np.take(w0, near)
     n_used = 0
     for _ in range(iterations):
         nx, ny = math.cos(theta), math.sin(theta)
-        res = mx * nx + my * ny - r
-        keep = np.abs(res) <= band
-        w = w0[keep]
-        if w.sum() <= 0 or keep.sum() < 3:
+        keep = np.flatnonzero(np.abs(mx * nx + my * ny - r) <= band)
+        w = np.take(w0, keep)
+        sw = float(w.sum())
+        if sw <= 0 or keep.size < 3:
             break
-        x, y = mx[keep], my[keep]
-        sw = w.sum()
-        cx, cy = (w @ x) / sw, (w @ y) / sw
+        x, y = np.take(mx, keep), np.take(my, keep)
+        cx, cy = float(w @ x) / sw, float(w @ y) / sw
         dx, dy = x - cx, y - cy
-        cov = np.array([[w @ (dx * dx), w @ (dx * dy)], [w @ (dx * dy), w @ (dy * dy)]])
-        evals, evecs = np.linalg.eigh(cov)
-        nvec = evecs[:, 0]  # normal = smallest principal direction
-        if nvec @ np.array([nx, ny]) < 0:
-            nvec = -nvec
-        theta = math.atan2(nvec[1], nvec[0])
-        r = float(nvec[0] * cx + nvec[1] * cy)
-        n_used = int(keep.sum())
+        wdx = w * dx
+        sxx, sxy, syy = float(wdx @ dx), float(wdx @ dy), float((w * dy) @ dy)
+        # normal = the eigenvector of the smaller eigenvalue: perpendicular to the major axis
+        phi = 0.5 * math.atan2(2.0 * sxy, sxx - syy) + 0.5 * math.pi
+        n0, n1 = math.cos(phi), math.sin(phi)
+        if n0 * nx + n1 * ny < 0:
+            n0, n1 = -n0, -n1
+        theta = math.atan2(n1, n0)
+        r = n0 * cx + n1 * cy
+        n_used = int(keep.size)
         band = max(band * 0.5, 0.75)
     return theta, r, n_used
 
@@ -528,6 +716,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     if n_used < 2:
         return None
     rho = float(np.hypot(Xs, Ys).max()) + 1.0
+    tol = MIRROR_TOL_DEG if psi is not None else None
     step = math.radians(p.theta_step_deg)
     half_w = int(round(math.radians(p.fine_window_deg) / step))
     band_point = None
@@ -555,7 +744,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
                         min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
                         gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg,
                         band_point=None if cband is None else cband[0],
-                        band=0.0 if cband is None else cband[1])
+                        band=0.0 if cband is None else cband[1], mirror_tol_deg=tol)
         pk = peaks(acc_c, p.coarse_candidates, wrap=True, sigma=p.blur_sigma)
         if not pk:
             return None
@@ -587,7 +776,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
                       min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
                       gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg,
                       return_pairs=p.refine in ("midpoints", "homology"),
-                      band_point=band_point, band=p.fine_band)
+                      band_point=band_point, band=p.fine_band, mirror_tol_deg=tol)
     # windows of separate centres are separate accumulators: cut where the indices jump
     cuts = np.flatnonzero(np.diff(idx) > 1) + 1
     nr = acc.shape[1]
