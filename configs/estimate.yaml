@@ -45,8 +45,10 @@ symmetry:
   fine_band: 8.0                  # fine pass: only pairs with midpoints this close to the coarse line (px, 0: all)
   refine: homology                # none | midpoints (line through the winning pairs' midpoints) | homology (then minimise the perspective mirror distance, see cgavs/vision/refine.py)
   rerank: homology                # none | reflection | homology: pick the candidate line whose mirror map (plain or perspective) best maps the edges onto themselves
-  rerank_cap: 5.0                 # distance cap of the mirror-map cost (pixels)
+  rerank_cap: 2.0                 # distance cap of the mirror-map cost (pixels)
   min_score: 0.05                 # a peak with a lower normalised score gives status no_symmetry
+  search_span_deg: 9.0            # refinement also starts from the best line of a grid +- this around the vote's line (deg, 0: off)
+  search_span_px: 12.0            # ... and +- this shift of it (pixels)
 
 tracking:
   theta_window_deg: null          # search only +- this around the previous frame's angle

@@ -102,3 +102,32 @@ def test_homology_refinement_beats_the_plain_detector() -> None:
         e_persp.append(angle_err(b.theta, tt))
     assert np.median(e_persp) < 0.25
     assert np.median(e_persp) < 0.5 * np.median(e_plain), (e_plain, e_persp)
+
+
+def test_search_line_leaves_a_wrong_local_minimum_of_an_occluded_outline() -> None:
+    """Half of one side of a kite hidden (an occluder): from a start 6 degrees off, the grid of
+    search_line finds the true axis; its cost is never above the plain refinement's."""
+    from vision_render import line_of, outline_pixels
+
+    from cgavs.vision.refine import refine_line, search_line
+
+    c, theta = (300.0, 250.0), 0.4
+    pts = outline_pixels("kite", c, theta, size=1.0)
+    dense = np.concatenate([np.linspace(pts[i], pts[(i + 1) % len(pts)], 4, endpoint=False)
+                            for i in range(len(pts))])
+    n = np.array([math.cos(theta), math.sin(theta)])
+    t = np.array([-math.sin(theta), math.cos(theta)])
+    a, b = (dense - c) @ n, (dense - c) @ t
+    keep = ~((a > 5) & (b > -40))  # one side's upper part is hidden
+    x, y = dense[keep, 0], dense[keep, 1]
+    field = edge_field(x, y)
+    th0, r0 = line_of(c, theta, *SIZE)
+    start = (th0 + math.radians(6.0), r0 + 4.0)
+    plain = refine_line(field, *start, None, SIZE, 2.0)
+    found = search_line(field, *start, None, SIZE, 2.0)
+    err = abs(math.degrees((found[0] - th0 + math.pi / 2) % math.pi - math.pi / 2))
+    assert abs(math.degrees(plain[0] - th0)) > 2.0  # the local search alone stays in the wrong minimum
+    assert err < 0.5 and abs(found[1] - r0) < 1.5, (err, found, (th0, r0))
+    assert found[2] <= plain[2]
+    # span 0: exactly the plain refinement
+    assert search_line(field, *start, None, SIZE, 2.0, span_deg=0.0) == plain

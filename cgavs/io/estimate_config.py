@@ -80,6 +80,9 @@ _SYM_DOC = {
     "rerank": "none | reflection | homology: pick the candidate line whose mirror map (plain or "
               "perspective) best maps the edges onto themselves",
     "rerank_cap": "distance cap of the mirror-map cost (pixels)",
+    "search_span_deg": "refinement also starts from the best line of a grid +- this around the vote's "
+                       "line (degrees, 0: off)",
+    "search_span_px": "... and +- this shift of it (pixels)",
     "min_score": "a peak with a lower normalised score gives status no_symmetry",
 }
 
@@ -89,7 +92,8 @@ def _sym_field(f) -> Field:
               "rerank": _one_of("none", "reflection", "homology"), "gradient_power": _non_negative,
               "blur_sigma": _non_negative, "min_edge_angle_deg": _non_negative, "min_score": _non_negative,
               "min_pair_dist": _non_negative, "fine_band": _non_negative,
-              "coarse_band": _non_negative}
+              "coarse_band": _non_negative, "search_span_deg": _non_negative,
+              "search_span_px": _non_negative}
     typ = {float: float, int: int, str: str}[type(f.default)]
     return Field(typ, f.default, checks.get(f.name, _positive), doc=_SYM_DOC.get(f.name, ""))
 

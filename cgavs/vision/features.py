@@ -16,7 +16,8 @@ Detection: :func:`cgavs.vision.symmetry.detect_symmetry` on the undistorted edge
 coarse candidates ranked (``symmetry.rerank``) by the mirror cost of the edge set under the
 harmonic homology of each line (``homology``, perspective-correct for solids of revolution; or
 the plain ``reflection``), and with ``symmetry.refine: homology`` the line is then refined by
-minimising that cost (:mod:`cgavs.vision.refine`).
+minimising that cost, from the vote's line and from the best line of a grid of
+``+-symmetry.search_span_deg`` / ``+-search_span_px`` around it (:func:`cgavs.vision.refine.search_line`).
 
 Status values: ``ok``; ``no_object`` (no component of at least ``min_area`` pixels);
 ``no_edges`` (fewer than 10 edge pixels); ``no_symmetry`` (no mirror pair, or score below
@@ -35,7 +36,7 @@ import numpy as np
 
 from cgavs.vision.edges import edge_pixels
 from cgavs.vision.lens import get_lut
-from cgavs.vision.refine import edge_field, rank_lines, refine_line
+from cgavs.vision.refine import edge_field, rank_lines, search_line
 from cgavs.vision.segmentation import mass_centre, segment
 from cgavs.vision.subpixel import subpixel_edges, undistort_points_lut
 from cgavs.vision.symmetry import detect_symmetry, fold_line
@@ -230,7 +231,8 @@ def _search(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams, p
     theta, r, score = res.theta, res.r, res.score
     cost = NAN
     if field is not None and sp.refine == "homology":
-        theta, r, cost = refine_line(field, theta, r, Kh, size, sp.rerank_cap)
+        theta, r, cost = search_line(field, theta, r, Kh, size, sp.rerank_cap, sp.search_span_deg,
+                                     sp.search_span_px)
         theta, r = fold_line(theta, r)
     status = "ok" if score >= sp.min_score else "no_symmetry"
     if not (math.isfinite(theta) and math.isfinite(r)):

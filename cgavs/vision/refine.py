@@ -16,7 +16,11 @@ Measure: ``cost(l) = mean_i min(D(W x_i), cap)``, with ``x_i`` the (undistorted)
 ``D`` the distance transform (5x5 mask) of the same pixels rasterised in the undistorted image (sampled
 bilinearly); the cap bounds the effect of occluded or unmatched parts. :func:`rank_lines`
 picks the best of several candidate lines, :func:`refine_line` minimises the cost over
-``(theta, r)`` by a few rounds of a 3x3 pattern search with a parabolic finish.
+``(theta, r)`` by a few rounds of a 3x3 pattern search with a parabolic finish, and
+:func:`search_line` first looks for a lower cost on a grid of lines around the start (the
+vote's line can sit in a wrong local minimum several degrees away when part of the outline is
+hidden: on synthetic occluded views the true line had the lower cost in every such case we
+looked at, but the pattern search from the vote's line does not reach it).
 """
 
 from __future__ import annotations
@@ -154,3 +158,32 @@ def line_cost(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
               size: tuple[int, int], cap: float) -> float:
     """The cost of one line (``K=None``: the plain reflection)."""
     return float(rank_lines(field, [(theta, r)], K, size, cap)[0])
+
+
+def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, size: tuple[int, int],
+                cap: float, span_deg: float = 9.0, span_px: float = 12.0, step_deg: float = 1.5,
+                step_px: float = 2.0) -> tuple[float, float, float]:
+    """:func:`refine_line` from ``(theta, r)``, and from the best line of a grid around it if that
+    grid line already costs less than the refined start; the lower-cost result wins.
+
+    The grid: angles ``theta + k step_deg`` (``|k step_deg| <= span_deg``), each line turned
+    about the edge pixels' centroid ``c`` (its signed distance from ``c`` kept:
+    ``r_k = r + c . (n_k - n_0)``, ``n`` the unit normal, ``c`` relative to the image centre),
+    then shifted by ``j step_px`` (``|j step_px| <= span_px``); one :func:`rank_lines` call.
+    ``span_deg <= 0`` is plain :func:`refine_line`. Returns ``(theta, r, cost)``."""
+    t0, r0, c0 = refine_line(field, theta, r, K, size, cap)
+    if span_deg <= 0:
+        return t0, r0, c0
+    u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
+    cx, cy = float(np.mean(field.x)) - u0, float(np.mean(field.y)) - v0
+    ks = np.arange(-math.floor(span_deg / step_deg), math.floor(span_deg / step_deg) + 1)
+    js = np.arange(-math.floor(span_px / step_px), math.floor(span_px / step_px) + 1) * step_px
+    th = theta + np.radians(ks * step_deg)
+    rk = r + cx * (np.cos(th) - math.cos(theta)) + cy * (np.sin(th) - math.sin(theta))
+    grid = np.stack(np.broadcast_arrays(th[:, None], rk[:, None] + js[None, :]), axis=-1).reshape(-1, 2)
+    cost = rank_lines(field, grid, K, size, cap)
+    q = int(np.argmin(cost))
+    if not cost[q] < c0:
+        return t0, r0, c0
+    t1, r1, c1 = refine_line(field, float(grid[q, 0]), float(grid[q, 1]), K, size, cap)
+    return (t1, r1, c1) if c1 < c0 else (t0, r0, c0)

@@ -108,8 +108,10 @@ class SymmetryParams:
     fine_band: float = 8.0
     refine: str = "homology"
     rerank: str = "homology"
-    rerank_cap: float = 5.0
+    rerank_cap: float = 2.0
     min_score: float = 0.05
+    search_span_deg: float = 9.0
+    search_span_px: float = 12.0
 
 
 @dataclass(frozen=True)
