@@ -20,7 +20,6 @@ Conventions
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import cv2
@@ -167,14 +166,10 @@ def mass_centre(comp: Component, lut: UndistortLUT | None) -> tuple[float, float
     if lut is None or lut.identity:
         m = cv2.moments(comp.roi_mask, binaryImage=True)
         return x + m["m10"] / m["m00"], y + m["m01"] / m["m00"]
-    pts = cv2.findNonZero(comp.roi_mask)  # row-major, like a boolean mask (np.nonzero is 5x slower)
-    if pts is None:
-        return math.nan, math.nan
-    pts = pts.reshape(-1, 2)
-    idx = (pts[:, 1] + y) * lut.ux.shape[1] + (pts[:, 0] + x)
-    ux = lut.ux.ravel().take(idx)
-    uy = lut.uy.ravel().take(idx)
-    jac = lut.jac.ravel().take(idx)
+    sel = comp.roi_mask.astype(bool)
+    ux = lut.ux[y:y + h, x:x + w][sel]
+    uy = lut.uy[y:y + h, x:x + w][sel]
+    jac = lut.jac[y:y + h, x:x + w][sel]
     s = float(jac.sum())
     return float(ux @ jac) / s, float(uy @ jac) / s
 
