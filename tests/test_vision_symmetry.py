@@ -188,3 +188,129 @@ def test_band_limited_vote_matches_the_full_vote_inside_the_band(clutter: int) -
     assert band.sum() > 0
     if clutter:
         assert band.sum() < 0.5 * full.sum()
+
+
+# --- the mirror gate (gradient mirror classes in the sort key) ---------------------------------
+
+from cgavs.vision.symmetry import _GATE, mirror_table, phi_cells, rotate_quantise  # noqa: E402
+
+
+def _reference_mirror_vote(X, Y, psi, thetas, r_step, row_width, dmin, dmax, min_edge_angle, power, tol,
+                           copies=True, band_point=None, band=0.0, a_quant=4):
+    """The gated vote by its definition, over all N^2 pairs (broadcast): same row, opposite signs of
+    cos(psi - theta), mirror levels within the gate (and, without copies, the same class),
+    min <= |a_i - a_j| <= max, midpoint in the band; the quantisation helpers are the module's."""
+    rho = int(math.ceil(np.sqrt(X.astype(np.float64) ** 2 + Y.astype(np.float64) ** 2).max())) + 1
+    nr = r_bins(rho, r_step)
+    acc = np.zeros((len(thetas), nr))
+    minus, used, q, cls, _, delta = mirror_table(float(tol), float(min_edge_angle))
+    ab = rotate_quantise(X, Y, np.asarray(thetas, np.float64), rho, a_quant, row_width, np.int64)
+    cells = phi_cells(psi, thetas)
+    K = len(thetas)
+    for k, th in enumerate(thetas):
+        aq, row, cell = ab[k], ab[K + k], cells[k]
+        mi, us, qq, cc = minus[cell], used[cell], q[cell], cls[cell]
+        d = np.abs(aq[None, :] - aq[:, None])
+        ok = (row[None, :] == row[:, None]) & ~mi[:, None] & mi[None, :] & us[:, None] & us[None, :]
+        ok &= (d >= max(math.ceil(dmin * a_quant - 1e-9), 1)) & (d <= dmax * a_quant)
+        ok &= np.abs(qq[:, None] - qq[None, :]) <= _GATE
+        if not copies:
+            ok &= cc[:, None] == cc[None, :]
+        asum = aq[:, None] + aq[None, :]
+        if band_point is not None:
+            rk = band_point[0] * math.cos(th) + band_point[1] * math.sin(th)
+            ok &= np.abs(asum - np.rint(2.0 * (rk + rho) * a_quant)) <= math.ceil(2.0 * band * a_quant)
+        i, j = np.nonzero(ok)
+        rb = np.floor((asum[i, j] / (2 * a_quant) - rho) / r_step + 0.5).astype(int) + (nr - 1) // 2
+        w = (0.5 * (1 + np.cos((qq[i] - qq[j]) * delta))) ** power
+        np.add.at(acc[k], rb, w)
+    return acc
+
+
+@pytest.mark.parametrize("copies,band", [(True, None), (False, None), (True, 12.0)])
+def test_mirror_vote_equals_pairwise_definition(copies: bool, band: float | None) -> None:
+    X, Y, psi = mirrored_outline(0.4, 9.0, seed=8)
+    rng = np.random.default_rng(3)
+    sel = rng.choice(X.size, 300, replace=False)
+    X = np.concatenate([X[sel], rng.uniform(-150, 150, 200)])  # plus clutter with random gradients
+    Y = np.concatenate([Y[sel], rng.uniform(-150, 150, 200)])
+    psi = np.concatenate([psi[sel], rng.uniform(-np.pi, np.pi, 200).astype(np.float32)])
+    thetas = np.concatenate([np.arange(0.3, 0.5, 0.01), [2.9, 3.1, -0.2]])
+    kw = dict(r_step=1.0, row_width=1.5, min_dist=3.0, max_dist=150.0)
+    bp = None if band is None else (-5.0, 20.0)
+    fast, _ = vote(X, Y, psi, thetas, r_max=1e4, gradient_power=1.0, min_edge_angle=20.0,
+                   mirror_tol_deg=20.0, mirror_copies=copies, band_point=bp, band=band or 0.0, **kw)
+    ref = _reference_mirror_vote(X, Y, psi, thetas, kw["r_step"], kw["row_width"], kw["min_dist"],
+                                 kw["max_dist"], 20.0, 1.0, 20.0, copies=copies, band_point=bp,
+                                 band=band or 0.0)
+    nr_ref = ref.shape[1]
+    mid = (fast.shape[1] - nr_ref) // 2
+    assert fast[:, :mid].sum() == 0
+    np.testing.assert_allclose(fast[:, mid:mid + nr_ref], ref, atol=1e-9)
+    assert ref.sum() > 100
+    if band is None:  # the gate drops most of the pairs of the ungated vote (pairs counted)
+        n_gated = vote(X, Y, psi, thetas, r_max=1e4, min_edge_angle=20.0, mirror_tol_deg=20.0,
+                       mirror_copies=copies, **kw)[0].sum()
+        n_plain = vote(X, Y, psi, thetas, r_max=1e4, min_edge_angle=20.0, **kw)[0].sum()
+        assert n_gated < 0.5 * n_plain
+
+
+def test_mirror_gate_keeps_exact_mirror_pairs() -> None:
+    """Random points with random gradients and their exact mirror images about a known line: the
+    gated vote at that line's angle bin keeps (almost) every mirror pair at the right r."""
+    rng = np.random.default_rng(4)
+    th, r = 0.7, 13.0
+    n = np.array([math.cos(th), math.sin(th)])
+    P = rng.uniform(-120, 120, (400, 2))
+    P = P[np.abs(P @ n - r) > 4]  # keep the pair distance above min_dist
+    psi = rng.uniform(-np.pi, np.pi, len(P))
+    Q = P - 2 * ((P @ n) - r)[:, None] * n  # mirror images
+    psi_q = 2 * th + np.pi - psi  # mirrored gradients
+    X = np.concatenate([P[:, 0], Q[:, 0]])
+    Y = np.concatenate([P[:, 1], Q[:, 1]])
+    ps = np.concatenate([psi, psi_q]).astype(np.float32)
+    edge = np.abs(np.cos(psi - th)) >= math.sin(math.radians(20.0))  # pairs the pruning keeps
+    acc, pairs = vote(X, Y, ps, np.array([th]), r_step=1.0, r_max=400.0, row_width=1.0, min_dist=5.0,
+                      max_dist=1000.0, gradient_power=1.0, min_edge_angle=20.0, mirror_tol_deg=20.0,
+                      return_pairs=True)
+    nr = acc.shape[1]
+    jr = int(round(r)) + (nr - 1) // 2
+    assert acc[0, jr - 1:jr + 2].sum() >= 0.97 * edge.sum()
+    assert pairs.k.size >= 0.97 * edge.sum() and np.all(pairs.w > 0.9)
+
+
+def test_mirror_vote_does_not_depend_on_pixel_order() -> None:
+    X, Y, psi = mirrored_outline(1.0, 5.0, seed=9)
+    rng = np.random.default_rng(5)
+    X = np.concatenate([X, rng.uniform(-150, 150, 1500)])
+    Y = np.concatenate([Y, rng.uniform(-150, 150, 1500)])
+    psi = np.concatenate([psi, rng.uniform(-np.pi, np.pi, 1500).astype(np.float32)])
+    thetas = 1.0 + np.radians(np.arange(-4, 5) * 0.5)
+    kw = dict(r_step=1.0, r_max=400.0, row_width=1.0, min_dist=5.0, max_dist=1000.0, gradient_power=1.0,
+              min_edge_angle=20.0, mirror_tol_deg=20.0, return_pairs=True, band_point=(3.0, 4.0), band=8.0)
+    a, pa = vote(X, Y, psi, thetas, **kw)
+    perm = rng.permutation(X.size)
+    b, pb = vote(X[perm], Y[perm], psi[perm], thetas, **kw)
+    assert np.array_equal(a, b) and a.sum() > 0
+    for u, v in zip((pa.k, pa.a, pa.b, pa.w), (pb.k, pb.a, pb.b, pb.w), strict=True):
+        assert np.array_equal(u, v)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_detect_in_dense_clutter(seed: int) -> None:
+    """An outline inside 2-3x as many clutter pixels (random segments, random-side normals): the
+    detector (mirror gate on) still finds the axis."""
+    rng = np.random.default_rng(seed)
+    th, r = rng.uniform(0, math.pi), rng.uniform(-30, 30)
+    X, Y, psi = mirrored_outline(th, r, seed=20 + seed)
+    xs, ys, ps = [X], [Y], [psi]
+    lo, hi = np.array([X.min(), Y.min()]), np.array([X.max(), Y.max()])
+    for _ in range(int(2.5 * X.size / 20)):
+        p0, ang = rng.uniform(lo, hi), rng.uniform(0, math.pi)
+        t = np.arange(20.0)
+        xs.append(np.round(p0[0] + t * math.cos(ang)))
+        ys.append(np.round(p0[1] + t * math.sin(ang)))
+        ps.append(np.full(20, ang + math.pi / 2 + (math.pi if rng.random() < 0.5 else 0), np.float32))
+    res = detect_symmetry(np.concatenate(xs), np.concatenate(ys), np.concatenate(ps), P)
+    de, dr = line_dist(res.theta, res.r, th, r)
+    assert abs(de) < 0.3 and abs(dr) < 1.0

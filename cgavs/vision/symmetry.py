@@ -276,6 +276,9 @@ _GATE = 4
 _PHI_CELLS = 4096
 #: mirror gate used by :func:`detect_symmetry` (degrees; ``None`` would switch it off)
 MIRROR_TOL_DEG = 20.0
+FINE_TOL_DEG = 20.0
+COARSE_TOL_DEG = 20.0
+COARSE_COPIES = True
 _STATS: list | None = None  # debugging: (K, n, + keys with partners, listed pairs, kept pairs) per vote
 
 
@@ -317,6 +320,21 @@ def _or_tables(tol_deg: float, min_edge_angle: float, s_s: int, dtype: str) -> t
     return t1, t2
 
 
+def rotate_quantise(X: np.ndarray, Y: np.ndarray, thetas: np.ndarray, rho: int, a_quant: int,
+                    row_width: float, dtype: type = np.int32) -> np.ndarray:
+    """``(2 K, n)`` integers: rows ``0..K-1`` the quantised across-coordinate
+    ``floor((a + rho) a_quant + 1/2)``, rows ``K..2K-1`` the row ``floor((b + rho) / row_width)``
+    (float32, both >= 0 so truncation is the floor). ``np.einsum``, not ``@``: OpenBLAS would wake
+    its threads for these thin products, which costs more than the product."""
+    K = thetas.size
+    c, s = np.cos(thetas), np.sin(thetas)
+    R = np.empty((2 * K, 3))
+    R[:K, 0], R[:K, 1], R[:K, 2] = c * a_quant, s * a_quant, rho * a_quant + 0.5
+    R[K:, 0], R[K:, 1], R[K:, 2] = -s / row_width, c / row_width, rho / row_width
+    P = np.stack([np.asarray(X, np.float32), np.asarray(Y, np.float32), np.ones(np.size(X), np.float32)])
+    return np.einsum("ij,jk->ik", R.astype(np.float32), P).astype(dtype)
+
+
 def phi_cells(psi: np.ndarray, thetas: np.ndarray) -> np.ndarray:
     """``(len(thetas), len(psi))`` int32 cells of ``psi - theta`` for :func:`mirror_table`."""
     eps = _TWO_PI / _PHI_CELLS
@@ -330,7 +348,7 @@ def phi_cells(psi: np.ndarray, thetas: np.ndarray) -> np.ndarray:
 def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarray, *, r_step: float,
                  r_max: float, row_width: float, min_dist: float, max_dist: float, gradient_power: float,
                  min_edge_angle: float, a_quant: int, return_pairs: bool,
-                 band_point: tuple[float, float] | None, band: float, tol_deg: float
+                 band_point: tuple[float, float] | None, band: float, tol_deg: float, copies: bool = True
                  ) -> tuple[np.ndarray, Pairs | None]:
     """:func:`vote` with the mirror gate (``tol_deg``), see the module docstring ("Mirror gate").
 
@@ -365,21 +383,17 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     dtype = np.int32 if top <= 31 else np.int64
     udt = np.uint32 if top <= 31 else np.uint64  # x.view(udt) <= b: 0 <= x <= b in one test
     t1, t2 = _or_tables(float(tol_deg), float(min_edge_angle), s_s, np.dtype(dtype).str)
-    # (a + rho) a_quant + 1/2 and (b + rho) / row_width, both >= 0 (truncation == floor); np.einsum,
-    # not @: OpenBLAS would wake threads for these thin products, which costs more than the product
     c, s = np.cos(thetas), np.sin(thetas)
-    R = np.empty((2 * K, 3))
-    R[:K, 0], R[:K, 1], R[:K, 2] = c * a_quant, s * a_quant, rho * a_quant + 0.5
-    R[K:, 0], R[K:, 1], R[K:, 2] = -s / row_width, c / row_width, rho / row_width
-    ab = np.einsum("ij,jk->ik", R.astype(np.float32), np.stack([X, Y, np.ones(n, np.float32)])).astype(dtype)
+    ab = rotate_quantise(X, Y, thetas, rho, a_quant, row_width, dtype)
     base = ab[K:] << s_r
     base |= ab[:K] << 4
     cells = phi_cells(psi, thetas)
-    W = 2 * n + 1  # the extra -1 makes every angle's sorted keys start with a -1 run
+    W = (2 if copies else 1) * n + 1  # the extra -1 makes every angle's sorted keys start with a -1 run
     keys = np.empty((K, W), dtype)
-    np.bitwise_or(base, np.take(t1, cells), out=keys[:, :n])
-    np.bitwise_or(base, np.take(t2, cells), out=keys[:, n:2 * n])
-    keys[:, 2 * n] = -1
+    np.bitwise_or(base, t1.take(cells), out=keys[:, :n])
+    if copies:
+        np.bitwise_or(base, t2.take(cells), out=keys[:, n:2 * n])
+    keys[:, W - 1] = -1
     keys.sort(axis=1)
     srt = keys.ravel()
     g = srt >> s_s  # run code: row, class, sign (-1 for unused)
@@ -450,7 +464,7 @@ def vote(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, thetas: np.ndarra
          r_step: float, r_max: float, row_width: float, min_dist: float, max_dist: float,
          gradient_power: float = 0.0, min_edge_angle: float = 0.0, a_quant: int = 4,
          return_pairs: bool = False, band_point: tuple[float, float] | None = None,
-         band: float = 0.0, mirror_tol_deg: float | None = None
+         band: float = 0.0, mirror_tol_deg: float | None = None, mirror_copies: bool = True
          ) -> tuple[np.ndarray, Pairs | None]:
     """Hough accumulator ``(len(thetas), r_bins(r_max, r_step))`` (float64) of mirror pairs.
 
@@ -478,7 +492,8 @@ def vote(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, thetas: np.ndarra
         return _vote_mirror(X, Y, psi, thetas, r_step=r_step, r_max=r_max, row_width=row_width,
                             min_dist=min_dist, max_dist=max_dist, gradient_power=gradient_power,
                             min_edge_angle=min_edge_angle, a_quant=a_quant, return_pairs=return_pairs,
-                            band_point=band_point, band=band, tol_deg=mirror_tol_deg)
+                            band_point=band_point, band=band, tol_deg=mirror_tol_deg,
+                            copies=mirror_copies)
     use_grad = gradient_power > 0 and psi is not None
     rho = int(math.ceil(float(np.sqrt(X.astype(np.float64) ** 2 + Y.astype(np.float64) ** 2).max()))) + 1
     clip = r_max < rho
@@ -603,13 +618,26 @@ def _parabola(fm: float, f0: float, fp: float) -> float:
     den = fm - 2.0 * f0 + fp
     if den >= 0:
         return 0.0
-    return float(np.clip(0.5 * (fm - fp) / den, -0.5, 0.5))
+    return min(max(0.5 * (fm - fp) / den, -0.5), 0.5)
 
 
 def peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int] = (5, 7)
           ) -> list[tuple[int, int, float, float, float]]:
     """Up to ``n_peaks`` non-maximum-suppressed peaks of the blurred accumulator, best first, as
-    ``(k, j, value, dk, dj)`` with ``(dk, dj)`` the sub-bin parabola offsets."""
+    ``(k, j, value, dk, dj)`` with ``(dk, dj)`` the sub-bin parabola offsets.
+
+    Only the ``r`` columns around the non-zero ones are processed (symmetric about the centre
+    column, so the ``theta -> theta + pi, r -> -r`` wrap stays a reversal; a margin wider than
+    the blur kernel and the suppression window keeps the result identical)."""
+    K, nr = acc.shape
+    cols = np.flatnonzero(acc.any(axis=0))
+    if cols.size == 0:
+        return []
+    mid = (nr - 1) // 2
+    m = max(mid - int(cols[0]), int(cols[-1]) - mid) + int(math.ceil(4 * sigma)) + nms[1] + 2
+    if 2 * m + 1 < nr and nr % 2 == 1:
+        out = peaks(acc[:, mid - m:mid + m + 1], n_peaks, wrap, sigma, nms)
+        return [(k, j + mid - m, v, dk, dj) for k, j, v, dk, dj in out]
     sm = _blur(acc, sigma, wrap)
     K, nr = sm.shape
     kern = np.ones(nms, np.uint8)
@@ -746,7 +774,8 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
                         min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
                         gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg,
                         band_point=None if cband is None else cband[0],
-                        band=0.0 if cband is None else cband[1], mirror_tol_deg=tol)
+                        band=0.0 if cband is None else cband[1],
+                        mirror_tol_deg=None if tol is None else COARSE_TOL_DEG, mirror_copies=COARSE_COPIES)
         pk = peaks(acc_c, p.coarse_candidates, wrap=True, sigma=p.blur_sigma)
         if not pk:
             return None
@@ -771,14 +800,15 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
             foot = c_e - (float(c_e @ n_c) - r_c) * n_c
             band_point = (float(foot[0]), float(foot[1]))
     # fine grids: bins on the global grid theta = i * step around each centre, merged
-    idx = np.unique(np.concatenate([np.arange(-half_w, half_w + 1) + int(round(cen / step))
-                                    for cen in centres]))
+    idx = np.array(sorted({i + int(round(cen / step)) for cen in centres
+                           for i in range(-half_w, half_w + 1)}))
     thetas = idx * step
     acc, pairs = vote(Xs, Ys, Ps, thetas, r_step=p.r_step, r_max=rho, row_width=p.row_width,
                       min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
                       gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg,
                       return_pairs=p.refine in ("midpoints", "homology"),
-                      band_point=band_point, band=p.fine_band, mirror_tol_deg=tol)
+                      band_point=band_point, band=p.fine_band,
+                      mirror_tol_deg=None if tol is None else FINE_TOL_DEG)
     # windows of separate centres are separate accumulators: cut where the indices jump
     cuts = np.flatnonzero(np.diff(idx) > 1) + 1
     nr = acc.shape[1]
