@@ -17,7 +17,9 @@ coarse candidates ranked (``symmetry.rerank``) by the mirror cost of the edge se
 harmonic homology of each line (``homology``, perspective-correct for solids of revolution; or
 the plain ``reflection``), and with ``symmetry.refine: homology`` the line is then refined by
 minimising that cost, from the vote's line and from the best line of a grid of
-``+-symmetry.search_span_deg`` / ``+-search_span_px`` around it (:func:`cgavs.vision.refine.search_line`).
+``+-symmetry.search_span_deg`` / ``+-search_span_px`` around it (:func:`cgavs.vision.refine.search_line`),
+then once more with the tighter cap ``symmetry.polish_cap`` (the reported ``cost`` stays at
+``rerank_cap``).
 
 Status values: ``ok``; ``no_object`` (no component of at least ``min_area`` pixels);
 ``no_edges`` (fewer than 10 edge pixels); ``no_symmetry`` (no mirror pair, or score below
@@ -36,7 +38,7 @@ import numpy as np
 
 from cgavs.vision.edges import edge_pixels
 from cgavs.vision.lens import get_lut
-from cgavs.vision.refine import edge_field, rank_lines, search_line
+from cgavs.vision.refine import edge_field, line_cost, rank_lines, refine_line, search_line
 from cgavs.vision.segmentation import mass_centre, segment
 from cgavs.vision.subpixel import subpixel_edges, undistort_points_lut
 from cgavs.vision.symmetry import detect_symmetry, fold_line
@@ -233,6 +235,10 @@ def _search(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams, p
     if field is not None and sp.refine == "homology":
         theta, r, cost = search_line(field, theta, r, Kh, size, sp.rerank_cap, sp.search_span_deg,
                                      sp.search_span_px)
+        if sp.polish_cap > 0:  # a last, finer refinement with a tight cap (see refine.py)
+            theta, r, _ = refine_line(field, theta, r, Kh, size, sp.polish_cap,
+                                      step_theta=math.radians(0.1), step_r=0.25)
+            cost = line_cost(field, theta, r, Kh, size, sp.rerank_cap)
         theta, r = fold_line(theta, r)
     status = "ok" if score >= sp.min_score else "no_symmetry"
     if not (math.isfinite(theta) and math.isfinite(r)):

@@ -20,7 +20,11 @@ picks the best of several candidate lines, :func:`refine_line` minimises the cos
 :func:`search_line` first looks for a lower cost on a grid of lines around the start (the
 vote's line can sit in a wrong local minimum several degrees away when part of the outline is
 hidden: on synthetic occluded views the true line had the lower cost in every such case we
-looked at, but the pattern search from the vote's line does not reach it).
+looked at, but the pattern search from the vote's line does not reach it). ``analyse_image``
+ends with one more :func:`refine_line` at a tighter cap (``symmetry.polish_cap``, 0.75 px
+against 2 px): with sub-pixel edges the matched part of an outline lies well within it, and the
+parts that have no mirror partner (a visible side face of a thick plate, an occluder's edge)
+stop pulling the line. On 480 synthetic frames: 3D axis median 0.50 -> 0.43 deg, p95 6.0 -> 5.2.
 """
 
 from __future__ import annotations

@@ -31,13 +31,34 @@ Pruning: a pixel takes part in angle bin ``theta_k`` only if its edge crosses th
 a straight edge lying along a row pair with each other (a rectangle's long sides would vote for
 the perpendicular axis, and cost quadratic time).
 
-Vectorisation: for a chunk of angles the pixels' ``(angle, row, a, psi)`` are packed into one
-integer key per (angle, pixel) and sorted once (``np.sort``), so every row is a run of keys
-ordered by ``a``; all pairs of all runs are listed at once from per-element partner counts
-(``np.repeat``), or, with a band (below), from two ``searchsorted`` per pixel. Pairing depends
-only on the pixels' positions, never on their input order, and no pixel or pair is dropped;
-when there are more than ``max_points`` pixels a uniform subsample (the smallest position
-hashes, so order-independent too) is used and reported.
+Mirror gate (``mirror_tol_deg``, what :func:`detect_symmetry` uses): with
+``phi = psi - theta_k`` the gradient in the rotated frame is ``(g_a, g_b) = (cos phi, sin phi)``;
+the reflection about a line of normal ``n_k`` maps it to ``(-g_a, g_b)``. So a mirror pair has
+opposite signs of ``g_a`` and equal ``u = arccos(g_b)`` (in ``[0, pi]``, the mirror-invariant
+part of the gradient angle). ``u`` is quantised into levels of ``delta = tol / 4``, grouped
+into classes of 8 levels; a pair is formed only from a ``+`` pixel (``g_a >= 0``) and a ``-``
+pixel of the same row whose levels differ by at most 4 (``<= tol`` apart to within a level),
+and it gets the mirror weight ``((1 + cos((q_i - q_j) delta)) / 2) ** p`` (the same formula as
+above, on the quantised angles). Each pixel is keyed by its class; a ``-`` pixel also by the
+neighbouring class nearer to its level, so every pair within the gate shares a class (``+``
+class = ``-`` class or its copy's, never both: each pair is listed once). ``phi`` is taken in
+cells of ``2 pi / 4096`` (``round(psi / eps) - round(theta / eps)``) and a table per cell gives
+sign, use (the pruning below), level and classes. Chance pairs of clutter and the pairs of
+gradients that cannot be mirror images (most pairs at wrong angles) are never listed: at 3000
+edge pixels the coarse pass lists ~4x fewer pairs than the ungated vote.
+
+Vectorisation (ungated vote): for a chunk of angles the pixels' ``(angle, row, a, psi)`` are
+packed into one integer key per (angle, pixel) and sorted once (``np.sort``), so every row is a
+run of keys ordered by ``a``; all pairs of all runs are listed at once from per-element partner
+counts (``np.repeat``), or, with a band (below), from two ``searchsorted`` per pixel. Gated
+vote: one int32 key ``row | class | sign | a | level`` per (angle, pixel) and per copy, each
+angle's keys sorted on their own (``np.sort(axis=1)`` of a ``(K, 2n + 1)`` array with ``-1``
+for unused slots, so no angle bits and no chunks), and every run of ``+`` keys directly followed
+by the ``-`` run of its row and class gives its ``+ x -`` pairs (``np.repeat`` over run
+lengths). Pairing depends only on the pixels' positions and gradients, never on their input
+order (equal keys are interchangeable), and no pixel or pair is dropped; when there are more
+than ``max_points`` pixels a uniform subsample (the smallest position hashes, so
+order-independent too) is used and reported.
 
 Search
 ------
@@ -53,7 +74,8 @@ Search
    neighbourhood each, and the best line found seeds one fine pass; without it every candidate
    gets a fine pass and the strongest vote wins.
 3. Fine: ``+- fine_window`` at ``theta_step`` with ``row_width`` rows and all pixels; with one
-   seed line only the pairs whose midpoint is within ``fine_band`` of it. Peak with a parabola
+   seed line only the pairs whose midpoint is within ``fine_band`` of it. Both passes use the
+   mirror gate (``MIRROR_TOL_DEG`` = 20 degrees) when gradients are given. Peak with a parabola
    sub-bin offset, then (``refine`` = ``midpoints`` or ``homology``) a weighted
    total-least-squares line through the midpoints of the pairs that voted for it (three
    reweighted passes with a shrinking band).
@@ -112,6 +134,7 @@ class SymmetryParams:
     min_score: float = 0.05
     search_span_deg: float = 9.0
     search_span_px: float = 12.0
+    polish_cap: float = 0.75
 
 
 @dataclass(frozen=True)
@@ -276,9 +299,6 @@ _GATE = 4
 _PHI_CELLS = 4096
 #: mirror gate used by :func:`detect_symmetry` (degrees; ``None`` would switch it off)
 MIRROR_TOL_DEG = 20.0
-FINE_TOL_DEG = 20.0
-COARSE_TOL_DEG = 20.0
-COARSE_COPIES = True
 _STATS: list | None = None  # debugging: (K, n, + keys with partners, listed pairs, kept pairs) per vote
 
 
@@ -478,6 +498,13 @@ def vote(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, thetas: np.ndarra
     ``|cos(psi - theta_k)| >= sin(min_edge_angle)``: pixels of an edge that runs along a row
     would pair with each other and smear the accumulator (and cost quadratic time). Positions
     ``a`` are quantised to ``1/a_quant`` px for sorting and voting.
+
+    ``mirror_tol_deg`` (with ``psi``): the mirror gate of the module docstring, only pairs whose
+    gradients can be mirror images (within about that many degrees) are listed and voted
+    (:func:`_vote_mirror`; the pruning by ``min_edge_angle`` is then taken from the same
+    ``psi - theta`` table). ``mirror_copies=False`` drops the copies of ``-`` pixels in the
+    neighbouring class: then a pair also has to share a class (pairs across a class boundary
+    are lost; for tests and experiments).
     """
     X = np.asarray(X, dtype=np.float32)
     Y = np.asarray(Y, dtype=np.float32)
@@ -775,7 +802,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
                         gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg,
                         band_point=None if cband is None else cband[0],
                         band=0.0 if cband is None else cband[1],
-                        mirror_tol_deg=None if tol is None else COARSE_TOL_DEG, mirror_copies=COARSE_COPIES)
+                        mirror_tol_deg=tol)
         pk = peaks(acc_c, p.coarse_candidates, wrap=True, sigma=p.blur_sigma)
         if not pk:
             return None
@@ -808,7 +835,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
                       gradient_power=p.gradient_power, min_edge_angle=p.min_edge_angle_deg,
                       return_pairs=p.refine in ("midpoints", "homology"),
                       band_point=band_point, band=p.fine_band,
-                      mirror_tol_deg=None if tol is None else FINE_TOL_DEG)
+                      mirror_tol_deg=tol)
     # windows of separate centres are separate accumulators: cut where the indices jump
     cuts = np.flatnonzero(np.diff(idx) > 1) + 1
     nr = acc.shape[1]
