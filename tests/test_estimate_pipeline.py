@@ -276,3 +276,69 @@ def test_triangulate_reproduces_chunked_estimate_bytes(tmp_path, monkeypatch):
     run_estimate(scenes, calib, a, analyser=fake_analyser)
     summary = run_triangulate(a, calib, b)
     assert summary.rows == 11 and a.read_bytes() == b.read_bytes()
+
+
+def _shm_names() -> set[str]:
+    from pathlib import Path
+
+    shm = Path("/dev/shm")
+    return {p.name for p in shm.iterdir()} if shm.is_dir() else set()
+
+
+def test_jobs_2_images_through_shared_memory(tmp_path, monkeypatch):
+    """With --jobs 2 the workers read the images from shared-memory blocks (reused from chunk to
+    chunk) instead of pickles: same bytes as jobs 1, every block freed at the end."""
+    import cgavs.pipelines.estimate as est
+
+    monkeypatch.setattr(est, "CHUNK", 3)
+    scenes, calib, _ = make_scenes(tmp_path, n=10, blank={(4, "right")}, corrupt={(7, "left")})
+    before = _shm_names()
+    created = []
+    real_pack = est._pack
+
+    def pack(images, free):
+        got = real_pack(images, free)
+        created.append(None if got is None else got[0].name)
+        return got
+    monkeypatch.setattr(est, "_pack", pack)
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    run_estimate(scenes, calib, a, analyser=fake_analyser, jobs=1)
+    run_estimate(scenes, calib, b, analyser=fake_analyser, jobs=2)
+    assert a.read_bytes() == b.read_bytes()
+    assert len(created) == 8 and None not in created  # 4 chunks x 2 cameras
+    assert len(set(created)) <= 6  # blocks are reused (at most 2 chunks are in flight)
+    assert _shm_names() == before
+
+
+def test_shared_memory_roundtrip_in_place(monkeypatch):
+    """``_pack`` + ``_worker_run_shared``: the worker sees the same pixels (colour, grey, missing),
+    read-only views into the block."""
+    import cgavs.pipelines.estimate as est
+
+    rng = np.random.default_rng(1)
+    images = [rng.integers(0, 256, (48, 64, 3), dtype=np.uint8), None,
+              rng.integers(0, 256, (48, 64), dtype=np.uint8)]
+    seen = []
+
+    class Chain:
+        def run(self, imgs):
+            seen.extend(imgs)
+            return [None] * len(imgs)
+
+    monkeypatch.setattr(est, "_WORKER_CHAIN", Chain())
+    monkeypatch.setattr(est, "_ATTACHED", {})
+    free: list = []
+    block, descs = est._pack(images, free)
+    try:
+        est._worker_run_shared(block.name, descs)
+        assert seen[1] is None
+        for got, want in ((seen[0], images[0]), (seen[2], images[2])):
+            assert got.shape == want.shape and np.array_equal(got, want) and not got.flags.writeable
+        free.append(block)
+        again, _ = est._pack(images[:1], free)  # smaller: the free block is reused
+        assert again is block and not free
+    finally:
+        seen.clear()
+        for b in est._ATTACHED.values():
+            b.close()
+        est._release(block)

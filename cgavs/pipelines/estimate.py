@@ -181,12 +181,91 @@ def _worker_run(images: list[np.ndarray | None]) -> list[SideResult | None]:
     return _WORKER_CHAIN.run(images)
 
 
+def _pack(images: list[np.ndarray | None], free: list) -> tuple[Any, list] | None:
+    """The images of one chunk side copied into one shared-memory block: ``(block, descriptors)``
+    (``(offset, shape, dtype)`` or None per image), or None when shared memory is not available.
+    A block of ``free`` that is large enough is reused (a fresh one costs page faults: ~1 ms of
+    system time per pair). Pickling a 640x480 BGR image through the worker's pipe cost ~2.3 ms of
+    CPU (both ends); the copy into shared memory ~0.1 ms, and the worker reads it in place."""
+    from multiprocessing import shared_memory
+
+    total = sum(im.nbytes for im in images if im is not None)
+    block = next((b for b in free if b.size >= total), None)
+    if block is not None:
+        free.remove(block)
+    else:
+        try:
+            block = shared_memory.SharedMemory(create=True, size=max(total, 1))
+        except (OSError, ValueError):  # no /dev/shm (or too small): pickle the arrays instead
+            return None
+    descs: list = []
+    offset = 0
+    try:
+        for im in images:
+            if im is None:
+                descs.append(None)
+                continue
+            dst = np.ndarray(im.shape, im.dtype, buffer=block.buf, offset=offset)
+            dst[...] = im
+            del dst
+            descs.append((offset, im.shape, im.dtype.str))
+            offset += im.nbytes
+    except BaseException:
+        _release(block)
+        raise
+    return block, descs
+
+
+def _release(block: Any) -> None:
+    block.close()
+    try:
+        block.unlink()
+    except FileNotFoundError:  # pragma: no cover - already gone
+        pass
+
+
+#: A worker's attached shared-memory blocks by name (the main process reuses its blocks).
+_ATTACHED: dict[str, Any] = {}
+
+
+def _attached(name: str) -> Any:
+    from multiprocessing import shared_memory
+
+    block = _ATTACHED.get(name)
+    if block is None:
+        while len(_ATTACHED) >= 8:  # blocks the main process has let go of
+            old = _ATTACHED.pop(next(iter(_ATTACHED)))
+            try:
+                old.close()
+            except BufferError:  # an analyser kept a view (e.g. in its prior): freed with it
+                pass
+        block = _ATTACHED[name] = shared_memory.SharedMemory(name=name)
+    return block
+
+
+def _worker_run_shared(name: str, descs: list) -> list[SideResult | None]:
+    """:func:`_worker_run` on images read in place from the shared-memory block ``name``."""
+    assert _WORKER_CHAIN is not None
+    block = _attached(name)
+    images: list = []
+    for d in descs:
+        if d is None:
+            images.append(None)
+            continue
+        view = np.ndarray(d[1], np.dtype(d[2]), buffer=block.buf, offset=d[0])
+        view.flags.writeable = False  # the analysis reads images, never writes them
+        images.append(view)
+    return _WORKER_CHAIN.run(images)
+
+
 class _Analysis:
     """Left/right chains, in-process (jobs 1) or one worker process per camera (jobs >= 2)."""
 
     def __init__(self, analyser: Analyser, calib: StereoCalibration, params: Any, jobs: int,
                  want_outline: bool, make_prior: Callable[[Any], Any]) -> None:
         self.jobs = jobs
+        self.blocks: set = set()  # shared-memory blocks of chunks in flight (jobs >= 2)
+        self.free: list = []  # and those free for the next chunks
         if jobs <= 1:
             self.chains = (SideChain(analyser, calib.left, params, want_outline, make_prior),
                            SideChain(analyser, calib.right, params, want_outline, make_prior))
@@ -204,14 +283,34 @@ class _Analysis:
         if self.pools is None:
             res = (self.chains[0].run(lefts), self.chains[1].run(rights))
             return lambda: res
-        fl: Future = self.pools[0].submit(_worker_run, lefts)
-        fr: Future = self.pools[1].submit(_worker_run, rights)
-        return lambda: (fl.result(), fr.result())
+        futures: list[Future] = []
+        blocks: list = []
+        for pool, images in zip(self.pools, (lefts, rights), strict=True):
+            packed = _pack(images, self.free)
+            if packed is None:
+                futures.append(pool.submit(_worker_run, images))
+            else:
+                blocks.append(packed[0])
+                self.blocks.add(packed[0])
+                futures.append(pool.submit(_worker_run_shared, packed[0].name, packed[1]))
+
+        def get() -> tuple[list, list]:
+            try:
+                return futures[0].result(), futures[1].result()
+            finally:
+                for b in blocks:  # the next chunks reuse them (the worker has finished reading)
+                    self.blocks.discard(b)
+                    self.free.append(b)
+        return get
 
     def close(self) -> None:
         if self.pools is not None:
             for p in self.pools:
                 p.shutdown(wait=True, cancel_futures=True)
+            for b in [*self.blocks, *self.free]:  # in flight (results never collected) or free
+                _release(b)
+            self.blocks.clear()
+            self.free.clear()
 
 
 # --------------------------------------------------------------------------------------------
