@@ -6,10 +6,14 @@
 
 Printed, per edge-set size:
 * vote: the whole detector (``detect_symmetry``: coarse pass, candidates ranked by the mirror
-  cost of the edge set, one band-limited fine pass, midpoint fit) in ms per image, and the
-  baseline: a straightforward per-angle loop of the same vote (180 bins of 1 degree over
-  [0, pi), rows of 1 px, every pixel, ``np.lexsort`` per angle, pairs by offsets within rows)
-  followed by the same peak picking; the ratio baseline/ours;
+  cost of the edge set, one band-limited fine pass, midpoint fit; the edge field of the mirror
+  cost built inside the timed call) in ms per image (wall, median/min), and the baseline: a
+  straightforward per-angle loop of the same vote (180 bins of 1 degree over [0, pi), rows of
+  1 px, every pixel, ``np.lexsort`` per angle, pairs by offsets within rows) followed by the same
+  peak picking; the ratio baseline/ours;
+* CPU ms (``time.process_time``, min of the repetitions) of ``detect_symmetry`` with ``verify``
+  alone (edge field built beforehand, as ``analyse_image`` does) and of its two ``vote`` calls
+  (coarse + fine), i.e. the issue's "vote";
 * angle error: median |d theta| (degrees) over many axis angles, ours and the baseline's;
 * the baseline's own work (one full 180-bin vote of all pixels) done by the vectorised
   ``vote``: the speed-up of the implementation alone, same pairs and votes.
@@ -18,6 +22,12 @@ re-ranking and refinement) on 640x480 renders, and optionally per-camera 2D line
 ``cgavs synth scenes`` (perspective, shading, occlusion), plain detector vs the defaults.
 Edge sets: the rasterised outline of a symmetric bottle with outline normals as gradients, plus
 unrelated clutter segments (random position and direction) up to the wanted count.
+
+The process first allocates and frees one 8 MB block: glibc then serves the vote's temporary
+arrays (0.1-1 MB) from its heap instead of fresh ``mmap`` pages. A running ``cgavs estimate`` is
+in that state after its first image (``analyse_image`` in steady state: 0 minor page faults per
+image); without it this bench alone measured ~1500 page faults (~1.5 ms) per detector call,
+an artefact of timing the detector in an otherwise idle process.
 """
 
 from __future__ import annotations
@@ -39,6 +49,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from vision_render import line_of, outline_pixels, render  # noqa: E402
 
+import cgavs.vision.symmetry as symmetry_module  # noqa: E402
 from cgavs.io.calibration import CameraIntrinsics  # noqa: E402
 from cgavs.io.estimate_config import load_estimate_config  # noqa: E402
 from cgavs.vision.features import analyse_image  # noqa: E402
@@ -126,6 +137,48 @@ def ours_detect(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, p: SymmetryParams
     return detect_symmetry(X, Y, psi, p, verify=lambda lines: rank_lines(field, lines, None, (W, H), 5.0))
 
 
+def cpu_min(fn, reps: int) -> float:
+    """Minimum CPU time (``time.process_time``) of ``fn`` over ``reps`` calls, ms."""
+    fn()
+    ts = []
+    for _ in range(reps):
+        t0 = time.process_time()
+        fn()
+        ts.append(time.process_time() - t0)
+    return float(np.min(ts)) * 1e3
+
+
+def detect_and_vote_cpu(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, p: SymmetryParams, reps: int
+                        ) -> tuple[float, float]:
+    """CPU ms (min over ``reps``) of ``detect_symmetry`` with ``verify`` (edge field prebuilt) and
+    of the ``vote`` calls inside it (each call timed with ``process_time``, summed per detection)."""
+    field = edge_field(X + U0, Y + V0)
+
+    def run() -> None:
+        detect_symmetry(X, Y, psi, p, verify=lambda lines: rank_lines(field, lines, None, (W, H), 5.0))
+
+    det = cpu_min(run, reps)
+    inner = symmetry_module.vote
+    spent: list[float] = []
+
+    def timed_vote(*a, **k):
+        t0 = time.process_time()
+        out = inner(*a, **k)
+        spent.append(time.process_time() - t0)
+        return out
+
+    symmetry_module.vote = timed_vote
+    try:
+        totals = []
+        for _ in range(reps):
+            spent.clear()
+            run()
+            totals.append(sum(spent))
+    finally:
+        symmetry_module.vote = inner
+    return det, float(np.min(totals)) * 1e3
+
+
 def err_deg(theta: float, truth: float) -> float:
     return abs(math.degrees((theta - truth + math.pi / 2) % math.pi - math.pi / 2))
 
@@ -145,7 +198,8 @@ def bench_votes(quick: bool) -> None:
     reps = 5 if quick else 15
     angles = np.linspace(0.01, math.pi - 0.01, 8 if quick else 24)
     print("edge pixels | ours ms (median/min) | baseline ms (median/min) | speed-up | "
-          "angle err ours / baseline (median deg) | subsampled | same full vote vectorised ms (x)")
+          "angle err ours / baseline (median deg) | subsampled | same full vote vectorised ms (x) | "
+          "CPU ms: detect / its vote")
     for n in (1500, 3000, 5000):
         sets = [edge_set(n, th, seed=i) for i, th in enumerate(angles)]
         X0, Y0, psi0, _ = sets[0]
@@ -156,6 +210,7 @@ def bench_votes(quick: bool) -> None:
                                       row_width=1.0, min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
                                       gradient_power=p.gradient_power,
                                       min_edge_angle=p.min_edge_angle_deg), reps)
+        cpu_det, cpu_vote = detect_and_vote_cpu(X0, Y0, psi0, p, reps)
         e_ours, e_base, sub = [], [], False
         for X, Y, psi, (tt, _) in sets:
             res = ours_detect(X, Y, psi, p)
@@ -165,7 +220,7 @@ def bench_votes(quick: bool) -> None:
         print(f"{n:11d} | {ours[0]:7.2f} / {ours[1]:6.2f} | {base[0]:8.2f} / {base[1]:7.2f} | "
               f"{base[0] / ours[0]:6.1f}x | {np.median(e_ours):.3f} / {np.median(e_base):.3f} "
               f"({np.median(e_base) / max(np.median(e_ours), 1e-9):.1f}x) | {sub} | "
-              f"{same[0]:.2f} ({base[0] / same[0]:.1f}x)")
+              f"{same[0]:.2f} ({base[0] / same[0]:.1f}x) | {cpu_det:.2f} / {cpu_vote:.2f}")
 
 
 def bench_images(quick: bool) -> None:
@@ -240,6 +295,8 @@ def main() -> None:
     import cv2
 
     cv2.setNumThreads(1)  # as cgavs estimate runs it (its thread pool costs more CPU than it saves)
+    warm = np.ones(8 << 20, np.uint8)  # raise glibc's mmap threshold, see the module docstring
+    del warm
     bench_votes(args.quick)
     bench_images(args.quick)
     if args.scenes:

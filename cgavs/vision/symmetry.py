@@ -421,26 +421,40 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     gs = g[starts]
     starts = np.append(starts, srt.size)
     blk = np.flatnonzero(np.diff(gs) == 1)  # a + run followed by its - run
-    if blk.size == 0:
-        return acc.reshape(K, nr), (empty if return_pairs else None)
     ps_ = starts[blk]
-    pl = starts[blk + 1] - ps_
-    ml = starts[blk + 2] - starts[blk + 1]
+    ms = starts[blk + 1]
+    pl = ms - ps_
+    ml = starts[blk + 2] - ms
+    kb = ((ps_ + 0.5) * (1.0 / W)).astype(np.intp)  # angle bin of each block
+    centre_q = None
+    if band_point is not None and blk.size:
+        # blocks whose a_i + a_j range (runs are sorted by a) misses the band list nothing
+        rk = band_point[0] * c + band_point[1] * s
+        bq = int(math.ceil(2.0 * band * a_quant))
+        centre_q = np.rint(2.0 * (rk + rho) * a_quant).astype(dtype)
+        amask = (1 << b_a) - 1
+        lo = ((srt.take(ps_) >> 4) & amask) + ((srt.take(ms) >> 4) & amask)
+        hi = ((srt.take(ms - 1) >> 4) & amask) + ((srt.take(ms + ml - 1) >> 4) & amask)
+        cb = centre_q.take(kb)
+        hit = np.flatnonzero((lo <= cb + bq) & (hi >= cb - bq))
+        ps_, pl, ml, ms, kb = ps_.take(hit), pl.take(hit), ml.take(hit), ms.take(hit), kb.take(hit)
+    if ps_.size == 0:
+        return acc.reshape(K, nr), (empty if return_pairs else None)
     cpl = np.cumsum(pl)
     E = int(cpl[-1])
-    eb = np.repeat(np.arange(blk.size), pl)  # + key -> its block
-    elem = np.arange(E) + np.take(ps_ - (cpl - pl), eb)  # the + keys with partners
-    ecnt = np.take(ml, eb)
+    eb = np.repeat(np.arange(ps_.size), pl)  # + key -> its block
+    elem = np.arange(E) + (ps_ - (cpl - pl)).take(eb)  # the + keys with partners
+    ecnt = ml.take(eb)
     cec = np.cumsum(ecnt)
     tot = int(cec[-1])
-    jb = np.take(starts[blk + 1], eb) - (cec - ecnt)
-    ve = np.take(srt, elem)
+    jb = ms.take(eb) - (cec - ecnt)
+    ve = srt.take(elem)
     low = (1 << s_s) - 1
     pe = ve & low  # a << 4 | level
     r = np.repeat(np.arange(E), ecnt)  # pair -> its + key
-    j = np.arange(tot) + np.take(jb, r)  # pair -> its - key
-    pi = np.take(pe, r)
-    pj = np.take(srt, j) & low
+    j = np.arange(tot) + jb.take(r)  # pair -> its - key
+    pi = pe.take(r)
+    pj = srt.take(j) & low
     aj = pj >> 4
     asum = (pi >> 4) + aj
     d = asum - 2 * aj  # a_i - a_j
@@ -450,12 +464,10 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     dq = (pi & 15) - (pj & 15)
     dq += _GATE
     ok &= dq.view(udt) <= 2 * _GATE
-    ke = ((elem + 0.5) * (1.0 / W)).astype(np.intp)  # angle bin of each + key
-    if band_point is not None:
-        rk = band_point[0] * c + band_point[1] * s
-        bq = int(math.ceil(2.0 * band * a_quant))
-        ce = np.rint(2.0 * (rk + rho) * a_quant).astype(dtype)[ke] - (pe >> 4) - bq
-        dc = aj - np.take(ce, r)  # a_i + a_j - centre + bq
+    ke = kb.take(eb)  # angle bin of each + key
+    if centre_q is not None:
+        ce = centre_q.take(ke) - (pe >> 4) - bq
+        dc = aj - ce.take(r)  # a_i + a_j - centre + bq
         ok &= dc.view(udt) <= 2 * bq
     sel = np.flatnonzero(ok)
     if _STATS is not None:
