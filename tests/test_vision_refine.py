@@ -131,3 +131,19 @@ def test_search_line_leaves_a_wrong_local_minimum_of_an_occluded_outline() -> No
     assert found[2] <= plain[2]
     # span 0: exactly the plain refinement
     assert search_line(field, *start, None, SIZE, 2.0, span_deg=0.0) == plain
+
+
+def test_polish_line_finds_the_minimum_near_a_good_start() -> None:
+    """A symmetric outline, start 0.35 deg / 0.6 px off: polish_line lands within 0.05 deg / 0.1
+    px of the true line (its grid re-centres when the minimum is on its border)."""
+    from vision_render import line_of, outline_pixels
+
+    from cgavs.vision.refine import polish_line
+
+    c, theta = (330.0, 230.0), 1.2
+    pts = outline_pixels("bottle", c, theta, size=1.0)
+    field = edge_field(pts[:, 0], pts[:, 1])
+    th0, r0 = line_of(c, theta, *SIZE)
+    th, r, cost = polish_line(field, th0 + math.radians(0.35), r0 - 0.6, None, SIZE, 0.75)
+    assert abs(math.degrees(th - th0)) < 0.05 and abs(r - r0) < 0.1, (math.degrees(th - th0), r - r0)
+    assert cost <= line_cost(field, th0 + math.radians(0.35), r0 - 0.6, None, SIZE, 0.75)

@@ -38,7 +38,7 @@ import numpy as np
 
 from cgavs.vision.edges import edge_pixels
 from cgavs.vision.lens import get_lut
-from cgavs.vision.refine import edge_field, line_cost, rank_lines, refine_line, search_line
+from cgavs.vision.refine import edge_field, line_cost, polish_line, rank_lines, search_line
 from cgavs.vision.segmentation import mass_centre, segment
 from cgavs.vision.subpixel import subpixel_edges, undistort_points_lut
 from cgavs.vision.symmetry import detect_symmetry, fold_line
@@ -236,8 +236,7 @@ def _search(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams, p
         theta, r, cost = search_line(field, theta, r, Kh, size, sp.rerank_cap, sp.search_span_deg,
                                      sp.search_span_px)
         if sp.polish_cap > 0:  # a last, finer refinement with a tight cap (see refine.py)
-            theta, r, _ = refine_line(field, theta, r, Kh, size, sp.polish_cap,
-                                      step_theta=math.radians(0.1), step_r=0.25)
+            theta, r, _ = polish_line(field, theta, r, Kh, size, sp.polish_cap)
             cost = line_cost(field, theta, r, Kh, size, sp.rerank_cap)
         theta, r = fold_line(theta, r)
     status = "ok" if score >= sp.min_score else "no_symmetry"

@@ -21,10 +21,12 @@ picks the best of several candidate lines, :func:`refine_line` minimises the cos
 vote's line can sit in a wrong local minimum several degrees away when part of the outline is
 hidden: on synthetic occluded views the true line had the lower cost in every such case we
 looked at, but the pattern search from the vote's line does not reach it). ``analyse_image``
-ends with one more :func:`refine_line` at a tighter cap (``symmetry.polish_cap``, 0.75 px
+ends with :func:`polish_line` at a tighter cap (``symmetry.polish_cap``, 0.75 px
 against 2 px): with sub-pixel edges the matched part of an outline lies well within it, and the
 parts that have no mirror partner (a visible side face of a thick plate, an occluder's edge)
-stop pulling the line. On 480 synthetic frames: 3D axis median 0.50 -> 0.43 deg, p95 6.0 -> 5.2.
+stop pulling the line. On 480 synthetic frames: 3D axis median 0.50 -> 0.46 deg, p95 6.0 -> 5.3,
+frames above 3 deg 40 -> 35; 0.5 ms per image (a 5x5 grid in one cost call instead of the
+~6 rounds of :func:`refine_line`: 1.4 ms, same accuracy).
 """
 
 from __future__ import annotations
@@ -168,7 +170,9 @@ def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
                 cap: float, span_deg: float = 9.0, span_px: float = 12.0, step_deg: float = 1.5,
                 step_px: float = 2.0) -> tuple[float, float, float]:
     """:func:`refine_line` from ``(theta, r)``, and from the best line of a grid around it if that
-    grid line already costs less than the refined start; the lower-cost result wins.
+    grid line already costs less than the refined start; the lower-cost result wins (a grid of
+    2.25 deg x 3 px steps, or the grid on every third pixel, lost 3-4 of the occluded views it
+    recovers on 480 synthetic frames).
 
     The grid: angles ``theta + k step_deg`` (``|k step_deg| <= span_deg``), each line turned
     about the edge pixels' centroid ``c`` (its signed distance from ``c`` kept:
@@ -191,3 +195,33 @@ def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
         return t0, r0, c0
     t1, r1, c1 = refine_line(field, float(grid[q, 0]), float(grid[q, 1]), K, size, cap)
     return (t1, r1, c1) if c1 < c0 else (t0, r0, c0)
+
+
+def polish_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, size: tuple[int, int],
+                cap: float, step_theta: float = math.radians(0.1), step_r: float = 0.25,
+                moves: int = 3) -> tuple[float, float, float]:
+    """A last local refinement near an already good line, in one or a few cost calls: the
+    5x5 grid ``theta + i step_theta``, ``r + j step_r`` (``|i|, |j| <= 2``) is evaluated at once;
+    while its minimum lies on the border the grid is re-centred there (at most ``moves``
+    times); then a separable parabola through the 3x3 around the minimum (as in
+    :func:`refine_line`). Returns ``(theta, r, cost)`` (the cost of the grid minimum)."""
+    offs = np.arange(-2, 3)
+    ii, jj = np.meshgrid(offs, offs, indexing="ij")
+    for _ in range(moves + 1):
+        lines = np.stack([theta + ii.ravel() * step_theta, r + jj.ravel() * step_r], axis=1)
+        g = rank_lines(field, lines, K, size, cap).reshape(5, 5)
+        a, b = np.unravel_index(int(np.argmin(g)), g.shape)
+        theta += (a - 2) * step_theta
+        r += (b - 2) * step_r
+        if 1 <= a <= 3 and 1 <= b <= 3:
+            break
+    else:
+        return theta, r, float(g[a, b])
+    best = float(g[a, b])
+
+    def vertex(fm: float, f0: float, fp: float) -> float:
+        den = fm - 2 * f0 + fp
+        return 0.0 if den <= 0 else float(np.clip(0.5 * (fm - fp) / den, -1, 1))
+    theta += vertex(g[a - 1, b], g[a, b], g[a + 1, b]) * step_theta
+    r += vertex(g[a, b - 1], g[a, b], g[a, b + 1]) * step_r
+    return theta, r, best
