@@ -17,14 +17,18 @@ needed) replace any colour.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field, fields
+from dataclasses import fields
 from typing import Any
 
 from cgavs.errors import ConfigError
 from cgavs.io.config import Field, load_yaml, validate
 from cgavs.vision.edges import EdgeParams
-from cgavs.vision.segmentation import COLOR_PRESETS, HSV
+from cgavs.vision.params import EstimateParams, SegmentationParams, TrackingParams
+from cgavs.vision.segmentation import COLOR_PRESETS
 from cgavs.vision.symmetry import SymmetryParams
+
+__all__ = ["SCHEMA", "EstimateParams", "SegmentationParams", "TrackingParams", "load_estimate_config",
+           "parse_hsv"]
 
 
 def _positive(v: Any) -> str | None:
@@ -139,36 +143,6 @@ SCHEMA: dict[str, Any] = {
         "keep_mask": Field(bool, True, None, doc="return the component mask (for overlays)"),
     },
 }
-
-
-@dataclass(frozen=True)
-class SegmentationParams:
-    """Resolved colour range (OpenCV HSV) and clean-up settings."""
-
-    hsv_lower: HSV = COLOR_PRESETS["red"][0]
-    hsv_upper: HSV = COLOR_PRESETS["red"][1]
-    color: str | None = "red"
-    open_px: int = 3
-    close_px: int = 5
-    min_area_px: int = 200
-    component: str = "nearest"
-    coarse_first: bool = True
-
-
-@dataclass(frozen=True)
-class TrackingParams:
-    theta_window_deg: float | None = None
-
-
-@dataclass(frozen=True)
-class EstimateParams:
-    """Everything :func:`cgavs.vision.features.analyse_image` needs."""
-
-    segmentation: SegmentationParams = field(default_factory=SegmentationParams)
-    edges: EdgeParams = field(default_factory=EdgeParams)
-    symmetry: SymmetryParams = field(default_factory=SymmetryParams)
-    tracking: TrackingParams = field(default_factory=TrackingParams)
-    keep_mask: bool = True
 
 
 _SHORTHAND = {"color": "segmentation.color", "hsv_lower": "segmentation.hsv_lower",

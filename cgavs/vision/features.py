@@ -43,9 +43,9 @@ from cgavs.vision.segmentation import mass_centre, segment
 from cgavs.vision.subpixel import subpixel_edges, undistort_points_lut
 from cgavs.vision.symmetry import detect_symmetry, fold_line
 
-if TYPE_CHECKING:  # the core does not import io at run time (layers point down)
-    from cgavs.io.calibration import CameraIntrinsics
-    from cgavs.io.estimate_config import EstimateParams
+if TYPE_CHECKING:
+    from cgavs.vision.camera import CameraIntrinsics
+    from cgavs.vision.params import EstimateParams
 
 NAN = float("nan")
 
