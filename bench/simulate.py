@@ -32,8 +32,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from cgavs.control import (  # noqa: E402
-    Chain,
-    ChainEvaluator,
     ControllerParams,
     Limits,
     paper_reference,
@@ -44,6 +42,7 @@ from cgavs.control.loop import simulate_scalar  # noqa: E402
 from cgavs.io.robot_model import load_model  # noqa: E402
 from cgavs.pipelines.simulate import _scalar_kernel, load_config  # noqa: E402
 from cgavs.robot import pose_jacobian  # noqa: E402
+from cgavs.robot.evaluator import PoseEvaluator  # noqa: E402
 
 
 def best(f, repeat: int) -> tuple[float, object]:
@@ -112,13 +111,12 @@ def main() -> None:
     r = args.repeat
     cfg = load_config(ROOT / "configs" / "paper_section6.yaml")
     model = load_model(cfg.robot_path)
-    chain = Chain.from_model(model)
-    n = chain.n
+    n = model.n
     dt = cfg.data["dt"]
     q0 = np.array(cfg.data["initial_q"])
     ref = paper_reference(time_grid(args.duration, dt))
     ctrl = ControllerParams(K=7.5, epsilon=cfg.data["controller"]["epsilon"])
-    lim = Limits(chain.q_lower, chain.q_upper, chain.qd_max)
+    lim = Limits(model.q_lower, model.q_upper, model.qd_max)
     steps = int(round(args.duration / dt))
     kern = _scalar_kernel(model)
     print(f"paper scenario: {model.name} ({n} joints), {steps} steps of {dt * 1e3:g} ms, "
@@ -126,17 +124,18 @@ def main() -> None:
 
     rows = {}
     for integ in ("rk4", "euler"):
-        t, res = best(lambda i=integ: simulate_scalar(kern, n, ctrl, ref, q0, dt, lim, None, i), r)
+        t, res = best(lambda i=integ: simulate_scalar(kern, n, ctrl, ref, q0, dt, lim, None, i,
+                                                               kin_offset=0), r)
         rows[f"cgavs scalar path, {integ}"] = t
         if integ == "rk4":
             ref_q = res.q[0]
-    t, res = best(lambda: simulate(ChainEvaluator(chain, 1), n, [ctrl], ref, q0[None], dt, lim),
+    t, res = best(lambda: simulate(PoseEvaluator(model, 1), n, [ctrl], ref, q0[None], dt, lim),
                   max(1, r - 1))
     rows["cgavs batched numpy path, rk4, B = 1"] = t
     assert np.allclose(res.q[0], ref_q, atol=1e-8)
     B = 8
     ctrls = [ControllerParams(epsilon=e) for e in np.linspace(20, 160, B)]
-    t, _ = best(lambda: simulate(ChainEvaluator(chain, B), n, ctrls, ref, np.tile(q0, (B, 1)),
+    t, _ = best(lambda: simulate(PoseEvaluator(model, B), n, ctrls, ref, np.tile(q0, (B, 1)),
                                  dt, lim), 1)
     rows[f"cgavs batched numpy path, rk4, B = {B} (per run)"] = t / B
 
@@ -153,7 +152,7 @@ def main() -> None:
             rows[f"same loop, {name} kinematics, {integ}"] = t
             if integ == "rk4":
                 assert np.allclose(res.q[0], ref_q, atol=1e-8)
-        t, _ = best(lambda: pinv_baseline(pk, n, q0, ref, dt, 7.5, ctrl.epsilon, chain.qd_max), r)
+        t, _ = best(lambda: pinv_baseline(pk, n, q0, ref, dt, 7.5, ctrl.epsilon, model.qd_max), r)
         rows[f"{name} + numpy pinv, euler (issue's baseline)"] = t
     except ImportError as exc:
         print(f"  (pinocchio not available: {exc})")
@@ -173,10 +172,12 @@ def main() -> None:
         print("  (roboticstoolbox not available)")
 
     Q = np.random.default_rng(1).uniform(-1, 1, (10_000, n))
-    ev = ChainEvaluator(chain, Q.shape[0])
-    t, _ = best(lambda: ev(Q), r)
-    print(f"  control's batched FK + pose Jacobian (ChainEvaluator): {Q.shape[0] / t / 1e6:.2f} M "
-          "configurations/s over 10,000 (bench/kinematics.py times cgavs.robot's kernels)")
+    for B in (1, 8, Q.shape[0]):
+        ev = PoseEvaluator(model, B)
+        t, _ = best(lambda ev=ev, B=B: [ev(Q[:B]) for _ in range(max(1, 1000 // B))], r)
+        t /= max(1, 1000 // B)
+        print(f"  the loop's FK + pose Jacobian (cgavs.robot PoseEvaluator), B = {B}: "
+              f"{t * 1e6:.1f} us per call, {B / t / 1e6:.2f} M configurations/s")
 
     base = rows.get(next((k for k in rows if "pinv" in k), ""), None)
     print(f"{'loop':58s} {'wall (s)':>9s} {'us/step':>8s} {'vs pin+pinv':>11s}")

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from cgavs.control import Chain, check_reachability, fk_jacobian, paper_reference, time_grid
-from cgavs.control.reachability import model_from_chain
 from cgavs.io.robot_model import load_model
 from cgavs.robot import forward, pose_jacobian
 from cgavs.robot.ik import descend, solve_pose
@@ -19,7 +18,7 @@ ARM_Q0 = np.array([1.0, -1.3, 1.0, 1.7, 0.8, 0.6, 0.0])
 
 
 @pytest.mark.parametrize("prismatic", [False, True])
-def test_model_from_chain_has_the_chain_kinematics(prismatic):
+def test_chain_model_has_the_chain_kinematics_and_limits(prismatic):
     rng = np.random.default_rng(4)
     rev = np.ones(6, bool)
     if prismatic:
@@ -27,13 +26,21 @@ def test_model_from_chain_has_the_chain_kinematics(prismatic):
     chain = Chain.create(rev, rng.normal(size=(6, 3)), rng.normal(size=(6, 3)),
                          rng.normal(size=3), rng.normal(size=3), q_lower=-np.ones(6),
                          q_upper=np.full(6, 2.0), qd_max=np.full(6, 3.0))
-    model = model_from_chain(chain)
+    model = chain.model
     q = rng.uniform(-1, 2, (5, 6))
     p, d, J = fk_jacobian(chain, q)
     pj = pose_jacobian(model, q)
     np.testing.assert_allclose(pj.p, p, atol=1e-12)
     np.testing.assert_allclose(pj.d, d, atol=1e-12)
     np.testing.assert_allclose(pj.J, J, atol=1e-12)
+    h = 1e-6  # the Jacobian is the derivative of the pose (central differences)
+    for j in range(6):
+        e = np.zeros(6)
+        e[j] = h
+        num = (forward(model, q + e).x - forward(model, q - e).x) / (2 * h)
+        np.testing.assert_allclose(J[..., j], num, atol=1e-7)
+    assert model.revolute.tolist() == rev.tolist()
+    np.testing.assert_allclose([jt.direction for jt in model.joints], chain.axes, atol=1e-15)
     assert model.q_lower.tolist() == [-1.0] * 6 and model.qd_max.tolist() == [3.0] * 6
 
 

@@ -29,7 +29,7 @@ def test_scalar_path_is_used(tmp_path):
     assert json.loads((tmp_path / "out" / "metrics.json").read_text())["loop_path"] == "scalar"
 
 
-@pytest.mark.parametrize("where", [16, 22 + 3])   # a wrong p_x, a wrong Jacobian entry
+@pytest.mark.parametrize("where", [0, 6 + 3])   # a wrong p_x, a wrong Jacobian entry
 def test_wrong_scalar_kernel_raises(tmp_path, monkeypatch, where):
     real = kernel_mod.get_kernel
 
@@ -49,13 +49,16 @@ def test_wrong_scalar_kernel_raises(tmp_path, monkeypatch, where):
     assert not (tmp_path / "out").exists()
 
 
-def test_unsupported_model_falls_back_and_says_so(tmp_path, monkeypatch):
+def test_no_kernel_is_an_error_not_a_fallback(tmp_path, monkeypatch):
+    """The generated kernel is the only kinematics (the batched path runs it too), so a model
+    it cannot handle fails loudly and writes nothing."""
     def unsupported(*a, **kw):
         raise NotImplementedError("no generated kernel for this model")
 
     monkeypatch.setattr(kernel_mod, "get_kernel", unsupported)
-    run_simulate(_cfg(tmp_path), tmp_path / "out")
-    assert json.loads((tmp_path / "out" / "metrics.json").read_text())["loop_path"] == "batched"
+    with pytest.raises(NotImplementedError):
+        run_simulate(_cfg(tmp_path), tmp_path / "out")
+    assert not (tmp_path / "out").exists()
 
 
 def test_kernel_exception_is_not_swallowed(tmp_path, monkeypatch):

@@ -1,10 +1,14 @@
 """Pose-tracking control in the paper's form (Sections V-VI): laws, references, the loop.
 
-    from cgavs.control import Chain, ChainEvaluator, ControllerParams, Limits, simulate
-    chain = Chain.from_model(load_model("configs/robots/arm7.yaml"))  # cgavs.io.robot_model
+    from cgavs.control import ControllerParams, Limits, simulate
+    from cgavs.robot.evaluator import PoseEvaluator
+    model = load_model("configs/robots/arm7.yaml")                # cgavs.io.robot_model
     ref = paper_reference(time_grid(10.0, 1e-3))               # eq. (43), half-step grid
-    res = simulate(ChainEvaluator(chain, 1), chain.n, [ControllerParams()], ref, q0[None],
-                   1e-3, Limits(chain.q_lower, chain.q_upper, chain.qd_max))
+    res = simulate(PoseEvaluator(model, 1), model.n, [ControllerParams()], ref, q0[None],
+                   1e-3, Limits(model.q_lower, model.q_upper, model.qd_max))
+
+The kinematics is :mod:`cgavs.robot`'s (one implementation); ``Chain``, ``ChainEvaluator`` and
+``fk_jacobian`` (:mod:`cgavs.control.chain`) are thin adapters kept for existing callers.
 
 See docs/control.md for the equations, the eq. (35) shape fix and the sign conventions.
 """

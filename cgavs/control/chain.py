@@ -1,59 +1,32 @@
-"""Lean, batched forward and differential kinematics for the control loop.
+"""A serial chain with its limits, for the control loop: a thin adapter over :mod:`cgavs.robot`.
 
-The simulator evaluates the pose ``x = [p, d]`` and its 6 x n Jacobian four times per
-RK4 step, 40,000 times for the paper's 10 s at 1 kHz, so this module trades generality
-for a fixed, short sequence of numpy calls on preallocated buffers. It is the control
-layer's private fast path; :mod:`cgavs.robot` stays the reference implementation (the
-tests check one against the other and both against finite differences).
+The forward and differential kinematics exist once, in :mod:`cgavs.robot` (generated
+straight-line code of the motor chain, eqs. 15-20; see :mod:`cgavs.robot.kernel` for the
+maths and the signs). This module only keeps the control layer's names:
 
-Model (the paper's form, eqs. 14-20, product of exponentials). Joint ``j`` is a line
-through ``a_j`` with unit direction ``w_j`` *at q = 0*, in the base frame. Its motion is
+* :class:`Chain` — joint lines at q = 0, end effector and limits as arrays, built from
+  array-likes (:meth:`Chain.create`) or a :class:`cgavs.robot.RobotModel`
+  (:meth:`Chain.from_model`); :attr:`Chain.model` is the robot model that computes;
+* :class:`ChainEvaluator` — :class:`cgavs.robot.evaluator.PoseEvaluator` of that model;
+* :func:`fk_jacobian` — :func:`cgavs.robot.pose_jacobian` returning ``p, d, J``.
 
-* revolute:  ``T_j(q) = [R_j, (I - R_j) a_j]`` with ``R_j = I + sin q W_j + (1 - cos q) W_j^2``
-  (Rodrigues, ``W_j = [w_j]_x``), a right-handed rotation by ``q`` about ``+w_j``; this is
-  the rigid motion of the motor ``M_j = exp(-q L_j / 2)`` of the paper;
-* prismatic: ``T_j(q) = [I, q w_j]``.
-
-The end effector's point and line at ``q = 0`` are ``p0`` and ``d0``; at ``q``
-
-    P_j = T_1 ... T_j,      p = P_n p0,      d = R(P_n) d0                      (eq. 16)
-
-The current joint lines are ``L'_j = P_{j-1} L_j`` (eq. 20); because ``T_j`` leaves its own
-axis invariant, ``P_j`` maps it the same way, so the inclusive prefix products suffice:
-``w'_j = R(P_j) w_j``, ``a'_j = P_j a_j``. The columns of the pose Jacobian (eqs. 18-19) are
-
-    revolute:   dp/dq_j = w'_j x (p - a'_j),   dd/dq_j = w'_j x d
-    prismatic:  dp/dq_j = w'_j,                dd/dq_j = 0
-
-The prefix products use a Hillis-Steele scan: ceil(log2 n) batched matmuls instead of n
-sequential ones (the O(log n) evaluation the paper cites from [9]). Cross products are a
-broadcast outer product contracted with the Levi-Civita tensor in one matmul.
+Conventions (those of the robot package): joint ``j`` is a line through ``a_j`` with unit
+direction ``w_j`` at q = 0 in the base frame; revolute: a right-handed turn by ``q_j`` about
+``+w_j`` (the motor ``exp(-q_j/2 L_j)``), prismatic: a slide by ``q_j w_j``; the chain is the
+product of exponentials about the q = 0 lines. ``J`` (..., 6, n): rows ``dp/dq`` then
+``dd/dq``, revolute column ``[w'_j x (p - a'_j), w'_j x d]``, prismatic ``[w'_j, 0]``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-if TYPE_CHECKING:
-    from cgavs.robot.model import RobotModel
-
-# Levi-Civita tensor flattened so that (a outer b).reshape(9) @ _EPS = a x b.
-_EPS = np.zeros((9, 3))
-for _i, _j, _k, _sgn in ((0, 1, 2, 1), (1, 2, 0, 1), (2, 0, 1, 1),
-                         (0, 2, 1, -1), (2, 1, 0, -1), (1, 0, 2, -1)):
-    _EPS[3 * _j + _k, _i] = _sgn
-
-
-def _skew(w: np.ndarray) -> np.ndarray:
-    """``[w]_x`` for ``w`` of shape (..., 3), so that ``[w]_x v = w x v``."""
-    z = np.zeros(w.shape[:-1])
-    return np.stack([np.stack([z, -w[..., 2], w[..., 1]], -1),
-                     np.stack([w[..., 2], z, -w[..., 0]], -1),
-                     np.stack([-w[..., 1], w[..., 0], z], -1)], -2)
+from cgavs.robot.evaluator import PoseEvaluator
+from cgavs.robot.kinematics import pose_jacobian
+from cgavs.robot.model import Joint, RobotModel
 
 
 @dataclass(frozen=True)
@@ -63,7 +36,9 @@ class Chain:
     ``revolute[j]`` is True for a revolute joint; ``points``/``axes`` (n, 3) are a point and
     the unit direction of each joint line at q = 0; ``ee_point``/``ee_direction`` (3,) the
     end effector's point and line at q = 0; ``q_lower``/``q_upper``/``qd_max`` (n,) the
-    position and speed limits (``inf`` when absent).
+    position and speed limits (``inf`` when absent). ``model`` is the
+    :class:`cgavs.robot.RobotModel` that computes its kinematics (built from the arrays,
+    joints ``joint1..n``, unless given).
     """
 
     revolute: np.ndarray
@@ -75,6 +50,16 @@ class Chain:
     q_upper: np.ndarray
     qd_max: np.ndarray
     name: str = "chain"
+    model: RobotModel | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.model is None:
+            joints = tuple(Joint(f"joint{j + 1}", "revolute" if self.revolute[j] else "prismatic",
+                                 self.points[j], self.axes[j], float(self.q_lower[j]),
+                                 float(self.q_upper[j]), float(self.qd_max[j]))
+                           for j in range(self.n))
+            object.__setattr__(self, "model", RobotModel(self.name, joints, self.ee_point,
+                                                         self.ee_direction))
 
     @property
     def n(self) -> int:
@@ -107,95 +92,28 @@ class Chain:
 
     @classmethod
     def from_model(cls, model: RobotModel) -> Chain:
-        """Adapt a :class:`cgavs.robot.RobotModel` (joint lines at q = 0, limits)."""
-        from cgavs.control._model_adapter import chain_arrays
+        """The chain of a :class:`cgavs.robot.RobotModel` (which then computes it)."""
+        joints = model.joints
+        return cls(np.array([j.type == "revolute" for j in joints]),
+                   np.array([j.point for j in joints], dtype=float),
+                   np.array([j.direction for j in joints], dtype=float),
+                   np.array(model.ee_point, dtype=float), np.array(model.ee_direction, dtype=float),
+                   np.array(model.q_lower, dtype=float), np.array(model.q_upper, dtype=float),
+                   np.array(model.qd_max, dtype=float), str(model.name), model)
 
-        return cls.create(**chain_arrays(model))
 
-
-class ChainEvaluator:
-    """Pose and pose Jacobian of a batch of ``B`` configurations on reused buffers.
-
-    ``p, d, J = ev(q)`` with ``q`` (B, n) returns arrays of shapes (B, 3), (B, 3), (B, 6, n)
-    that may share memory with internal buffers: copy them before the next call if they
-    must be kept. Rows of ``J``: d p / d q (3), then d d / d q (3). (A mutable workspace by
-    design: it is the per-step fast path, not a result.)
-
-    Each call is a fixed sequence of about 16 numpy operations, whatever ``B``:
-    ``[sin q, cos q]`` in one call; the 3 x 4 blocks of all ``T_j`` as one small matmul
-    ``G_j = C + sin q_j A_j + cos q_j B_j`` (``A = [W, -W a]``, ``B = -[W^2, -W^2 a]``,
-    ``C = [I + W^2, -W^2 a]`` plus the prismatic part); the prefix scan; one matmul mapping
-    the joint lines and the end effector; the cross products as ``[w']_x`` (a linear map of
-    ``w'``) times ``[p - a', d]``.
-    """
+class ChainEvaluator(PoseEvaluator):
+    """``p (B, 3), d (B, 3), J (B, 6, n) = ev(q (B, n))``: the robot package's
+    :class:`~cgavs.robot.evaluator.PoseEvaluator` of ``chain.model`` (the outputs may share
+    memory with internal buffers: copy them before the next call if they must be kept)."""
 
     def __init__(self, chain: Chain, batch: int = 1) -> None:
-        n = chain.n
-        self.chain, self.batch, self.n = chain, batch, n
-        rev = chain.revolute.astype(float)
-        w, a = chain.axes, chain.points
-        W = _skew(w) * rev[:, None, None]                   # prismatic joints do not rotate
-        W2 = W @ W
-        Wa = np.einsum("nij,nj->ni", W, a)
-        W2a = np.einsum("nij,nj->ni", W2, a)
-        # G34_j = C_j + sin q_j A_j + cos q_j B_j  (+ q_j [0 | w_j] for prismatic joints)
-        A = np.concatenate([W, -Wa[..., None]], -1)
-        Bm = -np.concatenate([W2, -W2a[..., None]], -1)
-        C = np.concatenate([np.eye(3) + W2, -W2a[..., None]], -1)
-        self._AB = np.stack([A.reshape(n, 12), Bm.reshape(n, 12)], 1)    # (n, 2, 12)
-        self._C = C.reshape(n, 1, 12)
-        self._wp = (w * (1.0 - rev)[:, None]).reshape(n, 3)
-        self._any_prismatic = bool(np.any(~chain.revolute))
-        self._rev = rev
-        self._phase = np.array([0.0, np.pi / 2])              # sin(q + [0, pi/2]) = [sin, cos]
-        # Columns mapped by every P_j: [w_j, 0], [a_j, 1], [0, 0], [p0, 1], [d0, 0]: (n, 4, 5).
-        H = np.zeros((n, 4, 5))
-        H[:, :3, 0], H[:, :3, 1], H[:, 3, 1] = w, a, 1.0
-        H[:, :3, 3], H[:, 3, 3], H[:, :3, 4] = chain.ee_point, 1.0, chain.ee_direction
-        self._H = H
-        # [w]_x flattened = w @ S.
-        S = np.zeros((3, 9))
-        for i in range(3):
-            e = np.zeros(3)
-            e[i] = 1.0
-            S[i] = _skew(e).reshape(9)
-        self._S = S
-        self._G = np.zeros((batch, n, 4, 4))
-        self._G[..., 3, 3] = 1.0
-        self._offsets = []
-        off = 1
-        while off < n:
-            self._offsets.append(off)
-            off *= 2
-
-    def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        B, n = self.batch, self.n
-        G = self._G
-        sc = np.sin(q[..., None] + self._phase)              # (B, n, 2)
-        g = (sc[..., None, :] @ self._AB)                     # (B, n, 1, 12)
-        g += self._C
-        if self._any_prismatic:
-            g[..., 0, 3::4] += q[..., None] * self._wp
-        G[..., :3, :] = g.reshape(B, n, 3, 4)
-        for off in self._offsets:                           # inclusive prefix products
-            G[:, off:] = G[:, :-off] @ G[:, off:]
-        out = G @ self._H                                   # (B, n, 4, 5)
-        ee = out[:, -1, :3, 3:5]                            # (B, 3, 2): p, d
-        V = ee[:, None] - out[:, :, :3, 1:3]                # (B, n, 3, 2): p - a'_j, d
-        Wx = (out[:, :, :3, 0] @ self._S).reshape(B, n, 3, 3)
-        cols = Wx @ V                                       # (B, n, 3, 2)
-        if self._any_prismatic:
-            cols *= self._rev[:, None, None]
-            cols[..., 0] += out[:, :, :3, 0] * (1.0 - self._rev)[:, None]
-        J = cols.transpose(0, 3, 2, 1).reshape(B, 6, n)
-        return ee[..., 0], ee[..., 1], J
+        super().__init__(chain.model, batch)
+        self.chain = chain
 
 
-def fk_jacobian(chain: Chain, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Convenience: ``p (..., 3), d (..., 3), J (..., 6, n)`` for ``q`` of shape (..., n)."""
-    q = np.asarray(q, dtype=float)
-    lead = q.shape[:-1]
-    qb = q.reshape(-1, chain.n)
-    p, d, J = ChainEvaluator(chain, qb.shape[0])(qb)
-    return (p.reshape(*lead, 3).copy(), d.reshape(*lead, 3).copy(),
-            J.reshape(*lead, 6, chain.n).copy())
+def fk_jacobian(chain: Chain, q: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``p (..., 3), d (..., 3), J (..., 6, n)`` for ``q`` of shape (..., n) (fresh arrays;
+    :func:`cgavs.robot.pose_jacobian` of ``chain.model``)."""
+    pj = pose_jacobian(chain.model, np.asarray(q, dtype=float))
+    return pj.p.copy(), pj.d.copy(), pj.J.copy()

@@ -115,7 +115,7 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
     """Run ``B = len(controllers)`` closed loops in one batch.
 
     ``kinematics(q (B, n)) -> p (B, 3), d (B, 3), J (B, 6, n)`` (e.g. a
-    :class:`cgavs.control.chain.ChainEvaluator` for batch ``B``); ``reference`` sampled on
+    :class:`cgavs.robot.evaluator.PoseEvaluator` for batch ``B``); ``reference`` sampled on
     the half-step grid ``k dt / 2`` (``2N + 1`` samples for ``N`` steps); ``q0`` (B, n);
     ``disturbance`` ``None`` or (B, 2N + 1, 6) on the same grid. All controllers must share
     ``law``, ``task``, ``oriented`` and ``feedforward``. ``progress(k)`` is called with the
@@ -324,7 +324,8 @@ def simulate_scalar(kernel: Callable[..., Sequence[float]], n: int, ctrl: Contro
 
     ``kernel(q_1, ..., q_n)`` returns a flat sequence with ``p`` (3), ``d`` (3) and the
     row-major 6 x n ``J`` from index ``kin_offset`` on (the layout of
-    ``cgavs.robot.kernel``'s scalar kernels); ``disturbance`` ``None`` or (2N + 1, 6).
+    ``cgavs.robot.kernel``'s scalar kernels: 16 after ``T``, 0 with ``transform=False``);
+    ``disturbance`` ``None`` or (2N + 1, 6).
     """
     from cgavs.control.scalar import compile_step, generate_step_source
 

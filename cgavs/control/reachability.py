@@ -24,16 +24,7 @@ from cgavs.control.metrics import errors
 from cgavs.control.references import Reference
 from cgavs.robot.ik import descend
 from cgavs.robot.kinematics import pose_jacobian
-from cgavs.robot.model import Joint, RobotModel
-
-
-def model_from_chain(chain: Chain) -> RobotModel:
-    """The :class:`cgavs.robot.RobotModel` of a :class:`Chain` (joints ``joint1..n``)."""
-    joints = tuple(Joint(f"joint{j + 1}", "revolute" if chain.revolute[j] else "prismatic",
-                         chain.points[j], chain.axes[j], float(chain.q_lower[j]),
-                         float(chain.q_upper[j]), float(chain.qd_max[j]))
-                   for j in range(chain.n))
-    return RobotModel(chain.name, joints, chain.ee_point, chain.ee_direction)
+from cgavs.robot.model import RobotModel
 
 
 def check_reachability(chain: Chain | RobotModel, reference: Reference, q0: np.ndarray,
@@ -42,7 +33,7 @@ def check_reachability(chain: Chain | RobotModel, reference: Reference, q0: np.n
                        tol_direction_deg: float = 0.5) -> dict:
     """Reachability report (JSON-ready) of ``reference`` for a robot (a model, or a
     :class:`Chain`) from ``q0`` (n,)."""
-    model = chain if isinstance(chain, RobotModel) else model_from_chain(chain)
+    model = chain if isinstance(chain, RobotModel) else chain.model
     rows = list(TASKS[task])
     idx = np.unique(np.linspace(0, reference.t.size - 1, samples).round().astype(int))
     xr = reference.x[idx].copy()

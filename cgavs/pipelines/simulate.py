@@ -34,6 +34,7 @@ from cgavs.errors import ConfigError, InputError
 
 if TYPE_CHECKING:
     from cgavs.control.references import Reference
+    from cgavs.robot.model import RobotModel
 
 # --------------------------------------------------------------------------------------------
 # configuration
@@ -407,39 +408,39 @@ class RunOutput:
     s: np.ndarray
     lam: np.ndarray
     report: dict
-    chain: Any
+    model: RobotModel
 
 
 def _scalar_kernel(model):
-    """The robot package's generated scalar FK + Jacobian kernel (outputs ``T`` (16), ``p``,
-    ``d``, then ``J`` row-major), checked against
-    :class:`cgavs.control.chain.ChainEvaluator` at a test configuration.
+    """The robot package's generated scalar ``p, d, J`` kernel (``transform=False``: outputs
+    ``p`` (3), ``d`` (3), then ``J`` row-major, so ``kin_offset = 0``), checked at a test
+    configuration against the paper's formulation written literally in CGA
+    (:mod:`cgavs.robot.cga_kinematics`: the motor products of eqs. 15-16 for ``p`` and ``d``,
+    eqs. 18-19 for ``J``).
 
-    Returns ``None`` only when the robot package says it has no kernel for this model
-    (``NotImplementedError``): then the batched numpy path runs (same maths, slower).
-    A kernel that disagrees with the chain (beyond 1e-9) is a bug, not a reason to fall
-    back silently: it raises ``RuntimeError`` (an internal error, shown with its traceback).
+    A kernel that disagrees (beyond 1e-9) is a bug, not a reason to fall back silently: it
+    raises ``RuntimeError`` (an internal error, shown with its traceback).
     """
-    from cgavs.control.chain import Chain, fk_jacobian
+    from cgavs import cga
+    from cgavs.robot import cga_kinematics as ck
     from cgavs.robot.kernel import get_kernel
 
     n = model.n
-    try:
-        k = get_kernel(model, True)
-    except NotImplementedError:  # a model the code generator does not cover
-        return None
+    k = get_kernel(model, True, transform=False)
     q = np.linspace(0.3, -0.4, n)
     out = np.asarray(k.scalar(*q.tolist()), dtype=float)
-    p, d, J = fk_jacobian(Chain.from_model(model), q)
-    expect = np.concatenate([p, d, J.ravel()])
-    if out.shape[0] < 22 + 6 * n:
+    if out.shape[0] != 6 + 6 * n:
         raise RuntimeError(f"internal error: the scalar kernel of {model.name!r} returned "
-                           f"{out.shape[0]} values, expected at least {22 + 6 * n}")
-    got = out[16:22 + 6 * n]
-    if not np.allclose(got, expect, rtol=0.0, atol=1e-9):
-        worst = float(np.max(np.abs(got - expect)))
+                           f"{out.shape[0]} values, expected {6 + 6 * n}")
+    M = cga.motor_multivector(ck.prefix_motors(model, q)[-1])
+    p = cga.down(M * ck.ee_point(model) * ~M)
+    d = cga.line_plucker(M * ck.ee_line(model) * ~M).direction
+    expect = np.concatenate([p, d, ck.pose_jacobian_cga(model, q).ravel()])
+    if not np.allclose(out, expect, rtol=0.0, atol=1e-9):
+        worst = float(np.max(np.abs(out - expect)))
         raise RuntimeError(f"internal error: the scalar kernel of {model.name!r} disagrees "
-                           f"with control.chain by {worst:.3g} at q = {q.round(3).tolist()}")
+                           f"with the CGA formulation by {worst:.3g} at q = "
+                           f"{q.round(3).tolist()}")
     return k.scalar
 
 
@@ -449,18 +450,17 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
 
     Returns the runs and the wall time of the loop (s).
     """
-    from cgavs.control.chain import Chain, ChainEvaluator
     from cgavs.control.loop import Limits, simulate, simulate_scalar
     from cgavs.control.metrics import run_metrics, stability_check
     from cgavs.control.reachability import check_reachability
     from cgavs.control.references import time_grid
     from cgavs.io.robot_model import load_model
+    from cgavs.robot.evaluator import PoseEvaluator
 
     c0 = cfgs[0]
     d0 = c0.data
     model = load_model(c0.robot_path)
-    chain = Chain.from_model(model)
-    n = chain.n
+    n = model.n
     t_grid = time_grid(d0["duration"], d0["dt"])
     reference, ref_info = build_reference(c0, t_grid)
     ctrls = [_controller(c, n) for c in cfgs]
@@ -468,17 +468,17 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
     dists = [_disturbance(c) for c in cfgs]
     lam = np.stack([d.sample(t_grid) for d in dists])
     lim_cfg = d0["limits"]
-    limits = Limits(chain.q_lower, chain.q_upper, chain.qd_max, lim_cfg["position"],
+    limits = Limits(model.q_lower, model.q_upper, model.qd_max, lim_cfg["position"],
                     lim_cfg["velocity"])
-    outside = (q0 < chain.q_lower - 1e-9) | (q0 > chain.q_upper + 1e-9)
+    outside = (q0 < model.q_lower - 1e-9) | (q0 > model.q_upper + 1e-9)
     kernel = _scalar_kernel(model) if len(cfgs) == 1 and \
         ctrls[0].manipulability_threshold == 0 else None
     if kernel is not None:
         result = simulate_scalar(kernel, n, ctrls[0], reference, q0[0], d0["dt"], limits,
                                  lam[0] if np.any(lam) else None, d0["integrator"],
-                                 progress=progress)
+                                 kin_offset=0, progress=progress)
     else:
-        result = simulate(ChainEvaluator(chain, len(cfgs)), n, ctrls, reference, q0, d0["dt"],
+        result = simulate(PoseEvaluator(model, len(cfgs)), n, ctrls, reference, q0, d0["dt"],
                           limits, lam if np.any(lam) else None, d0["integrator"], progress)
     runs = []
     for b, cfg in enumerate(cfgs):
@@ -510,7 +510,7 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
         rows = list(ctrls[b].rows)
         s_ctrl = s.copy()
         s_ctrl[:, [i for i in range(6) if i not in rows]] = 0.0
-        met = run_metrics(result.t, result.q[b], result.u[b], s_ctrl, chain.qd_max,
+        met = run_metrics(result.t, result.q[b], result.u[b], s_ctrl, model.qd_max,
                           result.velocity_hits[b], result.position_hits[b], m["after"],
                           m["position_tol"], m["direction_tol_deg"], m["hf_cutoff"])
         hits = met["limit_hits"]
@@ -540,7 +540,7 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
             "stability": stab, "reachability": reach, "metrics": met, "warnings": warnings,
         }
         runs.append(RunOutput(cfg, result.t, result.q[b], result.u[b], result.x[b],
-                              result.ref[b], s, result.lam[b], report, chain))
+                              result.ref[b], s, result.lam[b], report, model))
     return runs, result.wall_time
 
 
@@ -584,7 +584,7 @@ def write_run(folder: Path, run: RunOutput) -> None:
     atomic_write_text(folder / "metrics.json", json.dumps(_jsonable(run.report), indent=2,
                                                           sort_keys=False) + "\n")
     if out["plots"]:
-        ch = run.chain
+        ch = run.model
         ep, ed = errors(run.s)
         title = f"{run.report['robot']}: {run.report['law']}" + \
             (f" ({run.cfg.label})" if run.cfg.label else "")

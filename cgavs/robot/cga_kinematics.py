@@ -82,12 +82,9 @@ def chain_motor(model: RobotModel, q: object) -> np.ndarray:
     if q.ndim == 1:
         dq = np.array(k.scalar(*q.tolist())[-8:])
     else:
-        from cgavs.robot.kinematics import _batch_args
+        from cgavs.robot.evaluator import run_kernel
 
-        q2 = q.reshape(-1, model.n)
-        buf = np.empty((k.src.n_out, q2.shape[0]))
-        k.batch(buf, *_batch_args(k, q2))
-        dq = buf[-8:].T.reshape(q.shape[:-1] + (8,))
+        dq = run_kernel(k, q.reshape(-1, model.n))[:, -8:].reshape(q.shape[:-1] + (8,))
     return motor_blades(dq[..., :4], dq[..., 4:])
 
 

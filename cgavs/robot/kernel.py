@@ -233,10 +233,12 @@ def _chain_rt(e: Emitter, model: RobotModel, trig: bool) -> tuple:
 
 
 def build_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
-                 trig: bool = False, motor: bool = False, form: str = "rt") -> KernelSource:
+                 trig: bool = False, motor: bool = False, form: str = "rt",
+                 transform: bool = True) -> KernelSource:
     """Straight-line source computing, for one or a batch of configurations,
 
-    outputs ``T`` (16, row-major 4x4 base -> end effector), ``p`` (3), ``d`` (3), then with
+    outputs ``T`` (16, row-major 4x4 base -> end effector; left out without ``transform``,
+    which moves every later output 16 places up), ``p`` (3), ``d`` (3), then with
     ``jacobian`` the 6 x n pose Jacobian row-major (rows dp, dd), then with ``lines`` the
     current joint lines (eq. 20) as ``n'_j`` (3) and ``a'_j`` (3) per joint, then with
     ``motor`` the chain motor ``M(q)`` as its dual-quaternion parts ``r`` (4), ``p`` (4)
@@ -260,13 +262,14 @@ def build_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
     rp = _matvec(e, R, model.ee_point)
     p = [e.lin(rp[i], t[i]) for i in range(3)]
     d = _matvec(e, R, model.ee_direction)
-    R0 = model.ee_rotation
-    Rot = [[e.lin(*(e.mul(R[i][k], float(R0[k, c])) for k in range(3))) for c in range(3)]
-           for i in range(3)]
     outputs: list = []
-    for i in range(3):
-        outputs += [Rot[i][0], Rot[i][1], Rot[i][2], p[i]]
-    outputs += [0.0, 0.0, 0.0, 1.0]
+    if transform:
+        R0 = model.ee_rotation
+        Rot = [[e.lin(*(e.mul(R[i][k], float(R0[k, c])) for k in range(3))) for c in range(3)]
+               for i in range(3)]
+        for i in range(3):
+            outputs += [Rot[i][0], Rot[i][1], Rot[i][2], p[i]]
+        outputs += [0.0, 0.0, 0.0, 1.0]
     outputs += p + d
     if jacobian:
         cols_p, cols_d = [], []
@@ -304,17 +307,18 @@ class Kernel:
 
 
 def get_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
-               motor: bool = False, form: str | None = None) -> Kernel:
+               motor: bool = False, form: str | None = None, transform: bool = True) -> Kernel:
     """The compiled kernel of ``model`` (generated once per model and kind, then cached).
 
     ``form`` defaults to ``"rt"`` (fewest operations), ``"motor"`` when the chain motor is
-    wanted."""
+    wanted; ``transform=False`` leaves ``T`` out (outputs start at ``p``)."""
     form = form or ("motor" if motor else "rt")
-    key = ("kernel", jacobian, lines, motor, form)
+    key = ("kernel", jacobian, lines, motor, form) + (() if transform else ("no-T",))
     k = model._cache.get(key)
     if k is None:
-        src = build_kernel(model, jacobian, lines, motor=motor, form=form)
-        src_q = build_kernel(model, jacobian, lines, trig=True, motor=motor, form=form)
+        src = build_kernel(model, jacobian, lines, motor=motor, form=form, transform=transform)
+        src_q = build_kernel(model, jacobian, lines, trig=True, motor=motor, form=form,
+                             transform=transform)
         scalar = compile_function(src_q.source, "kernel", {"cos": math.cos, "sin": math.sin})
         batch = compile_function(src.source, "kernel", ufunc_namespace())
         k = Kernel(scalar, batch, src, tuple(j.type == "revolute" for j in model.joints),

@@ -2,7 +2,8 @@
 
 ``forward(model, q)`` and ``pose_jacobian(model, q)`` accept ``q`` of shape ``(n,)`` (one
 configuration: the lean path, generated code on Python floats, ~10-20 us here) or
-``(..., n)`` (a batch: the same generated code on component-major numpy rows). See
+``(..., n)`` (a batch: the same generated code, row by row on floats up to 24
+configurations, on component-major numpy rows above). See
 :mod:`cgavs.robot.kernel` for the motor algebra, the equations and the sign conventions.
 
 - ``p`` (..., 3): the end-effector point ``x'_p = M x_p ~M`` (eq. 16), base frame.
@@ -19,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cgavs.robot.kernel import Kernel, get_kernel
+from cgavs.robot.evaluator import run_kernel
+from cgavs.robot.kernel import get_kernel
 from cgavs.robot.model import RobotModel
 
 
@@ -59,36 +61,20 @@ def _check_q(model: RobotModel, q: object) -> np.ndarray:
     return q
 
 
-def _batch_args(k: Kernel, q2: np.ndarray) -> list[np.ndarray]:
-    """Kernel rows for ``q2`` (N, n): one cos/sin call over every revolute joint."""
-    h = np.multiply(q2.T, k.angle_factor, order="C")  # (n, N), contiguous rows per joint
-    if all(k.revolute):
-        c, s = np.cos(h), np.sin(h)
-        args = []
-        for j in range(len(k.revolute)):
-            args += [c[j], s[j]]
-        return args
-    args = []
-    for j, rev in enumerate(k.revolute):
-        args += [np.cos(h[j]), np.sin(h[j])] if rev else [h[j]]
-    return args
-
-
 def evaluate(model: RobotModel, q: object, jacobian: bool, lines: bool = False,
              form: str | None = None) -> np.ndarray:
     """Raw kernel outputs (..., k): T (16), p (3), d (3), [J (6n)], [lines (6n)].
 
-    One configuration gives a fresh (k,) array; a batch gives a view of a component-major
-    (k, N) buffer (no transposing copy), so the slices taken from it are strided views."""
+    One configuration gives a fresh (k,) array; a batch of ``N <= SMALL_BATCH`` (24) runs the
+    float kernel row by row (a fresh C-ordered array: 1.1-3.6x faster than the numpy rows at
+    N = 1-8), a larger one is a view of a component-major (k, N) buffer (no transposing
+    copy), so the slices taken from it are strided views
+    (:func:`cgavs.robot.evaluator.run_kernel`)."""
     q = _check_q(model, q)
     k = get_kernel(model, jacobian, lines, form=form)
     if q.ndim == 1:
         return np.array(k.scalar(*q.tolist()))
-    batch = q.shape[:-1]
-    q2 = q.reshape(-1, model.n)
-    buf = np.empty((k.src.n_out, q2.shape[0]))
-    k.batch(buf, *_batch_args(k, q2))
-    return np.moveaxis(buf.reshape((k.src.n_out,) + batch), 0, -1)
+    return run_kernel(k, q.reshape(-1, model.n)).reshape(q.shape[:-1] + (k.src.n_out,))
 
 
 def _single(model: RobotModel, q: object, jacobian: bool) -> np.ndarray | None:
