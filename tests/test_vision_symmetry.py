@@ -227,17 +227,18 @@ def _reference_mirror_vote(X, Y, psi, thetas, r_step, row_width, dmin, dmax, min
     return acc
 
 
-@pytest.mark.parametrize("copies,band", [(True, None), (False, None), (True, 12.0)])
-def test_mirror_vote_equals_pairwise_definition(copies: bool, band: float | None) -> None:
+@pytest.mark.parametrize("copies,band,scale", [(True, None, 1), (False, None, 1), (True, 12.0, 1),
+                                               (True, 12.0, 8)])  # 8: int64 keys (large image)
+def test_mirror_vote_equals_pairwise_definition(copies: bool, band: float | None, scale: int) -> None:
     X, Y, psi = mirrored_outline(0.4, 9.0, seed=8)
     rng = np.random.default_rng(3)
     sel = rng.choice(X.size, 300, replace=False)
-    X = np.concatenate([X[sel], rng.uniform(-150, 150, 200)])  # plus clutter with random gradients
-    Y = np.concatenate([Y[sel], rng.uniform(-150, 150, 200)])
+    X = scale * np.concatenate([X[sel], rng.uniform(-150, 150, 200)])  # plus clutter, random gradients
+    Y = scale * np.concatenate([Y[sel], rng.uniform(-150, 150, 200)])
     psi = np.concatenate([psi[sel], rng.uniform(-np.pi, np.pi, 200).astype(np.float32)])
     thetas = np.concatenate([np.arange(0.3, 0.5, 0.01), [2.9, 3.1, -0.2]])
-    kw = dict(r_step=1.0, row_width=1.5, min_dist=3.0, max_dist=150.0)
-    bp = None if band is None else (-5.0, 20.0)
+    kw = dict(r_step=1.0, row_width=1.5, min_dist=3.0, max_dist=150.0 * scale)
+    bp = None if band is None else (-5.0 * scale, 20.0 * scale)
     fast, _ = vote(X, Y, psi, thetas, r_max=1e4, gradient_power=1.0, min_edge_angle=20.0,
                    mirror_tol_deg=20.0, mirror_copies=copies, band_point=bp, band=band or 0.0, **kw)
     ref = _reference_mirror_vote(X, Y, psi, thetas, kw["r_step"], kw["row_width"], kw["min_dist"],
@@ -247,7 +248,7 @@ def test_mirror_vote_equals_pairwise_definition(copies: bool, band: float | None
     mid = (fast.shape[1] - nr_ref) // 2
     assert fast[:, :mid].sum() == 0
     np.testing.assert_allclose(fast[:, mid:mid + nr_ref], ref, atol=1e-9)
-    assert ref.sum() > 100
+    assert ref.sum() > (100 if scale == 1 else 10)  # scale 8: 8x sparser rows
     if band is None:  # the gate drops most of the pairs of the ungated vote (pairs counted)
         n_gated = vote(X, Y, psi, thetas, r_max=1e4, min_edge_angle=20.0, mirror_tol_deg=20.0,
                        mirror_copies=copies, **kw)[0].sum()
