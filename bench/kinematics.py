@@ -4,6 +4,8 @@
 
 Measures, in one run on one core:
 - cgavs (generated motor-chain kernels): one configuration per call, and batched over N;
+  the control loop's ``PoseEvaluator`` at small batches (row by row on the float kernel up to
+  ``SMALL_BATCH``, numpy rows above);
 - a plain numpy 4x4-chain baseline (DH matrices multiplied joint by joint, geometric Jacobian
   from the frames' z axes), one per call and batched with stacked matmuls;
 - pinocchio (``pin``), pygafro and roboticstoolbox-python on the same robot when installed
@@ -227,6 +229,15 @@ def main() -> None:
           f"   numpy 4x4 chain {1 / n_batch / 1e6:8.3f} M configs/s  (cgavs "
           f"{n_batch / b_fkj:5.1f}x faster)")
     rows.append(("cgavs", s_fkj, n_single))
+    from cgavs.robot.evaluator import SMALL_BATCH, PoseEvaluator
+
+    small = []
+    for B in (1, 8, SMALL_BATCH, SMALL_BATCH + 1, 64):
+        ev = PoseEvaluator(model, B)
+        QB = Q[:B]
+        small.append(f"B={B} {best(lambda ev=ev, QB=QB: ev(QB), max(20, 2000 // B), r) * 1e6:.0f}")
+    print("  control loop's PoseEvaluator (p, d, J; float kernel row by row up to "
+          f"B = {SMALL_BATCH}), us/call: " + ", ".join(small))
 
     others = {}
     for make in (make_pinocchio, make_pygafro, make_rtb):

@@ -16,9 +16,10 @@ How a batch is run depends on its size, measured in ``bench/kinematics.py``:
 
 Both run the kernel without the 4x4 transform (``transform=False``: 10-15 % fewer
 statements; the loop needs ``p``, ``d`` and ``J`` only). Measured against the former 4x4
-prefix-scan evaluator of ``cgavs.control.chain`` (which this replaces), CPU time on the
-shared machine: B = 1: 14 us against 51, B = 8: 70-77 against 96, B = 16: 135-150 against
-145, B = 32: 235-275 against 240, B = 10,000: 4.6 ms against 72 ms.
+prefix-scan evaluator of ``cgavs.control.chain`` (which this replaces), CPU time per call,
+arm7, same session: B = 1: 13 us against 51, B = 8: 74 against 97, B = 16: 140 against 145,
+B = 24: 210 against 194, B = 32: 242 against 242, B = 64: 248 against 434, B = 10,000: 4.1 ms
+against 71 ms.
 
 The returned arrays may share memory with internal buffers (large batches) or be fresh
 (small ones): copy them before the next call if they must be kept. A mutable workspace by
