@@ -1,8 +1,9 @@
 """Control core: kinematics fast path, DLS inverse, expressions, references, disturbances.
 
 Truths used: closed-form planar-arm kinematics, central finite differences, numpy's SVD
-pseudo-inverse, the robot package's motor-based kinematics (an independent implementation),
-closed-form derivatives of eq. (43).
+pseudo-inverse, the paper's eqs. (16)-(19) written literally with cgavs.cga
+(cgavs.robot.cga_kinematics; the fast path is cgavs.robot's generated kernel, which
+control.chain only adapts), closed-form derivatives of eq. (43).
 """
 
 from __future__ import annotations
@@ -80,19 +81,25 @@ def test_jacobian_finite_differences(prismatic):
         np.testing.assert_allclose(J[..., j], num, atol=1e-6)
 
 
-def test_chain_matches_robot_package():
+def test_chain_matches_the_literal_cga_equations():
+    from cgavs import cga
     from cgavs.io.robot_model import load_model
-    from cgavs.robot import pose_jacobian
+    from cgavs.robot import cga_kinematics as ck
 
     for name in ("panda", "arm7", "ptu"):
         model = load_model(CONFIGS / "robots" / f"{name}.yaml")
         chain = Chain.from_model(model)
         q = RNG.uniform(-1, 1, size=(20, model.n))
         p, d, J = fk_jacobian(chain, q)
-        ref = pose_jacobian(model, q)
-        np.testing.assert_allclose(p, ref.p, atol=1e-12)
-        np.testing.assert_allclose(d, ref.d, atol=1e-12)
-        np.testing.assert_allclose(J, ref.J, atol=1e-12)
+        M = cga.motor_multivector(ck.prefix_motors(model, q)[..., -1, :])
+        np.testing.assert_allclose(p, cga.down(M * ck.ee_point(model) * ~M), atol=1e-12)
+        np.testing.assert_allclose(d, cga.line_plucker(M * ck.ee_line(model) * ~M).direction,
+                                   atol=1e-12)
+        np.testing.assert_allclose(J, ck.pose_jacobian_cga(model, q), atol=1e-12)
+        pe, de, Je = ChainEvaluator(chain, 20)(q)
+        np.testing.assert_allclose(pe, p, atol=1e-14)
+        np.testing.assert_allclose(de, d, atol=1e-14)
+        np.testing.assert_allclose(Je, J, atol=1e-14)
 
 
 def test_evaluator_batch_equals_single():
