@@ -11,7 +11,7 @@ segmentation:
   open_px: 3                      # opening kernel (pixels, 0: off)
   close_px: 5                     # closing kernel (pixels, 0: off)
   min_area_px: 200                # smallest component accepted (pixels)
-  component: nearest              # largest, or nearest to the previous frame's centre
+  component: nearest              # largest, or nearest to the previous frame's centre (among those of >= 10 % of its area)
   coarse_first: true              # find the object at half resolution, then segment its box
 
 edges:
@@ -52,7 +52,7 @@ symmetry:
   polish_cap: 0.75                # cost cap of a last, finer refinement (pixels, 0: off)
 
 tracking:
-  theta_window_deg: null          # search only +- this around the previous frame's angle
+  theta_window_deg: null          # search only +- this around the previous frame's angle (the result stays inside)
 
 diagnostics:
   keep_mask: true                 # return the component mask (for overlays)

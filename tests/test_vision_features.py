@@ -170,3 +170,33 @@ def test_reuse_analyses_gives_the_same_results_and_skips_the_edge_work(monkeypat
     assert features._REUSE is None  # forgotten outside the block
     analyse_image(img, PINHOLE, PARAMS)
     assert len(counted) == 4
+
+
+def test_an_angle_window_is_kept_by_the_refinement() -> None:
+    """Tracking/re-detection windows confine the result: a prior 12 degrees off with a 2 degree
+    window must not be pulled back to the image's best line by the refinement's grid search
+    (it was: the +-9 degree grid found the true axis, 11.9 degrees from the prior)."""
+    c, th = (300.0, 240.0), 0.5
+    img = render("kite", c, th, seed=2, clutter=0)
+    tt, _ = line_of(c, th, 640, 480)
+    windowed = load_estimate_config(None, {"tracking.theta_window_deg": 2.0})
+    prior = tt + math.radians(12.0)
+    f = analyse_image(img, PINHOLE, windowed, Prior(theta=prior))
+    half_bin = PARAMS.symmetry.theta_step_deg / 2
+    assert abs(angle_err(f.theta, prior)) <= 2.0 + half_bin + 1e-9, angle_err(f.theta, prior)
+    free = analyse_image(img, PINHOLE, PARAMS)  # without the window: the true axis
+    assert abs(angle_err(free.theta, tt)) < 0.3
+
+
+@pytest.mark.parametrize("override", [{"edges.subpixel": False}, {"symmetry.polish_cap": 0.0},
+                                      {"symmetry.search_span_deg": 0.0}])
+def test_each_refinement_stage_can_be_switched_off(override: dict) -> None:
+    """With a stage off the line is still right, and it differs from the default (the stage ran)."""
+    c, th = (330.0, 250.0), 1.1
+    img = render("bottle", c, th, seed=5)
+    tt, _ = line_of(c, th, 640, 480)
+    on = analyse_image(img, PINHOLE, PARAMS)
+    off = analyse_image(img, PINHOLE, load_estimate_config(None, override))
+    assert on.ok and off.ok and abs(angle_err(off.theta, tt)) < 0.5
+    if "symmetry.search_span_deg" not in override:  # the grid only acts on wrong local minima
+        assert (on.theta, on.r) != (off.theta, off.r)

@@ -196,3 +196,20 @@ def test_mass_centre_matches_the_definition() -> None:
     want = ((lut.ux[ys, xs] * j).sum() / j.sum(), (lut.uy[ys, xs] * j).sum() / j.sum())
     got = mass_centre(comp, lut)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-3)
+
+
+def test_nearest_keeps_a_small_tracked_object_next_to_a_big_one() -> None:
+    """With the previous frame's area the share rule is relative to the tracked object: a small
+    bottle at the prior wins over a same-colour object ten times larger further away (relative
+    to the largest component, it lost)."""
+    small = outline_pixels("bottle", (520, 240), 0.0, size=0.45)
+    big = outline_pixels("ellipse", (200, 240), 0.0, size=1.6)
+    img = render(outline=[small, big], seed=2, clutter=0)
+    lo, hi = COLOR_PRESETS["red"]
+    for coarse in (True, False):
+        alone = segment(img, lo, hi, 3, 5, 200, near=(520.0, 240.0), coarse_first=coarse)
+        assert abs(alone.bbox[0] + alone.bbox[2] / 2 - 200) < 30  # no prior area: the big one
+        area = cv2.contourArea(small.astype(np.float32))  # the tracked object's area, closed form
+        assert alone.area > 10 * area
+        comp = segment(img, lo, hi, 3, 5, 200, near=(520.0, 240.0), coarse_first=coarse, near_area=area)
+        assert comp is not None and abs(comp.bbox[0] + comp.bbox[2] / 2 - 520) < 20, coarse

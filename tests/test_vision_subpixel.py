@@ -50,10 +50,46 @@ def test_subpixel_edges_stay_within_reach_and_empty_input() -> None:
     img = render(outline=outline, clutter=0)
     comp = segment(img, *COLOR_PRESETS["red"], 3, 5, 200)
     e = edge_pixels(img, comp, EdgeParams())
-    xs, ys = subpixel_edges(img, e.x, e.y, e.psi, reach=1)
-    assert np.all(np.hypot(xs - e.x, ys - e.y) <= 1.5 + 1e-9)
+    xs, ys = subpixel_edges(img, e.x, e.y, e.psi, reach=2)
+    assert np.all(np.hypot(xs - e.x, ys - e.y) <= 2.5 + 1e-9)
+    with pytest.raises(ValueError):
+        subpixel_edges(img, e.x, e.y, e.psi, reach=1)
     ex, ey = subpixel_edges(img, np.empty(0, np.int32), np.empty(0, np.int32), np.empty(0, np.float32))
     assert ex.size == 0 and ey.size == 0
+
+
+def test_subpixel_edges_keep_pixels_without_an_interior_maximum() -> None:
+    """A flat image, a profile rising towards the search's end (clutter 3 px away) and a step at
+    the image border: the pixel stays (it used to move by a sample towards the end), while a
+    clean step half a pixel away is found."""
+    flat = np.full((40, 60), 100, np.uint8)
+    xs, ys = subpixel_edges(flat, np.array([30]), np.array([20]), np.array([0.0], np.float32))
+    assert (xs[0], ys[0]) == (30.0, 20.0)
+    step = np.zeros((40, 100), np.uint8)
+    step[:, 51:] = 200  # edge at x = 50.5
+    xs, _ = subpixel_edges(step, np.array([50]), np.array([20]), np.array([0.0], np.float32), sigma=0.7)
+    assert abs(xs[0] - 50.5) < 0.1
+    ramp = step.copy()
+    ramp[:, 48:51] = 120  # a second, stronger step at 47.5 next to the weak one
+    ramp[:, :48] = 0
+    xs, _ = subpixel_edges(ramp, np.array([50]), np.array([20]), np.array([0.0], np.float32), sigma=0.0)
+    assert 49.5 < xs[0] < 51.0  # not pulled onto the other edge at 47.5
+    border = np.zeros((40, 100), np.uint8)
+    border[:, 1:] = 200  # edge at x = 0.5: the samples would leave the image
+    xs, _ = subpixel_edges(border, np.array([0]), np.array([20]), np.array([0.0], np.float32))
+    assert xs[0] == 0.0
+
+
+def test_subpixel_edges_many_pixels() -> None:
+    """More edge pixels than cv2.remap takes in one map (2^15 rows) are done in chunks."""
+    img = np.zeros((300, 400), np.uint8)
+    img[:, 200:] = 200
+    rng = np.random.default_rng(1)
+    n = 40000
+    x = np.full(n, 199)
+    y = rng.integers(10, 290, n)
+    xs, _ = subpixel_edges(img, x, y, np.zeros(n, np.float32))
+    assert xs.size == n and np.all(np.abs(xs - 199.5) < 0.1)
 
 
 def test_undistort_points_lut_matches_opencv_between_pixel_centres() -> None:
@@ -74,4 +110,11 @@ def test_undistort_points_lut_matches_opencv_between_pixel_centres() -> None:
     assert np.median(err) < 0.005 and err.max() < 0.05, (np.median(err), err.max())  # table curvature
     ident = get_lut(K, np.zeros(5), (480, 640))
     assert np.array_equal(undistort_points_lut(ident, x, y)[0], x)
-    assert math.isfinite(float(undistort_points_lut(lut, np.array([-3.0]), np.array([700.0]))[0][0]))
+    # beyond the border: linear extrapolation of the last cells, close to OpenCV 1-2 px outside
+    xo = np.array([-1.5, -1.0, 640.5, 641.0, 300.0, 300.0])
+    yo = np.array([200.0, -1.2, 100.0, 480.6, -2.0, 481.0])
+    ux, uy = undistort_points_lut(lut, xo, yo)
+    ref = cv2.undistortPoints(np.stack([xo, yo], 1).reshape(-1, 1, 2), K, dist, P=K).reshape(-1, 2)
+    assert np.hypot(ux - ref[:, 0], uy - ref[:, 1]).max() < 0.1
+    nan = undistort_points_lut(lut, np.array([np.nan, 10.0]), np.array([5.0, 5.0]))
+    assert math.isnan(nan[0][0]) and math.isfinite(nan[0][1])

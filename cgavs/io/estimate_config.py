@@ -116,7 +116,8 @@ SCHEMA: dict[str, Any] = {
         "close_px": Field(int, 5, _non_negative, doc="closing kernel (pixels, 0: off)"),
         "min_area_px": Field(int, 200, _positive, doc="smallest component accepted (pixels)"),
         "component": Field(str, "nearest", _one_of("largest", "nearest"),
-                           doc="largest, or nearest to the previous frame's centre"),
+                           doc="largest, or nearest to the previous frame's centre "
+                               "(among those of >= 10 % of its area)"),
         "coarse_first": Field(bool, True, None,
                               doc="find the object at half resolution, then segment its box"),
     },
@@ -137,7 +138,8 @@ SCHEMA: dict[str, Any] = {
     "tracking": {
         "theta_window_deg": Field((float, type(None)), None,
                                   lambda v: None if v is None or v > 0 else "must be > 0",
-                                  doc="search only +- this around the previous frame's angle"),
+                                  doc="search only +- this around the previous frame's angle "
+                                      "(the result stays inside)"),
     },
     "diagnostics": {
         "keep_mask": Field(bool, True, None, doc="return the component mask (for overlays)"),

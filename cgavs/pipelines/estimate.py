@@ -517,7 +517,7 @@ def features_prior(feat: Any) -> Any:
     """The prior for the next frame of the same camera: its line angle and mass centre."""
     from cgavs.vision.features import Prior
 
-    return Prior(theta=float(feat.theta), cx=float(feat.cx), cy=float(feat.cy))
+    return Prior(theta=float(feat.theta), cx=float(feat.cx), cy=float(feat.cy), area=float(feat.area))
 
 
 def same_prior(feat: Any) -> Any:

@@ -17,7 +17,8 @@ coarse candidates ranked (``symmetry.rerank``) by the mirror cost of the edge se
 harmonic homology of each line (``homology``, perspective-correct for solids of revolution; or
 the plain ``reflection``), and with ``symmetry.refine: homology`` the line is then refined by
 minimising that cost, from the vote's line and from the best line of a grid of
-``+-symmetry.search_span_deg`` / ``+-search_span_px`` around it (:func:`cgavs.vision.refine.search_line`),
+``+-symmetry.search_span_deg`` / ``+-search_span_px`` around it (:func:`cgavs.vision.refine.search_line`;
+not inside an angle window ``tracking.theta_window_deg``, which the grid would leave),
 then once more with the tighter cap ``symmetry.polish_cap`` (the reported ``cost`` stays at
 ``rerank_cap``).
 
@@ -54,11 +55,14 @@ NAN = float("nan")
 class Prior:
     """What the previous frame knew: its line angle ``theta`` (radians, for the optional angle
     window ``tracking.theta_window_deg``) and its mass centre ``(cx, cy)`` (undistorted pixels,
-    to pick the component nearest to it). Any of them may be ``None`` or NaN (ignored)."""
+    to pick the component nearest to it) and component ``area`` (raw pixels: specks below a
+    share of it are not candidates, :data:`cgavs.vision.segmentation.NEAREST_MIN_SHARE`). Any of
+    them may be ``None`` or NaN (ignored)."""
 
     theta: float | None = None
     cx: float | None = None
     cy: float | None = None
+    area: float | None = None
 
 
 @dataclass(frozen=True)
@@ -98,6 +102,11 @@ class ImageFeatures:
     @property
     def ok(self) -> bool:
         return self.status == "ok"
+
+
+def _angle_deg(a: float, b: float) -> float:
+    """Angle between two line directions (modulo pi), degrees."""
+    return abs(math.degrees((a - b + math.pi / 2) % math.pi - math.pi / 2))
 
 
 def _finite(v: float | None) -> bool:
@@ -181,11 +190,12 @@ def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateP
     h, w = image.shape[:2]
     seg = params.segmentation
     lut = get_lut(camera.K, camera.dist, (h, w))
-    near = None
+    near = near_area = None
     if (prior is not None and seg.component == "nearest" and _finite(prior.cx) and _finite(prior.cy)):
         near = (float(prior.cx), float(prior.cy))
+        near_area = float(prior.area) if _finite(prior.area) and prior.area > 0 else None
     comp = segment(image, seg.hsv_lower, seg.hsv_upper, seg.open_px, seg.close_px, seg.min_area_px,
-                   near, lut, coarse_first=seg.coarse_first)
+                   near, lut, coarse_first=seg.coarse_first, near_area=near_area)
     if comp is None:
         return ImageFeatures(status="no_object")
     window = params.tracking.theta_window_deg
@@ -233,10 +243,16 @@ def _search(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams, p
     theta, r, score = res.theta, res.r, res.score
     cost = NAN
     if field is not None and sp.refine == "homology":
-        theta, r, cost = search_line(field, theta, r, Kh, size, sp.rerank_cap, sp.search_span_deg,
-                                     sp.search_span_px)
+        # inside an angle window (tracking, re-detection) the grid would leave it: local only
+        span = 0.0 if prior_theta is not None else sp.search_span_deg
+        theta, r, cost = search_line(field, theta, r, Kh, size, sp.rerank_cap, span, sp.search_span_px)
         if sp.polish_cap > 0:  # a last, finer refinement with a tight cap (see refine.py)
             theta, r, _ = polish_line(field, theta, r, Kh, size, sp.polish_cap)
+            cost = line_cost(field, theta, r, Kh, size, sp.rerank_cap)
+        if prior_theta is not None and window is not None and _angle_deg(theta, prior_theta) > window:
+            # the refinement left the window: the window wins, keep the accumulator's peak
+            # (inside the window by construction, to half an angle bin)
+            theta, r = res.theta0, res.r0
             cost = line_cost(field, theta, r, Kh, size, sp.rerank_cap)
         theta, r = fold_line(theta, r)
     status = "ok" if score >= sp.min_score else "no_symmetry"

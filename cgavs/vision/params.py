@@ -28,7 +28,8 @@ class SegmentationParams:
 @dataclass(frozen=True)
 class TrackingParams:
     """The authors' tracking mode: search only +- ``theta_window_deg`` (degrees) around the
-    previous frame's angle (``None``: the global search every frame)."""
+    previous frame's angle; the result stays inside the window (to half an angle bin). ``None``:
+    the global search every frame."""
 
     theta_window_deg: float | None = None
 

@@ -26,7 +26,8 @@ against 2 px): with sub-pixel edges the matched part of an outline lies well wit
 parts that have no mirror partner (a visible side face of a thick plate, an occluder's edge)
 stop pulling the line. On 480 synthetic frames: 3D axis median 0.50 -> 0.46 deg, p95 6.0 -> 5.3,
 frames above 3 deg 40 -> 35; 0.5 ms per image (a 5x5 grid in one cost call instead of the
-~6 rounds of :func:`refine_line`: 1.4 ms, same accuracy).
+~6 rounds of :func:`refine_line`: 1.4 ms; 3D axis median 0.43 -> 0.46 deg, frames above 3 deg
+38 -> 35).
 """
 
 from __future__ import annotations
@@ -38,6 +39,9 @@ import cv2
 import numpy as np
 
 from cgavs.vision.symmetry import subsample
+
+#: ``cv2.remap`` needs maps of fewer than 32767 rows: larger batches of lines go in chunks.
+_REMAP_ROWS = 32000
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,9 @@ def reflection(theta: float, r: float, size: tuple[int, int]) -> np.ndarray:
 def costs(field: EdgeField, Ws: np.ndarray, cap: float) -> np.ndarray:
     """Mean capped distance (pixels) of the edge pixels mapped by each of ``Ws`` (m, 3, 3) from
     the edge set, one ``cv2.remap`` for all of them."""
+    if Ws.shape[0] > _REMAP_ROWS:  # cv2.remap maps have fewer than 2^15 rows
+        return np.concatenate([costs(field, Ws[i:i + _REMAP_ROWS], cap)
+                               for i in range(0, Ws.shape[0], _REMAP_ROWS)])
     M = Ws @ field.homogeneous  # (m, 3, n)
     iz = 1.0 / M[:, 2]
     mx = (M[:, 0] * iz - field.x0).astype(np.float32)
@@ -141,6 +148,8 @@ def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
         lines = [(theta + a * step_theta, r + b * step_r) for a, b in offs]
         g = rank_lines(field, lines, K, size, cap).reshape(3, 3)
         a, b = np.unravel_index(int(np.argmin(g)), g.shape)
+        if g[1, 1] <= g[a, b]:  # a tie with the centre keeps the centre (no drift on a plateau)
+            a, b = 1, 1
         if (a, b) == (1, 1):
             last = (g, step_theta, step_r, theta, r)
             step_theta *= 0.5
@@ -211,6 +220,8 @@ def polish_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
         lines = np.stack([theta + ii.ravel() * step_theta, r + jj.ravel() * step_r], axis=1)
         g = rank_lines(field, lines, K, size, cap).reshape(5, 5)
         a, b = np.unravel_index(int(np.argmin(g)), g.shape)
+        if g[2, 2] <= g[a, b]:  # a tie with the centre keeps the centre
+            a, b = 2, 2
         theta += (a - 2) * step_theta
         r += (b - 2) * step_r
         if 1 <= a <= 3 and 1 <= b <= 3:

@@ -29,10 +29,12 @@ from cgavs.vision.lens import UndistortLUT
 
 HSV = tuple[int, int, int]
 
-#: ``component: nearest`` only considers components with at least this share of the largest
-#: qualifying component's area: the object, not a speck of its colour in the clutter that
-#: happens to lie next to the previous frame's centre (seen on synthetic scenes: a 50-pixel
-#: blob was chosen over a 14,000-pixel vase and then failed the full-resolution check).
+#: ``component: nearest`` only considers components with at least this share of the previous
+#: frame's component area (``near_area``; without it, of the largest qualifying component): the
+#: object, not a speck of its colour that happens to lie next to the previous frame's centre
+#: (seen on synthetic scenes: a 50-pixel blob was chosen over a 14,000-pixel vase and then
+#: failed the full-resolution check). Relative to the *previous* area, a small tracked object
+#: still wins over a large object of the same colour further away.
 NEAREST_MIN_SHARE = 0.1
 
 #: Colour presets: ``name -> (lower, upper)`` in OpenCV HSV. Red wraps through H = 0. The low
@@ -132,12 +134,13 @@ class Component:
 
 
 def select_component(mask: np.ndarray, min_area: int, near: tuple[float, float] | None = None,
-                     lut: UndistortLUT | None = None) -> Component | None:
+                     lut: UndistortLUT | None = None, near_area: float | None = None) -> Component | None:
     """The largest 8-connected component of ``mask`` with at least ``min_area`` pixels, or, when
     ``near`` (an undistorted pixel position, e.g. the previous frame's mass centre) is given, the
     qualifying component whose (undistorted) centroid is nearest to it, among those with at least
-    :data:`NEAREST_MIN_SHARE` of the largest one's area (so a speck of the object's colour next to
-    the previous position does not win over the object). ``None`` if none qualifies."""
+    :data:`NEAREST_MIN_SHARE` of ``near_area`` (the previous frame's area; default: of the largest
+    one's), so a speck of the object's colour next to the previous position does not win over
+    the object. ``None`` if none qualifies."""
     n, labels, stats, cents = _label(mask)
     if n <= 1:
         return None
@@ -148,7 +151,7 @@ def select_component(mask: np.ndarray, min_area: int, near: tuple[float, float] 
     if near is None or ok.size == 1:
         pick = ok[np.argmax(areas[ok])]
     else:
-        ok = ok[areas[ok] >= NEAREST_MIN_SHARE * areas[ok].max()]
+        ok = _big_enough(ok, areas, near_area)
         c = cents[1:][ok]
         if lut is not None:
             c = lut.undistort_points(c)
@@ -174,11 +177,19 @@ def mass_centre(comp: Component, lut: UndistortLUT | None) -> tuple[float, float
     return float(ux @ jac) / s, float(uy @ jac) / s
 
 
+def _big_enough(ok: np.ndarray, areas: np.ndarray, near_area: float | None) -> np.ndarray:
+    """The candidates ``ok`` with at least :data:`NEAREST_MIN_SHARE` of ``near_area`` (or of the
+    largest candidate's area); all of them if that would leave none."""
+    ref = near_area if near_area is not None and near_area > 0 else float(areas[ok].max())
+    keep = ok[areas[ok] >= NEAREST_MIN_SHARE * ref]
+    return keep if keep.size else ok
+
+
 def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None,
-               lut: UndistortLUT | None, offset: tuple[int, int] = (0, 0), scale: float = 1.0
-               ) -> tuple[int, np.ndarray, np.ndarray] | None:
+               lut: UndistortLUT | None, offset: tuple[int, int] = (0, 0), scale: float = 1.0,
+               near_area: float | None = None) -> tuple[int, np.ndarray, np.ndarray] | None:
     """Label ``mask`` and pick a component (largest, or centroid nearest ``near`` among those of at
-    least :data:`NEAREST_MIN_SHARE` of the largest area); returns
+    least :data:`NEAREST_MIN_SHARE` of ``near_area`` or of the largest area); returns
     ``(label, labels, stats)`` or None. Centroids are mapped to full-resolution raw pixels by
     ``(c + offset) * scale`` before the distance test."""
     n, labels, stats, cents = _label(mask)
@@ -191,7 +202,7 @@ def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None
     if near is None or ok.size == 1:
         pick = ok[np.argmax(areas[ok])]
     else:
-        ok = ok[areas[ok] >= NEAREST_MIN_SHARE * areas[ok].max()]
+        ok = _big_enough(ok, areas * scale * scale, near_area)
         c = (cents[1:][ok] + np.asarray(offset, float)) * scale + (scale - 1) / 2
         if lut is not None:
             c = lut.undistort_points(c)
@@ -201,7 +212,7 @@ def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None
 
 def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: int, min_area: int,
             near: tuple[float, float] | None = None, lut: UndistortLUT | None = None,
-            coarse_first: bool = True) -> Component | None:
+            coarse_first: bool = True, near_area: float | None = None) -> Component | None:
     """HSV mask, clean-up and component selection (see :func:`select_component`).
 
     With ``coarse_first`` the component is first chosen on a half-resolution copy (every second
@@ -211,7 +222,7 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
     wide, at a fraction of the cost."""
     if not coarse_first:
         mask = clean_mask(hsv_mask(image, lower, upper), open_px, close_px)
-        return select_component(mask, min_area, near, lut)
+        return select_component(mask, min_area, near, lut, near_area)
     h, w = image.shape[:2]
     # every second pixel: image[::2, ::2] (nearest-neighbour halving is the same and faster for
     # even sizes)
@@ -220,7 +231,7 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
     else:
         small = np.ascontiguousarray(image[::2, ::2])
     ms = clean_mask(hsv_mask(small, lower, upper), max(open_px // 2, 0), max(close_px // 2, 0))
-    got = _select_in(ms, min_area, near, lut, scale=2.0)
+    got = _select_in(ms, min_area, near, lut, scale=2.0, near_area=near_area)
     if got is None:
         return None
     lab, labels_s, stats_s = got

@@ -18,9 +18,9 @@ with the derivative across the edge taken as the difference of two bilinear samp
 image smoothed by a Gaussian of ``sigma`` px (one remap of ``2 reach + 2`` samples per pixel;
 the full 3x3 Sobel images of the box cost 30 % more time and were no more accurate: 480
 synthetic frames, 3D axis median 0.46 -> 0.43 deg with the differences). The sample ``t_k`` of
-largest ``g`` (inner samples only) and a parabola through ``g(t_k - 1), g(t_k), g(t_k + 1)``
-give the offset ``t* = t_k + delta`` (``|delta| <= 0.5``; no curvature: ``delta = 0``), and the
-sub-pixel position is ``p + t* n``.
+largest ``g`` among the inner samples (it must be a local maximum, else the pixel stays) and
+a parabola through ``g(t_k - 1), g(t_k), g(t_k + 1)`` give the offset ``t* = t_k + delta``
+(``|delta| <= 0.5``), and the sub-pixel position is ``p + t* n``.
 The search stays within ``reach`` px of the mask's edge, so other objects' edges further away
 do not pull the outline.
 
@@ -30,70 +30,84 @@ bilinear interpolation of the per-camera tables of :mod:`cgavs.vision.lens`.
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
 from cgavs.vision.lens import UndistortLUT
+
+#: ``cv2.remap`` needs maps of fewer than 32767 rows.
+_REMAP_ROWS = 32000
 
 
 def subpixel_edges(image: np.ndarray, x: np.ndarray, y: np.ndarray, psi: np.ndarray, *,
                    sigma: float = 1.0, reach: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Sub-pixel positions ``(xs, ys)`` (float64 raw pixels) of the edge pixels ``(x, y)`` with
     gradient angles ``psi`` (radians) in ``image`` (BGR ``uint8`` HxWx3 or grey HxW), see the
-    module docstring. Works on the box around the pixels only."""
+    module docstring. Works on the box around the pixels only. A pixel without an interior
+    maximum of ``g`` (a flat or monotonic profile), or whose samples would leave the image,
+    keeps its position."""
+    if reach < 2:
+        raise ValueError(f"subpixel_edges needs reach >= 2, got {reach}")
     x = np.asarray(x)
     y = np.asarray(y)
     n = x.size
     if n == 0:
         return x.astype(np.float64), y.astype(np.float64)
     h, w = image.shape[:2]
-    pad = reach + 3
+    pad = reach + 2 + math.ceil(4 * sigma)  # the samples' reach plus the blur's
     x0, y0 = max(int(x.min()) - pad, 0), max(int(y.min()) - pad, 0)
     x1, y1 = min(int(x.max()) + pad + 1, w), min(int(y.max()) + pad + 1, h)
-    roi = image[y0:y1, x0:x1]
-    if sigma > 0:
-        roi = cv2.GaussianBlur(roi.astype(np.float32), (0, 0), sigma)
-    else:
-        roi = roi.astype(np.float32)
+    roi = image[y0:y1, x0:x1].astype(np.float32)
+    if sigma > 0:  # the same (replicated) border as the samples below
+        roi = cv2.GaussianBlur(roi, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
     c = np.cos(np.asarray(psi, np.float64)).astype(np.float32)
     s = np.sin(np.asarray(psi, np.float64)).astype(np.float32)
     ts = np.arange(-reach, reach + 1, dtype=np.float32)
     te = np.arange(-reach - 0.5, reach + 1.0, dtype=np.float32)  # half-pixel steps around ts
     sx = (x - x0).astype(np.float32)[:, None] + te[None, :] * c[:, None]
     sy = (y - y0).astype(np.float32)[:, None] + te[None, :] * s[:, None]
-    V = cv2.remap(roi, sx, sy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    # cv2.remap maps have fewer than 2^15 rows: one row per edge pixel, in chunks
+    V = np.concatenate([cv2.remap(roi, sx[i:i + _REMAP_ROWS], sy[i:i + _REMAP_ROWS], cv2.INTER_LINEAR,
+                                  borderMode=cv2.BORDER_REPLICATE) for i in range(0, n, _REMAP_ROWS)])
     D = np.diff(V, axis=1)  # derivative across the edge at ts
     g = np.square(D).sum(axis=2) if D.ndim == 3 else np.square(D)
-    k = np.clip(np.argmax(g, axis=1), 1, ts.size - 2)
+    k = 1 + np.argmax(g[:, 1:-1], axis=1)  # inner samples only
     rows = np.arange(n)
     fm, f0, fp = g[rows, k - 1], g[rows, k], g[rows, k + 1]
     den = fm - 2.0 * f0 + fp
-    curved = den < 0
+    peak = (den < 0) & (f0 >= fm) & (f0 >= fp)
     delta = np.zeros(n, np.float64)
-    delta[curved] = np.clip(0.5 * (fm[curved] - fp[curved]) / den[curved], -0.5, 0.5)
-    t = ts[k].astype(np.float64) + delta
+    delta[peak] = np.clip(0.5 * (fm[peak] - fp[peak]) / den[peak], -0.5, 0.5)
+    t = np.where(peak, ts[k].astype(np.float64) + delta, 0.0)  # no interior maximum: stay
+    # a sample segment that leaves the image knows nothing there: stay too
+    ends_x = x[:, None] + np.array([-reach - 1.0, reach + 1.0])[None, :] * c[:, None]
+    ends_y = y[:, None] + np.array([-reach - 1.0, reach + 1.0])[None, :] * s[:, None]
+    inside = ((ends_x >= 0) & (ends_x <= w - 1) & (ends_y >= 0) & (ends_y <= h - 1)).all(axis=1)
+    t[~inside] = 0.0
     return x + t * c.astype(np.float64), y + t * s.astype(np.float64)
 
 
 def undistort_points_lut(lut: UndistortLUT, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Undistorted positions of real-valued raw pixel positions: bilinear interpolation (float64)
-    of the tables of ``lut`` (exact at pixel centres, where it equals ``lut.lookup``; positions
-    outside the image are clamped to it and shifted by their distance from it)."""
+    of the tables of ``lut`` (exact at pixel centres, where it equals ``lut.lookup``; beyond the
+    border the last cells are extrapolated linearly; NaN positions give NaN)."""
     x = np.asarray(x, np.float64)
     y = np.asarray(y, np.float64)
     if lut.identity:
         return x, y
     h, w = lut.ux.shape
-    xc = np.clip(x, 0.0, w - 1.0)
-    yc = np.clip(y, 0.0, h - 1.0)
-    i0 = np.minimum(np.floor(xc).astype(np.int64), w - 2)
-    j0 = np.minimum(np.floor(yc).astype(np.int64), h - 2)
-    fx = xc - i0
-    fy = yc - j0
+    ok = np.isfinite(x) & np.isfinite(y)
+    xs = np.where(ok, x, 0.0)
+    ys = np.where(ok, y, 0.0)
+    i0 = np.clip(np.floor(xs), 0, w - 2).astype(np.int64)
+    j0 = np.clip(np.floor(ys), 0, h - 2).astype(np.int64)
+    fx = xs - i0  # outside [0, 1] beyond the border: linear extrapolation of the last cells
+    fy = ys - j0
 
     def interp(t: np.ndarray) -> np.ndarray:
         top = t[j0, i0] * (1.0 - fx) + t[j0, i0 + 1] * fx
         bottom = t[j0 + 1, i0] * (1.0 - fx) + t[j0 + 1, i0 + 1] * fx
-        return top * (1.0 - fy) + bottom * fy
-    # beyond the border the table is extended linearly from its last cells (clip + offset)
-    return interp(lut.ux) + (x - xc), interp(lut.uy) + (y - yc)
+        return np.where(ok, top * (1.0 - fy) + bottom * fy, np.nan)
+    return interp(lut.ux), interp(lut.uy)
