@@ -52,7 +52,8 @@ symmetry:
   polish_cap: 0.75                # cost cap of a last, finer refinement (pixels, 0: off)
 
 tracking:
-  theta_window_deg: null          # search only +- this around the previous frame's angle (the result stays inside)
+  theta_window_deg: null          # search only +- this around the previous frame's angle
+  hold_window: true               # keep the result inside the window (false: the window only seeds the search)
 
 diagnostics:
   keep_mask: true                 # return the component mask (for overlays)

@@ -50,8 +50,9 @@ def test_subpixel_edges_stay_within_reach_and_empty_input() -> None:
     img = render(outline=outline, clutter=0)
     comp = segment(img, *COLOR_PRESETS["red"], 3, 5, 200)
     e = edge_pixels(img, comp, EdgeParams())
-    xs, ys = subpixel_edges(img, e.x, e.y, e.psi, reach=2)
-    assert np.all(np.hypot(xs - e.x, ys - e.y) <= 2.5 + 1e-9)
+    for reach in (2, 3):
+        xs, ys = subpixel_edges(img, e.x, e.y, e.psi, reach=reach)
+        assert np.all(np.hypot(xs - e.x, ys - e.y) <= reach - 0.5 + 1e-9)
     with pytest.raises(ValueError):
         subpixel_edges(img, e.x, e.y, e.psi, reach=1)
     ex, ey = subpixel_edges(img, np.empty(0, np.int32), np.empty(0, np.int32), np.empty(0, np.float32))
@@ -59,9 +60,9 @@ def test_subpixel_edges_stay_within_reach_and_empty_input() -> None:
 
 
 def test_subpixel_edges_keep_pixels_without_an_interior_maximum() -> None:
-    """A flat image, a profile rising towards the search's end (clutter 3 px away) and a step at
-    the image border: the pixel stays (it used to move by a sample towards the end), while a
-    clean step half a pixel away is found."""
+    """A flat image, a linear ramp and a step at the image border: the pixel stays (it used to
+    move by a sample); a step half a pixel away is found, also with a stronger edge beyond the
+    search's reach."""
     flat = np.full((40, 60), 100, np.uint8)
     xs, ys = subpixel_edges(flat, np.array([30]), np.array([20]), np.array([0.0], np.float32))
     assert (xs[0], ys[0]) == (30.0, 20.0)
@@ -69,11 +70,14 @@ def test_subpixel_edges_keep_pixels_without_an_interior_maximum() -> None:
     step[:, 51:] = 200  # edge at x = 50.5
     xs, _ = subpixel_edges(step, np.array([50]), np.array([20]), np.array([0.0], np.float32), sigma=0.7)
     assert abs(xs[0] - 50.5) < 0.1
-    ramp = step.copy()
-    ramp[:, 48:51] = 120  # a second, stronger step at 47.5 next to the weak one
-    ramp[:, :48] = 0
+    two = step.copy()
+    two[:, 46:51] = 120  # a second, stronger step at 45.5, beyond the search's reach
+    two[:, :46] = 0
+    xs, _ = subpixel_edges(two, np.array([50]), np.array([20]), np.array([0.0], np.float32), sigma=0.0)
+    assert abs(xs[0] - 50.5) < 0.1  # not pulled towards the other edge
+    ramp = np.tile(np.linspace(0, 250, 100).astype(np.uint8), (40, 1))  # no maximum anywhere
     xs, _ = subpixel_edges(ramp, np.array([50]), np.array([20]), np.array([0.0], np.float32), sigma=0.0)
-    assert 49.5 < xs[0] < 51.0  # not pulled onto the other edge at 47.5
+    assert xs[0] == 50.0
     border = np.zeros((40, 100), np.uint8)
     border[:, 1:] = 200  # edge at x = 0.5: the samples would leave the image
     xs, _ = subpixel_edges(border, np.array([0]), np.array([20]), np.array([0.0], np.float32))

@@ -138,8 +138,10 @@ SCHEMA: dict[str, Any] = {
     "tracking": {
         "theta_window_deg": Field((float, type(None)), None,
                                   lambda v: None if v is None or v > 0 else "must be > 0",
-                                  doc="search only +- this around the previous frame's angle "
-                                      "(the result stays inside)"),
+                                  doc="search only +- this around the previous frame's angle"),
+        "hold_window": Field(bool, True, None,
+                             doc="keep the result inside the window (false: the window only seeds "
+                                 "the search)"),
     },
     "diagnostics": {
         "keep_mask": Field(bool, True, None, doc="return the component mask (for overlays)"),

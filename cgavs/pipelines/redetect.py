@@ -72,7 +72,9 @@ class FeatureSearch:
                  window_deg: float) -> Any:
         from cgavs.vision.features import Prior, analyse_image
 
-        tracking = dataclasses.replace(self.params.tracking, theta_window_deg=float(window_deg))
+        # the window seeds the search; the refinement may leave it (the pair is checked after)
+        tracking = dataclasses.replace(self.params.tracking, theta_window_deg=float(window_deg),
+                                       hold_window=False)
         p = dataclasses.replace(self.params, tracking=tracking)
         return analyse_image(image, camera, p, prior=Prior(theta=float(theta), cx=float(cx), cy=float(cy)))
 

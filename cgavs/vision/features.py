@@ -18,7 +18,7 @@ harmonic homology of each line (``homology``, perspective-correct for solids of 
 the plain ``reflection``), and with ``symmetry.refine: homology`` the line is then refined by
 minimising that cost, from the vote's line and from the best line of a grid of
 ``+-symmetry.search_span_deg`` / ``+-search_span_px`` around it (:func:`cgavs.vision.refine.search_line`;
-not inside an angle window ``tracking.theta_window_deg``, which the grid would leave),
+not inside an angle window ``tracking.theta_window_deg`` held by ``tracking.hold_window``),
 then once more with the tighter cap ``symmetry.polish_cap`` (the reported ``cost`` stays at
 ``rerank_cap``).
 
@@ -244,12 +244,13 @@ def _search(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams, p
     cost = NAN
     if field is not None and sp.refine == "homology":
         # inside an angle window (tracking, re-detection) the grid would leave it: local only
-        span = 0.0 if prior_theta is not None else sp.search_span_deg
+        hold = prior_theta is not None and params.tracking.hold_window
+        span = 0.0 if hold else sp.search_span_deg
         theta, r, cost = search_line(field, theta, r, Kh, size, sp.rerank_cap, span, sp.search_span_px)
         if sp.polish_cap > 0:  # a last, finer refinement with a tight cap (see refine.py)
             theta, r, _ = polish_line(field, theta, r, Kh, size, sp.polish_cap)
             cost = line_cost(field, theta, r, Kh, size, sp.rerank_cap)
-        if prior_theta is not None and window is not None and _angle_deg(theta, prior_theta) > window:
+        if hold and window is not None and _angle_deg(theta, prior_theta) > window:
             # the refinement left the window: the window wins, keep the accumulator's peak
             # (inside the window by construction, to half an angle bin)
             theta, r = res.theta0, res.r0

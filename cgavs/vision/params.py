@@ -28,10 +28,13 @@ class SegmentationParams:
 @dataclass(frozen=True)
 class TrackingParams:
     """The authors' tracking mode: search only +- ``theta_window_deg`` (degrees) around the
-    previous frame's angle; the result stays inside the window (to half an angle bin). ``None``:
-    the global search every frame."""
+    previous frame's angle; with ``hold_window`` the result stays inside the window (to half an
+    angle bin), without it the window only seeds the search and the refinement may leave it
+    (what the stereo re-detection uses: its candidates are checked against the other camera).
+    ``None``: the global search every frame."""
 
     theta_window_deg: float | None = None
+    hold_window: bool = True
 
 
 @dataclass(frozen=True)

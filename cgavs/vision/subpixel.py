@@ -9,7 +9,9 @@ colour changes fastest across it.
 
 For an edge pixel ``p`` with gradient angle ``psi`` (unit normal ``n = (cos psi, sin psi)``,
 image axes x right, y down) the colour-gradient strength across the edge is sampled at
-``t = -reach .. reach`` pixels along the normal,
+``t = -reach .. reach`` pixels along the normal (``reach`` = 3: the mask's edge can sit up to
+~2 px inside a shaded silhouette; with 2 the peak had to be an end sample and was refused,
+and 480 synthetic frames lost 0.05 deg of 3D median and 10 frames to the > 3 deg tail),
 
     g(t) = sum_c (n . grad I_c(p + t n))^2      (c = B, G, R; grey: one channel),
 
@@ -42,7 +44,7 @@ _REMAP_ROWS = 32000
 
 
 def subpixel_edges(image: np.ndarray, x: np.ndarray, y: np.ndarray, psi: np.ndarray, *,
-                   sigma: float = 1.0, reach: int = 2) -> tuple[np.ndarray, np.ndarray]:
+                   sigma: float = 1.0, reach: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """Sub-pixel positions ``(xs, ys)`` (float64 raw pixels) of the edge pixels ``(x, y)`` with
     gradient angles ``psi`` (radians) in ``image`` (BGR ``uint8`` HxWx3 or grey HxW), see the
     module docstring. Works on the box around the pixels only. A pixel without an interior
