@@ -11,7 +11,8 @@ columns but ``frame``/``stamp`` compared exactly).
 
 Printed: the ``cgavs evaluate`` table per rig and over all rigs, plus this script's own
 independent summary (detection rate, 3D axis angle error median/p95, distance of x_Mref
-from the true axis, 2D line angle error) computed straight from ``truth.json``.
+from the true axis, 2D line angle error) computed straight from ``truth.json``, and the 3D
+axis error over all rigs by object kind (solids of revolution / prisms) and occlusion.
 """
 
 from __future__ import annotations
@@ -105,6 +106,27 @@ def own_summary(rows: list[dict], truth: list[dict]) -> dict[str, float]:
             "line2d_deg_median": q(a2d, 50), "line2d_deg_p95": q(a2d, 95)}
 
 
+def by_kind(rows: list[dict], truth: list[dict]) -> str:
+    """3D axis angle error by object kind (solids of revolution vs prisms) and occlusion."""
+    tmap = {t["frame"]: t for t in truth}
+    groups: dict[str, list[float]] = {}
+    for r in rows:
+        if r["status"] != "ok":
+            continue
+        t = tmap[r["frame"]]
+        d = np.array(t["axis_dir"], float)
+        a = np.array([r["axis_dx"], r["axis_dy"], r["axis_dz"]])
+        err = math.degrees(math.acos(min(1.0, abs(float(a @ d)))))
+        kind = "prisms" if t["kind"] == "prism" else "solids of revolution"
+        groups.setdefault(f"{kind}, {'occluded' if t['occluder'] else 'unoccluded'}", []).append(err)
+    lines = ["3D axis angle by kind              n   median     p95   > 3 deg"]
+    for name in sorted(groups):
+        v = np.array(groups[name])
+        lines.append(f"{name:32s} {v.size:4d} {np.median(v):8.3f} {np.percentile(v, 95):7.2f} "
+                     f"{int((v > 3).sum()):6d}")
+    return "\n".join(lines)
+
+
 def evaluate(results: Path, truth: Path) -> str:
     res = subprocess.run(["cgavs", "evaluate", str(results), str(truth)], capture_output=True, text=True)
     if res.returncode == 0:
@@ -160,6 +182,7 @@ def main() -> None:
         print(f"== all rigs ({len(all_truth)} frames)")
         print(evaluate(allr, allt))
         print("   own summary:", _fmt(own_summary(all_rows, all_truth)))
+        print(by_kind(all_rows, all_truth))
     finally:
         if args.keep:
             shutil.copytree(tmp, args.keep, dirs_exist_ok=True, symlinks=True)
