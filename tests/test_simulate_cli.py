@@ -260,3 +260,30 @@ def test_references_with_non_finite_stamps_are_reported(tmp_path):
         assert m["reference"]["nonfinite_stamps"] == 3 and m["reference"]["valid_rows"] == 15
         assert any("3 ok row(s)" in w for w in m["warnings"])
         assert any(ln.startswith("simulate: ") for ln in res.output.splitlines()) == (not quiet)
+
+
+def test_references_out_of_order_and_repeated_stamps_are_reported(tmp_path):
+    """Rows whose stamps go backwards are sorted, repeated stamps keep the first row: both said
+    in a warning and in metrics.json (they used to be handled silently)."""
+    refs = tmp_path / "refs.csv"
+    write_refs(refs, np.array([0, 0, 1.0]))
+    lines = refs.read_text().splitlines()
+    swap = [ln.split(",") for ln in (lines[4], lines[5])]   # frames 3 and 4: swap their stamps
+    swap[0][1], swap[1][1] = swap[1][1], swap[0][1]
+    lines[4], lines[5] = ",".join(swap[0]), ",".join(swap[1])
+    f = lines[9].split(",")
+    f[1] = lines[8].split(",")[1]                          # frame 8 repeats frame 7's stamp
+    lines[9] = ",".join(f)
+    refs.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "o"
+    res = invoke(_ptu_cfg(tmp_path), "--references", refs, "-o", out)
+    assert res.exit_code == 0, res.output
+    warned = [ln for ln in res.output.splitlines() if ln.startswith("cgavs: warning:")]
+    assert any("earlier than the row before" in ln and str(refs) in ln for ln in warned), res.output
+    assert any("repeat" in ln and str(refs) in ln for ln in warned), res.output
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["reference"]["out_of_order_stamps"] == 1 and m["reference"]["repeated_stamps"] == 1
+    clean = tmp_path / "clean.csv"
+    write_refs(clean, np.array([0, 0, 1.0]))
+    res = invoke(_ptu_cfg(tmp_path), "--references", clean, "-o", tmp_path / "c")
+    assert "earlier than" not in res.output and "repeat" not in res.output

@@ -317,9 +317,12 @@ def _read_reference_file(cfg: SimConfig, t: np.ndarray):
     pts, dirs = transform_samples(pts, dirs, R, tr)
     t0 = float(stamps.min()) + ref["time_offset"]
     reference = sampled_reference(t + t0, stamps, pts, dirs, source=str(path))
+    steps = np.diff(stamps)
     info = {"file": str(path), "rows": len(rows), "valid_rows": int(ok.sum()),
             "stamp_start": float(stamps.min()), "stamp_end": float(stamps.max()),
-            "direction_columns": kind, "nonfinite_stamps": no_stamp}
+            "direction_columns": kind, "nonfinite_stamps": no_stamp,
+            # sampled_reference sorts the samples by stamp and keeps the first of equal stamps
+            "out_of_order_stamps": int(np.sum(steps < 0)), "repeated_stamps": int(np.sum(steps == 0))}
     return Reference(t, reference.x, reference.xdot, reference.source), info
 
 
@@ -506,6 +509,12 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
             if ref_info.get("nonfinite_stamps"):
                 warnings.append(f"{ref_info['nonfinite_stamps']} ok row(s) of {ref_info['file']} "
                                 "have an empty or non-finite stamp and were left out")
+            if ref_info.get("out_of_order_stamps"):
+                warnings.append(f"{ref_info['file']}: {ref_info['out_of_order_stamps']} valid row(s) "
+                                "have a stamp earlier than the row before; the samples were sorted by stamp")
+            if ref_info.get("repeated_stamps"):
+                warnings.append(f"{ref_info['file']}: {ref_info['repeated_stamps']} valid row(s) repeat "
+                                "the previous row's stamp; the first of each was used")
         s = result.s[b]
         rows = list(ctrls[b].rows)
         s_ctrl = s.copy()
