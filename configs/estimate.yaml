@@ -49,6 +49,7 @@ symmetry:
   min_score: 0.05                 # a peak with a lower normalised score gives status no_symmetry
   search_span_deg: 9.0            # refinement also starts from the best line of a grid +- this around the vote's line (deg, 0: off)
   search_span_px: 12.0            # ... and +- this shift of it (pixels)
+  search_min_cost: 0.6            # ... only when the line refined from the vote costs more than this (pixels, 0: always)
   polish_cap: 0.75                # cost cap of a last, finer refinement (pixels, 0: off)
 
 tracking:

@@ -146,3 +146,27 @@ def test_polish_line_finds_the_minimum_near_a_good_start() -> None:
     th, r, cost = polish_line(field, th0 + math.radians(0.35), r0 - 0.6, None, SIZE, 0.75)
     assert abs(math.degrees(th - th0)) < 0.05 and abs(r - r0) < 0.1, (math.degrees(th - th0), r - r0)
     assert math.isfinite(cost)
+
+
+def test_search_line_skips_the_grid_for_a_well_matched_start() -> None:
+    """min_cost: a start whose refined cost is at most min_cost skips the grid (even when the
+    grid would find a better line), a worse one still searches."""
+    from vision_render import line_of, outline_pixels
+
+    from cgavs.vision.refine import refine_line, search_line
+
+    c, theta = (300.0, 250.0), 0.4
+    pts = outline_pixels("kite", c, theta, size=1.0)
+    dense = np.concatenate([np.linspace(pts[i], pts[(i + 1) % len(pts)], 4, endpoint=False)
+                            for i in range(len(pts))])
+    n = np.array([math.cos(theta), math.sin(theta)])
+    t = np.array([-math.sin(theta), math.cos(theta)])
+    a, b = (dense - c) @ n, (dense - c) @ t
+    keep = ~((a > 5) & (b > -40))
+    field = edge_field(dense[keep, 0], dense[keep, 1])
+    th0, r0 = line_of(c, theta, *SIZE)
+    start = (th0 + math.radians(6.0), r0 + 4.0)
+    plain = refine_line(field, *start, None, SIZE, 2.0)
+    assert search_line(field, *start, None, SIZE, 2.0, min_cost=plain[2] + 0.01) == plain
+    found = search_line(field, *start, None, SIZE, 2.0, min_cost=plain[2] - 0.01)
+    assert abs(math.degrees(found[0] - th0)) < 0.5

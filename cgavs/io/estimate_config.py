@@ -87,6 +87,8 @@ _SYM_DOC = {
     "search_span_deg": "refinement also starts from the best line of a grid +- this around the vote's "
                        "line (degrees, 0: off)",
     "search_span_px": "... and +- this shift of it (pixels)",
+    "search_min_cost": "... only when the line refined from the vote costs more than this "
+                       "(pixels, 0: always)",
     "polish_cap": "cost cap of a last, finer refinement (pixels, 0: off)",
     "min_score": "a peak with a lower normalised score gives status no_symmetry",
 }
@@ -98,7 +100,8 @@ def _sym_field(f) -> Field:
               "blur_sigma": _non_negative, "min_edge_angle_deg": _non_negative, "min_score": _non_negative,
               "min_pair_dist": _non_negative, "fine_band": _non_negative,
               "coarse_band": _non_negative, "search_span_deg": _non_negative,
-              "search_span_px": _non_negative, "polish_cap": _non_negative}
+              "search_span_px": _non_negative, "polish_cap": _non_negative,
+              "search_min_cost": _non_negative}
     typ = {float: float, int: int, str: str}[type(f.default)]
     return Field(typ, f.default, checks.get(f.name, _positive), doc=_SYM_DOC.get(f.name, ""))
 

@@ -246,7 +246,8 @@ def _search(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams, p
         # inside an angle window (tracking, re-detection) the grid would leave it: local only
         hold = prior_theta is not None and params.tracking.hold_window
         span = 0.0 if hold else sp.search_span_deg
-        theta, r, cost = search_line(field, theta, r, Kh, size, sp.rerank_cap, span, sp.search_span_px)
+        theta, r, cost = search_line(field, theta, r, Kh, size, sp.rerank_cap, span, sp.search_span_px,
+                                     min_cost=sp.search_min_cost)
         if sp.polish_cap > 0:  # a last, finer refinement with a tight cap (see refine.py)
             theta, r, _ = polish_line(field, theta, r, Kh, size, sp.polish_cap)
             cost = line_cost(field, theta, r, Kh, size, sp.rerank_cap)

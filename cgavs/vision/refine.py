@@ -177,7 +177,7 @@ def line_cost(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
 
 def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, size: tuple[int, int],
                 cap: float, span_deg: float = 9.0, span_px: float = 12.0, step_deg: float = 1.5,
-                step_px: float = 2.0) -> tuple[float, float, float]:
+                step_px: float = 2.0, min_cost: float = 0.0) -> tuple[float, float, float]:
     """:func:`refine_line` from ``(theta, r)``, and from the best line of a grid around it if that
     grid line already costs less than the refined start; the lower-cost result wins (a grid of
     2.25 deg x 3 px steps, or the grid on every third pixel, lost 3-4 of the occluded views it
@@ -187,9 +187,12 @@ def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
     about the edge pixels' centroid ``c`` (its signed distance from ``c`` kept:
     ``r_k = r + c . (n_k - n_0)``, ``n`` the unit normal, ``c`` relative to the image centre),
     then shifted by ``j step_px`` (``|j step_px| <= span_px``); one :func:`rank_lines` call.
-    ``span_deg <= 0`` is plain :func:`refine_line`. Returns ``(theta, r, cost)``."""
+    ``span_deg <= 0``, or a refined start that costs at most ``min_cost`` (a well matched outline:
+    on 1000 synthetic views the grid only ever moved lines whose refined start cost >= 0.88 px at
+    a 2 px cap; the median view costs 0.36), is plain :func:`refine_line`. Returns
+    ``(theta, r, cost)``."""
     t0, r0, c0 = refine_line(field, theta, r, K, size, cap)
-    if span_deg <= 0:
+    if span_deg <= 0 or c0 <= min_cost:
         return t0, r0, c0
     u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
     cx, cy = float(np.mean(field.x)) - u0, float(np.mean(field.y)) - v0

@@ -134,6 +134,7 @@ class SymmetryParams:
     min_score: float = 0.05
     search_span_deg: float = 9.0
     search_span_px: float = 12.0
+    search_min_cost: float = 0.6
     polish_cap: float = 0.75
 
 
