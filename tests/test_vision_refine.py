@@ -104,12 +104,10 @@ def test_homology_refinement_beats_the_plain_detector() -> None:
     assert np.median(e_persp) < 0.5 * np.median(e_plain), (e_plain, e_persp)
 
 
-def test_search_line_leaves_a_wrong_local_minimum_of_an_occluded_outline() -> None:
-    """Half of one side of a kite hidden (an occluder): from a start 6 degrees off, the grid of
-    search_line finds the true axis, where the local refinement alone stays in a wrong minimum."""
+def _occluded_kite() -> tuple:
+    """Edge field of a kite whose one side's upper part is hidden (an occluder), its true line
+    ``(theta, r)``, and a start 6 degrees / 4 px off it."""
     from vision_render import line_of, outline_pixels
-
-    from cgavs.vision.refine import refine_line, search_line
 
     c, theta = (300.0, 250.0), 0.4
     pts = outline_pixels("kite", c, theta, size=1.0)
@@ -118,11 +116,17 @@ def test_search_line_leaves_a_wrong_local_minimum_of_an_occluded_outline() -> No
     n = np.array([math.cos(theta), math.sin(theta)])
     t = np.array([-math.sin(theta), math.cos(theta)])
     a, b = (dense - c) @ n, (dense - c) @ t
-    keep = ~((a > 5) & (b > -40))  # one side's upper part is hidden
-    x, y = dense[keep, 0], dense[keep, 1]
-    field = edge_field(x, y)
+    keep = ~((a > 5) & (b > -40))
     th0, r0 = line_of(c, theta, *SIZE)
-    start = (th0 + math.radians(6.0), r0 + 4.0)
+    return edge_field(dense[keep, 0], dense[keep, 1]), (th0, r0), (th0 + math.radians(6.0), r0 + 4.0)
+
+
+def test_search_line_leaves_a_wrong_local_minimum_of_an_occluded_outline() -> None:
+    """Half of one side of a kite hidden (an occluder): from a start 6 degrees off, the grid of
+    search_line finds the true axis, where the local refinement alone stays in a wrong minimum."""
+    from cgavs.vision.refine import refine_line, search_line
+
+    field, (th0, r0), start = _occluded_kite()
     plain = refine_line(field, *start, None, SIZE, 2.0)
     found = search_line(field, *start, None, SIZE, 2.0)
     err = abs(math.degrees((found[0] - th0 + math.pi / 2) % math.pi - math.pi / 2))
@@ -151,21 +155,9 @@ def test_polish_line_finds_the_minimum_near_a_good_start() -> None:
 def test_search_line_skips_the_grid_for_a_well_matched_start() -> None:
     """min_cost: a start whose refined cost is at most min_cost skips the grid (even when the
     grid would find a better line), a worse one still searches."""
-    from vision_render import line_of, outline_pixels
-
     from cgavs.vision.refine import refine_line, search_line
 
-    c, theta = (300.0, 250.0), 0.4
-    pts = outline_pixels("kite", c, theta, size=1.0)
-    dense = np.concatenate([np.linspace(pts[i], pts[(i + 1) % len(pts)], 4, endpoint=False)
-                            for i in range(len(pts))])
-    n = np.array([math.cos(theta), math.sin(theta)])
-    t = np.array([-math.sin(theta), math.cos(theta)])
-    a, b = (dense - c) @ n, (dense - c) @ t
-    keep = ~((a > 5) & (b > -40))
-    field = edge_field(dense[keep, 0], dense[keep, 1])
-    th0, r0 = line_of(c, theta, *SIZE)
-    start = (th0 + math.radians(6.0), r0 + 4.0)
+    field, (th0, _r0), start = _occluded_kite()
     plain = refine_line(field, *start, None, SIZE, 2.0)
     assert search_line(field, *start, None, SIZE, 2.0, min_cost=plain[2] + 0.01) == plain
     found = search_line(field, *start, None, SIZE, 2.0, min_cost=plain[2] - 0.01)
