@@ -122,3 +122,64 @@ def test_undistort_points_lut_matches_opencv_between_pixel_centres() -> None:
     assert np.hypot(ux - ref[:, 0], uy - ref[:, 1]).max() < 0.1
     nan = undistort_points_lut(lut, np.array([np.nan, 10.0]), np.array([5.0, 5.0]))
     assert math.isnan(nan[0][0]) and math.isfinite(nan[0][1])
+
+
+def _reference_subpixel(img: np.ndarray, x: np.ndarray, y: np.ndarray, psi: np.ndarray, sigma: float,
+                        reach: int) -> tuple[np.ndarray, np.ndarray]:
+    """The module docstring's recipe, one pixel at a time in float64: the whole image blurred,
+    bilinear samples with a replicated border, the parabola through the largest inner sample."""
+    f = img.astype(np.float32)
+    b = cv2.GaussianBlur(f, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE) if sigma > 0 else f
+    b = b.astype(np.float64).reshape(img.shape[0], img.shape[1], -1)
+    h, w = img.shape[:2]
+
+    def sample(px: float, py: float) -> np.ndarray:
+        i, j = math.floor(px), math.floor(py)
+        fx, fy = px - i, py - j
+        def at(ii: int, jj: int) -> np.ndarray:
+            return b[min(max(jj, 0), h - 1), min(max(ii, 0), w - 1)]
+        top = at(i, j) * (1 - fx) + at(i + 1, j) * fx
+        return top * (1 - fy) + (at(i, j + 1) * (1 - fx) + at(i + 1, j + 1) * fx) * fy
+
+    xs, ys = x.astype(np.float64), y.astype(np.float64)
+    for m in range(x.size):
+        c, s = math.cos(psi[m]), math.sin(psi[m])
+        ends = [(x[m] + e * c, y[m] + e * s) for e in (-reach - 1, reach + 1)]
+        if not all(0 <= ex <= w - 1 and 0 <= ey <= h - 1 for ex, ey in ends):
+            continue
+        g = [float(np.sum((sample(x[m] + (t + 0.5) * c, y[m] + (t + 0.5) * s)
+                           - sample(x[m] + (t - 0.5) * c, y[m] + (t - 0.5) * s)) ** 2))
+             for t in range(-reach, reach + 1)]
+        k = 1 + int(np.argmax(g[1:-1]))
+        fm, f0, fp = g[k - 1], g[k], g[k + 1]
+        den = fm - 2 * f0 + fp
+        if den < 0 and f0 >= fm and f0 >= fp:
+            t = k - reach + min(max(0.5 * (fm - fp) / den, -0.5), 0.5)
+            xs[m], ys[m] = x[m] + t * c, y[m] + t * s
+    return xs, ys
+
+
+@pytest.mark.parametrize("grey", [False, True])
+def test_subpixel_edges_match_a_per_pixel_reference(grey: bool) -> None:
+    """Against the recipe written out per pixel (float64, :func:`_reference_subpixel`), on an
+    object over clutter with perturbed gradient angles, and on pixels near the image border
+    (some of whose sample segments leave it)."""
+    outline = outline_pixels("bottle", (300.0, 240.0), 0.4)
+    colour = render(outline=outline, clutter=12, seed=5)
+    img = cv2.cvtColor(colour, cv2.COLOR_BGR2GRAY) if grey else colour
+    comp = segment(colour, *COLOR_PRESETS["red"], 3, 5, 200)
+    e = edge_pixels(img, comp, EdgeParams())
+    rng = np.random.default_rng(2)
+    bx = np.concatenate([rng.integers(0, 6, 30), rng.integers(634, 640, 30), rng.integers(0, 640, 60)])
+    by = np.concatenate([rng.integers(0, 480, 60), rng.integers(0, 6, 30), rng.integers(474, 480, 30)])
+    x = np.concatenate([e.x, bx]).astype(np.int32)
+    y = np.concatenate([e.y, by]).astype(np.int32)
+    psi = np.concatenate([e.psi + rng.normal(0, 0.2, e.count), rng.uniform(-math.pi, math.pi, bx.size)])
+    psi = psi.astype(np.float32)
+    for sigma, reach in ((1.0, 3), (0.0, 2), (1.6, 4)):
+        xs, ys = subpixel_edges(img, x, y, psi, sigma=sigma, reach=reach)
+        rx, ry = _reference_subpixel(img, x, y, psi.astype(np.float64), sigma, reach)
+        d = np.hypot(xs - rx, ys - ry)
+        moved = np.hypot(rx - x, ry - y) > 0
+        assert moved.mean() > 0.3 and (~moved).sum() > 10  # both kinds of pixels are there
+        assert np.mean(d < 1e-3) > 0.99 and d.max() < 0.5, (sigma, reach, np.mean(d < 1e-3), d.max())
