@@ -60,17 +60,21 @@ class EdgeField:
 def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 400) -> EdgeField:
     """Rasterise the points (rounded) and take the L2 distance transform of the box around them;
     the cost maps at most ``max_points`` of them (a position-hash subsample, order-independent),
-    the distance transform uses all."""
+    the distance transform uses all. (The homogeneous columns are filled into one array, and
+    ``x``, ``y`` of the field are its first two rows.)"""
+    x = np.asarray(x, np.float64)
+    y = np.asarray(y, np.float64)
     x0 = int(math.floor(float(x.min()))) - margin
     y0 = int(math.floor(float(y.min()))) - margin
     w = int(math.ceil(float(x.max()))) + margin - x0 + 1
     h = int(math.ceil(float(y.max()))) + margin - y0 + 1
     img = np.full((h, w), 255, np.uint8)
-    img[np.rint(y - y0).astype(int), np.rint(x - x0).astype(int)] = 0
+    img[np.rint(y - y0).astype(np.intp), np.rint(x - x0).astype(np.intp)] = 0
     dt = cv2.distanceTransform(img, cv2.DIST_L2, cv2.DIST_MASK_5)
-    xs, ys, _, _ = subsample(np.asarray(x, np.float64), np.asarray(y, np.float64),
-                             np.zeros(np.size(x), np.float32), max_points)
-    return EdgeField(xs, ys, dt, x0, y0, np.stack([xs, ys, np.ones_like(xs)]))
+    xs, ys, _, _ = subsample(x, y, np.zeros(x.size, np.float32), max_points)
+    hom = np.empty((3, xs.size))
+    hom[0], hom[1], hom[2] = xs, ys, 1.0
+    return EdgeField(hom[0], hom[1], dt, x0, y0, hom)
 
 
 def homology(theta: float, r: float, K: np.ndarray, size: tuple[int, int]) -> np.ndarray:
