@@ -135,6 +135,16 @@ def test_sobel_at_points_equals_opencv(seed: int) -> None:
     want_x = cv2.Sobel(src, cv2.CV_32F, 1, 0, ksize=5)[ys, xs]
     want_y = cv2.Sobel(src, cv2.CV_32F, 0, 1, ksize=5)[ys, xs]
     assert gx.dtype == np.float32 and np.array_equal(gx, want_x) and np.array_equal(gy, want_y)
+    # the largest gradients an 8-bit image has: 255 * 48 on a step, either sign, both axes
+    step = np.zeros((20, 24), np.uint8)
+    step[:, 12:] = 255
+    step[10:, :] = 255 - step[10:, :]
+    for img in (step, step.T.copy()):
+        ys, xs = np.mgrid[:img.shape[0], :img.shape[1]]
+        gx, gy = sobel5_at(img, xs.ravel().astype(np.int32), ys.ravel().astype(np.int32))
+        assert np.array_equal(gx, cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=5).ravel())
+        assert np.array_equal(gy, cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=5).ravel())
+        assert max(np.abs(gx).max(), np.abs(gy).max()) == 255 * 48
 
 
 def _fields(f: ImageFeatures) -> tuple:

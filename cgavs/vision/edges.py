@@ -97,28 +97,20 @@ def edge_pixels(image: np.ndarray, comp: Component, params: EdgeParams) -> EdgeP
     pts = pts.reshape(-1, 2)
     xs, ys = pts[:, 0], pts[:, 1]
     gx, gy = sobel5_at(src, xs, ys)
-    psi = np.arctan2(gy, gx).astype(np.float32)
-    return EdgePixels(x=(xs + x0).astype(np.int32), y=(ys + y0).astype(np.int32), psi=psi)
-
-
-#: The 5x5 Sobel derivative kernels of ``cv2.Sobel(ksize=5)`` (``d/dx`` and ``d/dy``), as the
-#: columns of a (25, 2) matrix over the row-major 5x5 neighbourhood.
-_SMOOTH5 = np.array([1.0, 4.0, 6.0, 4.0, 1.0])
-_DERIV5 = np.array([-1.0, -2.0, 0.0, 2.0, 1.0])
-_SOBEL5 = np.stack([np.outer(_SMOOTH5, _DERIV5).ravel(), np.outer(_DERIV5, _SMOOTH5).ravel()],
-                   axis=1).astype(np.float32)
-_OFF5 = np.arange(-2, 3)
+    psi = np.arctan2(gy, gx).astype(np.float32, copy=False)
+    return EdgePixels(x=(xs + x0).astype(np.int32, copy=False), y=(ys + y0).astype(np.int32, copy=False),
+                      psi=psi)
 
 
 def sobel5_at(src: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``cv2.Sobel(src, CV_32F, 1, 0, ksize=5)`` and ``(0, 1)`` of an 8-bit image, only at the
-    pixels ``(xs, ys)`` (float32, bit-identical to OpenCV's: integer sums below 2^24; OpenCV's
-    default border ``BORDER_REFLECT_101``). For a few hundred edge pixels of a box this is a
-    gather of their 5x5 neighbourhoods instead of two filters over the whole box."""
-    pad = cv2.copyMakeBorder(src, 2, 2, 2, 2, cv2.BORDER_REFLECT_101)
-    w = pad.shape[1]
-    base = ys.astype(np.intp) * w + xs.astype(np.intp)  # the (x, y) of src is (x+2, y+2) of pad
-    nb = (_OFF5[:, None] + 2) * w + (_OFF5[None, :] + 2)  # row-major 5x5 offsets
-    patches = pad.ravel().take(base[:, None] + nb.ravel()[None, :]).astype(np.float32)
-    g = patches @ _SOBEL5
-    return np.ascontiguousarray(g[:, 0]), np.ascontiguousarray(g[:, 1])
+    pixels ``(xs, ys)`` (float32, bit-identical to OpenCV's; OpenCV's default border
+    ``BORDER_REFLECT_101``). Computed as the two 16-bit Sobel images of the box, read at the
+    pixels: the 5x5 kernels' absolute weights sum to 96, so ``|g| <= 255 * 96 = 24480`` fits in
+    ``int16`` and the integer sums are exact, as are their float32 values. For ~435 edge pixels
+    in a ~17,000-pixel box this costs 47 us against 65 us for a gather of the pixels' 5x5
+    neighbourhoods (the float32 filters: 60 us)."""
+    at = ys.astype(np.intp) * src.shape[1] + xs
+    gx = cv2.Sobel(src, cv2.CV_16S, 1, 0, ksize=5).ravel().take(at).astype(np.float32)
+    gy = cv2.Sobel(src, cv2.CV_16S, 0, 1, ksize=5).ravel().take(at).astype(np.float32)
+    return gx, gy
