@@ -213,3 +213,42 @@ def test_nearest_keeps_a_small_tracked_object_next_to_a_big_one() -> None:
         assert alone.area > 10 * area
         comp = segment(img, lo, hi, 3, 5, 200, near=(520.0, 240.0), coarse_first=coarse, near_area=area)
         assert comp is not None and abs(comp.bbox[0] + comp.bbox[2] / 2 - 520) < 20, coarse
+
+
+def test_halving_is_every_second_pixel() -> None:
+    """``_halve`` is ``image[::2, ::2]`` for even and odd sizes, crops (rows not contiguous, odd
+    origin) and grey images."""
+    from cgavs.vision.segmentation import _halve
+
+    rng = np.random.default_rng(7)
+    big = rng.integers(0, 256, (121, 163, 3), dtype=np.uint8)
+    for img in (big[:120, :160], big, big[:120, :161], big[1:118, 3:151], big[:, :, 0],
+                np.ascontiguousarray(big[:120, :160])):
+        out = _halve(img)
+        assert out.flags.c_contiguous and np.array_equal(out, img[::2, ::2]), img.shape
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_coarse_first_equals_the_full_resolution_path(seed: int) -> None:
+    """On cluttered views (specks and blobs of the object's colour around it; even and odd image
+    sizes), with and without a prior position: the coarse-first component is the
+    full-resolution one."""
+    kind = ("bottle", "kite", "ellipse", "bottle")[seed]
+    outline = outline_pixels(kind, (300.0 + 7 * seed, 230.0), 0.3 * seed)
+    img = render(outline=outline, clutter=25, seed=seed)
+    rng = np.random.default_rng(seed)
+    centres = [(int(rng.integers(0, 640)), int(rng.integers(0, 480))) for _ in range(12)]
+    for c in centres:  # blobs of the object's colour, some touching the border
+        cv2.circle(img, c, int(rng.integers(2, 26)), bgr_of_hue(2), -1)
+    if seed % 2:
+        img = np.ascontiguousarray(img[:479, :637])
+    lo, hi = COLOR_PRESETS["red"]
+    boxes = set()
+    for near in [None] + [(float(x), float(y)) for x, y in centres[:6]]:
+        full = segment(img, lo, hi, 3, 5, 200, near=near, coarse_first=False, near_area=400.0)
+        coarse = segment(img, lo, hi, 3, 5, 200, near=near, coarse_first=True, near_area=400.0)
+        assert full is not None and coarse is not None
+        assert coarse.bbox == full.bbox and coarse.area == full.area, (near, coarse.bbox, full.bbox)
+        assert np.array_equal(coarse.roi_mask, full.roi_mask)
+        boxes.add(full.bbox)
+    assert len(boxes) >= 3  # the object and blobs were picked

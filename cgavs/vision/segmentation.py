@@ -20,6 +20,7 @@ Conventions
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -50,26 +51,35 @@ COLOR_PRESETS: dict[str, tuple[HSV, HSV]] = {
 }
 
 
-def _label(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    """``cv2.connectedComponentsWithStats(mask, connectivity=8)`` of an 8-bit mask, faster and
-    with the same components, labels, stats and centroids (except row 0, the background, which
-    describes the labelled box): labelled only inside the bounding box of the non-zero pixels
-    (its origin rounded down to even coordinates, so OpenCV's 2x2-block scan, and with it the
-    label numbering, is unchanged), with 16-bit labels when they cannot overflow (an 8-connected
-    mask of ``h x w`` pixels has at most ``ceil(h/2) ceil(w/2)`` components; with statistics
-    OpenCV labels 3x faster in 16 than in 32 bits). ``labels`` is full size, 0 outside the box."""
+def _label_box(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """``(n, labels, stats, centroids, x0, y0)``: ``cv2.connectedComponentsWithStats(connectivity=8)``
+    of the box of the non-zero pixels of an 8-bit mask (its origin ``(x0, y0)`` rounded down to
+    even coordinates, so OpenCV's 2x2-block scan, and with it the label numbering, is that of
+    the whole mask), with 16-bit labels when they cannot overflow (an 8-connected mask of
+    ``h x w`` pixels has at most ``ceil(h/2) ceil(w/2)`` components; with statistics OpenCV
+    labels 3x faster in 16 than in 32 bits). ``labels``, ``stats`` and ``centroids`` are in the
+    box's coordinates; the box is the whole (all-zero) mask when it is empty."""
     x, y, bw, bh = cv2.boundingRect(mask)
     if bw == 0 or bh == 0:  # empty: label the whole (all-zero) mask
         x, y, bw, bh = 0, 0, mask.shape[1], mask.shape[0]
     x0, y0 = x - x % 2, y - y % 2
     x1, y1 = x + bw, y + bh
-    sub = mask[y0:y1, x0:x1]
     ltype = cv2.CV_16U if ((y1 - y0 + 1) // 2) * ((x1 - x0 + 1) // 2) < 65535 else cv2.CV_32S
-    n, lab_sub, stats, cents = cv2.connectedComponentsWithStats(sub, connectivity=8, ltype=ltype)
-    if (x0, y0, x1, y1) == (0, 0, mask.shape[1], mask.shape[0]) or n <= 1:
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(mask[y0:y1, x0:x1], connectivity=8,
+                                                               ltype=ltype)
+    return n, labels, stats, cents, x0, y0
+
+
+def _label(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """``cv2.connectedComponentsWithStats(mask, connectivity=8)`` of an 8-bit mask, faster and
+    with the same components, labels, stats and centroids (except row 0, the background, which
+    describes the labelled box): :func:`_label_box`, its labels pasted into a full-size array (0
+    outside the box) and its statistics moved to the mask's coordinates."""
+    n, lab_sub, stats, cents, x0, y0 = _label_box(mask)
+    if (x0, y0, lab_sub.shape[1], lab_sub.shape[0]) == (0, 0, mask.shape[1], mask.shape[0]) or n <= 1:
         return n, lab_sub, stats, cents
     labels = np.zeros(mask.shape, lab_sub.dtype)
-    labels[y0:y1, x0:x1] = lab_sub
+    labels[y0:y0 + lab_sub.shape[0], x0:x0 + lab_sub.shape[1]] = lab_sub
     stats[1:, cv2.CC_STAT_LEFT] += x0
     stats[1:, cv2.CC_STAT_TOP] += y0
     cents[1:] += (x0, y0)
@@ -102,17 +112,41 @@ def hsv_mask(image: np.ndarray, lower: HSV, upper: HSV) -> np.ndarray:
     return cv2.bitwise_or(cv2.inRange(hsv, lo, hi1), cv2.inRange(hsv, lo2, hi))
 
 
+@functools.lru_cache(maxsize=16)
+def _ellipse(size: int) -> np.ndarray:
+    """``cv2.getStructuringElement(MORPH_ELLIPSE, (size, size))``, made once per size (read-only)."""
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    k.setflags(write=False)
+    return k
+
+
 def clean_mask(mask: np.ndarray, open_px: int, close_px: int) -> np.ndarray:
     """Morphological opening (removes specks smaller than ``open_px``) then closing (fills holes
     and gaps narrower than ``close_px``), with elliptical kernels; 0 disables a step."""
     out = mask
     if open_px > 1:
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (open_px, open_px))
-        out = cv2.morphologyEx(out, cv2.MORPH_OPEN, k)
+        out = cv2.morphologyEx(out, cv2.MORPH_OPEN, _ellipse(open_px))
     if close_px > 1:
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_px, close_px))
-        out = cv2.morphologyEx(out, cv2.MORPH_CLOSE, k)
+        out = cv2.morphologyEx(out, cv2.MORPH_CLOSE, _ellipse(close_px))
     return out
+
+
+def _halve(image: np.ndarray) -> np.ndarray:
+    """Every second pixel of every second row, ``image[::2, ::2]`` as a contiguous array. For a
+    BGR image of even width whose rows are contiguous, one ``cv2.mixChannels`` from the
+    6-channel view of pixel pairs of the even rows (99 us for 640 x 480, against 125 us for
+    ``cv2.resize(INTER_NEAREST)`` and 550 us for numpy's strided copy); else ``resize`` for
+    even sizes (the same pixels), numpy's copy for odd ones."""
+    h, w = image.shape[:2]
+    if (image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.uint8 and w % 2 == 0
+            and image.strides[1:] == (3, 1)):
+        even = image[::2].reshape(image[::2].shape[0], w // 2, 6)  # a view: rows stay contiguous
+        out = np.empty((even.shape[0], w // 2, 3), np.uint8)
+        cv2.mixChannels([even], [out], [0, 0, 1, 1, 2, 2])
+        return out
+    if h % 2 == 0 and w % 2 == 0:
+        return cv2.resize(image, (w // 2, h // 2), interpolation=cv2.INTER_NEAREST)
+    return np.ascontiguousarray(image[::2, ::2])
 
 
 @dataclass(frozen=True)
@@ -187,12 +221,13 @@ def _big_enough(ok: np.ndarray, areas: np.ndarray, near_area: float | None) -> n
 
 def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None,
                lut: UndistortLUT | None, offset: tuple[int, int] = (0, 0), scale: float = 1.0,
-               near_area: float | None = None) -> tuple[int, np.ndarray, np.ndarray] | None:
-    """Label ``mask`` and pick a component (largest, or centroid nearest ``near`` among those of at
-    least :data:`NEAREST_MIN_SHARE` of ``near_area`` or of the largest area); returns
-    ``(label, labels, stats)`` or None. Centroids are mapped to full-resolution raw pixels by
+               near_area: float | None = None) -> tuple[int, np.ndarray, np.ndarray, int, int] | None:
+    """Label ``mask`` (:func:`_label_box`) and pick a component (largest, or centroid nearest
+    ``near`` among those of at least :data:`NEAREST_MIN_SHARE` of ``near_area`` or of the largest
+    area); returns ``(label, labels, stats, x0, y0)`` with the labels and statistics of the box
+    at ``(x0, y0)`` of ``mask``, or None. Centroids are mapped to full-resolution raw pixels by
     ``(c + offset) * scale`` before the distance test."""
-    n, labels, stats, cents = _label(mask)
+    n, labels, stats, cents, bx0, by0 = _label_box(mask)
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
@@ -203,11 +238,14 @@ def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None
         pick = ok[np.argmax(areas[ok])]
     else:
         ok = _big_enough(ok, areas * scale * scale, near_area)
-        c = (cents[1:][ok] + np.asarray(offset, float)) * scale + (scale - 1) / 2
+        c = cents[1:][ok]
+        if (bx0, by0) != (0, 0):  # to the mask's coordinates, as _label does
+            c = c + (bx0, by0)
+        c = (c + np.asarray(offset, float)) * scale + (scale - 1) / 2
         if lut is not None:
             c = lut.undistort_points(c)
         pick = ok[np.argmin((c[:, 0] - near[0]) ** 2 + (c[:, 1] - near[1]) ** 2)]
-    return int(pick) + 1, labels, stats
+    return int(pick) + 1, labels, stats, bx0, by0
 
 
 def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: int, min_area: int,
@@ -224,18 +262,15 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
         mask = clean_mask(hsv_mask(image, lower, upper), open_px, close_px)
         return select_component(mask, min_area, near, lut, near_area)
     h, w = image.shape[:2]
-    # every second pixel: image[::2, ::2] (nearest-neighbour halving is the same and faster for
-    # even sizes)
-    if h % 2 == 0 and w % 2 == 0:
-        small = cv2.resize(image, (w // 2, h // 2), interpolation=cv2.INTER_NEAREST)
-    else:
-        small = np.ascontiguousarray(image[::2, ::2])
+    small = _halve(image)  # every second pixel: image[::2, ::2]
     ms = clean_mask(hsv_mask(small, lower, upper), max(open_px // 2, 0), max(close_px // 2, 0))
     got = _select_in(ms, min_area, near, lut, scale=2.0, near_area=near_area)
     if got is None:
         return None
-    lab, labels_s, stats_s = got
-    sx, sy, sw, sh = (int(v) for v in stats_s[lab, :4])
+    lab, labels_s, stats_s, bx0, by0 = got
+    qx, qy, sw, sh = (int(v) for v in stats_s[lab, :4])  # in the coarse label box
+    sx, sy = qx + bx0, qy + by0
+    coarse = labels_s[qy:qy + sh, qx:qx + sw] == lab  # the coarse component, at (sx, sy)
     margin = 4 + max(open_px, close_px)
     x0, y0 = max(2 * sx - margin, 0), max(2 * sy - margin, 0)
     x1, y1 = min(2 * (sx + sw) + margin, w), min(2 * (sy + sh) + margin, h)
@@ -244,15 +279,10 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
         n, labels, stats, _ = _label(mask)
         if n <= 1:
             return None
-        # full-resolution labels under the coarse component's pixels: the box's pixels at even
-        # coordinates are the coarse grid
-        oy, ox = y0 % 2, x0 % 2
-        coarse = labels_s[(y0 + 1) // 2:(y1 + 1) // 2, (x0 + 1) // 2:(x1 + 1) // 2]
-        fine = labels[oy::2, ox::2]
-        if coarse.shape != fine.shape:  # (never for halved images; kept as the old bounds check)
-            rows, cols = min(coarse.shape[0], fine.shape[0]), min(coarse.shape[1], fine.shape[1])
-            coarse, fine = coarse[:rows, :cols], fine[:rows, :cols]
-        votes = np.bincount(fine[coarse == lab], minlength=n)
+        # full-resolution labels under the coarse component's pixels: coarse pixel (i, j) is
+        # full-resolution pixel (2i, 2j), inside the box (x0 <= 2 sx, 2 (sx + sw - 1) < x1)
+        fine = labels[2 * sy - y0:2 * (sy + sh) - y0:2, 2 * sx - x0:2 * (sx + sw) - x0:2]
+        votes = np.bincount(fine[coarse], minlength=n)
         votes[0] = 0
         pick = int(np.argmax(votes))
         if votes[pick] == 0 or stats[pick, cv2.CC_STAT_AREA] < min_area:
