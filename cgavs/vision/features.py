@@ -176,8 +176,7 @@ def _prepare(image: np.ndarray, camera: CameraIntrinsics, params: EstimateParams
     prep.Y = (uy - (h - 1) / 2).astype(np.float32)
     prep.psi = edges.psi
     sp = params.symmetry
-    prep.field = edge_field(ux.astype(np.float64), uy.astype(np.float64)) \
-        if sp.rerank != "none" or sp.refine == "homology" else None
+    prep.field = edge_field(ux, uy) if sp.rerank != "none" or sp.refine == "homology" else None
     return prep
 
 
