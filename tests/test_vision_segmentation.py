@@ -125,8 +125,9 @@ def _speckle(rng: np.random.Generator, shape: tuple[int, int], density: float) -
 @pytest.mark.parametrize("seed", range(6))
 def test_fast_labelling_equals_opencv_on_the_whole_mask(seed: int) -> None:
     """``_label`` (labelled inside the box of the non-zero pixels, 16-bit labels when they fit)
-    gives OpenCV's labels, stats and centroids of the whole mask, in the same numbering."""
-    from cgavs.vision.segmentation import _label
+    gives OpenCV's labels, stats and centroids of the whole mask, in the same numbering; so does
+    ``_labels`` (the labels without statistics)."""
+    from cgavs.vision.segmentation import _label, _labels
 
     rng = np.random.default_rng(seed)
     h, w = (240, 320) if seed % 2 else (241, 317)  # odd sizes too
@@ -142,17 +143,21 @@ def test_fast_labelling_equals_opencv_on_the_whole_mask(seed: int) -> None:
     assert np.array_equal(lab1.astype(np.int64), lab0.astype(np.int64))
     assert np.array_equal(st1[1:], st0[1:])
     np.testing.assert_allclose(c1[1:], c0[1:], rtol=0, atol=1e-9)
+    n2, lab2 = _labels(mask)  # the labels alone, same numbering
+    assert n2 == n0 and np.array_equal(lab2.astype(np.int64), lab0.astype(np.int64))
 
 
 def test_fast_labelling_many_components_and_empty() -> None:
     """More components than 16 bits hold (isolated pixels every other pixel of 640x480): 32-bit
     labels; an empty mask: background only."""
-    from cgavs.vision.segmentation import _label
+    from cgavs.vision.segmentation import _label, _labels
 
     mask = np.zeros((480, 640), np.uint8)
     mask[::2, ::2] = 255
     n, lab, st, _ = _label(mask)
     assert n == 240 * 320 + 1 and lab.dtype == np.int32 and lab.max() == 240 * 320
+    n2, lab2 = _labels(mask)
+    assert n2 == n and lab2.dtype == np.int32 and np.array_equal(lab2, lab)
     assert np.all(st[1:, cv2.CC_STAT_AREA] == 1)
     n, lab, st, _ = _label(np.zeros((48, 64), np.uint8))
     assert n == 1 and lab.shape == (48, 64) and not lab.any()

@@ -86,6 +86,15 @@ def _label(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     return n, labels, stats, cents
 
 
+def _labels(mask: np.ndarray) -> tuple[int, np.ndarray]:
+    """``cv2.connectedComponents(mask, connectivity=8)``: the labels of :func:`_label` without the
+    statistics (the same algorithm and numbering; on the ~21,000-pixel boxes of the
+    full-resolution pass 33 us against 97 us with statistics), 16-bit when they cannot overflow."""
+    h, w = mask.shape
+    ltype = cv2.CV_16U if ((h + 1) // 2) * ((w + 1) // 2) < 65535 else cv2.CV_32S
+    return cv2.connectedComponents(mask, connectivity=8, ltype=ltype)
+
+
 def _component_mask(labels: np.ndarray, label: int, bbox: tuple[int, int, int, int]) -> np.ndarray:
     """``uint8`` 0/255 mask of ``labels == label`` inside ``bbox`` (x, y, w, h)."""
     x, y, w, h = bbox
@@ -276,7 +285,7 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
     x1, y1 = min(2 * (sx + sw) + margin, w), min(2 * (sy + sh) + margin, h)
     while True:
         mask = clean_mask(hsv_mask(image[y0:y1, x0:x1], lower, upper), open_px, close_px)
-        n, labels, stats, _ = _label(mask)
+        n, labels = _labels(mask)
         if n <= 1:
             return None
         # full-resolution labels under the coarse component's pixels: coarse pixel (i, j) is
@@ -285,9 +294,14 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
         votes = np.bincount(fine[coarse], minlength=n)
         votes[0] = 0
         pick = int(np.argmax(votes))
-        if votes[pick] == 0 or stats[pick, cv2.CC_STAT_AREA] < min_area:
+        if votes[pick] == 0:
             return None
-        bx, by, bw, bh, area = (int(v) for v in stats[pick])
+        # the statistics of the picked component only (OpenCV's are its bounding box and pixel count)
+        sel = cv2.compare(labels, pick, cv2.CMP_EQ)
+        area = cv2.countNonZero(sel)
+        if area < min_area:
+            return None
+        bx, by, bw, bh = cv2.boundingRect(sel)
         # a component cut by the box (a part thinner than the coarse grid, lost at half
         # resolution, sticking out of the margin): redo on the whole image
         cut = (bx == 0 < x0) or (by == 0 < y0) or (bx + bw == x1 - x0 and x1 < w) or \
@@ -295,5 +309,4 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
         if not cut:
             break
         x0, y0, x1, y1 = 0, 0, w, h
-    return Component(bbox=(bx + x0, by + y0, bw, bh), area=area,
-                     roi_mask=_component_mask(labels, pick, (bx, by, bw, bh)))
+    return Component(bbox=(bx + x0, by + y0, bw, bh), area=area, roi_mask=sel[by:by + bh, bx:bx + bw].copy())
