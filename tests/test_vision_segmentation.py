@@ -125,8 +125,9 @@ def _speckle(rng: np.random.Generator, shape: tuple[int, int], density: float) -
 @pytest.mark.parametrize("seed", range(6))
 def test_fast_labelling_equals_opencv_on_the_whole_mask(seed: int) -> None:
     """``_label`` (labelled inside the box of the non-zero pixels, 16-bit labels when they fit)
-    gives OpenCV's labels, stats and centroids of the whole mask, in the same numbering."""
-    from cgavs.vision.segmentation import _label
+    gives OpenCV's labels, stats and centroids of the whole mask, in the same numbering; so does
+    ``_labels`` (the labels without statistics)."""
+    from cgavs.vision.segmentation import _label, _labels
 
     rng = np.random.default_rng(seed)
     h, w = (240, 320) if seed % 2 else (241, 317)  # odd sizes too
@@ -142,17 +143,21 @@ def test_fast_labelling_equals_opencv_on_the_whole_mask(seed: int) -> None:
     assert np.array_equal(lab1.astype(np.int64), lab0.astype(np.int64))
     assert np.array_equal(st1[1:], st0[1:])
     np.testing.assert_allclose(c1[1:], c0[1:], rtol=0, atol=1e-9)
+    n2, lab2 = _labels(mask)  # the labels alone, same numbering
+    assert n2 == n0 and np.array_equal(lab2.astype(np.int64), lab0.astype(np.int64))
 
 
 def test_fast_labelling_many_components_and_empty() -> None:
     """More components than 16 bits hold (isolated pixels every other pixel of 640x480): 32-bit
     labels; an empty mask: background only."""
-    from cgavs.vision.segmentation import _label
+    from cgavs.vision.segmentation import _label, _labels
 
     mask = np.zeros((480, 640), np.uint8)
     mask[::2, ::2] = 255
     n, lab, st, _ = _label(mask)
     assert n == 240 * 320 + 1 and lab.dtype == np.int32 and lab.max() == 240 * 320
+    n2, lab2 = _labels(mask)
+    assert n2 == n and lab2.dtype == np.int32 and np.array_equal(lab2, lab)
     assert np.all(st[1:, cv2.CC_STAT_AREA] == 1)
     n, lab, st, _ = _label(np.zeros((48, 64), np.uint8))
     assert n == 1 and lab.shape == (48, 64) and not lab.any()
@@ -213,3 +218,42 @@ def test_nearest_keeps_a_small_tracked_object_next_to_a_big_one() -> None:
         assert alone.area > 10 * area
         comp = segment(img, lo, hi, 3, 5, 200, near=(520.0, 240.0), coarse_first=coarse, near_area=area)
         assert comp is not None and abs(comp.bbox[0] + comp.bbox[2] / 2 - 520) < 20, coarse
+
+
+def test_halving_is_every_second_pixel() -> None:
+    """``_halve`` is ``image[::2, ::2]`` for even and odd sizes, crops (rows not contiguous, odd
+    origin) and grey images."""
+    from cgavs.vision.segmentation import _halve
+
+    rng = np.random.default_rng(7)
+    big = rng.integers(0, 256, (121, 163, 3), dtype=np.uint8)
+    for img in (big[:120, :160], big, big[:120, :161], big[1:118, 3:151], big[:, :, 0],
+                np.ascontiguousarray(big[:120, :160])):
+        out = _halve(img)
+        assert out.flags.c_contiguous and np.array_equal(out, img[::2, ::2]), img.shape
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_coarse_first_equals_the_full_resolution_path(seed: int) -> None:
+    """On cluttered views (specks and blobs of the object's colour around it; even and odd image
+    sizes), with and without a prior position: the coarse-first component is the
+    full-resolution one."""
+    kind = ("bottle", "kite", "ellipse", "bottle")[seed]
+    outline = outline_pixels(kind, (300.0 + 7 * seed, 230.0), 0.3 * seed)
+    img = render(outline=outline, clutter=25, seed=seed)
+    rng = np.random.default_rng(seed)
+    centres = [(int(rng.integers(0, 640)), int(rng.integers(0, 480))) for _ in range(12)]
+    for c in centres:  # blobs of the object's colour, some touching the border
+        cv2.circle(img, c, int(rng.integers(2, 26)), bgr_of_hue(2), -1)
+    if seed % 2:
+        img = np.ascontiguousarray(img[:479, :637])
+    lo, hi = COLOR_PRESETS["red"]
+    boxes = set()
+    for near in [None] + [(float(x), float(y)) for x, y in centres[:6]]:
+        full = segment(img, lo, hi, 3, 5, 200, near=near, coarse_first=False, near_area=400.0)
+        coarse = segment(img, lo, hi, 3, 5, 200, near=near, coarse_first=True, near_area=400.0)
+        assert full is not None and coarse is not None
+        assert coarse.bbox == full.bbox and coarse.area == full.area, (near, coarse.bbox, full.bbox)
+        assert np.array_equal(coarse.roi_mask, full.roi_mask)
+        boxes.add(full.bbox)
+    assert len(boxes) >= 3  # the object and blobs were picked
