@@ -15,6 +15,10 @@ Measured in the same run, as ratios against baselines:
    (b) an MCAP log of raw ``sensor_msgs/msg/Image`` ``bgr8`` messages (``cgavs.io.mcap_write``,
    zstd chunks as mcap writes them by default: no image decoding, only chunk decompression);
    the outputs of folder and log must be byte-identical (and jobs 1 = jobs 2);
+   and "estimate without the analysis": the same ``--jobs 1`` run with ``analyse_image``
+   replaced by a lookup of its results from a first run (decode, pairing, re-detection
+   bookkeeping, triangulation, rows and CSV: everything but the per-image analysis), as
+   pairs per CPU-second and CPU ms per pair;
 2. where a pair's CPU time goes: one ``--jobs 1`` run over (b) under ``cProfile`` (which
    inflates Python-heavy steps; the shares, not the absolute numbers, are the point);
 3. the per-image analysis alone (``analyse_image``, median ms) and the triangulation alone
@@ -141,6 +145,32 @@ def decode_only(input: Path) -> int:
     return n
 
 
+def without_analysis(src: Path, calib: Path, out: Path, **kw) -> tuple[float, int]:
+    """CPU seconds and rows of a ``--jobs 1`` estimate whose ``analyse_image`` calls are answered
+    from a first run's results (keyed by a pixel sample, camera, tracking settings and prior):
+    the cost of everything but the per-image analysis."""
+    import cgavs.vision.features as features
+    from cgavs.pipelines.estimate import run_estimate
+
+    real = features.analyse_image
+    memo: dict = {}
+
+    def remembered(image, camera, params, prior=None):
+        key = (image[::23, ::19].tobytes(), camera.K.tobytes(), params.tracking, prior)
+        hit = memo.get(key)
+        if hit is None:
+            hit = memo[key] = real(image, camera, params, prior)
+        return hit
+
+    features.analyse_image = remembered
+    try:
+        run_estimate(src, calib, out, **kw)  # fills the memo
+        _w, c, summ = cpu_timed(run_estimate, src, calib, out, **kw)
+    finally:
+        features.analyse_image = real
+    return c, summ.rows
+
+
 def timed(fn, *args, **kwargs) -> tuple[float, object]:
     t0 = time.perf_counter()
     out = fn(*args, **kwargs)
@@ -198,6 +228,7 @@ STAGES = (
     ("decode (source iteration)", "cgavs/io/mcap_source.py", "__iter__"),
     ("  chunk decompression (zstd)", "~",
      "<method 'decompress' of 'zstandard.backend_c.ZstdDecompressor' objects>"),
+    ("  chunk CRC (zlib.crc32)", "~", "<built-in method zlib.crc32>"),
     ("analyse_image (all calls)", "cgavs/vision/features.py", "analyse_image"),
     ("  segment", "cgavs/vision/segmentation.py", "segment"),
     ("  mass_centre", "cgavs/vision/segmentation.py", "mass_centre"),
@@ -270,7 +301,7 @@ def main() -> None:
         folder_to_raw_mcap(scenes, raw_log, fps=10.0)
         decode_only(raw_log)
         inputs = (("PNG folder", scenes, {"fps": 10.0}), ("raw MCAP (bgr8 Image)", raw_log, {}))
-        rows, outs, goal = [], {}, {}
+        rows, outs, goal, rest = [], {}, {}, {}
         for label, src, kw in inputs:
             t_dec, c_dec, _ = cpu_timed(decode_only, src)
             rows.append((label, "decode only (baseline)", n / t_dec, 1.0, n / c_dec, 1.0))
@@ -281,11 +312,16 @@ def main() -> None:
                 rows.append((label, f"estimate --jobs {jobs}", n / t, t_dec / t, n / c, c_dec / c))
                 if jobs == 1:
                     goal[label] = (n / c, n / t, n / c_dec)
+            c_rest, rows_rest = without_analysis(src, calib_path, tmp / "rest.csv", **kw)
+            rest[label] = (rows_rest / c_rest, 1e3 * c_rest / rows_rest, 1e3 * c_dec / n)
         print(f"load average at start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
         print(f"\n{'input':22s} {'throughput':24s} {'pairs/s':>8s} {'x base':>7s} {'pairs/CPU-s':>12s} "
               f"{'x base':>7s}")
         for label, name, rate, ratio, crate, cratio in rows:
             print(f"{label:22s} {name:24s} {rate:8.1f} {ratio:7.3f} {crate:12.1f} {cratio:7.3f}")
+        for label, (rate, ms, dec_ms) in rest.items():
+            print(f"{label:22s} {'estimate w/o analysis':24s} {'':8s} {'':7s} {rate:12.1f}   "
+                  f"({ms:.2f} CPU ms per pair, of which decoding {dec_ms:.2f})")
         png1, s1 = outs["PNG folder", 1]
         same_jobs = all(outs[lab, 1][0] == outs[lab, 2][0] for lab, _s, _k in inputs)
         same_input = png1 == outs["raw MCAP (bgr8 Image)", 1][0]

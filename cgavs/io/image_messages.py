@@ -148,7 +148,10 @@ def check_supported(msg: ImageMessage) -> None:
 
 
 def raw_to_array(msg: ImageMessage) -> np.ndarray:
-    """Convert a raw image message (see the table in the module docstring)."""
+    """Convert a raw image message (see the table in the module docstring).
+
+    ``bgr8``/``mono8`` without row padding (the common case) come back as a read-only view of
+    ``msg.data``, without a copy."""
     check_supported(msg)
     channels, dtype, code = _RAW[msg.encoding.lower()]
     item = np.dtype(dtype).itemsize
@@ -163,6 +166,9 @@ def raw_to_array(msg: ImageMessage) -> np.ndarray:
         raise ImageDecodeError(
             f"{len(msg.data)} data bytes, expected {step * h} for {w}x{h} {msg.encoding}"
         )
+    if item == 1 and code is None and step == row:  # bgr8, mono8 ...: the bytes as they are
+        pixels = np.frombuffer(msg.data, dtype=np.uint8, count=h * row)
+        return pixels.reshape((h, w, channels) if channels > 1 else (h, w))
     buffer = np.frombuffer(msg.data, dtype=np.uint8)
     # Rows of `step` bytes; keep the first `row` bytes of each (drops the padding).
     rows = np.lib.stride_tricks.as_strided(buffer, shape=(h, row), strides=(step, 1))

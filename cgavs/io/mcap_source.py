@@ -114,6 +114,16 @@ class _Log:
         self.data_complete = False  # linear read: the DataEnd record was reached
         self.dropped = 0  # linear read: messages on the topics outside the time range
         self.scan_problem: str | None = None  # linear topic scan: why it stopped early
+        self._table: tuple[tuple, Any] | None = None  # the last chunk table and its key
+
+    def _chunk_table(self, f: Any, ids: set[int], start_ns: int | None, end_ns: int | None) -> Any:
+        """:func:`chunk_table` of the summary, kept for the next call with the same arguments
+        (opening a source and reading it ask for the same table up to three times; each asks
+        mcap to parse the whole summary, ~15 us per chunk)."""
+        key = (frozenset(ids), start_ns, end_ns)
+        if self._table is None or self._table[0] != key:
+            self._table = (key, chunk_table(f, self.index, self.size, ids, start_ns, end_ns))
+        return self._table[1]
 
     def start_ns(self) -> int | None:
         """Log time of the first message according to the summary, if there is one."""
@@ -163,7 +173,7 @@ class _Log:
         ids = {c.id: c.topic for c in index.channels.values() if c.topic in topics}
         try:
             with self.path.open("rb") as f:
-                table = chunk_table(f, index, self.size, set(ids), start_ns, end_ns)
+                table = self._chunk_table(f, set(ids), start_ns, end_ns)
                 by_id = sample_times(f, table, set(ids), count, start_ns, end_ns)
         except Exception:  # noqa: BLE001 - fall back to reading the messages
             return None
@@ -189,7 +199,7 @@ class _Log:
             if self.indexed:
                 index = self.index
                 ids = {c.id for c in index.channels.values() if topics is None or c.topic in topics}
-                table = chunk_table(f, index, self.size, ids, start_ns, end_ns)
+                table = self._chunk_table(f, ids, start_ns, end_ns)
                 progress = [0]
                 for record in iter_indexed(f, index, table, ids, start_ns, end_ns, progress):
                     self.offset = progress[0]
