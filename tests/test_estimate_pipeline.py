@@ -292,7 +292,6 @@ def test_jobs_2_images_through_shared_memory(tmp_path, monkeypatch):
 
     monkeypatch.setattr(est, "CHUNK", 3)
     scenes, calib, _ = make_scenes(tmp_path, n=10, blank={(4, "right")}, corrupt={(7, "left")})
-    before = _shm_names()
     created = []
     real_pack = est._pack
 
@@ -307,7 +306,10 @@ def test_jobs_2_images_through_shared_memory(tmp_path, monkeypatch):
     assert a.read_bytes() == b.read_bytes()
     assert len(created) == 8 and None not in created  # 4 chunks x 2 cameras
     assert len(set(created)) <= 6  # blocks are reused (at most 2 chunks are in flight)
-    assert _shm_names() == before
+    # every block this run made is gone (only its own: other tests of an xdist run, or other
+    # programs, may hold blocks of their own meanwhile)
+    left_over = {name.lstrip("/") for name in created} & _shm_names()
+    assert not left_over, left_over
 
 
 def test_shared_memory_roundtrip_in_place(monkeypatch):
