@@ -315,3 +315,46 @@ def test_detect_in_dense_clutter(seed: int) -> None:
     res = detect_symmetry(np.concatenate(xs), np.concatenate(ys), np.concatenate(ps), P)
     de, dr = line_dist(res.theta, res.r, th, r)
     assert abs(de) < 0.3 and abs(dr) < 1.0
+
+
+@pytest.mark.parametrize("r_max", [40.0, None])  # None: the data's radius + 1, as detect_symmetry
+def test_mirror_vote_r_max_clips_or_keeps_every_vote(r_max: float | None) -> None:
+    """Against the all-pairs definition: with a small ``r_max`` the accumulator is the central
+    ``r`` bins of the full one (votes outside are dropped); with ``r_max`` = the largest pixel
+    radius + 1 (what detect_symmetry passes; the vote then skips its range test) no vote is lost."""
+    X, Y, psi = mirrored_outline(0.7, 12.0, seed=11)
+    rng = np.random.default_rng(4)
+    X = np.concatenate([X, rng.uniform(-150, 150, 300)])
+    Y = np.concatenate([Y, rng.uniform(-150, 150, 300)])
+    psi = np.concatenate([psi, rng.uniform(-np.pi, np.pi, 300).astype(np.float32)])
+    thetas = np.concatenate([np.arange(0.6, 0.8, 0.02), [2.5, 3.0]])
+    if r_max is None:
+        r_max = float(np.hypot(X, Y).max()) + 1.0
+    fast, _ = vote(X, Y, psi, thetas, r_step=1.0, r_max=r_max, row_width=1.0, min_dist=5.0,
+                   max_dist=1000.0, gradient_power=1.0, min_edge_angle=20.0, mirror_tol_deg=20.0)
+    ref = _reference_mirror_vote(X, Y, psi, thetas, 1.0, 1.0, 5.0, 1000.0, 20.0, 1.0, 20.0)
+    mid_f, mid_r = (fast.shape[1] - 1) // 2, (ref.shape[1] - 1) // 2
+    h = min(mid_f, mid_r)
+    np.testing.assert_allclose(fast[:, mid_f - h:mid_f + h + 1], ref[:, mid_r - h:mid_r + h + 1], atol=1e-9)
+    if r_max < 100:
+        assert ref.sum() > fast.sum() > 0 and fast.shape[1] == r_bins(r_max, 1.0)
+    else:
+        np.testing.assert_allclose(fast.sum(), ref.sum(), rtol=1e-12)
+
+
+def test_peaks_of_a_cropped_accumulator_equal_those_of_the_full_one() -> None:
+    """peaks() works on the columns around the non-zero ones: the same peaks (shifted) as on the
+    accumulator without the zero margins, which it processes in full."""
+    from cgavs.vision.symmetry import peaks
+
+    rng = np.random.default_rng(2)
+    core = np.zeros((40, 61))
+    for _ in range(30):
+        core[rng.integers(0, 40), rng.integers(10, 51)] += rng.uniform(0.5, 3.0)
+    wide = np.zeros((40, 61 + 2 * 300))
+    wide[:, 300:361] = core
+    for wrap in (True, False):
+        a = peaks(core, 4, wrap=wrap, sigma=1.0)
+        b = peaks(wide, 4, wrap=wrap, sigma=1.0)
+        assert len(a) == 4
+        assert [(k, j + 300, v, dk, dj) for k, j, v, dk, dj in a] == b

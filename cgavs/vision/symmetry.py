@@ -356,14 +356,26 @@ def rotate_quantise(X: np.ndarray, Y: np.ndarray, thetas: np.ndarray, rho: int, 
     return np.einsum("ij,jk->ik", R.astype(np.float32), P).astype(dtype)
 
 
-def phi_cells(psi: np.ndarray, thetas: np.ndarray) -> np.ndarray:
-    """``(len(thetas), len(psi))`` int32 cells of ``psi - theta`` for :func:`mirror_table`."""
+def phi_cells(psi: np.ndarray, thetas: np.ndarray, dtype: type = np.int32) -> np.ndarray:
+    """``(len(thetas), len(psi))`` cells (``dtype``, int32 by default) of ``psi - theta`` for
+    :func:`mirror_table`."""
     eps = _TWO_PI / _PHI_CELLS
-    pq = np.floor(np.asarray(psi, np.float64) * (1.0 / eps) + 0.5).astype(np.int32)
-    tq = np.floor(np.asarray(thetas, np.float64) * (1.0 / eps) + 0.5).astype(np.int32)
+    pq = np.floor(np.asarray(psi, np.float64) * (1.0 / eps) + 0.5).astype(dtype)
+    tq = np.floor(np.asarray(thetas, np.float64) * (1.0 / eps) + 0.5).astype(dtype)
     cells = pq[None, :] - tq[:, None]
     cells &= _PHI_CELLS - 1
     return cells
+
+
+def _max_radius(X: np.ndarray, Y: np.ndarray) -> float:
+    """``max sqrt(X^2 + Y^2)`` in float64 (the square root of the largest square: the same number,
+    one pass fewer)."""
+    x = X.astype(np.float64)
+    q = x * x
+    y = Y.astype(np.float64)
+    y *= y
+    q += y
+    return math.sqrt(float(q.max()))
 
 
 def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarray, *, r_step: float,
@@ -386,7 +398,8 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     nr = r_bins(r_max, r_step)
     acc = np.zeros(K * nr, dtype=np.float64)
     empty = Pairs(np.empty(0, np.int64), np.empty(0), np.empty(0), np.empty(0))
-    rho = int(math.ceil(float(np.sqrt(X.astype(np.float64) ** 2 + Y.astype(np.float64) ** 2).max()))) + 1
+    r_pix = _max_radius(X, Y)
+    rho = int(math.ceil(r_pix)) + 1
     m_bin = 2 * a_quant * r_step
     m_int = abs(m_bin - round(m_bin)) < 1e-9 and round(m_bin) % 2 == 0
     m_bin = int(round(m_bin))
@@ -406,14 +419,21 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     t1, t2 = _or_tables(float(tol_deg), float(min_edge_angle), s_s, np.dtype(dtype).str)
     c, s = np.cos(thetas), np.sin(thetas)
     ab = rotate_quantise(X, Y, thetas, rho, a_quant, row_width, dtype)
-    base = ab[K:] << s_r
-    base |= ab[:K] << 4
-    cells = phi_cells(psi, thetas)
+    base = ab[K:]
+    base <<= s_r
+    a_bits = ab[:K]
+    a_bits <<= 4
+    base |= a_bits
+    # intp cells: take() would convert int32 indices first; they are in [0, _PHI_CELLS), so
+    # mode="wrap" (no index buffering with out=) takes the same entries
+    cells = phi_cells(psi, thetas, np.intp)
     W = (2 if copies else 1) * n + 1  # the extra -1 makes every angle's sorted keys start with a -1 run
     keys = np.empty((K, W), dtype)
-    np.bitwise_or(base, t1.take(cells), out=keys[:, :n])
+    t1.take(cells, out=keys[:, :n], mode="wrap")
+    keys[:, :n] |= base
     if copies:
-        np.bitwise_or(base, t2.take(cells), out=keys[:, n:2 * n])
+        t2.take(cells, out=keys[:, n:2 * n], mode="wrap")
+        keys[:, n:2 * n] |= base
     keys[:, W - 1] = -1
     keys.sort(axis=1)
     srt = keys.ravel()
@@ -434,10 +454,27 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
         bq = int(math.ceil(2.0 * band * a_quant))
         centre_q = np.rint(2.0 * (rk + rho) * a_quant).astype(dtype)
         amask = (1 << b_a) - 1
-        lo = ((srt.take(ps_) >> 4) & amask) + ((srt.take(ms) >> 4) & amask)
-        hi = ((srt.take(ms - 1) >> 4) & amask) + ((srt.take(ms + ml - 1) >> 4) & amask)
+        nb_ = ps_.size
+        ends = np.empty(4 * nb_, np.intp)  # first and last key of the + run and of the - run
+        ends[:nb_] = ps_
+        ends[nb_:2 * nb_] = ms
+        np.subtract(ms, 1, out=ends[2 * nb_:3 * nb_])
+        np.add(ms, ml, out=ends[3 * nb_:])
+        ends[3 * nb_:] -= 1
+        av4 = srt.take(ends)
+        av4 >>= 4
+        av4 &= amask
+        av4 = av4.reshape(4, nb_)
         cb = centre_q.take(kb)
-        hit = np.flatnonzero((lo <= cb + bq) & (hi >= cb - bq))
+        cb -= av4[0]
+        cb -= av4[1]  # centre - lo
+        ok_b = cb >= -bq
+        cb += av4[0]
+        cb += av4[1]
+        cb -= av4[2]
+        cb -= av4[3]  # centre - hi
+        ok_b &= cb <= bq
+        hit = np.flatnonzero(ok_b)
         ps_, pl, ml, ms, kb = ps_.take(hit), pl.take(hit), ml.take(hit), ms.take(hit), kb.take(hit)
     if ps_.size == 0:
         return acc.reshape(K, nr), (empty if return_pairs else None)
@@ -450,46 +487,54 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     tot = int(cec[-1])
     jb = ms.take(eb) - (cec - ecnt)
     ve = srt.take(elem)
-    low = (1 << s_s) - 1
-    pe = ve & low  # a << 4 | level
+    ae = ve >> 4
+    ae &= (1 << b_a) - 1  # a of each + key
+    le = ve & 15  # its level
     r = np.repeat(np.arange(E), ecnt)  # pair -> its + key
     j = np.arange(tot) + jb.take(r)  # pair -> its - key
-    pi = pe.take(r)
-    pj = srt.take(j) & low
-    aj = pj >> 4
-    asum = (pi >> 4) + aj
-    d = asum - 2 * aj  # a_i - a_j
-    np.abs(d, out=d)
-    d -= dmin_q
-    ok = d.view(udt) <= dmax_q - dmin_q
-    dq = (pi & 15) - (pj & 15)
+    pj = srt.take(j)
+    lj = pj & 15
+    pj >>= 4
+    pj &= (1 << b_a) - 1  # a_j
+    ai = ae.take(r)
+    asum = ai + pj
+    ai -= pj  # a_i - a_j
+    np.abs(ai, out=ai)
+    ai -= dmin_q
+    ok = ai.view(udt) <= dmax_q - dmin_q
+    dq = le.take(r)
+    dq -= lj
     dq += _GATE
     ok &= dq.view(udt) <= 2 * _GATE
     ke = kb.take(eb)  # angle bin of each + key
     if centre_q is not None:
-        ce = centre_q.take(ke) - (pe >> 4) - bq
-        dc = aj - ce.take(r)  # a_i + a_j - centre + bq
-        ok &= dc.view(udt) <= 2 * bq
+        ce = centre_q.take(ke) - ae - bq
+        pj -= ce.take(r)  # a_i + a_j - centre + bq
+        ok &= pj.view(udt) <= 2 * bq
     sel = np.flatnonzero(ok)
     if _STATS is not None:
         _STATS.append((K, n, E, tot, sel.size))
-    asum, dq, rs = np.take(asum, sel), np.take(dq, sel), np.take(r, sel)
-    kk = np.take(ke, rs)
-    if m_int:
+    asum, dq, rs = asum.take(sel), dq.take(sel), r.take(sel)
+    if m_int and m_bin & (m_bin - 1) == 0:
+        # floor division by a power of two is an arithmetic shift (same bins); + half folded in
+        rb = asum + (m_bin // 2 - 2 * a_quant * rho + half * m_bin)
+        rb >>= m_bin.bit_length() - 1
+    elif m_int:
         rb = (asum + (m_bin // 2 - 2 * a_quant * rho)) // m_bin + half
     else:
         rb = np.floor((asum * (0.5 / a_quant) - rho) / r_step + 0.5).astype(np.int64) + half
-    if r_max < rho:
+    if r_max < r_pix + 0.5:  # else every midpoint (|a| <= r_pix + 1/(2 a_quant)) has its bin
         okr = (rb >= 0) & (rb < nr)
-        rs, asum, kk, rb, dq = rs[okr], asum[okr], kk[okr], rb[okr], dq[okr]
-    flat = kk * nr + rb
+        rs, asum, rb, dq = rs[okr], asum[okr], rb[okr], dq[okr]
+    flat = (ke * nr).take(rs)
+    flat += rb
     w = np.take((0.5 * (1.0 + np.cos(np.arange(-_GATE, _GATE + 1) * delta))) ** gradient_power, dq)
-    acc += np.bincount(flat, weights=w, minlength=K * nr)
+    acc = np.bincount(flat, weights=w, minlength=K * nr)
     pairs = None
     if return_pairs:
         amid = asum * (0.5 / a_quant) - rho
         bmid = ((np.take(ve, rs) >> s_r) + 0.5) * row_width - rho
-        pairs = Pairs(kk, amid, bmid, w)
+        pairs = Pairs(ke.take(rs), amid, bmid, w)
     return acc.reshape(K, nr), pairs
 
 
@@ -676,11 +721,24 @@ def peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[in
     mid = (nr - 1) // 2
     m = max(mid - int(cols[0]), int(cols[-1]) - mid) + int(math.ceil(4 * sigma)) + nms[1] + 2
     if 2 * m + 1 < nr and nr % 2 == 1:
-        out = peaks(acc[:, mid - m:mid + m + 1], n_peaks, wrap, sigma, nms)
+        out = _peaks(acc[:, mid - m:mid + m + 1], n_peaks, wrap, sigma, nms)
         return [(k, j + mid - m, v, dk, dj) for k, j, v, dk, dj in out]
+    return _peaks(acc, n_peaks, wrap, sigma, nms)
+
+
+@lru_cache(maxsize=8)
+def _ones(shape: tuple[int, int]) -> np.ndarray:
+    kern = np.ones(shape, np.uint8)
+    kern.setflags(write=False)
+    return kern
+
+
+def _peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int]
+           ) -> list[tuple[int, int, float, float, float]]:
+    """:func:`peaks` on the (already cropped) accumulator."""
     sm = _blur(acc, sigma, wrap)
     K, nr = sm.shape
-    kern = np.ones(nms, np.uint8)
+    kern = _ones(tuple(nms))
     if wrap:
         pad = min(nms[0], K)
         big = np.concatenate([sm[-pad:, ::-1], sm, sm[:pad, ::-1]])
