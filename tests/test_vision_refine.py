@@ -162,3 +162,33 @@ def test_search_line_skips_the_grid_for_a_well_matched_start() -> None:
     assert search_line(field, *start, None, SIZE, 2.0, min_cost=plain[2] + 0.01) == plain
     found = search_line(field, *start, None, SIZE, 2.0, min_cost=plain[2] - 0.01)
     assert abs(math.degrees(found[0] - th0)) < 0.5
+
+
+def test_costs_equal_the_per_line_definition_bit_for_bit() -> None:
+    """costs() (batched products, in-place scaling, sum / n) against the straightforward
+    per-line computation: W x per line, x (1/z) - x0, one cv2.remap per line, np.mean of the
+    capped distances; the numbers are the same to the last bit (the refinement's ties and
+    comparisons depend on them)."""
+    import cv2
+
+    from cgavs.vision.refine import _maps, costs
+
+    rng = np.random.default_rng(6)
+    x = rng.uniform(150, 450, 600)
+    y = rng.uniform(100, 380, 600)
+    field = edge_field(x, y)
+    lines = np.stack([rng.uniform(0, math.pi, 23), rng.uniform(-60, 60, 23)], axis=1)
+    for Kc in (K, None):
+        Ws = _maps(lines, Kc, SIZE)
+        got = costs(field, Ws, 2.0)
+        for i, (th, r) in enumerate(lines):
+            W = homology(th, r, Kc, SIZE) if Kc is not None else reflection(th, r, SIZE)
+            np.testing.assert_allclose(Ws[i], W, rtol=1e-12, atol=1e-12)
+            m = Ws[i] @ field.homogeneous
+            iz = 1.0 / m[2]
+            mx = (m[0] * iz - field.x0).astype(np.float32)[None]
+            my = (m[1] * iz - field.y0).astype(np.float32)[None]
+            d = cv2.remap(field.dt, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                          borderValue=2.0)
+            want = np.minimum(d, 2.0).mean()
+            assert got[i].dtype == np.float32 and got[i] == want, (i, got[i], want)

@@ -93,17 +93,27 @@ def reflection(theta: float, r: float, size: tuple[int, int]) -> np.ndarray:
 
 def costs(field: EdgeField, Ws: np.ndarray, cap: float) -> np.ndarray:
     """Mean capped distance (pixels) of the edge pixels mapped by each of ``Ws`` (m, 3, 3) from
-    the edge set, one ``cv2.remap`` for all of them."""
-    if Ws.shape[0] > _REMAP_ROWS:  # cv2.remap maps have fewer than 2^15 rows
+    the edge set, one ``cv2.remap`` for all of them.
+
+    The mean is a sum divided by ``n`` (the same numbers as ``np.mean``, without its Python
+    overhead; per-call overhead matters: ``analyse_image`` calls this ~12 times per image with
+    1-25 lines). Tried and slower for the same numbers: one ``(3m, 3) @ (3, n)`` product
+    instead of the stacked one (3x for that step at m = 9), one two-channel map, dividing and
+    shifting both coordinates as one ``(m, 2, n)`` array."""
+    m = Ws.shape[0]
+    if m > _REMAP_ROWS:  # cv2.remap maps have fewer than 2^15 rows
         return np.concatenate([costs(field, Ws[i:i + _REMAP_ROWS], cap)
-                               for i in range(0, Ws.shape[0], _REMAP_ROWS)])
+                               for i in range(0, m, _REMAP_ROWS)])
     M = Ws @ field.homogeneous  # (m, 3, n)
     iz = 1.0 / M[:, 2]
-    mx = (M[:, 0] * iz - field.x0).astype(np.float32)
-    my = (M[:, 1] * iz - field.y0).astype(np.float32)
-    d = cv2.remap(field.dt, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                  borderValue=cap)
-    return np.minimum(d, cap).mean(axis=1)
+    mx = M[:, 0] * iz
+    mx -= field.x0
+    my = M[:, 1] * iz
+    my -= field.y0
+    d = cv2.remap(field.dt, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_CONSTANT, borderValue=cap)
+    np.minimum(d, cap, out=d)
+    return np.add.reduce(d, axis=1) / field.homogeneous.shape[1]
 
 
 def _maps(lines: list[tuple[float, float]], K: np.ndarray | None, size: tuple[int, int]) -> np.ndarray:
@@ -115,18 +125,21 @@ def _maps(lines: list[tuple[float, float]], K: np.ndarray | None, size: tuple[in
     u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
     c, s = np.cos(th), np.sin(th)
     L = np.empty((th.size, 3))
-    L[:, 0], L[:, 1], L[:, 2] = c, s, -(u0 * c + v0 * s) - r
+    L[:, 0], L[:, 1] = c, s
+    t = u0 * c
+    t += v0 * s
+    t += r
+    np.negative(t, out=L[:, 2])  # -(u0 c + v0 s) - r
     if K is None:
         V = L.copy()
         V[:, 2] = 0.0
-        den = np.ones_like(c)
+        f = -2.0
     else:
         V = L @ (K @ K.T).T
-        den = (V * L).sum(axis=1)
-    out = V[:, :, None] * L[:, None, :] * (-2.0 / den)[:, None, None]
-    out[:, 0, 0] += 1.0
-    out[:, 1, 1] += 1.0
-    out[:, 2, 2] += 1.0
+        f = (-2.0 / (V * L).sum(axis=1))[:, None, None]
+    out = V[:, :, None] * L[:, None, :]
+    out *= f
+    out.reshape(-1, 9)[:, ::4] += 1.0  # + I
     return out
 
 
