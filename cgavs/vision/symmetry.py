@@ -776,6 +776,14 @@ def _peak_mass(acc: np.ndarray, k: int, j: int, r_half_bins: int, wrap: bool) ->
     return best
 
 
+def _mean(a: np.ndarray) -> np.floating:
+    """``np.mean(a)`` without its Python wrapper for float32/float64 arrays (the same number, of
+    the array's precision: ``np.mean`` is this sum divided by the count)."""
+    if a.dtype in (np.float32, np.float64) and a.size:
+        return np.add.reduce(a) / a.size
+    return np.mean(a)
+
+
 def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, band: float,
                   angle_band: float, iterations: int = 3) -> tuple[float, float, int]:
     """Weighted total-least-squares line through the midpoints of the pairs near ``(theta, r)``.
@@ -799,14 +807,18 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
     near = np.flatnonzero(np.abs(mx * math.cos(theta) + my * math.sin(theta) - r) <= band)
     mx, my, w0 = np.take(mx, near), np.take(my, near), np.take(w0, near)
     n_used = 0
-    for _ in range(iterations):
+    for it in range(iterations):
         nx, ny = math.cos(theta), math.sin(theta)
-        keep = np.flatnonzero(np.abs(mx * nx + my * ny - r) <= band)
-        w = np.take(w0, keep)
+        if it == 0:  # the first band test is the one `near` applied: every pair passes
+            w, x, y, n_keep = w0, mx, my, mx.size
+        else:
+            keep = np.flatnonzero(np.abs(mx * nx + my * ny - r) <= band)
+            w, n_keep = np.take(w0, keep), keep.size
         sw = float(w.sum())
-        if sw <= 0 or keep.size < 3:
+        if sw <= 0 or n_keep < 3:
             break
-        x, y = np.take(mx, keep), np.take(my, keep)
+        if it > 0:
+            x, y = np.take(mx, keep), np.take(my, keep)
         cx, cy = float(w @ x) / sw, float(w @ y) / sw
         dx, dy = x - cx, y - cy
         wdx = w * dx
@@ -818,7 +830,7 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
             n0, n1 = -n0, -n1
         theta = math.atan2(n1, n0)
         r = n0 * cx + n1 * cy
-        n_used = int(keep.size)
+        n_used = int(n_keep)
         band = max(band * 0.5, 0.75)
     return theta, r, n_used
 
@@ -865,8 +877,8 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
         # line through the centroid are voted
         cband = None
         if p.coarse_band > 0:
-            cx_, cy_ = float(np.mean(Xc)), float(np.mean(Yc))
-            rms = float(np.sqrt(np.mean((Xc - cx_) ** 2 + (Yc - cy_) ** 2)))
+            cx_, cy_ = float(_mean(Xc)), float(_mean(Yc))
+            rms = float(np.sqrt(_mean((Xc - cx_) ** 2 + (Yc - cy_) ** 2)))
             cband = ((cx_, cy_), max(p.coarse_band * rms, 10.0))
         acc_c, _ = vote(Xc, Yc, Pc, cth, r_step=p.coarse_r_step, r_max=rho, row_width=p.coarse_row_width,
                         min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
@@ -894,7 +906,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
         if len(cands) == 1 and p.fine_band > 0:
             th_c, r_c = cands[0]
             n_c = np.array([math.cos(th_c), math.sin(th_c)])
-            c_e = np.array([float(np.mean(Xs)), float(np.mean(Ys))])
+            c_e = np.array([float(_mean(Xs)), float(_mean(Ys))])
             foot = c_e - (float(c_e @ n_c) - r_c) * n_c
             band_point = (float(foot[0]), float(foot[1]))
     # fine grids: bins on the global grid theta = i * step around each centre, merged
