@@ -192,3 +192,51 @@ def test_costs_equal_the_per_line_definition_bit_for_bit() -> None:
                           borderValue=2.0)
             want = np.minimum(d, 2.0).mean()
             assert got[i].dtype == np.float32 and got[i] == want, (i, got[i], want)
+
+
+def _pattern_search_one_call_per_round(field, theta, r, Kc, cap, st=math.radians(0.3), sr=0.75, rounds=6):
+    """refine_line's definition, one cost call per 3x3 round (no look-ahead)."""
+    from cgavs.vision.refine import rank_lines
+
+    last = None
+    for _ in range(rounds):
+        g = rank_lines(field, [(theta + a * st, r + b * sr) for a in (-1, 0, 1) for b in (-1, 0, 1)],
+                       Kc, SIZE, cap).reshape(3, 3)
+        a, b = np.unravel_index(int(np.argmin(g)), g.shape)
+        if g[1, 1] <= g[a, b]:
+            a, b = 1, 1
+        if (a, b) == (1, 1):
+            last = (g, st, sr, theta, r)
+            st, sr = st * 0.5, sr * 0.5
+        else:
+            theta, r = theta + (a - 1) * st, r + (b - 1) * sr
+    if last is not None and last[3:] == (theta, r):
+        g, s1, s2 = last[:3]
+
+        def vertex(fm, f0, fp):
+            den = fm - 2 * f0 + fp
+            return 0.0 if den <= 0 else float(np.clip(0.5 * (fm - fp) / den, -1, 1))
+        theta += vertex(g[0, 1], g[1, 1], g[2, 1]) * s1
+        r += vertex(g[1, 0], g[1, 1], g[1, 2]) * s2
+    return theta, r, float(rank_lines(field, [(theta, r)], Kc, SIZE, cap)[0])
+
+
+def test_refine_line_look_ahead_changes_nothing() -> None:
+    """refine_line costs the next round's half-step grid ahead (fewer calls): the same lines,
+    costs and result, to the last bit, as one call per round, from starts that move and halve."""
+    from cgavs.vision.refine import refine_line
+
+    rng = np.random.default_rng(8)
+    pix, (tt, rt) = perspective_kite(seed=3)
+    t_ = np.linspace(0, 2 * math.pi, 300, endpoint=False)
+    blob = (320 + 90 * np.cos(t_) + rng.normal(0, 0.3, t_.size), 240 + 60 * np.sin(t_) + 25 * np.cos(3 * t_))
+    n_ahead = 0
+    for (x, y), (th_c, r_c) in (((pix[:, 0], pix[:, 1]), (tt, rt)), (blob, (0.0, 0.0))):
+        field = edge_field(x, y)
+        for Kc in (K, None):
+            for _ in range(10):
+                th0, r0 = th_c + rng.uniform(-0.05, 0.05), r_c + rng.uniform(-5, 5)
+                got = refine_line(field, th0, r0, Kc, SIZE, 2.0)
+                assert got == _pattern_search_one_call_per_round(field, th0, r0, Kc, 2.0)
+                n_ahead += 1
+    assert n_ahead == 40

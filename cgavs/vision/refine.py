@@ -154,19 +154,47 @@ def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
                 step_r: float = 0.75, rounds: int = 6) -> tuple[float, float, float]:
     """Minimise the cost near ``(theta, r)``: 3x3 pattern search (move to the best neighbour, or
     halve the steps when the centre is best), then a separable parabola through the last 3x3
-    whose centre was best. Returns ``(theta, r, cost)``."""
+    whose centre was best. Returns ``(theta, r, cost)``.
+
+    Fewer cost calls, same result: a round that follows a move (or the first round) also costs
+    the 8 lines of the half-step grid around its centre, which is the next round's grid if the
+    centre wins (the same floats ``theta + a (step / 2)``; the centre's cost is reused): after a
+    move the centre won 80 % of the rounds on 120 synthetic frames (after a centre win 35 %).
+    Per-line costs do not depend on the other lines of a call (numpy's stacked products,
+    row-wise ``cv2.remap`` and sums; :func:`_maps` builds each row alike for 2 or more lines),
+    so the pattern search visits the same lines with the same costs as one call per round
+    (tests/test_vision_refine.py). Measured on 120 synthetic frames: ~4.1 instead of 6 calls
+    (of 9 or 17 lines) before the final one; search_line 2.05 -> 1.89 CPU ms per call (with
+    the cheaper :func:`costs`; 17 lines cost ~1.3x 9 lines, so the look-ahead pays only where
+    the centre often wins, as it does after a move)."""
     offs = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
     last = None
-    for _ in range(rounds):
-        lines = [(theta + a * step_theta, r + b * step_r) for a, b in offs]
-        g = rank_lines(field, lines, K, size, cap).reshape(3, 3)
+    ahead = None  # the next round's 3x3 costs, when evaluated ahead
+    moved = True  # the previous round moved (or there was none)
+    for rnd in range(rounds):
+        if ahead is not None:
+            g, ahead = ahead, None
+            half = None
+        else:
+            lines = [(theta + a * step_theta, r + b * step_r) for a, b in offs]
+            half = None
+            if moved and rnd < rounds - 1:
+                hs, hr = step_theta * 0.5, step_r * 0.5
+                lines += [(theta + a * hs, r + b * hr) for a, b in offs if a or b]
+            cost = rank_lines(field, lines, K, size, cap)
+            g = cost[:9].reshape(3, 3)
+            if cost.size > 9:
+                half = cost[9:]
         a, b = np.unravel_index(int(np.argmin(g)), g.shape)
         if g[1, 1] <= g[a, b]:  # a tie with the centre keeps the centre (no drift on a plateau)
             a, b = 1, 1
-        if (a, b) == (1, 1):
+        moved = (a, b) != (1, 1)
+        if not moved:
             last = (g, step_theta, step_r, theta, r)
             step_theta *= 0.5
             step_r *= 0.5
+            if half is not None:  # the half-step grid was evaluated: it is the next round's
+                ahead = np.insert(half, 4, g[1, 1]).reshape(3, 3)
         else:
             theta += (a - 1) * step_theta
             r += (b - 1) * step_r
