@@ -393,7 +393,8 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     lengths); a pair is kept if ``min <= |a_i - a_j| <= max``, its levels differ by at most
     ``_GATE`` and (with a band) its midpoint is in the band. Every pair of opposite signs and
     levels within the gate is listed exactly once: the ``+`` pixel's class is that of the ``-``
-    pixel or of its copy, never both."""
+    pixel or of its copy, never both. Every index array is in range by construction, so the
+    takes use ``mode="wrap"`` (the same elements, ~1/3 faster than the default bounds check)."""
     K, n = thetas.size, X.size
     nr = r_bins(r_max, r_step)
     acc = np.zeros(K * nr, dtype=np.float64)
@@ -461,11 +462,11 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
         np.subtract(ms, 1, out=ends[2 * nb_:3 * nb_])
         np.add(ms, ml, out=ends[3 * nb_:])
         ends[3 * nb_:] -= 1
-        av4 = srt.take(ends)
+        av4 = srt.take(ends, mode="wrap")
         av4 >>= 4
         av4 &= amask
         av4 = av4.reshape(4, nb_)
-        cb = centre_q.take(kb)
+        cb = centre_q.take(kb, mode="wrap")
         cb -= av4[0]
         cb -= av4[1]  # centre - lo
         ok_b = cb >= -bq
@@ -475,46 +476,46 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
         cb -= av4[3]  # centre - hi
         ok_b &= cb <= bq
         hit = np.flatnonzero(ok_b)
-        ps_, pl, ml, ms, kb = ps_.take(hit), pl.take(hit), ml.take(hit), ms.take(hit), kb.take(hit)
+        ps_, pl, ml, ms, kb = (v.take(hit, mode="wrap") for v in (ps_, pl, ml, ms, kb))
     if ps_.size == 0:
         return acc.reshape(K, nr), (empty if return_pairs else None)
     cpl = np.cumsum(pl)
     E = int(cpl[-1])
     eb = np.repeat(np.arange(ps_.size), pl)  # + key -> its block
-    elem = np.arange(E) + (ps_ - (cpl - pl)).take(eb)  # the + keys with partners
-    ecnt = ml.take(eb)
+    elem = np.arange(E) + (ps_ - (cpl - pl)).take(eb, mode="wrap")  # the + keys with partners
+    ecnt = ml.take(eb, mode="wrap")
     cec = np.cumsum(ecnt)
     tot = int(cec[-1])
-    jb = ms.take(eb) - (cec - ecnt)
-    ve = srt.take(elem)
+    jb = ms.take(eb, mode="wrap") - (cec - ecnt)
+    ve = srt.take(elem, mode="wrap")
     ae = ve >> 4
     ae &= (1 << b_a) - 1  # a of each + key
     le = ve & 15  # its level
     r = np.repeat(np.arange(E), ecnt)  # pair -> its + key
-    j = np.arange(tot) + jb.take(r)  # pair -> its - key
-    pj = srt.take(j)
+    j = np.arange(tot) + jb.take(r, mode="wrap")  # pair -> its - key
+    pj = srt.take(j, mode="wrap")
     lj = pj & 15
     pj >>= 4
     pj &= (1 << b_a) - 1  # a_j
-    ai = ae.take(r)
+    ai = ae.take(r, mode="wrap")
     asum = ai + pj
     ai -= pj  # a_i - a_j
     np.abs(ai, out=ai)
     ai -= dmin_q
     ok = ai.view(udt) <= dmax_q - dmin_q
-    dq = le.take(r)
+    dq = le.take(r, mode="wrap")
     dq -= lj
     dq += _GATE
     ok &= dq.view(udt) <= 2 * _GATE
-    ke = kb.take(eb)  # angle bin of each + key
+    ke = kb.take(eb, mode="wrap")  # angle bin of each + key
     if centre_q is not None:
-        ce = centre_q.take(ke) - ae - bq
-        pj -= ce.take(r)  # a_i + a_j - centre + bq
+        ce = centre_q.take(ke, mode="wrap") - ae - bq
+        pj -= ce.take(r, mode="wrap")  # a_i + a_j - centre + bq
         ok &= pj.view(udt) <= 2 * bq
     sel = np.flatnonzero(ok)
     if _STATS is not None:
         _STATS.append((K, n, E, tot, sel.size))
-    asum, dq, rs = asum.take(sel), dq.take(sel), r.take(sel)
+    asum, dq, rs = (v.take(sel, mode="wrap") for v in (asum, dq, r))
     if m_int and m_bin & (m_bin - 1) == 0:
         # floor division by a power of two is an arithmetic shift (same bins); + half folded in
         rb = asum + (m_bin // 2 - 2 * a_quant * rho + half * m_bin)
@@ -526,15 +527,15 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     if r_max < r_pix + 0.5:  # else every midpoint (|a| <= r_pix + 1/(2 a_quant)) has its bin
         okr = (rb >= 0) & (rb < nr)
         rs, asum, rb, dq = rs[okr], asum[okr], rb[okr], dq[okr]
-    flat = (ke * nr).take(rs)
+    flat = (ke * nr).take(rs, mode="wrap")
     flat += rb
-    w = np.take((0.5 * (1.0 + np.cos(np.arange(-_GATE, _GATE + 1) * delta))) ** gradient_power, dq)
+    w = ((0.5 * (1.0 + np.cos(np.arange(-_GATE, _GATE + 1) * delta))) ** gradient_power).take(dq, mode="wrap")
     acc = np.bincount(flat, weights=w, minlength=K * nr)
     pairs = None
     if return_pairs:
         amid = asum * (0.5 / a_quant) - rho
-        bmid = ((np.take(ve, rs) >> s_r) + 0.5) * row_width - rho
-        pairs = Pairs(ke.take(rs), amid, bmid, w)
+        bmid = ((ve.take(rs, mode="wrap") >> s_r) + 0.5) * row_width - rho
+        pairs = Pairs(ke.take(rs, mode="wrap"), amid, bmid, w)
     return acc.reshape(K, nr), pairs
 
 
