@@ -440,13 +440,15 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     srt = keys.ravel()
     g = srt >> s_s  # run code: row, class, sign (-1 for unused)
     starts = np.flatnonzero(g[1:] != g[:-1]) + 1
-    gs = g[starts]
+    gs = g.take(starts, mode="wrap")
     starts = np.append(starts, srt.size)
     blk = np.flatnonzero(np.diff(gs) == 1)  # a + run followed by its - run
-    ps_ = starts[blk]
-    ms = starts[blk + 1]
+    ps_ = starts.take(blk, mode="wrap")
+    blk += 1
+    ms = starts.take(blk, mode="wrap")
     pl = ms - ps_
-    ml = starts[blk + 2] - ms
+    blk += 1
+    ml = starts.take(blk, mode="wrap") - ms
     kb = ((ps_ + 0.5) * (1.0 / W)).astype(np.intp)  # angle bin of each block
     centre_q = None
     if band_point is not None and blk.size:
@@ -797,16 +799,18 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
     ``(theta, r, n_pairs)`` (unfolded)."""
     thetas = np.asarray(thetas, dtype=np.float64)
     dth = np.angle(np.exp(2j * (thetas - theta))) / 2  # per bin, angle difference modulo pi
+    # (this take checks pairs.k against thetas; the later ones index what it validated: "wrap"
+    # takes the same elements without a second bounds check)
     sel = np.flatnonzero(np.take(np.abs(dth) <= angle_band, pairs.k))
     if sel.size == 0:
         return theta, r, 0
-    k = np.take(pairs.k, sel)
-    c, s = np.take(np.cos(thetas), k), np.take(np.sin(thetas), k)
-    a, b, w0 = np.take(pairs.a, sel), np.take(pairs.b, sel), np.take(pairs.w, sel)
+    k = np.take(pairs.k, sel, mode="wrap")
+    c, s = np.take(np.cos(thetas), k, mode="wrap"), np.take(np.sin(thetas), k, mode="wrap")
+    a, b, w0 = (np.take(v, sel, mode="wrap") for v in (pairs.a, pairs.b, pairs.w))
     mx = a * c - b * s
     my = a * s + b * c
     near = np.flatnonzero(np.abs(mx * math.cos(theta) + my * math.sin(theta) - r) <= band)
-    mx, my, w0 = np.take(mx, near), np.take(my, near), np.take(w0, near)
+    mx, my, w0 = (np.take(v, near, mode="wrap") for v in (mx, my, w0))
     n_used = 0
     for it in range(iterations):
         nx, ny = math.cos(theta), math.sin(theta)
@@ -814,12 +818,12 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
             w, x, y, n_keep = w0, mx, my, mx.size
         else:
             keep = np.flatnonzero(np.abs(mx * nx + my * ny - r) <= band)
-            w, n_keep = np.take(w0, keep), keep.size
+            w, n_keep = np.take(w0, keep, mode="wrap"), keep.size
         sw = float(w.sum())
         if sw <= 0 or n_keep < 3:
             break
         if it > 0:
-            x, y = np.take(mx, keep), np.take(my, keep)
+            x, y = np.take(mx, keep, mode="wrap"), np.take(my, keep, mode="wrap")
         cx, cy = float(w @ x) / sw, float(w @ y) / sw
         dx, dy = x - cx, y - cy
         wdx = w * dx
