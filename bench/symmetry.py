@@ -3,6 +3,7 @@
     python bench/symmetry.py                 # edge sets of ~1.5k/3k/5k pixels + rendered images
     python bench/symmetry.py --scenes 20     # also 20 `cgavs synth scenes` frames (needs cgavs.synth)
     python bench/symmetry.py --quick         # fewer repetitions
+    python bench/symmetry.py --against /work/main   # also: this tree vs another, same process
 
 Printed, per edge-set size:
 * vote: the whole detector (``detect_symmetry``: coarse pass, candidates ranked by the mirror
@@ -22,6 +23,13 @@ re-ranking and refinement) on 640x480 renders, and optionally per-camera 2D line
 ``cgavs synth scenes`` (perspective, shading, occlusion), plain detector vs the defaults.
 Edge sets: the rasterised outline of a symmetric bottle with outline normals as gradients, plus
 unrelated clutter segments (random position and direction) up to the wanted count.
+
+``--against TREE``: ``cgavs/vision/symmetry.py`` and ``refine.py`` of another checkout are
+loaded as separate modules and timed against this tree's in the same process, alternating
+calls (on a shared machine separate runs differ by more than the changes being measured):
+CPU ms (min and median) of ``detect_symmetry`` with ``verify``, of its two ``vote`` calls and
+of ``search_line`` (homology, grid forced) on the same edge sets; the results of both trees
+must be equal (``repr``), else the bench stops.
 
 The process first allocates and frees one 8 MB block: glibc then serves the vote's temporary
 arrays (0.1-1 MB) from its heap instead of fresh ``mmap`` pages. A running ``cgavs estimate`` is
@@ -287,16 +295,84 @@ def bench_scenes(count: int) -> None:
                   f"{np.median(ms):.1f} ms/image")
 
 
+def _load_tree(tree: str) -> tuple:
+    """symmetry.py and refine.py of another checkout as modules (refine's own import of
+    cgavs.vision.symmetry resolves to this tree's; it only uses ``subsample`` from it)."""
+    import importlib.util
+
+    mods = []
+    for name in ("symmetry", "refine"):
+        spec = importlib.util.spec_from_file_location(f"_against_{name}", f"{tree}/cgavs/vision/{name}.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = mod  # dataclasses look their module up
+        spec.loader.exec_module(mod)
+        mods.append(mod)
+    return tuple(mods)
+
+
+def bench_against(tree: str, quick: bool) -> None:
+    import cgavs.vision.refine as refine_module
+
+    other_sym, other_ref = _load_tree(tree)
+    trees = {"other": (other_sym, other_ref), "this": (symmetry_module, refine_module)}
+    K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
+    reps = 6 if quick else 30
+    print(f"this tree vs {tree} (same process, alternating; CPU ms min / median of {reps}):")
+    print("edge px | detect_symmetry other -> this | its votes other -> this | search_line other -> this")
+    for n in (1500, 3000, 5000):
+        X, Y, psi, (tt, rt) = edge_set(n, 0.01, seed=0)
+        t = {k: {"det": [], "vote": [], "search": []} for k in trees}
+        out = {}
+        for rep in range(reps + 1):
+            for name in (("other", "this") if rep % 2 else ("this", "other")):
+                sym, ref = trees[name]
+                field = ref.edge_field(X + U0, Y + V0)
+                verify = lambda lines, ref=ref, field=field: ref.rank_lines(field, lines, None, (W, H), 5.0)  # noqa: E731
+                spent: list[float] = []
+                inner = sym.vote
+
+                def timed_vote(*a, _inner=inner, _spent=spent, **k):
+                    t0 = time.process_time()
+                    res = _inner(*a, **k)
+                    _spent.append(time.process_time() - t0)
+                    return res
+
+                sym.vote = timed_vote
+                try:
+                    t0 = time.process_time()
+                    res = sym.detect_symmetry(X, Y, psi, sym.SymmetryParams(), verify=verify)
+                    t1 = time.process_time()
+                finally:
+                    sym.vote = inner
+                line = ref.search_line(field, res.theta, res.r, K, (W, H), 2.0, min_cost=0.0)
+                t2 = time.process_time()
+                out.setdefault(name, (repr(res), line))
+                if rep:  # the first round warms up
+                    t[name]["det"].append(t1 - t0)
+                    t[name]["vote"].append(sum(spent))
+                    t[name]["search"].append(t2 - t1)
+        if out["this"] != out["other"]:
+            raise SystemExit(f"results differ at {n} px: {out}")
+
+        def col(key: str, t: dict = t) -> str:
+            o, s_ = (np.array(t[k][key]) * 1e3 for k in ("other", "this"))
+            return f"{o.min():.2f} / {np.median(o):.2f} -> {s_.min():.2f} / {np.median(s_):.2f}"
+        print(f"{n:7d} | {col('det')} | {col('vote')} | {col('search')}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--scenes", type=int, default=0, help="also evaluate N synth scenes")
+    ap.add_argument("--against", metavar="TREE", help="also time this tree against another checkout")
     args = ap.parse_args()
     import cv2
 
     cv2.setNumThreads(1)  # as cgavs estimate runs it (its thread pool costs more CPU than it saves)
     warm = np.ones(8 << 20, np.uint8)  # raise glibc's mmap threshold, see the module docstring
     del warm
+    if args.against:
+        bench_against(args.against, args.quick)
     bench_votes(args.quick)
     bench_images(args.quick)
     if args.scenes:
