@@ -149,6 +149,21 @@ def rank_lines(field: EdgeField, lines: list[tuple[float, float]], K: np.ndarray
     return costs(field, _maps(lines, K, size), cap)
 
 
+def _vertex(fm: float, f0: float, fp: float) -> float:
+    """Offset of the vertex of the parabola through ``(-1, fm), (0, f0), (1, fp)``, clipped to
+    ``[-1, 1]``; 0 unless it is a minimum (``min``/``max`` on the scalars: the value of
+    ``np.clip``, without its call overhead)."""
+    den = fm - 2 * f0 + fp
+    return 0.0 if den <= 0 else float(min(max(0.5 * (fm - fp) / den, -1), 1))
+
+
+#: the 5x5 offsets of :func:`polish_line` (row-major: theta index, then r index)
+_GRID5_I = np.repeat(np.arange(-2, 3), 5)
+_GRID5_J = np.tile(np.arange(-2, 3), 5)
+_GRID5_I.setflags(write=False)
+_GRID5_J.setflags(write=False)
+
+
 def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
                 size: tuple[int, int], cap: float, step_theta: float = math.radians(0.3),
                 step_r: float = 0.75, rounds: int = 6) -> tuple[float, float, float]:
@@ -201,11 +216,8 @@ def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
     if last is not None and last[3:] == (theta, r):  # the centre has not moved since
         g, st, sr = last[:3]
 
-        def vertex(fm: float, f0: float, fp: float) -> float:
-            den = fm - 2 * f0 + fp
-            return 0.0 if den <= 0 else float(np.clip(0.5 * (fm - fp) / den, -1, 1))
-        theta += vertex(g[0, 1], g[1, 1], g[2, 1]) * st
-        r += vertex(g[1, 0], g[1, 1], g[1, 2]) * sr
+        theta += _vertex(g[0, 1], g[1, 1], g[2, 1]) * st
+        r += _vertex(g[1, 0], g[1, 1], g[1, 2]) * sr
     best = float(rank_lines(field, [(theta, r)], K, size, cap)[0])
     return theta, r, best
 
@@ -258,10 +270,8 @@ def polish_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
     while its minimum lies on the border the grid is re-centred there (at most ``moves``
     times); then a separable parabola through the 3x3 around the minimum (as in
     :func:`refine_line`). Returns ``(theta, r, cost)`` (the cost of the grid minimum)."""
-    offs = np.arange(-2, 3)
-    ii, jj = np.meshgrid(offs, offs, indexing="ij")
     for _ in range(moves + 1):
-        lines = np.stack([theta + ii.ravel() * step_theta, r + jj.ravel() * step_r], axis=1)
+        lines = np.stack([theta + _GRID5_I * step_theta, r + _GRID5_J * step_r], axis=1)
         g = rank_lines(field, lines, K, size, cap).reshape(5, 5)
         a, b = np.unravel_index(int(np.argmin(g)), g.shape)
         if g[2, 2] <= g[a, b]:  # a tie with the centre keeps the centre
@@ -274,9 +284,6 @@ def polish_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
         return theta, r, float(g[a, b])
     best = float(g[a, b])
 
-    def vertex(fm: float, f0: float, fp: float) -> float:
-        den = fm - 2 * f0 + fp
-        return 0.0 if den <= 0 else float(np.clip(0.5 * (fm - fp) / den, -1, 1))
-    theta += vertex(g[a - 1, b], g[a, b], g[a + 1, b]) * step_theta
-    r += vertex(g[a, b - 1], g[a, b], g[a, b + 1]) * step_r
+    theta += _vertex(g[a - 1, b], g[a, b], g[a + 1, b]) * step_theta
+    r += _vertex(g[a, b - 1], g[a, b], g[a, b + 1]) * step_r
     return theta, r, best
