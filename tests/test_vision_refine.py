@@ -162,3 +162,81 @@ def test_search_line_skips_the_grid_for_a_well_matched_start() -> None:
     assert search_line(field, *start, None, SIZE, 2.0, min_cost=plain[2] + 0.01) == plain
     found = search_line(field, *start, None, SIZE, 2.0, min_cost=plain[2] - 0.01)
     assert abs(math.degrees(found[0] - th0)) < 0.5
+
+
+def test_costs_equal_the_per_line_definition_bit_for_bit() -> None:
+    """costs() (batched products, in-place scaling, sum / n) against the straightforward
+    per-line computation: W x per line, x (1/z) - x0, one cv2.remap per line, np.mean of the
+    capped distances; the numbers are the same to the last bit (the refinement's ties and
+    comparisons depend on them)."""
+    import cv2
+
+    from cgavs.vision.refine import _maps, costs
+
+    rng = np.random.default_rng(6)
+    x = rng.uniform(150, 450, 600)
+    y = rng.uniform(100, 380, 600)
+    field = edge_field(x, y)
+    lines = np.stack([rng.uniform(0, math.pi, 23), rng.uniform(-60, 60, 23)], axis=1)
+    for Kc in (K, None):
+        Ws = _maps(lines, Kc, SIZE)
+        got = costs(field, Ws, 2.0)
+        for i, (th, r) in enumerate(lines):
+            W = homology(th, r, Kc, SIZE) if Kc is not None else reflection(th, r, SIZE)
+            np.testing.assert_allclose(Ws[i], W, rtol=1e-12, atol=1e-12)
+            m = Ws[i] @ field.homogeneous
+            iz = 1.0 / m[2]
+            mx = (m[0] * iz - field.x0).astype(np.float32)[None]
+            my = (m[1] * iz - field.y0).astype(np.float32)[None]
+            d = cv2.remap(field.dt, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                          borderValue=2.0)
+            want = np.minimum(d, 2.0).mean()
+            assert got[i].dtype == np.float32 and got[i] == want, (i, got[i], want)
+
+
+def _pattern_search_one_call_per_round(field, theta, r, Kc, cap, st=math.radians(0.3), sr=0.75, rounds=6):
+    """refine_line's definition, one cost call per 3x3 round (no look-ahead)."""
+    from cgavs.vision.refine import rank_lines
+
+    last = None
+    for _ in range(rounds):
+        g = rank_lines(field, [(theta + a * st, r + b * sr) for a in (-1, 0, 1) for b in (-1, 0, 1)],
+                       Kc, SIZE, cap).reshape(3, 3)
+        a, b = np.unravel_index(int(np.argmin(g)), g.shape)
+        if g[1, 1] <= g[a, b]:
+            a, b = 1, 1
+        if (a, b) == (1, 1):
+            last = (g, st, sr, theta, r)
+            st, sr = st * 0.5, sr * 0.5
+        else:
+            theta, r = theta + (a - 1) * st, r + (b - 1) * sr
+    if last is not None and last[3:] == (theta, r):
+        g, s1, s2 = last[:3]
+
+        def vertex(fm, f0, fp):
+            den = fm - 2 * f0 + fp
+            return 0.0 if den <= 0 else float(np.clip(0.5 * (fm - fp) / den, -1, 1))
+        theta += vertex(g[0, 1], g[1, 1], g[2, 1]) * s1
+        r += vertex(g[1, 0], g[1, 1], g[1, 2]) * s2
+    return theta, r, float(rank_lines(field, [(theta, r)], Kc, SIZE, cap)[0])
+
+
+def test_refine_line_look_ahead_changes_nothing() -> None:
+    """refine_line costs the next round's half-step grid ahead (fewer calls): the same lines,
+    costs and result, to the last bit, as one call per round, from starts that move and halve."""
+    from cgavs.vision.refine import refine_line
+
+    rng = np.random.default_rng(8)
+    pix, (tt, rt) = perspective_kite(seed=3)
+    t_ = np.linspace(0, 2 * math.pi, 300, endpoint=False)
+    blob = (320 + 90 * np.cos(t_) + rng.normal(0, 0.3, t_.size), 240 + 60 * np.sin(t_) + 25 * np.cos(3 * t_))
+    n_ahead = 0
+    for (x, y), (th_c, r_c) in (((pix[:, 0], pix[:, 1]), (tt, rt)), (blob, (0.0, 0.0))):
+        field = edge_field(x, y)
+        for Kc in (K, None):
+            for _ in range(10):
+                th0, r0 = th_c + rng.uniform(-0.05, 0.05), r_c + rng.uniform(-5, 5)
+                got = refine_line(field, th0, r0, Kc, SIZE, 2.0)
+                assert got == _pattern_search_one_call_per_round(field, th0, r0, Kc, 2.0)
+                n_ahead += 1
+    assert n_ahead == 40
