@@ -230,13 +230,25 @@ def test_refine_line_look_ahead_changes_nothing() -> None:
     pix, (tt, rt) = perspective_kite(seed=3)
     t_ = np.linspace(0, 2 * math.pi, 300, endpoint=False)
     blob = (320 + 90 * np.cos(t_) + rng.normal(0, 0.3, t_.size), 240 + 60 * np.sin(t_) + 25 * np.cos(3 * t_))
-    n_ahead = 0
+    import cgavs.vision.refine as refine
+
+    real = refine.rank_lines
+    sizes: list[int] = []
+
+    def counted(field, lines, *a, **k):
+        sizes.append(len(lines))
+        return real(field, lines, *a, **k)
+
     for (x, y), (th_c, r_c) in (((pix[:, 0], pix[:, 1]), (tt, rt)), (blob, (0.0, 0.0))):
         field = edge_field(x, y)
         for Kc in (K, None):
             for _ in range(10):
                 th0, r0 = th_c + rng.uniform(-0.05, 0.05), r_c + rng.uniform(-5, 5)
-                got = refine_line(field, th0, r0, Kc, SIZE, 2.0)
+                refine.rank_lines = counted
+                try:
+                    got = refine_line(field, th0, r0, Kc, SIZE, 2.0)
+                finally:
+                    refine.rank_lines = real
                 assert got == _pattern_search_one_call_per_round(field, th0, r0, Kc, 2.0)
-                n_ahead += 1
-    assert n_ahead == 40
+    # the look-ahead (a 17-line call: the 3x3 grid and the next round's 8 half-step lines) ran
+    assert sizes.count(17) > 0

@@ -122,7 +122,9 @@ class _Log:
         mcap to parse the whole summary, ~15 us per chunk)."""
         key = (frozenset(ids), start_ns, end_ns)
         if self._table is None or self._table[0] != key:
-            self._table = (key, chunk_table(f, self.index, self.size, ids, start_ns, end_ns))
+            table = chunk_table(f, self.index, self.size, ids, start_ns, end_ns)
+            table.setflags(write=False)  # shared by the callers
+            self._table = (key, table)
         return self._table[1]
 
     def start_ns(self) -> int | None:

@@ -95,18 +95,11 @@ def format_float(value: Any) -> str:
     return repr(v)
 
 
-_COLUMN_SET = frozenset(COLUMNS)
-_STATUS_AT = COLUMNS.index("status")
-
-
-def _check_columns(row: Mapping[str, Any]) -> None:
-    if not _COLUMN_SET.issuperset(row):
-        raise ValueError(f"unknown result columns: {sorted(set(row) - _COLUMN_SET)}")
-
-
 def normalise_row(row: Mapping[str, Any]) -> Row:
     """A row with every column: ``frame`` int, ``status`` str, floats or ``None`` (NaN -> None)."""
-    _check_columns(row)
+    unknown = set(row) - set(COLUMNS)
+    if unknown:
+        raise ValueError(f"unknown result columns: {sorted(unknown)}")
     out: Row = {"frame": int(row["frame"]), "status": str(row.get("status") or "")}
     for c in FLOAT_COLUMNS:
         v = row.get(c)
@@ -123,23 +116,14 @@ def csv_header() -> str:
 
 
 def csv_line(row: Mapping[str, Any]) -> str:
-    """One CSV line (with ``\\n``) of a row: the text of ``normalise_row(row)`` (in one pass)."""
-    _check_columns(row)
-    frame = int(row["frame"])
-    get = row.get
-    fields = []
-    for c in FLOAT_COLUMNS:
-        v = get(c)
-        if v is None:
-            fields.append("")
-        else:
-            f = float(v)
-            fields.append("" if f != f else repr(f))
-    status = str(get("status") or "")
-    if any(ch in status for ch in ',"\n'):
-        raise ValueError(f"status must be a plain word, got {status!r}")
-    fields.insert(_STATUS_AT - 1, status)  # FLOAT_COLUMNS is COLUMNS without frame and status
-    return str(frame) + "," + ",".join(fields) + "\n"
+    """One CSV line (with ``\\n``) of a normalised row."""
+    r = normalise_row(row)
+    fields = [str(r["frame"])]
+    for c in COLUMNS[1:]:
+        fields.append(r[c] if c == "status" else format_float(r[c]))
+    if any(ch in r["status"] for ch in ',"\n'):
+        raise ValueError(f"status must be a plain word, got {r['status']!r}")
+    return ",".join(fields) + "\n"
 
 
 def jsonl_line(row: Mapping[str, Any]) -> str:

@@ -780,10 +780,11 @@ def _peak_mass(acc: np.ndarray, k: int, j: int, r_half_bins: int, wrap: bool) ->
 
 
 def _mean(a: np.ndarray) -> np.floating:
-    """``np.mean(a)`` without its Python wrapper for float32/float64 arrays (the same number, of
-    the array's precision: ``np.mean`` is this sum divided by the count)."""
-    if a.dtype in (np.float32, np.float64) and a.size:
-        return np.add.reduce(a) / a.size
+    """``np.mean(a)`` of a 1-D float32/float64 array without its Python wrapper (the same number,
+    of the array's precision: ``np.mean`` is this sum divided by the count, cast back to the
+    array's type, which NumPy 1.x's casting rules would not do by themselves)."""
+    if a.ndim == 1 and a.dtype in (np.float32, np.float64) and a.size:
+        return a.dtype.type(np.add.reduce(a) / a.size)
     return np.mean(a)
 
 
