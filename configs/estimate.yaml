@@ -36,7 +36,7 @@ symmetry:
   coarse_theta_step_deg: 3.0      # angle bin of the global coarse pass (degrees)
   coarse_row_width: 2.0           # row width of the coarse pass (pixels)
   coarse_r_step: 2.0              # r bin of the coarse pass (pixels)
-  coarse_max_points: 1000         # at most this many pixels in the coarse pass (uniform subsample)
+  coarse_max_points: 600          # at most this many pixels in the coarse pass (uniform subsample)
   coarse_min_points: 600          # the coarse pass keeps 1/coarse_row_width of the pixels, but at least this many
   coarse_band: 0.3                # coarse pass: only pairs with midpoints within this x rms radius of a line through the centroid (0: all)
   coarse_candidates: 4            # coarse peaks refined by a fine pass

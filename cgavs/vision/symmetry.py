@@ -121,7 +121,7 @@ class SymmetryParams:
     coarse_theta_step_deg: float = 3.0
     coarse_row_width: float = 2.0
     coarse_r_step: float = 2.0
-    coarse_max_points: int = 1000
+    coarse_max_points: int = 600
     coarse_min_points: int = 600
     coarse_band: float = 0.3
     coarse_candidates: int = 4
