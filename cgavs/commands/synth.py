@@ -79,9 +79,13 @@ def rig_cmd(output: str | None, output_opt: str | None, seed: int, width: int, h
 @click.option("--colour", "--color", "colour", default="red", show_default=True,
               type=click.Choice(["red", "orange", "yellow", "green", "cyan", "blue", "magenta", "random"]),
               help="Object colour (the estimate presets), or random per frame.")
+@click.option("--motion", type=click.Choice(["none", "smooth"]), default="none", show_default=True,
+              help="none: an independent random scene per frame; smooth: one scene whose object "
+                   "moves smoothly from frame to frame (a sequence for tracking).")
 @quiet_option
 def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int, seed: int,
-               mcap: bool, fmt: str, fps: float, occlusion: float, colour: str, quiet: bool) -> None:
+               mcap: bool, fmt: str, fps: float, occlusion: float, colour: str, motion: str,
+               quiet: bool) -> None:
     """Render stereo frames of a coloured symmetric object with exact truth into OUT_DIR.
 
     Writes OUT_DIR/left/NNNN.png, OUT_DIR/right/NNNN.png, OUT_DIR/truth.json (one object
@@ -92,6 +96,7 @@ def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int
     Example:
       cgavs synth scenes scenes/ --rig rig.yaml --count 20 --seed 3 --mcap
       cgavs synth scenes --rig rig.yaml --count 5 -o scenes/
+      cgavs synth scenes seq/ --rig rig.yaml --count 100 --motion smooth
     """
     import time
 
@@ -103,6 +108,7 @@ def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int
     t0 = time.perf_counter()
     truth = synth_scenes(out_dir, rig, count=count, seed=seed, mcap=mcap, fmt=fmt, fps=fps,
                          occlusion_prob=occlusion, colour=None if colour == "random" else colour,
+                         motion=motion,
                          progress=lambda it: progress(it, total=count, desc="render", unit="pair",
                                                       quiet=quiet))
     dt = time.perf_counter() - t0

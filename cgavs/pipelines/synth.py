@@ -9,9 +9,11 @@ Scenes folder layout::
     OUT_DIR/scenes.mcap            with mcap=True: left raw Image, right JPEG CompressedImage
 
 Frame ``i`` uses the random stream ``default_rng([seed, i])`` only, so a frame does not
-depend on the count and the same seed gives the same bytes. In the MCAP log frame ``i`` has
-left stamp ``t0 + i / fps`` and right stamp a few milliseconds later (1-6 ms, seeded); the
-right image of one frame (the middle one) is left out (``mcap_dropped`` in its truth).
+depend on the count and the same seed gives the same bytes (``motion="smooth"``: the sequence's
+scene and path have streams of their own, frame ``i`` draws only its sensor noise and stamps).
+In the MCAP log frame ``i`` has left stamp ``t0 + i / fps`` and right stamp a few milliseconds
+later (1-6 ms, seeded); the right image of one frame (the middle one) is left out
+(``mcap_dropped`` in its truth).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import numpy as np
 from cgavs.errors import InputError
 from cgavs.io.atomic import atomic_dir
 from cgavs.io.calibration import StereoCalibration, read_calibration, write_calibration
+from cgavs.synth.motion import random_path, scene_at
 from cgavs.synth.render import NoiseBank
 from cgavs.synth.rig import random_rig
 from cgavs.synth.scene import HUES, random_scene, render_scene, rig_cameras, scene_truth, view_visibility
@@ -34,6 +37,10 @@ from cgavs.synth.scene import HUES, random_scene, render_scene, rig_cameras, sce
 MCAP_T0_NS = 1_700_000_000_000_000_000
 LEFT_TOPIC = "/stereo/left/image_raw"
 RIGHT_TOPIC = "/stereo/right/image_raw/compressed"
+#: ``motion`` values of :func:`synth_scenes`
+MOTIONS = ("none", "smooth")
+#: random streams of a smooth sequence's scene and path (frame streams are ``[seed, i]``)
+SEQUENCE_STREAM, PATH_STREAM = 0x5E0, 0x5E1
 
 
 def synth_rig(output: str | os.PathLike[str], *, seed: int = 0, width: int = 640,
@@ -60,15 +67,21 @@ def encode_image(image: np.ndarray, fmt: str) -> bytes:
 def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | StereoCalibration,
                  *, count: int = 20, seed: int = 0, mcap: bool = False, fmt: str = "png",
                  fps: float = 10.0, occlusion_prob: float = 0.3, colour: str | None = "red",
-                 progress: Callable | None = None) -> list[dict]:
+                 motion: str = "none", progress: Callable | None = None) -> list[dict]:
     """Render ``count`` stereo frames into ``out_dir`` (atomically); returns the truth list.
 
     ``colour`` is the object colour of every frame (a name of
-    :data:`cgavs.synth.scene.HUES`), ``None`` for a random colour per frame.
+    :data:`cgavs.synth.scene.HUES`), ``None`` for a random colour per frame (with
+    ``motion="smooth"``: per sequence). ``motion``: ``"none"``, an independent random scene
+    per frame; ``"smooth"``, one scene whose object moves smoothly
+    (:mod:`cgavs.synth.motion`; the scene from ``default_rng([seed, SEQUENCE_STREAM])``, the
+    path from ``default_rng([seed, PATH_STREAM])``), a sequence for tracking.
     """
     calib = rig if isinstance(rig, StereoCalibration) else read_calibration(rig)
     if count < 1:
         raise InputError(None, f"--count must be at least 1, got {count}")
+    if motion not in MOTIONS:
+        raise InputError(None, f"unknown motion {motion!r} (expected one of {', '.join(MOTIONS)})")
     if colour is not None and colour not in HUES:
         raise InputError(None, f"unknown colour {colour!r} (expected one of {', '.join(HUES)} or random)")
     cams = rig_cameras(calib)
@@ -86,9 +99,17 @@ def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | 
             writer = stack.enter_context(open_image_mcap(tmp / "scenes.mcap"))
             writer.add_metadata("cgavs.synth", {"seed": str(seed), "count": str(count),
                                                 "left_topic": LEFT_TOPIC, "right_topic": RIGHT_TOPIC})
+        base = path = None
+        if motion == "smooth":
+            base = random_scene(calib, cams, np.random.default_rng([int(seed), SEQUENCE_STREAM]),
+                                occlusion_prob, colour=colour)
+            path = random_path(np.random.default_rng([int(seed), PATH_STREAM]))
         for i in frames:
             rng = np.random.default_rng([int(seed), int(i)])
-            scene = random_scene(calib, cams, rng, occlusion_prob, colour=colour)
+            if base is None:
+                scene = random_scene(calib, cams, rng, occlusion_prob, colour=colour)
+            else:
+                scene = scene_at(base, path, i / fps, cams, noise_seed=int(rng.integers(2**31 - 2)))
             left, right = render_scene(scene, cams, noise)
             name = f"{i:04d}.{ext}"
             (tmp / "left" / name).write_bytes(encode_image(left.image, ext))
