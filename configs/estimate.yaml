@@ -55,6 +55,7 @@ symmetry:
 tracking:
   theta_window_deg: null          # search only +- this around the previous frame's angle
   hold_window: true               # keep the result inside the window (false: the window only seeds the search)
+  reacquire_cost: 0.6             # held window: above this mirror cost (px) also search globally, keep the cheaper line (null: never)
 
 diagnostics:
   keep_mask: true                 # return the component mask (for overlays)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -190,6 +191,8 @@ def test_an_angle_window_is_kept_by_the_refinement() -> None:
     img = render("kite", c, th, seed=2, clutter=0)
     tt, _ = line_of(c, th, 640, 480)
     windowed = load_estimate_config(None, {"tracking.theta_window_deg": 2.0})
+    strict = dataclasses.replace(windowed.tracking, reacquire_cost=None)  # no re-acquisition
+    windowed = dataclasses.replace(windowed, tracking=strict)
     prior = tt + math.radians(12.0)
     f = analyse_image(img, PINHOLE, windowed, Prior(theta=prior))
     half_bin = PARAMS.symmetry.theta_step_deg / 2

@@ -145,6 +145,10 @@ SCHEMA: dict[str, Any] = {
         "hold_window": Field(bool, True, None,
                              doc="keep the result inside the window (false: the window only seeds "
                                  "the search)"),
+        "reacquire_cost": Field((float, type(None)), 0.6,
+                                lambda v: None if v is None or v >= 0 else "must be >= 0",
+                                doc="held window: above this mirror cost (px) search globally too, "
+                                    "keep the cheaper line (null: never)"),
     },
     "diagnostics": {
         "keep_mask": Field(bool, True, None, doc="return the component mask (for overlays)"),

@@ -20,7 +20,9 @@ minimising that cost, from the vote's line and from the best line of a grid of
 ``+-symmetry.search_span_deg`` / ``+-search_span_px`` around it (:func:`cgavs.vision.refine.search_line`;
 not inside an angle window ``tracking.theta_window_deg`` held by ``tracking.hold_window``),
 then once more with the tighter cap ``symmetry.polish_cap`` (the reported ``cost`` stays at
-``rerank_cap``).
+``rerank_cap``). Tracking (a held window): when the line found in the window costs more than
+``tracking.reacquire_cost`` (or none is found), the global search runs as well and the line of
+lower cost wins.
 
 Status values: ``ok``; ``no_object`` (no component of at least ``min_area`` pixels);
 ``no_edges`` (fewer than 10 edge pixels); ``no_symmetry`` (no mirror pair, or score below
@@ -218,7 +220,21 @@ def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateP
     found = _search(prep, camera, params, prior_theta, window, (w, h))
     if prior_theta is None:
         prep.found = found
+    elif _lost_track(found, params.tracking):
+        glob = prep.found or _search(prep, camera, params, None, None, (w, h))
+        prep.found = glob
+        if glob.status == "ok" and not (found.status == "ok" and found.cost <= glob.cost):
+            found = glob
     return found
+
+
+def _lost_track(found: ImageFeatures, tracking) -> bool:
+    """A held window's result that may have lost the object's line (``tracking.reacquire_cost``):
+    none found, or a mirror cost above the threshold (never when the cost is not computed)."""
+    limit = tracking.reacquire_cost
+    if limit is None or not tracking.hold_window:
+        return False
+    return found.status != "ok" or (math.isfinite(found.cost) and found.cost > limit)
 
 
 def _search(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams, prior_theta: float | None,

@@ -31,10 +31,15 @@ class TrackingParams:
     previous frame's angle; with ``hold_window`` the result stays inside the window (to half an
     angle bin), without it the window only seeds the search and the refinement may leave it
     (what the stereo re-detection uses: its candidates are checked against the other camera).
-    ``None``: the global search every frame."""
+    ``None``: the global search every frame. ``reacquire_cost`` (px, held windows only): when
+    the line found in the window has a mirror cost above it (or none was found), the global
+    search runs too and the line of lower cost wins, so a track that has locked onto a wrong
+    line (an occluded start, a wrong re-detection) is given up as soon as the right line is
+    clearly better; ``None`` never searches outside the window."""
 
     theta_window_deg: float | None = None
     hold_window: bool = True
+    reacquire_cost: float | None = 0.6
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,98 @@
+"""Tracking on smooth sequences: ``cgavs estimate`` with and without the previous frame's prior.
+
+For every rig seed: ``cgavs synth rig``, a ``cgavs synth scenes --motion smooth`` sequence
+(640x480, 10 fps, its object moving smoothly among fixed distractors) written as a raw
+``sensor_msgs/msg/Image`` MCAP log (no image decoding cost), then the same log estimated twice
+in this process, alternating: the defaults (every frame searched globally, the baseline) and
+``tracking.theta_window_deg`` = ``--window`` (the authors' tracker: the vote only within the
+window around the previous frame's line, and the refinement held inside it). Printed per
+configuration: pairs per CPU-second (ratio against the baseline of the same run), detection,
+and the 3D axis / 2D line errors from :func:`cgavs.pipelines.evaluate.evaluate_pairs`.
+
+    python bench/tracking.py                 # 3 sequences x 60 frames, window 10 deg
+    python bench/tracking.py --rigs 1 2 3 4 --count 100 --window 6
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from estimate import cpu_timed, folder_to_raw_mcap  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rigs", type=int, nargs="+", default=[1, 2, 3], help="rig and sequence seeds")
+    ap.add_argument("--count", type=int, default=60, help="frames per sequence")
+    ap.add_argument("--window", type=float, default=10.0, help="tracking.theta_window_deg (degrees)")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs per configuration (minimum kept)")
+    ap.add_argument("--keep", type=Path, default=None, help="keep the sequences and results here")
+    args = ap.parse_args()
+
+    from cgavs.io.estimate_config import load_estimate_config
+    from cgavs.pipelines.estimate import run_estimate
+    from cgavs.pipelines.evaluate import evaluate_pairs, load_results, load_truth, match
+
+    with tempfile.TemporaryDirectory(prefix="bench_tracking_") as td:
+        tmp = args.keep or Path(td)
+        logs = []
+        for seed in args.rigs:
+            d = tmp / f"seq{seed}"
+            d.mkdir(parents=True)
+            subprocess.run(["cgavs", "synth", "rig", str(d / "rig.yaml"), "--seed", str(seed), "-q"],
+                           check=True)
+            subprocess.run(["cgavs", "synth", "scenes", str(d / "scenes"), "--rig", str(d / "rig.yaml"),
+                            "--count", str(args.count), "--seed", str(100 + seed), "--motion", "smooth",
+                            "--colour", "random", "-q"], check=True)
+            folder_to_raw_mcap(d / "scenes", d / "raw.mcap")
+            colour = load_truth(d / "scenes" / "truth.json")[0]["colour"]
+            logs.append((d, colour))
+        print(f"{len(logs)} smooth sequences x {args.count} frames, 640x480, raw MCAP; "
+              f"load average at start: {os.getloadavg()[0]:.1f}")
+
+        configs = {"global search (baseline)": None, f"tracking, window {args.window:g} deg": args.window}
+        cpu = {name: [0.0] * len(logs) for name in configs}
+        pairs = {name: [] for name in configs}
+        for rep in range(args.repeats):
+            for k, (d, colour) in enumerate(logs):
+                for name, window in configs.items():
+                    params = load_estimate_config(None, {"color": colour})
+                    params = dataclasses.replace(params, tracking=dataclasses.replace(
+                        params.tracking, theta_window_deg=window))
+                    out = d / f"{'track' if window else 'global'}.csv"
+                    _w, c, _summ = cpu_timed(run_estimate, d / "raw.mcap", d / "rig.yaml", out, params=params)
+                    cpu[name][k] = c if rep == 0 else min(cpu[name][k], c)
+                    if rep == 0:
+                        truth = load_truth(d / "scenes" / "truth.json")
+                        got = match(load_results(out), truth)[1]
+                        pairs[name] += got
+                        one = evaluate_pairs(got)
+                        print(f"  sequence {d.name} ({truth[0]['kind']}, {colour}), {name}: detection "
+                              f"{100 * one['detection_rate']:.1f} %, 3D axis median "
+                              f"{one['metrics']['axis_angle_deg']['median']:.3f} deg")
+
+        base = None
+        print(f"\n{'configuration':32s} {'pairs/CPU-s':>11s} {'x base':>7s} {'detect':>7s} "
+              f"{'3D med':>7s} {'3D p95':>7s} {'2D med':>7s} {'x_Mref med mm':>13s}")
+        for name in configs:
+            rate = len(logs) * args.count / sum(cpu[name])
+            base = base or rate
+            rep = evaluate_pairs(pairs[name])
+            m = rep["metrics"]
+            print(f"{name:32s} {rate:11.1f} {rate / base:7.3f} {100 * rep['detection_rate']:6.1f}% "
+                  f"{m['axis_angle_deg']['median']:7.3f} {m['axis_angle_deg']['p95']:7.3f} "
+                  f"{np.mean([m['left_angle_deg']['median'], m['right_angle_deg']['median']]):7.3f} "
+                  f"{m['mass_to_axis_mm']['median']:13.3f}")
+
+
+if __name__ == "__main__":
+    main()
