@@ -92,6 +92,24 @@ def test_truncated_mcap_keeps_rows(scenes, tmp_path):
     assert len(read_results(tmp_path / "c.csv")) == len(rows)
 
 
+def test_damage_before_the_first_pair_keeps_an_earlier_output(scenes, tmp_path):
+    """A log whose first chunk is damaged yields no row: the run fails (exit 1, one line) and
+    an existing output file is left as it was, not replaced by a header-only file."""
+    _, _, calib, log = scenes
+    data = bytearray(log.read_bytes())
+    at = data.index(b"\x89PNG") + 60                  # inside the first image of the log
+    data[at] ^= 0x10
+    bad = tmp_path / "first.mcap"
+    bad.write_bytes(bytes(data))
+    out = tmp_path / "refs.csv"
+    out.write_text("earlier results\n")
+    res = CliRunner().invoke(cli, ["estimate", str(bad), "--calib", str(calib), "-q", "-o", str(out)])
+    assert res.exit_code == 1
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and "nothing written" in lines[0] and str(bad) in lines[0], res.output
+    assert out.read_text() == "earlier results\n"
+
+
 def test_unknown_topic_is_fatal(scenes, tmp_path):
     _, _, calib, log = scenes
     res = CliRunner().invoke(cli, ["estimate", str(log), "--calib", str(calib), "--left-topic", "/nope",

@@ -86,3 +86,22 @@ def test_load_yaml_errors(tmp_path):
         load_yaml(bad)
     with pytest.raises(InputError, match="is a folder"):
         load_yaml(tmp_path)
+
+
+@pytest.mark.parametrize("value", [float("inf"), float("-inf"), float("nan")])
+def test_validate_refuses_non_finite_numbers(value):
+    schema = {"s": {"step": Field(float, 1.0, lambda v: None if v > 0 else "must be > 0")}}
+    with pytest.raises(ConfigError, match=r"s\.step: expected a finite number"):
+        validate({"s": {"step": value}}, schema, "c.yaml")
+
+
+@pytest.mark.parametrize("key", ["symmetry.r_step", "tracking.theta_window_deg", "edges.subpixel_sigma"])
+def test_estimate_config_refuses_infinity(tmp_path, key):
+    from cgavs.io.estimate_config import load_estimate_config
+
+    section, name = key.split(".")
+    cfg = tmp_path / "estimate.yaml"
+    cfg.write_text(f"{section}:\n  {name}: .inf\n")
+    with pytest.raises(ConfigError, match=f"{key}: expected a finite number") as info:
+        load_estimate_config(cfg)
+    assert str(cfg) in str(info.value) and "\n" not in str(info.value)

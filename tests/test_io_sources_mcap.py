@@ -439,6 +439,50 @@ def test_flipped_byte_in_chunk_is_detected_by_crc(tmp_path, indexed):
         assert len(unchecked) == 24
 
 
+def test_damaged_summary_is_caught_by_its_crc_and_read_linearly(tmp_path):
+    """A flipped byte inside the summary's Schema record: without the footer's summary CRC the
+    indexed read trusts a garbled schema and every message decodes to garbage (all frames
+    corrupt); with it the source reads the data section, whose own records are intact."""
+    from mcap.reader import FOOTER_SIZE
+    from mcap.records import Footer
+    from mcap.stream_reader import StreamReader
+
+    log, images = _truth_log(tmp_path, compression=CompressionType.NONE)
+    data = bytearray(log.read_bytes())
+    f = log.open("rb")
+    f.seek(-(FOOTER_SIZE + 8), 2)
+    footer = next(StreamReader(f, skip_magic=True).records)
+    assert isinstance(footer, Footer) and footer.summary_crc != 0
+    schema = bytes(data).index(b"CompressedImage", footer.summary_start)
+    data[schema + 3] ^= 0x20                       # the schema name, in the summary copy only
+    bad = tmp_path / "summary_flip.mcap"
+    bad.write_bytes(bytes(data))
+    src = open_stereo_source(bad)
+    assert "linear read" in src.description and "CRC" in src.description
+    assert src.warning is not None and str(bad) in src.warning and "\n" not in src.warning
+    frames = list(src)
+    assert [f.index for f in frames] == list(range(12)) and all(f.error is None for f in frames)
+    np.testing.assert_array_equal(frames[7].left, images[14])
+    assert open_stereo_source(log).warning is None
+
+
+def test_crc_error_names_the_damaged_chunk(tmp_path):
+    log, images = _truth_log(tmp_path, compression=CompressionType.NONE)
+    data = bytearray(log.read_bytes())
+    ok, buf = cv2.imencode(".png", images[10])
+    at = bytes(data).index(buf.tobytes()[40:80]) + 10
+    data[at] ^= 0x40
+    bad = tmp_path / "flip.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(SourceTruncated) as info:
+        list(open_stereo_source(bad))
+    offset = info.value.offset
+    assert offset is not None and offset <= at
+    # ~one message per chunk: the reported chunk starts after the data of the last pair read
+    assert offset > bytes(data).index(cv2.imencode(".png", images[9])[1].tobytes()[40:80])
+    assert f"byte {offset} of" in str(info.value)
+
+
 def test_damage_after_data_end_loses_nothing(tmp_path):
     """A log cut inside its summary section (after DataEnd) still has every message: the
     linear read yields all pairs and reports no error; the time range still works."""

@@ -9,6 +9,7 @@ and wrong types raise :class:`cgavs.errors.ConfigError` naming the file and the 
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,8 +25,9 @@ _MISSING = object()
 
 @dataclass(frozen=True)
 class Field:
-    """One key: its type (``float`` accepts ints; ``bool`` is never a number), default,
-    an optional check returning an error message or ``None``, and whether it is required."""
+    """One key: its type (``float`` accepts ints, not NaN or infinities; ``bool`` is never a
+    number), default, an optional check returning an error message or ``None``, and whether
+    it is required."""
 
     type: type | tuple[type, ...]
     default: Any = None
@@ -117,6 +119,8 @@ def validate(data: Any, schema: dict, path: str | os.PathLike[str] | None, prefi
             raise ConfigError(path, dotted, f"expected {_type_name(spec.type)}, got {value!r}")
         if isinstance(value, int) and not isinstance(value, bool) and spec.type is float:
             value = float(value)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(path, dotted, f"expected a finite number, got {value}")
         if spec.check is not None:
             problem = spec.check(value)
             if problem:

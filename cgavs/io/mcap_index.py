@@ -8,13 +8,15 @@ end time, file offset) in numpy arrays: 24 bytes per chunk. Messages are then pr
 log-time order by the same merge as mcap's reader (a heap over the messages of the chunks
 that overlap in time), decompressing one chunk at a time, with chunk CRCs validated. Records
 are read with mcap's own record classes; nothing here parses bytes by hand except the fixed
-footer position.
+footer position. The summary section is checked against the footer's ``summary_crc`` (when the
+writer set one) before it is trusted: a damaged summary makes the source read the log linearly.
 """
 
 from __future__ import annotations
 
 import heapq
 import io
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import BinaryIO
@@ -73,6 +75,11 @@ def read_index(f: BinaryIO, size: int) -> McapIndex | None:
         return None
     if not 0 < footer.summary_start < size:
         raise McapError(f"summary offset {footer.summary_start} is outside the file")
+    if footer.summary_crc != 0:
+        crc = summary_crc(f, footer.summary_start, size)
+        if crc != footer.summary_crc:
+            raise McapError(f"summary section CRC mismatch (footer {footer.summary_crc:#010x}, "
+                            f"bytes {crc:#010x}): the summary is damaged")
     index = McapIndex(footer.summary_start)
     for record in _summary_records(f, footer.summary_start, size):
         if isinstance(record, Schema):
@@ -86,6 +93,22 @@ def read_index(f: BinaryIO, size: int) -> McapIndex | None:
             t = record.message_start_time
             index.first_time = t if index.first_time is None else min(index.first_time, t)
     return index
+
+
+def summary_crc(f: BinaryIO, start: int, size: int, block: int = 1 << 20) -> int:
+    """CRC32 of the bytes the footer's ``summary_crc`` covers: from the start of the summary
+    section through the footer's ``summary_offset_start`` field, i.e. up to the last 4 + 8
+    bytes of the file (the CRC itself and the closing magic), read in ``block``-sized pieces."""
+    end = size - MAGIC_SIZE - 4
+    f.seek(start, io.SEEK_SET)
+    crc, left = 0, end - start
+    while left > 0:
+        data = f.read(min(block, left))
+        if not data:
+            raise McapError("the file ended inside its summary section")
+        crc = zlib.crc32(data, crc)
+        left -= len(data)
+    return crc
 
 
 def chunk_table(

@@ -203,9 +203,12 @@ class _Log:
                 ids = {c.id for c in index.channels.values() if topics is None or c.topic in topics}
                 table = self._chunk_table(f, ids, start_ns, end_ns)
                 progress = [0]
-                for record in iter_indexed(f, index, table, ids, start_ns, end_ns, progress):
-                    self.offset = progress[0]
-                    yield record
+                try:
+                    for record in iter_indexed(f, index, table, ids, start_ns, end_ns, progress):
+                        self.offset = progress[0]
+                        yield record
+                finally:
+                    self.offset = progress[0]  # on damage: the chunk that could not be read
                 return
             schemas: dict[int, Schema] = {}
             channels: dict[int, Channel] = {}
@@ -310,6 +313,16 @@ class McapStereoSource(StereoSource):
             f"pairing tolerance {self.tolerance * 1e3:.3g} ms, {mode}"
         )
         super().__init__(text)
+
+    @property
+    def warning(self) -> str | None:
+        """One line when the log has a summary section that could not be trusted (damaged,
+        e.g. a CRC mismatch) and was read linearly instead; ``None`` otherwise (an indexed
+        read, or a log written without a summary)."""
+        problem = self.log.index_problem
+        if problem is None or problem in ("no summary section", "no chunk index"):
+            return None
+        return f"{self.path}: summary section unusable ({problem}); read the log linearly"
 
     # -- opening ---------------------------------------------------------------------------
     def _choose_topics(
@@ -478,13 +491,14 @@ class McapStereoSource(StereoSource):
         if failure:
             exc = failure[0]
             reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-            where = f"byte {self.log.offset} of {self.log.size}" if self.log.offset else "?"
-            at = f"{last_ns // 10**9}.{last_ns % 10**9:09d} s" if last_ns is not None else "none"
+            where = f", byte {self.log.offset} of {self.log.size} read" if self.log.offset else ""
+            at = (f"last stamp {last_ns // 10**9}.{last_ns % 10**9:09d} s" if last_ns is not None
+                  else "no frame read")
             c.stopped = f"truncated or corrupt log ({reason}) after {c.paired} frames"
             raise SourceTruncated(
                 str(self.path),
-                f"truncated or corrupt MCAP: read stopped after {c.paired} frames (last stamp "
-                f"{at}, {where} read{', linear read' if not ordered else ''}): {reason}",
+                f"truncated or corrupt MCAP: read stopped after {c.paired} frames ({at}{where}"
+                f"{', linear read' if not ordered else ''}): {reason}",
                 pairs=c.paired,
                 stamp=last_stamp,
                 offset=self.log.offset,

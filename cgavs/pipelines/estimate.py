@@ -664,6 +664,11 @@ def run_estimate(
                         drain(1 if analysis.jobs > 1 else 0)
                 with reuse_analyses():
                     drain(0)
+                if writer.count == 0 and truncated is not None:
+                    # nothing before the damage: leave an earlier output as it was (the writer
+                    # is aborted by the exception)
+                    raise InputError(getattr(truncated, "path", where),
+                                     f"{truncated.message}; nothing written, {output} left as it was")
                 if writer.count == 0 and truncated is None:
                     dropped = source.stats.dropped
                     if dropped and (start is not None or end is not None):
@@ -685,10 +690,11 @@ def run_estimate(
             analysis.close()
         stats = source.stats.as_dict()
         description = source.description
-    warning = grey.warning()
+        source_warning = getattr(source, "warning", None)  # e.g. a damaged MCAP summary
+    warnings = tuple(w for w in (source_warning, grey.warning()) if w)
     summary = EstimateSummary(count, dict(statuses), description, stats, str(output),
                               truncated=str(truncated) if truncated is not None else None,
-                              warnings=(warning,) if warning else ())
+                              warnings=warnings)
     if truncated is not None:
         raise EstimateTruncated(getattr(truncated, "path", where),
                                 f"{truncated.message}; kept the {count} rows before it in {output}", summary)
