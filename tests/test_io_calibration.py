@@ -76,6 +76,9 @@ def test_hand_typed_minimal_file(tmp_path):
     (lambda d: d.__setitem__("R", [[2, 0, 0], [0, 1, 0], [0, 0, 1]]), "not a rotation"),
     (lambda d: d["right"].__setitem__("dist", [0.1, 0.2, 0.3]), "right.dist"),
     (lambda d: d["right"].__setitem__("K", "abc"), "right.K"),
+    (lambda d: d["left"]["dist"].__setitem__(2, float("inf")), "left.dist[2]: not a finite number"),
+    (lambda d: d["left"]["K"][0].__setitem__(0, True), "left.K: expected numbers, got true/false"),
+    (lambda d: d["right"]["dist"].__setitem__(0, False), "right.dist: expected a list of numbers"),
 ])
 def test_bad_files_are_one_line_errors(tmp_path, mutate, message):
     good = tmp_path / "good.yaml"

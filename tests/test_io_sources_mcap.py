@@ -483,6 +483,17 @@ def test_crc_error_names_the_damaged_chunk(tmp_path):
     assert f"byte {offset} of" in str(info.value)
 
 
+@pytest.mark.parametrize("keep, words", [(10, "shorter than an MCAP footer"), (100, "ends inside a record")])
+def test_cut_logs_are_described_in_plain_words(tmp_path, keep, words):
+    log, _ = _truth_log(tmp_path)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(log.read_bytes()[:keep])
+    with pytest.raises(InputError) as info:
+        list(open_stereo_source(cut))
+    text = str(info.value)
+    assert words in text and "unpack requires" not in text and "Errno" not in text and "\n" not in text
+
+
 def test_damage_after_data_end_loses_nothing(tmp_path):
     """A log cut inside its summary section (after DataEnd) still has every message: the
     linear read yields all pairs and reports no error; the time range still works."""

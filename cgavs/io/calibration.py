@@ -33,7 +33,16 @@ __all__ = [
 ]
 
 
+def _has_bool(data: Any) -> bool:
+    """``True``/``False`` anywhere in a nested list (numpy would read them as 1.0 / 0.0)."""
+    if isinstance(data, bool):
+        return True
+    return isinstance(data, list | tuple) and any(_has_bool(v) for v in data)
+
+
 def _matrix(data: Any, shape: tuple[int, ...], path: Any, key: str) -> np.ndarray:
+    if _has_bool(data):
+        raise InputError(path, f"{key}: expected numbers, got true/false")
     try:
         arr = np.asarray(data, dtype=float)
     except (TypeError, ValueError):
@@ -55,11 +64,16 @@ def _camera(data: Any, path: Any, name: str) -> CameraIntrinsics:
     if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[2, 2] - 1) > 1e-9 or np.any(K[[1, 2, 2], [0, 0, 1]] != 0):
         raise InputError(path, f"{name}.K: not a camera matrix [[fx,s,cx],[0,fy,cy],[0,0,1]]")
     try:
+        if _has_bool(data["dist"]):
+            raise ValueError
         dist = np.asarray(data["dist"], dtype=float).ravel()
     except (TypeError, ValueError):
         raise InputError(path, f"{name}.dist: expected a list of numbers") from None
-    if dist.size not in (0, 4, 5, 8, 12, 14) or not np.all(np.isfinite(dist)):
-        raise InputError(path, f"{name}.dist: expected 0, 4, 5, 8, 12 or 14 finite numbers, got {dist.size}")
+    if dist.size not in (0, 4, 5, 8, 12, 14):
+        raise InputError(path, f"{name}.dist: expected 0, 4, 5, 8, 12 or 14 numbers, got {dist.size}")
+    bad = np.flatnonzero(~np.isfinite(dist))
+    if bad.size:
+        raise InputError(path, f"{name}.dist[{bad[0]}]: not a finite number ({dist[bad[0]]})")
     return CameraIntrinsics(K=K, dist=dist)
 
 

@@ -71,6 +71,20 @@ _PERIOD_SAMPLES = 64
 _SCAN_MESSAGES = 256  # messages read to discover topics when a log has no summary
 
 
+def describe_damage(exc: BaseException) -> str:
+    """A reader's exception as a short reason: the low-level errors a damaged or cut file
+    raises (``struct.error`` from a record cut short, mcap's ``RecordLengthLimitExceeded`` for a
+    record longer than the rest of the file, ``OSError`` from a seek before the start of a file
+    shorter than a footer, ``EOFError``) in plain words, anything else as ``Type: message``."""
+    import struct
+
+    if isinstance(exc, struct.error | EOFError) or type(exc).__name__ == "RecordLengthLimitExceeded":
+        return "the file ends inside a record"
+    if isinstance(exc, OSError) and getattr(exc, "errno", None) == 22:
+        return "the file is shorter than an MCAP footer"
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+
 @dataclass(frozen=True)
 class ImageTopic:
     """An image topic of a log: name, schema, message encoding, count (``None`` if unknown)."""
@@ -104,7 +118,7 @@ class _Log:
             with self.path.open("rb") as f:
                 self.index = read_index(f, self.size)
         except Exception as exc:  # noqa: BLE001 - any damage to the summary: read linearly
-            self.index_problem = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            self.index_problem = describe_damage(exc)
         if self.index is None and self.index_problem is None:
             self.index_problem = "no summary section"
         self.indexed = self.index is not None and self.index.chunk_count > 0
@@ -153,7 +167,7 @@ class _Log:
                     if n >= _SCAN_MESSAGES:
                         break
             except Exception as exc:  # noqa: BLE001 - a damaged log: use what was found so far
-                self.scan_problem = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+                self.scan_problem = describe_damage(exc)
         found = []
         for channel in channels.values():
             schema = schemas.get(channel.schema_id)
@@ -490,7 +504,7 @@ class McapStereoSource(StereoSource):
             c.dropped = self.log.dropped
         if failure:
             exc = failure[0]
-            reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            reason = describe_damage(exc)
             where = f", byte {self.log.offset} of {self.log.size} read" if self.log.offset else ""
             at = (f"last stamp {last_ns // 10**9}.{last_ns % 10**9:09d} s" if last_ns is not None
                   else "no frame read")
