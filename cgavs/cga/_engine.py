@@ -60,10 +60,10 @@ KERNEL_MIN_BATCH = 128
 
 def nonzero_blades(v: np.ndarray) -> np.ndarray:
     """Boolean (32,) mask of the blades that are non-zero anywhere in the batch ``v``."""
-    nz = v != 0
     if v.ndim == 1:
-        return nz
-    return np.logical_or.reduce(nz, axis=0 if v.ndim == 2 else tuple(range(v.ndim - 1)))
+        return v != 0
+    # logical_or over the batch axes of the floats themselves (non-zero, NaN included, is true)
+    return np.logical_or.reduce(v, axis=0 if v.ndim == 2 else tuple(range(v.ndim - 1)))
 
 
 def _terms(kind: str, ia0: np.ndarray, ib0: np.ndarray) -> dict[int, list[tuple[int, int, float]]]:
@@ -138,9 +138,14 @@ def product(a: np.ndarray, b: np.ndarray, kind: str = "gp") -> np.ndarray:
     """
     if a.ndim == 1 and b.ndim == 1:  # single items: the kernel on Python floats
         return np.array(_plan(kind, a != 0, b != 0).floats(a.tolist(), b.tolist()))
-    shape = a.shape[:-1]
-    if b.shape[:-1] != shape:
-        shape = np.broadcast_shapes(shape, b.shape[:-1])
+    if a.ndim == 1:  # a constant times a batch (the common case): no broadcasting to work out
+        shape = b.shape[:-1]
+    elif b.ndim == 1:
+        shape = a.shape[:-1]
+    else:
+        shape = a.shape[:-1]
+        if b.shape[:-1] != shape:
+            shape = np.broadcast_shapes(shape, b.shape[:-1])
     plan = _plan(kind, nonzero_blades(a), nonzero_blades(b))
     if math.prod(shape) >= KERNEL_MIN_BATCH:
         o = np.zeros((t.N_BLADES, *shape), dtype=np.float64)
@@ -148,7 +153,7 @@ def product(a: np.ndarray, b: np.ndarray, kind: str = "gp") -> np.ndarray:
         return np.moveaxis(o, 0, -1)
     res = np.zeros((*shape, t.N_BLADES), dtype=np.float64)
     if plan.steps:
-        p = a[..., plan.ia] * b[..., plan.ib]
+        p = a.take(plan.ia, axis=-1) * b.take(plan.ib, axis=-1)  # take: the same gather, cheaper
         if plan.signs is not None:
             p *= plan.signs  # exact: -(a_i b_j)
         off, c = plan.steps[0]

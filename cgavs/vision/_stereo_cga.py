@@ -51,7 +51,52 @@ def image_line_opns(n: np.ndarray) -> cga.Multivector:
     return cga.line_from_points(q0, q1)
 
 
-_MOTORS: dict[bytes, cga.Multivector] = {}
+@dataclass(frozen=True)
+class CameraPair:
+    """The per-calibration constants of eqs. (22)-(25), built once per rig (read-only values).
+
+    ``M`` maps right-camera coordinates to the left frame, ``M_rev = ~M``, ``c_r = M e0 M~`` the
+    right camera centre (``c_l = e0``), and ``centres`` the stacked ``(c_l, c_r)`` (2, 32): both
+    cameras' planes are built in one batch of ``2N`` items, left frames first (the product
+    engine computes every item by the same float operations whatever it is batched with).
+    """
+
+    M: cga.Multivector
+    M_rev: cga.Multivector
+    c_r: cga.Multivector
+    centres: np.ndarray
+
+    def centres_for(self, n: int) -> cga.Multivector:
+        """``(c_l, ..., c_l, c_r, ..., c_r)``: ``n`` of each, the batch of :meth:`planes`."""
+        return cga.Multivector(np.repeat(self.centres, n, axis=0))
+
+    def planes(self, lines_opns: cga.Multivector) -> cga.Multivector:
+        """Eqs. (26)-(27) for ``2N`` OPNS lines (``N`` left, then ``N`` right, all in the left
+        frame): ``[pi_l; pi_r] = undual(c ^ L*)``, not normalised."""
+        return (self.centres_for(lines_opns.shape[0] // 2) ^ lines_opns).undual()
+
+
+_PAIRS: dict[bytes, CameraPair] = {}
+
+
+def camera_pair(R: np.ndarray, T: np.ndarray) -> CameraPair:
+    """The :class:`CameraPair` of OpenCV extrinsics ``R``, ``T``, cached per calibration (a run
+    triangulates many chunks with the same rig)."""
+    R = np.ascontiguousarray(R, dtype=float)
+    T = np.ascontiguousarray(T, dtype=float).reshape(3)
+    key = R.tobytes() + T.tobytes()
+    pair = _PAIRS.get(key)
+    if pair is None:
+        if len(_PAIRS) > 16:
+            _PAIRS.clear()
+        M = cga.motor_from_rt(R.T, -R.T @ T)
+        M_rev = ~M
+        c_r = M * cga.e0 * M_rev
+        centres = np.stack([cga.e0.values, c_r.values])
+        for a in (M.values, M_rev.values, c_r.values, centres):
+            a.setflags(write=False)
+        pair = _PAIRS[key] = CameraPair(M, M_rev, c_r, centres)
+    return pair
 
 
 def camera_motor(R: np.ndarray, T: np.ndarray) -> cga.Multivector:
@@ -59,19 +104,9 @@ def camera_motor(R: np.ndarray, T: np.ndarray) -> cga.Multivector:
 
     ``R``, ``T``: OpenCV stereo extrinsics (``X_r = R X_l + T``); eqs. (22)-(25). The one place
     this motor is built (``cgavs.vision.stereo.camera_motor``; the calibration file's ``motor``
-    is written from it). Cached per calibration (a run triangulates many chunks with the same
-    rig), so the result is read-only.
+    is written from it). Cached per calibration (:func:`camera_pair`), so the result is read-only.
     """
-    R = np.ascontiguousarray(R, dtype=float)
-    T = np.ascontiguousarray(T, dtype=float).reshape(3)
-    key = R.tobytes() + T.tobytes()
-    M = _MOTORS.get(key)
-    if M is None:
-        if len(_MOTORS) > 16:
-            _MOTORS.clear()
-        M = _MOTORS[key] = cga.motor_from_rt(R.T, -R.T @ T)
-        M.values.setflags(write=False)
-    return M
+    return camera_pair(R, T).M
 
 
 def interpretation_plane(centre: cga.Multivector, line_opns: cga.Multivector) -> cga.Multivector:
@@ -79,20 +114,32 @@ def interpretation_plane(centre: cga.Multivector, line_opns: cga.Multivector) ->
     return (centre ^ line_opns).undual().normalized()
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` of (N, 3) rows: the products and differences of ``np.cross``, without its
+    axis handling (same floats)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def meet_interpretation_planes(nl: np.ndarray, nr: np.ndarray, R: np.ndarray, T: np.ndarray) -> MeetResult:
     """Eqs. (21)-(28): ``L_Mref`` from the normalised image lines ``nl`` (left) and ``nr`` (right,
-    in the right camera's frame), arrays (N, 3)."""
-    M = camera_motor(R, T)
-    c_l = cga.e0
-    c_r = M(cga.e0)
-    L_l = image_line_opns(nl)
-    L_r = M(image_line_opns(nr))
-    pi_l = interpretation_plane(c_l, L_l)
-    pi_r = interpretation_plane(c_r, L_r)
-    L = cga.meet_planes(pi_l, pi_r)
+    in the right camera's frame), arrays (N, 3).
+
+    Both cameras go through eqs. (21) and (26)-(27) as one batch of ``2N``: ``L`` of
+    ``[nl; nr]``, the right half carried to the left frame (``L_r = M L M~``), then
+    ``[pi_l; pi_r] = undual([c_l; c_r] ^ [L_l; L_r])``.
+    """
+    cam = camera_pair(R, T)
+    n = nl.shape[0]
+    L = image_line_opns(np.concatenate([nl, nr]))  # eq. (21), both cameras
+    L_r = cam.M * L[n:] * cam.M_rev  # eqs. (24)-(25); L_l = L (eq. 22)
+    lines = cga.Multivector(np.concatenate([L.values[:n], L_r.values]))
+    pi = cam.planes(lines).normalized()  # eqs. (26)-(27): [pi_l; pi_r]
+    L = cga.meet_planes(pi[:n], pi[n:])  # eq. (28)
     sin_angle = np.sqrt(np.abs(L.norm2()))  # |d| of d Ie + m ^ einf, unit planes
     d, m = cga.line_plucker(L)
-    point = np.cross(d, m)  # closest point to c_l = origin, d x m
+    point = _cross(d, m)  # closest point to c_l = origin, d x m
     return MeetResult(L, point, d, np.arcsin(np.clip(sin_angle, 0.0, 1.0)))
 
 
@@ -106,11 +153,16 @@ def view_line_direction(mass: np.ndarray) -> np.ndarray:
 def interpretation_normals(point: np.ndarray, direction: np.ndarray, R: np.ndarray,
                            T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eqs. (30)-(31) as perspective projections: the normals, in each camera's own frame, of the
-    planes through the camera centre and ``L_Mref`` (= the image lines on ``z = 1``)."""
-    M = camera_motor(R, T)
-    L = cga.line_from_points(point, point + direction)  # L_Mref*, OPNS
-    pl = (cga.e0 ^ L).undual()
-    pr = ~M * (M(cga.e0) ^ L).undual() * M  # the plane in the right camera's frame
-    nl, _dl = cga.plane_normal_distance(pl)
-    nr, _dr = cga.plane_normal_distance(pr)
-    return nl, nr
+    planes through the camera centre and ``L_Mref`` (= the image lines on ``z = 1``).
+
+    ``L_Mref* = up(p) ^ up(p + d) ^ einf``; ``[pi_l; pi_r] = undual([c_l; c_r] ^ L_Mref*)`` in
+    one batch, ``pi_r`` carried into the right camera's frame by ``M~ pi_r M``.
+    """
+    cam = camera_pair(R, T)
+    n = point.shape[0]
+    P = cga.up(np.concatenate([point, point + direction]))
+    L = P[:n] ^ P[n:] ^ cga.einf  # L_Mref*, OPNS (cga.line_from_points)
+    pi = cam.planes(cga.Multivector(np.concatenate([L.values, L.values])))
+    pr = cam.M_rev * pi[n:] * cam.M  # the plane in the right camera's frame
+    normals, _d = cga.plane_normal_distance(cga.Multivector(np.concatenate([pi.values[:n], pr.values])))
+    return normals[:n], normals[n:]

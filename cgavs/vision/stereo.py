@@ -56,6 +56,7 @@ oriented towards ``+x``, then ``+z``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -66,6 +67,7 @@ from cgavs.vision.camera import StereoCalibration
 from cgavs.vision.image_lines import (
     line_angle_offset,
     line_from_normalised,
+    line_from_pixel,
     normalised_line,
     rowmat,
 )
@@ -106,6 +108,43 @@ class StereoRig:
     def right_centre(self) -> np.ndarray:
         """``c_r = -R^T T`` in the left frame."""
         return -self.R.T @ self.T
+
+    @cached_property
+    def _rows(self) -> _RigRows:
+        """The rig's matrices in :func:`rowmat`'s layout, both cameras stacked (computed once)."""
+        return _RigRows.of(self)
+
+
+@dataclass(frozen=True)
+class _RigRows:
+    """Per-rig constants of :func:`triangulate`, left camera first on axis 1 (``M[i, c]`` is row
+    ``i`` of camera ``c``'s matrix; ``np.repeat(M, n, axis=1)`` is the :func:`rowmat` matrix of
+    a ``2n``-row batch: ``n`` left rows, then ``n`` right rows):
+
+    - ``K`` (3, 2, 3): ``K_l``, ``K_r`` (``n_l = K^T l``, :func:`normalised_line`);
+    - ``K_inv`` (3, 2, 3): ``K_l^-1``, ``K_r^-1`` (``l = K^-T n``, the image of a normal);
+    - ``ray`` (3, 2, 3): ``K_l^-T``, ``K_r^-T R`` (viewing rays ``K_l^-1 p``, ``R^T K_r^-1 p``);
+    - ``centre`` (3,): ``c_r = -R^T T``; ``baseline``: ``|T| > 0``.
+    """
+
+    K: np.ndarray
+    K_inv: np.ndarray
+    ray: np.ndarray
+    centre: np.ndarray
+    baseline: bool
+
+    @classmethod
+    def of(cls, rig: StereoRig) -> _RigRows:
+        inv_l, inv_r = np.linalg.inv(rig.K_left), np.linalg.inv(rig.K_right)
+        arrays = (np.stack([rig.K_left, rig.K_right], axis=1), np.stack([inv_l, inv_r], axis=1),
+                  np.stack([inv_l.T, inv_r.T @ rig.R], axis=1), rig.right_centre)
+        for a in arrays:
+            a.setflags(write=False)
+        return cls(*arrays, bool(np.linalg.norm(rig.T) > 0))
+
+    def per_row(self, name: str, n: int) -> np.ndarray:
+        """The (3, 2n, 3) :func:`rowmat` matrix of ``name`` for ``n`` left then ``n`` right rows."""
+        return np.repeat(getattr(self, name), n, axis=1)
 
 
 @dataclass(frozen=True)
@@ -162,12 +201,14 @@ def orient_axis(d: np.ndarray) -> np.ndarray:
 
 
 def viewing_rays(rig: StereoRig, left_c: np.ndarray, right_c: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Origins and unit directions (left frame) of the rays through pixels ``left_c``, ``right_c`` (N, 2)."""
+    """Origins and unit directions (left frame) of the rays through pixels ``left_c``, ``right_c`` (N, 2):
+    ``K_l^-1 (u_l, v_l, 1)`` and ``R^T K_r^-1 (u_r, v_r, 1)`` (both cameras in one batch)."""
     n = left_c.shape[0]
-    ones = np.ones((n, 1))
-    dl = rowmat(np.concatenate([left_c, ones], axis=1), np.linalg.inv(rig.K_left).T)
-    dr = rowmat(np.concatenate([right_c, ones], axis=1), np.linalg.inv(rig.K_right).T @ rig.R)  # R^T K^-1 p
-    return np.zeros((n, 3)), _unit(dl), np.broadcast_to(rig.right_centre, (n, 3)), _unit(dr)
+    p = np.ones((2 * n, 3))
+    p[:n, :2] = left_c
+    p[n:, :2] = right_c
+    d = _unit(rowmat(p, rig._rows.per_row("ray", n)))
+    return np.zeros((n, 3)), d[:n], np.broadcast_to(rig._rows.centre, (n, 3)), d[n:]
 
 
 def closest_point_of_rays(o1: np.ndarray, d1: np.ndarray, o2: np.ndarray,
@@ -202,7 +243,7 @@ def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, l
     left_c = np.atleast_2d(np.asarray(left_c, dtype=float))
     right_c = np.atleast_2d(np.asarray(right_c, dtype=float))
     n = left_line.shape[0]
-    if not np.linalg.norm(rig.T) > 0:
+    if not rig._rows.baseline:
         raise GeometryError("the stereo rig has a zero baseline (T = 0): the two cameras coincide "
                             "and nothing can be triangulated")
     for name, a in (("right_line", right_line), ("left_c", left_c), ("right_c", right_c)):
@@ -215,11 +256,13 @@ def _triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, 
                  right_c: np.ndarray, min_plane_angle: float,
                  max_plane_ratio: float | None) -> StereoReferences:
     n = left_line.shape[0]
+    lines = np.concatenate([left_line, right_line])  # both cameras in one batch: left rows first
+    centres = np.concatenate([left_c, right_c])
 
     # step 1: lines on the normalised image planes (unit normals of the interpretation planes
     # in each camera's own frame)
-    nl = normalised_line(left_line[:, 0], left_line[:, 1], rig.K_left, rig.image_size)
-    nr = normalised_line(right_line[:, 0], right_line[:, 1], rig.K_right, rig.image_size)
+    nlr = normalised_line(lines[:, 0], lines[:, 1], rig._rows.per_row("K", n), rig.image_size)
+    nl, nr = nlr[:n], nlr[n:]
 
     # steps 2-4 and 6 in CGA
     geo = _stereo_cga.meet_interpretation_planes(nl, nr, rig.R, rig.T)
@@ -245,12 +288,11 @@ def _triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, 
 
     # step 7: reprojection into both images
     pl, pr = _stereo_cga.interpretation_normals(point, direction, rig.R, rig.T)
-    lt, lr = line_from_normalised(pl, rig.K_left, rig.image_size)
-    rt, rr = line_from_normalised(pr, rig.K_right, rig.image_size)
-    la, lo = line_angle_offset(left_line[:, 0], left_line[:, 1], lt, lr, left_c[:, 0], left_c[:, 1],
-                               rig.image_size)
-    ra, ro = line_angle_offset(right_line[:, 0], right_line[:, 1], rt, rr, right_c[:, 0], right_c[:, 1],
-                               rig.image_size)
+    # l = K^-T n (image_lines.line_from_normalised, both cameras in one batch)
+    t, r = line_from_pixel(rowmat(np.concatenate([pl, pr]), rig._rows.per_row("K_inv", n)), rig.image_size)
+    a, o = line_angle_offset(lines[:, 0], lines[:, 1], t, r, centres[:, 0], centres[:, 1], rig.image_size)
+    lt, lr, rt, rr = t[:n], r[:n], t[n:], r[n:]
+    la, lo, ra, ro = a[:n], o[:n], a[n:], o[n:]
 
     status = np.where(good, np.where(consistent, "ok", INCONSISTENT), DEGENERATE).astype(object)
     good = good & consistent
