@@ -49,6 +49,11 @@ class _Plan(NamedTuple):
     signs: np.ndarray | None  # +-1 per term (None: all +1)
     out: np.ndarray  # output blades, sorted by decreasing number of terms
     steps: tuple  # ((offset, count), ...): term position p of the first `count` outputs
+    width: int  # most terms of an output; the padded layout below has `width` slots per output
+    pia: np.ndarray  # padded path: output-major (len(out), width) slots, pair (i, j) per slot
+    pib: np.ndarray
+    psigns: np.ndarray | None  # +-1 per slot (None: all +1)
+    ppad: np.ndarray | None  # the padding slots (set to -0.0; None: no padding)
 
 
 _CACHE: dict[tuple[str, bytes, bytes], _Plan] = {}
@@ -56,6 +61,10 @@ _MAX_CACHE = 4096
 #: batches at least this big run the generated kernels on numpy rows (smaller ones the
 #: vectorised per-term sums; both compute each item by the same float operations)
 KERNEL_MIN_BATCH = 128
+#: small batches whose outputs have at least this many terms add them with one sequential
+#: ``np.add.accumulate`` over a padded (outputs, width) layout instead of one addition per term
+#: position (same additions in the same order; the padding adds -0.0, which changes nothing)
+ACCUMULATE_MIN_TERMS = 4
 
 
 def nonzero_blades(v: np.ndarray) -> np.ndarray:
@@ -116,12 +125,21 @@ def _plan(kind: str, ma: np.ndarray, mb: np.ndarray) -> _Plan:
         steps.append((len(order), c))
         order.extend(terms[kk][p] for kk in out[:c])
     signs = np.array([sg for _, _, sg in order])
+    width = counts[0] if counts else 0
+    # a padding slot repeats its output's first term (so it computes no product that is not
+    # computed anyway: no new floating-point warnings), then gets overwritten with -0.0
+    slots = [terms[kk][q if q < len(terms[kk]) else 0] for kk in out for q in range(width)]
+    pad = np.array([o * width + q for o, kk in enumerate(out) for q in range(len(terms[kk]), width)],
+                   dtype=np.intp)
+    psigns = np.array([s[2] for s in slots])
     plan = _Plan(
         ns["kernel"], ns["floats"], ia0, ib0,
         np.array([i for i, _, _ in order], dtype=np.intp),
         np.array([j for _, j, _ in order], dtype=np.intp),
         None if np.all(signs > 0) else signs,
-        np.array(out, dtype=np.intp), tuple(steps),
+        np.array(out, dtype=np.intp), tuple(steps), width,
+        np.array([s[0] for s in slots], dtype=np.intp), np.array([s[1] for s in slots], dtype=np.intp),
+        None if np.all(psigns > 0) else psigns, pad if pad.size else None,
     )
     if len(_CACHE) >= _MAX_CACHE:
         _CACHE.clear()
@@ -152,7 +170,16 @@ def product(a: np.ndarray, b: np.ndarray, kind: str = "gp") -> np.ndarray:
         plan.kernel(np.moveaxis(a, -1, 0)[plan.ia0], np.moveaxis(b, -1, 0)[plan.ib0], o)
         return np.moveaxis(o, 0, -1)
     res = np.zeros((*shape, t.N_BLADES), dtype=np.float64)
-    if plan.steps:
+    if plan.width >= ACCUMULATE_MIN_TERMS:
+        p = a.take(plan.pia, axis=-1) * b.take(plan.pib, axis=-1)
+        if plan.psigns is not None:
+            p *= plan.psigns
+        if plan.ppad is not None:
+            p[..., plan.ppad] = -0.0  # x + (-0.0) == x for every x, signed zeros included
+        # term 0, then + term 1, + term 2, ... of every output: accumulate is sequential
+        acc = np.add.accumulate(p.reshape(*shape, plan.out.size, plan.width), axis=-1)
+        res[..., plan.out] = acc[..., -1]
+    elif plan.steps:
         p = a.take(plan.ia, axis=-1) * b.take(plan.ib, axis=-1)  # take: the same gather, cheaper
         if plan.signs is not None:
             p *= plan.signs  # exact: -(a_i b_j)
