@@ -14,8 +14,8 @@ so an item's result does not depend on what it is batched with (bit-identical wh
 or at any position of a batch of any size; zero blades that are non-zero elsewhere in the
 batch only add exact zeros):
 
-* single items: a straight-line kernel generated from the sparse Cayley table
-  (``o[k] = a0 * b3 - a1 * b2 + ...``), run on plain Python floats;
+* single items (also a batch of one): a straight-line kernel generated from the sparse Cayley
+  table (``o[k] = a0 * b3 - a1 * b2 + ...``), run on plain Python floats;
 * small batches (< ``KERNEL_MIN_BATCH``): the same sums vectorised over the terms — one
   gather-multiply for all pair products, then one in-place addition per term position
   (outputs sorted by their number of terms, so every step is a contiguous slice);
@@ -156,6 +156,10 @@ def product(a: np.ndarray, b: np.ndarray, kind: str = "gp") -> np.ndarray:
     """
     if a.ndim == 1 and b.ndim == 1:  # single items: the kernel on Python floats
         return np.array(_plan(kind, a != 0, b != 0).floats(a.tolist(), b.tolist()))
+    if a.size == t.N_BLADES and b.size == t.N_BLADES:  # a batch of one item: the same kernel
+        a1, b1 = a.reshape(t.N_BLADES), b.reshape(t.N_BLADES)
+        res = np.array(_plan(kind, a1 != 0, b1 != 0).floats(a1.tolist(), b1.tolist()))
+        return res.reshape(*(a.shape if a.ndim >= b.ndim else b.shape)[:-1], t.N_BLADES)
     if a.ndim == 1:  # a constant times a batch (the common case): no broadcasting to work out
         shape = b.shape[:-1]
     elif b.ndim == 1:
