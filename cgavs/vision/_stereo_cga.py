@@ -18,6 +18,11 @@ meet of two IPNS planes is their outer product (eq. 28).
 - Eqs. (30)-(31), as a perspective projection: the plane ``c ^ L_Mref*`` through the camera
   centre, carried into each camera's frame (``M~`` for the right one); its normal is the image
   line on ``z = 1``.
+
+Batching: both cameras' lines and planes, and ``L_Vref*`` with ``L_Mref*``, go through the
+product engine as one batch each (it computes every item by the same float operations whatever
+it is batched with), and the per-calibration constants (``M``, ``~M``, ``c_r``) are built once
+(:func:`camera_pair`).
 """
 
 from __future__ import annotations
@@ -136,33 +141,34 @@ def meet_interpretation_planes(nl: np.ndarray, nr: np.ndarray, R: np.ndarray, T:
     L_r = cam.M * L[n:] * cam.M_rev  # eqs. (24)-(25); L_l = L (eq. 22)
     lines = cga.Multivector(np.concatenate([L.values[:n], L_r.values]))
     pi = cam.planes(lines).normalized()  # eqs. (26)-(27): [pi_l; pi_r]
-    L = cga.meet_planes(pi[:n], pi[n:])  # eq. (28)
+    L = pi[:n] ^ pi[n:]  # eq. (28), the meet of IPNS planes (cga.meet_planes)
     sin_angle = np.sqrt(np.abs(L.norm2()))  # |d| of d Ie + m ^ einf, unit planes
     d, m = cga.line_plucker(L)
     point = _cross(d, m)  # closest point to c_l = origin, d x m
     return MeetResult(L, point, d, np.arcsin(np.clip(sin_angle, 0.0, 1.0)))
 
 
-def view_line_direction(mass: np.ndarray) -> np.ndarray:
-    """Eq. (29): direction of ``L_Vref* = x_Mref ^ c_l ^ einf``, reported from ``c_l`` to ``x_Mref``."""
-    L_v = cga.up(mass) ^ cga.e0 ^ cga.einf
-    d, _m = cga.line_plucker(L_v)
-    return -d
+def view_and_image_lines(mass: np.ndarray, point: np.ndarray, direction: np.ndarray, R: np.ndarray,
+                         T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eqs. (29)-(31) in one batch: the direction of ``L_Vref``, and the image lines of ``L_Mref``.
 
+    - Eq. (29): ``L_Vref* = x_Mref ^ c_l ^ einf``; reported from ``c_l`` to ``x_Mref`` (the
+      negative of its Plücker direction).
+    - Eqs. (30)-(31) as perspective projections: the normals, in each camera's own frame, of the
+      planes through the camera centre and ``L_Mref* = up(p) ^ up(p + d) ^ einf`` (= the image
+      lines on ``z = 1``): ``[pi_l; pi_r] = undual([c_l; c_r] ^ L_Mref*)``, ``pi_r`` carried into
+      the right camera's frame by ``M~ pi_r M``.
 
-def interpretation_normals(point: np.ndarray, direction: np.ndarray, R: np.ndarray,
-                           T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eqs. (30)-(31) as perspective projections: the normals, in each camera's own frame, of the
-    planes through the camera centre and ``L_Mref`` (= the image lines on ``z = 1``).
-
-    ``L_Mref* = up(p) ^ up(p + d) ^ einf``; ``[pi_l; pi_r] = undual([c_l; c_r] ^ L_Mref*)`` in
-    one batch, ``pi_r`` carried into the right camera's frame by ``M~ pi_r M``.
+    Returns ``(view (N, 3), n_l (N, 3), n_r (N, 3))``.
     """
     cam = camera_pair(R, T)
     n = point.shape[0]
-    P = cga.up(np.concatenate([point, point + direction]))
-    L = P[:n] ^ P[n:] ^ cga.einf  # L_Mref*, OPNS (cga.line_from_points)
-    pi = cam.planes(cga.Multivector(np.concatenate([L.values, L.values])))
+    P = cga.up(np.concatenate([mass, point, point + direction]))
+    second = np.concatenate([np.broadcast_to(cga.e0.values, (n, cga.e0.values.shape[0])), P.values[2 * n:]])
+    lines = P[:2 * n] ^ cga.Multivector(second) ^ cga.einf  # [L_Vref*; L_Mref*], OPNS
+    d, _m = cga.line_plucker(lines[:n])
+    L = lines.values[n:]
+    pi = cam.planes(cga.Multivector(np.concatenate([L, L])))
     pr = cam.M_rev * pi[n:] * cam.M  # the plane in the right camera's frame
     normals, _d = cga.plane_normal_distance(cga.Multivector(np.concatenate([pi.values[:n], pr.values])))
-    return normals[:n], normals[n:]
+    return -d, normals[:n], normals[n:]

@@ -284,10 +284,9 @@ def _triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, 
     along = np.sum(rel * direction, axis=-1)
     mass = point + along[:, None] * direction
     mass_offset = np.linalg.norm(rel - along[:, None] * direction, axis=-1)
-    view = _stereo_cga.view_line_direction(mass)
 
-    # step 7: reprojection into both images
-    pl, pr = _stereo_cga.interpretation_normals(point, direction, rig.R, rig.T)
+    # steps 6 and 7: L_Vref, and the reprojection of L_Mref into both images
+    view, pl, pr = _stereo_cga.view_and_image_lines(mass, point, direction, rig.R, rig.T)
     # l = K^-T n (image_lines.line_from_normalised, both cameras in one batch)
     t, r = line_from_pixel(rowmat(np.concatenate([pl, pr]), rig._rows.per_row("K_inv", n)), rig.image_size)
     a, o = line_angle_offset(lines[:, 0], lines[:, 1], t, r, centres[:, 0], centres[:, 1], rig.image_size)
