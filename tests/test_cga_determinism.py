@@ -109,3 +109,37 @@ def test_compact_motor_kernels_alone_equal_batched():
         other[2] = m[3]
         assert np.array_equal(cga.motor_product(m[:n], other)[2], mp), n
         assert np.array_equal(cga.apply_motor_to_points(m[:n], x[:n])[2], pts), n
+
+
+@pytest.mark.parametrize("kind", ["gp", "op", "ip", "sp"])
+def test_accumulate_path_equals_per_term_additions(kind, monkeypatch):
+    """Small batches sum the terms with one np.add.accumulate over a -0.0-padded layout; the
+    one-addition-per-term-position path (the oracle) gives the same bits, signed zeros and
+    items with a zero (or -0.0) blade in a denser batch included."""
+    rng = np.random.default_rng(16)
+    a = rng.normal(size=(40, 32))
+    b = rng.normal(size=(40, 32))
+    a[:, rng.random(32) < 0.3] = 0
+    a[3] = 0.0
+    a[4] = -0.0  # all-zero items: every sum is +-0
+    b[5, ::2] = -0.0
+    got = _engine.product(a, b, kind)
+    monkeypatch.setattr(_engine, "ACCUMULATE_MIN_TERMS", 10**6)
+    want = _engine.product(a, b, kind)
+    assert np.array_equal(_bits(got), _bits(want))
+
+
+def test_a_batch_of_one_equals_the_single_item():
+    """A (1, 32) batch (or (1, 1, 32)) runs the single-item float kernel: same bits as the
+    1-D call and as the same item inside a bigger batch."""
+    rng = np.random.default_rng(17)
+    a = rng.normal(size=(9, 32))
+    b = rng.normal(size=(9, 32))
+    a[:, rng.random(32) < 0.4] = 0
+    for kind in ("gp", "op", "ip", "lc", "rc", "sp"):
+        big = _engine.product(a, b, kind)
+        one = _engine.product(a[4:5], b[4:5], kind)
+        assert one.shape == (1, 32)
+        assert np.array_equal(_bits(one[0]), _bits(_engine.product(a[4], b[4], kind)))
+        assert np.array_equal(_bits(one[0]), _bits(big[4]))
+        assert _engine.product(a[4:5, None], b[4], kind).shape == (1, 1, 32)

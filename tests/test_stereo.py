@@ -378,3 +378,48 @@ def test_rig_from_calibration_is_typed_and_takes_the_calibration():
     for name in ("K_left", "K_right", "R", "T"):
         np.testing.assert_array_equal(getattr(got, name), getattr(rig, name))
     np.testing.assert_allclose(calib.right_centre.reshape(3), got.right_centre, atol=1e-15)
+
+
+def test_reproject_false_changes_nothing_but_the_reprojection():
+    """``reproject=False`` (the re-detection's consistency test) gives bit for bit the full call's
+    status, 3D line, mass centre and diagnostics, and NaN view/reprojection, for ok,
+    inconsistent and degenerate frames alike."""
+    rig = make_rig()
+    rng = np.random.default_rng(21)
+    mass, d = random_scene(rng, 60)
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    rl[::3, 0] = (rl[::3, 0] + 0.6) % np.pi  # a wrong right line: inconsistent planes
+    full = triangulate(rig, ll, rl, lc, rc)
+    part = triangulate(rig, ll, rl, lc, rc, reproject=False)
+    assert set(full.status) >= {"ok", "inconsistent_planes"}
+    assert list(part.status) == list(full.status)
+    for name in ("mass", "axis", "mass_raw", "ray_gap", "mass_offset", "plane_angle", "baseline_angle"):
+        assert getattr(part, name).tobytes() == getattr(full, name).tobytes(), name
+    for name in ("view", "left_reproj", "right_reproj", "left_angle", "left_offset", "right_angle",
+                 "right_offset"):
+        assert getattr(part, name).shape == getattr(full, name).shape
+        assert np.all(np.isnan(getattr(part, name))), name
+
+
+def test_cached_rig_constants_equal_fresh_ones():
+    """The per-rig constants triangulate caches are the matrices and CGA elements it would
+    build on each call (numpy and cga as the oracles)."""
+    from cgavs import cga
+    from cgavs.vision import _stereo_cga
+
+    rig = make_rig(baseline=0.2, yaw=0.3)
+    rows = rig._rows
+    np.testing.assert_array_equal(rows.K[:, 0], rig.K_left)
+    np.testing.assert_array_equal(rows.K[:, 1], rig.K_right)
+    np.testing.assert_array_equal(rows.K_inv[:, 1], np.linalg.inv(rig.K_right))
+    np.testing.assert_array_equal(rows.ray[:, 1], np.linalg.inv(rig.K_right).T @ rig.R)
+    np.testing.assert_array_equal(rows.centre, -rig.R.T @ rig.T)
+    assert np.array_equal(rows.per_row("K", 2)[:, :2], np.repeat(rig.K_left[:, None], 2, axis=1))
+    pair = _stereo_cga.camera_pair(rig.R, rig.T)
+    M = cga.motor_from_rt(rig.R.T, -rig.R.T @ rig.T)
+    np.testing.assert_array_equal(pair.M.values, M.values)
+    np.testing.assert_array_equal(pair.M_rev.values, (~M).values)
+    np.testing.assert_array_equal(pair.c_r.values, M(cga.e0).values)
+    np.testing.assert_allclose(cga.down(pair.c_r), -rig.R.T @ rig.T, atol=1e-12)
+    np.testing.assert_array_equal(pair.centres_for(3).values[:3], np.broadcast_to(cga.e0.values, (3, 32)))
+    np.testing.assert_array_equal(pair.centres_for(3).values[3:], np.broadcast_to(M(cga.e0).values, (3, 32)))

@@ -116,9 +116,15 @@ class Redetector:
     to_side: Callable[[Any, Any], Any]  # (features, camera) -> SideResult
     max_mass_offset: float | None = MAX_MASS_OFFSET
 
+    def _test(self, lines_l: Any, lines_r: Any, centres_l: Any, centres_r: Any, ratio: float) -> Any:
+        """:func:`triangulate` without its reprojection (steps 6-7): the status and the mass
+        offset are all a consistency test reads."""
+        return triangulate(self.rig, lines_l, lines_r, centres_l, centres_r,
+                           min_plane_angle=self.stereo.min_plane_angle, max_plane_ratio=ratio,
+                           reproject=False)
+
     def _consistent(self, a: Any, b: Any, ratio: float, mass: bool) -> bool:
-        tri = triangulate(self.rig, [[a.theta, a.r]], [[b.theta, b.r]], [[a.cx, a.cy]], [[b.cx, b.cy]],
-                          min_plane_angle=self.stereo.min_plane_angle, max_plane_ratio=ratio)
+        tri = self._test([[a.theta, a.r]], [[b.theta, b.r]], [[a.cx, a.cy]], [[b.cx, b.cy]], ratio)
         if tri.status[0] != "ok":
             return False
         return not mass or self._mass_agrees(tri)
@@ -145,9 +151,8 @@ class Redetector:
         lines_l = np.array([cl[a][:2] for a, _ in pl])
         lines_r = np.array([cr[b][:2] for _, b in pl])
         n = len(pl)
-        tri = triangulate(self.rig, lines_l, lines_r, np.tile([[fl.cx, fl.cy]], (n, 1)),
-                          np.tile([[fr.cx, fr.cy]], (n, 1)), min_plane_angle=self.stereo.min_plane_angle,
-                          max_plane_ratio=ratio * JOINT_SCREEN)
+        tri = self._test(lines_l, lines_r, np.tile([[fl.cx, fl.cy]], (n, 1)),
+                         np.tile([[fr.cx, fr.cy]], (n, 1)), ratio * JOINT_SCREEN)
         ok = [q for q in range(n) if tri.status[q] == "ok"]
         ok.sort(key=lambda q: cl[pl[q][0]][2] + cr[pl[q][1]][2])
         for q in ok[:JOINT_TRIES]:
@@ -204,12 +209,7 @@ class Redetector:
                 if new.status != "ok" or not (math.isfinite(new.theta) and math.isfinite(new.r)):
                     continue
                 a, b = (new, rights[i]) if side == "left" else (lefts[i], new)
-                tri = triangulate(self.rig, [[a.theta, a.r]], [[b.theta, b.r]], [[a.cx, a.cy]],
-                                  [[b.cx, b.cy]], min_plane_angle=self.stereo.min_plane_angle,
-                                  max_plane_ratio=ratio)
-                if tri.status[0] != "ok":
-                    continue
-                if not self._mass_agrees(tri):
+                if not self._consistent(a, b, ratio, True):
                     continue
                 best = (side, code, new)
             if best is not None:

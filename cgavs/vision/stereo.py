@@ -229,14 +229,16 @@ def closest_point_of_rays(o1: np.ndarray, d1: np.ndarray, o2: np.ndarray,
 
 def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, left_c: np.ndarray,
                 right_c: np.ndarray, *, min_plane_angle: float = MIN_PLANE_ANGLE,
-                max_plane_ratio: float | None = MAX_PLANE_RATIO) -> StereoReferences:
+                max_plane_ratio: float | None = MAX_PLANE_RATIO, reproject: bool = True) -> StereoReferences:
     """The 3D references of ``N`` stereo frames (see the module docstring, steps 1-7).
 
     ``left_line``/``right_line`` (N, 2): ``(theta, r)`` of the detected symmetry lines;
     ``left_c``/``right_c`` (N, 2): mass centres ``(cx, cy)``, all in undistorted pixels.
     Frames whose planes meet at less than ``min_plane_angle`` (rad) are ``degenerate_planes``,
     at more than ``max_plane_ratio`` times the baseline's angle at the mass centre
-    ``inconsistent_planes``.
+    ``inconsistent_planes``. ``reproject=False`` skips steps 6-7 (``view`` and the reprojection
+    fields are NaN; everything else, the status included, is the same): what a consistency
+    test needs, at about half the cost for small batches.
     """
     left_line = np.atleast_2d(np.asarray(left_line, dtype=float))
     right_line = np.atleast_2d(np.asarray(right_line, dtype=float))
@@ -249,12 +251,13 @@ def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, l
     for name, a in (("right_line", right_line), ("left_c", left_c), ("right_c", right_c)):
         if a.shape != (n, 2):
             raise ValueError(f"{name}: expected shape ({n}, 2), got {a.shape}")
-    return _triangulate(rig, left_line, right_line, left_c, right_c, min_plane_angle, max_plane_ratio)
+    return _triangulate(rig, left_line, right_line, left_c, right_c, min_plane_angle, max_plane_ratio,
+                        reproject)
 
 
 def _triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, left_c: np.ndarray,
                  right_c: np.ndarray, min_plane_angle: float,
-                 max_plane_ratio: float | None) -> StereoReferences:
+                 max_plane_ratio: float | None, reproject: bool = True) -> StereoReferences:
     n = left_line.shape[0]
     lines = np.concatenate([left_line, right_line])  # both cameras in one batch: left rows first
     centres = np.concatenate([left_c, right_c])
@@ -286,10 +289,15 @@ def _triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, 
     mass_offset = np.linalg.norm(rel - along[:, None] * direction, axis=-1)
 
     # steps 6 and 7: L_Vref, and the reprojection of L_Mref into both images
-    view, pl, pr = _stereo_cga.view_and_image_lines(mass, point, direction, rig.R, rig.T)
-    # l = K^-T n (image_lines.line_from_normalised, both cameras in one batch)
-    t, r = line_from_pixel(rowmat(np.concatenate([pl, pr]), rig._rows.per_row("K_inv", n)), rig.image_size)
-    a, o = line_angle_offset(lines[:, 0], lines[:, 1], t, r, centres[:, 0], centres[:, 1], rig.image_size)
+    if reproject:
+        view, pl, pr = _stereo_cga.view_and_image_lines(mass, point, direction, rig.R, rig.T)
+        # l = K^-T n (image_lines.line_from_normalised, both cameras in one batch)
+        l = rowmat(np.concatenate([pl, pr]), rig._rows.per_row("K_inv", n))
+        t, r = line_from_pixel(l, rig.image_size)
+        a, o = line_angle_offset(lines[:, 0], lines[:, 1], t, r, centres[:, 0], centres[:, 1], rig.image_size)
+    else:
+        view = np.full((n, 3), np.nan)
+        t = r = a = o = np.full(2 * n, np.nan)
     lt, lr, rt, rr = t[:n], r[:n], t[n:], r[n:]
     la, lo, ra, ro = a[:n], o[:n], a[n:], o[n:]
 
