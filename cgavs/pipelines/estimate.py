@@ -440,6 +440,21 @@ def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideRe
     return rows, ref, idx
 
 
+def rebuild_rows(rows: list[dict], frames: list, lefts: list[SideResult | None],
+                 rights: list[SideResult | None], rig: StereoRig, stereo: StereoParams,
+                 redetected: dict[int, int]) -> list[dict]:
+    """``rows`` with the rows of the ``redetected`` chunk positions built again from the new
+    ``lefts``/``rights`` (the others kept): the same rows as :func:`build_rows` of the whole
+    chunk, since a row depends only on its own frame (triangulation is batch-exact)."""
+    pos = sorted(redetected)
+    new, _ref, _idx = build_rows([frames[i] for i in pos], [lefts[i] for i in pos], [rights[i] for i in pos],
+                                 rig, stereo, {k: redetected[i] for k, i in enumerate(pos)})
+    out = list(rows)
+    for k, i in enumerate(pos):
+        out[i] = new[k]
+    return out
+
+
 def is_grey(image: np.ndarray) -> bool:
     """No colour at all: a single-channel image, or B == G == R at every pixel (a sparse sample
     is compared first, so a colour image costs microseconds)."""
@@ -636,7 +651,7 @@ def run_estimate(
                         if redetector is not None:
                             lefts, rights, which = redetector.apply(chunk, lefts, rights, rows, ref, idx)
                             if which:
-                                rows, ref, idx = build_rows(chunk, lefts, rights, rig, stereo, which)
+                                rows = rebuild_rows(rows, chunk, lefts, rights, rig, stereo, which)
                         for row in rows:
                             # the size the 2D columns were measured in (checked against the
                             # calibration by _check_size), so triangulate can check its calibration
@@ -696,4 +711,4 @@ def run_estimate(
 
 
 __all__ = ["EstimateSummary", "EstimateTruncated", "SideResult", "build_rows", "geometry_values",
-           "load_params", "run_estimate"]
+           "load_params", "rebuild_rows", "run_estimate"]
