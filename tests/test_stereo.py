@@ -423,3 +423,21 @@ def test_cached_rig_constants_equal_fresh_ones():
     np.testing.assert_allclose(cga.down(pair.c_r), -rig.R.T @ rig.T, atol=1e-12)
     np.testing.assert_array_equal(pair.centres_for(3).values[:3], np.broadcast_to(cga.e0.values, (3, 32)))
     np.testing.assert_array_equal(pair.centres_for(3).values[3:], np.broadcast_to(M(cga.e0).values, (3, 32)))
+
+
+def test_stacked_and_per_camera_cga_give_the_same_bytes(monkeypatch):
+    """Small batches put both cameras through the CGA products as one batch, big ones per
+    camera (``STACK_MAX_FRAMES``): every field is bit-identical either way."""
+    from cgavs.vision import _stereo_cga
+
+    rig = make_rig()
+    rng = np.random.default_rng(22)
+    mass, d = random_scene(rng, 20)
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    rl[::4, 0] = (rl[::4, 0] + 0.6) % np.pi
+    stacked = triangulate(rig, ll, rl, lc, rc)
+    monkeypatch.setattr(_stereo_cga, "STACK_MAX_FRAMES", 0)
+    apart = triangulate(rig, ll, rl, lc, rc)
+    for name in stacked.__dataclass_fields__:
+        x, y = getattr(stacked, name), getattr(apart, name)
+        assert (list(x) == list(y)) if x.dtype == object else x.tobytes() == y.tobytes(), name

@@ -71,8 +71,9 @@ def nonzero_blades(v: np.ndarray) -> np.ndarray:
     """Boolean (32,) mask of the blades that are non-zero anywhere in the batch ``v``."""
     if v.ndim == 1:
         return v != 0
-    # logical_or over the batch axes of the floats themselves (non-zero, NaN included, is true)
-    return np.logical_or.reduce(v, axis=0 if v.ndim == 2 else tuple(range(v.ndim - 1)))
+    if v.size <= 4096:  # small: one reduce over the floats themselves (non-zero, NaN included, is true)
+        return np.logical_or.reduce(v if v.ndim == 2 else v.reshape(-1, v.shape[-1]), axis=0)
+    return np.logical_or.reduce(v != 0, axis=0 if v.ndim == 2 else tuple(range(v.ndim - 1)))
 
 
 def _terms(kind: str, ia0: np.ndarray, ib0: np.ndarray) -> dict[int, list[tuple[int, int, float]]]:

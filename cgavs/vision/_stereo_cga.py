@@ -73,7 +73,7 @@ class CameraPair:
 
     def centres_for(self, n: int) -> cga.Multivector:
         """``(c_l, ..., c_l, c_r, ..., c_r)``: ``n`` of each, the batch of :meth:`planes`."""
-        return cga.Multivector(np.repeat(self.centres, n, axis=0))
+        return cga.Multivector(np.repeat(self.centres.T, n, axis=1).T)
 
     def planes(self, lines_opns: cga.Multivector) -> cga.Multivector:
         """Eqs. (26)-(27) for ``2N`` OPNS lines (``N`` left, then ``N`` right, all in the left
@@ -119,6 +119,12 @@ def interpretation_plane(centre: cga.Multivector, line_opns: cga.Multivector) ->
     return (centre ^ line_opns).undual().normalized()
 
 
+def _cat(*values: np.ndarray) -> cga.Multivector:
+    """The multivectors of the coefficient arrays ``values`` (each (n_i, 32)) as one batch,
+    component-major like the big-batch products' results (whose kernels read component rows)."""
+    return cga.Multivector(np.concatenate([v.T for v in values], axis=1).T)
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a x b`` of (N, 3) rows: the products and differences of ``np.cross``, without its
     axis handling (same floats)."""
@@ -127,21 +133,39 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+#: Up to this many frames both cameras (and L_Vref* with L_Mref*) go through the product engine
+#: as one batch of 2N: small batches cost per call, not per item. Bigger ones run the generated
+#: kernels, whose cost grows with the union of the stacked items' blade patterns (the left
+#: camera's entities are sparser), so they are computed per camera (same floats either way).
+STACK_MAX_FRAMES = 63
+
+
+def _two_planes(cam: CameraPair, L_l: cga.Multivector, L_r: cga.Multivector,
+                normalise: bool) -> tuple[cga.Multivector, cga.Multivector]:
+    """Eqs. (26)-(27) for both cameras: ``pi_l = undual(c_l ^ L_l)``, ``pi_r = undual(c_r ^ L_r)``
+    (OPNS lines in the left frame), normalised to unit normals if ``normalise``."""
+    n = L_l.shape[0]
+    if n <= STACK_MAX_FRAMES:
+        pi = cam.planes(_cat(L_l.values, L_r.values))
+        pi = pi.normalized() if normalise else pi
+        return pi[:n], pi[n:]
+    pl, pr = (cga.e0 ^ L_l).undual(), (cam.c_r ^ L_r).undual()
+    return (pl.normalized(), pr.normalized()) if normalise else (pl, pr)
+
+
 def meet_interpretation_planes(nl: np.ndarray, nr: np.ndarray, R: np.ndarray, T: np.ndarray) -> MeetResult:
     """Eqs. (21)-(28): ``L_Mref`` from the normalised image lines ``nl`` (left) and ``nr`` (right,
     in the right camera's frame), arrays (N, 3).
 
-    Both cameras go through eqs. (21) and (26)-(27) as one batch of ``2N``: ``L`` of
-    ``[nl; nr]``, the right half carried to the left frame (``L_r = M L M~``), then
-    ``[pi_l; pi_r] = undual([c_l; c_r] ^ [L_l; L_r])``.
+    ``L`` of ``[nl; nr]`` (eq. 21, one batch), the right half carried to the left frame
+    (``L_r = M L M~``), then ``pi_l``, ``pi_r`` (:func:`_two_planes`) and their meet.
     """
     cam = camera_pair(R, T)
     n = nl.shape[0]
     L = image_line_opns(np.concatenate([nl, nr]))  # eq. (21), both cameras
     L_r = cam.M * L[n:] * cam.M_rev  # eqs. (24)-(25); L_l = L (eq. 22)
-    lines = cga.Multivector(np.concatenate([L.values[:n], L_r.values]))
-    pi = cam.planes(lines).normalized()  # eqs. (26)-(27): [pi_l; pi_r]
-    L = pi[:n] ^ pi[n:]  # eq. (28), the meet of IPNS planes (cga.meet_planes)
+    pi_l, pi_r = _two_planes(cam, L[:n], L_r, normalise=True)  # eqs. (26)-(27)
+    L = pi_l ^ pi_r  # eq. (28), the meet of IPNS planes (cga.meet_planes)
     sin_angle = np.sqrt(np.abs(L.norm2()))  # |d| of d Ie + m ^ einf, unit planes
     d, m = cga.line_plucker(L)
     point = _cross(d, m)  # closest point to c_l = origin, d x m
@@ -150,25 +174,29 @@ def meet_interpretation_planes(nl: np.ndarray, nr: np.ndarray, R: np.ndarray, T:
 
 def view_and_image_lines(mass: np.ndarray, point: np.ndarray, direction: np.ndarray, R: np.ndarray,
                          T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Eqs. (29)-(31) in one batch: the direction of ``L_Vref``, and the image lines of ``L_Mref``.
+    """Eqs. (29)-(31): the direction of ``L_Vref``, and the image lines of ``L_Mref``.
 
     - Eq. (29): ``L_Vref* = x_Mref ^ c_l ^ einf``; reported from ``c_l`` to ``x_Mref`` (the
       negative of its Plücker direction).
     - Eqs. (30)-(31) as perspective projections: the normals, in each camera's own frame, of the
       planes through the camera centre and ``L_Mref* = up(p) ^ up(p + d) ^ einf`` (= the image
-      lines on ``z = 1``): ``[pi_l; pi_r] = undual([c_l; c_r] ^ L_Mref*)``, ``pi_r`` carried into
-      the right camera's frame by ``M~ pi_r M``.
+      lines on ``z = 1``): ``pi = undual(c ^ L_Mref*)`` (:func:`_two_planes`), ``pi_r`` carried
+      into the right camera's frame by ``M~ pi_r M``.
 
-    Returns ``(view (N, 3), n_l (N, 3), n_r (N, 3))``.
+    Up to ``STACK_MAX_FRAMES`` frames ``L_Vref*`` and ``L_Mref*`` are one batch of outer
+    products. Returns ``(view (N, 3), n_l (N, 3), n_r (N, 3))``.
     """
     cam = camera_pair(R, T)
     n = point.shape[0]
     P = cga.up(np.concatenate([mass, point, point + direction]))
-    second = np.concatenate([np.broadcast_to(cga.e0.values, (n, cga.e0.values.shape[0])), P.values[2 * n:]])
-    lines = P[:2 * n] ^ cga.Multivector(second) ^ cga.einf  # [L_Vref*; L_Mref*], OPNS
-    d, _m = cga.line_plucker(lines[:n])
-    L = lines.values[n:]
-    pi = cam.planes(cga.Multivector(np.concatenate([L, L])))
-    pr = cam.M_rev * pi[n:] * cam.M  # the plane in the right camera's frame
-    normals, _d = cga.plane_normal_distance(cga.Multivector(np.concatenate([pi.values[:n], pr.values])))
+    if n <= STACK_MAX_FRAMES:
+        second = _cat(np.broadcast_to(cga.e0.values, (n, cga.e0.values.shape[0])), P.values[2 * n:])
+        lines = P[:2 * n] ^ second ^ cga.einf  # [L_Vref*; L_Mref*], OPNS
+        L_v, L = lines[:n], lines[n:]
+    else:
+        L_v, L = P[:n] ^ cga.e0 ^ cga.einf, P[n:2 * n] ^ P[2 * n:] ^ cga.einf
+    d, _m = cga.line_plucker(L_v)
+    pl, pr = _two_planes(cam, L, L, normalise=False)
+    pr = cam.M_rev * pr * cam.M  # the plane in the right camera's frame
+    normals, _d = cga.plane_normal_distance(_cat(pl.values, pr.values))
     return -d, normals[:n], normals[n:]
