@@ -360,10 +360,19 @@ def main() -> None:
 
         _w, t_chunk, _ = cpu_timed(chunks)
         t_chunk /= 50
+
+        def singles(k: int = 50, reproject: bool = True) -> None:
+            for i in range(k):
+                triangulate(rig, ll[i:i + 1], rl[i:i + 1], cl[i:i + 1], cl[i:i + 1] + [30, 0],
+                            reproject=reproject)
+
+        _w, t_one, _ = cpu_timed(singles)
+        _w, t_test, _ = cpu_timed(singles, reproject=False)
         print(f"\nper image (CPU): PNG decode {1e3 * t_png:.2f} ms; analyse_image median "
               f"{1e3 * statistics.median(times):.2f} ms, max {1e3 * max(times):.2f} ms")
         print(f"triangulate (CGA, batched): {1e6 * t_tri / N:.1f} us/frame at N={N}, "
-              f"{1e6 * t_chunk / 16:.1f} us/frame at N=16 (one chunk)")
+              f"{1e6 * t_chunk / 16:.1f} us/frame at N=16 (one chunk), {1e6 * t_one / 50:.0f} us at N=1 "
+              f"({1e6 * t_test / 50:.0f} us without the reprojection: a re-detection's consistency test)")
 
         # memory over long logs
         short, long_ = max(1, args.mcap_frames // 10), args.mcap_frames
