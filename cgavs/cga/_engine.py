@@ -14,8 +14,8 @@ so an item's result does not depend on what it is batched with (bit-identical wh
 or at any position of a batch of any size; zero blades that are non-zero elsewhere in the
 batch only add exact zeros):
 
-* single items: a straight-line kernel generated from the sparse Cayley table
-  (``o[k] = a0 * b3 - a1 * b2 + ...``), run on plain Python floats;
+* single items (also a batch of one): a straight-line kernel generated from the sparse Cayley
+  table (``o[k] = a0 * b3 - a1 * b2 + ...``), run on plain Python floats;
 * small batches (< ``KERNEL_MIN_BATCH``): the same sums vectorised over the terms — one
   gather-multiply for all pair products, then one in-place addition per term position
   (outputs sorted by their number of terms, so every step is a contiguous slice);
@@ -49,6 +49,11 @@ class _Plan(NamedTuple):
     signs: np.ndarray | None  # +-1 per term (None: all +1)
     out: np.ndarray  # output blades, sorted by decreasing number of terms
     steps: tuple  # ((offset, count), ...): term position p of the first `count` outputs
+    width: int  # most terms of an output; the padded layout below has `width` slots per output
+    pia: np.ndarray  # padded path: output-major (len(out), width) slots, pair (i, j) per slot
+    pib: np.ndarray
+    psigns: np.ndarray | None  # +-1 per slot (None: all +1)
+    ppad: np.ndarray | None  # the padding slots (set to -0.0; None: no padding)
 
 
 _CACHE: dict[tuple[str, bytes, bytes], _Plan] = {}
@@ -56,14 +61,19 @@ _MAX_CACHE = 4096
 #: batches at least this big run the generated kernels on numpy rows (smaller ones the
 #: vectorised per-term sums; both compute each item by the same float operations)
 KERNEL_MIN_BATCH = 128
+#: small batches whose outputs have at least this many terms add them with one sequential
+#: ``np.add.accumulate`` over a padded (outputs, width) layout instead of one addition per term
+#: position (same additions in the same order; the padding adds -0.0, which changes nothing)
+ACCUMULATE_MIN_TERMS = 4
 
 
 def nonzero_blades(v: np.ndarray) -> np.ndarray:
     """Boolean (32,) mask of the blades that are non-zero anywhere in the batch ``v``."""
-    nz = v != 0
     if v.ndim == 1:
-        return nz
-    return np.logical_or.reduce(nz, axis=0 if v.ndim == 2 else tuple(range(v.ndim - 1)))
+        return v != 0
+    if v.size <= 4096:  # small: one reduce over the floats themselves (non-zero, NaN included, is true)
+        return np.logical_or.reduce(v if v.ndim == 2 else v.reshape(-1, v.shape[-1]), axis=0)
+    return np.logical_or.reduce(v != 0, axis=0 if v.ndim == 2 else tuple(range(v.ndim - 1)))
 
 
 def _terms(kind: str, ia0: np.ndarray, ib0: np.ndarray) -> dict[int, list[tuple[int, int, float]]]:
@@ -116,12 +126,21 @@ def _plan(kind: str, ma: np.ndarray, mb: np.ndarray) -> _Plan:
         steps.append((len(order), c))
         order.extend(terms[kk][p] for kk in out[:c])
     signs = np.array([sg for _, _, sg in order])
+    width = counts[0] if counts else 0
+    # a padding slot repeats its output's first term (so it computes no product that is not
+    # computed anyway: no new floating-point warnings), then gets overwritten with -0.0
+    slots = [terms[kk][q if q < len(terms[kk]) else 0] for kk in out for q in range(width)]
+    pad = np.array([o * width + q for o, kk in enumerate(out) for q in range(len(terms[kk]), width)],
+                   dtype=np.intp)
+    psigns = np.array([s[2] for s in slots])
     plan = _Plan(
         ns["kernel"], ns["floats"], ia0, ib0,
         np.array([i for i, _, _ in order], dtype=np.intp),
         np.array([j for _, j, _ in order], dtype=np.intp),
         None if np.all(signs > 0) else signs,
-        np.array(out, dtype=np.intp), tuple(steps),
+        np.array(out, dtype=np.intp), tuple(steps), width,
+        np.array([s[0] for s in slots], dtype=np.intp), np.array([s[1] for s in slots], dtype=np.intp),
+        None if np.all(psigns > 0) else psigns, pad if pad.size else None,
     )
     if len(_CACHE) >= _MAX_CACHE:
         _CACHE.clear()
@@ -138,17 +157,35 @@ def product(a: np.ndarray, b: np.ndarray, kind: str = "gp") -> np.ndarray:
     """
     if a.ndim == 1 and b.ndim == 1:  # single items: the kernel on Python floats
         return np.array(_plan(kind, a != 0, b != 0).floats(a.tolist(), b.tolist()))
-    shape = a.shape[:-1]
-    if b.shape[:-1] != shape:
-        shape = np.broadcast_shapes(shape, b.shape[:-1])
+    if a.size == t.N_BLADES and b.size == t.N_BLADES:  # a batch of one item: the same kernel
+        a1, b1 = a.reshape(t.N_BLADES), b.reshape(t.N_BLADES)
+        res = np.array(_plan(kind, a1 != 0, b1 != 0).floats(a1.tolist(), b1.tolist()))
+        return res.reshape(*(a.shape if a.ndim >= b.ndim else b.shape)[:-1], t.N_BLADES)
+    if a.ndim == 1:  # a constant times a batch (the common case): no broadcasting to work out
+        shape = b.shape[:-1]
+    elif b.ndim == 1:
+        shape = a.shape[:-1]
+    else:
+        shape = a.shape[:-1]
+        if b.shape[:-1] != shape:
+            shape = np.broadcast_shapes(shape, b.shape[:-1])
     plan = _plan(kind, nonzero_blades(a), nonzero_blades(b))
     if math.prod(shape) >= KERNEL_MIN_BATCH:
         o = np.zeros((t.N_BLADES, *shape), dtype=np.float64)
         plan.kernel(np.moveaxis(a, -1, 0)[plan.ia0], np.moveaxis(b, -1, 0)[plan.ib0], o)
         return np.moveaxis(o, 0, -1)
     res = np.zeros((*shape, t.N_BLADES), dtype=np.float64)
-    if plan.steps:
-        p = a[..., plan.ia] * b[..., plan.ib]
+    if plan.width >= ACCUMULATE_MIN_TERMS:
+        p = a.take(plan.pia, axis=-1) * b.take(plan.pib, axis=-1)
+        if plan.psigns is not None:
+            p *= plan.psigns
+        if plan.ppad is not None:
+            p[..., plan.ppad] = -0.0  # x + (-0.0) == x for every x, signed zeros included
+        # term 0, then + term 1, + term 2, ... of every output: accumulate is sequential
+        acc = np.add.accumulate(p.reshape(*shape, plan.out.size, plan.width), axis=-1)
+        res[..., plan.out] = acc[..., -1]
+    elif plan.steps:
+        p = a.take(plan.ia, axis=-1) * b.take(plan.ib, axis=-1)  # take: the same gather, cheaper
         if plan.signs is not None:
             p *= plan.signs  # exact: -(a_i b_j)
         off, c = plan.steps[0]
