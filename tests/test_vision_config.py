@@ -51,6 +51,12 @@ def test_params_are_frozen() -> None:
     ({"segmentation": {"hsv_lower": [180, 0, 0], "hsv_upper": [10, 255, 255]}}, "segmentation.hsv_lower"),
     ({"segmentation": {"color": "mauve"}}, "segmentation.color"),
     ({"segmentation": {"open_px": True}}, "segmentation.open_px"),
+    ({"symmetry": {"min_pair_dist": 50, "max_pair_dist": 40}}, "symmetry.min_pair_dist"),
+    ({"edges": {"canny_low": 200, "canny_high": 100}}, "edges.canny_low"),
+    ({"symmetry": {"min_score": 2}}, "symmetry.min_score"),
+    ({"symmetry": {"min_edge_angle_deg": 95}}, "symmetry.min_edge_angle_deg"),
+    ({"symmetry": {"theta_step_deg": 60}}, "symmetry.theta_step_deg"),
+    ({"tracking": {"reacquire_cost": -1}}, "tracking.reacquire_cost"),
 ])
 def test_bad_file_one_line_error(tmp_path: Path, data: dict, key: str) -> None:
     p = write(tmp_path, data)

@@ -94,10 +94,20 @@ _SYM_DOC = {
 }
 
 
+def _between(lo: float, hi: float, low_open: bool = False):
+    """A check: ``lo <= v <= hi`` (``lo < v`` with ``low_open``)."""
+    def check(v: Any) -> str | None:
+        ok = (lo < v if low_open else lo <= v) and v <= hi
+        return None if ok else f"must be {'>' if low_open else '>='} {lo:g} and <= {hi:g}"
+    return check
+
+
 def _sym_field(f) -> Field:
     checks = {"refine": _one_of("none", "midpoints", "homology"),
               "rerank": _one_of("none", "reflection", "homology"), "gradient_power": _non_negative,
-              "blur_sigma": _non_negative, "min_edge_angle_deg": _non_negative, "min_score": _non_negative,
+              "blur_sigma": _non_negative, "min_edge_angle_deg": _between(0, 90),
+              "min_score": _between(0, 1), "theta_step_deg": _between(0, 45, low_open=True),
+              "coarse_theta_step_deg": _between(0, 45, low_open=True),
               "min_pair_dist": _non_negative, "fine_band": _non_negative,
               "coarse_band": _non_negative, "search_span_deg": _non_negative,
               "search_span_px": _non_negative, "polish_cap": _non_negative,
@@ -226,6 +236,14 @@ def load_estimate_config(path: str | os.PathLike[str] | None,
                               f"unknown colour {color!r} (presets: {', '.join(COLOR_PRESETS)})")
         lower, upper = COLOR_PRESETS[color]
     sym = cfg["symmetry"]
+    if not sym["min_pair_dist"] < sym["max_pair_dist"]:
+        raise ConfigError(path, "symmetry.min_pair_dist",
+                          f"must be below symmetry.max_pair_dist ({sym['min_pair_dist']:g} >= "
+                          f"{sym['max_pair_dist']:g}: no pair could vote)")
+    edges = cfg["edges"]
+    if edges["canny_low"] > edges["canny_high"]:
+        raise ConfigError(path, "edges.canny_low", f"must not exceed edges.canny_high "
+                                                   f"({edges['canny_low']:g} > {edges['canny_high']:g})")
     return EstimateParams(
         segmentation=SegmentationParams(hsv_lower=lower, hsv_upper=upper, color=color,
                                         open_px=seg["open_px"], close_px=seg["close_px"],
