@@ -178,3 +178,19 @@ def test_mismatched_truth_gives_clear_errors(tmp_path):
     # not a truth file at all
     (tmp_path / "junk.json").write_text("{\"a\": 1}")
     _one_line_error(_run(r, str(tmp_path / "junk.json")), "junk.json")
+
+
+def test_results_of_another_truth_get_a_warning(tmp_path):
+    """Lines 40 deg off in both cameras on every frame: the frames match (same count) but the
+    results cannot be estimates of this truth: one warning line, the scores still printed."""
+    truth = _truth(4)
+    rows = [_row(t, left_rot=40.0) for t in truth]
+    for r in rows:
+        r["right_theta"] += np.radians(40.0)
+    files = _files(tmp_path, truth, rows)
+    res = CliRunner().invoke(cli, ["evaluate", *files, "-o", str(tmp_path / "rep.txt")])
+    assert res.exit_code == 0, res.output
+    warns = [ln for ln in res.output.splitlines() if "warning" in ln]
+    assert len(warns) == 1 and files[1] in warns[0] and "40 / 40 deg" in warns[0]
+    good = _run(*_files(tmp_path, truth, [_row(t, left_rot=2.0) for t in truth]), "-o", str(tmp_path / "r2"))
+    assert good.exit_code == 0 and "warning" not in good.output

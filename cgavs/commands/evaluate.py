@@ -6,7 +6,7 @@ import json
 
 import click
 
-from cgavs.commands._common import distinct_output, quiet_option, summary
+from cgavs.commands._common import distinct_output, quiet_option, summary, warn
 
 
 @click.command("evaluate")
@@ -44,6 +44,8 @@ def evaluate(results: str, truth: str, as_json: bool, match_by: str, allow_missi
         click.echo(text, nl=False)
     else:
         atomic_write_text(output, text)
+    for w in report.get("warnings", ()):
+        warn(w)
     det = report["detection_rate"]
     suc = report["success_rate"]
     summary(f"evaluated {report['frames']} frames: detection {100 * det:.1f} %, success "

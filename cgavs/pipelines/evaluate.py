@@ -250,7 +250,26 @@ def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str
     report["matched_by"] = how
     report["results_file"] = str(results)
     report["truth_file"] = str(truth)
+    report["warnings"] = mismatch_warnings(report, truth)
     return report
+
+
+#: Median 2D line angle error (degrees, both cameras) above which results and truth look unrelated.
+MISMATCH_DEG = 20.0
+
+
+def mismatch_warnings(report: dict, truth: str | os.PathLike[str]) -> list[str]:
+    """A warning when the results do not look like estimates of this truth at all: at least 3
+    detected frames and a median line angle error above :data:`MISMATCH_DEG` in both cameras
+    (a chance match of unrelated lines has a median error of ~45 deg; a working estimate is well
+    under 1 deg). The frames matched, so the count agreed: the truth of another run is the usual
+    cause."""
+    m = report["metrics"]
+    med = [m[f"{side}_angle_deg"]["median"] for side in ("left", "right")]
+    if report["detected"] < 3 or any(v is None or v <= MISMATCH_DEG for v in med):
+        return []
+    return [f"{truth}: the results' lines are {med[0]:.0f} / {med[1]:.0f} deg (median, left / right) "
+            "from this truth's: is it the truth of these results?"]
 
 
 _LABELS = {
