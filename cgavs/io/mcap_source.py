@@ -35,6 +35,7 @@ image topic (infinite when a topic has a single message).
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -324,9 +325,14 @@ class McapStereoSource(StereoSource):
         mode = "indexed" if self.log.indexed else f"linear read ({self.log.index_problem})"
         text = (
             f"{self.path}: MCAP, left {self.left_topic}, right {self.right_topic}{how}, "
-            f"pairing tolerance {self.tolerance * 1e3:.3g} ms, {mode}"
+            f"pairing tolerance {self._tolerance_text()}, {mode}"
         )
         super().__init__(text)
+
+    def _tolerance_text(self) -> str:
+        if math.isfinite(self.tolerance):
+            return f"{self.tolerance * 1e3:.3g} ms"
+        return "any (no frame period: fewer than two messages in the range)"
 
     @property
     def warning(self) -> str | None:
