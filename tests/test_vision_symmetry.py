@@ -229,7 +229,9 @@ def _reference_mirror_vote(X, Y, psi, thetas, r_step, row_width, dmin, dmax, min
 
 @pytest.mark.parametrize("copies,band,scale", [(True, None, 1), (False, None, 1), (True, 12.0, 1),
                                                (True, 12.0, 8)])  # 8: int64 keys (large image)
-def test_mirror_vote_equals_pairwise_definition(copies: bool, band: float | None, scale: int) -> None:
+@pytest.mark.parametrize("return_pairs", [False, True])  # False: the split keys (no copies), True: copies
+def test_mirror_vote_equals_pairwise_definition(copies: bool, band: float | None, scale: int,
+                                                return_pairs: bool) -> None:
     X, Y, psi = mirrored_outline(0.4, 9.0, seed=8)
     rng = np.random.default_rng(3)
     sel = rng.choice(X.size, 300, replace=False)
@@ -239,8 +241,9 @@ def test_mirror_vote_equals_pairwise_definition(copies: bool, band: float | None
     thetas = np.concatenate([np.arange(0.3, 0.5, 0.01), [2.9, 3.1, -0.2]])
     kw = dict(r_step=1.0, row_width=1.5, min_dist=3.0, max_dist=150.0 * scale)
     bp = None if band is None else (-5.0 * scale, 20.0 * scale)
-    fast, _ = vote(X, Y, psi, thetas, r_max=1e4, gradient_power=1.0, min_edge_angle=20.0,
-                   mirror_tol_deg=20.0, mirror_copies=copies, band_point=bp, band=band or 0.0, **kw)
+    fast, pairs = vote(X, Y, psi, thetas, r_max=1e4, gradient_power=1.0, min_edge_angle=20.0,
+                       mirror_tol_deg=20.0, mirror_copies=copies, band_point=bp, band=band or 0.0,
+                       return_pairs=return_pairs, **kw)
     ref = _reference_mirror_vote(X, Y, psi, thetas, kw["r_step"], kw["row_width"], kw["min_dist"],
                                  kw["max_dist"], 20.0, 1.0, 20.0, copies=copies, band_point=bp,
                                  band=band or 0.0)
@@ -249,11 +252,66 @@ def test_mirror_vote_equals_pairwise_definition(copies: bool, band: float | None
     assert fast[:, :mid].sum() == 0
     np.testing.assert_allclose(fast[:, mid:mid + nr_ref], ref, atol=1e-9)
     assert ref.sum() > (100 if scale == 1 else 10)  # scale 8: 8x sparser rows
-    if band is None:  # the gate drops most of the pairs of the ungated vote (pairs counted)
+    if return_pairs:
+        assert pairs.k.size == int(round(vote(X, Y, psi, thetas, r_max=1e4, mirror_tol_deg=20.0,
+                                              min_edge_angle=20.0, mirror_copies=copies, band_point=bp,
+                                              band=band or 0.0, **kw)[0].sum()))
+    if band is None and not return_pairs:  # the gate drops most of the pairs of the ungated vote
         n_gated = vote(X, Y, psi, thetas, r_max=1e4, min_edge_angle=20.0, mirror_tol_deg=20.0,
                        mirror_copies=copies, **kw)[0].sum()
         n_plain = vote(X, Y, psi, thetas, r_max=1e4, min_edge_angle=20.0, **kw)[0].sum()
         assert n_gated < 0.5 * n_plain
+
+
+@pytest.mark.parametrize("tol,min_edge_angle,power", [(20.0, 0.0, 2.0), (10.0, 45.0, 1.0), (40.0, 20.0, 0.0)])
+def test_mirror_vote_key_layouts_equal_pairwise_definition(tol: float, min_edge_angle: float,
+                                                           power: float) -> None:
+    """Other gates (other level and slot counts in the keys) and pruning angles (0: every cell
+    used), both key layouts, against the all-pairs definition."""
+    X, Y, psi = mirrored_outline(1.1, -7.0, seed=12)
+    rng = np.random.default_rng(6)
+    X = np.concatenate([X, rng.uniform(-150, 150, 300)])
+    Y = np.concatenate([Y, rng.uniform(-150, 150, 300)])
+    psi = np.concatenate([psi, rng.uniform(-7, 7, 300).astype(np.float32)])  # any range of angles
+    thetas = np.concatenate([np.arange(0.9, 1.3, 0.02), [0.0, 2.0, 3.1]])
+    kw = dict(r_step=1.0, row_width=1.0, min_dist=5.0, max_dist=1000.0)
+    ref = _reference_mirror_vote(X, Y, psi, thetas, kw["r_step"], kw["row_width"], kw["min_dist"],
+                                 kw["max_dist"], min_edge_angle, power, tol)
+    assert ref.sum() > 50
+    for return_pairs in (False, True):
+        fast, _ = vote(X, Y, psi, thetas, r_max=1e4, gradient_power=power, min_edge_angle=min_edge_angle,
+                       mirror_tol_deg=tol, return_pairs=return_pairs, **kw)
+        mid = (fast.shape[1] - ref.shape[1]) // 2
+        assert fast.sum() == pytest.approx(ref.sum(), rel=1e-12)
+        np.testing.assert_allclose(fast[:, mid:mid + ref.shape[1]], ref, atol=1e-9)
+
+
+@pytest.mark.parametrize("band", [None, 8.0])
+def test_split_keys_list_the_pairs_of_the_copies(band: float | None) -> None:
+    """The two key layouts of the gated vote (:func:`vote` uses the one without copies when it
+    returns no pairs) list the same pairs with the same numbers, in another order."""
+    from cgavs.vision.symmetry import _vote_mirror
+
+    X, Y, psi = mirrored_outline(2.0, 15.0, seed=13)
+    rng = np.random.default_rng(7)
+    X = np.concatenate([X, rng.uniform(-150, 150, 1500)]).astype(np.float32)
+    Y = np.concatenate([Y, rng.uniform(-150, 150, 1500)]).astype(np.float32)
+    psi = np.concatenate([psi, rng.uniform(-np.pi, np.pi, 1500).astype(np.float32)])
+    thetas = np.concatenate([2.0 + np.radians(np.arange(-4, 5) * 0.5), np.arange(0, np.pi, np.pi / 30)])
+    kw = dict(r_step=1.0, r_max=400.0, row_width=1.0, min_dist=5.0, max_dist=1000.0, gradient_power=1.0,
+              min_edge_angle=20.0, a_quant=4, return_pairs=True, tol_deg=20.0,
+              band_point=None if band is None else (4.0, -3.0), band=band or 0.0)
+    a, pa = _vote_mirror(X, Y, psi, thetas, split=False, **kw)
+    b, pb = _vote_mirror(X, Y, psi, thetas, split=True, **kw)
+
+    def rows(p):
+        return np.unique(np.stack([p.k.astype(float), p.a, p.b, p.w], 1), axis=0, return_counts=True)
+
+    assert pa.k.size == pb.k.size > 1000
+    for u, v in zip(rows(pa), rows(pb), strict=True):
+        assert np.array_equal(u, v)
+    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(a.astype(np.float32), b.astype(np.float32))  # what peaks() sees
 
 
 def test_mirror_gate_keeps_exact_mirror_pairs() -> None:

@@ -55,8 +55,14 @@ vote: one int32 key ``row | class | sign | a | level`` per (angle, pixel) and pe
 angle's keys sorted on their own (``np.sort(axis=1)`` of a ``(K, 2n + 1)`` array with ``-1``
 for unused slots, so no angle bits and no chunks), and every run of ``+`` keys directly followed
 by the ``-`` run of its row and class gives its ``+ x -`` pairs (``np.repeat`` over run
-lengths). Pairing depends only on the pixels' positions and gradients, never on their input
-order (equal keys are interchangeable), and no pixel or pair is dropped; when there are more
+lengths); the tests of a pair (distance, gate, band) are read off one difference of its two keys.
+Without pairs to return (the coarse pass) the keys need no copies: a ``+`` pixel is keyed
+between the two ``-`` classes it can pair with, so a ``+`` run pairs with the ``-`` run just
+before and the one just after it (:func:`_split_table`): the same pairs from 2/3 of the keys,
+listed in another order (a bin's float sum may differ in the last bits; the coarse accumulator
+is only read as float32, by :func:`peaks`). Pairing depends only on the pixels' positions and
+gradients, never on their input order (equal keys are interchangeable), and no pixel or pair is
+dropped; when there are more
 than ``max_points`` pixels a uniform subsample (the smallest position hashes, so
 order-independent too) is used and reported.
 
@@ -341,6 +347,19 @@ def _or_tables(tol_deg: float, min_edge_angle: float, s_s: int, dtype: str) -> t
     return t1, t2
 
 
+@lru_cache(maxsize=32)
+def _gate_weights(tol_deg: float, power: float) -> np.ndarray:
+    """Mirror weights ``((1 + cos(d delta)) / 2) ** power`` (``delta`` of :func:`mirror_table`) of
+    a ``+ -`` pair by its level difference, indexed by ``l_j - l_i + _GATE`` (``d = l_i - l_j``:
+    the table of ``d = -_GATE..._GATE`` reversed, so the same floats as indexing it by
+    ``d + _GATE``; it is symmetric anyway, cos being even, so a pair's weight does not depend on
+    which of its two keys comes first); read-only (cached)."""
+    delta = math.radians(tol_deg) / _GATE
+    w = ((0.5 * (1.0 + np.cos(np.arange(-_GATE, _GATE + 1) * delta))) ** power)[::-1].copy()
+    w.setflags(write=False)
+    return w
+
+
 def rotate_quantise(X: np.ndarray, Y: np.ndarray, thetas: np.ndarray, rho: int, a_quant: int,
                     row_width: float, dtype: type = np.int32) -> np.ndarray:
     """``(2 K, n)`` integers: rows ``0..K-1`` the quantised across-coordinate
@@ -378,11 +397,94 @@ def _max_radius(X: np.ndarray, Y: np.ndarray) -> float:
     return math.sqrt(float(q.max()))
 
 
+@lru_cache(maxsize=32)
+def _split_table(tol_deg: float, min_edge_angle: float, s_c: int, dtype: str) -> tuple[np.ndarray, int, int]:
+    """OR-table over the phi cells for the keys of :func:`_vote_mirror` without copies
+    (``split``): slot bits at ``s_c`` and the level ``q`` in the lowest ``L`` bits, ``-1`` for unused
+    cells. A ``-`` pixel of class ``c = q // (2 _GATE)`` has slot ``2 c + 3``, a ``+`` pixel
+    with ``m = (q + _GATE) // (2 _GATE)`` slot ``2 m + 2``: the - classes a ``+`` pixel can pair
+    with (levels within ``_GATE``) are ``m - 1`` and ``m``, the slots just below and above its
+    own. Returns ``(table, L, slot bits)``; read-only (cached)."""
+    minus, used, q, _, _, _ = mirror_table(tol_deg, min_edge_angle)
+    slot = np.where(minus, 2 * (q // (2 * _GATE)) + 3, 2 * ((q + _GATE) // (2 * _GATE)) + 2)
+    n_lev = (int(q.max()) + 2 * _GATE + 1).bit_length()  # 2^L > q_max + 2 _GATE + 1
+    n_slot = int(slot.max() + 1).bit_length()  # the largest slot <= 2^n_slot - 2: rows differ by > 1
+    t = np.where(used, (slot << s_c) | q, -1).astype(dtype)
+    t.setflags(write=False)
+    return t, n_lev, n_slot
+
+
+_ROWS3 = np.arange(3)[:, None]
+_ROWS3.setflags(write=False)
+
+
+def _rotate(X: np.ndarray, Y: np.ndarray, c: np.ndarray, s: np.ndarray, rho: int, a_quant: int,
+            row_width: float, dtype: type) -> np.ndarray:
+    """:func:`rotate_quantise` from ``c, s = cos(thetas), sin(thetas)`` (the same numbers)."""
+    K = c.size
+    R = np.empty((2 * K, 3), np.float32)  # the float64 coefficients rounded to float32
+    cs = np.empty((K, 2))  # (np.stack costs more than its copies here)
+    cs[:, 0] = c
+    cs[:, 1] = s
+    np.multiply(cs, a_quant, out=R[:K, :2])
+    np.divide(cs[:, ::-1], row_width, out=R[K:, :2])
+    R[K:, 0] *= -1  # -(s / w) = (-s) / w, and rounding is symmetric
+    R[:K, 2] = rho * a_quant + 0.5
+    R[K:, 2] = rho / row_width
+    P = np.empty((3, np.size(X)), np.float32)
+    P[0] = X
+    P[1] = Y
+    P[2] = 1.0
+    return np.einsum("ij,jk->ik", R, P).astype(dtype)
+
+
+def _cells(v: np.ndarray) -> np.ndarray:
+    """``floor(v / eps + 1/2) mod _PHI_CELLS`` (``intp``), ``eps = 2 pi / _PHI_CELLS``: the cell of
+    an angle, as :func:`phi_cells` rounds it."""
+    q = np.multiply(v, 1.0 / (_TWO_PI / _PHI_CELLS), dtype=np.float64)
+    q += 0.5
+    np.floor(q, out=q)
+    q = q.astype(np.intp)
+    q &= _PHI_CELLS - 1
+    return q
+
+
+@lru_cache(maxsize=64)
+def _key_layout(tol_deg: float, min_edge_angle: float, split: bool, b_a: int, b_row: int) -> tuple:
+    """The key layout of :func:`_vote_mirror` for ``b_a`` bits of ``a`` and ``b_row`` bits of the
+    row: ``(L, s_s, s_r, dtype, udt, t1, t2)`` (level bits, shift of the run code, shift of the
+    row, key type, its unsigned type, OR-tables of the key and, with copies, of the copy: see
+    :func:`_or_tables` and :func:`_split_table`); cached."""
+    if split:
+        L, n_slot = _split_table(tol_deg, min_edge_angle, 0, "int64")[1:]
+        s_s = L + b_a  # bits 0..L-1: the level q, then a, then the slot
+        s_r = s_s + n_slot
+    else:
+        cls = mirror_table(tol_deg, min_edge_angle)[3]
+        L = 4  # bits 0-3: level within the class (+ _GATE), then a, then 2 sign bits
+        s_s = L + b_a
+        # sign bits 00 (+) or 01 (-): a + run and the - run of its row and class differ by 1 in
+        # the run code, any other neighbours by more
+        s_r = s_s + 2 + int(cls.max() + 1).bit_length()
+    top = s_r + b_row
+    dtype = np.int32 if top <= 31 else np.int64
+    udt = np.uint32 if top <= 31 else np.uint64  # x.view(udt) <= b: 0 <= x <= b in one test
+    if split:
+        t1, t2 = _split_table(tol_deg, min_edge_angle, s_s, np.dtype(dtype).str)[0], None
+    else:
+        t1, t2 = _or_tables(tol_deg, min_edge_angle, s_s, np.dtype(dtype).str)
+    return L, s_s, s_r, dtype, udt, t1, t2
+
+
+def _empty_pairs() -> Pairs:
+    return Pairs(np.empty(0, np.int64), np.empty(0), np.empty(0), np.empty(0))
+
+
 def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarray, *, r_step: float,
                  r_max: float, row_width: float, min_dist: float, max_dist: float, gradient_power: float,
                  min_edge_angle: float, a_quant: int, return_pairs: bool,
-                 band_point: tuple[float, float] | None, band: float, tol_deg: float, copies: bool = True
-                 ) -> tuple[np.ndarray, Pairs | None]:
+                 band_point: tuple[float, float] | None, band: float, tol_deg: float, copies: bool = True,
+                 split: bool = False) -> tuple[np.ndarray, Pairs | None]:
     """:func:`vote` with the mirror gate (``tol_deg``), see the module docstring ("Mirror gate").
 
     Per angle bin and pixel one key ``row | class | sign | a | level-in-class`` (int32 when it
@@ -394,11 +496,15 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     ``_GATE`` and (with a band) its midpoint is in the band. Every pair of opposite signs and
     levels within the gate is listed exactly once: the ``+`` pixel's class is that of the ``-``
     pixel or of its copy, never both. Every index array is in range by construction, so the
-    takes use ``mode="wrap"`` (the same elements, ~1/3 faster than the default bounds check)."""
+    takes use ``mode="wrap"`` (the same elements, ~1/3 faster than the default bounds check).
+
+    ``split`` (no copies, the same pairs): one key ``row | slot | a | level`` per used pixel
+    (:func:`_split_table`); the ``+`` run of a row and slot pairs with the ``-`` run just before
+    it and with the one just after it (both: run codes one apart); ``copies`` is then ignored.
+    The pairs come out in another order, so the float sums of a bin may differ in the last bits
+    from the copies'."""
     K, n = thetas.size, X.size
     nr = r_bins(r_max, r_step)
-    acc = np.zeros(K * nr, dtype=np.float64)
-    empty = Pairs(np.empty(0, np.int64), np.empty(0), np.empty(0), np.empty(0))
     r_pix = _max_radius(X, Y)
     rho = int(math.ceil(r_pix)) + 1
     m_bin = 2 * a_quant * r_step
@@ -409,115 +515,135 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     n_a = int(math.ceil(2 * rho * a_quant)) + 2
     dmin_q = max(int(math.ceil(min_dist * a_quant - 1e-9)), 1)
     dmax_q = min(int(math.floor(max_dist * a_quant + 1e-9)), n_a)
-    cls, delta = mirror_table(float(tol_deg), float(min_edge_angle))[3::2]
     b_a = int(n_a).bit_length()
-    s_s = 4 + b_a  # bits 0-3: level within the class (+ _GATE), then a, then 2 sign bits
-    s_c = s_s + 2  # sign bits 00 (+) or 01 (-): a + run and the - run of its row and class differ
-    s_r = s_c + int(cls.max() + 1).bit_length()  # by 1 in the run code, any other neighbours by more
-    top = s_r + int(n_rows - 1).bit_length()
-    dtype = np.int32 if top <= 31 else np.int64
-    udt = np.uint32 if top <= 31 else np.uint64  # x.view(udt) <= b: 0 <= x <= b in one test
-    t1, t2 = _or_tables(float(tol_deg), float(min_edge_angle), s_s, np.dtype(dtype).str)
+    L, s_s, s_r, dtype, udt, t1, t2 = _key_layout(float(tol_deg), float(min_edge_angle), bool(split), b_a,
+                                                  int(n_rows - 1).bit_length())
+    lmask = (1 << L) - 1
+    amask = (1 << b_a) - 1
     c, s = np.cos(thetas), np.sin(thetas)
-    ab = rotate_quantise(X, Y, thetas, rho, a_quant, row_width, dtype)
+    # intp cells of psi - theta (take() would convert int32 indices first), not reduced to
+    # [0, _PHI_CELLS): take's mode="wrap" does that (both terms are in [0, _PHI_CELLS) here)
+    pq = _cells(psi)
+    tq = _cells(thetas)
+    ab = _rotate(X, Y, c, s, rho, a_quant, row_width, dtype)
     base = ab[K:]
     base <<= s_r
     a_bits = ab[:K]
-    a_bits <<= 4
+    a_bits <<= L
     base |= a_bits
-    # intp cells: take() would convert int32 indices first; they are in [0, _PHI_CELLS), so
-    # mode="wrap" (no index buffering with out=) takes the same entries
-    cells = phi_cells(psi, thetas, np.intp)
-    W = (2 if copies else 1) * n + 1  # the extra -1 makes every angle's sorted keys start with a -1 run
+    cells = np.subtract(pq[None, :], tq[:, None])
+    nc = n if t2 is not None and copies else 0  # copies
+    W = n + nc + 1  # the extra -1: every angle's sorted keys start with a -1 run
     keys = np.empty((K, W), dtype)
-    t1.take(cells, out=keys[:, :n], mode="wrap")
-    keys[:, :n] |= base
-    if copies:
-        t2.take(cells, out=keys[:, n:2 * n], mode="wrap")
-        keys[:, n:2 * n] |= base
+    # take() into a contiguous array (a strided out= would be buffered), then OR into place
+    np.bitwise_or(t1.take(cells, mode="wrap"), base, out=keys[:, :n])
+    if nc:
+        np.bitwise_or(t2.take(cells, mode="wrap"), base, out=keys[:, n:2 * n])
     keys[:, W - 1] = -1
     keys.sort(axis=1)
     srt = keys.ravel()
-    g = srt >> s_s  # run code: row, class, sign (-1 for unused)
-    starts = np.flatnonzero(g[1:] != g[:-1]) + 1
-    gs = g.take(starts, mode="wrap")
-    starts = np.append(starts, srt.size)
-    blk = np.flatnonzero(np.diff(gs) == 1)  # a + run followed by its - run
-    ps_ = starts.take(blk, mode="wrap")
-    blk += 1
-    ms = starts.take(blk, mode="wrap")
-    pl = ms - ps_
-    blk += 1
-    ml = starts.take(blk, mode="wrap") - ms
-    kb = ((ps_ + 0.5) * (1.0 / W)).astype(np.intp)  # angle bin of each block
+    N = srt.size
+    g = srt >> s_s  # run code (-1 for unused)
+    bnd = np.empty(N + 1, bool)  # a run starts at q (and q = N, the end)
+    np.not_equal(g[1:], g[:-1], out=bnd[1:N])
+    bnd[0] = bnd[N] = True
+    starts = bnd.nonzero()[0]
+    gs = g.take(starts, mode="wrap")  # (N wraps to the -1 at 0: a -1 run is never in a block)
+    blk = ((gs[1:] - gs[:-1]) == 1).nonzero()[0]  # two runs whose codes are one apart: a + and a - run
+    # per block: first key of the first run, first key of the second, end of the second
+    T = starts.take(blk + _ROWS3, mode="wrap")
+    kb = ((T[0] + 0.5) * (1.0 / W)).astype(np.intp)  # and its angle bin
     centre_q = None
     if band_point is not None and blk.size:
-        # blocks whose a_i + a_j range (runs are sorted by a) misses the band list nothing
         rk = band_point[0] * c + band_point[1] * s
         bq = int(math.ceil(2.0 * band * a_quant))
         centre_q = np.rint(2.0 * (rk + rho) * a_quant).astype(dtype)
-        amask = (1 << b_a) - 1
-        nb_ = ps_.size
-        ends = np.empty(4 * nb_, np.intp)  # first and last key of the + run and of the - run
-        ends[:nb_] = ps_
-        ends[nb_:2 * nb_] = ms
-        np.subtract(ms, 1, out=ends[2 * nb_:3 * nb_])
-        np.add(ms, ml, out=ends[3 * nb_:])
-        ends[3 * nb_:] -= 1
-        av4 = srt.take(ends, mode="wrap")
-        av4 >>= 4
-        av4 &= amask
-        av4 = av4.reshape(4, nb_)
-        cb = centre_q.take(kb, mode="wrap")
-        cb -= av4[0]
-        cb -= av4[1]  # centre - lo
-        ok_b = cb >= -bq
-        cb += av4[0]
-        cb += av4[1]
-        cb -= av4[2]
-        cb -= av4[3]  # centre - hi
-        ok_b &= cb <= bq
-        hit = np.flatnonzero(ok_b)
-        ps_, pl, ml, ms, kb = (v.take(hit, mode="wrap") for v in (ps_, pl, ml, ms, kb))
-    if ps_.size == 0:
-        return acc.reshape(K, nr), (empty if return_pairs else None)
-    cpl = np.cumsum(pl)
-    E = int(cpl[-1])
-    eb = np.repeat(np.arange(ps_.size), pl)  # + key -> its block
-    elem = np.arange(E) + (ps_ - (cpl - pl)).take(eb, mode="wrap")  # the + keys with partners
-    ecnt = ml.take(eb, mode="wrap")
-    cec = np.cumsum(ecnt)
-    tot = int(cec[-1])
-    jb = ms.take(eb, mode="wrap") - (cec - ecnt)
-    ve = srt.take(elem, mode="wrap")
-    ae = ve >> 4
-    ae &= (1 << b_a) - 1  # a of each + key
-    le = ve & 15  # its level
-    r = np.repeat(np.arange(E), ecnt)  # pair -> its + key
-    j = np.arange(tot) + jb.take(r, mode="wrap")  # pair -> its - key
-    pj = srt.take(j, mode="wrap")
-    lj = pj & 15
-    pj >>= 4
-    pj &= (1 << b_a) - 1  # a_j
-    ai = ae.take(r, mode="wrap")
-    asum = ai + pj
-    ai -= pj  # a_i - a_j
-    np.abs(ai, out=ai)
-    ai -= dmin_q
-    ok = ai.view(udt) <= dmax_q - dmin_q
-    dq = le.take(r, mode="wrap")
-    dq -= lj
-    dq += _GATE
-    ok &= dq.view(udt) <= 2 * _GATE
-    ke = kb.take(eb, mode="wrap")  # angle bin of each + key
     if centre_q is not None:
-        ce = centre_q.take(ke, mode="wrap") - ae - bq
-        pj -= ce.take(r, mode="wrap")  # a_i + a_j - centre + bq
-        ok &= pj.view(udt) <= 2 * bq
-    sel = np.flatnonzero(ok)
+        # blocks whose a_i + a_j range (runs are sorted by a) misses the band list nothing
+        ends = np.empty((4, blk.size), np.intp)  # the first keys of both runs, then their last ones
+        ends[:2] = T[:2]
+        np.subtract(T[1:], 1, out=ends[2:])
+        av = srt.take(ends, mode="wrap")
+        av >>= L
+        av &= amask
+        cb = centre_q.take(kb, mode="wrap")
+        lo = av[0] + av[1]  # a_i + a_j ranges from lo to hi
+        lo -= cb
+        ok_b = lo <= bq
+        hi = av[2] + av[3]
+        hi -= cb
+        ok_b &= hi >= -bq
+        hit = ok_b.nonzero()[0]
+        T = T.take(hit, axis=1, mode="wrap")
+        kb = kb.take(hit, mode="wrap")
+    nb = kb.size
+    if nb == 0:
+        return np.zeros((K, nr)), (_empty_pairs() if return_pairs else None)
+    pl = T[1] - T[0]
+    cpl = pl.cumsum()
+    E = int(cpl[-1])
+    # per key of a first run (its block's record repeated): elem - arange(E), jb + its first
+    # pair's index, the length of the second run, the angle bin
+    M = np.empty((nb, 4), np.intp)
+    np.subtract(T[1], cpl, out=M[:, 0])
+    M[:, 1] = T[1]
+    np.subtract(T[2], T[1], out=M[:, 2])
+    M[:, 3] = kb
+    M = M.repeat(pl, axis=0)
+    elem = np.arange(E)
+    elem += M[:, 0]
+    ecnt = M[:, 2]
+    cec = ecnt.cumsum()
+    tot = int(cec[-1])
+    jb = M[:, 1] - cec  # its first partner minus its first pair's index
+    jb += ecnt
+    ve = srt.take(elem, mode="wrap")
+    ke = M[:, 3]  # angle bin of each key
+    # A block is two adjacent runs whose codes are one apart, a + run and a - run (with copies
+    # always the + run first; without, either way round): i is a key of the first run, j one of
+    # the second (every test and every voted number is symmetric in the two). The tests on one
+    # difference of the two keys: with dl = l_j - l_i and da = a_j - a_i (in the key's units)
+    #   Z = key_j - key_i - (1 << s_s) + _GATE = 2^L da + (dl + _GATE).
+    # The gate holds iff dl + _GATE is in [0, 2 _GATE], and the level bits can tell: with copies
+    # + levels are 4..11 and - levels 0..15, so dl + _GATE is in [-7, 15] (L = 4); without, the
+    # levels are q itself and 2^L > q_max + 2 _GATE. So Z & (2^L - 1) <= 2 _GATE exactly then,
+    # and then Z >> L = da. X = Z - 2^L (1 - dmin) turns |da| >= dmin into one unsigned test.
+    ae = ve >> L
+    ae &= amask  # a of each key
+    PD = np.empty((E, 2 if centre_q is not None else 1), dtype)
+    np.add(ve, (1 << s_s) - _GATE + (1 << L) * (1 - dmin_q), out=PD[:, 0])
+    if centre_q is not None:
+        # a_i + a_j - centre + bq = (2 a_i - centre + bq) + da in [0, 2 bq]; with the level
+        # part (in [0, 2 _GATE] for a pair within the gate):
+        # X + 2^L (2 a_i - centre + bq + 1 - dmin) in [0, 2^L (2 bq + 1) - 1]
+        de = ae << 1
+        de -= centre_q.take(ke, mode="wrap")
+        de += bq + 1 - dmin_q
+        np.left_shift(de, L, out=PD[:, 1])
+    r = np.arange(E).repeat(ecnt)  # pair -> its key of the first run
+    j = jb.take(r, mode="wrap")
+    j += np.arange(tot)  # pair -> its key of the second run
+    PDr = PD.take(r, axis=0, mode="wrap")
+    X = srt.take(j, mode="wrap")
+    X -= PDr[:, 0]
+    ok = (X & lmask) <= 2 * _GATE
+    ok &= X.view(udt) >= (1 << L) * (2 * dmin_q - 1)  # |da| >= dmin
+    if dmax_q < n_a - 1:  # else |da| <= n_a - 1 <= dmax always
+        ok &= (X + (1 << L) * (1 - dmin_q + dmax_q)).view(udt) <= (2 << L) * dmax_q + 2 * _GATE
+    if centre_q is not None:
+        V = PDr[:, 1] + X
+        ok &= V.view(udt) <= (1 << L) * (2 * bq + 1) - 1
+    sel = ok.nonzero()[0]
     if _STATS is not None:
         _STATS.append((K, n, E, tot, sel.size))
-    asum, dq, rs = (v.take(sel, mode="wrap") for v in (asum, dq, r))
+    rs = r.take(sel, mode="wrap")
+    Xs = X.take(sel, mode="wrap")
+    wi = Xs & lmask  # l_j - l_i + _GATE (the weight table below is indexed by l_i - l_j + _GATE)
+    Xs >>= L  # da + dmin - 1
+    ae <<= 1
+    ae += 1 - dmin_q
+    asum = ae.take(rs, mode="wrap")
+    asum += Xs  # a_i + a_j
     if m_int and m_bin & (m_bin - 1) == 0:
         # floor division by a power of two is an arithmetic shift (same bins); + half folded in
         rb = asum + (m_bin // 2 - 2 * a_quant * rho + half * m_bin)
@@ -528,16 +654,17 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
         rb = np.floor((asum * (0.5 / a_quant) - rho) / r_step + 0.5).astype(np.int64) + half
     if r_max < r_pix + 0.5:  # else every midpoint (|a| <= r_pix + 1/(2 a_quant)) has its bin
         okr = (rb >= 0) & (rb < nr)
-        rs, asum, rb, dq = rs[okr], asum[okr], rb[okr], dq[okr]
-    flat = (ke * nr).take(rs, mode="wrap")
+        rs, asum, rb, wi = rs[okr], asum[okr], rb[okr], wi[okr]
+    kr = ke.take(rs, mode="wrap")
+    flat = kr * nr
     flat += rb
-    w = ((0.5 * (1.0 + np.cos(np.arange(-_GATE, _GATE + 1) * delta))) ** gradient_power).take(dq, mode="wrap")
+    w = _gate_weights(float(tol_deg), float(gradient_power)).take(wi, mode="wrap")
     acc = np.bincount(flat, weights=w, minlength=K * nr)
     pairs = None
     if return_pairs:
         amid = asum * (0.5 / a_quant) - rho
         bmid = ((ve.take(rs, mode="wrap") >> s_r) + 0.5) * row_width - rho
-        pairs = Pairs(ke.take(rs, mode="wrap"), amid, bmid, w)
+        pairs = Pairs(kr, amid, bmid, w)
     return acc.reshape(K, nr), pairs
 
 
@@ -565,23 +692,25 @@ def vote(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, thetas: np.ndarra
     (:func:`_vote_mirror`; the pruning by ``min_edge_angle`` is then taken from the same
     ``psi - theta`` table). ``mirror_copies=False`` drops the copies of ``-`` pixels in the
     neighbouring class: then a pair also has to share a class (pairs across a class boundary
-    are lost; for tests and experiments).
+    are lost; for tests and experiments). With the gate and ``return_pairs=False`` the pairs are
+    listed from keys without copies (the same pairs in another order: a bin's sum may differ from
+    the one with ``return_pairs=True`` in the last bits).
     """
     X = np.asarray(X, dtype=np.float32)
     Y = np.asarray(Y, dtype=np.float32)
     thetas = np.asarray(thetas, dtype=np.float64)
     K, n = thetas.size, X.size
     nr = r_bins(r_max, r_step)
-    acc = np.zeros(K * nr, dtype=np.float64)
-    empty = Pairs(np.empty(0, np.int64), np.empty(0), np.empty(0), np.empty(0))
     if n < 2 or K == 0:
-        return acc.reshape(K, nr), (empty if return_pairs else None)
+        return np.zeros((K, nr)), (_empty_pairs() if return_pairs else None)
     if mirror_tol_deg is not None and psi is not None:
         return _vote_mirror(X, Y, psi, thetas, r_step=r_step, r_max=r_max, row_width=row_width,
                             min_dist=min_dist, max_dist=max_dist, gradient_power=gradient_power,
                             min_edge_angle=min_edge_angle, a_quant=a_quant, return_pairs=return_pairs,
                             band_point=band_point, band=band, tol_deg=mirror_tol_deg,
-                            copies=mirror_copies)
+                            copies=mirror_copies, split=mirror_copies and not return_pairs)
+    acc = np.zeros(K * nr, dtype=np.float64)
+    empty = _empty_pairs()
     use_grad = gradient_power > 0 and psi is not None
     rho = int(math.ceil(float(np.sqrt(X.astype(np.float64) ** 2 + Y.astype(np.float64) ** 2).max()))) + 1
     clip = r_max < rho
