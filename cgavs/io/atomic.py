@@ -20,13 +20,13 @@ from cgavs.errors import InputError
 
 
 def check_output(path: str | os.PathLike[str], *, folder: bool = False,
-                 expect: Iterable[str] = ()) -> Path:
+                 expect: Iterable[str] = (), requires: Iterable[str] = ()) -> Path:
     """Raise :class:`InputError` unless ``path`` can become an output file (or ``folder``).
 
     The checks :func:`atomic_open` and :func:`atomic_dir` make before they write; a command
     that works a long time before writing calls it first, so a bad ``-o`` fails at once.
-    ``-`` (stdout) passes for a file and is refused for a folder. ``expect``: see
-    :func:`atomic_dir`.
+    ``-`` (stdout) passes for a file and is refused for a folder. ``expect`` and
+    ``requires``: see :func:`atomic_dir`.
     """
     if str(path) == "-":
         if folder:
@@ -49,9 +49,29 @@ def check_output(path: str | os.PathLike[str], *, folder: bool = False,
     if folder and patterns and target.is_dir():
         for entry in sorted(target.iterdir()):
             if not any(fnmatch.fnmatchcase(entry.name, p) for p in patterns):
-                raise InputError(target, f"exists and holds {entry.name!r}, which this output "
-                                         "would not replace; remove the folder or choose a new one")
+                raise _not_replaced(target, entry.name)
+    if folder and target.is_dir():
+        unmarked = _unmarked(target, tuple(requires))
+        if unmarked is not None:
+            raise _not_replaced(target, unmarked)
     return target
+
+
+def _not_replaced(target: Path, entry: str) -> InputError:
+    """The error of an existing folder that does not look like an earlier output."""
+    return InputError(target, f"exists and holds {entry!r}, which this output would not "
+                              "replace; remove the folder or choose a new one")
+
+
+def _unmarked(folder: Path, requires: tuple[str, ...]) -> str | None:
+    """With ``requires`` (names an earlier output always has, such as ``trajectory.csv``),
+    the first entry of a non-empty ``folder`` that holds none of them, else ``None``."""
+    if not requires:
+        return None
+    entries = sorted(folder.iterdir())
+    if entries and not any(any(fnmatch.fnmatchcase(e.name, r) for r in requires) for e in entries):
+        return entries[0].name
+    return None
 
 
 def _in_place(target: Path) -> bool:
@@ -124,7 +144,7 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
 
 @contextlib.contextmanager
 def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = (),
-               replaces: Iterable[str] = ()) -> Iterator[Path]:
+               replaces: Iterable[str] = (), requires: Iterable[str] = ()) -> Iterator[Path]:
     """Build an output folder in a temporary sibling, then move it into place.
 
     An existing folder at ``path`` is replaced only once the new one is complete, and only
@@ -134,8 +154,12 @@ def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = (),
     every entry an earlier output can have; given, a folder with anything else fails at once,
     before any work is done. ``replaces``: more patterns of entries an earlier output of the
     same command may have had that this one lacks (plots turned off, other sweep folders).
+    ``requires``: names (or patterns) of which an earlier output always holds at least one
+    (simulate: ``trajectory.csv`` or ``comparison.csv``); a non-empty folder with none of
+    them was not written by the command (a folder of the user's PNGs) and is refused at once.
     """
-    target = check_output(path, folder=True, expect=expect)
+    requires = tuple(requires)
+    target = check_output(path, folder=True, expect=expect, requires=requires)
     patterns = (*expect, *replaces)
     parent = target.parent if str(target.parent) else Path(".")
     try:
@@ -147,10 +171,9 @@ def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = (),
         yield tmp
         os.chmod(tmp, 0o755)
         if target.exists():
-            foreign = _foreign_entry(target, tmp, patterns)
+            foreign = _unmarked(target, requires) or _foreign_entry(target, tmp, patterns)
             if foreign is not None:
-                raise InputError(target, f"exists and holds {foreign!r}, which this output would "
-                                         "not replace; remove the folder or choose a new one")
+                raise _not_replaced(target, foreign)
             old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
             os.replace(target, old / "x")
             os.replace(tmp, target)

@@ -71,12 +71,17 @@ def render_overlay(left: np.ndarray | None, right: np.ndarray | None, calib: Ste
     return out
 
 
+#: What an overlay folder holds: ``NNNNNN.png`` (six or more digits). An existing folder with
+#: anything else, such as a camera's ``0000.png`` or ``IMG_1.png``, is not replaced.
+OVERLAY_FILES = ("[0-9][0-9][0-9][0-9][0-9][0-9]*.png",)
+
+
 class OverlayWriter:
     """Writes overlays into a folder that is moved into place by :meth:`finish`."""
 
     def __init__(self, path: str | os.PathLike[str], calib: StereoCalibration) -> None:
         self.calib = calib
-        self._ctx = atomic_dir(path, expect=("*.png",))
+        self._ctx = atomic_dir(path, expect=OVERLAY_FILES)
         self.dir = self._ctx.__enter__()
         self.count = 0
 

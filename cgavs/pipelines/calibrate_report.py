@@ -85,8 +85,9 @@ def rectify_pair(run: CalibrationRun, left: np.ndarray, right: np.ndarray,
     return pair
 
 
-#: What a report folder holds (an existing folder with anything else is not replaced).
-REPORT_FILES = ("*.png",)
+#: What a report folder holds (an existing folder with anything else, a user's own PNGs
+#: included, is not replaced).
+REPORT_FILES = ("per_view_errors.png", "coverage.png", "rectified.png")
 
 
 def write_report(folder: str | os.PathLike[str], run: CalibrationRun) -> None:

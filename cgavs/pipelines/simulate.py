@@ -704,6 +704,10 @@ def total_steps(cfgs: Sequence[SimConfig]) -> int:
     return sum(int(round(c.data["duration"] / c.data["dt"])) for c in groups.values())
 
 
+#: An earlier simulate output holds one of these (see :func:`cgavs.io.atomic.atomic_dir`).
+OUTPUT_MARKERS = ("trajectory.csv", "comparison.csv")
+
+
 def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
                  references: str | os.PathLike[str] | None = None,
                  sweeps: Sequence[str] = (),
@@ -740,8 +744,10 @@ def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
         for i, o in zip(idx, outs, strict=True):
             runs[i] = o
     done = [r for r in runs if r is not None]
-    # an earlier run's folder may have plots this one does not, or other sweep runs ("K=3")
-    with atomic_dir(output, replaces=("*.png", "*=*")) as tmp:
+    # an earlier run's folder may have plots this one does not, or other sweep runs ("K=3");
+    # it holds trajectory.csv or comparison.csv: a folder of the user's PNGs is not replaced
+    # (checked here, after the runs, like any foreign entry: a bad config is reported first)
+    with atomic_dir(output, replaces=("*.png", "*=*"), requires=OUTPUT_MARKERS) as tmp:
         if parsed:
             for r in done:
                 sub = tmp / r.cfg.label
