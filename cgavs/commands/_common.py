@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import math
+import os
 import sys
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
 from typing import TypeVar
 
 import click
@@ -18,17 +22,150 @@ def no_stdout(ctx: click.Context, param: click.Parameter, value: str | None) -> 
     return value
 
 
-def distinct_output(output: str | None, **inputs: str | None) -> None:
-    """A usage error when ``output`` is the same file as one of ``inputs`` (``role=path``):
-    ``-o calib.yaml`` next to ``--calib calib.yaml`` would replace the calibration."""
-    import os
+class FiniteFloat(click.FloatRange):
+    """``click.FloatRange`` that also refuses ``nan`` and ``inf`` (a usage error, exit 2):
+    ``nan`` passes every range comparison, so a plain range would let it through."""
 
-    if output is None or output == "-" or not os.path.exists(output):
-        return
-    for role, path in inputs.items():
-        if path and path != "-" and os.path.exists(path) and os.path.samefile(output, path):
-            raise click.UsageError(f"-o {output!r} is also the {role.replace('_', ' ')}; "
-                                   "write the output to another file")
+    def convert(self, value, param, ctx):  # noqa: ANN001, ANN201 - click's signature
+        rv = super().convert(value, param, ctx)
+        if not math.isfinite(rv):
+            self.fail(f"expected a finite number, got {rv}", param, ctx)
+        return rv
+
+
+def _is_glob(path: str) -> bool:
+    import glob
+
+    return glob.has_magic(path)
+
+
+def _resolved(path: str | os.PathLike[str]) -> Path:
+    """``path`` made absolute with symbolic links resolved (it need not exist)."""
+    return Path(os.path.abspath(path)).resolve()
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    """True when ``path`` is ``folder`` or lies anywhere below it (both resolved)."""
+    return path == folder or folder in path.parents
+
+
+def _image_folders(source: str) -> list[Path]:
+    """The folders whose image files an image input reads: a folder's ``left/`` and
+    ``right/`` (else the folder itself, the leftNN/rightNN layout), the folder a ``--left``
+    folder names, or the folders of a glob's matches. A file (an ``.mcap`` log): none."""
+    import glob
+
+    if _is_glob(source):
+        return sorted({_resolved(p).parent for p in glob.glob(source, recursive=True)
+                       if os.path.isfile(p)})
+    path = Path(source)
+    if not path.is_dir():
+        return []
+    sides = [p for p in path.iterdir() if p.is_dir() and p.name.lower() in ("left", "right")]
+    return [_resolved(p) for p in sides] if len(sides) == 2 else [_resolved(path)]
+
+
+@dataclass(frozen=True)
+class _Input:
+    """One input of a command: ``role`` (for messages), its resolved ``path`` (``None`` for a
+    glob), whether it is a folder, and the folders whose images it reads."""
+
+    role: str
+    given: str
+    path: Path | None
+    folder: bool
+    image_dirs: tuple[Path, ...]
+
+
+def _inputs(inputs: dict[str, str | None], images: Iterable[tuple[str, str | None]]) -> list[_Input]:
+    """The inputs that exist (a missing one is the reader's error, exit 1, later)."""
+    out = []
+    for role, given, is_images in ([(r, g, False) for r, g in inputs.items()]
+                                   + [(r, g, True) for r, g in images]):
+        if not given or given == "-":
+            continue
+        dirs = tuple(_image_folders(given)) if is_images else ()
+        if _is_glob(given) and is_images:
+            out.append(_Input(role, given, None, False, dirs))
+        elif os.path.exists(given):
+            out.append(_Input(role, given, _resolved(given), os.path.isdir(given), dirs))
+    return out
+
+
+def _same_file(a: str, b: Path) -> bool:
+    return os.path.exists(a) and (_resolved(a) == b or os.path.samefile(a, b))
+
+
+def _file_clash(flag: str, given: str, inp: _Input) -> str | None:
+    """Why the output file ``given`` would destroy the input ``inp`` (else ``None``)."""
+    from cgavs.io.images import is_image_file
+
+    role = inp.role.replace("_", " ")
+    if inp.path is not None and not inp.folder and _same_file(given, inp.path):
+        return f"{flag} {given!r} is also the {role}; write the output to another file"
+    out = _resolved(given)
+    for d in inp.image_dirs:
+        if out.parent == d and is_image_file(out):
+            what = "is also an input" if os.path.exists(given) else "would be read as an input"
+            return f"{flag} {given!r} {what} (an image of the {role} {inp.given!r})"
+    return None
+
+
+def _folder_clash(flag: str, given: str, inp: _Input) -> str | None:
+    """Why the output folder ``given`` (replaced as a whole) would destroy ``inp``."""
+    out = _resolved(given)
+    role = inp.role.replace("_", " ")
+    if inp.path is not None and _inside(inp.path, out):
+        what = "is also" if inp.path == out else "holds"
+        return f"{flag} {given!r} {what} the {role} {inp.given!r}; give another folder"
+    for d in inp.image_dirs:
+        if out == d:
+            return f"{flag} {given!r} is an image folder of the {role} {inp.given!r}; give another folder"
+        if _inside(out, d) or _inside(d, out):
+            what = "lies in" if _inside(out, d) else "holds"
+            return (f"{flag} {given!r} {what} the image folder {_shown(d)!r} of the {role} "
+                    f"{inp.given!r}; give another folder")
+    return None
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the current folder when it lies below it, else absolute."""
+    try:
+        return str(path.relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def check_outputs(outputs: dict[str, str | None], inputs: dict[str, str | None], *,
+                  images: Iterable[tuple[str, str | None]] = (),
+                  folders: Iterable[str] = ()) -> None:
+    """A usage error (exit 2), before any work, when an output would destroy an input or
+    another output.
+
+    ``outputs``: flag (``"-o"``, ``"--overlay"``) -> path; the flags in ``folders`` are
+    folders (replaced as a whole), the others files. ``inputs``: role -> a file or a folder
+    the command reads; ``images``: ``(role, path)`` pairs of image inputs (a folder of pairs, a ``--left``
+    glob or folder, or an ``.mcap`` log) whose image folders are inputs too. Refused: two
+    outputs on one path; a file output that is an input file or an image file in an input
+    image folder (``-o sc/left/0000.png``); a folder
+    output that is or holds an input, or is or lies in an input image folder
+    (``--overlay sc/left``). A file next to the image folders (``-o sc/refs.csv``) is fine.
+    """
+    folders = set(folders)
+    given = {flag: path for flag, path in outputs.items() if path and path != "-"}
+    seen: dict[Path, str] = {}
+    for flag, path in given.items():
+        key = _resolved(path)
+        if key in seen:
+            raise click.UsageError(f"{seen[key]} and {flag} are one path ({path!r}); "
+                                   "give each output its own")
+        seen[key] = flag
+    found = _inputs(inputs, images)
+    for flag, path in given.items():
+        for inp in found:
+            problem = (_folder_clash if flag in folders else _file_clash)(flag, path, inp)
+            if problem:
+                raise click.UsageError(problem)
 
 
 def output_option(required: bool = True, help: str = "Output file ('-' for stdout).",
@@ -76,17 +213,15 @@ def warn(message: str) -> None:
 def plane_test_options(func):  # noqa: ANN001, ANN201 - a click decorator
     """``--min-plane-angle`` and ``--max-plane-ratio`` (estimate and triangulate), with the
     defaults of :class:`cgavs.vision.stereo.StereoParams`."""
-    import math
-
     from cgavs.vision.stereo import MAX_PLANE_RATIO, MIN_PLANE_ANGLE
 
     func = click.option(
-        "--max-plane-ratio", type=click.FloatRange(0.0), default=MAX_PLANE_RATIO, show_default=True,
+        "--max-plane-ratio", type=FiniteFloat(0.0), default=MAX_PLANE_RATIO, show_default=True,
         help="Largest ratio of the plane angle to the angle the baseline subtends at the mass "
              "centre; above it (a wrong line in one image) the frame is 'inconsistent_planes'. "
              "0 turns the test off.")(func)
     return click.option(
-        "--min-plane-angle", type=click.FloatRange(0.0, 90.0),
+        "--min-plane-angle", type=FiniteFloat(0.0, 90.0),
         default=round(math.degrees(MIN_PLANE_ANGLE), 9), show_default=True,
         help="Smallest angle (degrees) between the two interpretation planes; below it the "
              "frame is 'degenerate_planes'.")(func)

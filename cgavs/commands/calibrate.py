@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from cgavs.commands._common import distinct_output, output_option, progress, quiet_option, summary, warn
+from cgavs.commands._common import check_outputs, output_option, progress, quiet_option, summary, warn
 from cgavs.errors import ConfigError
 
 _BOARD_SCHEMA_DOC = "type, cols, rows, square, marker, dictionary, legacy, detector, min_corners"
@@ -116,7 +116,10 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
             raise InputError(board_config, exc.message) from None
         # every value came from the command line: a usage error (exit 2) naming the option
         raise click.UsageError(f"--{exc.message}") from None
-    distinct_output(output, board_config=board_config)
+    check_outputs({"-o": output, "--report": report_dir}, {"board_config": board_config},
+                  images=[*(("input", i) for i in inputs), ("left input", left_glob),
+                          ("right input", right_glob)],
+                  folders={"--report"})
     check_output(output)  # a bad -o fails now, not after the detection
     if report_dir:
         from cgavs.pipelines.calibrate_report import REPORT_FILES

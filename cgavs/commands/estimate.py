@@ -7,7 +7,7 @@ import math
 import click
 
 from cgavs.commands._common import (
-    distinct_output,
+    check_outputs,
     no_stdout,
     output_option,
     plane_test_options,
@@ -34,6 +34,20 @@ def _number(minimum: float | None = None, strict: bool = False):  # noqa: ANN202
     return check
 
 
+def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """A click callback: a malformed ``--hsv-lower``/``--hsv-upper`` is a usage error naming
+    the value, before the "give both" rule is looked at."""
+    from cgavs.errors import ConfigError
+    from cgavs.io.estimate_config import parse_hsv
+
+    if value is not None:
+        try:
+            parse_hsv(value, f"--{param.name.replace('_', '-')}")
+        except ConfigError as exc:
+            raise click.UsageError(exc.message, ctx) from None
+    return value
+
+
 @click.command("estimate")
 @click.argument("input", required=False, type=click.Path())
 @click.option("--calib", "calib", required=True, type=click.Path(dir_okay=False),
@@ -42,9 +56,10 @@ def _number(minimum: float | None = None, strict: bool = False):  # noqa: ANN202
               help="Estimate parameters YAML (default: built-in defaults, see configs/estimate.yaml).")
 @click.option("--color", default=None, help="Object colour preset: red, orange, yellow, green, cyan, "
               "blue, magenta.")
-@click.option("--hsv-lower", default=None, metavar="H,S,V", help="Lower HSV bound (OpenCV: H 0-179).")
-@click.option("--hsv-upper", default=None, metavar="H,S,V", help="Upper HSV bound (a lower H above the "
-              "upper H wraps through red).")
+@click.option("--hsv-lower", default=None, metavar="H,S,V", callback=_hsv,
+              help="Lower HSV bound (OpenCV: H 0-179).")
+@click.option("--hsv-upper", default=None, metavar="H,S,V", callback=_hsv,
+              help="Upper HSV bound (a lower H above the upper H wraps through red).")
 @click.option("--format", "fmt", type=click.Choice(["csv", "jsonl", "mcap"]), default=None,
               help="Output format (default: from the output's suffix, else csv).")
 @click.option("--left", default=None, help="Glob (or folder) of left images, instead of INPUT.")
@@ -96,7 +111,12 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
         raise click.UsageError("give INPUT or --left/--right, not both")
     if fmt == "mcap" and output == "-":
         raise click.UsageError("--format mcap needs a file for -o")
-    distinct_output(output, calibration=calib, estimate_config=config, input=input)
+    if start is not None and end is not None and end <= start:
+        raise click.UsageError(f"--end ({end:g}) must be after --start ({start:g})")
+    check_outputs({"-o": output, "--overlay": overlay},
+                  {"calibration": calib, "estimate_config": config},
+                  images=[("input", input), ("left input", left), ("right input", right)],
+                  folders={"--overlay"})
     overrides = {k: v for k, v in (("color", color), ("hsv_lower", hsv_lower), ("hsv_upper", hsv_upper))
                  if v is not None}
     try:

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from cgavs.commands._common import distinct_output, quiet_option, summary
+from cgavs.commands._common import check_outputs, quiet_option, summary
 
 
 @click.command("evaluate")
@@ -34,10 +34,13 @@ def evaluate(results: str, truth: str, as_json: bool, match_by: str, allow_missi
       cgavs estimate sample_data/scenes --calib sample_data/rig.yaml -o refs.csv
       cgavs evaluate refs.csv sample_data/scenes/truth.json
     """
+    import os
+
     from cgavs.io.atomic import atomic_write_text
     from cgavs.pipelines.evaluate import evaluate_files, format_table
 
-    distinct_output(output, results_file=results, truth_file=truth)
+    truth_file = os.path.join(truth, "truth.json") if os.path.isdir(truth) else truth
+    check_outputs({"-o": output}, {"results_file": results, "truth_file": truth_file})
     report = evaluate_files(results, truth, match_by=match_by, allow_missing=allow_missing)
     text = json.dumps(report, indent=1) + "\n" if as_json else format_table(report)
     if output == "-":

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from cgavs.commands._common import distinct_output, output_option, quiet_option, summary
+from cgavs.commands._common import check_outputs, output_option, quiet_option, summary
 from cgavs.errors import InputError
 
 
@@ -156,8 +156,7 @@ def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bo
     if export == "-" and (output or "-") == "-":
         raise click.UsageError("--export - and the output both go to stdout; give -o FILE or "
                                "an --export file")
-    distinct_output(output, model=model_path, q_file=q_file)
-    distinct_output(export, q_file=q_file)  # --export MODEL rewrites the model: allowed
+    check_outputs({"-o": output, "--export": export}, {"model": model_path, "q_file": q_file})
     model = load_model(model_path, base_link=base_link, tip_link=tip_link)
     rows = [_parse_q(text, model.n, "--q") for text in qs]
     q = np.array(rows, dtype=float).reshape(-1, model.n)

@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from cgavs.commands._common import output_option, quiet_option, summary, warn
+from cgavs.commands._common import check_outputs, output_option, quiet_option, summary, warn
 
 
 def _check_sweeps(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> tuple[str, ...]:
@@ -42,6 +42,7 @@ def simulate(config: str, output: str, references: str | None, sweeps: tuple[str
     """
     from cgavs.pipelines.simulate import run_simulate
 
+    check_outputs({"-o": output}, {"config": config, "references": references}, folders={"-o"})
     bars = []
 
     def progress(total: int):

@@ -42,7 +42,7 @@ def synth() -> None:
 @synth.command("rig")
 @click.argument("output", required=False, type=click.Path(dir_okay=False))
 @_output_option(folder=False)
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Random seed (>= 0).")
 @click.option("--width", type=click.IntRange(16), default=640, show_default=True)
 @click.option("--height", type=click.IntRange(16), default=480, show_default=True)
 @quiet_option
@@ -69,7 +69,7 @@ def rig_cmd(output: str | None, output_opt: str | None, seed: int, width: int, h
 @click.option("--rig", "rig", required=True, type=click.Path(dir_okay=False),
               help="Rig calibration YAML (e.g. from 'cgavs synth rig').")
 @click.option("--count", type=click.IntRange(1), default=20, show_default=True, help="Stereo frames.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Random seed (>= 0).")
 @click.option("--mcap", is_flag=True, help="Also write OUT_DIR/scenes.mcap (ROS 2 images).")
 @click.option("--format", "fmt", type=click.Choice(["png", "jpg"]), default="png", show_default=True,
               help="Image file format.")
@@ -130,7 +130,7 @@ def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int
               help="Inner corners per column.")
 @click.option("--square", type=click.FloatRange(min=1e-4), default=0.025, show_default=True,
               help="Square size (m).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Random seed (>= 0).")
 @click.option("--format", "fmt", type=click.Choice(["png", "jpg"]), default="png", show_default=True)
 @quiet_option
 def calibration_cmd(out_dir: str | None, output_opt: str | None, rig: str, board: str, views: int,

@@ -6,7 +6,7 @@ import math
 
 import click
 
-from cgavs.commands._common import distinct_output, output_option, plane_test_options, quiet_option, summary
+from cgavs.commands._common import check_outputs, output_option, plane_test_options, quiet_option, summary
 
 
 @click.command("triangulate")
@@ -32,7 +32,7 @@ def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: flo
 
     if fmt == "mcap" and output == "-":
         raise click.UsageError("--format mcap needs a file for -o")
-    distinct_output(output, calibration=calib)  # -o FEATURES (in place) is fine
+    check_outputs({"-o": output}, {"calibration": calib})  # -o FEATURES (in place) is fine
 
     stereo = StereoParams(math.radians(min_plane_angle), max_plane_ratio or None)
     result = run_triangulate(features, calib, output, fmt=fmt, stereo=stereo)
