@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import click
 
-from cgavs.commands._common import check_outputs, output_option, progress, quiet_option, summary, warn
+from cgavs.commands._common import (
+    FiniteFloat,
+    check_outputs,
+    output_option,
+    progress,
+    quiet_option,
+    summary,
+    warn,
+)
 from cgavs.errors import ConfigError
 
 _BOARD_SCHEMA_DOC = "type, cols, rows, square, marker, dictionary, legacy, detector, min_corners"
@@ -42,9 +50,9 @@ def _board_from_config(path: str, cli: dict) -> dict:
               default=None, help="Board type [default: chessboard].")
 @click.option("--cols", type=int, help="Inner corners across (chessboard) or squares (ChArUco).")
 @click.option("--rows", type=int, help="Inner corners down (chessboard) or squares (ChArUco).")
-@click.option("--square", type=click.FloatRange(0, min_open=True),
+@click.option("--square", type=FiniteFloat(0, min_open=True),
               help="Square side, metres (sets the unit of T).")
-@click.option("--marker", type=click.FloatRange(0, min_open=True), help="ChArUco marker side, metres.")
+@click.option("--marker", type=FiniteFloat(0, min_open=True), help="ChArUco marker side, metres.")
 @click.option("--dictionary", help="ChArUco ArUco dictionary [default: DICT_4X4_50].")
 @click.option("--legacy", is_flag=True, default=None,
               help="ChArUco board in OpenCV's pre-4.6 layout.")
@@ -57,9 +65,9 @@ def _board_from_config(path: str, cli: dict) -> dict:
               show_default=True, help="Distortion: 5 coefficients or the rational 8.")
 @click.option("--min-pairs", type=click.IntRange(3), default=5, show_default=True,
               help="Fewest usable pairs to calibrate from (at least 3).")
-@click.option("--outlier-factor", type=click.FloatRange(1, min_open=True), default=3.0, show_default=True,
+@click.option("--outlier-factor", type=FiniteFloat(1, min_open=True), default=3.0, show_default=True,
               help="Drop views whose error exceeds this times the median.")
-@click.option("--max-rms", type=click.FloatRange(0, min_open=True), default=2.0, show_default=True,
+@click.option("--max-rms", type=FiniteFloat(0, min_open=True), default=2.0, show_default=True,
               help="Refuse a calibration whose stereo RMS (px) is above this.")
 @click.option("--jobs", "-j", type=click.IntRange(0), default=0, show_default=True,
               help="Worker processes for corner detection; 0 = all CPUs when it pays off.")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from cgavs.commands._common import quiet_option, summary
+from cgavs.commands._common import FiniteFloat, quiet_option, summary
 
 
 def _output_option(folder: bool) -> click.Option:
@@ -73,8 +73,9 @@ def rig_cmd(output: str | None, output_opt: str | None, seed: int, width: int, h
 @click.option("--mcap", is_flag=True, help="Also write OUT_DIR/scenes.mcap (ROS 2 images).")
 @click.option("--format", "fmt", type=click.Choice(["png", "jpg"]), default="png", show_default=True,
               help="Image file format.")
-@click.option("--fps", type=float, default=10.0, show_default=True, help="Frame rate of the stamps.")
-@click.option("--occlusion", type=click.FloatRange(0, 1), default=0.3, show_default=True,
+@click.option("--fps", type=FiniteFloat(0, min_open=True), default=10.0, show_default=True,
+              help="Frame rate of the stamps.")
+@click.option("--occlusion", type=FiniteFloat(0, 1), default=0.3, show_default=True,
               help="Probability of a distractor in front of the object.")
 @click.option("--colour", "--color", "colour", default="red", show_default=True,
               type=click.Choice(["red", "orange", "yellow", "green", "cyan", "blue", "magenta", "random"]),
@@ -128,7 +129,7 @@ def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int
 @click.option("--cols", type=click.IntRange(2), default=9, show_default=True, help="Inner corners per row.")
 @click.option("--rows", type=click.IntRange(2), default=6, show_default=True,
               help="Inner corners per column.")
-@click.option("--square", type=click.FloatRange(min=1e-4), default=0.025, show_default=True,
+@click.option("--square", type=FiniteFloat(min=1e-4), default=0.025, show_default=True,
               help="Square size (m).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Random seed (>= 0).")
 @click.option("--format", "fmt", type=click.Choice(["png", "jpg"]), default="png", show_default=True)
