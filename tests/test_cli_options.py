@@ -1,0 +1,110 @@
+"""Command-line mistakes in option values are usage errors (exit 2) naming the option, before
+any file is read or written (docs/cli.md). Each case was accepted, or was exit 1, before.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from cgavs.cli import cli
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLE = REPO / "sample_data"
+RIG = SAMPLE / "rig.yaml"
+
+
+def run(*args: object):
+    """Invoke ``cgavs ARGS`` in-process (stderr kept apart; CGAVS_DEBUG off)."""
+    return CliRunner(env={"CGAVS_DEBUG": None}).invoke(cli, [str(a) for a in args])
+
+
+def usage_error(result, *needles: str) -> None:
+    """Assert a click usage error (exit 2) whose message holds every needle."""
+    assert result.exit_code == 2, (result.exit_code, result.stderr)
+    assert "Traceback" not in result.stderr and "unexpected" not in result.stderr
+    for needle in needles:
+        assert needle in result.stderr, result.stderr
+
+
+@pytest.fixture()
+def refs(tmp_path: Path) -> Path:
+    """A tiny estimate results file (two sample pairs)."""
+    import shutil
+
+    scenes = tmp_path / "sc"
+    for side in ("left", "right"):
+        (scenes / side).mkdir(parents=True)
+        for name in ("0000.jpg", "0001.jpg"):
+            shutil.copy(SAMPLE / "scenes" / side / name, scenes / side / name)
+    out = tmp_path / "refs.csv"
+    assert run("estimate", scenes, "--calib", RIG, "-o", out, "-q").exit_code == 0
+    return out
+
+
+@pytest.mark.parametrize("option", ["--min-plane-angle", "--max-plane-ratio"])
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_non_finite_plane_options_are_usage_errors(tmp_path, refs, option, value):
+    """Before: nan was accepted (every row 'degenerate_planes', or the ratio test silently off),
+    and --max-plane-ratio inf too."""
+    for command in (["estimate", SAMPLE / "scenes"], ["triangulate", refs]):
+        out = tmp_path / "out.csv"
+        result = run(*command, "--calib", RIG, option, value, "-o", out)
+        usage_error(result, f"Invalid value for '{option}'")
+        assert not out.exists()
+
+
+@pytest.mark.parametrize("args", [
+    ["calibrate", SAMPLE / "calibration", "--cols", "9", "--rows", "6", "--square", "nan"],
+    ["calibrate", SAMPLE / "calibration", "--cols", "9", "--rows", "6", "--square", "0.025",
+     "--max-rms", "inf"],
+    ["calibrate", SAMPLE / "calibration", "--cols", "9", "--rows", "6", "--square", "0.025",
+     "--outlier-factor", "nan"],
+    ["synth", "scenes", "--rig", RIG, "--count", "1", "--fps", "nan"],
+    ["synth", "scenes", "--rig", RIG, "--count", "1", "--fps", "0"],
+    ["synth", "scenes", "--rig", RIG, "--count", "1", "--occlusion", "nan"],
+    ["synth", "calibration", "--rig", RIG, "--views", "1", "--square", "inf"],
+])
+def test_non_finite_or_zero_values_are_usage_errors(tmp_path, args):
+    """Before: nan passed the ranges (click compares and nan is never out of range), and
+    synth scenes --fps 0 was 'unexpected ZeroDivisionError'."""
+    out = tmp_path / "out"
+    option = next(a for a in reversed(args) if isinstance(a, str) and a.startswith("--"))
+    usage_error(run(*args, "-o", out), f"Invalid value for '{option}'")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", [["rig"], ["scenes", "--rig", RIG, "--count", "1"],
+                                     ["calibration", "--rig", RIG, "--views", "1"]])
+def test_negative_seed_is_a_usage_error(tmp_path, command):
+    """Before: 'cgavs: error: unexpected ValueError: ...' exit 1."""
+    out = tmp_path / "out"
+    usage_error(run("synth", *command, "--seed", "-1", "-o", out),
+                "Invalid value for '--seed': -1 is not in the range x>=0")
+    assert not out.exists()
+
+
+def test_end_before_start_is_a_usage_error(tmp_path):
+    """Before: 'cgavs: error: sc: end (1.0) must be after start (3.0)' exit 1."""
+    out = tmp_path / "r.csv"
+    for start, end in (("3", "1"), ("2", "2")):
+        usage_error(run("estimate", SAMPLE / "scenes", "--calib", RIG, "--start", start, "--end", end,
+                        "-o", out), f"--end ({end}) must be after --start ({start})")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("flag", ["--hsv-lower", "--hsv-upper"])
+def test_malformed_hsv_alone_names_the_value(tmp_path, flag):
+    """Before: '--hsv-lower a,b,c' alone said 'give both or neither', not what is wrong."""
+    out = tmp_path / "r.csv"
+    result = run("estimate", SAMPLE / "scenes", "--calib", RIG, flag, "a,b,c", "-o", out)
+    usage_error(result, f"{flag}: expected H,S,V (three integers), got 'a,b,c'")
+    assert "give both" not in result.stderr
+    usage_error(run("estimate", SAMPLE / "scenes", "--calib", RIG, flag, "200,0,0", "-o", out),
+                f"{flag}: H must be in 0..179")
+    # a well-formed value alone still needs its partner
+    usage_error(run("estimate", SAMPLE / "scenes", "--calib", RIG, flag, "0,0,0", "-o", out),
+                "give both or neither")
+    assert not out.exists()
