@@ -264,3 +264,22 @@ def test_output_and_report_on_one_path_is_a_usage_error(tmp_path, views, no_work
     result = run("calibrate", "calv", *BOARD, "--report", "rep2", "-o", "rep2", cwd=tmp_path)
     usage_error(result, "-o and --report are one path ('rep2')")
     assert not (tmp_path / "rep2").exists()
+
+
+@pytest.mark.parametrize("command, marker", [(["scenes", "--count", "1"], "truth.json"),
+                                             (["calibration", "--views", "1"], "truth.yaml")])
+def test_synth_never_replaces_a_folder_of_images_but_reruns_still_replace(tmp_path, command, marker):
+    """Before: synth scenes/calibration -o a folder of the user's PNGs replaced it (exit 0)."""
+    photos = tmp_path / "photos"
+    (photos / "left").mkdir(parents=True)
+    (photos / "left" / "0000.png").write_bytes(b"mine")
+    result = run("synth", *command, "--rig", SAMPLE / "rig.yaml", "-o", photos, "-q")
+    assert result.exit_code == 1, result.stderr
+    assert result.stderr.strip() == (f"cgavs: error: {photos}: exists and holds 'left', which this "
+                                     "output would not replace; remove the folder or choose a new one")
+    assert snapshot(photos) == {"left/0000.png": b"mine"}
+    out = tmp_path / "out"
+    for _ in range(2):
+        result = run("synth", *command, "--rig", SAMPLE / "rig.yaml", "-o", out, "-q")
+        assert result.exit_code == 0, result.stderr
+    assert (out / marker).is_file()

@@ -27,6 +27,15 @@ def _one_output(positional: str | None, option: str | None, name: str) -> str:
     return out
 
 
+def _check_out_dir(out_dir: str, marker: str) -> None:
+    """An existing non-empty OUT_DIR is replaced only when it holds ``marker`` (the truth file
+    every earlier output of the command has): a folder of the user's images is refused
+    (exit 1, before any rendering) instead of replaced."""
+    from cgavs.io.atomic import check_output
+
+    check_output(out_dir, folder=True, requires=(marker,))
+
+
 @click.group()
 def synth() -> None:
     """Synthetic data with exact ground truth.
@@ -105,6 +114,7 @@ def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int
     from cgavs.pipelines.synth import synth_scenes
 
     out_dir = _one_output(out_dir, output_opt, "OUT_DIR")
+    _check_out_dir(out_dir, "truth.json")
 
     t0 = time.perf_counter()
     truth = synth_scenes(out_dir, rig, count=count, seed=seed, mcap=mcap, fmt=fmt, fps=fps,
@@ -152,6 +162,7 @@ def calibration_cmd(out_dir: str | None, output_opt: str | None, rig: str, board
     from cgavs.pipelines.synth import synth_calibration
 
     out_dir = _one_output(out_dir, output_opt, "OUT_DIR")
+    _check_out_dir(out_dir, "truth.yaml")
 
     truth = synth_calibration(out_dir, rig, board=board, views=views, seed=seed, cols=cols, rows=rows,
                               square=square, fmt=fmt,
