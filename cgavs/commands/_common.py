@@ -144,12 +144,13 @@ def check_outputs(outputs: dict[str, str | None], inputs: dict[str, str | None],
 
     ``outputs``: flag (``"-o"``, ``"--overlay"``) -> path; the flags in ``folders`` are
     folders (replaced as a whole), the others files. ``inputs``: role -> a file or a folder
-    the command reads; ``images``: ``(role, path)`` pairs of image inputs (a folder of pairs, a ``--left``
-    glob or folder, or an ``.mcap`` log) whose image folders are inputs too. Refused: two
-    outputs on one path; a file output that is an input file or an image file in an input
-    image folder (``-o sc/left/0000.png``); a folder
-    output that is or holds an input, or is or lies in an input image folder
-    (``--overlay sc/left``). A file next to the image folders (``-o sc/refs.csv``) is fine.
+    the command reads. ``images``: ``(role, path)`` pairs of image inputs (a folder of pairs,
+    a ``--left`` glob or folder, or an ``.mcap`` log) whose image folders are inputs too.
+    Missing inputs are skipped (their reader reports them). Refused: two outputs on one path;
+    a file output that is an input file or an image file in an input image folder
+    (``-o sc/left/0000.png``); a folder output that is or holds an input, or is or lies in an
+    input image folder (``--overlay sc/left``). A file next to the image folders
+    (``-o sc/refs.csv``) is fine.
     """
     folders = set(folders)
     given = {flag: path for flag, path in outputs.items() if path and path != "-"}
