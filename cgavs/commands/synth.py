@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from cgavs.commands._common import quiet_option, summary
+from cgavs.commands._common import FiniteFloat, quiet_option, summary
 
 
 def _output_option(folder: bool) -> click.Option:
@@ -27,6 +27,15 @@ def _one_output(positional: str | None, option: str | None, name: str) -> str:
     return out
 
 
+def _check_out_dir(out_dir: str, marker: str) -> None:
+    """An existing non-empty OUT_DIR is replaced only when it holds ``marker`` (the truth file
+    every earlier output of the command has): a folder of the user's images is refused
+    (exit 1, before any rendering) instead of replaced."""
+    from cgavs.io.atomic import check_output
+
+    check_output(out_dir, folder=True, requires=(marker,))
+
+
 @click.group()
 def synth() -> None:
     """Synthetic data with exact ground truth.
@@ -42,7 +51,7 @@ def synth() -> None:
 @synth.command("rig")
 @click.argument("output", required=False, type=click.Path(dir_okay=False))
 @_output_option(folder=False)
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Random seed (>= 0).")
 @click.option("--width", type=click.IntRange(16), default=640, show_default=True)
 @click.option("--height", type=click.IntRange(16), default=480, show_default=True)
 @quiet_option
@@ -69,12 +78,13 @@ def rig_cmd(output: str | None, output_opt: str | None, seed: int, width: int, h
 @click.option("--rig", "rig", required=True, type=click.Path(dir_okay=False),
               help="Rig calibration YAML (e.g. from 'cgavs synth rig').")
 @click.option("--count", type=click.IntRange(1), default=20, show_default=True, help="Stereo frames.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Random seed (>= 0).")
 @click.option("--mcap", is_flag=True, help="Also write OUT_DIR/scenes.mcap (ROS 2 images).")
 @click.option("--format", "fmt", type=click.Choice(["png", "jpg"]), default="png", show_default=True,
               help="Image file format.")
-@click.option("--fps", type=float, default=10.0, show_default=True, help="Frame rate of the stamps.")
-@click.option("--occlusion", type=click.FloatRange(0, 1), default=0.3, show_default=True,
+@click.option("--fps", type=FiniteFloat(0, min_open=True), default=10.0, show_default=True,
+              help="Frame rate of the stamps.")
+@click.option("--occlusion", type=FiniteFloat(0, 1), default=0.3, show_default=True,
               help="Probability of a distractor in front of the object.")
 @click.option("--colour", "--color", "colour", default="red", show_default=True,
               type=click.Choice(["red", "orange", "yellow", "green", "cyan", "blue", "magenta", "random"]),
@@ -104,6 +114,7 @@ def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int
     from cgavs.pipelines.synth import synth_scenes
 
     out_dir = _one_output(out_dir, output_opt, "OUT_DIR")
+    _check_out_dir(out_dir, "truth.json")
 
     t0 = time.perf_counter()
     truth = synth_scenes(out_dir, rig, count=count, seed=seed, mcap=mcap, fmt=fmt, fps=fps,
@@ -128,9 +139,9 @@ def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int
 @click.option("--cols", type=click.IntRange(2), default=9, show_default=True, help="Inner corners per row.")
 @click.option("--rows", type=click.IntRange(2), default=6, show_default=True,
               help="Inner corners per column.")
-@click.option("--square", type=click.FloatRange(min=1e-4), default=0.025, show_default=True,
+@click.option("--square", type=FiniteFloat(min=1e-4), default=0.025, show_default=True,
               help="Square size (m).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Random seed (>= 0).")
 @click.option("--format", "fmt", type=click.Choice(["png", "jpg"]), default="png", show_default=True)
 @quiet_option
 def calibration_cmd(out_dir: str | None, output_opt: str | None, rig: str, board: str, views: int,
@@ -151,6 +162,7 @@ def calibration_cmd(out_dir: str | None, output_opt: str | None, rig: str, board
     from cgavs.pipelines.synth import synth_calibration
 
     out_dir = _one_output(out_dir, output_opt, "OUT_DIR")
+    _check_out_dir(out_dir, "truth.yaml")
 
     truth = synth_calibration(out_dir, rig, board=board, views=views, seed=seed, cols=cols, rows=rows,
                               square=square, fmt=fmt,
