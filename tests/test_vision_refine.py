@@ -252,3 +252,35 @@ def test_refine_line_look_ahead_changes_nothing() -> None:
                 assert got == _pattern_search_one_call_per_round(field, th0, r0, Kc, 2.0)
     # the look-ahead (a 17-line call: the 3x3 grid and the next round's 8 half-step lines) ran
     assert sizes.count(17) > 0
+
+
+def test_rank_lines_equals_the_matrix_definition_bit_for_bit() -> None:
+    """rank_lines (line_costs: centred coordinates, no 3x3 matrices per line) against
+    costs(field, _maps(lines)) (the homology matrices, checked against homology() above): the
+    same float32 costs to the last bit, for batches of 1 to 169 lines, homologies and
+    reflections, two caps, fields of several sizes and positions (float64 rounding differences
+    of ~1e-13 px vanish in the float32 maps and remap's 1/32-pixel grid)."""
+    from cgavs.vision.refine import _maps, costs, rank_lines
+
+    rng = np.random.default_rng(11)
+    Kb = np.array([[661.3, 0, 318.2], [0, 659.8, 243.1], [0, 0, 1]])
+    checked = 0
+    for trial in range(40):
+        n = int(rng.integers(30, 1200))
+        t = rng.uniform(0, 2 * math.pi, n)
+        cx, cy = rng.uniform(120, 520), rng.uniform(100, 380)
+        x = cx + rng.uniform(20, 110) * np.cos(t) + rng.normal(0, 0.4, n)
+        y = cy + rng.uniform(20, 110) * np.sin(t)
+        field = edge_field(x, y)
+        m = (1, 2, 9, 17, 25, 169)[trial % 6]
+        th = rng.uniform(0, math.pi, m)
+        r = (cx - 319.5) * np.cos(th) + (cy - 239.5) * np.sin(th) + rng.normal(0, 4, m)
+        lines = np.stack([th, r], axis=1)
+        for Kc in (Kb, K, None):
+            for cap in (2.0, 0.75):
+                want = costs(field, _maps(lines, Kc, SIZE), cap)
+                got = rank_lines(field, lines, Kc, SIZE, cap)
+                assert got.dtype == want.dtype == np.float32
+                np.testing.assert_array_equal(got, want)
+                checked += m
+    assert checked > 3000

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 
 import cv2
 import numpy as np
@@ -55,6 +56,8 @@ class EdgeField:
     x0: int
     y0: int
     homogeneous: np.ndarray  # (3, n): the mapped pixels as columns (x, y, 1)
+    #: per ``(K, image size)``: what :func:`line_costs` needs besides the lines (see :func:`_frame`)
+    frames: dict = dataclass_field(default_factory=dict, compare=False, repr=False)
 
 
 def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 400) -> EdgeField:
@@ -147,10 +150,81 @@ def _maps(lines: list[tuple[float, float]], K: np.ndarray | None, size: tuple[in
     return out
 
 
-def rank_lines(field: EdgeField, lines: list[tuple[float, float]], K: np.ndarray | None,
+def rank_lines(field: EdgeField, lines: list[tuple[float, float]] | np.ndarray, K: np.ndarray | None,
                size: tuple[int, int], cap: float) -> np.ndarray:
-    """The cost of each candidate line (``K=None``: plain reflections)."""
-    return costs(field, _maps(lines, K, size), cap)
+    """The cost of each candidate line ``(theta, r)`` (``K=None``: plain reflections), as
+    :func:`line_costs`."""
+    ln = np.asarray(lines, dtype=np.float64).reshape(-1, 2)
+    return line_costs(field, ln[:, 0], ln[:, 1], K, size, cap)
+
+
+def _frame(field: EdgeField, K: np.ndarray | None, size: tuple[int, int]) -> tuple:
+    """``(hom, T, H)`` of :func:`line_costs` for this field, camera and image size (cached in
+    ``field.frames``): the mapped pixels in centred coordinates ``p_c = (x - u0, y - v0, 1)``
+    as columns; ``T`` the translation from centred to distance-field coordinates,
+    ``(u0 - x0, v0 - y0)``; ``H = [G | G T^T]`` (3 x 6), ``G = K_c K_c^T``, ``K_c`` = ``K`` with
+    the principal point moved by ``-(u0, v0)`` (None for reflections)."""
+    key = (None if K is None else np.asarray(K, np.float64).tobytes(), size)
+    got = field.frames.get(key)
+    if got is None:
+        u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
+        hom = np.empty((3, field.x.size))
+        np.subtract(field.x, u0, out=hom[0])
+        np.subtract(field.y, v0, out=hom[1])
+        hom[2] = 1.0
+        T = np.array([[1.0, 0.0, u0 - field.x0], [0.0, 1.0, v0 - field.y0], [0.0, 0.0, 1.0]])
+        H = None
+        if K is not None:
+            Kc = np.array([[1.0, 0.0, -u0], [0.0, 1.0, -v0], [0.0, 0.0, 1.0]]) @ np.asarray(K, np.float64)
+            G = Kc @ Kc.T
+            H = np.concatenate([G, G @ T.T], axis=1)
+        got = field.frames[key] = (hom, T, H)
+    return got
+
+
+def line_costs(field: EdgeField, theta: np.ndarray, r: np.ndarray, K: np.ndarray | None,
+               size: tuple[int, int], cap: float) -> np.ndarray:
+    """:func:`costs` of the homologies (``K=None``: reflections) of the lines ``(theta[k], r[k])``
+    (float64 arrays), in centred coordinates and with fewer numpy calls than
+    ``costs(field, _maps(lines, K, size), cap)``.
+
+    In centred coordinates ``p_c`` (:func:`_frame`) the line is ``l = (cos, sin, -r)`` and its
+    homology ``W_c = I + a l^T`` with ``a = -2 G l / (l^T G l)`` (the reflection:
+    ``a = -2 (cos, sin, 0)``), so the distance-field position of a mapped pixel is the
+    perspective division of ``P p_c`` with ``P = T W_c = T + (T a) l^T``, and ``T a`` is the row
+    ``-2 (l^T G T^T) / (l^T G l)``: one ``(m, 3) @ (3, 6)`` product for the lines, one
+    ``(m, 3, 3) @ (3, n)`` product for the pixels, one division for both coordinates.
+
+    The same maps as :func:`_maps` up to float64 rounding (~1e-13 px); the float32 maps and
+    ``cv2.remap``'s 1/32-pixel interpolation grid absorb that except with a probability of
+    ~1e-10 per sample, so the costs are the same to the last bit (tests/test_vision_refine.py
+    on random lines; every cost call of 240 synthetic views; the 480 frames' rows are
+    byte-identical). Per call ~25 instead of ~40 numpy calls, and no ``(m, 3, n)`` BLAS
+    products (numpy's einsum is 3-4x faster than OpenBLAS for ``(3m, 3) @ (3, n)`` once m >= 9)."""
+    m = theta.shape[0]
+    if m > _REMAP_ROWS:  # cv2.remap maps have fewer than 2^15 rows
+        return np.concatenate([line_costs(field, theta[i:i + _REMAP_ROWS], r[i:i + _REMAP_ROWS], K, size, cap)
+                               for i in range(0, m, _REMAP_ROWS)])
+    hom, T, H = _frame(field, K, size)
+    L = np.empty((m, 3))
+    np.cos(theta, out=L[:, 0])
+    np.sin(theta, out=L[:, 1])
+    np.negative(r, out=L[:, 2])
+    if H is None:  # a = -2 (cos, sin, 0), and T a = a
+        Ta = L * -2.0
+        Ta[:, 2] = 0.0
+    else:
+        Q = L @ H
+        Ta = Q[:, 3:] * (-2.0 / np.vecdot(Q[:, :3], L))[:, None]
+    P = Ta[:, :, None] * L[:, None, :]
+    P += T
+    n = hom.shape[1]
+    M = P @ hom if m < 8 else np.einsum("kij,jn->kin", P, hom)
+    mxy = np.divide(M[:, :2], M[:, 2:3], out=np.empty((m, 2, n), np.float32), casting="same_kind")
+    d = cv2.remap(field.dt, mxy[:, 0], mxy[:, 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                  borderValue=cap)
+    np.minimum(d, cap, out=d)
+    return np.add.reduce(d, axis=1) / n
 
 
 def _vertex(fm: float, f0: float, fp: float) -> float:
