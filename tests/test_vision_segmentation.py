@@ -220,17 +220,20 @@ def test_nearest_keeps_a_small_tracked_object_next_to_a_big_one() -> None:
         assert comp is not None and abs(comp.bbox[0] + comp.bbox[2] / 2 - 520) < 20, coarse
 
 
-def test_halving_is_every_second_pixel() -> None:
-    """``_halve`` is ``image[::2, ::2]`` for even and odd sizes, crops (rows not contiguous, odd
-    origin) and grey images."""
-    from cgavs.vision.segmentation import _halve
+@pytest.mark.parametrize("step", [2, 3, 4, 8])
+def test_subsampling_is_every_kth_pixel(step: int) -> None:
+    """``_subsample(image, k)`` (``_halve`` for k = 2) is ``image[::k, ::k]`` for widths that are
+    and are not multiples of k, crops (rows not contiguous, odd origin) and grey images."""
+    from cgavs.vision.segmentation import _halve, _subsample
 
     rng = np.random.default_rng(7)
     big = rng.integers(0, 256, (121, 163, 3), dtype=np.uint8)
     for img in (big[:120, :160], big, big[:120, :161], big[1:118, 3:151], big[:, :, 0],
-                np.ascontiguousarray(big[:120, :160])):
-        out = _halve(img)
-        assert out.flags.c_contiguous and np.array_equal(out, img[::2, ::2]), img.shape
+                np.ascontiguousarray(big[:120, :160]), big[:, :156]):
+        out = _subsample(img, step)
+        assert out.flags.c_contiguous and np.array_equal(out, img[::step, ::step]), img.shape
+        if step == 2:
+            assert np.array_equal(_halve(img), img[::2, ::2])
 
 
 @pytest.mark.parametrize("seed", range(4))
