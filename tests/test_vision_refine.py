@@ -284,3 +284,31 @@ def test_rank_lines_equals_the_matrix_definition_bit_for_bit() -> None:
                 np.testing.assert_array_equal(got, want)
                 checked += m
     assert checked > 3000
+
+
+def test_subfield_is_the_smaller_subsample_of_the_same_edge_set() -> None:
+    """search_line's grid runs on _subfield(field, n): the n pixels of smallest position hash of
+    the field's own subsample, which are those edge_field(..., max_points=n) picks from all the
+    pixels (the hashes are nested), over the same distance transform."""
+    from cgavs.vision.refine import _subfield
+
+    rng = np.random.default_rng(12)
+    t = rng.uniform(0, 2 * math.pi, 900)
+    x, y = 300 + 80 * np.cos(t) + rng.normal(0, 0.3, t.size), 250 + 60 * np.sin(t)
+    field = edge_field(x, y)
+    sub = _subfield(field, 100)
+    want = edge_field(x, y, max_points=100)
+    assert sub.x.size == 100 and sub.dt is field.dt and (sub.x0, sub.y0) == (field.x0, field.y0)
+    assert sorted(zip(sub.x, sub.y, strict=True)) == sorted(zip(want.x, want.y, strict=True))
+    assert _subfield(field, 100) is sub and _subfield(field, 5000) is field
+
+
+def test_search_line_grid_on_a_subset_recovers_the_occluded_kite() -> None:
+    """The grid costed on 100 of the pixels (the default) and on all of them both leave the wrong
+    local minimum of the occluded kite."""
+    from cgavs.vision.refine import search_line
+
+    field, (th0, _r0), start = _occluded_kite()
+    for pts in (100, 0):
+        found = search_line(field, *start, None, SIZE, 2.0, min_cost=0.0, grid_points=pts)
+        assert abs(math.degrees(found[0] - th0)) < 0.5, pts

@@ -44,6 +44,12 @@ from cgavs.vision.symmetry import subsample
 #: ``cv2.remap`` needs maps of fewer than 32767 rows: larger batches of lines go in chunks.
 _REMAP_ROWS = 32000
 
+#: :func:`search_line` costs its grid of lines on at most this many of the field's pixels
+#: (0: all of them); the refinement from the grid's best line uses all.
+GRID_POINTS = 100
+#: ... and the best this many grid lines of the subset are costed on all pixels
+GRID_TOP = 3
+
 
 @dataclass(frozen=True)
 class EdgeField:
@@ -308,7 +314,8 @@ def line_cost(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
 
 def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, size: tuple[int, int],
                 cap: float, span_deg: float = 9.0, span_px: float = 12.0, step_deg: float = 1.5,
-                step_px: float = 2.0, min_cost: float = 0.0) -> tuple[float, float, float]:
+                step_px: float = 2.0, min_cost: float = 0.0, grid_points: int = GRID_POINTS
+                ) -> tuple[float, float, float]:
     """:func:`refine_line` from ``(theta, r)``, and from the best line of a grid around it if that
     grid line already costs less than the refined start; the lower-cost result wins (a grid of
     2.25 deg x 3 px steps, or the grid on every third pixel, lost 3-4 of the occluded views it
@@ -321,7 +328,13 @@ def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
     ``span_deg <= 0``, or a refined start that costs at most ``min_cost`` (a well matched outline:
     on 1000 synthetic views the grid only ever moved lines whose refined start cost >= 0.88 px at
     a 2 px cap; the median view costs 0.36), is plain :func:`refine_line`. Returns
-    ``(theta, r, cost)``."""
+    ``(theta, r, cost)``.
+
+    ``grid_points`` (default :data:`GRID_POINTS` = 100; 0: all): the grid is costed on that many
+    of the field's pixels (:func:`_subfield`), and its best :data:`GRID_TOP` lines again on all
+    of them; the best of those is the grid's line (29 % of the synthetic views run the grid;
+    on the 480 frames the rows are byte-identical to the all-pixel grid; the 169-line call on
+    100 instead of 400 pixels: ~0.1 ms less per image on average)."""
     t0, r0, c0 = refine_line(field, theta, r, K, size, cap)
     if span_deg <= 0 or c0 <= min_cost:
         return t0, r0, c0
@@ -332,12 +345,32 @@ def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
     th = theta + np.radians(ks * step_deg)
     rk = r + cx * (np.cos(th) - math.cos(theta)) + cy * (np.sin(th) - math.sin(theta))
     grid = np.stack(np.broadcast_arrays(th[:, None], rk[:, None] + js[None, :]), axis=-1).reshape(-1, 2)
-    cost = rank_lines(field, grid, K, size, cap)
+    coarse = _subfield(field, grid_points) if grid_points else field
+    cost = rank_lines(coarse, grid, K, size, cap)
+    if coarse is not field:  # the best GRID_TOP lines of the subset, costed on all pixels
+        top = np.argsort(cost, kind="stable")[:GRID_TOP]
+        grid = grid[top]
+        cost = rank_lines(field, grid, K, size, cap)
     q = int(np.argmin(cost))
     if not cost[q] < c0:
         return t0, r0, c0
     t1, r1, c1 = refine_line(field, float(grid[q, 0]), float(grid[q, 1]), K, size, cap)
     return (t1, r1, c1) if c1 < c0 else (t0, r0, c0)
+
+
+def _subfield(field: EdgeField, n: int) -> EdgeField:
+    """The field with at most ``n`` of its mapped pixels (those of smallest position hash, as
+    :func:`edge_field` chose its own), the same distance transform; cached in ``field.frames``."""
+    if field.x.size <= n:
+        return field
+    key = ("subfield", n)
+    got = field.frames.get(key)
+    if got is None:
+        xs, ys, _, _ = subsample(field.x, field.y, np.zeros(field.x.size, np.float32), n)
+        hom = np.empty((3, xs.size))
+        hom[0], hom[1], hom[2] = xs, ys, 1.0
+        got = field.frames[key] = EdgeField(hom[0], hom[1], field.dt, field.x0, field.y0, hom)
+    return got
 
 
 def polish_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, size: tuple[int, int],
