@@ -232,23 +232,23 @@ def test_refine_line_look_ahead_changes_nothing() -> None:
     blob = (320 + 90 * np.cos(t_) + rng.normal(0, 0.3, t_.size), 240 + 60 * np.sin(t_) + 25 * np.cos(3 * t_))
     import cgavs.vision.refine as refine
 
-    real = refine.rank_lines
+    real = refine.line_costs
     sizes: list[int] = []
 
-    def counted(field, lines, *a, **k):
-        sizes.append(len(lines))
-        return real(field, lines, *a, **k)
+    def counted(field, theta, *a, **k):
+        sizes.append(len(theta))
+        return real(field, theta, *a, **k)
 
     for (x, y), (th_c, r_c) in (((pix[:, 0], pix[:, 1]), (tt, rt)), (blob, (0.0, 0.0))):
         field = edge_field(x, y)
         for Kc in (K, None):
             for _ in range(10):
                 th0, r0 = th_c + rng.uniform(-0.05, 0.05), r_c + rng.uniform(-5, 5)
-                refine.rank_lines = counted
+                refine.line_costs = counted
                 try:
                     got = refine_line(field, th0, r0, Kc, SIZE, 2.0)
                 finally:
-                    refine.rank_lines = real
+                    refine.line_costs = real
                 assert got == _pattern_search_one_call_per_round(field, th0, r0, Kc, 2.0)
     # the look-ahead (a 17-line call: the 3x3 grid and the next round's 8 half-step lines) ran
     assert sizes.count(17) > 0
@@ -312,3 +312,41 @@ def test_search_line_grid_on_a_subset_recovers_the_occluded_kite() -> None:
     for pts in (100, 0):
         found = search_line(field, *start, None, SIZE, 2.0, min_cost=0.0, grid_points=pts)
         assert abs(math.degrees(found[0] - th0)) < 0.5, pts
+
+
+def _polish_definition(field, theta, r, Kc, cap, st=math.radians(0.1), sr=0.25, moves=3):
+    """polish_line's definition (the previous code): the 5x5 grid as an array, np.argmin, the
+    vertex on the float32 grid."""
+    from cgavs.vision.refine import _vertex, rank_lines
+
+    ii, jj = np.repeat(np.arange(-2, 3), 5), np.tile(np.arange(-2, 3), 5)
+    for _ in range(moves + 1):
+        g = rank_lines(field, np.stack([theta + ii * st, r + jj * sr], axis=1), Kc, SIZE, cap).reshape(5, 5)
+        a, b = np.unravel_index(int(np.argmin(g)), g.shape)
+        if g[2, 2] <= g[a, b]:
+            a, b = 2, 2
+        theta, r = theta + (a - 2) * st, r + (b - 2) * sr
+        if 1 <= a <= 3 and 1 <= b <= 3:
+            break
+    else:
+        return theta, r, float(g[a, b])
+    best = float(g[a, b])
+    return (theta + _vertex(g[a - 1, b], g[a, b], g[a + 1, b]) * st,
+            r + _vertex(g[a, b - 1], g[a, b], g[a, b + 1]) * sr, best)
+
+
+def test_polish_line_equals_its_definition() -> None:
+    """polish_line (Python lists for the argmin, float32 vertex) gives the definition's lines and
+    costs to the last bit, from starts near and up to a few steps off the minimum (re-centred
+    grids included)."""
+    from cgavs.vision.refine import polish_line
+
+    rng = np.random.default_rng(13)
+    pix, (tt, rt) = perspective_kite(seed=4)
+    field = edge_field(pix[:, 0], pix[:, 1])
+    for Kc in (K, None):
+        for _ in range(15):
+            th0, r0 = tt + rng.uniform(-0.012, 0.012), rt + rng.uniform(-1.5, 1.5)
+            for cap in (0.75, 2.0):
+                want = _polish_definition(field, th0, r0, Kc, cap)
+                assert polish_line(field, th0, r0, Kc, SIZE, cap) == want

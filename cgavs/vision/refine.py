@@ -241,9 +241,17 @@ def _vertex(fm: float, f0: float, fp: float) -> float:
     return 0.0 if den <= 0 else float(min(max(0.5 * (fm - fp) / den, -1), 1))
 
 
+#: the offsets of :func:`refine_line`'s lines in units of the steps: its 3x3 grid (row-major:
+#: theta index, then r index), then the 8 lines of the half-step grid around the centre (the
+#: products with the step are exact, so the lines are ``theta + a * step`` to the last bit)
+_PAT_T = np.array([-1.0, -1, -1, 0, 0, 0, 1, 1, 1, -0.5, -0.5, -0.5, 0, 0, 0.5, 0.5, 0.5])
+_PAT_R = np.array([-1.0, 0, 1, -1, 0, 1, -1, 0, 1, -0.5, 0, 0.5, -0.5, 0.5, -0.5, 0, 0.5])
+_PAT_T.setflags(write=False)
+_PAT_R.setflags(write=False)
+
 #: the 5x5 offsets of :func:`polish_line` (row-major: theta index, then r index)
-_GRID5_I = np.repeat(np.arange(-2, 3), 5)
-_GRID5_J = np.tile(np.arange(-2, 3), 5)
+_GRID5_I = np.repeat(np.arange(-2.0, 3.0), 5)
+_GRID5_J = np.tile(np.arange(-2.0, 3.0), 5)
 _GRID5_I.setflags(write=False)
 _GRID5_J.setflags(write=False)
 
@@ -266,7 +274,7 @@ def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
     (of 9 or 17 lines) before the final one; search_line 2.05 -> 1.89 CPU ms per call (with
     the cheaper :func:`costs`; 17 lines cost ~1.3x 9 lines, so the look-ahead pays only where
     the centre often wins, as it does after a move)."""
-    offs = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+    f32 = np.float32
     last = None
     ahead = None  # the next round's 3x3 costs, when evaluated ahead
     moved = True  # the previous round moved (or there was none)
@@ -275,41 +283,38 @@ def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
             g, ahead = ahead, None
             half = None
         else:
-            lines = [(theta + a * step_theta, r + b * step_r) for a, b in offs]
-            half = None
-            if moved and rnd < rounds - 1:
-                hs, hr = step_theta * 0.5, step_r * 0.5
-                lines += [(theta + a * hs, r + b * hr) for a, b in offs if a or b]
-            cost = rank_lines(field, lines, K, size, cap)
-            g = cost[:9].reshape(3, 3)
-            if cost.size > 9:
-                half = cost[9:]
-        a, b = np.unravel_index(int(np.argmin(g)), g.shape)
-        if g[1, 1] <= g[a, b]:  # a tie with the centre keeps the centre (no drift on a plateau)
-            a, b = 1, 1
-        moved = (a, b) != (1, 1)
+            n = 17 if moved and rnd < rounds - 1 else 9  # with the half-step grid ahead
+            cost = line_costs(field, theta + _PAT_T[:n] * step_theta, r + _PAT_R[:n] * step_r, K, size,
+                              cap).tolist()
+            g = cost[:9]
+            half = cost[9:] if n > 9 else None
+        i = g.index(min(g))  # np.argmin: the first minimum
+        if g[4] <= g[i]:  # a tie with the centre keeps the centre (no drift on a plateau)
+            i = 4
+        moved = i != 4
         if not moved:
             last = (g, step_theta, step_r, theta, r)
             step_theta *= 0.5
             step_r *= 0.5
             if half is not None:  # the half-step grid was evaluated: it is the next round's
-                ahead = np.insert(half, 4, g[1, 1]).reshape(3, 3)
+                ahead = half[:4] + [g[4]] + half[4:]
         else:
-            theta += (a - 1) * step_theta
-            r += (b - 1) * step_r
+            theta += (i // 3 - 1) * step_theta
+            r += (i % 3 - 1) * step_r
     if last is not None and last[3:] == (theta, r):  # the centre has not moved since
         g, st, sr = last[:3]
+        g = [f32(v) for v in g]  # the vertex in float32, as from the cost array
 
-        theta += _vertex(g[0, 1], g[1, 1], g[2, 1]) * st
-        r += _vertex(g[1, 0], g[1, 1], g[1, 2]) * sr
-    best = float(rank_lines(field, [(theta, r)], K, size, cap)[0])
+        theta += _vertex(g[1], g[4], g[7]) * st
+        r += _vertex(g[3], g[4], g[5]) * sr
+    best = float(line_costs(field, np.array([theta]), np.array([r]), K, size, cap)[0])
     return theta, r, best
 
 
 def line_cost(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
               size: tuple[int, int], cap: float) -> float:
     """The cost of one line (``K=None``: the plain reflection)."""
-    return float(rank_lines(field, [(theta, r)], K, size, cap)[0])
+    return float(line_costs(field, np.array([theta]), np.array([r]), K, size, cap)[0])
 
 
 def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, size: tuple[int, int],
@@ -382,19 +387,20 @@ def polish_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
     times); then a separable parabola through the 3x3 around the minimum (as in
     :func:`refine_line`). Returns ``(theta, r, cost)`` (the cost of the grid minimum)."""
     for _ in range(moves + 1):
-        lines = np.stack([theta + _GRID5_I * step_theta, r + _GRID5_J * step_r], axis=1)
-        g = rank_lines(field, lines, K, size, cap).reshape(5, 5)
-        a, b = np.unravel_index(int(np.argmin(g)), g.shape)
-        if g[2, 2] <= g[a, b]:  # a tie with the centre keeps the centre
-            a, b = 2, 2
+        g = line_costs(field, theta + _GRID5_I * step_theta, r + _GRID5_J * step_r, K, size, cap).tolist()
+        i = g.index(min(g))  # np.argmin: the first minimum
+        if g[12] <= g[i]:  # a tie with the centre keeps the centre
+            i = 12
+        a, b = divmod(i, 5)
         theta += (a - 2) * step_theta
         r += (b - 2) * step_r
         if 1 <= a <= 3 and 1 <= b <= 3:
             break
     else:
-        return theta, r, float(g[a, b])
-    best = float(g[a, b])
+        return theta, r, g[i]
+    best = g[i]
+    f32 = np.float32  # the vertex in float32, as from the cost array
 
-    theta += _vertex(g[a - 1, b], g[a, b], g[a + 1, b]) * step_theta
-    r += _vertex(g[a, b - 1], g[a, b], g[a, b + 1]) * step_r
+    theta += _vertex(f32(g[i - 5]), f32(g[i]), f32(g[i + 5])) * step_theta
+    r += _vertex(f32(g[i - 1]), f32(g[i]), f32(g[i + 1])) * step_r
     return theta, r, best
