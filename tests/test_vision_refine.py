@@ -232,23 +232,121 @@ def test_refine_line_look_ahead_changes_nothing() -> None:
     blob = (320 + 90 * np.cos(t_) + rng.normal(0, 0.3, t_.size), 240 + 60 * np.sin(t_) + 25 * np.cos(3 * t_))
     import cgavs.vision.refine as refine
 
-    real = refine.rank_lines
+    real = refine.line_costs
     sizes: list[int] = []
 
-    def counted(field, lines, *a, **k):
-        sizes.append(len(lines))
-        return real(field, lines, *a, **k)
+    def counted(field, theta, *a, **k):
+        sizes.append(len(theta))
+        return real(field, theta, *a, **k)
 
     for (x, y), (th_c, r_c) in (((pix[:, 0], pix[:, 1]), (tt, rt)), (blob, (0.0, 0.0))):
         field = edge_field(x, y)
         for Kc in (K, None):
             for _ in range(10):
                 th0, r0 = th_c + rng.uniform(-0.05, 0.05), r_c + rng.uniform(-5, 5)
-                refine.rank_lines = counted
+                refine.line_costs = counted
                 try:
                     got = refine_line(field, th0, r0, Kc, SIZE, 2.0)
                 finally:
-                    refine.rank_lines = real
+                    refine.line_costs = real
                 assert got == _pattern_search_one_call_per_round(field, th0, r0, Kc, 2.0)
     # the look-ahead (a 17-line call: the 3x3 grid and the next round's 8 half-step lines) ran
     assert sizes.count(17) > 0
+
+
+def test_rank_lines_equals_the_matrix_definition_bit_for_bit() -> None:
+    """rank_lines (line_costs: centred coordinates, no 3x3 matrices per line) against
+    costs(field, _maps(lines)) (the homology matrices, checked against homology() above): the
+    same float32 costs to the last bit, for batches of 1 to 169 lines, homologies and
+    reflections, two caps, fields of several sizes and positions (float64 rounding differences
+    of ~1e-13 px vanish in the float32 maps and remap's 1/32-pixel grid)."""
+    from cgavs.vision.refine import _maps, costs, rank_lines
+
+    rng = np.random.default_rng(11)
+    Kb = np.array([[661.3, 0, 318.2], [0, 659.8, 243.1], [0, 0, 1]])
+    checked = 0
+    for trial in range(40):
+        n = int(rng.integers(30, 1200))
+        t = rng.uniform(0, 2 * math.pi, n)
+        cx, cy = rng.uniform(120, 520), rng.uniform(100, 380)
+        x = cx + rng.uniform(20, 110) * np.cos(t) + rng.normal(0, 0.4, n)
+        y = cy + rng.uniform(20, 110) * np.sin(t)
+        field = edge_field(x, y)
+        m = (1, 2, 9, 17, 25, 169)[trial % 6]
+        th = rng.uniform(0, math.pi, m)
+        r = (cx - 319.5) * np.cos(th) + (cy - 239.5) * np.sin(th) + rng.normal(0, 4, m)
+        lines = np.stack([th, r], axis=1)
+        for Kc in (Kb, K, None):
+            for cap in (2.0, 0.75):
+                want = costs(field, _maps(lines, Kc, SIZE), cap)
+                got = rank_lines(field, lines, Kc, SIZE, cap)
+                assert got.dtype == want.dtype == np.float32
+                np.testing.assert_array_equal(got, want)
+                checked += m
+    assert checked > 3000
+
+
+def test_subfield_is_the_smaller_subsample_of_the_same_edge_set() -> None:
+    """search_line's grid runs on _subfield(field, n): the n pixels of smallest position hash of
+    the field's own subsample, which are those edge_field(..., max_points=n) picks from all the
+    pixels (the hashes are nested), over the same distance transform."""
+    from cgavs.vision.refine import _subfield
+
+    rng = np.random.default_rng(12)
+    t = rng.uniform(0, 2 * math.pi, 900)
+    x, y = 300 + 80 * np.cos(t) + rng.normal(0, 0.3, t.size), 250 + 60 * np.sin(t)
+    field = edge_field(x, y)
+    sub = _subfield(field, 100)
+    want = edge_field(x, y, max_points=100)
+    assert sub.x.size == 100 and sub.dt is field.dt and (sub.x0, sub.y0) == (field.x0, field.y0)
+    assert sorted(zip(sub.x, sub.y, strict=True)) == sorted(zip(want.x, want.y, strict=True))
+    assert _subfield(field, 100) is sub and _subfield(field, 5000) is field
+
+
+def test_search_line_grid_on_a_subset_recovers_the_occluded_kite() -> None:
+    """The grid costed on 100 of the pixels (the default) and on all of them both leave the wrong
+    local minimum of the occluded kite."""
+    from cgavs.vision.refine import search_line
+
+    field, (th0, _r0), start = _occluded_kite()
+    for pts in (100, 0):
+        found = search_line(field, *start, None, SIZE, 2.0, min_cost=0.0, grid_points=pts)
+        assert abs(math.degrees(found[0] - th0)) < 0.5, pts
+
+
+def _polish_definition(field, theta, r, Kc, cap, st=math.radians(0.1), sr=0.25, moves=3):
+    """polish_line's definition (the previous code): the 5x5 grid as an array, np.argmin, the
+    vertex on the float32 grid."""
+    from cgavs.vision.refine import _vertex, rank_lines
+
+    ii, jj = np.repeat(np.arange(-2, 3), 5), np.tile(np.arange(-2, 3), 5)
+    for _ in range(moves + 1):
+        g = rank_lines(field, np.stack([theta + ii * st, r + jj * sr], axis=1), Kc, SIZE, cap).reshape(5, 5)
+        a, b = np.unravel_index(int(np.argmin(g)), g.shape)
+        if g[2, 2] <= g[a, b]:
+            a, b = 2, 2
+        theta, r = theta + (a - 2) * st, r + (b - 2) * sr
+        if 1 <= a <= 3 and 1 <= b <= 3:
+            break
+    else:
+        return theta, r, float(g[a, b])
+    best = float(g[a, b])
+    return (theta + _vertex(g[a - 1, b], g[a, b], g[a + 1, b]) * st,
+            r + _vertex(g[a, b - 1], g[a, b], g[a, b + 1]) * sr, best)
+
+
+def test_polish_line_equals_its_definition() -> None:
+    """polish_line (Python lists for the argmin, float32 vertex) gives the definition's lines and
+    costs to the last bit, from starts near and up to a few steps off the minimum (re-centred
+    grids included)."""
+    from cgavs.vision.refine import polish_line
+
+    rng = np.random.default_rng(13)
+    pix, (tt, rt) = perspective_kite(seed=4)
+    field = edge_field(pix[:, 0], pix[:, 1])
+    for Kc in (K, None):
+        for _ in range(15):
+            th0, r0 = tt + rng.uniform(-0.012, 0.012), rt + rng.uniform(-1.5, 1.5)
+            for cap in (0.75, 2.0):
+                want = _polish_definition(field, th0, r0, Kc, cap)
+                assert polish_line(field, th0, r0, Kc, SIZE, cap) == want

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 
 import cv2
 import numpy as np
@@ -42,6 +43,12 @@ from cgavs.vision.symmetry import subsample
 
 #: ``cv2.remap`` needs maps of fewer than 32767 rows: larger batches of lines go in chunks.
 _REMAP_ROWS = 32000
+
+#: :func:`search_line` costs its grid of lines on at most this many of the field's pixels
+#: (0: all of them); the refinement from the grid's best line uses all.
+GRID_POINTS = 100
+#: ... and the best this many grid lines of the subset are costed on all pixels
+GRID_TOP = 3
 
 
 @dataclass(frozen=True)
@@ -55,6 +62,8 @@ class EdgeField:
     x0: int
     y0: int
     homogeneous: np.ndarray  # (3, n): the mapped pixels as columns (x, y, 1)
+    #: per ``(K, image size)``: what :func:`line_costs` needs besides the lines (see :func:`_frame`)
+    frames: dict = dataclass_field(default_factory=dict, compare=False, repr=False)
 
 
 def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 400) -> EdgeField:
@@ -147,10 +156,81 @@ def _maps(lines: list[tuple[float, float]], K: np.ndarray | None, size: tuple[in
     return out
 
 
-def rank_lines(field: EdgeField, lines: list[tuple[float, float]], K: np.ndarray | None,
+def rank_lines(field: EdgeField, lines: list[tuple[float, float]] | np.ndarray, K: np.ndarray | None,
                size: tuple[int, int], cap: float) -> np.ndarray:
-    """The cost of each candidate line (``K=None``: plain reflections)."""
-    return costs(field, _maps(lines, K, size), cap)
+    """The cost of each candidate line ``(theta, r)`` (``K=None``: plain reflections), as
+    :func:`line_costs`."""
+    ln = np.asarray(lines, dtype=np.float64).reshape(-1, 2)
+    return line_costs(field, ln[:, 0], ln[:, 1], K, size, cap)
+
+
+def _frame(field: EdgeField, K: np.ndarray | None, size: tuple[int, int]) -> tuple:
+    """``(hom, T, H)`` of :func:`line_costs` for this field, camera and image size (cached in
+    ``field.frames``): the mapped pixels in centred coordinates ``p_c = (x - u0, y - v0, 1)``
+    as columns; ``T`` the translation from centred to distance-field coordinates,
+    ``(u0 - x0, v0 - y0)``; ``H = [G | G T^T]`` (3 x 6), ``G = K_c K_c^T``, ``K_c`` = ``K`` with
+    the principal point moved by ``-(u0, v0)`` (None for reflections)."""
+    key = (None if K is None else np.asarray(K, np.float64).tobytes(), size)
+    got = field.frames.get(key)
+    if got is None:
+        u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
+        hom = np.empty((3, field.x.size))
+        np.subtract(field.x, u0, out=hom[0])
+        np.subtract(field.y, v0, out=hom[1])
+        hom[2] = 1.0
+        T = np.array([[1.0, 0.0, u0 - field.x0], [0.0, 1.0, v0 - field.y0], [0.0, 0.0, 1.0]])
+        H = None
+        if K is not None:
+            Kc = np.array([[1.0, 0.0, -u0], [0.0, 1.0, -v0], [0.0, 0.0, 1.0]]) @ np.asarray(K, np.float64)
+            G = Kc @ Kc.T
+            H = np.concatenate([G, G @ T.T], axis=1)
+        got = field.frames[key] = (hom, T, H)
+    return got
+
+
+def line_costs(field: EdgeField, theta: np.ndarray, r: np.ndarray, K: np.ndarray | None,
+               size: tuple[int, int], cap: float) -> np.ndarray:
+    """:func:`costs` of the homologies (``K=None``: reflections) of the lines ``(theta[k], r[k])``
+    (float64 arrays), in centred coordinates and with fewer numpy calls than
+    ``costs(field, _maps(lines, K, size), cap)``.
+
+    In centred coordinates ``p_c`` (:func:`_frame`) the line is ``l = (cos, sin, -r)`` and its
+    homology ``W_c = I + a l^T`` with ``a = -2 G l / (l^T G l)`` (the reflection:
+    ``a = -2 (cos, sin, 0)``), so the distance-field position of a mapped pixel is the
+    perspective division of ``P p_c`` with ``P = T W_c = T + (T a) l^T``, and ``T a`` is the row
+    ``-2 (l^T G T^T) / (l^T G l)``: one ``(m, 3) @ (3, 6)`` product for the lines, one
+    ``(m, 3, 3) @ (3, n)`` product for the pixels, one division for both coordinates.
+
+    The same maps as :func:`_maps` up to float64 rounding (~1e-13 px); the float32 maps and
+    ``cv2.remap``'s 1/32-pixel interpolation grid absorb that except with a probability of
+    ~1e-10 per sample, so the costs are the same to the last bit (tests/test_vision_refine.py
+    on random lines; every cost call of 240 synthetic views; the 480 frames' rows are
+    byte-identical). Per call ~25 instead of ~40 numpy calls, and no ``(m, 3, n)`` BLAS
+    products (numpy's einsum is 3-4x faster than OpenBLAS for ``(3m, 3) @ (3, n)`` once m >= 9)."""
+    m = theta.shape[0]
+    if m > _REMAP_ROWS:  # cv2.remap maps have fewer than 2^15 rows
+        return np.concatenate([line_costs(field, theta[i:i + _REMAP_ROWS], r[i:i + _REMAP_ROWS], K, size, cap)
+                               for i in range(0, m, _REMAP_ROWS)])
+    hom, T, H = _frame(field, K, size)
+    L = np.empty((m, 3))
+    np.cos(theta, out=L[:, 0])
+    np.sin(theta, out=L[:, 1])
+    np.negative(r, out=L[:, 2])
+    if H is None:  # a = -2 (cos, sin, 0), and T a = a
+        Ta = L * -2.0
+        Ta[:, 2] = 0.0
+    else:
+        Q = L @ H
+        Ta = Q[:, 3:] * (-2.0 / np.vecdot(Q[:, :3], L))[:, None]
+    P = Ta[:, :, None] * L[:, None, :]
+    P += T
+    n = hom.shape[1]
+    M = P @ hom if m < 8 else np.einsum("kij,jn->kin", P, hom)
+    mxy = np.divide(M[:, :2], M[:, 2:3], out=np.empty((m, 2, n), np.float32), casting="same_kind")
+    d = cv2.remap(field.dt, mxy[:, 0], mxy[:, 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                  borderValue=cap)
+    np.minimum(d, cap, out=d)
+    return np.add.reduce(d, axis=1) / n
 
 
 def _vertex(fm: float, f0: float, fp: float) -> float:
@@ -161,9 +241,17 @@ def _vertex(fm: float, f0: float, fp: float) -> float:
     return 0.0 if den <= 0 else float(min(max(0.5 * (fm - fp) / den, -1), 1))
 
 
+#: the offsets of :func:`refine_line`'s lines in units of the steps: its 3x3 grid (row-major:
+#: theta index, then r index), then the 8 lines of the half-step grid around the centre (the
+#: products with the step are exact, so the lines are ``theta + a * step`` to the last bit)
+_PAT_T = np.array([-1.0, -1, -1, 0, 0, 0, 1, 1, 1, -0.5, -0.5, -0.5, 0, 0, 0.5, 0.5, 0.5])
+_PAT_R = np.array([-1.0, 0, 1, -1, 0, 1, -1, 0, 1, -0.5, 0, 0.5, -0.5, 0.5, -0.5, 0, 0.5])
+_PAT_T.setflags(write=False)
+_PAT_R.setflags(write=False)
+
 #: the 5x5 offsets of :func:`polish_line` (row-major: theta index, then r index)
-_GRID5_I = np.repeat(np.arange(-2, 3), 5)
-_GRID5_J = np.tile(np.arange(-2, 3), 5)
+_GRID5_I = np.repeat(np.arange(-2.0, 3.0), 5)
+_GRID5_J = np.tile(np.arange(-2.0, 3.0), 5)
 _GRID5_I.setflags(write=False)
 _GRID5_J.setflags(write=False)
 
@@ -186,7 +274,7 @@ def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
     (of 9 or 17 lines) before the final one; search_line 2.05 -> 1.89 CPU ms per call (with
     the cheaper :func:`costs`; 17 lines cost ~1.3x 9 lines, so the look-ahead pays only where
     the centre often wins, as it does after a move)."""
-    offs = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+    f32 = np.float32
     last = None
     ahead = None  # the next round's 3x3 costs, when evaluated ahead
     moved = True  # the previous round moved (or there was none)
@@ -195,46 +283,44 @@ def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
             g, ahead = ahead, None
             half = None
         else:
-            lines = [(theta + a * step_theta, r + b * step_r) for a, b in offs]
-            half = None
-            if moved and rnd < rounds - 1:
-                hs, hr = step_theta * 0.5, step_r * 0.5
-                lines += [(theta + a * hs, r + b * hr) for a, b in offs if a or b]
-            cost = rank_lines(field, lines, K, size, cap)
-            g = cost[:9].reshape(3, 3)
-            if cost.size > 9:
-                half = cost[9:]
-        a, b = np.unravel_index(int(np.argmin(g)), g.shape)
-        if g[1, 1] <= g[a, b]:  # a tie with the centre keeps the centre (no drift on a plateau)
-            a, b = 1, 1
-        moved = (a, b) != (1, 1)
+            n = 17 if moved and rnd < rounds - 1 else 9  # with the half-step grid ahead
+            cost = line_costs(field, theta + _PAT_T[:n] * step_theta, r + _PAT_R[:n] * step_r, K, size,
+                              cap).tolist()
+            g = cost[:9]
+            half = cost[9:] if n > 9 else None
+        i = g.index(min(g))  # np.argmin: the first minimum
+        if g[4] <= g[i]:  # a tie with the centre keeps the centre (no drift on a plateau)
+            i = 4
+        moved = i != 4
         if not moved:
             last = (g, step_theta, step_r, theta, r)
             step_theta *= 0.5
             step_r *= 0.5
             if half is not None:  # the half-step grid was evaluated: it is the next round's
-                ahead = np.insert(half, 4, g[1, 1]).reshape(3, 3)
+                ahead = half[:4] + [g[4]] + half[4:]
         else:
-            theta += (a - 1) * step_theta
-            r += (b - 1) * step_r
+            theta += (i // 3 - 1) * step_theta
+            r += (i % 3 - 1) * step_r
     if last is not None and last[3:] == (theta, r):  # the centre has not moved since
         g, st, sr = last[:3]
+        g = [f32(v) for v in g]  # the vertex in float32, as from the cost array
 
-        theta += _vertex(g[0, 1], g[1, 1], g[2, 1]) * st
-        r += _vertex(g[1, 0], g[1, 1], g[1, 2]) * sr
-    best = float(rank_lines(field, [(theta, r)], K, size, cap)[0])
+        theta += _vertex(g[1], g[4], g[7]) * st
+        r += _vertex(g[3], g[4], g[5]) * sr
+    best = float(line_costs(field, np.array([theta]), np.array([r]), K, size, cap)[0])
     return theta, r, best
 
 
 def line_cost(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
               size: tuple[int, int], cap: float) -> float:
     """The cost of one line (``K=None``: the plain reflection)."""
-    return float(rank_lines(field, [(theta, r)], K, size, cap)[0])
+    return float(line_costs(field, np.array([theta]), np.array([r]), K, size, cap)[0])
 
 
 def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, size: tuple[int, int],
                 cap: float, span_deg: float = 9.0, span_px: float = 12.0, step_deg: float = 1.5,
-                step_px: float = 2.0, min_cost: float = 0.0) -> tuple[float, float, float]:
+                step_px: float = 2.0, min_cost: float = 0.0, grid_points: int = GRID_POINTS
+                ) -> tuple[float, float, float]:
     """:func:`refine_line` from ``(theta, r)``, and from the best line of a grid around it if that
     grid line already costs less than the refined start; the lower-cost result wins (a grid of
     2.25 deg x 3 px steps, or the grid on every third pixel, lost 3-4 of the occluded views it
@@ -247,7 +333,13 @@ def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
     ``span_deg <= 0``, or a refined start that costs at most ``min_cost`` (a well matched outline:
     on 1000 synthetic views the grid only ever moved lines whose refined start cost >= 0.88 px at
     a 2 px cap; the median view costs 0.36), is plain :func:`refine_line`. Returns
-    ``(theta, r, cost)``."""
+    ``(theta, r, cost)``.
+
+    ``grid_points`` (default :data:`GRID_POINTS` = 100; 0: all): the grid is costed on that many
+    of the field's pixels (:func:`_subfield`), and its best :data:`GRID_TOP` lines again on all
+    of them; the best of those is the grid's line (29 % of the synthetic views run the grid;
+    on the 480 frames the rows are byte-identical to the all-pixel grid; the 169-line call on
+    100 instead of 400 pixels: ~0.1 ms less per image on average)."""
     t0, r0, c0 = refine_line(field, theta, r, K, size, cap)
     if span_deg <= 0 or c0 <= min_cost:
         return t0, r0, c0
@@ -258,12 +350,32 @@ def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
     th = theta + np.radians(ks * step_deg)
     rk = r + cx * (np.cos(th) - math.cos(theta)) + cy * (np.sin(th) - math.sin(theta))
     grid = np.stack(np.broadcast_arrays(th[:, None], rk[:, None] + js[None, :]), axis=-1).reshape(-1, 2)
-    cost = rank_lines(field, grid, K, size, cap)
+    coarse = _subfield(field, grid_points) if grid_points else field
+    cost = rank_lines(coarse, grid, K, size, cap)
+    if coarse is not field:  # the best GRID_TOP lines of the subset, costed on all pixels
+        top = np.argsort(cost, kind="stable")[:GRID_TOP]
+        grid = grid[top]
+        cost = rank_lines(field, grid, K, size, cap)
     q = int(np.argmin(cost))
     if not cost[q] < c0:
         return t0, r0, c0
     t1, r1, c1 = refine_line(field, float(grid[q, 0]), float(grid[q, 1]), K, size, cap)
     return (t1, r1, c1) if c1 < c0 else (t0, r0, c0)
+
+
+def _subfield(field: EdgeField, n: int) -> EdgeField:
+    """The field with at most ``n`` of its mapped pixels (those of smallest position hash, as
+    :func:`edge_field` chose its own), the same distance transform; cached in ``field.frames``."""
+    if field.x.size <= n:
+        return field
+    key = ("subfield", n)
+    got = field.frames.get(key)
+    if got is None:
+        xs, ys, _, _ = subsample(field.x, field.y, np.zeros(field.x.size, np.float32), n)
+        hom = np.empty((3, xs.size))
+        hom[0], hom[1], hom[2] = xs, ys, 1.0
+        got = field.frames[key] = EdgeField(hom[0], hom[1], field.dt, field.x0, field.y0, hom)
+    return got
 
 
 def polish_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, size: tuple[int, int],
@@ -275,19 +387,20 @@ def polish_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
     times); then a separable parabola through the 3x3 around the minimum (as in
     :func:`refine_line`). Returns ``(theta, r, cost)`` (the cost of the grid minimum)."""
     for _ in range(moves + 1):
-        lines = np.stack([theta + _GRID5_I * step_theta, r + _GRID5_J * step_r], axis=1)
-        g = rank_lines(field, lines, K, size, cap).reshape(5, 5)
-        a, b = np.unravel_index(int(np.argmin(g)), g.shape)
-        if g[2, 2] <= g[a, b]:  # a tie with the centre keeps the centre
-            a, b = 2, 2
+        g = line_costs(field, theta + _GRID5_I * step_theta, r + _GRID5_J * step_r, K, size, cap).tolist()
+        i = g.index(min(g))  # np.argmin: the first minimum
+        if g[12] <= g[i]:  # a tie with the centre keeps the centre
+            i = 12
+        a, b = divmod(i, 5)
         theta += (a - 2) * step_theta
         r += (b - 2) * step_r
         if 1 <= a <= 3 and 1 <= b <= 3:
             break
     else:
-        return theta, r, float(g[a, b])
-    best = float(g[a, b])
+        return theta, r, g[i]
+    best = g[i]
+    f32 = np.float32  # the vertex in float32, as from the cost array
 
-    theta += _vertex(g[a - 1, b], g[a, b], g[a + 1, b]) * step_theta
-    r += _vertex(g[a, b - 1], g[a, b], g[a, b + 1]) * step_r
+    theta += _vertex(f32(g[i - 5]), f32(g[i]), f32(g[i + 5])) * step_theta
+    r += _vertex(f32(g[i - 1]), f32(g[i]), f32(g[i + 1])) * step_r
     return theta, r, best
