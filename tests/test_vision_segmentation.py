@@ -260,3 +260,21 @@ def test_coarse_first_equals_the_full_resolution_path(seed: int) -> None:
         assert np.array_equal(coarse.roi_mask, full.roi_mask)
         boxes.add(full.bbox)
     assert len(boxes) >= 3  # the object and blobs were picked
+
+
+def test_an_object_thinner_than_the_coarse_grid_is_still_found() -> None:
+    """A 3-pixel-wide red bar whose columns all fall between the coarse pass's sampled columns
+    (x = 1..3 mod 4) is invisible at the coarse resolution; the full-resolution path finds it,
+    and so must the default (coarse-first) segmentation."""
+    from cgavs.vision.segmentation import COARSE_STEP
+
+    assert COARSE_STEP == 4
+    img = np.full((240, 320, 3), 90, np.uint8)
+    img[40:200, 161:164] = bgr_of_hue(0)                   # columns 161, 162, 163: none is 0 mod 4
+    lo, hi = COLOR_PRESETS["red"]
+    small = hsv_mask(np.ascontiguousarray(img[::4, ::4]), lo, hi)
+    assert not small.any()
+    full = segment(img, lo, hi, 1, 1, 200, coarse_first=False)
+    coarse = segment(img, lo, hi, 1, 1, 200, coarse_first=True)
+    assert full is not None and full.area == 3 * 160
+    assert coarse is not None and coarse.bbox == full.bbox and np.array_equal(coarse.roi_mask, full.roi_mask)

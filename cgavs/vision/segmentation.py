@@ -282,7 +282,9 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
     the box is redone on the whole image). Same result as the full-resolution path for objects
     a few pixels wide, at a fraction of the cost. Step 4 instead of 2: on 480 synthetic frames
     the same rows (the coarse pass only chooses the component; the HSV conversion of
-    160 x 120 instead of 320 x 240 pixels), ~0.4 ms less per 640 x 480 image."""
+    160 x 120 instead of 320 x 240 pixels), ~0.4 ms less per 640 x 480 image. When the coarse
+    copy has no component at all, the full-resolution path decides (an object thinner than
+    the grid can fall between its samples)."""
     if not coarse_first:
         mask = clean_mask(hsv_mask(image, lower, upper), open_px, close_px)
         return select_component(mask, min_area, near, lut, near_area)
@@ -292,7 +294,11 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
     ms = clean_mask(hsv_mask(small, lower, upper), max(open_px // k, 0), max(close_px // k, 0))
     got = _select_in(ms, min_area, near, lut, scale=float(k), near_area=near_area)
     if got is None:
-        return None
+        # nothing at the coarse resolution: an object thinner than the grid (a few pixels
+        # wide) may fall between its samples, so look once at full resolution (this costs
+        # only in frames without a coarse component, e.g. an object missing from the view)
+        return segment(image, lower, upper, open_px, close_px, min_area, near, lut,
+                       coarse_first=False, near_area=near_area)
     lab, labels_s, stats_s, bx0, by0 = got
     qx, qy, sw, sh = (int(v) for v in stats_s[lab, :4])  # in the coarse label box
     sx, sy = qx + bx0, qy + by0
