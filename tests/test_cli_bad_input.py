@@ -47,15 +47,19 @@ def one_error(result, exit_code: int = 1) -> str:
     return lines[0]
 
 
-@pytest.fixture()
-def scenes(tmp_path: Path) -> Path:
-    """Three stereo pairs of the sample scenes in ``tmp_path/sc``."""
-    out = tmp_path / "sc"
+def copy_sample_pairs(out: Path) -> Path:
+    """Three stereo pairs of the sample scenes copied into ``out/left``, ``out/right``."""
     for side in ("left", "right"):
         (out / side).mkdir(parents=True)
         for name in ("0000.jpg", "0001.jpg", "0002.jpg"):
             shutil.copy(SAMPLE / "scenes" / side / name, out / side / name)
     return out
+
+
+@pytest.fixture()
+def scenes(tmp_path: Path) -> Path:
+    """Three stereo pairs of the sample scenes in ``tmp_path/sc``."""
+    return copy_sample_pairs(tmp_path / "sc")
 
 
 SIM_CONFIG = """\

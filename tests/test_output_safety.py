@@ -16,6 +16,11 @@ from click.testing import CliRunner
 
 from cgavs.cli import cli
 
+try:  # tests/ as a package or as a plain folder on sys.path
+    from tests.test_cli_bad_input import SIM_CONFIG, copy_sample_pairs
+except ImportError:  # pragma: no cover
+    from test_cli_bad_input import SIM_CONFIG, copy_sample_pairs
+
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "sample_data"
 ROBOTS = REPO / "configs" / "robots"
@@ -53,11 +58,7 @@ def usage_error(result, *needles: str) -> str:
 @pytest.fixture()
 def scenes(tmp_path: Path) -> Path:
     """Three stereo pairs of the sample scenes in ``tmp_path/sc`` (with truth.json)."""
-    out = tmp_path / "sc"
-    for side in ("left", "right"):
-        (out / side).mkdir(parents=True)
-        for name in ("0000.jpg", "0001.jpg", "0002.jpg"):
-            shutil.copy(SAMPLE / "scenes" / side / name, out / side / name)
+    out = copy_sample_pairs(tmp_path / "sc")
     shutil.copy(SAMPLE / "scenes" / "truth.json", out / "truth.json")
     return out
 
@@ -162,24 +163,13 @@ def test_report_never_replaces_a_folder_of_other_pngs(tmp_path, views, no_work):
     assert (rep / "figure1.png").read_bytes() == b"thesis figure"
 
 
-SIM = """\
-robot: {robot}
-initial_q: [0.3, -0.2]
-duration: 0.1
-dt: 0.01
-controller: {{law: tanh, K: 7.5, epsilon: 5.0, task: look_at, feedforward: true}}
-reference: {{kind: file, file: {refs}, direction_columns: view,
-  rotation: [[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]],
-  translation: [0.03, 0.06, 0.12]}}
-metrics: {{after: 0.05}}
-output: {{plots: false}}
-"""
 
 
 def test_simulate_never_replaces_a_folder_of_pngs_but_reruns_still_replace(tmp_path):
     """Before: a folder holding only the user's *.png was replaced by the run (exit 0)."""
     cfg = tmp_path / "sim.yaml"
-    cfg.write_text(SIM.format(robot=ROBOTS / "ptu.yaml", refs=REPO / "configs" / "data" / "ptu_refs.csv"))
+    refs = REPO / "configs" / "data" / "ptu_refs.csv"
+    cfg.write_text(SIM_CONFIG.format(robot=ROBOTS / "ptu.yaml", refs=refs))
     photos = tmp_path / "photos"
     photos.mkdir()
     (photos / "beach.png").write_bytes(b"mine")
