@@ -7,6 +7,7 @@ import json
 import click
 
 from cgavs.commands._common import check_outputs, quiet_option, summary, warn
+from cgavs.text import counted
 
 
 @click.command("evaluate")
@@ -51,5 +52,5 @@ def evaluate(results: str, truth: str, as_json: bool, match_by: str, allow_missi
         warn(w)
     det = report["detection_rate"]
     suc = report["success_rate"]
-    summary(f"evaluated {report['frames']} frames: detection {100 * det:.1f} %, success "
+    summary(f"evaluated {counted(report['frames'], 'frame')}: detection {100 * det:.1f} %, success "
             + ("n/a" if suc is None else f"{100 * suc:.1f} %"), quiet)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from cgavs.commands._common import FiniteFloat, quiet_option, summary
+from cgavs.text import counted
 
 
 def _output_option(folder: bool) -> click.Option:
@@ -124,7 +125,7 @@ def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int
                                                       quiet=quiet))
     dt = time.perf_counter() - t0
     occluded = sum(1 for r in truth if min(r["left_visible"], r["right_visible"]) < 0.97)
-    summary(f"wrote {out_dir}: {len(truth)} stereo frames ({occluded} partly occluded), "
+    summary(f"wrote {out_dir}: {counted(len(truth), 'stereo frame')} ({occluded} partly occluded), "
             f"{len(truth) / dt:.1f} pairs/s" + (", scenes.mcap" if mcap else ""), quiet)
 
 

@@ -65,6 +65,7 @@ from cgavs.io.mcap_index import (
 )
 from cgavs.io.source_types import SourceTruncated, StereoFrame, StereoSource, combine_errors
 from cgavs.io.stamp_pairing import LEFT, RIGHT, Paired, median_period, pair_stream
+from cgavs.text import counted
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 ABSOLUTE_TIME = 1e9  # start/end at or above this are Unix seconds
@@ -514,10 +515,10 @@ class McapStereoSource(StereoSource):
             where = f", byte {self.log.offset} of {self.log.size} read" if self.log.offset else ""
             at = (f"last stamp {last_ns // 10**9}.{last_ns % 10**9:09d} s" if last_ns is not None
                   else "no frame read")
-            c.stopped = f"truncated or corrupt log ({reason}) after {c.paired} frames"
+            c.stopped = f"truncated or corrupt log ({reason}) after {counted(c.paired, 'frame')}"
             raise SourceTruncated(
                 str(self.path),
-                f"truncated or corrupt MCAP: read stopped after {c.paired} frames ({at}{where}"
+                f"truncated or corrupt MCAP: read stopped after {counted(c.paired, 'frame')} ({at}{where}"
                 f"{', linear read' if not ordered else ''}): {reason}",
                 pairs=c.paired,
                 stamp=last_stamp,

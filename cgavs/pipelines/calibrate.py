@@ -32,6 +32,7 @@ from cgavs.errors import InputError
 from cgavs.io.calibration import CameraIntrinsics, StereoCalibration
 from cgavs.io.source_types import SourceTruncated
 from cgavs.pipelines.calibrate_solve import Solution, View, solve
+from cgavs.text import counted
 from cgavs.vision.board import BoardDetection, BoardSpec, align_pair, detect_board, to_grey
 
 #: Fewest usable pairs a calibration is made from (``--min-pairs`` can raise it, not below 3).
@@ -101,7 +102,7 @@ class CalibrationRun:
         """The one summary line of ``cgavs calibrate``."""
         s = self.solution.stereo
         n_used = len(self.solution.used)
-        text = (f"calibrated {n_used} pairs ({len(self.solution.dropped)} dropped as outliers, "
+        text = (f"calibrated {counted(n_used, 'pair')} ({len(self.solution.dropped)} dropped as outliers, "
                 f"{len(self.skipped)} skipped): RMS left {s.rms_left:.3f} px, right "
                 f"{s.rms_right:.3f} px, stereo {s.rms:.3f} px; baseline "
                 f"{float(np.linalg.norm(s.T)):.6g}")

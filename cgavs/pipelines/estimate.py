@@ -42,6 +42,7 @@ import numpy as np
 from cgavs.errors import InputError
 from cgavs.io.calibration import CameraIntrinsics, StereoCalibration, read_calibration
 from cgavs.io.results import open_results
+from cgavs.text import counted, output_name
 from cgavs.vision.image_lines import fold_line
 from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
 
@@ -85,7 +86,7 @@ class EstimateSummary:
     def line(self) -> str:
         """The closing summary: ``N pairs: K ok, M failed (reason: n, ...)``."""
         failed = {k: v for k, v in sorted(self.statuses.items()) if k != "ok"}
-        text = f"{self.rows} pairs: {self.ok} ok, {sum(failed.values())} failed"
+        text = f"{counted(self.rows, 'pair')}: {self.ok} ok, {sum(failed.values())} failed"
         if failed:
             text += " (" + ", ".join(f"{k}: {v}" for k, v in failed.items()) + ")"
         st = self.source_stats
@@ -683,7 +684,8 @@ def run_estimate(
                     # nothing before the damage: leave an earlier output as it was (the writer
                     # is aborted by the exception)
                     raise InputError(getattr(truncated, "path", where),
-                                     f"{truncated.message}; nothing written, {output} left as it was")
+                                     f"{truncated.message}; nothing written, {output_name(output)} "
+                                     "left as it was")
                 if writer.count == 0 and truncated is None:
                     dropped = source.stats.dropped
                     if dropped and (start is not None or end is not None):
@@ -712,7 +714,8 @@ def run_estimate(
                               warnings=warnings)
     if truncated is not None:
         raise EstimateTruncated(getattr(truncated, "path", where),
-                                f"{truncated.message}; kept the {count} rows before it in {output}", summary)
+                                f"{truncated.message}; kept the {counted(count, 'row')} before it in "
+                                f"{output_name(output)}", summary)
     return summary
 
 

@@ -35,6 +35,7 @@ import numpy as np
 
 from cgavs.errors import InputError
 from cgavs.synth import metrics as M
+from cgavs.text import counted
 
 TRUTH_REQUIRED = ("frame", "axis_point", "axis_dir", "mass_centre", "left_line", "right_line")
 RESULT_REQUIRED = ("frame", "stamp", "status", "left_theta", "left_r", "right_theta", "right_r",
@@ -114,7 +115,7 @@ def match(rows: list[dict], truth: list[dict], how: str = "auto", allow_missing:
             if f not in by_frame:
                 lo, hi = min(by_frame), max(by_frame)
                 raise InputError(results_path, f"frame {f} is not in the truth (truth frames {lo}..{hi},"
-                                               f" {len(truth)} frames); wrong truth file?")
+                                               f" {counted(len(truth), 'frame')}); wrong truth file?")
             if f in found:
                 raise InputError(results_path, f"frame {f} appears twice")
             found[f] = r

@@ -35,6 +35,7 @@ from cgavs.io.results import (
     write_results,
 )
 from cgavs.pipelines.estimate import failed_geometry_values, geometry_values
+from cgavs.text import counted
 from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
 
 GEOMETRY_STATUSES = frozenset({"ok", "degenerate_planes", "inconsistent_planes", ""})
@@ -50,7 +51,7 @@ class TriangulateSummary:
     def line(self) -> str:
         ok = self.statuses.get("ok", 0)
         failed = {k: v for k, v in sorted(self.statuses.items()) if k != "ok"}
-        text = f"{self.rows} rows: {ok} ok, {sum(failed.values())} without 3D"
+        text = f"{counted(self.rows, 'row')}: {ok} ok, {sum(failed.values())} without 3D"
         if failed:
             text += " (" + ", ".join(f"{k}: {v}" for k, v in failed.items()) + ")"
         return text + f" -> {self.output}"

@@ -1,0 +1,14 @@
+"""Small helpers for the one-line messages of the commands."""
+
+from __future__ import annotations
+
+
+def counted(n: int, noun: str, plural: str | None = None) -> str:
+    """``"1 pair"``, ``"3 pairs"``: ``n`` and the noun in the matching number (``plural``
+    defaults to ``noun + "s"``)."""
+    return f"{n} {noun if n == 1 else (plural or noun + 's')}"
+
+
+def output_name(path: object) -> str:
+    """How a message names an output: ``"stdout"`` for ``-``, else the path."""
+    return "stdout" if str(path) == "-" else str(path)
