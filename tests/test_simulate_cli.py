@@ -287,3 +287,15 @@ def test_references_out_of_order_and_repeated_stamps_are_reported(tmp_path):
     write_refs(clean, np.array([0, 0, 1.0]))
     res = invoke(_ptu_cfg(tmp_path), "--references", clean, "-o", tmp_path / "c")
     assert "earlier than" not in res.output and "repeat" not in res.output
+
+
+def test_a_steady_state_window_after_the_end_is_a_warning(tmp_path):
+    """metrics.after at or beyond the duration leaves only the last sample for the 'after'
+    figures: said in one warning line (a review found it silent); a window inside the run is not."""
+    late = invoke(write_cfg(tmp_path, duration=0.4), "-o", tmp_path / "late")
+    cfg = write_cfg(tmp_path, "c2.yaml", duration=0.4, metrics={"after": 0.2})
+    inside = invoke(cfg, "-o", tmp_path / "in")
+    assert late.exit_code == 0 and inside.exit_code == 0
+    warned = [ln for ln in late.output.splitlines() if "metrics.after (1 s)" in ln]
+    assert len(warned) == 1 and warned[0].startswith("cgavs: warning: ") and "0.4 s" in warned[0]
+    assert "metrics.after" not in inside.output

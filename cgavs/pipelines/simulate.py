@@ -496,6 +496,10 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
             reach = check_reachability(model, reference, q0[b], ctrls[b].task,
                                        ctrls[b].oriented, cfg.data["reachability"]["samples"])
             warnings += reach.pop("warnings")
+        if cfg.data["metrics"]["after"] >= cfg.data["duration"]:
+            warnings.append(f"metrics.after ({cfg.data['metrics']['after']:g} s) is not before the end "
+                            f"of the run ({cfg.data['duration']:g} s): the steady-state figures "
+                            "are those of the last sample")
         if np.any(outside[b]):
             warnings.append("initial_q outside the joint limits at joint(s) "
                             + ", ".join(str(j + 1) for j in np.nonzero(outside[b])[0])
