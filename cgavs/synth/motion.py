@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cgavs.synth.render import Body
-from cgavs.synth.scene import Scene, SceneObject, _in_view, _rot
+from cgavs.synth.scene import Scene, SceneObject, _in_view, _rot, prism_rotation
 from cgavs.synth.shapes import Prism
 
 
@@ -67,9 +67,7 @@ def _pose(obj: SceneObject, mid: np.ndarray, d: np.ndarray, s: float) -> tuple[n
     c = obj.mass_centre + s * d[:3]
     a = Q @ obj.axis_dir
     if isinstance(body.shape, Prism):
-        towards = (mid - c) - a * (a @ (mid - c))
-        towards /= np.linalg.norm(towards)
-        R = np.stack([np.cross(a, towards), a, towards], axis=1)
+        R = prism_rotation(a, c, mid)
     else:
         R = Q @ body.R
     t = c - R @ body.shape.centroid()

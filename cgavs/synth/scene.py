@@ -140,6 +140,15 @@ def _in_view(cams: tuple[ViewCamera, ViewCamera], pts: np.ndarray, margin: float
     return True
 
 
+def prism_rotation(a: np.ndarray, c: np.ndarray, mid: np.ndarray) -> np.ndarray:
+    """A plate's rotation (columns: object ``x``, ``y``, ``z``): object ``y`` = the axis ``a``
+    (its mirror line), object ``z`` = the plate normal, ``mid - c`` made perpendicular to ``a``,
+    so the mirror plane (normal object ``x``) contains the centroid ``c`` and the point ``mid``."""
+    towards = (mid - c) - a * (a @ (mid - c))
+    towards /= np.linalg.norm(towards)
+    return np.stack([np.cross(a, towards), a, towards], axis=1)
+
+
 def _place_object(rng: np.random.Generator, cams: tuple[ViewCamera, ViewCamera], mid: np.ndarray,
                   kind: str | None = None):
     """Shape, pose ``(R, t)``, centroid ``c``, unit axis ``a``, axis ends and length."""
@@ -161,10 +170,7 @@ def _place_object(rng: np.random.Generator, cams: tuple[ViewCamera, ViewCamera],
         a = _rot(2, np.deg2rad(roll)) @ _rot(0, np.deg2rad(pitch)) @ np.array([0.0, -1.0, 0.0])
         a = -a if flip else a
         if isinstance(shape, Prism):
-            # object y = a (mirror line), object z = the plate normal, in the plane of a and m - c
-            towards = (mid - c) - a * (a @ (mid - c))
-            towards /= np.linalg.norm(towards)
-            R = np.stack([np.cross(a, towards), a, towards], axis=1)
+            R = prism_rotation(a, c, mid)
         else:
             R = rotation_from_z(a, rng.normal(size=3))
         t = c - R @ cen_o
