@@ -68,6 +68,17 @@ W, H = 640, 480
 U0, V0 = (W - 1) / 2, (H - 1) / 2
 
 
+def cpu_recorded(fn, spent: list[float]):
+    """``fn`` wrapped to append the CPU seconds of every call to ``spent``."""
+
+    def wrapper(*args, **kwargs):
+        t0 = time.process_time()
+        out = fn(*args, **kwargs)
+        spent.append(time.process_time() - t0)
+        return out
+
+    return wrapper
+
 def edge_set(n_target: int, theta: float, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple]:
     """(X, Y, psi, truth) about the image centre; see the module docstring."""
     rng = np.random.default_rng(seed)
@@ -168,14 +179,7 @@ def detect_and_vote_cpu(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, p: Symmet
     det = cpu_min(run, reps)
     inner = symmetry_module.vote
     spent: list[float] = []
-
-    def timed_vote(*a, **k):
-        t0 = time.process_time()
-        out = inner(*a, **k)
-        spent.append(time.process_time() - t0)
-        return out
-
-    symmetry_module.vote = timed_vote
+    symmetry_module.vote = cpu_recorded(inner, spent)
     try:
         totals = []
         for _ in range(reps):
@@ -330,14 +334,7 @@ def bench_against(tree: str, quick: bool) -> None:
                 verify = lambda lines, ref=ref, field=field: ref.rank_lines(field, lines, None, (W, H), 5.0)  # noqa: E731
                 spent: list[float] = []
                 inner = sym.vote
-
-                def timed_vote(*a, _inner=inner, _spent=spent, **k):
-                    t0 = time.process_time()
-                    res = _inner(*a, **k)
-                    _spent.append(time.process_time() - t0)
-                    return res
-
-                sym.vote = timed_vote
+                sym.vote = cpu_recorded(inner, spent)
                 try:
                     t0 = time.process_time()
                     res = sym.detect_symmetry(X, Y, psi, sym.SymmetryParams(), verify=verify)
