@@ -36,11 +36,13 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mcap.exceptions import RecordLengthLimitExceeded
 from mcap.records import Channel, DataEnd, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
@@ -78,9 +80,7 @@ def describe_damage(exc: BaseException) -> str:
     raises (``struct.error`` from a record cut short, mcap's ``RecordLengthLimitExceeded`` for a
     record longer than the rest of the file, ``OSError`` from a seek before the start of a file
     shorter than a footer, ``EOFError``) in plain words, anything else as ``Type: message``."""
-    import struct
-
-    if isinstance(exc, struct.error | EOFError) or type(exc).__name__ == "RecordLengthLimitExceeded":
+    if isinstance(exc, struct.error | EOFError | RecordLengthLimitExceeded):
         return "the file ends inside a record"
     if isinstance(exc, OSError) and getattr(exc, "errno", None) == 22:
         return "the file is shorter than an MCAP footer"

@@ -48,7 +48,7 @@ from cgavs.vision.symmetry import detect_symmetry, fold_line
 
 if TYPE_CHECKING:
     from cgavs.vision.camera import CameraIntrinsics
-    from cgavs.vision.params import EstimateParams
+    from cgavs.vision.params import EstimateParams, TrackingParams
 
 NAN = float("nan")
 
@@ -228,7 +228,7 @@ def analyse_image(image: np.ndarray, camera: CameraIntrinsics, params: EstimateP
     return found
 
 
-def _lost_track(found: ImageFeatures, tracking) -> bool:
+def _lost_track(found: ImageFeatures, tracking: TrackingParams) -> bool:
     """A held window's result that may have lost the object's line (``tracking.reacquire_cost``):
     none found, or a mirror cost above the threshold (never when the cost is not computed)."""
     limit = tracking.reacquire_cost
