@@ -226,9 +226,10 @@ def child(mode: str, log: Path, calib: Path, out: Path) -> dict:
 #: parts of the ones above them).
 STAGES = (
     ("decode (source iteration)", "cgavs/io/mcap_source.py", "__iter__"),
-    ("  chunk decompression (zstd)", "~",
+    ("  chunk records (mcap_index.chunk_records)", "cgavs/io/mcap_index.py", "chunk_records"),
+    ("    chunk decompression (zstd)", "~",
      "<method 'decompress' of 'zstandard.backend_c.ZstdDecompressor' objects>"),
-    ("  chunk CRC (zlib.crc32)", "~", "<built-in method zlib.crc32>"),
+    ("    chunk CRC (zlib-ng crc32)", "~", "<built-in method zlib_ng.zlib_ng.crc32>"),
     ("analyse_image (all calls)", "cgavs/vision/features.py", "analyse_image"),
     ("  segment", "cgavs/vision/segmentation.py", "segment"),
     ("  mass_centre", "cgavs/vision/segmentation.py", "mass_centre"),

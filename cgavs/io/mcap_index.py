@@ -7,23 +7,29 @@ to keep, for the chunks that hold the wanted channels, just three integers each 
 end time, file offset) in numpy arrays: 24 bytes per chunk. Messages are then produced in
 log-time order by the same merge as mcap's reader (a heap over the messages of the chunks
 that overlap in time), decompressing one chunk at a time, with chunk CRCs validated. Records
-are read with mcap's own record classes; nothing here parses bytes by hand except the fixed
-footer position. The summary section is checked against the footer's ``summary_crc`` (when the
-writer set one) before it is trusted: a damaged summary makes the source read the log linearly.
+are read with mcap's own record classes, except inside a chunk (:func:`chunk_records`): there
+a Message record (``channel_id u16, sequence u32, log_time u64, publish_time u64, data``, little
+endian, MCAP spec) is split by hand, because mcap's ``breakup_chunk`` reads it through a
+``BytesIO`` stream field by field (~10 % of a raw image's decoding time); Schema and Channel
+records still go to mcap's classes. The chunk CRC (CRC-32, as ``zlib.crc32``) is computed with
+zlib-ng's SIMD implementation when the ``zlib-ng`` package is installed (3.6x faster here:
+0.14 against 0.51 ms per 1.8 MB chunk of two raw 640x480 images), else with ``zlib``. The
+summary section is checked against the footer's ``summary_crc`` (when the writer set one) before
+it is trusted: a damaged summary makes the source read the log linearly.
 """
 
 from __future__ import annotations
 
 import heapq
 import io
-import zlib
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import BinaryIO
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
+from mcap.exceptions import McapError, UnsupportedCompressionError
 from mcap.opcode import Opcode
 from mcap.reader import FOOTER_SIZE
 from mcap.records import (
@@ -36,9 +42,27 @@ from mcap.records import (
     Schema,
     Statistics,
 )
-from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
+from mcap.stream_reader import MAGIC_SIZE, CRCValidationError, StreamReader
+
+try:  # the same CRC-32 as zlib.crc32 (tests/test_io_mcap_chunks.py), SIMD-accelerated
+    from zlib_ng.zlib_ng import crc32
+except ImportError:  # pragma: no cover - zlib-ng is a dependency; plain zlib still works
+    from zlib import crc32
+
+try:
+    import zstandard
+except ImportError:  # pragma: no cover - a dependency of mcap's reader
+    zstandard = None
+try:
+    import lz4.frame as lz4_frame
+except ImportError:  # pragma: no cover - optional, as in mcap
+    lz4_frame = None
 
 Record = tuple[Schema | None, Channel, Message]
+
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, record length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
+_ZSTD = None  # one decompression context, reused (created on first use)
 
 
 @dataclass
@@ -106,7 +130,7 @@ def summary_crc(f: BinaryIO, start: int, size: int, block: int = 1 << 20) -> int
         data = f.read(min(block, left))
         if not data:
             raise McapError("the file ended inside its summary section")
-        crc = zlib.crc32(data, crc)
+        crc = crc32(data, crc)
         left -= len(data)
     return crc
 
@@ -169,8 +193,8 @@ def iter_indexed(
             progress[0] = offset
         f.seek(offset + 1 + 8, io.SEEK_SET)  # opcode and record length
         chunk = Chunk.read(ReadDataStream(f))
-        for i, record in enumerate(breakup_chunk(chunk, validate_crc=True)):
-            if not isinstance(record, Message) or record.channel_id not in channel_ids:
+        for i, record in enumerate(chunk_records(chunk, channel_ids)):
+            if not isinstance(record, Message):
                 continue
             if start_ns is not None and record.log_time < start_ns:
                 continue
@@ -179,6 +203,67 @@ def iter_indexed(
             heapq.heappush(heap, (record.log_time, k, i, record))
     while heap:
         yield _record(index, heapq.heappop(heap)[3])
+
+
+def chunk_data(chunk: Chunk) -> bytes:
+    """The decompressed records of ``chunk`` (``zstd``, ``lz4`` or none), CRC-checked against
+    its ``uncompressed_crc`` unless that is 0 (no CRC written): raises mcap's
+    ``CRCValidationError`` on a mismatch, as its ``breakup_chunk(validate_crc=True)`` does, and
+    ``UnsupportedCompressionError`` for another compression or a missing decompressor."""
+    global _ZSTD
+    if chunk.compression == "zstd":
+        if zstandard is None:
+            raise UnsupportedCompressionError("zstandard")
+        if _ZSTD is None:
+            _ZSTD = zstandard.ZstdDecompressor()
+        data = _ZSTD.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    elif chunk.compression == "lz4":
+        if lz4_frame is None:
+            raise UnsupportedCompressionError("lz4")
+        data = lz4_frame.decompress(chunk.data)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise UnsupportedCompressionError(chunk.compression)
+    if chunk.uncompressed_crc != 0:
+        actual = crc32(data)
+        if actual != chunk.uncompressed_crc:
+            raise CRCValidationError(expected=chunk.uncompressed_crc, actual=actual, record=chunk)
+    return data
+
+
+def chunk_records(chunk: Chunk, channel_ids: set[int] | None = None) -> list[Schema | Channel | Message]:
+    """The Schema, Channel and Message records of ``chunk`` in file order (Messages only of
+    ``channel_ids`` when given; other record types skipped), like mcap's ``breakup_chunk``.
+
+    Each record is ``opcode u8, length u64, content``; a Message's content is its 22-byte head
+    and then its data (:data:`_MESSAGE_HEAD`). A record that runs past the end of the chunk raises
+    ``McapError`` (possible only in a chunk written without a CRC)."""
+    data = chunk_data(chunk)
+    view = memoryview(data)
+    end = len(data)
+    out: list[Schema | Channel | Message] = []
+    pos = 0
+    head = _RECORD_HEAD.size
+    while pos < end:
+        if pos + head > end:
+            raise McapError(f"a record head runs past the end of the chunk ({end - pos} bytes left)")
+        opcode, length = _RECORD_HEAD.unpack_from(data, pos)
+        start, pos = pos + head, pos + head + length
+        if pos > end:
+            raise McapError(f"a record of {length} bytes runs past the end of the chunk")
+        if opcode == Opcode.MESSAGE:
+            if length < _MESSAGE_HEAD.size:
+                raise McapError(f"a message record of {length} bytes is shorter than its head")
+            channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, start)
+            if channel_ids is None or channel_id in channel_ids:
+                out.append(Message(channel_id=channel_id, sequence=sequence, log_time=log_time,
+                                   publish_time=publish_time,
+                                   data=bytes(view[start + _MESSAGE_HEAD.size:pos])))
+        elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+            stream = ReadDataStream(io.BytesIO(view[start:pos]))
+            out.append(Schema.read(stream) if opcode == Opcode.SCHEMA else Channel.read(stream))
+    return out
 
 
 def sample_times(
