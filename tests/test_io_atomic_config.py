@@ -105,3 +105,22 @@ def test_estimate_config_refuses_infinity(tmp_path, key):
     with pytest.raises(ConfigError, match=f"{key}: expected a finite number") as info:
         load_estimate_config(cfg)
     assert str(cfg) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_load_yaml_reads_what_the_pure_python_safe_loader_reads(tmp_path):
+    """load_yaml parses with libyaml when PyYAML has it: every YAML the project ships, and a few
+    awkward scalars, must come out as PyYAML's pure-Python SafeLoader reads them (the oracle)."""
+    from pathlib import Path
+
+    import yaml
+
+    root = Path(__file__).resolve().parents[1]
+    files = sorted(root.glob("configs/**/*.yaml")) + sorted(root.glob("sample_data/**/*.yaml"))
+    odd = tmp_path / "odd.yaml"
+    odd.write_text("a: 1e3\nb: .inf\nc: -.nan\nd: 0x1F\ne: 1_000\nf: ~\ng: [yes, no, on, off]\n"
+                   "h: 2026-12-13\ni: !!str 12\nj: 'x: y'\nk: {p: [1, {q: 2}]}\n", encoding="utf-8")
+    assert len(files) >= 5
+    for path in [*files, odd]:
+        ours = load_yaml(path)
+        theirs = yaml.load(path.read_text(encoding="utf-8"), Loader=yaml.SafeLoader)  # noqa: S506
+        assert repr(ours) == repr(theirs), path

@@ -36,7 +36,12 @@ class Field:
     doc: str = ""
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
+#: libyaml's parser under PyYAML's safe constructor when PyYAML was built with it (~10x faster
+#: on a calibration file), else the pure-Python one; both accept the same documents.
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _UniqueKeyLoader(_SAFE_LOADER):
     """PyYAML's safe loader, except that a key given twice in one mapping is an error (plain
     PyYAML keeps the last value silently, so an edited config can ignore the line you see)."""
 
