@@ -29,7 +29,9 @@ Measured in the same run, as ratios against baselines:
 
 Scenes: ``cgavs synth scenes`` (rig from ``cgavs synth rig``) when available, otherwise a
 fallback renderer (a red egg on a textured background); the output says which.
-Goal: >= 60 pairs/s on one core (pairs per CPU-second of ``--jobs 1``), reported per input.
+Goal: >= 60 pairs/s on one core (pairs per CPU-second of ``--jobs 1``), reported per input: over
+the whole ``--frames`` run, and for a long log (the increment over a one-pair run of the same
+input, which pays what a run costs once: opening the input, reading calibration and config).
 """
 
 from __future__ import annotations
@@ -313,7 +315,12 @@ def main() -> None:
                 outs[label, jobs] = (out.read_bytes(), summ)
                 rows.append((label, f"estimate --jobs {jobs}", n / t, t_dec / t, n / c, c_dec / c))
                 if jobs == 1:
-                    goal[label] = (n / c, n / t, n / c_dec)
+                    # a one-pair run of the same input: what a run costs once (opening the input,
+                    # reading calibration and config, the writer), so that the rate of a long log
+                    # is the increment (n - 1) / (c - c1)
+                    c1 = min(cpu_timed(run_estimate, src, calib_path, tmp / "one.csv", end=0.05, **kw)[1]
+                             for _ in range(3))
+                    goal[label] = (n / c, n / t, n / c_dec, 1e3 * c1, (n - 1) / (c - c1))
             c_rest, rows_rest = without_analysis(src, calib_path, tmp / "rest.csv", **kw)
             rest[label] = (rows_rest / c_rest, 1e3 * c_rest / rows_rest, 1e3 * c_dec / n)
         print(f"load average at start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
@@ -396,10 +403,12 @@ def main() -> None:
         over = res["estimate", long_]["maxrss_mb"] / res["decode", long_]["maxrss_mb"]
         print(f"growth {long_}/{short} frames: estimate x{g_est:.3f}, decode-only x{g_dec:.3f}; "
               f"estimate / decode-only at {long_} frames: x{over:.2f}")
-        for label, (crate, rate, dec) in goal.items():
+        for label, (crate, rate, dec, c1_ms, steady) in goal.items():
             print(f"\ngoal >= 60 pairs/s on one core, {label}: {'met' if crate >= 60 else 'NOT met'} "
-                  f"({crate:.1f} pairs per CPU-second, {rate:.1f} pairs/s wall at this load; decoding "
-                  f"alone allows {dec:.1f} pairs per CPU-second)")
+                  f"({crate:.1f} pairs per CPU-second over the {n}-pair run, {rate:.1f} pairs/s wall at "
+                  f"this load; decoding alone allows {dec:.1f} pairs per CPU-second); a one-pair run "
+                  f"costs {c1_ms:.1f} CPU ms, so a long log runs at {steady:.1f} pairs per CPU-second "
+                  f"({'met' if steady >= 60 else 'NOT met'})")
     finally:
         if args.keep:
             shutil.copytree(tmp, args.keep, dirs_exist_ok=True)
