@@ -369,7 +369,7 @@ def test_bad_sweep_value_says_it_came_from_the_command_line(tmp_path, sim_config
     line = one_error(run("simulate", sim_config, "-o", tmp_path / "sw", "--sweep",
                          "controller.K=1,abc"))
     assert line == (f"cgavs: error: {sim_config}: controller.K: expected a number or a list, "
-                    "got 'abc' (from --sweep)")
+                    "got 'abc' (from --sweep controller.K=abc)")
 
 
 def test_sweep_rerun_with_other_values_replaces_the_earlier_sweep(tmp_path, sim_config):

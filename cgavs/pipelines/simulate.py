@@ -17,13 +17,14 @@ mapped into the robot base frame by ``x_base = R x + t`` (``reference.rotation``
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import itertools
 import json
 import math
 import os
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -218,13 +219,15 @@ def resolve_path(value: str, config_path: Path) -> Path:
 @dataclass(frozen=True)
 class SimConfig:
     """A validated config: ``data`` (defaults filled in), its ``path``, the resolved
-    ``robot_path`` and ``reference_path`` (or ``None``), and the sweep ``label``."""
+    ``robot_path`` and ``reference_path`` (or ``None``), the sweep ``label`` and the
+    ``sweep`` values applied over the file (``(key, value)`` pairs)."""
 
     data: dict
     path: Path
     robot_path: Path
     reference_path: Path | None
     label: str = ""
+    sweep: tuple[tuple[str, Any], ...] = ()
 
 
 def parse_config(raw: Any, path: Path, references: str | os.PathLike[str] | None = None,
@@ -257,7 +260,8 @@ def parse_config(raw: Any, path: Path, references: str | os.PathLike[str] | None
 
 def load_config(path: str | os.PathLike[str], references: str | os.PathLike[str] | None = None,
                 overrides: Sequence[tuple[str, Any]] = (), label: str = "") -> SimConfig:
-    """Read ``path`` and apply dotted ``overrides`` (``--sweep`` values) before validating."""
+    """Read ``path`` and apply dotted ``overrides`` (``--sweep`` values) before validating;
+    an error a swept value caused says so (see :func:`swept`)."""
     from cgavs.io.config import load_yaml
 
     p = Path(path)
@@ -265,19 +269,67 @@ def load_config(path: str | os.PathLike[str], references: str | os.PathLike[str]
     raw = {} if raw is None else copy.deepcopy(raw)
     if not isinstance(raw, dict):
         raise ConfigError(p, "top level", "expected a mapping")
-    for key, value in overrides:
-        try:
-            _set_dotted(raw, key, value)
-        except ConfigError as exc:
-            raise ConfigError(p, key, exc.message.split(": ", 1)[-1]) from None
+    sweep = tuple(overrides)
+    with swept(sweep):
+        for key, value in sweep:
+            try:
+                _set_dotted(raw, key, value)
+            except ConfigError as exc:
+                raise ConfigError(p, key, _problem(exc)) from None
+        cfg = parse_config(raw, p, references, label)
+    return replace(cfg, sweep=sweep)
+
+
+def _problem(exc: InputError) -> str:
+    """The message of ``exc`` without its file and key."""
+    key = getattr(exc, "key", "")
+    return exc.message.removeprefix(f"{key}: ") if key else exc.message
+
+
+def sweep_text(value: Any) -> str:
+    """A ``--sweep`` value written as on the command line: ``abc``, ``10``, ``[0,0.5,1]``."""
+    if isinstance(value, list):
+        return "[" + ",".join(map(sweep_text, value)) + "]"
+    if value is None or isinstance(value, bool):
+        return json.dumps(value)
+    return str(value)
+
+
+def _caused_by(exc: InputError, key: str, paths: dict[str, Path | None]) -> bool:
+    """True when the swept ``key`` is the cause of ``exc``: a config error at the key, inside
+    it (``reference.position[0]``) or at a section holding it (an unknown section), or an
+    error in the file a swept path key (``robot``, ``reference.file``) names."""
+    if isinstance(exc, ConfigError):
+        return (exc.key == key or exc.key.startswith((key + ".", key + "["))
+                or key.startswith(exc.key + "."))
+    named = paths.get(key)
+    return named is not None and exc.path is not None and Path(exc.path) == named
+
+
+@contextlib.contextmanager
+def swept(sweep: Sequence[tuple[str, Any]], paths: dict[str, Path | None] | None = None
+          ) -> Iterator[None]:
+    """Re-raise an :class:`InputError` that a ``--sweep`` value caused with
+    ``(from --sweep KEY=VALUE)`` appended: the file is fine, the command line is not.
+    ``paths``: the files swept keys name (``{"robot": cfg.robot_path}``)."""
     try:
-        return parse_config(raw, p, references, label)
-    except ConfigError as exc:
-        swept = [k for k, _ in overrides if exc.key == k or exc.key.startswith(k + ".")]
-        if not swept:
+        yield
+    except InputError as exc:
+        if getattr(exc, "from_sweep", False):
             raise
-        # the bad value came from the command line, not from the file: say so
-        raise ConfigError(p, exc.key, f"{exc.message.split(': ', 1)[-1]} (from --sweep)") from None
+        hit = next((kv for kv in sweep if _caused_by(exc, kv[0], paths or {})), None)
+        if hit is None:
+            raise
+        note = f"(from --sweep {hit[0]}={sweep_text(hit[1])})"
+        noted = (ConfigError(exc.path, exc.key, f"{_problem(exc)} {note}")
+                 if isinstance(exc, ConfigError) else InputError(exc.path, f"{exc.message} {note}"))
+        noted.from_sweep = True
+        raise noted from None
+
+
+def swept_config(cfg: SimConfig) -> contextlib.AbstractContextManager[None]:
+    """:func:`swept` for the values of one config (also the robot and reference files)."""
+    return swept(cfg.sweep, {"robot": cfg.robot_path, "reference.file": cfg.reference_path})
 
 
 # --------------------------------------------------------------------------------------------
@@ -447,28 +499,59 @@ def _scalar_kernel(model):
     return k.scalar
 
 
-def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None = None
-              ) -> tuple[list[RunOutput], float]:
-    """Simulate configs that differ only in :data:`BATCHABLE` keys in one batch.
+@dataclass(frozen=True)
+class PreparedGroup:
+    """What a batch needs before its loop runs: the robot ``model``, the time grid, the
+    ``reference`` (and its ``ref_info`` for metrics.json), and per config its controller,
+    initial joint positions and disturbance."""
+
+    model: RobotModel
+    t_grid: np.ndarray
+    reference: Reference
+    ref_info: dict
+    ctrls: list
+    q0: np.ndarray
+    dists: list
+
+
+def prepare_group(cfgs: Sequence[SimConfig]) -> PreparedGroup:
+    """Load the robot and build the reference, controllers and initial poses of one batch:
+    the config errors only the robot or the reference reveal (``initial_q`` of the wrong
+    length, a bad expression, a missing robot file) are raised here, before any run."""
+    from cgavs.control.references import time_grid
+    from cgavs.io.robot_model import load_model
+
+    c0 = cfgs[0]
+    with swept_config(c0):  # the group's configs share every key these read
+        model = load_model(c0.robot_path)
+        t_grid = time_grid(c0.data["duration"], c0.data["dt"])
+        reference, ref_info = build_reference(c0, t_grid)
+    ctrls, q0s, dists = [], [], []
+    for c in cfgs:
+        with swept_config(c):
+            ctrls.append(_controller(c, model.n))
+            q0s.append(_initial_q(c, model.n))
+            dists.append(_disturbance(c))
+    return PreparedGroup(model, t_grid, reference, ref_info, ctrls, np.stack(q0s), dists)
+
+
+def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None = None,
+              prepared: PreparedGroup | None = None) -> tuple[list[RunOutput], float]:
+    """Simulate configs that differ only in :data:`BATCHABLE` keys in one batch
+    (``prepared``: their :func:`prepare_group`, made now when not given).
 
     Returns the runs and the wall time of the loop (s).
     """
     from cgavs.control.loop import Limits, simulate, simulate_scalar
     from cgavs.control.metrics import run_metrics, stability_check
     from cgavs.control.reachability import check_reachability
-    from cgavs.control.references import time_grid
-    from cgavs.io.robot_model import load_model
     from cgavs.robot.evaluator import PoseEvaluator
 
-    c0 = cfgs[0]
-    d0 = c0.data
-    model = load_model(c0.robot_path)
+    p = prepared if prepared is not None else prepare_group(cfgs)
+    model, t_grid, reference, ref_info = p.model, p.t_grid, p.reference, p.ref_info
+    ctrls, q0, dists = p.ctrls, p.q0, p.dists
     n = model.n
-    t_grid = time_grid(d0["duration"], d0["dt"])
-    reference, ref_info = build_reference(c0, t_grid)
-    ctrls = [_controller(c, n) for c in cfgs]
-    q0 = np.stack([_initial_q(c, n) for c in cfgs])
-    dists = [_disturbance(c) for c in cfgs]
+    d0 = cfgs[0].data
     lam = np.stack([d.sample(t_grid) for d in dists])
     lim_cfg = d0["limits"]
     limits = Limits(model.q_lower, model.q_upper, model.qd_max, lim_cfg["position"],
@@ -725,32 +808,36 @@ def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
 
     parsed = parse_sweeps(sweeps)
     cfg_path = Path(config)
-    check_output(output, folder=True)  # a bad -o fails before the runs, not after them
     if parsed:
         combos = list(itertools.product(*[[(k, v) for v in vals] for k, vals in parsed]))
         cfgs = [load_config(cfg_path, references, list(c), _label(c)) for c in combos]
-        for k, _ in parsed:
+        for k, vals in parsed:
             try:
                 _get_dotted(cfgs[0].data, k)
             except (KeyError, TypeError):
-                raise ConfigError(cfg_path, k, "--sweep: unknown key") from None
+                raise ConfigError(cfg_path, k, f"unknown key (from --sweep {k}="
+                                               f"{sweep_text(vals[0])})") from None
     else:
         cfgs = [load_config(cfg_path, references)]
     groups: dict[str, list[int]] = {}
     for i, c in enumerate(cfgs):
         groups.setdefault(_group_key(c), []).append(i)
+    prepared = [prepare_group([cfgs[i] for i in idx]) for idx in groups.values()]
+    # a bad -o fails before the runs, not after them, and after every config error (also
+    # those only the robot reveals). An existing folder must hold trajectory.csv or
+    # comparison.csv (an earlier output): a folder of the user's PNGs is refused here, before
+    # the runs, by the rule atomic_dir applies when it replaces the folder
+    check_output(output, folder=True, requires=OUTPUT_MARKERS)
     runs: list[RunOutput | None] = [None] * len(cfgs)
     wall = 0.0
     update = progress(total_steps(cfgs)) if progress is not None else None
-    for idx in groups.values():
-        outs, w = run_group([cfgs[i] for i in idx], update)
+    for idx, prep in zip(groups.values(), prepared, strict=True):
+        outs, w = run_group([cfgs[i] for i in idx], update, prep)
         wall += w
         for i, o in zip(idx, outs, strict=True):
             runs[i] = o
     done = [r for r in runs if r is not None]
-    # an earlier run's folder may have plots this one does not, or other sweep runs ("K=3");
-    # it holds trajectory.csv or comparison.csv: a folder of the user's PNGs is not replaced
-    # (checked here, after the runs, like any foreign entry: a bad config is reported first)
+    # an earlier run's folder may have plots this one does not, or other sweep runs ("K=3")
     with atomic_dir(output, replaces=("*.png", "*=*"), requires=OUTPUT_MARKERS) as tmp:
         if parsed:
             for r in done:

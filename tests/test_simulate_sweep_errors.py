@@ -1,0 +1,119 @@
+"""``cgavs simulate --sweep``: an error a swept value causes names the ``--sweep`` value, not
+just the config file (which is fine); an output folder ``simulate`` would refuse is refused
+before the runs. Each test failed on the code before the fix."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from cgavs.cli import cli
+
+ROOT = Path(__file__).resolve().parent.parent
+ARM7 = str(ROOT / "configs" / "robots" / "arm7.yaml")
+
+
+@pytest.fixture()
+def cfg(tmp_path: Path) -> Path:
+    """A valid two-step arm7 config without plots."""
+    p = tmp_path / "cfg.yaml"
+    p.write_text(yaml.safe_dump({"robot": ARM7, "initial_q": [1.0, -1.3, 1.0, 1.7, 0.8, 0.6, 0.0],
+                                 "duration": 0.004, "dt": 0.002, "output": {"plots": False},
+                                 "reachability": {"check": False}}), encoding="utf-8")
+    return p
+
+
+def error_line(*args: str | Path) -> str:
+    """The one ``cgavs: error:`` line of a failed ``cgavs simulate ARGS`` (exit 1)."""
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(cli, ["simulate", *map(str, args)])
+    assert res.exit_code == 1, (res.exit_code, res.output)
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cgavs: error: "), lines
+    return lines[0]
+
+
+@pytest.mark.parametrize("spec, message", [
+    # before: "... got 'abc' (from --sweep)", without the value
+    ("controller.epsilon=10,abc", "controller.epsilon: expected a number, got 'abc' "
+                                  "(from --sweep controller.epsilon=abc)"),
+    ("controller.epsilon=-5", "controller.epsilon: must be a positive number, got -5.0 "
+                              "(from --sweep controller.epsilon=-5)"),
+    # before: no note at all (the unknown section is a prefix of the swept key)
+    ("nosuch.key=1", "nosuch: unknown key (known keys: controller, disturbance, dt, duration, "
+                     "initial_q, integrator, limits, metrics, output, reachability, reference, "
+                     "robot) (from --sweep nosuch.key=1)"),
+    # before: no note ('epsilon' is not a section)
+    ("duration.x=1", "duration.x: 'duration' is not a section (from --sweep duration.x=1)"),
+    # before: no note (the robot's joint count is checked when the run is built)
+    ("initial_q=[0,0];[0,0,0,0,0,0,0]", "initial_q: expected 7 values (the robot has 7 joints), "
+                                        "got 2 (from --sweep initial_q=[0,0])"),
+    ("controller.posture=[0]", "controller.posture: expected 7 values (the robot has 7 joints), "
+                               "got 1 (from --sweep controller.posture=[0])"),
+])
+def test_a_bad_sweep_value_is_named(cfg, tmp_path, spec, message):
+    line = error_line(cfg, "--sweep", spec, "-o", tmp_path / "o")
+    assert line == f"cgavs: error: {cfg}: {message}"
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_swept_robot_file_that_is_missing_is_named(cfg, tmp_path):
+    """Before: 'cgavs: error: .../none.yaml: no such file', a file the config never names."""
+    line = error_line(cfg, "--sweep", "robot=none.yaml", "-o", tmp_path / "o")
+    assert line == f"cgavs: error: {tmp_path / 'none.yaml'}: no such file (from --sweep robot=none.yaml)"
+
+
+def test_an_error_of_the_file_itself_gets_no_note(cfg, tmp_path):
+    data = yaml.safe_load(cfg.read_text())
+    data["controller"] = {"epsilon": "abc"}
+    cfg.write_text(yaml.safe_dump(data))
+    line = error_line(cfg, "--sweep", "controller.K=1,2", "-o", tmp_path / "o")
+    assert line == f"cgavs: error: {cfg}: controller.epsilon: expected a number, got 'abc'"
+
+
+def test_a_foreign_output_folder_is_refused_before_the_runs(cfg, tmp_path, monkeypatch):
+    """Before: a folder of the user's PNGs was refused only after every run of the sweep."""
+    import cgavs.pipelines.simulate as pipeline
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("simulated before the output folder was checked")
+
+    monkeypatch.setattr(pipeline, "run_group", no_run)
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    (photos / "beach.png").write_bytes(b"mine")
+    line = error_line(cfg, "--sweep", "controller.K=1,2", "-o", photos)
+    assert line == (f"cgavs: error: {photos}: exists and holds 'beach.png', which this output "
+                    "would not replace; remove the folder or choose a new one")
+    assert (photos / "beach.png").read_bytes() == b"mine"
+
+
+def test_a_bad_config_is_reported_before_a_foreign_output_folder(cfg, tmp_path):
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    (photos / "beach.png").write_bytes(b"mine")
+    line = error_line(cfg, "--sweep", "controller.K=abc", "-o", photos)
+    assert "controller.K: expected a number or a list" in line
+    assert (photos / "beach.png").read_bytes() == b"mine"
+
+
+def test_an_earlier_sweep_folder_is_still_replaced(cfg, tmp_path):
+    out = tmp_path / "o"
+    runner = CliRunner()
+    for values in ("1,2", "3"):
+        res = runner.invoke(cli, ["simulate", str(cfg), "-q", "-o", str(out), "--sweep",
+                                  f"controller.K={values}"])
+        assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in out.iterdir()) == ["K=3", "comparison.csv"]
+
+
+def test_a_config_error_the_robot_reveals_comes_before_a_foreign_output_folder(cfg, tmp_path):
+    """initial_q's length is checked against the robot before the output folder is."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    (photos / "beach.png").write_bytes(b"mine")
+    line = error_line(cfg, "--sweep", "initial_q=[0,0];[1,1]", "-o", photos)
+    assert "initial_q: expected 7 values" in line
+    assert (photos / "beach.png").read_bytes() == b"mine"
