@@ -255,6 +255,9 @@ def _read_csv(path: Path, text: str, required: Sequence[str]) -> list[Row]:
     except StopIteration:
         raise InputError(path, "empty results file (no header)") from None
     header = [h.strip() for h in header]
+    twice = next((h for i, h in enumerate(header) if h and h in header[:i]), None)
+    if twice is not None:  # which of the two columns is meant? (csv.DictReader takes the last)
+        raise InputError(path, f"column {twice!r} appears twice in the header")
     missing = [c for c in required if c not in header]
     if missing:
         raise InputError(path, f"missing column(s) {', '.join(missing)}")
@@ -328,8 +331,8 @@ def read_results(path: str | os.PathLike[str], fmt: str | None = None,
 
         rows = [_checked_row(r, p, f"message {i}") for i, r in enumerate(read_mcap_rows(p))]
     else:
-        try:
-            text = p.read_text(encoding="utf-8")
+        try:  # utf-8-sig: a CSV saved by a spreadsheet starts with a byte-order mark
+            text = p.read_text(encoding="utf-8-sig")
         except (OSError, UnicodeDecodeError) as exc:
             raise InputError(p, f"cannot read: {exc}") from None
         rows = _read_jsonl(p, text, required) if kind == "jsonl" else _read_csv(p, text, required)

@@ -1,0 +1,43 @@
+"""cgavs.io.results.read_results on hand-edited files: a byte-order mark (a CSV saved by a
+spreadsheet) and a column given twice. Each test failed on the code before the fix."""
+
+from __future__ import annotations
+
+import pytest
+
+from cgavs.errors import InputError
+from cgavs.io.results import REQUIRED_COLUMNS, read_results, results_to_text
+
+HAND = ",".join(REQUIRED_COLUMNS[:13]) + "\n0,0.5,ok,0.1,2,0.9,0.2,3,0.8,300,200,310,201\n"
+
+
+def test_csv_with_a_byte_order_mark_reads(tmp_path):
+    """Before: 'missing column(s) frame' (the header's first name was '\\ufeffframe')."""
+    p = tmp_path / "excel.csv"
+    p.write_bytes(b"\xef\xbb\xbf" + HAND.encode())
+    rows = read_results(p, required=REQUIRED_COLUMNS[:13])
+    assert rows[0]["frame"] == 0 and rows[0]["right_cy"] == 201.0
+
+
+def test_jsonl_with_a_byte_order_mark_reads(tmp_path):
+    """Before: 'line 1: invalid JSON'."""
+    p = tmp_path / "r.jsonl"
+    text = results_to_text([{"frame": 3, "stamp": 0.1, "status": "ok"}], "jsonl")
+    p.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    assert read_results(p, required=("frame",))[0]["frame"] == 3
+
+
+def test_a_column_given_twice_is_an_input_error(tmp_path):
+    """Before: the first 'frame' column was used silently (the last for csv.DictReader)."""
+    p = tmp_path / "twice.csv"
+    header, row = HAND.splitlines()
+    p.write_text(f"{header},frame\n{row},7\n")
+    with pytest.raises(InputError, match="column 'frame' appears twice in the header"):
+        read_results(p, required=REQUIRED_COLUMNS[:13])
+
+
+def test_empty_header_fields_are_not_a_repeated_column(tmp_path):
+    p = tmp_path / "trailing.csv"
+    header, row = HAND.splitlines()
+    p.write_text(f"{header},,\n{row},,\n")
+    assert read_results(p, required=REQUIRED_COLUMNS[:13])[0]["frame"] == 0
