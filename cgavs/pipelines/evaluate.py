@@ -6,7 +6,9 @@ least ``frame``, ``axis_point`` [3], ``axis_dir`` [3], ``mass_centre`` [3], ``le
 used when present: ``axis_ends`` [[3], [3]] and ``axis_length`` (3D success rule),
 ``left_segment``/``right_segment`` (2D offset and success rule), ``image_size`` [w, h],
 ``mcap_left_stamp`` and ``mcap_dropped`` (matching by stamp). ``TRUTH`` may be the folder
-holding ``truth.json``.
+holding ``truth.json``. Every value is checked when present (finite numbers of the right
+shape, not true/false; ``axis_length`` and ``image_size`` positive; stamps numbers or null;
+``mcap_dropped`` true/false): a bad one is an :class:`InputError` naming the frame.
 
 Matching (``match``):
 
@@ -59,32 +61,64 @@ def load_truth(path: str | os.PathLike[str]) -> list[dict]:
     if not isinstance(data, list) or not data:
         raise InputError(p, "expected a non-empty JSON list with one object per frame")
     seen: set[int] = set()
-    out = []
     for i, rec in enumerate(data):
-        if not isinstance(rec, dict):
-            raise InputError(p, f"entry {i}: expected an object")
-        missing = [k for k in TRUTH_REQUIRED if k not in rec]
-        if missing:
-            raise InputError(p, f"entry {i}: missing key(s) {', '.join(missing)}")
-        frame = rec["frame"]
-        if not isinstance(frame, int) or isinstance(frame, bool):
-            raise InputError(p, f"entry {i}: frame: expected an integer, got {frame!r}")
+        frame = _checked_frame(rec, i, p)
         if frame in seen:
             raise InputError(p, f"entry {i}: frame {frame} appears twice")
         seen.add(frame)
-        for key, shape in _SHAPES.items():
-            if key in rec:
-                try:
-                    arr = np.asarray(rec[key], dtype=float)
-                except (TypeError, ValueError):
-                    raise InputError(p, f"frame {frame}: {key}: expected numbers") from None
-                if arr.shape != shape or not np.all(np.isfinite(arr)):
-                    raise InputError(p, f"frame {frame}: {key}: expected {len(shape) > 1 and 'a ' or ''}"
-                                        f"{'x'.join(map(str, shape))} finite numbers")
-        if np.linalg.norm(rec["axis_dir"]) < 1e-12:
-            raise InputError(p, f"frame {frame}: axis_dir: zero vector")
-        out.append(rec)
-    return out
+        _check_values(rec, frame, p)
+    return data
+
+
+def _checked_frame(rec: Any, i: int, p: Path) -> int:
+    """The ``frame`` of truth entry ``i`` after checking it is an object with every key."""
+    if not isinstance(rec, dict):
+        raise InputError(p, f"entry {i}: expected an object")
+    missing = [k for k in TRUTH_REQUIRED if k not in rec]
+    if missing:
+        raise InputError(p, f"entry {i}: missing key(s) {', '.join(missing)}")
+    frame = rec["frame"]
+    if not isinstance(frame, int) or isinstance(frame, bool):
+        raise InputError(p, f"entry {i}: frame: expected an integer, got {frame!r}")
+    return frame
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+
+
+def _has_bool(v: Any) -> bool:
+    return isinstance(v, bool) or (isinstance(v, list) and any(map(_has_bool, v)))
+
+
+def _check_values(rec: dict, frame: int, p: Path) -> None:
+    """The arrays of :data:`_SHAPES` and the optional scalars of one truth frame."""
+    for key, shape in _SHAPES.items():
+        if key in rec:
+            want = f"expected {len(shape) > 1 and 'a ' or ''}{'x'.join(map(str, shape))} finite numbers"
+            if _has_bool(rec[key]):
+                raise InputError(p, f"frame {frame}: {key}: {want}, got true/false")
+            try:
+                arr = np.asarray(rec[key], dtype=float)
+            except (TypeError, ValueError):
+                raise InputError(p, f"frame {frame}: {key}: expected numbers") from None
+            if arr.shape != shape or not np.all(np.isfinite(arr)):
+                raise InputError(p, f"frame {frame}: {key}: {want}")
+    if np.linalg.norm(rec["axis_dir"]) < 1e-12:
+        raise InputError(p, f"frame {frame}: axis_dir: zero vector")
+    if "image_size" in rec and min(rec["image_size"]) <= 0:
+        raise InputError(p, f"frame {frame}: image_size: expected [width, height] > 0, "
+                            f"got {rec['image_size']!r}")
+    length = rec.get("axis_length")
+    if length is not None and not (_is_number(length) and length > 0):
+        raise InputError(p, f"frame {frame}: axis_length: expected a positive number, got {length!r}")
+    for key in ("stamp", "mcap_left_stamp"):
+        if rec.get(key) is not None and not _is_number(rec[key]):
+            raise InputError(p, f"frame {frame}: {key}: expected a number (seconds) or null, "
+                                f"got {rec[key]!r}")
+    if not isinstance(rec.get("mcap_dropped", False), bool):
+        raise InputError(p, f"frame {frame}: mcap_dropped: expected true/false, "
+                            f"got {rec['mcap_dropped']!r}")
 
 
 def load_results(path: str | os.PathLike[str]) -> list[dict]:
@@ -100,8 +134,10 @@ def _truth_stamp(rec: dict) -> float | None:
 
 
 def match(rows: list[dict], truth: list[dict], how: str = "auto", allow_missing: bool = False,
-          results_path: Any = None) -> tuple[str, list[tuple[dict, dict | None]]]:
-    """Pair every expected truth frame with its result row (``None`` when missing)."""
+          results_path: Any = None, truth_path: Any = None
+          ) -> tuple[str, list[tuple[dict, dict | None]]]:
+    """Pair every expected truth frame with its result row (``None`` when missing); errors
+    name ``results_path`` or ``truth_path``."""
     if how == "auto":
         stamps = [r.get("stamp") for r in rows if r.get("stamp") is not None]
         absolute = bool(stamps) and min(stamps) > 1e6
@@ -121,10 +157,13 @@ def match(rows: list[dict], truth: list[dict], how: str = "auto", allow_missing:
             found[f] = r
     elif how == "stamp":
         expected = [t for t in truth if not t.get("mcap_dropped")]
+        where = truth_path if truth_path is not None else "truth"
+        if not expected:
+            raise InputError(where, "every frame is marked mcap_dropped: no frame to match by stamp")
         ts = np.array([_truth_stamp(t) if _truth_stamp(t) is not None else np.nan for t in expected])
         if np.isnan(ts).any():
-            raise InputError(None, "truth: matching by stamp needs 'mcap_left_stamp' or 'stamp' "
-                                   "in every frame")
+            raise InputError(where, "matching by stamp needs 'mcap_left_stamp' or 'stamp' "
+                                    "in every frame")
         spacing = np.diff(np.sort(ts))
         tol = 0.5 * float(spacing.min()) if spacing.size else 0.05
         for r in rows:
@@ -173,24 +212,26 @@ def evaluate_pairs(pairs: list[tuple[dict, dict | None]]) -> dict:
     frame_rows: list[dict] = []
     per: dict[str, np.ndarray] = {}
     success2d: dict[str, np.ndarray] = {}
-    for side in ("left", "right"):
-        est = _res(pairs, [f"{side}_theta", f"{side}_r"])
-        tru = _arr(pairs, f"{side}_line", (2,))
-        seg = _arr(pairs, f"{side}_segment", (2, 2))
-        size = _arr(pairs, "image_size", (2,))
-        ang = M.line_angle_error_deg(est[:, 0], tru[:, 0])
-        off_r = M.line_offset_px(est[:, 0], est[:, 1], tru[:, 0], tru[:, 1])
-        c0 = (size - 1) / 2
-        mid = seg.mean(axis=1)
-        n_e = np.stack([np.cos(est[:, 0]), np.sin(est[:, 0])], -1)
-        off_seg = np.abs((n_e * (mid - c0)).sum(-1) - est[:, 1])
-        has_seg = np.isfinite(off_seg)
-        off = np.where(has_seg, off_seg, off_r)
-        seg_len = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=-1)
-        ok2 = detected & (ang <= M.SUCCESS_ANGLE_DEG) & (off <= M.SUCCESS_FRACTION * seg_len)
-        per[f"{side}_angle_deg"] = np.where(detected, ang, np.nan)
-        per[f"{side}_offset_px"] = np.where(detected, off, np.nan)
-        success2d[side] = np.where(np.isfinite(seg_len), ok2, np.nan)
+    # an ok row may hold inf (a hand-edited file): its errors are inf/nan, not a warning
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        for side in ("left", "right"):
+            est = _res(pairs, [f"{side}_theta", f"{side}_r"])
+            tru = _arr(pairs, f"{side}_line", (2,))
+            seg = _arr(pairs, f"{side}_segment", (2, 2))
+            size = _arr(pairs, "image_size", (2,))
+            ang = M.line_angle_error_deg(est[:, 0], tru[:, 0])
+            off_r = M.line_offset_px(est[:, 0], est[:, 1], tru[:, 0], tru[:, 1])
+            c0 = (size - 1) / 2
+            mid = seg.mean(axis=1)
+            n_e = np.stack([np.cos(est[:, 0]), np.sin(est[:, 0])], -1)
+            off_seg = np.abs((n_e * (mid - c0)).sum(-1) - est[:, 1])
+            has_seg = np.isfinite(off_seg)
+            off = np.where(has_seg, off_seg, off_r)
+            seg_len = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=-1)
+            ok2 = detected & (ang <= M.SUCCESS_ANGLE_DEG) & (off <= M.SUCCESS_FRACTION * seg_len)
+            per[f"{side}_angle_deg"] = np.where(detected, ang, np.nan)
+            per[f"{side}_offset_px"] = np.where(detected, off, np.nan)
+            success2d[side] = np.where(np.isfinite(seg_len), ok2, np.nan)
     mass = _res(pairs, ["mass_x", "mass_y", "mass_z"])
     axis = _res(pairs, ["axis_dx", "axis_dy", "axis_dz"])
     p_true = _arr(pairs, "axis_point", (3,))
@@ -246,13 +287,19 @@ def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str
     tr = load_truth(truth)
     if not rows:
         raise InputError(results, "no result rows")
-    how, pairs = match(rows, tr, match_by, allow_missing, results)
+    how, pairs = match(rows, tr, match_by, allow_missing, results, _truth_file(truth))
     report = evaluate_pairs(pairs)
     report["matched_by"] = how
     report["results_file"] = str(results)
     report["truth_file"] = str(truth)
     report["warnings"] = mismatch_warnings(report, truth)
     return report
+
+
+def _truth_file(truth: str | os.PathLike[str]) -> Path:
+    """The truth file ``truth`` names (the folder's ``truth.json`` for a folder)."""
+    p = Path(truth)
+    return p / "truth.json" if p.is_dir() else p
 
 
 #: Median 2D line angle error (degrees, both cameras) above which results and truth look unrelated.

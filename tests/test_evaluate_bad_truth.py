@@ -1,0 +1,87 @@
+"""``cgavs evaluate`` with a hand-edited truth.json or results file: one error line naming the
+file, never an 'unexpected' error, a silently wrong score or a numpy warning. Each test failed
+on the code before the fix."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import pytest
+from click.testing import CliRunner
+from test_evaluate import _files, _row, _truth
+
+from cgavs.cli import cli
+
+
+def _error(tmp_path, truth, *args: str) -> str:
+    """The one stderr line of ``evaluate`` on ``truth`` and matching results (exit 1)."""
+    r, t = _files(tmp_path, truth, [_row(x) for x in _truth(len(truth))])
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(cli, ["evaluate", r, t, "-q", *args])
+    lines = res.stderr.splitlines()
+    assert res.exit_code == 1 and len(lines) == 1, (res.exit_code, res.stderr)
+    assert lines[0].startswith(f"cgavs: error: {t}: "), lines
+    return lines[0].removeprefix(f"cgavs: error: {t}: ")
+
+
+@pytest.mark.parametrize("key, value, message", [
+    # before: 'unexpected ValueError: could not convert string to float'
+    ("axis_length", "long", "frame 0: axis_length: expected a positive number, got 'long'"),
+    # before: 'unexpected ValueError: setting an array element with a sequence'
+    ("axis_length", [1, 2], "frame 0: axis_length: expected a positive number, got [1, 2]"),
+    # before: exit 0, frame 0 scored a 3D failure (its threshold was negative)
+    ("axis_length", -0.1, "frame 0: axis_length: expected a positive number, got -0.1"),
+    # before: exit 0, true/false read as 1/0
+    ("axis_dir", [True, False, False], "frame 0: axis_dir: expected 3 finite numbers, got true/false"),
+    # before: exit 0, the 2D success of frame 0 silently failed
+    ("image_size", [0, 0], "frame 0: image_size: expected [width, height] > 0, got [0, 0]"),
+    # before: 'unexpected ValueError' with --match stamp
+    ("mcap_left_stamp", "x", "frame 0: mcap_left_stamp: expected a number (seconds) or null, "
+                             "got 'x'"),
+    ("mcap_dropped", "no", "frame 0: mcap_dropped: expected true/false, got 'no'"),
+])
+def test_a_bad_truth_value_is_one_line(tmp_path, key, value, message):
+    truth = _truth(3)
+    truth[0][key] = value
+    assert _error(tmp_path, truth, "--match", "stamp") == message
+
+
+def test_a_null_axis_length_is_still_allowed(tmp_path):
+    truth = _truth(3)
+    truth[0]["axis_length"] = None
+    r, t = _files(tmp_path, truth, [_row(x) for x in truth])
+    res = CliRunner().invoke(cli, ["evaluate", r, t, "--json", "-q"])
+    assert res.exit_code == 0 and json.loads(res.stdout)["success_rate"] is None
+
+
+def test_every_frame_dropped_with_match_by_stamp(tmp_path):
+    """Before: 'unexpected ValueError: attempt to get argmin of an empty sequence'."""
+    truth = _truth(3)
+    for t in truth:
+        t["mcap_dropped"] = True
+    assert _error(tmp_path, truth, "--match", "stamp") == (
+        "every frame is marked mcap_dropped: no frame to match by stamp")
+
+
+def test_no_stamps_to_match_by_names_the_truth_file(tmp_path):
+    """Before: 'cgavs: error: truth: matching by stamp ...', not naming the file."""
+    truth = _truth(3)
+    for t in truth:
+        del t["stamp"], t["mcap_left_stamp"]
+    assert _error(tmp_path, truth, "--match", "stamp") == (
+        "matching by stamp needs 'mcap_left_stamp' or 'stamp' in every frame")
+
+
+def test_an_infinite_result_value_gives_no_numpy_warning(tmp_path):
+    """Before: 'RuntimeWarning: invalid value encountered in cos' lines on stderr."""
+    truth = _truth(3)
+    rows = [_row(x) for x in truth]
+    rows[1]["left_theta"] = float("inf")
+    r, t = _files(tmp_path, truth, rows)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = CliRunner().invoke(cli, ["evaluate", r, t, "--json", "-q"])
+    assert res.exit_code == 0 and res.stderr == ""
+    assert [str(w.message) for w in caught] == []
+    report = json.loads(res.stdout)  # strict JSON: no Infinity
+    assert report["per_frame"][1]["left_angle_deg"] is None
