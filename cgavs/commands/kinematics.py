@@ -42,7 +42,7 @@ def _read_q_file(path: str, n: int, names: tuple[str, ...]) -> np.ndarray:
     if p.is_dir():
         raise InputError(p, "is a folder, not a file of configurations")
     try:
-        lines = p.read_text(encoding="utf-8").splitlines()
+        lines = p.read_text(encoding="utf-8-sig").splitlines()  # -sig: a spreadsheet's BOM
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(p, f"cannot read: {exc}") from None
     rows = [(i + 1, ln.split("#")[0].strip()) for i, ln in enumerate(lines)]
@@ -53,6 +53,9 @@ def _read_q_file(path: str, n: int, names: tuple[str, ...]) -> np.ndarray:
     first = rows[0][1].replace(",", " ").split()
     if not all(_is_number(x) for x in first):  # a header
         header = [h.strip() for h in rows[0][1].split(",")] if "," in rows[0][1] else first
+        twice = next((h for i, h in enumerate(header) if h and h in header[:i]), None)
+        if twice is not None:
+            raise InputError(p, f"column {twice!r} appears twice in the header")
         for want in ([f"q{j + 1}" for j in range(n)], list(names)):
             if all(w in header for w in want):
                 cols = [header.index(w) for w in want]
@@ -149,7 +152,7 @@ def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bo
       cgavs kinematics robot.urdf --tip-link tool0 --q-file run/trajectory.csv --json -o k.json
       cgavs kinematics robot.urdf --tip-link tool0 --export configs/robots/myrobot.yaml
     """
-    from cgavs.io.atomic import atomic_open, atomic_write_text
+    from cgavs.io.atomic import atomic_open, atomic_write_text, check_output
     from cgavs.io.robot_model import load_model, model_to_yaml
     from cgavs.robot import joint_lines, pose_jacobian
 
@@ -157,6 +160,9 @@ def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bo
         raise click.UsageError("--export - and the output both go to stdout; give -o FILE or "
                                "an --export file")
     check_outputs({"-o": output, "--export": export}, {"model": model_path, "q_file": q_file})
+    for path in (output, export):  # a bad -o fails before --export is written, and vice versa
+        if path is not None:
+            check_output(path)
     model = load_model(model_path, base_link=base_link, tip_link=tip_link)
     rows = [_parse_q(text, model.n, "--q") for text in qs]
     q = np.array(rows, dtype=float).reshape(-1, model.n)

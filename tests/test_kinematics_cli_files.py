@@ -1,0 +1,54 @@
+"""``cgavs kinematics``: a --q-file saved by a spreadsheet (byte-order mark) or naming a column
+twice, and outputs checked before any is written. Each test failed on the code before the fix."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from click.testing import CliRunner
+
+from cgavs.cli import cli
+
+PTU = str(Path(__file__).resolve().parents[1] / "configs" / "robots" / "ptu.yaml")
+
+
+def _run(*args):
+    return CliRunner(env={"CGAVS_DEBUG": None}).invoke(cli, ["kinematics", PTU, *map(str, args)])
+
+
+def test_q_file_with_a_byte_order_mark_reads(tmp_path):
+    """Before: 'header has no columns q1..q2 or pan, tilt' (the first name was '\\ufeffq1')."""
+    qf = tmp_path / "q.csv"
+    qf.write_bytes(b"\xef\xbb\xbfq1,q2\r\n0.5,0.25\r\n")
+    res = _run("--q-file", qf, "--json", "-q")
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["q"] == [0.5, 0.25]
+
+
+def test_q_file_naming_a_column_twice_is_an_error(tmp_path):
+    """Before: the first 'q1' column was used silently."""
+    qf = tmp_path / "q.csv"
+    qf.write_text("t,q1,q2,q1\n0,1,2,3\n")
+    res = _run("--q-file", qf, "-q")
+    assert res.exit_code == 1
+    assert res.stderr.strip() == f"cgavs: error: {qf}: column 'q1' appears twice in the header"
+
+
+def test_a_bad_output_fails_before_the_export_is_written(tmp_path):
+    """Before: --export replaced exp.yaml, then -o failed (exit 1 with one output written)."""
+    exp = tmp_path / "exp.yaml"
+    exp.write_text("EARLIER")
+    out = tmp_path / "missing" / "k.txt"
+    res = _run("--export", exp, "-o", out, "-q")
+    assert res.exit_code == 1
+    assert res.stderr.strip() == (f"cgavs: error: {out}: cannot write: folder "
+                                  f"'{out.parent}' does not exist")
+    assert exp.read_text() == "EARLIER"
+
+
+def test_a_bad_export_fails_before_anything_is_written(tmp_path):
+    out = tmp_path / "k.txt"
+    res = _run("--export", tmp_path / "missing" / "exp.yaml", "-o", out, "-q")
+    assert res.exit_code == 1 and "cannot write: folder" in res.stderr
+    assert not out.exists()
