@@ -204,3 +204,18 @@ def test_truncated_mcap_calibrates_from_the_frames_before_the_cut(tmp_path, pair
     # cut so early that too few pairs remain: an error, and the old file stays
     log.write_bytes(data[: int(len(data) * 0.3)])
     _assert_one_line_error(_run([str(log), *QBOARD], out), out, "need at least 5", "truncated")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--left", "l/*.png"], "give INPUT (a folder or an .mcap log) or both --left and --right"),
+    ([], "give INPUT (a folder or an .mcap log) or both --left and --right"),
+    (["pairs", "--left", "l/*.png", "--right", "r/*.png"], "give INPUT or --left/--right, not both"),
+    (["a", "b"], "give one INPUT (a folder of pairs or an .mcap log), got 2: 'a', 'b'"),
+])
+def test_input_option_mistakes_are_usage_errors(tmp_path, args, message) -> None:
+    """Before: exit 1 ('cgavs: error: ...', the code of a bad file), estimate says exit 2."""
+    out = tmp_path / "calib.yaml"
+    result = _run([*args, *QBOARD], out)
+    assert result.exit_code == 2, result.output
+    assert f"Error: {message}" in result.stderr
+    assert out.read_text() == OLD

@@ -40,6 +40,18 @@ def _board_from_config(path: str, cli: dict) -> dict:
     return merged
 
 
+def _check_inputs(inputs: tuple[str, ...], left: str | None, right: str | None) -> None:
+    """One INPUT, or both --left and --right, never both kinds: else a usage error (exit 2),
+    as in ``cgavs estimate``."""
+    if len(inputs) > 1:
+        raise click.UsageError(f"give one INPUT (a folder of pairs or an .mcap log), got "
+                               f"{len(inputs)}: {', '.join(map(repr, inputs))}")
+    if not inputs and (left is None or right is None):
+        raise click.UsageError("give INPUT (a folder or an .mcap log) or both --left and --right")
+    if inputs and (left is not None or right is not None):
+        raise click.UsageError("give INPUT or --left/--right, not both")
+
+
 @click.command("calibrate")
 @click.argument("inputs", nargs=-1, type=click.Path())
 @click.option("--left", "left_glob", help="Glob (or folder) of left images, with --right.")
@@ -104,6 +116,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
     from cgavs.pipelines.calibrate import calibrate as run
     from cgavs.vision.board import BoardSpec
 
+    _check_inputs(inputs, left_glob, right_glob)
     cli_board = {"type": board_type, "cols": cols, "rows": rows, "square": square,
                  "marker": marker, "dictionary": dictionary, "legacy": legacy,
                  "detector": detector}
