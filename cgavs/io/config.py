@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +56,15 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+# YAML 1.1 (PyYAML) reads a number in exponent form as a number only with a dot and a signed
+# exponent (1.0e-3); 1e-3, 2E5 and 1.5e3 were strings, and "dt: expected a number, got '1e-3'"
+# then blamed a value that reads as a number everywhere else (YAML 1.2, JSON, Python).
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
 def load_yaml(path: str | os.PathLike[str]) -> Any:
     """Parse a YAML file; missing, unreadable or malformed files, and a key given twice in one
     mapping, raise ``InputError``."""
@@ -68,12 +78,18 @@ def load_yaml(path: str | os.PathLike[str]) -> Any:
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(p, f"cannot read: {exc}") from None
     try:
-        return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        return parse_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise InputError(p, f"invalid YAML{where}: {problem}") from None
+
+
+def parse_yaml(text: str) -> Any:
+    """Parse YAML text with the reader of :func:`load_yaml` (``1e-3`` is a number); a
+    ``yaml.YAMLError`` propagates."""
+    return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
 
 
 def _type_ok(value: Any, typ: type | tuple[type, ...]) -> bool:

@@ -748,6 +748,8 @@ def parse_sweeps(specs: Sequence[str]) -> list[tuple[str, list[Any]]]:
     Values are read as YAML scalars; ``;`` separates values instead of ``,`` when a value is
     itself a list (``initial_q=[0,0,0];[0,1,0]``).
     """
+    from cgavs.io.config import parse_yaml
+
     out = []
     for spec in specs:
         if "=" not in spec:
@@ -756,7 +758,7 @@ def parse_sweeps(specs: Sequence[str]) -> list[tuple[str, list[Any]]]:
         key = key.strip()
         parts = values.split(";") if ";" in values else values.split(",")
         try:
-            vals = [yaml.safe_load(v.strip()) for v in parts if v.strip()]
+            vals = [parse_yaml(v.strip()) for v in parts if v.strip()]
         except yaml.YAMLError:
             raise InputError(None, f"--sweep {spec!r}: values must be YAML scalars") from None
         if not key or not vals:
