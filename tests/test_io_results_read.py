@@ -1,7 +1,10 @@
 """cgavs.io.results.read_results on hand-edited files: a byte-order mark (a CSV saved by a
-spreadsheet) and a column given twice. Each test failed on the code before the fix."""
+spreadsheet), a column given twice, an empty MCAP file, a status that is not a plain word.
+Each test failed on the code before the fix."""
 
 from __future__ import annotations
+
+import json
 
 import pytest
 
@@ -41,3 +44,29 @@ def test_empty_header_fields_are_not_a_repeated_column(tmp_path):
     header, row = HAND.splitlines()
     p.write_text(f"{header},,\n{row},,\n")
     assert read_results(p, required=REQUIRED_COLUMNS[:13])[0]["frame"] == 0
+
+
+def test_an_empty_mcap_results_file_says_it_is_empty(tmp_path):
+    """Before: 'cannot read MCAP results after 0 rows: ' (an empty reason)."""
+    p = tmp_path / "r.mcap"
+    p.write_bytes(b"")
+    with pytest.raises(InputError, match=r"r\.mcap: empty results file$"):
+        read_results(p)
+
+
+@pytest.mark.parametrize("status", ["a,b", 'say "ok"', 5])
+def test_a_status_that_is_not_a_plain_word_is_an_input_error(tmp_path, status):
+    """Before: read, then 'unexpected ValueError: status must be a plain word' when
+    triangulate wrote it as CSV (a number was turned into text silently)."""
+    p = tmp_path / "r.jsonl"
+    p.write_text(json.dumps({"frame": 0, "stamp": 0.0, "status": status}) + "\n")
+    with pytest.raises(InputError, match=r"line 1: status: expected a plain word such as 'ok', got"):
+        read_results(p, required=("frame",))
+
+
+def test_a_quoted_csv_status_with_a_comma_is_an_input_error(tmp_path):
+    p = tmp_path / "r.csv"
+    header, row = HAND.splitlines()
+    p.write_text(header + "\n" + row.replace(",ok,", ',"o,k",') + "\n")
+    with pytest.raises(InputError, match=r"line 2: status: expected a plain word"):
+        read_results(p, required=REQUIRED_COLUMNS[:13])

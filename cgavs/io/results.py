@@ -277,7 +277,7 @@ def _read_csv(path: Path, text: str, required: Sequence[str]) -> list[Row]:
                     raise InputError(path, f"line {lineno}: column frame: not an integer: {fields[i]!r}") \
                         from None
             elif c == "status":
-                row[c] = fields[i].strip()
+                row[c] = _checked_status(fields[i].strip(), path, f"line {lineno}")
             else:
                 row[c] = _parse_float(fields[i], path, lineno, c)
         rows.append(normalise_row(row))
@@ -302,8 +302,18 @@ def _read_jsonl(path: Path, text: str, required: Sequence[str]) -> list[Row]:
     return rows
 
 
+def _checked_status(status: Any, path: Any, where: str) -> str:
+    """``status`` if it is a plain word (or empty); a CSV row could not hold anything else."""
+    if status is None:
+        return ""
+    if not isinstance(status, str) or any(ch in status for ch in ',"\n\r'):
+        raise InputError(path, f"{where}: status: expected a plain word such as 'ok', got {status!r}")
+    return status
+
+
 def _checked_row(obj: Mapping[str, Any], path: Any, where: str) -> Row:
     row = {k: v for k, v in obj.items() if k in COLUMNS}
+    row["status"] = _checked_status(row.get("status"), path, where)
     for c in FLOAT_COLUMNS:
         v = row.get(c)
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
@@ -323,6 +333,8 @@ def read_results(path: str | os.PathLike[str], fmt: str | None = None,
         raise InputError(p, "no such file")
     if p.is_dir():
         raise InputError(p, "is a folder, expected a results file")
+    if p.is_file() and p.stat().st_size == 0:
+        raise InputError(p, "empty results file")
     kind = guess_format(p, fmt)
     # every row needs its frame (normalise_row, the duplicate check), whatever the caller asks
     required = ("frame", *(c for c in required if c != "frame"))
