@@ -79,6 +79,11 @@ def test_hand_typed_minimal_file(tmp_path):
     (lambda d: d["left"]["dist"].__setitem__(2, float("inf")), "left.dist[2]: not a finite number"),
     (lambda d: d["left"]["K"][0].__setitem__(0, True), "left.K: expected numbers, got true/false"),
     (lambda d: d["right"]["dist"].__setitem__(0, False), "right.dist: expected a list of numbers"),
+    # before: accepted; triangulate printed numpy overflow warnings and meaningless 3D (exit 0)
+    (lambda d: d["left"]["K"][0].__setitem__(0, 1e-300), "left.K: nearly singular (condition number"),
+    (lambda d: d["right"]["K"][1].__setitem__(1, 1e300), "right.K: nearly singular"),
+    (lambda d: d["left"]["K"][0].__setitem__(1, 1e15), "left.K: nearly singular"),
+    (lambda d: d.__setitem__("T", [1e300, 0.0, 0.0]), "T: baseline component 1e+300 is larger than 1e+09"),
 ])
 def test_bad_files_are_one_line_errors(tmp_path, mutate, message):
     good = tmp_path / "good.yaml"

@@ -54,6 +54,21 @@ def _matrix(data: Any, shape: tuple[int, ...], path: Any, key: str) -> np.ndarra
     return arr
 
 
+#: Largest condition number of a camera matrix: about ``fx`` for a real camera (~1e3), so
+#: only values no camera has (``fx: 1e-300``, ``s: 1e15``) are refused; they gave numpy
+#: overflow warnings and meaningless 3D instead of an error.
+MAX_K_CONDITION = 1e12
+#: Largest baseline component, in the unit of ``T`` (the board's square unit).
+MAX_BASELINE = 1e9
+
+
+def _condition(K: np.ndarray) -> float:
+    """The 2-norm condition number of ``K`` (``inf`` when it cannot be computed)."""
+    with np.errstate(all="ignore"):
+        cond = float(np.linalg.cond(K))
+    return cond if np.isfinite(cond) else float("inf")
+
+
 def _camera(data: Any, path: Any, name: str) -> CameraIntrinsics:
     if not isinstance(data, dict):
         raise InputError(path, f"{name}: expected a mapping with K and dist")
@@ -63,6 +78,10 @@ def _camera(data: Any, path: Any, name: str) -> CameraIntrinsics:
     K = _matrix(data["K"], (3, 3), path, f"{name}.K")
     if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[2, 2] - 1) > 1e-9 or np.any(K[[1, 2, 2], [0, 0, 1]] != 0):
         raise InputError(path, f"{name}.K: not a camera matrix [[fx,s,cx],[0,fy,cy],[0,0,1]]")
+    cond = _condition(K)
+    if not cond < MAX_K_CONDITION:
+        raise InputError(path, f"{name}.K: nearly singular (condition number {cond:.3g}; "
+                               "fx, fy, s, cx, cy are pixels)")
     try:
         if _has_bool(data["dist"]):
             raise ValueError
@@ -92,6 +111,9 @@ def calibration_from_dict(data: Any, path: str | os.PathLike[str] | None = None)
     if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
         raise InputError(path, "R: not a rotation matrix")
     T = _matrix(data["T"], (3,), path, "T")
+    if np.abs(T).max() > MAX_BASELINE:
+        raise InputError(path, f"T: baseline component {np.abs(T).max():.3g} is larger than "
+                               f"{MAX_BASELINE:g} (the unit of the board's square)")
     if not np.linalg.norm(T) > 0:  # both cameras at one point: nothing can be triangulated
         raise InputError(path, "T: zero baseline (the two cameras coincide)")
     extra = {k: v for k, v in data.items() if k not in ("image_size", "left", "right", "R", "T")}
