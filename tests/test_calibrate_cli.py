@@ -219,3 +219,30 @@ def test_input_option_mistakes_are_usage_errors(tmp_path, args, message) -> None
     assert result.exit_code == 2, result.output
     assert f"Error: {message}" in result.stderr
     assert out.read_text() == OLD
+
+
+@pytest.mark.parametrize("args", [["--square", "1e-300"], ["--square", "1e300"]])
+def test_a_square_no_board_has_is_a_usage_error(tmp_path, args, monkeypatch) -> None:
+    """Before: exit 1 after the detection, 'OpenCV could not calibrate ... (degenerate board
+    poses?)', with numpy overflow warnings (float32 board points)."""
+    import cgavs.pipelines.calibrate as pipeline
+
+    def no_work(*a, **k):
+        raise AssertionError("detected before the board was checked")
+
+    monkeypatch.setattr(pipeline, "detect_pairs", no_work)
+    out = tmp_path / "calib.yaml"
+    result = _run(["pairs", "--cols", "9", "--rows", "6", *args, "--quiet"], out)
+    assert result.exit_code == 2, result.output
+    assert "Error: --square: must be between 1e-06 and 1e+06 (the unit of T, usually metres)" \
+        in result.stderr
+    assert out.read_text() == OLD
+
+
+def test_a_square_no_board_has_in_a_board_config_names_the_file(tmp_path) -> None:
+    cfg = tmp_path / "board.yaml"
+    cfg.write_text("type: chessboard\ncols: 9\nrows: 6\nsquare: 1.0e+308\n")
+    out = tmp_path / "calib.yaml"
+    line = _assert_one_line_error(_run(["pairs", "--board-config", str(cfg), "--quiet"], out), out)
+    assert line == (f"cgavs: error: {cfg}: square: must be between 1e-06 and 1e+06 (the unit of "
+                    "T, usually metres), got 1e+308")

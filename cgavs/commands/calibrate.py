@@ -40,6 +40,22 @@ def _board_from_config(path: str, cli: dict) -> dict:
     return merged
 
 
+#: Square and marker sizes a board can have (in the unit of T, usually metres): outside,
+#: OpenCV's float32 board points overflow or vanish and the fit fails with a misleading
+#: "degenerate board poses" message after all the detection work.
+BOARD_SIZE_RANGE = (1e-6, 1e6)
+
+
+def _check_board_sizes(board: dict) -> None:
+    """``square`` and ``marker`` within :data:`BOARD_SIZE_RANGE`, else a ``ConfigError``."""
+    lo, hi = BOARD_SIZE_RANGE
+    for key in ("square", "marker"):
+        value = board.get(key)
+        if value is not None and not lo <= value <= hi:
+            raise ConfigError(None, key, f"must be between {lo:g} and {hi:g} (the unit of T, "
+                                         f"usually metres), got {value:g}")
+
+
 def _check_inputs(inputs: tuple[str, ...], left: str | None, right: str | None) -> None:
     """One INPUT, or both --left and --right, never both kinds: else a usage error (exit 2),
     as in ``cgavs estimate``."""
@@ -131,6 +147,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
     if "detector" not in spec_args:
         spec_args["detector"] = "classic"
     try:
+        _check_board_sizes(spec_args)
         spec = BoardSpec(**spec_args)
     except ConfigError as exc:
         if board_config:  # name the file the bad value came from
