@@ -514,17 +514,19 @@ class PreparedGroup:
     dists: list
 
 
-def prepare_group(cfgs: Sequence[SimConfig]) -> PreparedGroup:
+def prepare_group(cfgs: Sequence[SimConfig], preview: bool = False) -> PreparedGroup:
     """Load the robot and build the reference, controllers and initial poses of one batch:
     the config errors only the robot or the reference reveal (``initial_q`` of the wrong
-    length, a bad expression, a missing robot file) are raised here, before any run."""
+    length, a bad expression, a missing robot file) are raised here. ``preview``: the
+    reference on the first step only (a cheap check of every group before any run)."""
     from cgavs.control.references import time_grid
     from cgavs.io.robot_model import load_model
 
     c0 = cfgs[0]
     with swept_config(c0):  # the group's configs share every key these read
         model = load_model(c0.robot_path)
-        t_grid = time_grid(c0.data["duration"], c0.data["dt"])
+        dt = c0.data["dt"]
+        t_grid = time_grid(dt if preview else c0.data["duration"], dt)
         reference, ref_info = build_reference(c0, t_grid)
     ctrls, q0s, dists = [], [], []
     for c in cfgs:
@@ -535,10 +537,9 @@ def prepare_group(cfgs: Sequence[SimConfig]) -> PreparedGroup:
     return PreparedGroup(model, t_grid, reference, ref_info, ctrls, np.stack(q0s), dists)
 
 
-def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None = None,
-              prepared: PreparedGroup | None = None) -> tuple[list[RunOutput], float]:
-    """Simulate configs that differ only in :data:`BATCHABLE` keys in one batch
-    (``prepared``: their :func:`prepare_group`, made now when not given).
+def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None = None
+              ) -> tuple[list[RunOutput], float]:
+    """Simulate configs that differ only in :data:`BATCHABLE` keys in one batch.
 
     Returns the runs and the wall time of the loop (s).
     """
@@ -547,7 +548,7 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
     from cgavs.control.reachability import check_reachability
     from cgavs.robot.evaluator import PoseEvaluator
 
-    p = prepared if prepared is not None else prepare_group(cfgs)
+    p = prepare_group(cfgs)
     model, t_grid, reference, ref_info = p.model, p.t_grid, p.reference, p.ref_info
     ctrls, q0, dists = p.ctrls, p.q0, p.dists
     n = model.n
@@ -824,17 +825,17 @@ def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
     groups: dict[str, list[int]] = {}
     for i, c in enumerate(cfgs):
         groups.setdefault(_group_key(c), []).append(i)
-    prepared = [prepare_group([cfgs[i] for i in idx]) for idx in groups.values()]
-    # a bad -o fails before the runs, not after them, and after every config error (also
-    # those only the robot reveals). An existing folder must hold trajectory.csv or
-    # comparison.csv (an earlier output): a folder of the user's PNGs is refused here, before
-    # the runs, by the rule atomic_dir applies when it replaces the folder
+    for idx in groups.values():  # every config error first, also those the robot reveals
+        prepare_group([cfgs[i] for i in idx], preview=True)
+    # then a bad -o, before the runs, not after them. An existing folder must hold
+    # trajectory.csv or comparison.csv (an earlier output): a folder of the user's PNGs is
+    # refused here, before the runs, by the rule atomic_dir applies when it replaces it
     check_output(output, folder=True, requires=OUTPUT_MARKERS)
     runs: list[RunOutput | None] = [None] * len(cfgs)
     wall = 0.0
     update = progress(total_steps(cfgs)) if progress is not None else None
-    for idx, prep in zip(groups.values(), prepared, strict=True):
-        outs, w = run_group([cfgs[i] for i in idx], update, prep)
+    for idx in groups.values():
+        outs, w = run_group([cfgs[i] for i in idx], update)
         wall += w
         for i, o in zip(idx, outs, strict=True):
             runs[i] = o
