@@ -147,6 +147,7 @@ def check_outputs(outputs: dict[str, str | None], inputs: dict[str, str | None],
     the command reads. ``images``: ``(role, path)`` pairs of image inputs (a folder of pairs,
     a ``--left`` glob or folder, or an ``.mcap`` log) whose image folders are inputs too.
     Missing inputs are skipped (their reader reports them). Refused: two outputs on one path;
+    a file output inside a folder output (``--report rep -o rep/c.yaml``);
     a file output that is an input file or an image file in an input image folder
     (``-o sc/left/0000.png``); a folder output that is or holds an input, or is or lies in an
     input image folder (``--overlay sc/left``). A file next to the image folders
@@ -161,12 +162,26 @@ def check_outputs(outputs: dict[str, str | None], inputs: dict[str, str | None],
             raise click.UsageError(f"{seen[key]} and {flag} are one path ({path!r}); "
                                    "give each output its own")
         seen[key] = flag
+    _check_nested_outputs(given, folders)
     found = _inputs(inputs, images)
     for flag, path in given.items():
         for inp in found:
             problem = (_folder_clash if flag in folders else _file_clash)(flag, path, inp)
             if problem:
                 raise click.UsageError(problem)
+
+
+def _check_nested_outputs(given: dict[str, str], folders: set[str]) -> None:
+    """A usage error when a file output lies in a folder output: the folder is replaced as a
+    whole, so the file would go with it, or (written after it) make the next run refuse the
+    folder as not an earlier output (``calibrate --report rep -o rep/c.yaml``)."""
+    for dflag in folders & set(given):
+        folder = _resolved(given[dflag])
+        for flag, path in given.items():
+            if flag not in folders and _inside(_resolved(path), folder):
+                raise click.UsageError(f"{flag} {path!r} lies in the {dflag} folder "
+                                       f"{given[dflag]!r}, which is replaced as a whole; "
+                                       "write it elsewhere")
 
 
 def output_option(required: bool = True, help: str = "Output file ('-' for stdout).",
