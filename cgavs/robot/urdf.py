@@ -47,9 +47,9 @@ def _floats(text: str | None, count: int, default: tuple[float, ...], where: str
     try:
         values = [float(v) for v in text.split()]
     except ValueError:
-        raise InputError(source, f"{where}: expected {count} numbers, got {text!r}") from None
-    if len(values) != count:
-        raise InputError(source, f"{where}: expected {count} numbers, got {text!r}")
+        raise InputError(source, f"{where}: expected {count} finite numbers, got {text!r}") from None
+    if len(values) != count or not np.all(np.isfinite(values)):
+        raise InputError(source, f"{where}: expected {count} finite numbers, got {text!r}")
     return np.array(values)
 
 
@@ -58,9 +58,12 @@ def _attr_float(el: ET.Element | None, key: str, default: float, where: str,
     if el is None or el.get(key) is None:
         return default
     try:
-        return float(el.get(key))  # type: ignore[arg-type]
+        value = float(el.get(key))  # type: ignore[arg-type]
     except ValueError:
         raise InputError(source, f"{where}: {key} is not a number: {el.get(key)!r}") from None
+    if np.isnan(value):
+        raise InputError(source, f"{where}: {key} is not a number: {el.get(key)!r}")
+    return value
 
 
 def _parse_joint(el: ET.Element, source: str | None) -> _UJoint:
@@ -93,6 +96,8 @@ def _parse_joint(el: ET.Element, source: str | None) -> _UJoint:
     upper = _attr_float(lim, "upper", 0.0 if jtype != "continuous" else inf, where, source)
     if jtype == "continuous":
         lower, upper = -inf, inf
+    if lower > upper:
+        raise InputError(source, f"{where}: limit lower {lower:g} is above upper {upper:g}")
     velocity = _attr_float(lim, "velocity", inf, where, source)
     if velocity <= 0:
         velocity = inf
@@ -145,6 +150,15 @@ def model_from_urdf_string(text: str, base_link: str | None = None, tip_link: st
         chain.append(j)
         link = j.parent
     chain.reverse()
+    try:  # the checks of Joint and RobotModel (a ValueError there is a bad file, not a bug)
+        return _chain_model(chain, src, name or root.get("name") or "robot", base_link, tip_link)
+    except ValueError as exc:
+        raise InputError(src, str(exc)) from None
+
+
+def _chain_model(chain: list[_UJoint], src: str | None, name: str, base_link: str,
+                 tip_link: str) -> RobotModel:
+    """The joint-axis model of the joints ``chain`` (base to tip) of a URDF."""
     T = np.eye(4)
     out: list[Joint] = []
     for j in chain:
@@ -156,7 +170,7 @@ def model_from_urdf_string(text: str, base_link: str | None = None, tip_link: st
                 lower=j.lower, upper=j.upper, velocity=j.velocity))
     if not out:
         raise InputError(src, f"no moving joint between {base_link!r} and {tip_link!r}")
-    return RobotModel(name=name or root.get("name") or "robot", joints=tuple(out),
+    return RobotModel(name=name, joints=tuple(out),
                       ee_point=clean(T[:3, 3]), ee_direction=clean(T[:3, 2]),
                       ee_rotation=clean(T[:3, :3]),
                       description=f"URDF chain {base_link} -> {tip_link}", source=src or "")
