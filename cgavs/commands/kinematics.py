@@ -84,6 +84,14 @@ def _read_q_file(path: str, n: int, names: tuple[str, ...]) -> np.ndarray:
     return np.array(out)
 
 
+def _check_finite(pj, model_path: str) -> None:  # noqa: ANN001 - a PoseJacobian
+    """An ``InputError`` when the pose or the Jacobian overflowed (a model with lengths
+    near 1e308): JSON cannot hold ``Infinity`` and the numbers mean nothing."""
+    if not all(np.all(np.isfinite(a)) for a in (pj.p, pj.d, pj.J, pj.T)):
+        raise InputError(model_path, "the kinematics overflow (not finite) at these joint "
+                                     "values; are the model's lengths in metres?")
+
+
 def _fmt_row(v: np.ndarray) -> str:
     """Fixed-point row; rounding noise below 1e-12 prints as +0 (no "-0.000000")."""
     return "  ".join(f"{(x if abs(x) >= 1e-12 else 0.0):+.6f}" for x in v)
@@ -175,6 +183,7 @@ def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bo
     if not np.all(np.isfinite(q)):  # finite values in degrees overflowing is all that is left
         raise InputError(q_file, "joint values must be finite")
     pj = pose_jacobian(model, q)
+    _check_finite(pj, model_path)
     lines = joint_lines(model, q) if with_lines else None
     within = model.within_limits(q, tol=1e-12)
     if as_json:

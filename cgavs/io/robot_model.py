@@ -229,8 +229,12 @@ def _dh_model(top: dict, path: Any, length: float, angle: float) -> RobotModel:
         b = validate(dh["base"], _BASE, path, "dh.base.")
         base = homogeneous(np.array(b["rotation"], float),
                            np.array(b["translation"], float) * length)
-    return model_from_dh(top["name"], rows, dh["convention"], base=base, tool=tool,
-                         description=top["description"], source=str(path or ""))
+    try:  # numbers so large that the chain overflows: a bad file (one line), not a warning
+        with np.errstate(over="ignore", invalid="ignore"):
+            return model_from_dh(top["name"], rows, dh["convention"], base=base, tool=tool,
+                                 description=top["description"], source=str(path or ""))
+    except ValueError as exc:
+        raise ConfigError(path, "dh", str(exc)) from None
 
 
 def load_model(path: str | os.PathLike[str], base_link: str | None = None,

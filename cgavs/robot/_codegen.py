@@ -333,7 +333,10 @@ def ufunc_namespace() -> dict:
 
 
 def compile_function(source: str, name: str, namespace: dict) -> object:
-    """``exec`` generated ``source`` in a fresh copy of ``namespace``; return ``name``."""
-    ns = dict(namespace)
+    """``exec`` generated ``source`` in a fresh copy of ``namespace``; return ``name``.
+
+    ``inf`` and ``nan`` are bound: a constant that overflowed while the kernel was built
+    is written as ``repr(float)``, i.e. ``inf``."""
+    ns = {"inf": float("inf"), "nan": float("nan"), **namespace}
     exec(compile(source, f"<cgavs.robot generated {name}>", "exec"), ns)  # noqa: S102
     return ns[name]

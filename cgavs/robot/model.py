@@ -27,10 +27,14 @@ import numpy as np
 JOINT_TYPES = ("revolute", "prismatic")
 
 
-def _frozen_array(x: object, shape: tuple[int, ...]) -> np.ndarray:
+def _frozen_array(x: object, shape: tuple[int, ...], what: str = "") -> np.ndarray:
+    """``x`` as a read-only float array of ``shape``; with ``what``, finite too (else a
+    ``ValueError`` naming ``what``)."""
     a = np.array(x, dtype=float)
     if a.shape != shape:
         raise ValueError(f"expected shape {shape}, got {a.shape}")
+    if what and not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} must be finite, got {a.tolist()}")
     a.setflags(write=False)
     return a
 
@@ -54,7 +58,7 @@ class Joint:
     def __post_init__(self) -> None:
         if self.type not in JOINT_TYPES:
             raise ValueError(f"joint {self.name!r}: type must be one of {JOINT_TYPES}")
-        point = _frozen_array(self.point, (3,))
+        point = _frozen_array(self.point, (3,), f"joint {self.name!r}: axis point")
         direction = np.array(self.direction, dtype=float)
         norm = float(np.linalg.norm(direction)) if direction.shape == (3,) else 0.0
         if not np.isfinite(norm) or norm < 1e-12:
@@ -107,7 +111,7 @@ class RobotModel:
         if not joints:
             raise ValueError("a robot model needs at least one joint")
         object.__setattr__(self, "joints", joints)
-        object.__setattr__(self, "ee_point", _frozen_array(self.ee_point, (3,)))
+        object.__setattr__(self, "ee_point", _frozen_array(self.ee_point, (3,), "end-effector point"))
         d = np.array(self.ee_direction, dtype=float)
         norm = float(np.linalg.norm(d)) if d.shape == (3,) else 0.0
         if not np.isfinite(norm) or norm < 1e-12:
