@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import yaml
 from click.testing import CliRunner
 from test_calibrate_render import (
     chessboard_outline,
@@ -246,3 +247,28 @@ def test_a_square_no_board_has_in_a_board_config_names_the_file(tmp_path) -> Non
     line = _assert_one_line_error(_run(["pairs", "--board-config", str(cfg), "--quiet"], out), out)
     assert line == (f"cgavs: error: {cfg}: square: must be between 1e-06 and 1e+06 (the unit of "
                     "T, usually metres), got 1e+308")
+
+
+def test_an_earlier_calibration_is_a_board_config(tmp_path, pairs) -> None:
+    """Before: the calibration file itself ('R: unknown key') and its board: section alone
+    ('counts: unknown key', the note calibrate writes) were refused, though docs/calibrate.md
+    says a calibration's board: section works."""
+    data = _folder(tmp_path / "in", pairs[:6])
+    first = tmp_path / "first.yaml"
+    assert _run([str(data), *QBOARD], first).exit_code == 0
+    section = tmp_path / "section.yaml"
+    section.write_text(yaml.safe_dump({"board": read_calibration(first).extra["board"]}))
+    for cfg in (first, section):
+        out = tmp_path / "again.yaml"
+        result = _run([str(data), "--board-config", str(cfg), "--jobs", "1", "--quiet"], out)
+        assert result.exit_code == 0, result.output
+        assert read_calibration(out).extra["board"] == read_calibration(first).extra["board"]
+
+
+def test_board_counts_must_match_the_board_type(tmp_path) -> None:
+    cfg = tmp_path / "board.yaml"
+    cfg.write_text("type: chessboard\ncols: 9\nrows: 6\nsquare: 0.025\ncounts: squares\n")
+    out = tmp_path / "calib.yaml"
+    line = _assert_one_line_error(_run(["pairs", "--board-config", str(cfg), "--quiet"], out), out)
+    assert line == (f"cgavs: error: {cfg}: counts: cols/rows of a chessboard count inner corners, "
+                    "got 'squares'")

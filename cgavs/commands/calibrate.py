@@ -27,17 +27,30 @@ def _board_from_config(path: str, cli: dict) -> dict:
         "square": Field(float, None), "marker": Field((float, type(None)), None),
         "dictionary": Field(str, None), "legacy": Field(bool, None),
         "detector": Field(str, None), "min_corners": Field(int, None),
+        "counts": Field(str, None, doc="what cols/rows count (written by calibrate)"),
     }
     data = load_yaml(path)
-    if isinstance(data, dict) and isinstance(data.get("board"), dict) and len(data) == 1:
-        data = data["board"]  # accept the ``board:`` section of a calibration file too
+    if (isinstance(data, dict) and isinstance(data.get("board"), dict)
+            and not set(map(str, data)) & set(schema)):
+        data = data["board"]  # a calibration file (or its ``board:`` section): its board
     cfg = validate(data, schema, path)
     merged = {k: v for k, v in cfg.items() if v is not None}
     merged.update({k: v for k, v in cli.items() if v is not None})
     for key in ("cols", "rows", "square"):
         if key not in merged:
             raise ConfigError(path, key, "missing (give it in the file or on the command line)")
+    _check_counts(merged, path)
     return merged
+
+
+def _check_counts(board: dict, path: str) -> None:
+    """``counts`` (calibrate writes it: ``inner corners`` for a chessboard, ``squares`` for
+    ChArUco) must be what cols/rows of the board type count; it is then dropped."""
+    counts = board.pop("counts", None)
+    kind = board.get("type", "chessboard")
+    expected = "squares" if kind == "charuco" else "inner corners"
+    if counts is not None and counts != expected:
+        raise ConfigError(path, "counts", f"cols/rows of a {kind} count {expected}, got {counts!r}")
 
 
 #: Square and marker sizes a board can have (in the unit of T, usually metres): outside,
