@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -85,3 +86,13 @@ def test_an_infinite_result_value_gives_no_numpy_warning(tmp_path):
     assert [str(w.message) for w in caught] == []
     report = json.loads(res.stdout)  # strict JSON: no Infinity
     assert report["per_frame"][1]["left_angle_deg"] is None
+
+
+def test_a_truth_file_with_a_byte_order_mark_reads(tmp_path):
+    """Before: 'not a JSON truth file: Unexpected UTF-8 BOM (decode using utf-8-sig)'."""
+    truth = _truth(3)
+    r, t = _files(tmp_path, truth, [_row(x) for x in truth])
+    Path(t).write_bytes(b"\xef\xbb\xbf" + Path(t).read_bytes())
+    res = CliRunner().invoke(cli, ["evaluate", r, t, "--json", "-q"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["detected"] == 3

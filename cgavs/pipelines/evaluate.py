@@ -55,7 +55,7 @@ def load_truth(path: str | os.PathLike[str]) -> list[dict]:
     if not p.is_file():
         raise InputError(p, "no such truth file")
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
+        data = json.loads(p.read_text(encoding="utf-8-sig"))  # -sig: an editor's BOM
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(p, f"not a JSON truth file: {exc}") from None
     if not isinstance(data, list) or not data:
