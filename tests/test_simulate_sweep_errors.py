@@ -117,3 +117,27 @@ def test_a_config_error_the_robot_reveals_comes_before_a_foreign_output_folder(c
     line = error_line(cfg, "--sweep", "initial_q=[0,0];[1,1]", "-o", photos)
     assert "initial_q: expected 7 values" in line
     assert (photos / "beach.png").read_bytes() == b"mine"
+
+
+def _bad_robot(tmp_path: Path) -> Path:
+    data = yaml.safe_load(Path(ARM7).read_text())
+    data["joints"][1]["axis"]["direction"] = [0, 0, 0]
+    robot = tmp_path / "bad7.yaml"
+    robot.write_text(yaml.safe_dump(data))
+    return robot
+
+
+def test_an_error_in_a_swept_robot_file_is_named(cfg, tmp_path):
+    """Before: the robot file's own error, with no word of the --sweep that chose it."""
+    robot = _bad_robot(tmp_path)
+    line = error_line(cfg, "--sweep", f"robot={robot}", "-o", tmp_path / "o")
+    assert line == (f"cgavs: error: {robot}: joints[1].axis.direction: axis has zero length "
+                    f"(from --sweep robot={robot})")
+
+
+def test_an_error_in_the_robot_file_is_not_blamed_on_another_sweep(cfg, tmp_path):
+    data = yaml.safe_load(cfg.read_text())
+    data["robot"] = str(_bad_robot(tmp_path))
+    cfg.write_text(yaml.safe_dump(data))
+    line = error_line(cfg, "--sweep", "controller.K=1,2", "-o", tmp_path / "o")
+    assert line.endswith("joints[1].axis.direction: axis has zero length")

@@ -296,14 +296,18 @@ def sweep_text(value: Any) -> str:
 
 
 def _caused_by(exc: InputError, key: str, paths: dict[str, Path | None]) -> bool:
-    """True when the swept ``key`` is the cause of ``exc``: a config error at the key, inside
-    it (``reference.position[0]``) or at a section holding it (an unknown section), or an
-    error in the file a swept path key (``robot``, ``reference.file``) names."""
-    if isinstance(exc, ConfigError):
-        return (exc.key == key or exc.key.startswith((key + ".", key + "["))
-                or key.startswith(exc.key + "."))
+    """True when the swept ``key`` is the cause of ``exc``: an error in the file a swept path
+    key (``robot``, ``reference.file``) names, or an error of the config (not of those files)
+    at the key, inside it (``reference.position[0]``) or at a section holding it (an unknown
+    section)."""
+    where = None if exc.path is None else Path(exc.path)
     named = paths.get(key)
-    return named is not None and exc.path is not None and Path(exc.path) == named
+    if named is not None and where == named:
+        return True
+    if not isinstance(exc, ConfigError) or where in {p for p in paths.values() if p is not None}:
+        return False
+    return (exc.key == key or exc.key.startswith((key + ".", key + "["))
+            or key.startswith(exc.key + "."))
 
 
 @contextlib.contextmanager
