@@ -6,7 +6,14 @@ import math
 
 import click
 
-from cgavs.commands._common import check_outputs, output_option, plane_test_options, quiet_option, summary
+from cgavs.commands._common import (
+    check_outputs,
+    output_option,
+    plane_test_options,
+    quiet_option,
+    summary,
+    warn,
+)
 
 
 @click.command("triangulate")
@@ -36,4 +43,6 @@ def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: flo
 
     stereo = StereoParams(math.radians(min_plane_angle), max_plane_ratio or None)
     result = run_triangulate(features, calib, output, fmt=fmt, stereo=stereo)
+    for w in result.warnings:  # also with --quiet
+        warn(w)
     summary(result.line(), quiet)
