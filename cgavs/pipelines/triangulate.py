@@ -1,48 +1,146 @@
-"""``cgavs triangulate``: recompute the 3D reference columns from the 2D columns of a results file."""
+"""``cgavs triangulate``: recompute the 3D columns of a results file from its 2D columns.
+
+Reads a results file (CSV, JSONL or MCAP written by ``estimate``, or a hand-made CSV with at
+least ``frame, stamp, status`` and the per-camera ``*_theta, *_r, *_score, *_cx, *_cy``
+columns), checks the images' ``image_w, image_h`` (when present) against the calibration's
+``image_size``, and runs :func:`cgavs.vision.stereo.triangulate` once over all frames (batched),
+with a possibly new calibration (only ``K``, ``R``, ``T`` and ``image_size`` matter: the 2D
+columns are undistorted pixels).
+
+A row is recomputed when its status is ``ok``, ``degenerate_planes`` or ``inconsistent_planes``
+(or empty, for a hand-made file) and both cameras' ``theta, r, cx, cy`` are present; its status
+becomes the new geometry's. A row with an ``ok``-like status but missing
+numbers becomes ``incomplete_features``. Every other row keeps its status and 2D columns, with
+empty 3D columns.
+"""
 
 from __future__ import annotations
 
-import math
+import os
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
 
-import click
+import numpy as np
 
-from cgavs.commands._common import (
-    check_outputs,
-    output_option,
-    plane_test_options,
-    quiet_option,
-    summary,
-    warn,
+from cgavs.errors import InputError
+from cgavs.io.calibration import StereoCalibration, read_calibration
+from cgavs.io.results import (
+    FEATURE_COLUMNS,
+    GEOMETRY_COLUMNS,
+    IMAGE_COLUMNS,
+    REQUIRED_COLUMNS,
+    read_results,
+    rows_to_arrays,
+    write_results,
 )
+from cgavs.pipelines.estimate import failed_geometry_values, geometry_values
+from cgavs.text import counted
+from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
+
+GEOMETRY_STATUSES = frozenset({"ok", "degenerate_planes", "inconsistent_planes", ""})
+_NEEDED = ("left_theta", "left_r", "left_cx", "left_cy", "right_theta", "right_r", "right_cx", "right_cy")
 
 
-@click.command("triangulate")
-@click.argument("features", type=click.Path(dir_okay=False))
-@click.option("--calib", "calib", required=True, type=click.Path(dir_okay=False),
-              help="Stereo calibration YAML (image_size, K, R, T are used).")
-@click.option("--format", "fmt", type=click.Choice(["csv", "jsonl", "mcap"]), default=None,
-              help="Output format (default: from the output's suffix, else csv).")
-@plane_test_options
-@output_option()
-@quiet_option
-def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: float, max_plane_ratio: float,
-                output: str, quiet: bool) -> None:
-    """Recompute x_Mref, L_Mref and L_Vref of every row of FEATURES (an estimate results file)
-    from its 2D columns, e.g. with a new calibration.
+@dataclass(frozen=True)
+class TriangulateSummary:
+    """What the command reports: row count, statuses, the output and warnings."""
 
-    \b
-    Example:
-      cgavs triangulate refs.csv --calib new_calib.yaml -o refs_new.csv
-    """
-    from cgavs.pipelines.triangulate import run_triangulate
-    from cgavs.vision.stereo import StereoParams
+    rows: int
+    statuses: dict[str, int]
+    output: str
+    warnings: tuple[str, ...] = ()
 
-    if fmt == "mcap" and output == "-":
-        raise click.UsageError("--format mcap needs a file for -o")
-    check_outputs({"-o": output}, {"calibration": calib})  # -o FEATURES (in place) is fine
+    def line(self) -> str:
+        ok = self.statuses.get("ok", 0)
+        failed = {k: v for k, v in sorted(self.statuses.items()) if k != "ok"}
+        text = f"{counted(self.rows, 'row')}: {ok} ok, {sum(failed.values())} without 3D"
+        if failed:
+            text += " (" + ", ".join(f"{k}: {v}" for k, v in failed.items()) + ")"
+        return text + f" -> {self.output}"
 
-    stereo = StereoParams(math.radians(min_plane_angle), max_plane_ratio or None)
-    result = run_triangulate(features, calib, output, fmt=fmt, stereo=stereo)
-    for w in result.warnings:  # also with --quiet
-        warn(w)
-    summary(result.line(), quiet)
+
+def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
+                     stereo: StereoParams = StereoParams()) -> list[dict[str, Any]]:
+    """New rows: the 2D columns of ``rows`` with the 3D columns recomputed (see module docstring)."""
+    rig = StereoRig.from_calibration(calib)
+    arr = rows_to_arrays(rows, _NEEDED)
+    complete = np.all(np.stack([np.isfinite(arr[c]) for c in _NEEDED]), axis=0) if rows else np.zeros(0, bool)
+    geo = np.array([r["status"] in GEOMETRY_STATUSES for r in rows], dtype=bool)
+    idx = np.flatnonzero(complete & geo)
+    ref = None
+    if idx.size:
+        ref = triangulate(
+            rig,
+            np.column_stack([arr["left_theta"][idx], arr["left_r"][idx]]),
+            np.column_stack([arr["right_theta"][idx], arr["right_r"][idx]]),
+            np.column_stack([arr["left_cx"][idx], arr["left_cy"][idx]]),
+            np.column_stack([arr["right_cx"][idx], arr["right_cy"][idx]]),
+            min_plane_angle=stereo.min_plane_angle, max_plane_ratio=stereo.max_plane_ratio)
+    pos = {int(j): k for k, j in enumerate(idx)}
+    out = []
+    for i, r in enumerate(rows):
+        row = {c: r.get(c) for c in REQUIRED_COLUMNS[:3] + FEATURE_COLUMNS}
+        row.update({c: None for c in GEOMETRY_COLUMNS})
+        row["image_w"], row["image_h"] = (float(v) for v in calib.image_size)
+        if i in pos:
+            k = pos[i]
+            row["status"] = str(ref.status[k])
+            row["redetected"] = r.get("redetected") if r.get("redetected") is not None else 0.0
+            row.update(geometry_values(ref, k) if row["status"] == "ok" else failed_geometry_values(ref, k))
+        elif geo[i]:
+            row["status"] = "incomplete_features"
+        out.append(row)
+    return out
+
+
+def check_image_size(rows: list[dict[str, Any]], calib: StereoCalibration, path: Any,
+                     calib_name: str = "calibration") -> None:
+    """Refuse rows measured in images of another size than ``calib.image_size``.
+
+    The 2D lines are relative to the image centre ``(u0, v0) = ((w-1)/2, (h-1)/2)``, so a
+    calibration for another size would move every line and give wrong 3D silently. Rows without
+    ``image_w, image_h`` (older or hand-made files) are not checked."""
+    w, h = (float(v) for v in calib.image_size)
+    for r in rows:
+        rw, rh = (r.get(c) for c in IMAGE_COLUMNS)
+        if rw is None and rh is None:
+            continue
+        if rw != w or rh != h:
+            def size(v: Any) -> str:
+                return "?" if v is None else f"{v:g}"
+            raise InputError(path, f"frame {r['frame']}: measured in {size(rw)}x{size(rh)} images "
+                                   f"(image_w, image_h), the calibration is for {w:g}x{h:g} "
+                                   f"({calib_name})")
+
+
+def behind_camera_warning(rows: list[dict[str, Any]], calib_name: str) -> str | None:
+    """A warning when ``ok`` rows put ``x_Mref`` behind the left camera (``mass_z <= 0``): a
+    visible object cannot be there, so the calibration is not the rig of these images (the
+    sign of ``T``, or left and right swapped)."""
+    ok = [r for r in rows if r["status"] == "ok" and r.get("mass_z") is not None]
+    behind = [r["frame"] for r in ok if r["mass_z"] <= 0]
+    if not behind:
+        return None
+    first = ", ".join(map(str, behind[:5])) + ("..." if len(behind) > 5 else "")
+    return (f"{len(behind)} of {len(ok)} ok rows put x_Mref behind the cameras (mass_z <= 0; "
+            f"frames {first}): is {calib_name} the rig of these images (the sign of T, left "
+            "and right swapped)?")
+
+
+def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration | str | os.PathLike[str],
+                    output: str | os.PathLike[str], *, fmt: str | None = None,
+                    stereo: StereoParams = StereoParams()) -> TriangulateSummary:
+    """Read ``features``, recompute, write ``output`` (atomically)."""
+    calib_name = "calibration" if isinstance(calib, StereoCalibration) else str(calib)
+    if not isinstance(calib, StereoCalibration):
+        calib = read_calibration(calib)
+    rows = read_results(features, required=REQUIRED_COLUMNS[:3] + FEATURE_COLUMNS)
+    if not rows:
+        raise InputError(features, "no rows")
+    check_image_size(rows, calib, features, calib_name)
+    new = triangulate_rows(rows, calib, stereo)
+    n = write_results(output, new, fmt, image_size=tuple(calib.image_size))
+    warning = behind_camera_warning(new, calib_name)
+    return TriangulateSummary(n, dict(Counter(r["status"] for r in new)), str(output),
+                              () if warning is None else (warning,))
