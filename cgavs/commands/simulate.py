@@ -57,7 +57,9 @@ def simulate(config: str, output: str, references: str | None, sweeps: tuple[str
         return bar.update
 
     try:
-        result = run_simulate(config, output, references, sweeps, progress)
+        result = run_simulate(config, output, references, sweeps, progress,
+                              check_inputs=lambda files: check_outputs({"-o": output}, files,
+                                                                       folders={"-o"}))
     finally:
         for bar in bars:
             bar.close()

@@ -798,6 +798,20 @@ def total_steps(cfgs: Sequence[SimConfig]) -> int:
     return sum(int(round(c.data["duration"] / c.data["dt"])) for c in groups.values())
 
 
+def config_files(cfgs: Sequence[SimConfig]) -> dict[str, str]:
+    """The robot and reference files ``cfgs`` read, role -> path (a sweep's other files are
+    the ``robot model of sweep run N``, N counting from 1)."""
+    out: dict[str, str] = {}
+    seen: set[Path] = set()
+    for n, c in enumerate(cfgs, start=1):
+        for role, path in (("robot model", c.robot_path), ("reference file", c.reference_path)):
+            if path is None or path in seen:
+                continue
+            seen.add(path)
+            out[role if role not in out else f"{role} of sweep run {n}"] = str(path)
+    return out
+
+
 #: An earlier simulate output holds one of these (see :func:`cgavs.io.atomic.atomic_dir`).
 OUTPUT_MARKERS = ("trajectory.csv", "comparison.csv")
 
@@ -805,11 +819,15 @@ OUTPUT_MARKERS = ("trajectory.csv", "comparison.csv")
 def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
                  references: str | os.PathLike[str] | None = None,
                  sweeps: Sequence[str] = (),
-                 progress: Callable[[int, int], Callable[[int], None] | None] | None = None
+                 progress: Callable[[int, int], Callable[[int], None] | None] | None = None,
+                 check_inputs: Callable[[dict[str, str]], None] | None = None
                  ) -> SimulateSummary:
     """The whole command: configs (one, or the sweep's product), batched runs, the folder.
 
     ``progress(total_steps)``, when given, returns a callback ``update(steps_done)``.
+    ``check_inputs(files)``, when given, is called with the robot and reference files the
+    configs name (role -> path) before anything runs (the command refuses an ``-o`` folder
+    that holds one: replacing the folder would delete it).
     """
     from cgavs.io.atomic import atomic_dir, atomic_write_text, check_output
 
@@ -826,6 +844,8 @@ def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
                                                f"{sweep_text(vals[0])})") from None
     else:
         cfgs = [load_config(cfg_path, references)]
+    if check_inputs is not None:
+        check_inputs(config_files(cfgs))
     groups: dict[str, list[int]] = {}
     for i, c in enumerate(cfgs):
         groups.setdefault(_group_key(c), []).append(i)
