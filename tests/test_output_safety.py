@@ -273,3 +273,18 @@ def test_synth_never_replaces_a_folder_of_images_but_reruns_still_replace(tmp_pa
         result = run("synth", *command, "--rig", SAMPLE / "rig.yaml", "-o", out, "-q")
         assert result.exit_code == 0, result.stderr
     assert (out / marker).is_file()
+
+
+@pytest.mark.parametrize("command, marker", [(["scenes", "--count", "1"], "truth.json"),
+                                             (["calibration", "--views", "1"], "truth.yaml")])
+def test_synth_output_holding_its_rig_is_a_usage_error(tmp_path, command, marker):
+    """Before: a rerun into OUT_DIR with --rig OUT_DIR/myrig.yaml deleted myrig.yaml (a .yaml
+    beside the rig.yaml it writes looked like an earlier output), exit 0."""
+    out = tmp_path / "out"
+    assert run("synth", *command, "--rig", SAMPLE / "rig.yaml", "-o", out, "-q").exit_code == 0
+    rig = out / "myrig.yaml"
+    shutil.copy(SAMPLE / "rig.yaml", rig)
+    before = snapshot(out)
+    result = run("synth", *command, "--rig", rig, "-o", out, "-q")
+    usage_error(result, f"OUT_DIR '{out}' holds the rig '{rig}'; give another folder")
+    assert snapshot(out) == before and (out / marker).is_file()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from cgavs.commands._common import FiniteFloat, quiet_option, summary
+from cgavs.commands._common import FiniteFloat, check_outputs, quiet_option, summary
 from cgavs.text import counted
 
 
@@ -28,12 +28,15 @@ def _one_output(positional: str | None, option: str | None, name: str) -> str:
     return out
 
 
-def _check_out_dir(out_dir: str, marker: str) -> None:
-    """An existing non-empty OUT_DIR is replaced only when it holds ``marker`` (the truth file
-    every earlier output of the command has): a folder of the user's images is refused
-    (exit 1, before any rendering) instead of replaced."""
+def _check_out_dir(out_dir: str, marker: str, rig: str) -> None:
+    """OUT_DIR must not hold the ``rig`` it reads (a usage error: the folder is replaced as a
+    whole, and a ``.yaml`` beside the rig.yaml it writes was taken for an earlier output and
+    deleted); an existing non-empty OUT_DIR is replaced only when it holds ``marker`` (the
+    truth file every earlier output of the command has): a folder of the user's images is
+    refused (exit 1, before any rendering) instead of replaced."""
     from cgavs.io.atomic import check_output
 
+    check_outputs({"OUT_DIR": out_dir}, {"rig": rig}, folders={"OUT_DIR"})
     check_output(out_dir, folder=True, requires=(marker,))
 
 
@@ -115,7 +118,7 @@ def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int
     from cgavs.pipelines.synth import synth_scenes
 
     out_dir = _one_output(out_dir, output_opt, "OUT_DIR")
-    _check_out_dir(out_dir, "truth.json")
+    _check_out_dir(out_dir, "truth.json", rig)
 
     t0 = time.perf_counter()
     truth = synth_scenes(out_dir, rig, count=count, seed=seed, mcap=mcap, fmt=fmt, fps=fps,
@@ -163,7 +166,7 @@ def calibration_cmd(out_dir: str | None, output_opt: str | None, rig: str, board
     from cgavs.pipelines.synth import synth_calibration
 
     out_dir = _one_output(out_dir, output_opt, "OUT_DIR")
-    _check_out_dir(out_dir, "truth.yaml")
+    _check_out_dir(out_dir, "truth.yaml", rig)
 
     truth = synth_calibration(out_dir, rig, board=board, views=views, seed=seed, cols=cols, rows=rows,
                               square=square, fmt=fmt,
