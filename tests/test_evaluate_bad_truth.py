@@ -39,7 +39,7 @@ def _error(tmp_path, truth, *args: str) -> str:
     # before: 'unexpected ValueError' with --match stamp
     ("mcap_left_stamp", "x", "frame 0: mcap_left_stamp: expected a number (seconds) or null, "
                              "got 'x'"),
-    ("mcap_dropped", "no", "frame 0: mcap_dropped: expected true/false, got 'no'"),
+    ("mcap_dropped", "no", "frame 0: mcap_dropped: expected true/false or null, got 'no'"),
 ])
 def test_a_bad_truth_value_is_one_line(tmp_path, key, value, message):
     truth = _truth(3)
@@ -96,3 +96,11 @@ def test_a_truth_file_with_a_byte_order_mark_reads(tmp_path):
     res = CliRunner().invoke(cli, ["evaluate", r, t, "--json", "-q"])
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["detected"] == 3
+
+
+def test_null_optional_values_are_allowed(tmp_path):
+    truth = _truth(3)
+    truth[0].update(mcap_dropped=None, stamp=None, axis_length=None)
+    r, t = _files(tmp_path, truth, [_row(x) for x in _truth(3)])
+    res = CliRunner().invoke(cli, ["evaluate", r, t, "--json", "-q"])
+    assert res.exit_code == 0, res.output

@@ -8,7 +8,7 @@ used when present: ``axis_ends`` [[3], [3]] and ``axis_length`` (3D success rule
 ``mcap_left_stamp`` and ``mcap_dropped`` (matching by stamp). ``TRUTH`` may be the folder
 holding ``truth.json``. Every value is checked when present (finite numbers of the right
 shape, not true/false; ``axis_length`` and ``image_size`` positive; stamps numbers or null;
-``mcap_dropped`` true/false): a bad one is an :class:`InputError` naming the frame.
+``mcap_dropped`` true/false or null): a bad one is an :class:`InputError` naming the frame.
 
 Matching (``match``):
 
@@ -116,8 +116,8 @@ def _check_values(rec: dict, frame: int, p: Path) -> None:
         if rec.get(key) is not None and not _is_number(rec[key]):
             raise InputError(p, f"frame {frame}: {key}: expected a number (seconds) or null, "
                                 f"got {rec[key]!r}")
-    if not isinstance(rec.get("mcap_dropped", False), bool):
-        raise InputError(p, f"frame {frame}: mcap_dropped: expected true/false, "
+    if rec.get("mcap_dropped") is not None and not isinstance(rec["mcap_dropped"], bool):
+        raise InputError(p, f"frame {frame}: mcap_dropped: expected true/false or null, "
                             f"got {rec['mcap_dropped']!r}")
 
 
