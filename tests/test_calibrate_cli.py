@@ -29,6 +29,7 @@ from cgavs.io.calibration import read_calibration
 OLD = "old calibration, must survive\n"
 BOARD = ["--cols", "9", "--rows", "6", "--square", "0.025", "--jobs", "1"]
 QBOARD = [*BOARD, "--quiet"]
+REPO_SAMPLE_RIG = Path(__file__).resolve().parents[1] / "sample_data" / "rig.yaml"
 
 
 @pytest.fixture(scope="module")
@@ -272,3 +273,12 @@ def test_board_counts_must_match_the_board_type(tmp_path) -> None:
     line = _assert_one_line_error(_run(["pairs", "--board-config", str(cfg), "--quiet"], out), out)
     assert line == (f"cgavs: error: {cfg}: counts: cols/rows of a chessboard count inner corners, "
                     "got 'squares'")
+
+
+def test_a_calibration_without_a_board_as_board_config(tmp_path) -> None:
+    """Before: 'R: unknown key (known keys: cols, ...)', as if the file were a bad board config."""
+    rig = REPO_SAMPLE_RIG
+    out = tmp_path / "calib.yaml"
+    line = _assert_one_line_error(_run(["pairs", "--board-config", str(rig), "--quiet"], out), out)
+    assert line == (f"cgavs: error: {rig}: board: a calibration without a board: section (from "
+                    "'cgavs synth rig'?); give a board config or --cols/--rows/--square")

@@ -33,6 +33,9 @@ def _board_from_config(path: str, cli: dict) -> dict:
     if (isinstance(data, dict) and isinstance(data.get("board"), dict)
             and not set(map(str, data)) & set(schema)):
         data = data["board"]  # a calibration file (or its ``board:`` section): its board
+    elif isinstance(data, dict) and {"image_size", "left", "right"} <= set(map(str, data)):
+        raise ConfigError(path, "board", "a calibration without a board: section (from 'cgavs "
+                                         "synth rig'?); give a board config or --cols/--rows/--square")
     cfg = validate(data, schema, path)
     merged = {k: v for k, v in cfg.items() if v is not None}
     merged.update({k: v for k, v in cli.items() if v is not None})
