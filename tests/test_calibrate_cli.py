@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import yaml
 from click.testing import CliRunner
 from test_calibrate_render import (
     chessboard_outline,
@@ -28,6 +29,7 @@ from cgavs.io.calibration import read_calibration
 OLD = "old calibration, must survive\n"
 BOARD = ["--cols", "9", "--rows", "6", "--square", "0.025", "--jobs", "1"]
 QBOARD = [*BOARD, "--quiet"]
+REPO_SAMPLE_RIG = Path(__file__).resolve().parents[1] / "sample_data" / "rig.yaml"
 
 
 @pytest.fixture(scope="module")
@@ -204,3 +206,79 @@ def test_truncated_mcap_calibrates_from_the_frames_before_the_cut(tmp_path, pair
     # cut so early that too few pairs remain: an error, and the old file stays
     log.write_bytes(data[: int(len(data) * 0.3)])
     _assert_one_line_error(_run([str(log), *QBOARD], out), out, "need at least 5", "truncated")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--left", "l/*.png"], "give INPUT (a folder or an .mcap log) or both --left and --right"),
+    ([], "give INPUT (a folder or an .mcap log) or both --left and --right"),
+    (["pairs", "--left", "l/*.png", "--right", "r/*.png"], "give INPUT or --left/--right, not both"),
+    (["a", "b"], "give one INPUT (a folder of pairs or an .mcap log), got 2: 'a', 'b'"),
+])
+def test_input_option_mistakes_are_usage_errors(tmp_path, args, message) -> None:
+    """Before: exit 1 ('cgavs: error: ...', the code of a bad file), estimate says exit 2."""
+    out = tmp_path / "calib.yaml"
+    result = _run([*args, *QBOARD], out)
+    assert result.exit_code == 2, result.output
+    assert f"Error: {message}" in result.stderr
+    assert out.read_text() == OLD
+
+
+@pytest.mark.parametrize("args", [["--square", "1e-300"], ["--square", "1e300"]])
+def test_a_square_no_board_has_is_a_usage_error(tmp_path, args, monkeypatch) -> None:
+    """Before: exit 1 after the detection, 'OpenCV could not calibrate ... (degenerate board
+    poses?)', with numpy overflow warnings (float32 board points)."""
+    import cgavs.pipelines.calibrate as pipeline
+
+    def no_work(*a, **k):
+        raise AssertionError("detected before the board was checked")
+
+    monkeypatch.setattr(pipeline, "detect_pairs", no_work)
+    out = tmp_path / "calib.yaml"
+    result = _run(["pairs", "--cols", "9", "--rows", "6", *args, "--quiet"], out)
+    assert result.exit_code == 2, result.output
+    assert "Error: --square: must be between 1e-06 and 1e+06 (the unit of T, usually metres)" \
+        in result.stderr
+    assert out.read_text() == OLD
+
+
+def test_a_square_no_board_has_in_a_board_config_names_the_file(tmp_path) -> None:
+    cfg = tmp_path / "board.yaml"
+    cfg.write_text("type: chessboard\ncols: 9\nrows: 6\nsquare: 1.0e+308\n")
+    out = tmp_path / "calib.yaml"
+    line = _assert_one_line_error(_run(["pairs", "--board-config", str(cfg), "--quiet"], out), out)
+    assert line == (f"cgavs: error: {cfg}: square: must be between 1e-06 and 1e+06 (the unit of "
+                    "T, usually metres), got 1e+308")
+
+
+def test_an_earlier_calibration_is_a_board_config(tmp_path, pairs) -> None:
+    """Before: the calibration file itself ('R: unknown key') and its board: section alone
+    ('counts: unknown key', the note calibrate writes) were refused, though docs/calibrate.md
+    says a calibration's board: section works."""
+    data = _folder(tmp_path / "in", pairs[:6])
+    first = tmp_path / "first.yaml"
+    assert _run([str(data), *QBOARD], first).exit_code == 0
+    section = tmp_path / "section.yaml"
+    section.write_text(yaml.safe_dump({"board": read_calibration(first).extra["board"]}))
+    for cfg in (first, section):
+        out = tmp_path / "again.yaml"
+        result = _run([str(data), "--board-config", str(cfg), "--jobs", "1", "--quiet"], out)
+        assert result.exit_code == 0, result.output
+        assert read_calibration(out).extra["board"] == read_calibration(first).extra["board"]
+
+
+def test_board_counts_must_match_the_board_type(tmp_path) -> None:
+    cfg = tmp_path / "board.yaml"
+    cfg.write_text("type: chessboard\ncols: 9\nrows: 6\nsquare: 0.025\ncounts: squares\n")
+    out = tmp_path / "calib.yaml"
+    line = _assert_one_line_error(_run(["pairs", "--board-config", str(cfg), "--quiet"], out), out)
+    assert line == (f"cgavs: error: {cfg}: counts: cols/rows of a chessboard count inner corners, "
+                    "got 'squares'")
+
+
+def test_a_calibration_without_a_board_as_board_config(tmp_path) -> None:
+    """Before: 'R: unknown key (known keys: cols, ...)', as if the file were a bad board config."""
+    rig = REPO_SAMPLE_RIG
+    out = tmp_path / "calib.yaml"
+    line = _assert_one_line_error(_run(["pairs", "--board-config", str(rig), "--quiet"], out), out)
+    assert line == (f"cgavs: error: {rig}: board: a calibration without a board: section (from "
+                    "'cgavs synth rig'?); give a board config or --cols/--rows/--square")

@@ -27,17 +27,61 @@ def _board_from_config(path: str, cli: dict) -> dict:
         "square": Field(float, None), "marker": Field((float, type(None)), None),
         "dictionary": Field(str, None), "legacy": Field(bool, None),
         "detector": Field(str, None), "min_corners": Field(int, None),
+        "counts": Field(str, None, doc="what cols/rows count (written by calibrate)"),
     }
     data = load_yaml(path)
-    if isinstance(data, dict) and isinstance(data.get("board"), dict) and len(data) == 1:
-        data = data["board"]  # accept the ``board:`` section of a calibration file too
+    if (isinstance(data, dict) and isinstance(data.get("board"), dict)
+            and not set(map(str, data)) & set(schema)):
+        data = data["board"]  # a calibration file (or its ``board:`` section): its board
+    elif isinstance(data, dict) and {"image_size", "left", "right"} <= set(map(str, data)):
+        raise ConfigError(path, "board", "a calibration without a board: section (from 'cgavs "
+                                         "synth rig'?); give a board config or --cols/--rows/--square")
     cfg = validate(data, schema, path)
     merged = {k: v for k, v in cfg.items() if v is not None}
     merged.update({k: v for k, v in cli.items() if v is not None})
     for key in ("cols", "rows", "square"):
         if key not in merged:
             raise ConfigError(path, key, "missing (give it in the file or on the command line)")
+    _check_counts(merged, path)
     return merged
+
+
+def _check_counts(board: dict, path: str) -> None:
+    """``counts`` (calibrate writes it: ``inner corners`` for a chessboard, ``squares`` for
+    ChArUco) must be what cols/rows of the board type count; it is then dropped."""
+    counts = board.pop("counts", None)
+    kind = board.get("type", "chessboard")
+    expected = "squares" if kind == "charuco" else "inner corners"
+    if counts is not None and counts != expected:
+        raise ConfigError(path, "counts", f"cols/rows of a {kind} count {expected}, got {counts!r}")
+
+
+#: Square and marker sizes a board can have (in the unit of T, usually metres): outside,
+#: OpenCV's float32 board points overflow or vanish and the fit fails with a misleading
+#: "degenerate board poses" message after all the detection work.
+BOARD_SIZE_RANGE = (1e-6, 1e6)
+
+
+def _check_board_sizes(board: dict) -> None:
+    """``square`` and ``marker`` within :data:`BOARD_SIZE_RANGE`, else a ``ConfigError``."""
+    lo, hi = BOARD_SIZE_RANGE
+    for key in ("square", "marker"):
+        value = board.get(key)
+        if value is not None and not lo <= value <= hi:
+            raise ConfigError(None, key, f"must be between {lo:g} and {hi:g} (the unit of T, "
+                                         f"usually metres), got {value:g}")
+
+
+def _check_inputs(inputs: tuple[str, ...], left: str | None, right: str | None) -> None:
+    """One INPUT, or both --left and --right, never both kinds: else a usage error (exit 2),
+    as in ``cgavs estimate``."""
+    if len(inputs) > 1:
+        raise click.UsageError(f"give one INPUT (a folder of pairs or an .mcap log), got "
+                               f"{len(inputs)}: {', '.join(map(repr, inputs))}")
+    if not inputs and (left is None or right is None):
+        raise click.UsageError("give INPUT (a folder or an .mcap log) or both --left and --right")
+    if inputs and (left is not None or right is not None):
+        raise click.UsageError("give INPUT or --left/--right, not both")
 
 
 @click.command("calibrate")
@@ -104,6 +148,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
     from cgavs.pipelines.calibrate import calibrate as run
     from cgavs.vision.board import BoardSpec
 
+    _check_inputs(inputs, left_glob, right_glob)
     cli_board = {"type": board_type, "cols": cols, "rows": rows, "square": square,
                  "marker": marker, "dictionary": dictionary, "legacy": legacy,
                  "detector": detector}
@@ -118,6 +163,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
     if "detector" not in spec_args:
         spec_args["detector"] = "classic"
     try:
+        _check_board_sizes(spec_args)
         spec = BoardSpec(**spec_args)
     except ConfigError as exc:
         if board_config:  # name the file the bad value came from

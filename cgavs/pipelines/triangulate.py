@@ -44,9 +44,12 @@ _NEEDED = ("left_theta", "left_r", "left_cx", "left_cy", "right_theta", "right_r
 
 @dataclass(frozen=True)
 class TriangulateSummary:
+    """What the command reports: row count, statuses, the output and warnings."""
+
     rows: int
     statuses: dict[str, int]
     output: str
+    warnings: tuple[str, ...] = ()
 
     def line(self) -> str:
         ok = self.statuses.get("ok", 0)
@@ -111,6 +114,20 @@ def check_image_size(rows: list[dict[str, Any]], calib: StereoCalibration, path:
                                    f"({calib_name})")
 
 
+def behind_camera_warning(rows: list[dict[str, Any]], calib_name: str) -> str | None:
+    """A warning when ``ok`` rows put ``x_Mref`` behind the left camera (``mass_z <= 0``): a
+    visible object cannot be there, so the calibration is not the rig of these images (the
+    sign of ``T``, or left and right swapped)."""
+    ok = [r for r in rows if r["status"] == "ok" and r.get("mass_z") is not None]
+    behind = [r["frame"] for r in ok if r["mass_z"] <= 0]
+    if not behind:
+        return None
+    first = ", ".join(map(str, behind[:5])) + ("..." if len(behind) > 5 else "")
+    return (f"{len(behind)} of {len(ok)} ok rows put x_Mref behind the cameras (mass_z <= 0; "
+            f"frames {first}): is {calib_name} the rig of these images (the sign of T, left "
+            "and right swapped)?")
+
+
 def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration | str | os.PathLike[str],
                     output: str | os.PathLike[str], *, fmt: str | None = None,
                     stereo: StereoParams = StereoParams()) -> TriangulateSummary:
@@ -124,4 +141,6 @@ def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration |
     check_image_size(rows, calib, features, calib_name)
     new = triangulate_rows(rows, calib, stereo)
     n = write_results(output, new, fmt, image_size=tuple(calib.image_size))
-    return TriangulateSummary(n, dict(Counter(r["status"] for r in new)), str(output))
+    warning = behind_camera_warning(new, calib_name)
+    return TriangulateSummary(n, dict(Counter(r["status"] for r in new)), str(output),
+                              () if warning is None else (warning,))
