@@ -109,18 +109,30 @@ def test_estimate_config_refuses_infinity(tmp_path, key):
 
 def test_load_yaml_reads_what_the_pure_python_safe_loader_reads(tmp_path):
     """load_yaml parses with libyaml when PyYAML has it: every YAML the project ships, and a few
-    awkward scalars, must come out as PyYAML's pure-Python SafeLoader reads them (the oracle)."""
+    awkward scalars, must come out as PyYAML's pure-Python SafeLoader reads them with the same
+    resolvers (the oracle; ``1e-3`` is a number in both), and a duplicate key is an error."""
     from pathlib import Path
 
     import yaml
+
+    from cgavs.io import config
+
+    class Pure(yaml.SafeLoader):
+        yaml_implicit_resolvers = config._UniqueKeyLoader.yaml_implicit_resolvers
 
     root = Path(__file__).resolve().parents[1]
     files = sorted(root.glob("configs/**/*.yaml")) + sorted(root.glob("sample_data/**/*.yaml"))
     odd = tmp_path / "odd.yaml"
     odd.write_text("a: 1e3\nb: .inf\nc: -.nan\nd: 0x1F\ne: 1_000\nf: ~\ng: [yes, no, on, off]\n"
-                   "h: 2026-12-13\ni: !!str 12\nj: 'x: y'\nk: {p: [1, {q: 2}]}\n", encoding="utf-8")
+                   "h: 2026-12-13\ni: !!str 12\nj: 'x: y'\nk: {p: [1, {q: 2}]}\nl: -2E-5\n",
+                   encoding="utf-8")
     assert len(files) >= 5
     for path in [*files, odd]:
         ours = load_yaml(path)
-        theirs = yaml.load(path.read_text(encoding="utf-8"), Loader=yaml.SafeLoader)  # noqa: S506
+        theirs = yaml.load(path.read_text(encoding="utf-8"), Loader=Pure)  # noqa: S506
         assert repr(ours) == repr(theirs), path
+    assert load_yaml(odd)["a"] == 1000.0
+    dup = tmp_path / "dup.yaml"
+    dup.write_text("a: 1\nb: 2\na: 3\n", encoding="utf-8")
+    with pytest.raises(InputError, match="duplicate key 'a'"):
+        load_yaml(dup)
