@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -416,3 +417,54 @@ def test_peaks_of_a_cropped_accumulator_equal_those_of_the_full_one() -> None:
         b = peaks(wide, 4, wrap=wrap, sigma=1.0)
         assert len(a) == 4
         assert [(k, j + 300, v, dk, dj) for k, j, v, dk, dj in a] == b
+
+
+@pytest.mark.parametrize("wrap", [True, False])
+def test_one_peak_is_the_best_suppressed_peak(wrap: bool) -> None:
+    """peaks(acc, 1) skips the suppression (the first global maximum of the blurred
+    accumulator): the same peak as the suppression's best, also with tied maxima (integer votes,
+    sigma 0) and none for an all-zero accumulator."""
+    from cgavs.vision.symmetry import peaks
+
+    rng = np.random.default_rng(5)
+    n_checked = 0
+    for trial in range(300):
+        K, nr = int(rng.integers(1, 12)), int(rng.integers(1, 40))
+        acc = np.zeros((K, nr))
+        for _ in range(int(rng.integers(0, 12))):
+            acc[rng.integers(0, K), rng.integers(0, nr)] += float(rng.integers(1, 4))
+        sigma = (0.0, 0.7, 1.0)[trial % 3]
+        one = peaks(acc, 1, wrap=wrap, sigma=sigma)
+        assert one == peaks(acc, 3, wrap=wrap, sigma=sigma)[:1]
+        n_checked += bool(one)
+        if sigma == 0.0 and acc.any():  # the first of the tied maxima, in row-major order
+            k, j = divmod(int(np.flatnonzero(acc == acc.max())[0]), nr)
+            assert one[0][:3] == (k, j, acc.max())
+    assert n_checked > 150
+    assert peaks(np.zeros((5, 9)), 1, wrap=wrap, sigma=1.0) == []
+
+
+def test_fine_bins_of_one_centre_equal_the_merged_windows() -> None:
+    """The fine pass's bins for one centre (a range) are those of the merged-windows definition;
+    several centres give the merged, sorted bins and the bounds where they jump."""
+    from cgavs.vision.symmetry import _fine_bins
+
+    def merged(centres: list[float], step: float, half_w: int) -> tuple[list[int], list[list[int]]]:
+        idx = sorted({i + int(round(c / step)) for c in centres for i in range(-half_w, half_w + 1)})
+        wins: list[list[int]] = []
+        for i in idx:
+            if wins and i == wins[-1][-1] + 1:
+                wins[-1].append(i)
+            else:
+                wins.append([i])
+        return idx, wins
+
+    rng = np.random.default_rng(6)
+    step = math.radians(0.5)
+    for _ in range(200):
+        centres = list(rng.uniform(-0.2, math.pi + 0.2, int(rng.integers(1, 4))))
+        half_w = int(rng.integers(0, 6))
+        idx, cuts = _fine_bins(centres, step, half_w)
+        ref_idx, ref_wins = merged(centres, step, half_w)
+        assert idx.dtype == np.int64 and idx.tolist() == ref_idx
+        assert [idx[lo:hi].tolist() for lo, hi in itertools.pairwise(cuts)] == ref_wins

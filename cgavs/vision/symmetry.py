@@ -99,6 +99,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from itertools import pairwise
 
 import cv2
 import numpy as np
@@ -808,13 +809,13 @@ def _blur(acc: np.ndarray, sigma: float, wrap: bool) -> np.ndarray:
     if sigma <= 0:
         return acc
     pad = int(math.ceil(3 * sigma))
-    a = acc.astype(np.float32)
-    if wrap:
+    if wrap:  # (the float32 copy is made by the concatenation)
         pad = min(pad, acc.shape[0])
-        a = np.concatenate([a[-pad:, ::-1], a, a[:pad, ::-1]])
+        a = np.concatenate([acc[-pad:, ::-1], acc, acc[:pad, ::-1]], dtype=np.float32)
         out = cv2.GaussianBlur(a, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_CONSTANT)
         return out[pad:-pad]
-    return cv2.GaussianBlur(a, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_CONSTANT)
+    return cv2.GaussianBlur(acc.astype(np.float32), (0, 0), sigmaX=sigma, sigmaY=sigma,
+                            borderType=cv2.BORDER_CONSTANT)
 
 
 def _neighbour(acc: np.ndarray, k: int, j: int, wrap: bool) -> tuple[float, float]:
@@ -867,30 +868,36 @@ def _ones(shape: tuple[int, int]) -> np.ndarray:
 
 def _peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int]
            ) -> list[tuple[int, int, float, float, float]]:
-    """:func:`peaks` on the (already cropped) accumulator."""
+    """:func:`peaks` on the (already cropped) accumulator.
+
+    One peak: the first global maximum (in row-major order), without the suppression. It is the
+    suppression's best peak: no value exceeds it, so it survives the dilation, and the stable
+    sort by value puts the first of equal maxima first."""
     sm = _blur(acc, sigma, wrap)
     K, nr = sm.shape
-    kern = _ones(tuple(nms))
-    if wrap:
-        pad = min(nms[0], K)
-        big = np.concatenate([sm[-pad:, ::-1], sm, sm[:pad, ::-1]])
-        dil = cv2.dilate(big, kern)[pad:-pad]
+    if n_peaks == 1:
+        best = int(np.argmax(sm))
+        order = [best] if sm.flat[best] > 0 else []
     else:
-        dil = cv2.dilate(sm, kern)
-    cand = np.flatnonzero(((sm >= dil) & (sm > 0)).ravel())
-    if cand.size == 0:
-        return []
-    vals = sm.ravel()[cand]
-    order = cand[np.argsort(-vals, kind="stable")][:n_peaks]
+        kern = _ones(tuple(nms))
+        if wrap:
+            pad = min(nms[0], K)
+            big = np.concatenate([sm[-pad:, ::-1], sm, sm[:pad, ::-1]])
+            dil = cv2.dilate(big, kern)[pad:-pad]
+        else:
+            dil = cv2.dilate(sm, kern)
+        cand = np.flatnonzero(((sm >= dil) & (sm > 0)).ravel())
+        vals = sm.ravel()[cand]
+        order = cand[np.argsort(-vals, kind="stable")][:n_peaks].tolist()
     out = []
     for flat in order:
-        k, j = divmod(int(flat), nr)
+        k, j = divmod(flat, nr)
+        v = float(sm[k, j])
         fm, fp = _neighbour(sm, k, j, wrap)
-        dk = _parabola(fm, float(sm[k, j]), fp)
+        dk = _parabola(fm, v, fp)
         jm = float(sm[k, j - 1]) if j > 0 else 0.0
         jp = float(sm[k, j + 1]) if j < nr - 1 else 0.0
-        dj = _parabola(jm, float(sm[k, j]), jp)
-        out.append((k, j, float(sm[k, j]), dk, dj))
+        out.append((k, j, v, dk, _parabola(jm, v, jp)))
     return out
 
 
@@ -970,6 +977,20 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
     return theta, r, n_used
 
 
+def _fine_bins(centres: list[float], step: float, half_w: int) -> tuple[np.ndarray, list[int]]:
+    """The fine pass's angle bins: the indices ``i`` (theta = ``i * step``) within ``half_w`` bins
+    of the bin of each centre, merged and sorted (int64), and the bounds ``[0, ..., size]`` of
+    the windows they form (separate accumulators: cut where the indices jump). One centre (what
+    ``analyse_image`` always has) is one range."""
+    if len(centres) == 1:
+        i0 = int(round(centres[0] / step))
+        idx = np.arange(i0 - half_w, i0 + half_w + 1)
+        return idx, [0, idx.size]
+    idx = np.array(sorted({i + int(round(cen / step)) for cen in centres
+                           for i in range(-half_w, half_w + 1)}))
+    return idx, [0, *(np.flatnonzero(np.diff(idx) > 1) + 1).tolist(), idx.size]
+
+
 def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params: SymmetryParams,
                     prior_theta: float | None = None, window_deg: float | None = None,
                     verify: Callable[[list[tuple[float, float]]], np.ndarray] | None = None
@@ -1044,9 +1065,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
             c_e = np.array([float(_mean(Xs)), float(_mean(Ys))])
             foot = c_e - (float(c_e @ n_c) - r_c) * n_c
             band_point = (float(foot[0]), float(foot[1]))
-    # fine grids: bins on the global grid theta = i * step around each centre, merged
-    idx = np.array(sorted({i + int(round(cen / step)) for cen in centres
-                           for i in range(-half_w, half_w + 1)}))
+    idx, cuts = _fine_bins(centres, step, half_w)
     thetas = idx * step
     acc, pairs = vote(Xs, Ys, Ps, thetas, r_step=p.r_step, r_max=rho, row_width=p.row_width,
                       min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
@@ -1054,18 +1073,17 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
                       return_pairs=p.refine in ("midpoints", "homology"),
                       band_point=band_point, band=p.fine_band,
                       mirror_tol_deg=tol)
-    # windows of separate centres are separate accumulators: cut where the indices jump
-    cuts = np.flatnonzero(np.diff(idx) > 1) + 1
     nr = acc.shape[1]
     found = []
-    for seg in np.split(np.arange(idx.size), cuts):
-        pk = peaks(acc[seg], 1, wrap=False, sigma=p.blur_sigma)
+    for lo, hi in pairwise(cuts):
+        win = acc[lo:hi]
+        pk = peaks(win, 1, wrap=False, sigma=p.blur_sigma)
         if not pk:
             continue
         k, j, value, dk, dj = pk[0]
-        theta0 = float(thetas[seg[k]] + dk * step)
+        theta0 = float(thetas[lo + k] + dk * step)
         r0 = float((j + dj - (nr - 1) // 2) * p.r_step)
-        score = min(_peak_mass(acc[seg], k, j, 2, wrap=False) / (0.5 * n_used), 1.0)
+        score = min(_peak_mass(win, k, j, 2, wrap=False) / (0.5 * n_used), 1.0)
         theta, r, n_pairs = theta0, r0, 0
         if p.refine in ("midpoints", "homology") and pairs is not None:
             theta, r, n_pairs = fit_midpoints(pairs, thetas, theta0, r0, band=3.0 * p.r_step,
