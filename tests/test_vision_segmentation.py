@@ -278,3 +278,26 @@ def test_an_object_thinner_than_the_coarse_grid_is_still_found() -> None:
     coarse = segment(img, lo, hi, 1, 1, 200, coarse_first=True)
     assert full is not None and full.area == 3 * 160
     assert coarse is not None and coarse.bbox == full.bbox and np.array_equal(coarse.roi_mask, full.roi_mask)
+
+
+@pytest.mark.parametrize("step", [2, 4, 8])
+def test_subsample_for_hsv_gives_the_hsv_mask_of_every_kth_pixel(step: int) -> None:
+    """``_subsample_for_hsv(image, k)`` (4-channel words where it can) has ``image[::k, ::k]`` in
+    its first three channels, and its HSV mask is that of ``image[::k, ::k]``, for every hue
+    range (wrapping or not), crops (rows not contiguous, unaligned origin) and widths that are
+    and are not multiples of k."""
+    from cgavs.vision.segmentation import _subsample_for_hsv, hsv_mask
+
+    rng = np.random.default_rng(11)
+    big = rng.integers(0, 256, (123, 171, 3), dtype=np.uint8)
+    big[::3] = rng.integers(0, 256, 3, dtype=np.uint8)  # some rows of one colour (H, S, V ties)
+    for img in (big[:120, :160], big, big[:120, :161], big[1:118, 3:163], big[:, :, 0],
+                np.ascontiguousarray(big[:120, :160]), big[2:, 1:169]):
+        out = _subsample_for_hsv(img, step)
+        ref = img[::step, ::step]
+        assert out.flags.c_contiguous and out.shape[:2] == ref.shape[:2]
+        assert np.array_equal(out[..., :3] if out.ndim == 3 else out, ref), img.shape
+        for lo, hi in [((170, 80, 30), (10, 255, 255)), ((40, 20, 10), (85, 250, 255)),
+                       ((0, 0, 0), (179, 255, 255))]:
+            assert np.array_equal(hsv_mask(out, lo, hi), hsv_mask(np.ascontiguousarray(ref), lo, hi))
+    assert _subsample_for_hsv(big[:120, :160], 4).shape == (30, 40, 4)  # the 4-channel path ran
