@@ -468,3 +468,27 @@ def test_fine_bins_of_one_centre_equal_the_merged_windows() -> None:
         ref_idx, ref_wins = merged(centres, step, half_w)
         assert idx.dtype == np.int64 and idx.tolist() == ref_idx
         assert [idx[lo:hi].tolist() for lo, hi in itertools.pairwise(cuts)] == ref_wins
+
+
+def test_cached_angle_terms_rotate_as_rotate_quantise() -> None:
+    """The vote's cached angle terms (cos, sin, cells, float32 coefficients) give the keys'
+    integers of ``rotate_quantise`` exactly, for random pixels, angle bins, radii, quantisations
+    and row widths (the coarse and fine passes' among them), and the cache returns them again."""
+    from cgavs.vision.symmetry import _angle_terms, _cells, _rotate
+
+    rng = np.random.default_rng(8)
+    for trial in range(60):
+        n, K = int(rng.integers(1, 400)), int(rng.integers(1, 70))
+        X = rng.uniform(-300, 300, n).astype(np.float32)
+        Y = rng.uniform(-250, 250, n).astype(np.float32)
+        thetas = np.arange(K) * (math.pi / K) if trial % 2 else rng.uniform(-0.1, math.pi, K)
+        rho = int(np.ceil(np.hypot(X, Y).max())) + 1
+        a_quant, row_width = int(rng.choice([1, 4, 8])), float(rng.choice([1.0, 2.0, 0.75]))
+        c, s, tq, Rcs = _angle_terms(thetas.tobytes(), a_quant, row_width)
+        assert np.array_equal(c, np.cos(thetas)) and np.array_equal(s, np.sin(thetas))
+        assert np.array_equal(tq, _cells(thetas)) and not Rcs.flags.writeable
+        for dtype in (np.int32, np.int64):
+            got = _rotate(X, Y, Rcs, rho, a_quant, row_width, dtype)
+            assert got.dtype == dtype
+            assert np.array_equal(got, rotate_quantise(X, Y, thetas, rho, a_quant, row_width, dtype))
+        assert _angle_terms(thetas.tobytes(), a_quant, row_width)[3] is Rcs

@@ -419,17 +419,13 @@ _ROWS3 = np.arange(3)[:, None]
 _ROWS3.setflags(write=False)
 
 
-def _rotate(X: np.ndarray, Y: np.ndarray, c: np.ndarray, s: np.ndarray, rho: int, a_quant: int,
+def _rotate(X: np.ndarray, Y: np.ndarray, Rcs: np.ndarray, rho: int, a_quant: int,
             row_width: float, dtype: type) -> np.ndarray:
-    """:func:`rotate_quantise` from ``c, s = cos(thetas), sin(thetas)`` (the same numbers)."""
-    K = c.size
+    """:func:`rotate_quantise` from the angle part ``Rcs`` of the coefficients
+    (:func:`_angle_terms`; the same numbers)."""
+    K = Rcs.shape[0] // 2
     R = np.empty((2 * K, 3), np.float32)  # the float64 coefficients rounded to float32
-    cs = np.empty((K, 2))  # (np.stack costs more than its copies here)
-    cs[:, 0] = c
-    cs[:, 1] = s
-    np.multiply(cs, a_quant, out=R[:K, :2])
-    np.divide(cs[:, ::-1], row_width, out=R[K:, :2])
-    R[K:, 0] *= -1  # -(s / w) = (-s) / w, and rounding is symmetric
+    R[:, :2] = Rcs
     R[:K, 2] = rho * a_quant + 0.5
     R[K:, 2] = rho / row_width
     P = np.empty((3, np.size(X)), np.float32)
@@ -437,6 +433,30 @@ def _rotate(X: np.ndarray, Y: np.ndarray, c: np.ndarray, s: np.ndarray, rho: int
     P[1] = Y
     P[2] = 1.0
     return np.einsum("ij,jk->ik", R, P).astype(dtype)
+
+
+@lru_cache(maxsize=8)
+def _angle_terms(theta_bytes: bytes, a_quant: int, row_width: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What :func:`_vote_mirror` needs of its angle bins ``np.frombuffer(theta_bytes)`` (float64):
+    ``c, s = cos, sin``, their cells ``tq`` (:func:`_cells`) and ``Rcs``, the angle part of
+    :func:`_rotate`'s coefficients as float32, rows ``k`` ``(c a_quant, s a_quant)`` and rows
+    ``K + k`` ``(-s / row_width, c / row_width)``. Cached (the coarse pass has the same bins in
+    every image: ~25 us per image); read-only."""
+    thetas = np.frombuffer(theta_bytes, np.float64)
+    K = thetas.size
+    c, s = np.cos(thetas), np.sin(thetas)
+    cs = np.empty((K, 2))  # (np.stack costs more than its copies here)
+    cs[:, 0] = c
+    cs[:, 1] = s
+    Rcs = np.empty((2 * K, 2), np.float32)
+    np.multiply(cs, a_quant, out=Rcs[:K])
+    np.divide(cs[:, ::-1], row_width, out=Rcs[K:])
+    Rcs[K:, 0] *= -1  # -(s / w) = (-s) / w, and rounding is symmetric
+    tq = _cells(thetas)
+    for a in (c, s, tq, Rcs):
+        a.setflags(write=False)
+    return c, s, tq, Rcs
 
 
 def _cells(v: np.ndarray) -> np.ndarray:
@@ -521,12 +541,11 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
                                                   int(n_rows - 1).bit_length())
     lmask = (1 << L) - 1
     amask = (1 << b_a) - 1
-    c, s = np.cos(thetas), np.sin(thetas)
+    c, s, tq, Rcs = _angle_terms(thetas.tobytes(), a_quant, float(row_width))
     # intp cells of psi - theta (take() would convert int32 indices first), not reduced to
     # [0, _PHI_CELLS): take's mode="wrap" does that (both terms are in [0, _PHI_CELLS) here)
     pq = _cells(psi)
-    tq = _cells(thetas)
-    ab = _rotate(X, Y, c, s, rho, a_quant, row_width, dtype)
+    ab = _rotate(X, Y, Rcs, rho, a_quant, row_width, dtype)
     base = ab[K:]
     base <<= s_r
     a_bits = ab[:K]
