@@ -187,8 +187,8 @@ def test_subpixel_edges_match_a_per_pixel_reference(grey: bool) -> None:
 
 def test_undistort_points_lut_is_the_bilinear_table_value() -> None:
     """Against the bilinear interpolation written out per point (floor, last cell beyond the
-    border), for points inside, on the last row/column, and beyond every border; infinite and
-    NaN positions give NaN."""
+    border), to the last bit, for points inside, on the last row/column, and beyond every
+    border; infinite and NaN positions give NaN."""
     K = np.array([[520.0, 0, 318.0], [0, 515.0, 243.0], [0, 0, 1]])
     lut = get_lut(K, np.array([-0.25, 0.08, 0.001, -0.002, 0.0]), (48, 64))
     rng = np.random.default_rng(4)
@@ -202,6 +202,6 @@ def test_undistort_points_lut_is_the_bilinear_table_value() -> None:
             fx, fy = px - i, py - j
             top = float(t[j, i]) * (1 - fx) + float(t[j, i + 1]) * fx
             ref.append(top * (1 - fy) + (float(t[j + 1, i]) * (1 - fx) + float(t[j + 1, i + 1]) * fx) * fy)
-        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)
+        assert got.tolist() == ref  # the same float64 operations, so the same numbers
     bad = undistort_points_lut(lut, np.array([np.inf, 3.0, -np.inf, 4.0]), np.array([2.0, np.nan, 1.0, 5.0]))
     assert np.isnan(bad[0][:3]).all() and np.isnan(bad[1][:3]).all() and np.isfinite(bad[0][3])
