@@ -219,7 +219,7 @@ def select_component(mask: np.ndarray, min_area: int, near: tuple[float, float] 
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
-    ok = np.flatnonzero(areas >= min_area)
+    ok = (areas >= min_area).nonzero()[0]
     if ok.size == 0:
         return None
     if near is None or ok.size == 1:
@@ -271,7 +271,7 @@ def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
-    ok = np.flatnonzero(areas * scale * scale >= min_area)
+    ok = (areas * scale * scale >= min_area).nonzero()[0]
     if ok.size == 0:
         return None
     if near is None or ok.size == 1:

@@ -867,7 +867,7 @@ def peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[in
     column, so the ``theta -> theta + pi, r -> -r`` wrap stays a reversal; a margin wider than
     the blur kernel and the suppression window keeps the result identical)."""
     K, nr = acc.shape
-    cols = np.flatnonzero(acc.any(axis=0))
+    cols = acc.any(axis=0).nonzero()[0]
     if cols.size == 0:
         return []
     mid = (nr - 1) // 2
@@ -905,7 +905,7 @@ def _peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[i
             dil = cv2.dilate(big, kern)[pad:-pad]
         else:
             dil = cv2.dilate(sm, kern)
-        cand = np.flatnonzero(((sm >= dil) & (sm > 0)).ravel())
+        cand = ((sm >= dil) & (sm > 0)).ravel().nonzero()[0]
         vals = sm.ravel()[cand]
         order = cand[np.argsort(-vals, kind="stable")][:n_peaks].tolist()
     out = []
@@ -957,29 +957,29 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
     dth = np.angle(np.exp(2j * (thetas - theta))) / 2  # per bin, angle difference modulo pi
     # (this take checks pairs.k against thetas; the later ones index what it validated: "wrap"
     # takes the same elements without a second bounds check)
-    sel = np.flatnonzero(np.take(np.abs(dth) <= angle_band, pairs.k))
+    sel = (np.abs(dth) <= angle_band).take(pairs.k).nonzero()[0]
     if sel.size == 0:
         return theta, r, 0
-    k = np.take(pairs.k, sel, mode="wrap")
-    c, s = np.take(np.cos(thetas), k, mode="wrap"), np.take(np.sin(thetas), k, mode="wrap")
-    a, b, w0 = (np.take(v, sel, mode="wrap") for v in (pairs.a, pairs.b, pairs.w))
+    k = pairs.k.take(sel, mode="wrap")
+    c, s = np.cos(thetas).take(k, mode="wrap"), np.sin(thetas).take(k, mode="wrap")
+    a, b, w0 = (v.take(sel, mode="wrap") for v in (pairs.a, pairs.b, pairs.w))
     mx = a * c - b * s
     my = a * s + b * c
-    near = np.flatnonzero(np.abs(mx * math.cos(theta) + my * math.sin(theta) - r) <= band)
-    mx, my, w0 = (np.take(v, near, mode="wrap") for v in (mx, my, w0))
+    near = (np.abs(mx * math.cos(theta) + my * math.sin(theta) - r) <= band).nonzero()[0]
+    mx, my, w0 = (v.take(near, mode="wrap") for v in (mx, my, w0))
     n_used = 0
     for it in range(iterations):
         nx, ny = math.cos(theta), math.sin(theta)
         if it == 0:  # the first band test is the one `near` applied: every pair passes
             w, x, y, n_keep = w0, mx, my, mx.size
         else:
-            keep = np.flatnonzero(np.abs(mx * nx + my * ny - r) <= band)
-            w, n_keep = np.take(w0, keep, mode="wrap"), keep.size
-        sw = float(w.sum())
+            keep = (np.abs(mx * nx + my * ny - r) <= band).nonzero()[0]
+            w, n_keep = w0.take(keep, mode="wrap"), keep.size
+        sw = float(np.add.reduce(w))
         if sw <= 0 or n_keep < 3:
             break
         if it > 0:
-            x, y = np.take(mx, keep, mode="wrap"), np.take(my, keep, mode="wrap")
+            x, y = mx.take(keep, mode="wrap"), my.take(keep, mode="wrap")
         cx, cy = float(w @ x) / sw, float(w @ y) / sw
         dx, dy = x - cx, y - cy
         wdx = w * dx
