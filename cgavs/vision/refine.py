@@ -73,11 +73,13 @@ def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 
     ``x``, ``y`` of the field are its first two rows.)"""
     x = np.asarray(x, np.float64)
     y = np.asarray(y, np.float64)
-    x0 = int(math.floor(float(x.min()))) - margin
-    y0 = int(math.floor(float(y.min()))) - margin
-    w = int(math.ceil(float(x.max()))) + margin - x0 + 1
-    h = int(math.ceil(float(y.max()))) + margin - y0 + 1
-    img = np.full((h, w), 255, np.uint8)
+    lo, hi = np.minimum.reduce, np.maximum.reduce
+    x0 = int(math.floor(float(lo(x)))) - margin
+    y0 = int(math.floor(float(lo(y)))) - margin
+    w = int(math.ceil(float(hi(x)))) + margin - x0 + 1
+    h = int(math.ceil(float(hi(y)))) + margin - y0 + 1
+    img = np.empty((h, w), np.uint8)
+    img.fill(255)
     img[np.rint(y - y0).astype(np.intp), np.rint(x - x0).astype(np.intp)] = 0
     dt = cv2.distanceTransform(img, cv2.DIST_L2, cv2.DIST_MASK_5)
     xs, ys, _, _ = subsample(x, y, np.zeros(x.size, np.float32), max_points)
@@ -344,19 +346,23 @@ def search_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, 
     if span_deg <= 0 or c0 <= min_cost:
         return t0, r0, c0
     u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
-    cx, cy = float(np.mean(field.x)) - u0, float(np.mean(field.y)) - v0
+    n = field.x.size  # (np.mean: the sum divided by the count)
+    cx, cy = float(np.add.reduce(field.x)) / n - u0, float(np.add.reduce(field.y)) / n - v0
     ks = np.arange(-math.floor(span_deg / step_deg), math.floor(span_deg / step_deg) + 1)
     js = np.arange(-math.floor(span_px / step_px), math.floor(span_px / step_px) + 1) * step_px
     th = theta + np.radians(ks * step_deg)
     rk = r + cx * (np.cos(th) - math.cos(theta)) + cy * (np.sin(th) - math.sin(theta))
-    grid = np.stack(np.broadcast_arrays(th[:, None], rk[:, None] + js[None, :]), axis=-1).reshape(-1, 2)
+    grid = np.empty((th.size, js.size, 2))  # rows (th[k], rk[k] + js[j])
+    grid[:, :, 0] = th[:, None]
+    grid[:, :, 1] = rk[:, None] + js
+    grid = grid.reshape(-1, 2)
     coarse = _subfield(field, grid_points) if grid_points else field
     cost = rank_lines(coarse, grid, K, size, cap)
     if coarse is not field:  # the best GRID_TOP lines of the subset, costed on all pixels
-        top = np.argsort(cost, kind="stable")[:GRID_TOP]
+        top = cost.argsort(kind="stable")[:GRID_TOP]
         grid = grid[top]
         cost = rank_lines(field, grid, K, size, cap)
-    q = int(np.argmin(cost))
+    q = int(cost.argmin())
     if not cost[q] < c0:
         return t0, r0, c0
     t1, r1, c1 = refine_line(field, float(grid[q, 0]), float(grid[q, 1]), K, size, cap)

@@ -223,14 +223,14 @@ def select_component(mask: np.ndarray, min_area: int, near: tuple[float, float] 
     if ok.size == 0:
         return None
     if near is None or ok.size == 1:
-        pick = ok[np.argmax(areas[ok])]
+        pick = ok[areas[ok].argmax()]
     else:
         ok = _big_enough(ok, areas, near_area)
         c = cents[1:][ok]
         if lut is not None:
             c = lut.undistort_points(c)
         d2 = (c[:, 0] - near[0]) ** 2 + (c[:, 1] - near[1]) ** 2
-        pick = ok[np.argmin(d2)]
+        pick = ok[d2.argmin()]
     x, y, w, h, area = (int(v) for v in stats[pick + 1])
     return Component(bbox=(x, y, w, h), area=area,
                      roi_mask=_component_mask(labels, int(pick) + 1, (x, y, w, h)))
@@ -247,7 +247,7 @@ def mass_centre(comp: Component, lut: UndistortLUT | None) -> tuple[float, float
     ux = lut.ux[y:y + h, x:x + w][sel]
     uy = lut.uy[y:y + h, x:x + w][sel]
     jac = lut.jac[y:y + h, x:x + w][sel]
-    s = float(jac.sum())
+    s = float(np.add.reduce(jac))
     return float(ux @ jac) / s, float(uy @ jac) / s
 
 
@@ -275,7 +275,7 @@ def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None
     if ok.size == 0:
         return None
     if near is None or ok.size == 1:
-        pick = ok[np.argmax(areas[ok])]
+        pick = ok[areas[ok].argmax()]
     else:
         ok = _big_enough(ok, areas * scale * scale, near_area)
         c = cents[1:][ok]
@@ -284,7 +284,7 @@ def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None
         c = (c + np.asarray(offset, float)) * scale + (scale - 1) / 2
         if lut is not None:
             c = lut.undistort_points(c)
-        pick = ok[np.argmin((c[:, 0] - near[0]) ** 2 + (c[:, 1] - near[1]) ** 2)]
+        pick = ok[((c[:, 0] - near[0]) ** 2 + (c[:, 1] - near[1]) ** 2).argmin()]
     return int(pick) + 1, labels, stats, bx0, by0
 
 
@@ -335,7 +335,7 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
         fine = labels[k * sy - y0:k * (sy + sh) - y0:k, k * sx - x0:k * (sx + sw) - x0:k]
         votes = np.bincount(fine[coarse], minlength=n)
         votes[0] = 0
-        pick = int(np.argmax(votes))
+        pick = int(votes.argmax())
         if votes[pick] == 0:
             return None
         # the statistics of the picked component only (OpenCV's are its bounding box and pixel count)

@@ -66,7 +66,8 @@ def subpixel_edges(image: np.ndarray, x: np.ndarray, y: np.ndarray, psi: np.ndar
         return x.astype(np.float64), y.astype(np.float64)
     h, w = image.shape[:2]
     pad = reach + 2 + math.ceil(4 * sigma)  # the samples' reach plus the blur's
-    xmin, xmax, ymin, ymax = x.min(), x.max(), y.min(), y.max()
+    lo, hi = np.minimum.reduce, np.maximum.reduce
+    xmin, xmax, ymin, ymax = lo(x), hi(x), lo(y), hi(y)
     xlo, xhi, ylo, yhi = int(xmin), int(xmax), int(ymin), int(ymax)
     x0, y0 = max(xlo - pad, 0), max(ylo - pad, 0)
     x1, y1 = min(xhi + pad + 1, w), min(yhi + pad + 1, h)
@@ -93,7 +94,7 @@ def subpixel_edges(image: np.ndarray, x: np.ndarray, y: np.ndarray, psi: np.ndar
             g += np.square(D[..., ch])
     else:
         g = np.square(D)
-    k = 1 + np.argmax(g[1:-1], axis=0)  # inner samples only
+    k = 1 + g[1:-1].argmax(axis=0)  # inner samples only
     gf = g.ravel()
     at = k * n + np.arange(n)
     fm, f0, fp = gf.take(at - n), gf.take(at), gf.take(at + n)

@@ -207,7 +207,7 @@ def subsample(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, max_points: int
     if n <= max_points:
         return X, Y, psi, False
     h = _hash(X, Y)
-    pick = np.argpartition(h, max_points - 1)[:max_points]
+    pick = h.argpartition(max_points - 1)[:max_points]
     pick.sort()
     return X[pick], Y[pick], psi[pick], True
 
@@ -395,7 +395,7 @@ def _max_radius(X: np.ndarray, Y: np.ndarray) -> float:
     y = Y.astype(np.float64)
     y *= y
     q += y
-    return math.sqrt(float(q.max()))
+    return math.sqrt(float(np.maximum.reduce(q)))
 
 
 @lru_cache(maxsize=32)
@@ -895,7 +895,7 @@ def _peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[i
     sm = _blur(acc, sigma, wrap)
     K, nr = sm.shape
     if n_peaks == 1:
-        best = int(np.argmax(sm))
+        best = int(sm.argmax())
         order = [best] if sm.flat[best] > 0 else []
     else:
         kern = _ones(tuple(nms))
@@ -907,7 +907,7 @@ def _peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[i
             dil = cv2.dilate(sm, kern)
         cand = ((sm >= dil) & (sm > 0)).ravel().nonzero()[0]
         vals = sm.ravel()[cand]
-        order = cand[np.argsort(-vals, kind="stable")][:n_peaks].tolist()
+        order = cand[(-vals).argsort(kind="stable")][:n_peaks].tolist()
     out = []
     for flat in order:
         k, j = divmod(flat, nr)
@@ -930,7 +930,7 @@ def _peak_mass(acc: np.ndarray, k: int, j: int, r_half_bins: int, wrap: bool) ->
                 continue
             kk, jj = kk % K, nr - 1 - j
         lo, hi = max(jj - r_half_bins, 0), min(jj + r_half_bins + 1, nr)
-        best = max(best, float(acc[kk, lo:hi].sum()))
+        best = max(best, float(np.add.reduce(acc[kk, lo:hi])))
     return best
 
 
@@ -954,7 +954,8 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
     for the 2x2 covariance) and the band halved, ``iterations`` times. Returns
     ``(theta, r, n_pairs)`` (unfolded)."""
     thetas = np.asarray(thetas, dtype=np.float64)
-    dth = np.angle(np.exp(2j * (thetas - theta))) / 2  # per bin, angle difference modulo pi
+    z = np.exp(2j * (thetas - theta))
+    dth = np.arctan2(z.imag, z.real) / 2  # per bin, angle difference modulo pi (np.angle(z) / 2)
     # (this take checks pairs.k against thetas; the later ones index what it validated: "wrap"
     # takes the same elements without a second bounds check)
     sel = (np.abs(dth) <= angle_band).take(pairs.k).nonzero()[0]
@@ -1030,7 +1031,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     n_used = int(Xs.size)
     if n_used < 2:
         return None
-    rho = float(np.hypot(Xs, Ys).max()) + 1.0
+    rho = float(np.maximum.reduce(np.hypot(Xs, Ys))) + 1.0
     tol = MIRROR_TOL_DEG if psi is not None else None
     step = math.radians(p.theta_step_deg)
     half_w = int(round(math.radians(p.fine_window_deg) / step))
@@ -1073,10 +1074,10 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
                     for a in (-1, 0, 1) for b in (-1, 0, 1)]
             cost = np.asarray(verify(grid), dtype=np.float64)
             best9 = cost.reshape(len(cands), 9)
-            arg9 = np.argmin(best9, axis=1)
+            arg9 = best9.argmin(axis=1)
             coarse = tuple(sorted(((*fold_line(*grid[9 * q + int(arg9[q])]), float(best9[q, arg9[q]]))
                                    for q in range(len(cands))), key=lambda c: c[2]))
-            cands = [grid[int(np.argmin(cost))]]  # the best neighbour of the best candidate
+            cands = [grid[int(cost.argmin())]]  # the best neighbour of the best candidate
         centres = [th for th, _ in cands]
         if len(cands) == 1 and p.fine_band > 0:
             th_c, r_c = cands[0]
