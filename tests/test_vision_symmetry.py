@@ -492,3 +492,23 @@ def test_cached_angle_terms_rotate_as_rotate_quantise() -> None:
             assert got.dtype == dtype
             assert np.array_equal(got, rotate_quantise(X, Y, thetas, rho, a_quant, row_width, dtype))
         assert _angle_terms(thetas.tobytes(), a_quant, row_width)[3] is Rcs
+
+
+@pytest.mark.parametrize("wrap", [True, False])
+def test_peaks_min_ratio_leaves_out_the_weaker_peaks_only(wrap: bool) -> None:
+    """peaks(..., min_ratio=q) are the peaks of peaks(...) whose value is at least q times the
+    best one's, with the same numbers (ties at the threshold included)."""
+    from cgavs.vision.symmetry import peaks
+
+    rng = np.random.default_rng(9)
+    dropped = 0
+    for trial in range(200):
+        acc = np.zeros((int(rng.integers(3, 40)), int(rng.integers(5, 80))))
+        for _ in range(int(rng.integers(1, 30))):
+            acc[rng.integers(0, acc.shape[0]), rng.integers(0, acc.shape[1])] += float(rng.integers(1, 5))
+        q = (0.0, 0.3, 0.5, 1.0)[trial % 4]
+        full = peaks(acc, 4, wrap=wrap, sigma=(0.0, 1.0)[trial % 2])
+        got = peaks(acc, 4, wrap=wrap, sigma=(0.0, 1.0)[trial % 2], min_ratio=q)
+        assert got == [pk for pk in full if pk[2] >= q * full[0][2]]
+        dropped += len(full) - len(got)
+    assert dropped > 50

@@ -858,10 +858,11 @@ def _parabola(fm: float, f0: float, fp: float) -> float:
     return min(max(0.5 * (fm - fp) / den, -0.5), 0.5)
 
 
-def peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int] = (5, 7)
-          ) -> list[tuple[int, int, float, float, float]]:
+def peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int] = (5, 7),
+          min_ratio: float = 0.0) -> list[tuple[int, int, float, float, float]]:
     """Up to ``n_peaks`` non-maximum-suppressed peaks of the blurred accumulator, best first, as
-    ``(k, j, value, dk, dj)`` with ``(dk, dj)`` the sub-bin parabola offsets.
+    ``(k, j, value, dk, dj)`` with ``(dk, dj)`` the sub-bin parabola offsets; only those whose
+    value is at least ``min_ratio`` times the best one's (the weaker ones get no parabolas).
 
     Only the ``r`` columns around the non-zero ones are processed (symmetric about the centre
     column, so the ``theta -> theta + pi, r -> -r`` wrap stays a reversal; a margin wider than
@@ -873,9 +874,9 @@ def peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[in
     mid = (nr - 1) // 2
     m = max(mid - int(cols[0]), int(cols[-1]) - mid) + int(math.ceil(4 * sigma)) + nms[1] + 2
     if 2 * m + 1 < nr and nr % 2 == 1:
-        out = _peaks(acc[:, mid - m:mid + m + 1], n_peaks, wrap, sigma, nms)
+        out = _peaks(acc[:, mid - m:mid + m + 1], n_peaks, wrap, sigma, nms, min_ratio)
         return [(k, j + mid - m, v, dk, dj) for k, j, v, dk, dj in out]
-    return _peaks(acc, n_peaks, wrap, sigma, nms)
+    return _peaks(acc, n_peaks, wrap, sigma, nms, min_ratio)
 
 
 @lru_cache(maxsize=8)
@@ -885,8 +886,8 @@ def _ones(shape: tuple[int, int]) -> np.ndarray:
     return kern
 
 
-def _peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int]
-           ) -> list[tuple[int, int, float, float, float]]:
+def _peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int],
+           min_ratio: float = 0.0) -> list[tuple[int, int, float, float, float]]:
     """:func:`peaks` on the (already cropped) accumulator.
 
     One peak: the first global maximum (in row-major order), without the suppression. It is the
@@ -912,6 +913,8 @@ def _peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[i
     for flat in order:
         k, j = divmod(flat, nr)
         v = float(sm[k, j])
+        if out and v < min_ratio * out[0][2]:
+            break  # best first: the rest are weaker still
         fm, fp = _neighbour(sm, k, j, wrap)
         dk = _parabola(fm, v, fp)
         jm = float(sm[k, j - 1]) if j > 0 else 0.0
@@ -1062,13 +1065,13 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
                         band_point=None if cband is None else cband[0],
                         band=0.0 if cband is None else cband[1],
                         mirror_tol_deg=tol)
-        pk = peaks(acc_c, p.coarse_candidates, wrap=True, sigma=p.blur_sigma)
+        # a weaker coarse peak is only considered if it comes close to the best one
+        pk = peaks(acc_c, p.coarse_candidates, wrap=True, sigma=p.blur_sigma, min_ratio=p.coarse_keep_ratio)
         if not pk:
             return None
-        # a weaker coarse peak is only considered if it comes close to the best one
         nrc = acc_c.shape[1]
         cands = [(cth[k] + dk * (math.pi / n_coarse), (j + dj - (nrc - 1) // 2) * p.coarse_r_step)
-                 for k, j, v, dk, dj in pk if v >= p.coarse_keep_ratio * pk[0][2]]
+                 for k, j, v, dk, dj in pk]
         if verify is not None and len(cands) > 1:
             grid = [(th + a * cstep / 2, r + b * 2 * p.coarse_r_step) for th, r in cands
                     for a in (-1, 0, 1) for b in (-1, 0, 1)]
