@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -416,3 +417,98 @@ def test_peaks_of_a_cropped_accumulator_equal_those_of_the_full_one() -> None:
         b = peaks(wide, 4, wrap=wrap, sigma=1.0)
         assert len(a) == 4
         assert [(k, j + 300, v, dk, dj) for k, j, v, dk, dj in a] == b
+
+
+@pytest.mark.parametrize("wrap", [True, False])
+def test_one_peak_is_the_best_suppressed_peak(wrap: bool) -> None:
+    """peaks(acc, 1) skips the suppression (the first global maximum of the blurred
+    accumulator): the same peak as the suppression's best, also with tied maxima (integer votes,
+    sigma 0) and none for an all-zero accumulator."""
+    from cgavs.vision.symmetry import peaks
+
+    rng = np.random.default_rng(5)
+    n_checked = 0
+    for trial in range(300):
+        K, nr = int(rng.integers(1, 12)), int(rng.integers(1, 40))
+        acc = np.zeros((K, nr))
+        for _ in range(int(rng.integers(0, 12))):
+            acc[rng.integers(0, K), rng.integers(0, nr)] += float(rng.integers(1, 4))
+        sigma = (0.0, 0.7, 1.0)[trial % 3]
+        one = peaks(acc, 1, wrap=wrap, sigma=sigma)
+        assert one == peaks(acc, 3, wrap=wrap, sigma=sigma)[:1]
+        n_checked += bool(one)
+        if sigma == 0.0 and acc.any():  # the first of the tied maxima, in row-major order
+            k, j = divmod(int(np.flatnonzero(acc == acc.max())[0]), nr)
+            assert one[0][:3] == (k, j, acc.max())
+    assert n_checked > 150
+    assert peaks(np.zeros((5, 9)), 1, wrap=wrap, sigma=1.0) == []
+
+
+def test_fine_bins_of_one_centre_equal_the_merged_windows() -> None:
+    """The fine pass's bins for one centre (a range) are those of the merged-windows definition;
+    several centres give the merged, sorted bins and the bounds where they jump."""
+    from cgavs.vision.symmetry import _fine_bins
+
+    def merged(centres: list[float], step: float, half_w: int) -> tuple[list[int], list[list[int]]]:
+        idx = sorted({i + int(round(c / step)) for c in centres for i in range(-half_w, half_w + 1)})
+        wins: list[list[int]] = []
+        for i in idx:
+            if wins and i == wins[-1][-1] + 1:
+                wins[-1].append(i)
+            else:
+                wins.append([i])
+        return idx, wins
+
+    rng = np.random.default_rng(6)
+    step = math.radians(0.5)
+    for _ in range(200):
+        centres = list(rng.uniform(-0.2, math.pi + 0.2, int(rng.integers(1, 4))))
+        half_w = int(rng.integers(0, 6))
+        idx, cuts = _fine_bins(centres, step, half_w)
+        ref_idx, ref_wins = merged(centres, step, half_w)
+        assert idx.dtype == np.int64 and idx.tolist() == ref_idx
+        assert [idx[lo:hi].tolist() for lo, hi in itertools.pairwise(cuts)] == ref_wins
+
+
+def test_cached_angle_terms_rotate_as_rotate_quantise() -> None:
+    """The vote's cached angle terms (cos, sin, cells, float32 coefficients) give the keys'
+    integers of ``rotate_quantise`` exactly, for random pixels, angle bins, radii, quantisations
+    and row widths (the coarse and fine passes' among them), and the cache returns them again."""
+    from cgavs.vision.symmetry import _angle_terms, _cells, _rotate
+
+    rng = np.random.default_rng(8)
+    for trial in range(60):
+        n, K = int(rng.integers(1, 400)), int(rng.integers(1, 70))
+        X = rng.uniform(-300, 300, n).astype(np.float32)
+        Y = rng.uniform(-250, 250, n).astype(np.float32)
+        thetas = np.arange(K) * (math.pi / K) if trial % 2 else rng.uniform(-0.1, math.pi, K)
+        rho = int(np.ceil(np.hypot(X, Y).max())) + 1
+        a_quant, row_width = int(rng.choice([1, 4, 8])), float(rng.choice([1.0, 2.0, 0.75]))
+        c, s, tq, Rcs = _angle_terms(thetas.tobytes(), a_quant, row_width)
+        assert np.array_equal(c, np.cos(thetas)) and np.array_equal(s, np.sin(thetas))
+        assert np.array_equal(tq, _cells(thetas)) and not Rcs.flags.writeable
+        for dtype in (np.int32, np.int64):
+            got = _rotate(X, Y, Rcs, rho, a_quant, row_width, dtype)
+            assert got.dtype == dtype
+            assert np.array_equal(got, rotate_quantise(X, Y, thetas, rho, a_quant, row_width, dtype))
+        assert _angle_terms(thetas.tobytes(), a_quant, row_width)[3] is Rcs
+
+
+@pytest.mark.parametrize("wrap", [True, False])
+def test_peaks_min_ratio_leaves_out_the_weaker_peaks_only(wrap: bool) -> None:
+    """peaks(..., min_ratio=q) are the peaks of peaks(...) whose value is at least q times the
+    best one's, with the same numbers (ties at the threshold included)."""
+    from cgavs.vision.symmetry import peaks
+
+    rng = np.random.default_rng(9)
+    dropped = 0
+    for trial in range(200):
+        acc = np.zeros((int(rng.integers(3, 40)), int(rng.integers(5, 80))))
+        for _ in range(int(rng.integers(1, 30))):
+            acc[rng.integers(0, acc.shape[0]), rng.integers(0, acc.shape[1])] += float(rng.integers(1, 5))
+        q = (0.0, 0.3, 0.5, 1.0)[trial % 4]
+        full = peaks(acc, 4, wrap=wrap, sigma=(0.0, 1.0)[trial % 2])
+        got = peaks(acc, 4, wrap=wrap, sigma=(0.0, 1.0)[trial % 2], min_ratio=q)
+        assert got == [pk for pk in full if pk[2] >= q * full[0][2]]
+        dropped += len(full) - len(got)
+    assert dropped > 50

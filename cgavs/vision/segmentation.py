@@ -170,6 +170,25 @@ def _subsample(image: np.ndarray, step: int) -> np.ndarray:
     return np.ascontiguousarray(image[::step, ::step])
 
 
+def _subsample_for_hsv(image: np.ndarray, step: int) -> np.ndarray:
+    """``image[::step, ::step]`` for :func:`hsv_mask` (``cv2.cvtColor(BGR2HSV)`` reads the first
+    three channels of a 4-channel image, so the result is the same). For a BGR ``uint8`` image
+    with contiguous rows whose width is a multiple of ``step``, and ``step`` a multiple of 4
+    (a group of ``step`` pixels is ``3 step / 4`` 32-bit words), a numpy copy of every
+    ``3 step / 4``-th word of the kept rows: the pixel's B, G, R and one byte of its neighbour,
+    as a 4-channel image (step 4, 640 x 480: ~55 us against ~85 us for :func:`_subsample`'s
+    ``mixChannels``; measured in the per-image pipeline with the image not in cache).
+    Otherwise :func:`_subsample`."""
+    h, w = image.shape[:2]
+    if (image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.uint8 and step % 4 == 0
+            and w % step == 0 and image.strides[1:] == (3, 1)):
+        rows = image[::step]
+        words = rows.reshape(rows.shape[0], 3 * w).view(np.uint32)  # a view: rows stay contiguous
+        kept = np.ascontiguousarray(words[:, ::3 * step // 4])  # (rows, w / step) words
+        return kept.view(np.uint8).reshape(rows.shape[0], w // step, 4)
+    return _subsample(image, step)
+
+
 @dataclass(frozen=True)
 class Component:
     """The selected connected component: its bounding box ``(x, y, w, h)`` in raw pixels, its
@@ -200,18 +219,18 @@ def select_component(mask: np.ndarray, min_area: int, near: tuple[float, float] 
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
-    ok = np.flatnonzero(areas >= min_area)
+    ok = (areas >= min_area).nonzero()[0]
     if ok.size == 0:
         return None
     if near is None or ok.size == 1:
-        pick = ok[np.argmax(areas[ok])]
+        pick = ok[areas[ok].argmax()]
     else:
         ok = _big_enough(ok, areas, near_area)
         c = cents[1:][ok]
         if lut is not None:
             c = lut.undistort_points(c)
         d2 = (c[:, 0] - near[0]) ** 2 + (c[:, 1] - near[1]) ** 2
-        pick = ok[np.argmin(d2)]
+        pick = ok[d2.argmin()]
     x, y, w, h, area = (int(v) for v in stats[pick + 1])
     return Component(bbox=(x, y, w, h), area=area,
                      roi_mask=_component_mask(labels, int(pick) + 1, (x, y, w, h)))
@@ -228,7 +247,7 @@ def mass_centre(comp: Component, lut: UndistortLUT | None) -> tuple[float, float
     ux = lut.ux[y:y + h, x:x + w][sel]
     uy = lut.uy[y:y + h, x:x + w][sel]
     jac = lut.jac[y:y + h, x:x + w][sel]
-    s = float(jac.sum())
+    s = float(np.add.reduce(jac))
     return float(ux @ jac) / s, float(uy @ jac) / s
 
 
@@ -252,11 +271,11 @@ def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
-    ok = np.flatnonzero(areas * scale * scale >= min_area)
+    ok = (areas * scale * scale >= min_area).nonzero()[0]
     if ok.size == 0:
         return None
     if near is None or ok.size == 1:
-        pick = ok[np.argmax(areas[ok])]
+        pick = ok[areas[ok].argmax()]
     else:
         ok = _big_enough(ok, areas * scale * scale, near_area)
         c = cents[1:][ok]
@@ -265,7 +284,7 @@ def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None
         c = (c + np.asarray(offset, float)) * scale + (scale - 1) / 2
         if lut is not None:
             c = lut.undistort_points(c)
-        pick = ok[np.argmin((c[:, 0] - near[0]) ** 2 + (c[:, 1] - near[1]) ** 2)]
+        pick = ok[((c[:, 0] - near[0]) ** 2 + (c[:, 1] - near[1]) ** 2).argmin()]
     return int(pick) + 1, labels, stats, bx0, by0
 
 
@@ -290,7 +309,7 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
         return select_component(mask, min_area, near, lut, near_area)
     h, w = image.shape[:2]
     k = COARSE_STEP
-    small = _subsample(image, k)  # every k-th pixel: image[::k, ::k]
+    small = _subsample_for_hsv(image, k)  # every k-th pixel: image[::k, ::k]
     ms = clean_mask(hsv_mask(small, lower, upper), max(open_px // k, 0), max(close_px // k, 0))
     got = _select_in(ms, min_area, near, lut, scale=float(k), near_area=near_area)
     if got is None:
@@ -316,7 +335,7 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
         fine = labels[k * sy - y0:k * (sy + sh) - y0:k, k * sx - x0:k * (sx + sw) - x0:k]
         votes = np.bincount(fine[coarse], minlength=n)
         votes[0] = 0
-        pick = int(np.argmax(votes))
+        pick = int(votes.argmax())
         if votes[pick] == 0:
             return None
         # the statistics of the picked component only (OpenCV's are its bounding box and pixel count)

@@ -99,6 +99,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from itertools import pairwise
 
 import cv2
 import numpy as np
@@ -206,7 +207,7 @@ def subsample(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, max_points: int
     if n <= max_points:
         return X, Y, psi, False
     h = _hash(X, Y)
-    pick = np.argpartition(h, max_points - 1)[:max_points]
+    pick = h.argpartition(max_points - 1)[:max_points]
     pick.sort()
     return X[pick], Y[pick], psi[pick], True
 
@@ -394,7 +395,7 @@ def _max_radius(X: np.ndarray, Y: np.ndarray) -> float:
     y = Y.astype(np.float64)
     y *= y
     q += y
-    return math.sqrt(float(q.max()))
+    return math.sqrt(float(np.maximum.reduce(q)))
 
 
 @lru_cache(maxsize=32)
@@ -418,17 +419,13 @@ _ROWS3 = np.arange(3)[:, None]
 _ROWS3.setflags(write=False)
 
 
-def _rotate(X: np.ndarray, Y: np.ndarray, c: np.ndarray, s: np.ndarray, rho: int, a_quant: int,
+def _rotate(X: np.ndarray, Y: np.ndarray, Rcs: np.ndarray, rho: int, a_quant: int,
             row_width: float, dtype: type) -> np.ndarray:
-    """:func:`rotate_quantise` from ``c, s = cos(thetas), sin(thetas)`` (the same numbers)."""
-    K = c.size
+    """:func:`rotate_quantise` from the angle part ``Rcs`` of the coefficients
+    (:func:`_angle_terms`; the same numbers)."""
+    K = Rcs.shape[0] // 2
     R = np.empty((2 * K, 3), np.float32)  # the float64 coefficients rounded to float32
-    cs = np.empty((K, 2))  # (np.stack costs more than its copies here)
-    cs[:, 0] = c
-    cs[:, 1] = s
-    np.multiply(cs, a_quant, out=R[:K, :2])
-    np.divide(cs[:, ::-1], row_width, out=R[K:, :2])
-    R[K:, 0] *= -1  # -(s / w) = (-s) / w, and rounding is symmetric
+    R[:, :2] = Rcs
     R[:K, 2] = rho * a_quant + 0.5
     R[K:, 2] = rho / row_width
     P = np.empty((3, np.size(X)), np.float32)
@@ -436,6 +433,30 @@ def _rotate(X: np.ndarray, Y: np.ndarray, c: np.ndarray, s: np.ndarray, rho: int
     P[1] = Y
     P[2] = 1.0
     return np.einsum("ij,jk->ik", R, P).astype(dtype)
+
+
+@lru_cache(maxsize=8)
+def _angle_terms(theta_bytes: bytes, a_quant: int, row_width: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What :func:`_vote_mirror` needs of its angle bins ``np.frombuffer(theta_bytes)`` (float64):
+    ``c, s = cos, sin``, their cells ``tq`` (:func:`_cells`) and ``Rcs``, the angle part of
+    :func:`_rotate`'s coefficients as float32, rows ``k`` ``(c a_quant, s a_quant)`` and rows
+    ``K + k`` ``(-s / row_width, c / row_width)``. Cached (the coarse pass has the same bins in
+    every image: ~25 us per image); read-only."""
+    thetas = np.frombuffer(theta_bytes, np.float64)
+    K = thetas.size
+    c, s = np.cos(thetas), np.sin(thetas)
+    cs = np.empty((K, 2))  # (np.stack costs more than its copies here)
+    cs[:, 0] = c
+    cs[:, 1] = s
+    Rcs = np.empty((2 * K, 2), np.float32)
+    np.multiply(cs, a_quant, out=Rcs[:K])
+    np.divide(cs[:, ::-1], row_width, out=Rcs[K:])
+    Rcs[K:, 0] *= -1  # -(s / w) = (-s) / w, and rounding is symmetric
+    tq = _cells(thetas)
+    for a in (c, s, tq, Rcs):
+        a.setflags(write=False)
+    return c, s, tq, Rcs
 
 
 def _cells(v: np.ndarray) -> np.ndarray:
@@ -520,12 +541,11 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
                                                   int(n_rows - 1).bit_length())
     lmask = (1 << L) - 1
     amask = (1 << b_a) - 1
-    c, s = np.cos(thetas), np.sin(thetas)
+    c, s, tq, Rcs = _angle_terms(thetas.tobytes(), a_quant, float(row_width))
     # intp cells of psi - theta (take() would convert int32 indices first), not reduced to
     # [0, _PHI_CELLS): take's mode="wrap" does that (both terms are in [0, _PHI_CELLS) here)
     pq = _cells(psi)
-    tq = _cells(thetas)
-    ab = _rotate(X, Y, c, s, rho, a_quant, row_width, dtype)
+    ab = _rotate(X, Y, Rcs, rho, a_quant, row_width, dtype)
     base = ab[K:]
     base <<= s_r
     a_bits = ab[:K]
@@ -808,13 +828,13 @@ def _blur(acc: np.ndarray, sigma: float, wrap: bool) -> np.ndarray:
     if sigma <= 0:
         return acc
     pad = int(math.ceil(3 * sigma))
-    a = acc.astype(np.float32)
-    if wrap:
+    if wrap:  # (the float32 copy is made by the concatenation)
         pad = min(pad, acc.shape[0])
-        a = np.concatenate([a[-pad:, ::-1], a, a[:pad, ::-1]])
+        a = np.concatenate([acc[-pad:, ::-1], acc, acc[:pad, ::-1]], dtype=np.float32)
         out = cv2.GaussianBlur(a, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_CONSTANT)
         return out[pad:-pad]
-    return cv2.GaussianBlur(a, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_CONSTANT)
+    return cv2.GaussianBlur(acc.astype(np.float32), (0, 0), sigmaX=sigma, sigmaY=sigma,
+                            borderType=cv2.BORDER_CONSTANT)
 
 
 def _neighbour(acc: np.ndarray, k: int, j: int, wrap: bool) -> tuple[float, float]:
@@ -838,24 +858,25 @@ def _parabola(fm: float, f0: float, fp: float) -> float:
     return min(max(0.5 * (fm - fp) / den, -0.5), 0.5)
 
 
-def peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int] = (5, 7)
-          ) -> list[tuple[int, int, float, float, float]]:
+def peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int] = (5, 7),
+          min_ratio: float = 0.0) -> list[tuple[int, int, float, float, float]]:
     """Up to ``n_peaks`` non-maximum-suppressed peaks of the blurred accumulator, best first, as
-    ``(k, j, value, dk, dj)`` with ``(dk, dj)`` the sub-bin parabola offsets.
+    ``(k, j, value, dk, dj)`` with ``(dk, dj)`` the sub-bin parabola offsets; only those whose
+    value is at least ``min_ratio`` times the best one's (the weaker ones get no parabolas).
 
     Only the ``r`` columns around the non-zero ones are processed (symmetric about the centre
     column, so the ``theta -> theta + pi, r -> -r`` wrap stays a reversal; a margin wider than
     the blur kernel and the suppression window keeps the result identical)."""
     K, nr = acc.shape
-    cols = np.flatnonzero(acc.any(axis=0))
+    cols = acc.any(axis=0).nonzero()[0]
     if cols.size == 0:
         return []
     mid = (nr - 1) // 2
     m = max(mid - int(cols[0]), int(cols[-1]) - mid) + int(math.ceil(4 * sigma)) + nms[1] + 2
     if 2 * m + 1 < nr and nr % 2 == 1:
-        out = _peaks(acc[:, mid - m:mid + m + 1], n_peaks, wrap, sigma, nms)
+        out = _peaks(acc[:, mid - m:mid + m + 1], n_peaks, wrap, sigma, nms, min_ratio)
         return [(k, j + mid - m, v, dk, dj) for k, j, v, dk, dj in out]
-    return _peaks(acc, n_peaks, wrap, sigma, nms)
+    return _peaks(acc, n_peaks, wrap, sigma, nms, min_ratio)
 
 
 @lru_cache(maxsize=8)
@@ -865,32 +886,40 @@ def _ones(shape: tuple[int, int]) -> np.ndarray:
     return kern
 
 
-def _peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int]
-           ) -> list[tuple[int, int, float, float, float]]:
-    """:func:`peaks` on the (already cropped) accumulator."""
+def _peaks(acc: np.ndarray, n_peaks: int, wrap: bool, sigma: float, nms: tuple[int, int],
+           min_ratio: float = 0.0) -> list[tuple[int, int, float, float, float]]:
+    """:func:`peaks` on the (already cropped) accumulator.
+
+    One peak: the first global maximum (in row-major order), without the suppression. It is the
+    suppression's best peak: no value exceeds it, so it survives the dilation, and the stable
+    sort by value puts the first of equal maxima first."""
     sm = _blur(acc, sigma, wrap)
     K, nr = sm.shape
-    kern = _ones(tuple(nms))
-    if wrap:
-        pad = min(nms[0], K)
-        big = np.concatenate([sm[-pad:, ::-1], sm, sm[:pad, ::-1]])
-        dil = cv2.dilate(big, kern)[pad:-pad]
+    if n_peaks == 1:
+        best = int(sm.argmax())
+        order = [best] if sm.flat[best] > 0 else []
     else:
-        dil = cv2.dilate(sm, kern)
-    cand = np.flatnonzero(((sm >= dil) & (sm > 0)).ravel())
-    if cand.size == 0:
-        return []
-    vals = sm.ravel()[cand]
-    order = cand[np.argsort(-vals, kind="stable")][:n_peaks]
+        kern = _ones(tuple(nms))
+        if wrap:
+            pad = min(nms[0], K)
+            big = np.concatenate([sm[-pad:, ::-1], sm, sm[:pad, ::-1]])
+            dil = cv2.dilate(big, kern)[pad:-pad]
+        else:
+            dil = cv2.dilate(sm, kern)
+        cand = ((sm >= dil) & (sm > 0)).ravel().nonzero()[0]
+        vals = sm.ravel()[cand]
+        order = cand[(-vals).argsort(kind="stable")][:n_peaks].tolist()
     out = []
     for flat in order:
-        k, j = divmod(int(flat), nr)
+        k, j = divmod(flat, nr)
+        v = float(sm[k, j])
+        if out and v < min_ratio * out[0][2]:
+            break  # best first: the rest are weaker still
         fm, fp = _neighbour(sm, k, j, wrap)
-        dk = _parabola(fm, float(sm[k, j]), fp)
+        dk = _parabola(fm, v, fp)
         jm = float(sm[k, j - 1]) if j > 0 else 0.0
         jp = float(sm[k, j + 1]) if j < nr - 1 else 0.0
-        dj = _parabola(jm, float(sm[k, j]), jp)
-        out.append((k, j, float(sm[k, j]), dk, dj))
+        out.append((k, j, v, dk, _parabola(jm, v, jp)))
     return out
 
 
@@ -904,7 +933,7 @@ def _peak_mass(acc: np.ndarray, k: int, j: int, r_half_bins: int, wrap: bool) ->
                 continue
             kk, jj = kk % K, nr - 1 - j
         lo, hi = max(jj - r_half_bins, 0), min(jj + r_half_bins + 1, nr)
-        best = max(best, float(acc[kk, lo:hi].sum()))
+        best = max(best, float(np.add.reduce(acc[kk, lo:hi])))
     return best
 
 
@@ -928,32 +957,33 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
     for the 2x2 covariance) and the band halved, ``iterations`` times. Returns
     ``(theta, r, n_pairs)`` (unfolded)."""
     thetas = np.asarray(thetas, dtype=np.float64)
-    dth = np.angle(np.exp(2j * (thetas - theta))) / 2  # per bin, angle difference modulo pi
+    z = np.exp(2j * (thetas - theta))
+    dth = np.arctan2(z.imag, z.real) / 2  # per bin, angle difference modulo pi (np.angle(z) / 2)
     # (this take checks pairs.k against thetas; the later ones index what it validated: "wrap"
     # takes the same elements without a second bounds check)
-    sel = np.flatnonzero(np.take(np.abs(dth) <= angle_band, pairs.k))
+    sel = (np.abs(dth) <= angle_band).take(pairs.k).nonzero()[0]
     if sel.size == 0:
         return theta, r, 0
-    k = np.take(pairs.k, sel, mode="wrap")
-    c, s = np.take(np.cos(thetas), k, mode="wrap"), np.take(np.sin(thetas), k, mode="wrap")
-    a, b, w0 = (np.take(v, sel, mode="wrap") for v in (pairs.a, pairs.b, pairs.w))
+    k = pairs.k.take(sel, mode="wrap")
+    c, s = np.cos(thetas).take(k, mode="wrap"), np.sin(thetas).take(k, mode="wrap")
+    a, b, w0 = (v.take(sel, mode="wrap") for v in (pairs.a, pairs.b, pairs.w))
     mx = a * c - b * s
     my = a * s + b * c
-    near = np.flatnonzero(np.abs(mx * math.cos(theta) + my * math.sin(theta) - r) <= band)
-    mx, my, w0 = (np.take(v, near, mode="wrap") for v in (mx, my, w0))
+    near = (np.abs(mx * math.cos(theta) + my * math.sin(theta) - r) <= band).nonzero()[0]
+    mx, my, w0 = (v.take(near, mode="wrap") for v in (mx, my, w0))
     n_used = 0
     for it in range(iterations):
         nx, ny = math.cos(theta), math.sin(theta)
         if it == 0:  # the first band test is the one `near` applied: every pair passes
             w, x, y, n_keep = w0, mx, my, mx.size
         else:
-            keep = np.flatnonzero(np.abs(mx * nx + my * ny - r) <= band)
-            w, n_keep = np.take(w0, keep, mode="wrap"), keep.size
-        sw = float(w.sum())
+            keep = (np.abs(mx * nx + my * ny - r) <= band).nonzero()[0]
+            w, n_keep = w0.take(keep, mode="wrap"), keep.size
+        sw = float(np.add.reduce(w))
         if sw <= 0 or n_keep < 3:
             break
         if it > 0:
-            x, y = np.take(mx, keep, mode="wrap"), np.take(my, keep, mode="wrap")
+            x, y = mx.take(keep, mode="wrap"), my.take(keep, mode="wrap")
         cx, cy = float(w @ x) / sw, float(w @ y) / sw
         dx, dy = x - cx, y - cy
         wdx = w * dx
@@ -968,6 +998,20 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
         n_used = int(n_keep)
         band = max(band * 0.5, 0.75)
     return theta, r, n_used
+
+
+def _fine_bins(centres: list[float], step: float, half_w: int) -> tuple[np.ndarray, list[int]]:
+    """The fine pass's angle bins: the indices ``i`` (theta = ``i * step``) within ``half_w`` bins
+    of the bin of each centre, merged and sorted (int64), and the bounds ``[0, ..., size]`` of
+    the windows they form (separate accumulators: cut where the indices jump). One centre (what
+    ``analyse_image`` always has) is one range."""
+    if len(centres) == 1:
+        i0 = int(round(centres[0] / step))
+        idx = np.arange(i0 - half_w, i0 + half_w + 1)
+        return idx, [0, idx.size]
+    idx = np.array(sorted({i + int(round(cen / step)) for cen in centres
+                           for i in range(-half_w, half_w + 1)}))
+    return idx, [0, *(np.flatnonzero(np.diff(idx) > 1) + 1).tolist(), idx.size]
 
 
 def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params: SymmetryParams,
@@ -990,7 +1034,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     n_used = int(Xs.size)
     if n_used < 2:
         return None
-    rho = float(np.hypot(Xs, Ys).max()) + 1.0
+    rho = float(np.maximum.reduce(np.hypot(Xs, Ys))) + 1.0
     tol = MIRROR_TOL_DEG if psi is not None else None
     step = math.radians(p.theta_step_deg)
     half_w = int(round(math.radians(p.fine_window_deg) / step))
@@ -1021,22 +1065,22 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
                         band_point=None if cband is None else cband[0],
                         band=0.0 if cband is None else cband[1],
                         mirror_tol_deg=tol)
-        pk = peaks(acc_c, p.coarse_candidates, wrap=True, sigma=p.blur_sigma)
+        # a weaker coarse peak is only considered if it comes close to the best one
+        pk = peaks(acc_c, p.coarse_candidates, wrap=True, sigma=p.blur_sigma, min_ratio=p.coarse_keep_ratio)
         if not pk:
             return None
-        # a weaker coarse peak is only considered if it comes close to the best one
         nrc = acc_c.shape[1]
         cands = [(cth[k] + dk * (math.pi / n_coarse), (j + dj - (nrc - 1) // 2) * p.coarse_r_step)
-                 for k, j, v, dk, dj in pk if v >= p.coarse_keep_ratio * pk[0][2]]
+                 for k, j, v, dk, dj in pk]
         if verify is not None and len(cands) > 1:
             grid = [(th + a * cstep / 2, r + b * 2 * p.coarse_r_step) for th, r in cands
                     for a in (-1, 0, 1) for b in (-1, 0, 1)]
             cost = np.asarray(verify(grid), dtype=np.float64)
             best9 = cost.reshape(len(cands), 9)
-            arg9 = np.argmin(best9, axis=1)
+            arg9 = best9.argmin(axis=1)
             coarse = tuple(sorted(((*fold_line(*grid[9 * q + int(arg9[q])]), float(best9[q, arg9[q]]))
                                    for q in range(len(cands))), key=lambda c: c[2]))
-            cands = [grid[int(np.argmin(cost))]]  # the best neighbour of the best candidate
+            cands = [grid[int(cost.argmin())]]  # the best neighbour of the best candidate
         centres = [th for th, _ in cands]
         if len(cands) == 1 and p.fine_band > 0:
             th_c, r_c = cands[0]
@@ -1044,9 +1088,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
             c_e = np.array([float(_mean(Xs)), float(_mean(Ys))])
             foot = c_e - (float(c_e @ n_c) - r_c) * n_c
             band_point = (float(foot[0]), float(foot[1]))
-    # fine grids: bins on the global grid theta = i * step around each centre, merged
-    idx = np.array(sorted({i + int(round(cen / step)) for cen in centres
-                           for i in range(-half_w, half_w + 1)}))
+    idx, cuts = _fine_bins(centres, step, half_w)
     thetas = idx * step
     acc, pairs = vote(Xs, Ys, Ps, thetas, r_step=p.r_step, r_max=rho, row_width=p.row_width,
                       min_dist=p.min_pair_dist, max_dist=p.max_pair_dist,
@@ -1054,18 +1096,17 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
                       return_pairs=p.refine in ("midpoints", "homology"),
                       band_point=band_point, band=p.fine_band,
                       mirror_tol_deg=tol)
-    # windows of separate centres are separate accumulators: cut where the indices jump
-    cuts = np.flatnonzero(np.diff(idx) > 1) + 1
     nr = acc.shape[1]
     found = []
-    for seg in np.split(np.arange(idx.size), cuts):
-        pk = peaks(acc[seg], 1, wrap=False, sigma=p.blur_sigma)
+    for lo, hi in pairwise(cuts):
+        win = acc[lo:hi]
+        pk = peaks(win, 1, wrap=False, sigma=p.blur_sigma)
         if not pk:
             continue
         k, j, value, dk, dj = pk[0]
-        theta0 = float(thetas[seg[k]] + dk * step)
+        theta0 = float(thetas[lo + k] + dk * step)
         r0 = float((j + dj - (nr - 1) // 2) * p.r_step)
-        score = min(_peak_mass(acc[seg], k, j, 2, wrap=False) / (0.5 * n_used), 1.0)
+        score = min(_peak_mass(win, k, j, 2, wrap=False) / (0.5 * n_used), 1.0)
         theta, r, n_pairs = theta0, r0, 0
         if p.refine in ("midpoints", "homology") and pairs is not None:
             theta, r, n_pairs = fit_midpoints(pairs, thetas, theta0, r0, band=3.0 * p.r_step,
