@@ -254,12 +254,12 @@ def test_refine_line_look_ahead_changes_nothing() -> None:
     assert sizes.count(17) > 0
 
 
-def test_rank_lines_equals_the_matrix_definition_bit_for_bit() -> None:
-    """rank_lines (line_costs: centred coordinates, no 3x3 matrices per line) against
-    costs(field, _maps(lines)) (the homology matrices, checked against homology() above): the
-    same float32 costs to the last bit, for batches of 1 to 169 lines, homologies and
-    reflections, two caps, fields of several sizes and positions (float64 rounding differences
-    of ~1e-13 px vanish in the float32 maps and remap's 1/32-pixel grid)."""
+def test_rank_lines_equals_the_matrix_definition() -> None:
+    """rank_lines (line_costs: centred coordinates, no 3x3 matrices per line, the pixel products
+    in float32) against costs(field, _maps(lines)) (float64 homology matrices, checked against
+    homology() above): within 2e-5 px (float32 maps of ~300 px move by ~3e-5 px, which moves a
+    sample across remap's 1/32-pixel grid now and then; seen: at most 5e-6 px), for batches of
+    1 to 169 lines, homologies and reflections, two caps, fields of several sizes."""
     from cgavs.vision.refine import _maps, costs, rank_lines
 
     rng = np.random.default_rng(11)
@@ -281,7 +281,7 @@ def test_rank_lines_equals_the_matrix_definition_bit_for_bit() -> None:
                 want = costs(field, _maps(lines, Kc, SIZE), cap)
                 got = rank_lines(field, lines, Kc, SIZE, cap)
                 assert got.dtype == want.dtype == np.float32
-                np.testing.assert_array_equal(got, want)
+                np.testing.assert_allclose(got, want, rtol=0, atol=2e-5)
                 checked += m
     assert checked > 3000
 
@@ -350,3 +350,20 @@ def test_polish_line_equals_its_definition() -> None:
             for cap in (0.75, 2.0):
                 want = _polish_definition(field, th0, r0, Kc, cap)
                 assert polish_line(field, th0, r0, Kc, SIZE, cap) == want
+
+
+def test_a_lines_cost_does_not_depend_on_its_batch() -> None:
+    """refine_line reuses the look-ahead costs of a 17-line call as a later round's 3x3 grid:
+    every line's cost is the same, to the last bit, alone, in small and in large batches."""
+    from cgavs.vision.refine import rank_lines
+
+    rng = np.random.default_rng(14)
+    pix, (tt, rt) = perspective_kite(seed=5)
+    field = edge_field(pix[:, 0], pix[:, 1])
+    lines = np.stack([tt + rng.uniform(-0.05, 0.05, 40), rt + rng.uniform(-6, 6, 40)], axis=1)
+    for Kc in (K, None):
+        whole = rank_lines(field, lines, Kc, SIZE, 2.0)
+        alone = np.array([rank_lines(field, lines[i:i + 1], Kc, SIZE, 2.0)[0] for i in range(40)])
+        parts = np.concatenate([rank_lines(field, lines[i:i + 3], Kc, SIZE, 2.0) for i in range(0, 40, 3)])
+        np.testing.assert_array_equal(whole, alone)
+        np.testing.assert_array_equal(whole, parts)

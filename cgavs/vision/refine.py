@@ -176,9 +176,9 @@ def _frame(field: EdgeField, K: np.ndarray | None, size: tuple[int, int]) -> tup
     got = field.frames.get(key)
     if got is None:
         u0, v0 = (size[0] - 1) / 2, (size[1] - 1) / 2
-        hom = np.empty((3, field.x.size))
-        np.subtract(field.x, u0, out=hom[0])
-        np.subtract(field.y, v0, out=hom[1])
+        hom = np.empty((3, field.x.size), np.float32)
+        hom[0] = field.x - u0
+        hom[1] = field.y - v0
         hom[2] = 1.0
         T = np.array([[1.0, 0.0, u0 - field.x0], [0.0, 1.0, v0 - field.y0], [0.0, 0.0, 1.0]])
         H = None
@@ -200,15 +200,17 @@ def line_costs(field: EdgeField, theta: np.ndarray, r: np.ndarray, K: np.ndarray
     homology ``W_c = I + a l^T`` with ``a = -2 G l / (l^T G l)`` (the reflection:
     ``a = -2 (cos, sin, 0)``), so the distance-field position of a mapped pixel is the
     perspective division of ``P p_c`` with ``P = T W_c = T + (T a) l^T``, and ``T a`` is the row
-    ``-2 (l^T G T^T) / (l^T G l)``: one ``(m, 3) @ (3, 6)`` product for the lines, one
-    ``(m, 3, 3) @ (3, n)`` product for the pixels, one division for both coordinates.
+    ``-2 (l^T G T^T) / (l^T G l)``: one ``(m, 3) @ (3, 6)`` product for the lines (float64),
+    one ``(m, 3, 3) @ (3, n)`` product for the pixels, one division for both coordinates.
 
-    The same maps as :func:`_maps` up to float64 rounding (~1e-13 px); the float32 maps and
-    ``cv2.remap``'s 1/32-pixel interpolation grid absorb that except with a probability of
-    ~1e-10 per sample, so the costs are the same to the last bit (tests/test_vision_refine.py
-    on random lines; every cost call of 240 synthetic views; the 480 frames' rows are
-    byte-identical). Per call ~25 instead of ~40 numpy calls, and no ``(m, 3, n)`` BLAS
-    products (numpy's einsum is 3-4x faster than OpenBLAS for ``(3m, 3) @ (3, n)`` once m >= 9)."""
+    The pixel products and the division are float32 (the maps are float32 anyway): the costs
+    differ from :func:`costs` of :func:`_maps` (float64) by at most ~5e-6 px (a map coordinate
+    of ~300 px moves by ~3e-5 px and now and then crosses ``cv2.remap``'s 1/32-pixel grid;
+    tests/test_vision_refine.py); on the 480 synthetic frames every row differs in its last
+    digits (line angles by at most 8e-7 rad, offsets by 4e-5 px) and every accuracy figure is
+    unchanged. Per call ~25 instead of ~40 numpy calls, no ``(m, 3, n)`` BLAS products (numpy's
+    einsum is 3-4x faster than OpenBLAS for ``(3m, 3) @ (3, n)`` once m >= 9), and float32:
+    1.66 -> 1.38 (float64) -> 1.29 CPU ms of cost calls per image (replayed calls of 240 views)."""
     m = theta.shape[0]
     if m > _REMAP_ROWS:  # cv2.remap maps have fewer than 2^15 rows
         return np.concatenate([line_costs(field, theta[i:i + _REMAP_ROWS], r[i:i + _REMAP_ROWS], K, size, cap)
@@ -227,8 +229,11 @@ def line_costs(field: EdgeField, theta: np.ndarray, r: np.ndarray, K: np.ndarray
     P = Ta[:, :, None] * L[:, None, :]
     P += T
     n = hom.shape[1]
-    M = P @ hom if m < 8 else np.einsum("kij,jn->kin", P, hom)
-    mxy = np.divide(M[:, :2], M[:, 2:3], out=np.empty((m, 2, n), np.float32), casting="same_kind")
+    # einsum for every batch size: a line's cost does not depend on the other lines of its
+    # call (refine_line reuses look-ahead costs as the next round's), which a BLAS product for
+    # small batches would not guarantee in float32
+    M = np.einsum("kij,jn->kin", P.astype(np.float32), hom)
+    mxy = M[:, :2] / M[:, 2:3]
     d = cv2.remap(field.dt, mxy[:, 0], mxy[:, 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                   borderValue=cap)
     np.minimum(d, cap, out=d)
