@@ -241,13 +241,20 @@ def test_a_square_no_board_has_is_a_usage_error(tmp_path, args, monkeypatch) -> 
     assert out.read_text() == OLD
 
 
-def test_a_square_no_board_has_in_a_board_config_names_the_file(tmp_path) -> None:
+@pytest.mark.parametrize(("extra", "message"), [
+    # a square no board has
+    ("square: 1.0e+308\n", "square: must be between 1e-06 and 1e+06 (the unit of T, usually "
+                           "metres), got 1e+308"),
+    # counts must match the board type
+    ("square: 0.025\ncounts: squares\n", "counts: cols/rows of a chessboard count inner corners, "
+                                         "got 'squares'"),
+])
+def test_a_bad_board_config_value_names_the_file(tmp_path, extra: str, message: str) -> None:
     cfg = tmp_path / "board.yaml"
-    cfg.write_text("type: chessboard\ncols: 9\nrows: 6\nsquare: 1.0e+308\n")
+    cfg.write_text("type: chessboard\ncols: 9\nrows: 6\n" + extra)
     out = tmp_path / "calib.yaml"
     line = _assert_one_line_error(_run(["pairs", "--board-config", str(cfg), "--quiet"], out), out)
-    assert line == (f"cgavs: error: {cfg}: square: must be between 1e-06 and 1e+06 (the unit of "
-                    "T, usually metres), got 1e+308")
+    assert line == f"cgavs: error: {cfg}: {message}"
 
 
 def test_an_earlier_calibration_is_a_board_config(tmp_path, pairs) -> None:
@@ -264,15 +271,6 @@ def test_an_earlier_calibration_is_a_board_config(tmp_path, pairs) -> None:
         result = _run([str(data), "--board-config", str(cfg), "--jobs", "1", "--quiet"], out)
         assert result.exit_code == 0, result.output
         assert read_calibration(out).extra["board"] == read_calibration(first).extra["board"]
-
-
-def test_board_counts_must_match_the_board_type(tmp_path) -> None:
-    cfg = tmp_path / "board.yaml"
-    cfg.write_text("type: chessboard\ncols: 9\nrows: 6\nsquare: 0.025\ncounts: squares\n")
-    out = tmp_path / "calib.yaml"
-    line = _assert_one_line_error(_run(["pairs", "--board-config", str(cfg), "--quiet"], out), out)
-    assert line == (f"cgavs: error: {cfg}: counts: cols/rows of a chessboard count inner corners, "
-                    "got 'squares'")
 
 
 def test_a_calibration_without_a_board_as_board_config(tmp_path) -> None:

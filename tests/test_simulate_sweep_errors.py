@@ -17,6 +17,15 @@ ARM7 = str(ROOT / "configs" / "robots" / "arm7.yaml")
 
 
 @pytest.fixture()
+def photos(tmp_path: Path) -> Path:
+    """A folder of the user's own files (not a cgavs output): one PNG holding b"mine"."""
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    (folder / "beach.png").write_bytes(b"mine")
+    return folder
+
+
+@pytest.fixture()
 def cfg(tmp_path: Path) -> Path:
     """A valid two-step arm7 config without plots."""
     p = tmp_path / "cfg.yaml"
@@ -73,7 +82,7 @@ def test_an_error_of_the_file_itself_gets_no_note(cfg, tmp_path):
     assert line == f"cgavs: error: {cfg}: controller.epsilon: expected a number, got 'abc'"
 
 
-def test_a_foreign_output_folder_is_refused_before_the_runs(cfg, tmp_path, monkeypatch):
+def test_a_foreign_output_folder_is_refused_before_the_runs(cfg, photos, monkeypatch):
     """Before: a folder of the user's PNGs was refused only after every run of the sweep."""
     import cgavs.pipelines.simulate as pipeline
 
@@ -81,19 +90,13 @@ def test_a_foreign_output_folder_is_refused_before_the_runs(cfg, tmp_path, monke
         raise AssertionError("simulated before the output folder was checked")
 
     monkeypatch.setattr(pipeline, "run_group", no_run)
-    photos = tmp_path / "photos"
-    photos.mkdir()
-    (photos / "beach.png").write_bytes(b"mine")
     line = error_line(cfg, "--sweep", "controller.K=1,2", "-o", photos)
     assert line == (f"cgavs: error: {photos}: exists and holds 'beach.png', which this output "
                     "would not replace; remove the folder or choose a new one")
     assert (photos / "beach.png").read_bytes() == b"mine"
 
 
-def test_a_bad_config_is_reported_before_a_foreign_output_folder(cfg, tmp_path):
-    photos = tmp_path / "photos"
-    photos.mkdir()
-    (photos / "beach.png").write_bytes(b"mine")
+def test_a_bad_config_is_reported_before_a_foreign_output_folder(cfg, photos):
     line = error_line(cfg, "--sweep", "controller.K=abc", "-o", photos)
     assert "controller.K: expected a number or a list" in line
     assert (photos / "beach.png").read_bytes() == b"mine"
@@ -109,11 +112,8 @@ def test_an_earlier_sweep_folder_is_still_replaced(cfg, tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["K=3", "comparison.csv"]
 
 
-def test_a_config_error_the_robot_reveals_comes_before_a_foreign_output_folder(cfg, tmp_path):
+def test_a_config_error_the_robot_reveals_comes_before_a_foreign_output_folder(cfg, photos):
     """initial_q's length is checked against the robot before the output folder is."""
-    photos = tmp_path / "photos"
-    photos.mkdir()
-    (photos / "beach.png").write_bytes(b"mine")
     line = error_line(cfg, "--sweep", "initial_q=[0,0];[1,1]", "-o", photos)
     assert "initial_q: expected 7 values" in line
     assert (photos / "beach.png").read_bytes() == b"mine"
