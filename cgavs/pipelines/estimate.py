@@ -42,6 +42,7 @@ import numpy as np
 from cgavs.errors import InputError
 from cgavs.io.calibration import CameraIntrinsics, StereoCalibration, read_calibration
 from cgavs.io.results import open_results
+from cgavs.pipelines.rig_check import BehindCheck
 from cgavs.text import counted, output_name
 from cgavs.vision.image_lines import fold_line
 from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
@@ -619,6 +620,7 @@ def run_estimate(
 
     statuses: Counter[str] = Counter()
     grey = GreyCheck()  # grey images: one warning at the end
+    behind = BehindCheck()  # x_Mref behind the cameras: the wrong rig (one warning at the end)
     truncated: SourceTruncated | None = None
     where = input if input is not None else left
     try:
@@ -659,6 +661,7 @@ def run_estimate(
                             row["image_w"], row["image_h"] = image_w, image_h
                             writer.write(row)
                             statuses[row["status"]] += 1
+                            behind.add(row)
                         if overlay_writer is not None:
                             overlay_writer.write_chunk(chunk, lefts, rights, rows)
 
@@ -708,7 +711,7 @@ def run_estimate(
         stats = source.stats.as_dict()
         description = source.description
         source_warning = getattr(source, "warning", None)  # e.g. a damaged MCAP summary
-    warnings = tuple(w for w in (source_warning, grey.warning()) if w)
+    warnings = tuple(w for w in (source_warning, grey.warning(), behind.warning(str(calib_path))) if w)
     summary = EstimateSummary(count, dict(statuses), description, stats, str(output),
                               truncated=str(truncated) if truncated is not None else None,
                               warnings=warnings)

@@ -35,6 +35,7 @@ from cgavs.io.results import (
     write_results,
 )
 from cgavs.pipelines.estimate import failed_geometry_values, geometry_values
+from cgavs.pipelines.rig_check import BehindCheck
 from cgavs.text import counted
 from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
 
@@ -115,17 +116,11 @@ def check_image_size(rows: list[dict[str, Any]], calib: StereoCalibration, path:
 
 
 def behind_camera_warning(rows: list[dict[str, Any]], calib_name: str) -> str | None:
-    """A warning when ``ok`` rows put ``x_Mref`` behind the left camera (``mass_z <= 0``): a
-    visible object cannot be there, so the calibration is not the rig of these images (the
-    sign of ``T``, or left and right swapped)."""
-    ok = [r for r in rows if r["status"] == "ok" and r.get("mass_z") is not None]
-    behind = [r["frame"] for r in ok if r["mass_z"] <= 0]
-    if not behind:
-        return None
-    first = ", ".join(map(str, behind[:5])) + ("..." if len(behind) > 5 else "")
-    return (f"{len(behind)} of {len(ok)} ok rows put x_Mref behind the cameras (mass_z <= 0; "
-            f"frames {first}): is {calib_name} the rig of these images (the sign of T, left "
-            "and right swapped)?")
+    """:class:`cgavs.pipelines.rig_check.BehindCheck`'s warning for a list of rows."""
+    check = BehindCheck()
+    for r in rows:
+        check.add(r)
+    return check.warning(calib_name)
 
 
 def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration | str | os.PathLike[str],
