@@ -7,6 +7,7 @@ existed before is kept until the new one is complete.
 from __future__ import annotations
 
 import contextlib
+import errno
 import fnmatch
 import os
 import shutil
@@ -93,7 +94,9 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iter
     (``/dev/stdout``, ``/dev/fd/3``) is opened and written as it is, never replaced by a
     rename; a symbolic link elsewhere keeps pointing where it did (its target is replaced).
     On any exception the temporary file is removed and ``path`` is untouched. A folder that
-    cannot be written in (permissions, a read-only file system) is an :class:`InputError`.
+    cannot be written in (permissions, a read-only file system), and a write that fails
+    part-way (a full disk in the block, the final flush or fsync), are an
+    :class:`InputError` naming ``path`` (``<file>: cannot write: No space left on device``).
     """
     if str(path) == "-":
         stream = sys.stdout.buffer if "b" in mode else sys.stdout
@@ -103,12 +106,12 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iter
     target = check_output(path)
     if _in_place(target):
         try:
-            special = open(target, mode, **kwargs)  # noqa: SIM115 - closed by the with below
+            special = open(target, mode, **kwargs)  # noqa: SIM115 - closed by _written
         except OSError as exc:
             raise InputError(target, f"cannot write: {exc.strerror or exc}") from None
-        with special as fh:
-            yield fh
+        yield from _written(special, target, sync=False)
         return
+    shown = target  # messages name the path given, also when it is a link
     if target.is_symlink():  # replace the file the link points to; the link stays
         target = Path(os.path.realpath(target))
     parent = target.parent if str(target.parent) else Path(".")
@@ -118,16 +121,50 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iter
         raise InputError(target, f"cannot write in folder {str(parent)!r}: "
                                  f"{exc.strerror or exc}") from None
     try:
-        with os.fdopen(fd, mode, **kwargs) as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
+        yield from _written(os.fdopen(fd, mode, **kwargs), shown, sync=True)
+        try:
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, target)
+        except OSError as exc:
+            raise _cannot_write(shown, exc) from None
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+#: ``errno`` values of a write that failed for lack of room (a full disk, a quota, a file
+#: size limit): raised in the middle of a command's work, they are the output's fault.
+_NO_ROOM = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+
+
+def _cannot_write(target: Path, exc: OSError) -> InputError:
+    """The one-line error of an output that could not be written (``<file>: cannot write: ...``)."""
+    return InputError(target, f"cannot write: {exc.strerror or exc}")
+
+
+def _written(fh: IO, target: Path, *, sync: bool) -> Iterator[IO]:
+    """Yield the open output ``fh`` to the caller's block, then flush (and with ``sync``
+    fsync) and close it. An error of the output itself (a full disk on a write in the block,
+    any error of the final flush, fsync or close) becomes :func:`_cannot_write` naming
+    ``target``; any other exception of the block passes unchanged. ``fh`` is always closed."""
+    try:
+        try:
+            yield fh
+        except OSError as exc:
+            if exc.errno in _NO_ROOM:
+                raise _cannot_write(target, exc) from None
+            raise
+        try:
+            fh.flush()
+            if sync:
+                os.fsync(fh.fileno())
+            fh.close()
+        except OSError as exc:
+            raise _cannot_write(target, exc) from None
+    finally:
+        with contextlib.suppress(OSError):
+            fh.close()  # after a failed flush: closes the descriptor (the data is discarded)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
@@ -168,21 +205,55 @@ def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = (),
         raise InputError(target, f"cannot write in folder {str(parent)!r}: "
                                  f"{exc.strerror or exc}") from None
     try:
-        yield tmp
-        os.chmod(tmp, 0o755)
-        if target.exists():
-            foreign = _unmarked(target, requires) or _foreign_entry(target, tmp, patterns)
-            if foreign is not None:
-                raise _not_replaced(target, foreign)
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
-            os.replace(target, old / "x")
-            os.replace(tmp, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, target)
+        yield from _filled(tmp, target)
+        try:
+            os.chmod(tmp, 0o755)
+            _move_into_place(tmp, target, requires, patterns)
+        except OSError as exc:
+            raise _cannot_write(target, exc) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _filled(tmp: Path, target: Path) -> Iterator[Path]:
+    """Yield the temporary folder ``tmp`` to the caller's block. A full disk there (an
+    ``OSError`` of :data:`_NO_ROOM`) becomes :func:`_cannot_write` naming ``target``; an
+    :class:`InputError` of a file in ``tmp`` (``atomic_write_text(tmp / "x.csv", ...)``)
+    names the file as it will be in ``target``, not the temporary folder."""
+    try:
+        yield tmp
+    except OSError as exc:
+        if exc.errno in _NO_ROOM:
+            raise _cannot_write(target, exc) from None
+        raise
+    except InputError as exc:
+        inner = Path(exc.path) if exc.path else None
+        if inner is None or not (inner == tmp or tmp in inner.parents):
+            raise
+        raise InputError(target / inner.relative_to(tmp), exc.message) from None
+
+
+def _move_into_place(tmp: Path, target: Path, requires: tuple[str, ...],
+                     patterns: tuple[str, ...]) -> None:
+    """Replace ``target`` (if it exists and looks like an earlier output) by ``tmp``; if the
+    last rename fails, the earlier output is put back."""
+    if not target.exists():
+        os.replace(tmp, target)
+        return
+    foreign = _unmarked(target, requires) or _foreign_entry(target, tmp, patterns)
+    if foreign is not None:
+        raise _not_replaced(target, foreign)
+    parent = target.parent if str(target.parent) else Path(".")
+    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
+    os.replace(target, old / "x")
+    try:
+        os.replace(tmp, target)
+    except OSError:
+        os.replace(old / "x", target)
+        os.rmdir(old)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def _foreign_entry(old: Path, new: Path, patterns: tuple[str, ...] = ()) -> str | None:
