@@ -171,6 +171,20 @@ def check_outputs(outputs: dict[str, str | None], inputs: dict[str, str | None],
                 raise click.UsageError(problem)
 
 
+def check_writable(outputs: dict[str, str | None], folders: Iterable[str] = ()) -> None:
+    """Each output (flag -> path, as for :func:`check_outputs`; ``-`` and ``None`` skipped)
+    can be written (:func:`cgavs.io.atomic.check_output`: its folder exists and takes new
+    files, a file is not a folder, ...), else an :class:`~cgavs.errors.InputError` naming
+    it, exit 1: called after :func:`check_outputs`, before any work, by the commands that
+    work before they open their outputs (estimate, triangulate)."""
+    from cgavs.io.atomic import check_output
+
+    folders = set(folders)
+    for flag, path in outputs.items():
+        if path and path != "-":
+            check_output(path, folder=flag in folders)
+
+
 def _check_nested_outputs(given: dict[str, str], folders: set[str]) -> None:
     """A usage error when a file output lies in a folder output: the folder is replaced as a
     whole, so the file would go with it, or (written after it) make the next run refuse the

@@ -8,6 +8,7 @@ import click
 
 from cgavs.commands._common import (
     check_outputs,
+    check_writable,
     no_stdout,
     output_option,
     plane_test_options,
@@ -117,6 +118,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
                   {"calibration": calib, "estimate_config": config},
                   images=[("input", input), ("left input", left), ("right input", right)],
                   folders={"--overlay"})
+    check_writable({"-o": output, "--overlay": overlay}, folders={"--overlay"})
     overrides = {k: v for k, v in (("color", color), ("hsv_lower", hsv_lower), ("hsv_upper", hsv_upper))
                  if v is not None}
     try:

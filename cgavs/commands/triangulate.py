@@ -8,6 +8,7 @@ import click
 
 from cgavs.commands._common import (
     check_outputs,
+    check_writable,
     output_option,
     plane_test_options,
     quiet_option,
@@ -40,6 +41,7 @@ def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: flo
     if fmt == "mcap" and output == "-":
         raise click.UsageError("--format mcap needs a file for -o")
     check_outputs({"-o": output}, {"calibration": calib})  # -o FEATURES (in place) is fine
+    check_writable({"-o": output})
 
     stereo = StereoParams(math.radians(min_plane_angle), max_plane_ratio or None)
     result = run_triangulate(features, calib, output, fmt=fmt, stereo=stereo)

@@ -25,7 +25,9 @@ def check_output(path: str | os.PathLike[str], *, folder: bool = False,
     """Raise :class:`InputError` unless ``path`` can become an output file (or ``folder``).
 
     The checks :func:`atomic_open` and :func:`atomic_dir` make before they write; a command
-    that works a long time before writing calls it first, so a bad ``-o`` fails at once.
+    that works a long time before writing calls it first, so a bad ``-o`` fails at once:
+    a missing folder, a folder in which no file can be created (permissions, a read-only
+    file system, ``/sys``), a folder where a file is wanted or the reverse.
     ``-`` (stdout) passes for a file and is refused for a folder. ``expect`` and
     ``requires``: see :func:`atomic_dir`.
     """
@@ -46,6 +48,8 @@ def check_output(path: str | os.PathLike[str], *, folder: bool = False,
         raise InputError(target, "exists and is not a folder")
     if not folder and target.is_dir():
         raise InputError(target, "is a folder; give a file name")
+    if folder or not _in_place(target):
+        _check_writable(target)
     patterns = tuple(expect)
     if folder and patterns and target.is_dir():
         for entry in sorted(target.iterdir()):
@@ -56,6 +60,25 @@ def check_output(path: str | os.PathLike[str], *, folder: bool = False,
         if unmarked is not None:
             raise _not_replaced(target, unmarked)
     return target
+
+
+def _check_writable(target: Path) -> None:
+    """Raise :class:`InputError` unless a file can be created in the folder that will hold
+    ``target`` (its link target's folder for a symbolic link). ``os.access`` answers yes
+    for root in ``/sys`` or on a read-only mount it does not look at, so an empty probe
+    file is made and removed: the one test that agrees with the write to come."""
+    real = Path(os.path.realpath(target)) if target.is_symlink() else target
+    parent = real.parent if str(real.parent) else Path(".")
+    try:
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES))
+        fd, probe = tempfile.mkstemp(prefix=f".{real.name}.", suffix=".probe", dir=parent)
+    except OSError as exc:
+        raise InputError(target, f"cannot write in folder {str(parent)!r}: "
+                                 f"{exc.strerror or exc}") from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(probe)
 
 
 def _not_replaced(target: Path, entry: str) -> InputError:
@@ -160,6 +183,8 @@ def _written(fh: IO, target: Path, *, sync: bool) -> Iterator[IO]:
             if sync:
                 os.fsync(fh.fileno())
             fh.close()
+        except BrokenPipeError:
+            raise  # `-o /dev/stdout | head`: the reader left; the command line stops quietly
         except OSError as exc:
             raise _cannot_write(target, exc) from None
     finally:
