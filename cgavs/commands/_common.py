@@ -171,6 +171,29 @@ def check_outputs(outputs: dict[str, str | None], inputs: dict[str, str | None],
                 raise click.UsageError(problem)
 
 
+def _suffix_format(output: str) -> tuple[str, str] | None:
+    """``(suffix, format)`` when the suffix of ``output`` names a results format, else ``None``."""
+    from cgavs.io.results import guess_format
+
+    suffix = Path(output).suffix
+    implied = guess_format(output)
+    if implied == "csv" and suffix.lower() != ".csv":
+        return None  # no suffix, or one guess_format does not know: csv only by default
+    return suffix, implied
+
+
+def check_format(fmt: str | None, output: str | None) -> None:
+    """A usage error (exit 2), before any work, when an explicit ``--format`` contradicts
+    the results format the suffix of ``-o`` names (``--format csv -o o.mcap`` would write
+    CSV text into a ``.mcap`` file). ``-o -`` (stdout) and unknown suffixes take any format."""
+    if fmt is None or not output or output == "-":
+        return
+    known = _suffix_format(output)
+    if known is not None and known[1] != fmt:
+        raise click.UsageError(f"--format {fmt} does not match the output suffix {known[0]} "
+                               f"(-o {output!r}); drop --format or change the suffix")
+
+
 def check_writable(outputs: dict[str, str | None], folders: Iterable[str] = ()) -> None:
     """Each output (flag -> path, as for :func:`check_outputs`; ``-`` and ``None`` skipped)
     can be written (:func:`cgavs.io.atomic.check_output`: its folder exists and takes new

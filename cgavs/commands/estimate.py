@@ -7,6 +7,7 @@ import math
 import click
 
 from cgavs.commands._common import (
+    check_format,
     check_outputs,
     check_writable,
     no_stdout,
@@ -112,6 +113,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
         raise click.UsageError("give INPUT or --left/--right, not both")
     if fmt == "mcap" and output == "-":
         raise click.UsageError("--format mcap needs a file for -o")
+    check_format(fmt, output)
     if start is not None and end is not None and end <= start:
         raise click.UsageError(f"--end ({end:g}) must be after --start ({start:g})")
     check_outputs({"-o": output, "--overlay": overlay},

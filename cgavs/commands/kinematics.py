@@ -11,6 +11,19 @@ import numpy as np
 from cgavs.commands._common import check_outputs, output_option, quiet_option, summary
 from cgavs.errors import InputError
 
+#: Suffixes ``load_model`` reads as URDF: an ``--export`` (always joint-axis YAML) named so
+#: could not be read back.
+URDF_SUFFIXES = (".urdf", ".xml")
+
+
+def _check_export_suffix(export: str | None) -> None:
+    """A usage error (exit 2), before any work, for ``--export robot.urdf``: the export is
+    joint-axis YAML, and a ``.urdf``/``.xml`` name would be read back as URDF."""
+    if export and export != "-" and Path(export).suffix.lower() in URDF_SUFFIXES:
+        raise click.UsageError(f"--export writes joint-axis YAML, which does not match the "
+                               f"suffix {Path(export).suffix} (--export {export!r}); "
+                               "give it a .yaml name")
+
 
 def _parse_q(text: str, n: int, what: str) -> list[float]:
     parts = [p for p in text.replace(",", " ").split() if p]
@@ -167,6 +180,7 @@ def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bo
     if export == "-" and (output or "-") == "-":
         raise click.UsageError("--export - and the output both go to stdout; give -o FILE or "
                                "an --export file")
+    _check_export_suffix(export)
     check_outputs({"-o": output, "--export": export}, {"model": model_path, "q_file": q_file})
     for path in (output, export):  # a bad -o fails before --export is written, and vice versa
         if path is not None:

@@ -7,6 +7,7 @@ import math
 import click
 
 from cgavs.commands._common import (
+    check_format,
     check_outputs,
     check_writable,
     output_option,
@@ -40,6 +41,7 @@ def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: flo
 
     if fmt == "mcap" and output == "-":
         raise click.UsageError("--format mcap needs a file for -o")
+    check_format(fmt, output)
     check_outputs({"-o": output}, {"calibration": calib})  # -o FEATURES (in place) is fine
     check_writable({"-o": output})
 
