@@ -194,6 +194,30 @@ def check_format(fmt: str | None, output: str | None) -> None:
                                f"(-o {output!r}); drop --format or change the suffix")
 
 
+def check_source_options(input: str | None, left: str | None = None, *,
+                         left_topic: str | None = None, right_topic: str | None = None,
+                         tolerance: float | None = None, fps: float | None = None) -> None:
+    """A usage error (exit 2), before any work, for an option of the other kind of input
+    than the one given (INPUT, else ``--left``): ``--left-topic``/``--right-topic`` and
+    ``--tolerance`` apply to MCAP logs only, ``--fps`` to image folders only. The rules of
+    :func:`cgavs.io.sources.open_stereo_source`, which raises them as input errors."""
+    from cgavs.io.sources import is_mcap
+
+    where = input if input is not None else left
+    if where is None:
+        return
+    if input is not None and is_mcap(input):
+        if fps is not None:
+            raise click.UsageError(f"--fps applies to image folders only (MCAP has log "
+                                   f"times); {input!r} is an MCAP log")
+        return
+    if left_topic is not None or right_topic is not None:
+        raise click.UsageError(f"--left-topic/--right-topic apply to MCAP logs only; "
+                               f"{where!r} is not one")
+    if tolerance is not None:
+        raise click.UsageError(f"--tolerance applies to MCAP logs only; {where!r} is not one")
+
+
 def check_writable(outputs: dict[str, str | None], folders: Iterable[str] = ()) -> None:
     """Each output (flag -> path, as for :func:`check_outputs`; ``-`` and ``None`` skipped)
     can be written (:func:`cgavs.io.atomic.check_output`: its folder exists and takes new

@@ -9,6 +9,7 @@ import click
 from cgavs.commands._common import (
     check_format,
     check_outputs,
+    check_source_options,
     check_writable,
     no_stdout,
     output_option,
@@ -114,6 +115,8 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
     if fmt == "mcap" and output == "-":
         raise click.UsageError("--format mcap needs a file for -o")
     check_format(fmt, output)
+    check_source_options(input, left, left_topic=left_topic, right_topic=right_topic,
+                         tolerance=tolerance, fps=fps)
     if start is not None and end is not None and end <= start:
         raise click.UsageError(f"--end ({end:g}) must be after --start ({start:g})")
     check_outputs({"-o": output, "--overlay": overlay},

@@ -134,7 +134,8 @@ class FolderSource(StereoSource):
             )
 
 
-def _is_mcap(path: str | Path) -> bool:
+def is_mcap(path: str | Path) -> bool:
+    """True for an input that :func:`open_stereo_source` opens as an MCAP log (``.mcap``)."""
     return str(path).lower().endswith(".mcap")
 
 
@@ -154,13 +155,14 @@ def open_stereo_source(
 
     ``left_topic``/``right_topic`` and ``tolerance`` (seconds) apply to MCAP logs only,
     ``fps`` to folders only (MCAP stamps are log times); giving them for the other kind
-    of input is an :class:`InputError`, as is a missing input. ``start``/``end`` are
-    seconds (for MCAP see :mod:`cgavs.io.mcap_source`: relative to the log start, or
-    absolute Unix time when >= 1e9).
+    of input is an :class:`InputError`, as is a missing input (the commands refuse those
+    options earlier, as usage errors: :func:`cgavs.commands._common.check_source_options`).
+    ``start``/``end`` are seconds (for MCAP see :mod:`cgavs.io.mcap_source`: relative to
+    the log start, or absolute Unix time when >= 1e9).
     """
     if start is not None and end is not None and end <= start:
         raise InputError(input, f"end ({end}) must be after start ({start})")
-    if input is not None and _is_mcap(input):
+    if input is not None and is_mcap(input):
         if left is not None or right is not None:
             raise InputError(input, "--left/--right globs cannot be combined with an MCAP log")
         if fps is not None:
