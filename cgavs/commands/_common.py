@@ -218,6 +218,23 @@ def check_source_options(input: str | None, left: str | None = None, *,
         raise click.UsageError(f"--tolerance applies to MCAP logs only; {where!r} is not one")
 
 
+def capped_jobs(jobs: int, cpus: int | None = None) -> int:
+    """``--jobs`` capped at the CPUs this process may use (``cpus``, default
+    :func:`os.sched_getaffinity`), with a :func:`warn` line when it was above them: ``-j
+    1000`` would start a worker process per item (up to 1000) for no gain. ``0``
+    (automatic) and values within the CPUs pass unchanged."""
+    if cpus is None:
+        try:
+            cpus = len(os.sched_getaffinity(0))
+        except AttributeError:  # pragma: no cover - not Linux
+            cpus = os.cpu_count() or 1
+    cpus = max(1, cpus)
+    if jobs > cpus:
+        warn(f"--jobs {jobs} is more than the {cpus} CPU(s) this process may use; using {cpus}")
+        return cpus
+    return jobs
+
+
 def check_writable(outputs: dict[str, str | None], folders: Iterable[str] = ()) -> None:
     """Each output (flag -> path, as for :func:`check_outputs`; ``-`` and ``None`` skipped)
     can be written (:func:`cgavs.io.atomic.check_output`: its folder exists and takes new
