@@ -171,6 +171,84 @@ def check_outputs(outputs: dict[str, str | None], inputs: dict[str, str | None],
                 raise click.UsageError(problem)
 
 
+def _suffix_format(output: str) -> tuple[str, str] | None:
+    """``(suffix, format)`` when the suffix of ``output`` names a results format, else ``None``."""
+    from cgavs.io.results import guess_format
+
+    suffix = Path(output).suffix
+    implied = guess_format(output)
+    if implied == "csv" and suffix.lower() != ".csv":
+        return None  # no suffix, or one guess_format does not know: csv only by default
+    return suffix, implied
+
+
+def check_format(fmt: str | None, output: str | None) -> None:
+    """A usage error (exit 2), before any work, when an explicit ``--format`` contradicts
+    the results format the suffix of ``-o`` names (``--format csv -o o.mcap`` would write
+    CSV text into a ``.mcap`` file). ``-o -`` (stdout) and unknown suffixes take any format."""
+    if fmt is None or not output or output == "-":
+        return
+    known = _suffix_format(output)
+    if known is not None and known[1] != fmt:
+        raise click.UsageError(f"--format {fmt} does not match the output suffix {known[0]} "
+                               f"(-o {output!r}); drop --format or change the suffix")
+
+
+def check_source_options(input: str | None, left: str | None = None, *,
+                         left_topic: str | None = None, right_topic: str | None = None,
+                         tolerance: float | None = None, fps: float | None = None) -> None:
+    """A usage error (exit 2), before any work, for an option of the other kind of input
+    than the one given (INPUT, else ``--left``): ``--left-topic``/``--right-topic`` and
+    ``--tolerance`` apply to MCAP logs only, ``--fps`` to image folders only. The rules of
+    :func:`cgavs.io.sources.open_stereo_source`, which raises them as input errors."""
+    from cgavs.io.sources import is_mcap
+
+    where = input if input is not None else left
+    if where is None:
+        return
+    if input is not None and is_mcap(input):
+        if fps is not None:
+            raise click.UsageError(f"--fps applies to image folders only (MCAP has log "
+                                   f"times); {input!r} is an MCAP log")
+        return
+    if left_topic is not None or right_topic is not None:
+        raise click.UsageError(f"--left-topic/--right-topic apply to MCAP logs only; "
+                               f"{where!r} is not one")
+    if tolerance is not None:
+        raise click.UsageError(f"--tolerance applies to MCAP logs only; {where!r} is not one")
+
+
+def capped_jobs(jobs: int, cpus: int | None = None) -> int:
+    """``--jobs`` capped at the CPUs this process may use (``cpus``, default
+    :func:`os.sched_getaffinity`), with a :func:`warn` line when it was above them: ``-j
+    1000`` would start a worker process per item (up to 1000) for no gain. ``0``
+    (automatic) and values within the CPUs pass unchanged."""
+    if cpus is None:
+        try:
+            cpus = len(os.sched_getaffinity(0))
+        except AttributeError:  # pragma: no cover - not Linux
+            cpus = os.cpu_count() or 1
+    cpus = max(1, cpus)
+    if jobs > cpus:
+        warn(f"--jobs {jobs} is more than the {cpus} CPU(s) this process may use; using {cpus}")
+        return cpus
+    return jobs
+
+
+def check_writable(outputs: dict[str, str | None], folders: Iterable[str] = ()) -> None:
+    """Each output (flag -> path, as for :func:`check_outputs`; ``-`` and ``None`` skipped)
+    can be written (:func:`cgavs.io.atomic.check_output`: its folder exists and takes new
+    files, a file is not a folder, ...), else an :class:`~cgavs.errors.InputError` naming
+    it, exit 1: called after :func:`check_outputs`, before any work, by the commands that
+    work before they open their outputs (estimate, triangulate)."""
+    from cgavs.io.atomic import check_output
+
+    folders = set(folders)
+    for flag, path in outputs.items():
+        if path and path != "-":
+            check_output(path, folder=flag in folders)
+
+
 def _check_nested_outputs(given: dict[str, str], folders: set[str]) -> None:
     """A usage error when a file output lies in a folder output: the folder is replaced as a
     whole, so the file would go with it, or (written after it) make the next run refuse the

@@ -7,7 +7,10 @@ import math
 import click
 
 from cgavs.commands._common import (
+    check_format,
     check_outputs,
+    check_source_options,
+    check_writable,
     no_stdout,
     output_option,
     plane_test_options,
@@ -111,12 +114,16 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
         raise click.UsageError("give INPUT or --left/--right, not both")
     if fmt == "mcap" and output == "-":
         raise click.UsageError("--format mcap needs a file for -o")
+    check_format(fmt, output)
+    check_source_options(input, left, left_topic=left_topic, right_topic=right_topic,
+                         tolerance=tolerance, fps=fps)
     if start is not None and end is not None and end <= start:
         raise click.UsageError(f"--end ({end:g}) must be after --start ({start:g})")
     check_outputs({"-o": output, "--overlay": overlay},
                   {"calibration": calib, "estimate_config": config},
                   images=[("input", input), ("left input", left), ("right input", right)],
                   folders={"--overlay"})
+    check_writable({"-o": output, "--overlay": overlay}, folders={"--overlay"})
     overrides = {k: v for k, v in (("color", color), ("hsv_lower", hsv_lower), ("hsv_upper", hsv_upper))
                  if v is not None}
     try:

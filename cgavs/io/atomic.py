@@ -7,6 +7,7 @@ existed before is kept until the new one is complete.
 from __future__ import annotations
 
 import contextlib
+import errno
 import fnmatch
 import os
 import shutil
@@ -24,7 +25,9 @@ def check_output(path: str | os.PathLike[str], *, folder: bool = False,
     """Raise :class:`InputError` unless ``path`` can become an output file (or ``folder``).
 
     The checks :func:`atomic_open` and :func:`atomic_dir` make before they write; a command
-    that works a long time before writing calls it first, so a bad ``-o`` fails at once.
+    that works a long time before writing calls it first, so a bad ``-o`` fails at once:
+    a missing folder, a folder in which no file can be created (permissions, a read-only
+    file system, ``/sys``), a folder where a file is wanted or the reverse.
     ``-`` (stdout) passes for a file and is refused for a folder. ``expect`` and
     ``requires``: see :func:`atomic_dir`.
     """
@@ -45,6 +48,8 @@ def check_output(path: str | os.PathLike[str], *, folder: bool = False,
         raise InputError(target, "exists and is not a folder")
     if not folder and target.is_dir():
         raise InputError(target, "is a folder; give a file name")
+    if folder or not _in_place(target):
+        _check_writable(target)
     patterns = tuple(expect)
     if folder and patterns and target.is_dir():
         for entry in sorted(target.iterdir()):
@@ -55,6 +60,25 @@ def check_output(path: str | os.PathLike[str], *, folder: bool = False,
         if unmarked is not None:
             raise _not_replaced(target, unmarked)
     return target
+
+
+def _check_writable(target: Path) -> None:
+    """Raise :class:`InputError` unless a file can be created in the folder that will hold
+    ``target`` (its link target's folder for a symbolic link). ``os.access`` answers yes
+    for root in ``/sys`` or on a read-only mount it does not look at, so an empty probe
+    file is made and removed: the one test that agrees with the write to come."""
+    real = Path(os.path.realpath(target)) if target.is_symlink() else target
+    parent = real.parent if str(real.parent) else Path(".")
+    try:
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES))
+        fd, probe = tempfile.mkstemp(prefix=f".{real.name}.", suffix=".probe", dir=parent)
+    except OSError as exc:
+        raise InputError(target, f"cannot write in folder {str(parent)!r}: "
+                                 f"{exc.strerror or exc}") from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(probe)
 
 
 def _not_replaced(target: Path, entry: str) -> InputError:
@@ -93,7 +117,9 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iter
     (``/dev/stdout``, ``/dev/fd/3``) is opened and written as it is, never replaced by a
     rename; a symbolic link elsewhere keeps pointing where it did (its target is replaced).
     On any exception the temporary file is removed and ``path`` is untouched. A folder that
-    cannot be written in (permissions, a read-only file system) is an :class:`InputError`.
+    cannot be written in (permissions, a read-only file system), and a write that fails
+    part-way (a full disk in the block, the final flush or fsync), are an
+    :class:`InputError` naming ``path`` (``<file>: cannot write: No space left on device``).
     """
     if str(path) == "-":
         stream = sys.stdout.buffer if "b" in mode else sys.stdout
@@ -103,12 +129,12 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iter
     target = check_output(path)
     if _in_place(target):
         try:
-            special = open(target, mode, **kwargs)  # noqa: SIM115 - closed by the with below
+            special = open(target, mode, **kwargs)  # noqa: SIM115 - closed by _written
         except OSError as exc:
             raise InputError(target, f"cannot write: {exc.strerror or exc}") from None
-        with special as fh:
-            yield fh
+        yield from _written(special, target, sync=False)
         return
+    shown = target  # messages name the path given, also when it is a link
     if target.is_symlink():  # replace the file the link points to; the link stays
         target = Path(os.path.realpath(target))
     parent = target.parent if str(target.parent) else Path(".")
@@ -118,16 +144,52 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iter
         raise InputError(target, f"cannot write in folder {str(parent)!r}: "
                                  f"{exc.strerror or exc}") from None
     try:
-        with os.fdopen(fd, mode, **kwargs) as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
+        yield from _written(os.fdopen(fd, mode, **kwargs), shown, sync=True)
+        try:
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, target)
+        except OSError as exc:
+            raise _cannot_write(shown, exc) from None
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+#: ``errno`` values of a write that failed for lack of room (a full disk, a quota, a file
+#: size limit): raised in the middle of a command's work, they are the output's fault.
+_NO_ROOM = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+
+
+def _cannot_write(target: Path, exc: OSError) -> InputError:
+    """The one-line error of an output that could not be written (``<file>: cannot write: ...``)."""
+    return InputError(target, f"cannot write: {exc.strerror or exc}")
+
+
+def _written(fh: IO, target: Path, *, sync: bool) -> Iterator[IO]:
+    """Yield the open output ``fh`` to the caller's block, then flush (and with ``sync``
+    fsync) and close it. An error of the output itself (a full disk on a write in the block,
+    any error of the final flush, fsync or close) becomes :func:`_cannot_write` naming
+    ``target``; any other exception of the block passes unchanged. ``fh`` is always closed."""
+    try:
+        try:
+            yield fh
+        except OSError as exc:
+            if exc.errno in _NO_ROOM:
+                raise _cannot_write(target, exc) from None
+            raise
+        try:
+            fh.flush()
+            if sync:
+                os.fsync(fh.fileno())
+            fh.close()
+        except BrokenPipeError:
+            raise  # `-o /dev/stdout | head`: the reader left; the command line stops quietly
+        except OSError as exc:
+            raise _cannot_write(target, exc) from None
+    finally:
+        with contextlib.suppress(OSError):
+            fh.close()  # after a failed flush: closes the descriptor (the data is discarded)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
@@ -168,21 +230,55 @@ def atomic_dir(path: str | os.PathLike[str], expect: Iterable[str] = (),
         raise InputError(target, f"cannot write in folder {str(parent)!r}: "
                                  f"{exc.strerror or exc}") from None
     try:
-        yield tmp
-        os.chmod(tmp, 0o755)
-        if target.exists():
-            foreign = _unmarked(target, requires) or _foreign_entry(target, tmp, patterns)
-            if foreign is not None:
-                raise _not_replaced(target, foreign)
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
-            os.replace(target, old / "x")
-            os.replace(tmp, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, target)
+        yield from _filled(tmp, target)
+        try:
+            os.chmod(tmp, 0o755)
+            _move_into_place(tmp, target, requires, patterns)
+        except OSError as exc:
+            raise _cannot_write(target, exc) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _filled(tmp: Path, target: Path) -> Iterator[Path]:
+    """Yield the temporary folder ``tmp`` to the caller's block. A full disk there (an
+    ``OSError`` of :data:`_NO_ROOM`) becomes :func:`_cannot_write` naming ``target``; an
+    :class:`InputError` of a file in ``tmp`` (``atomic_write_text(tmp / "x.csv", ...)``)
+    names the file as it will be in ``target``, not the temporary folder."""
+    try:
+        yield tmp
+    except OSError as exc:
+        if exc.errno in _NO_ROOM:
+            raise _cannot_write(target, exc) from None
+        raise
+    except InputError as exc:
+        inner = Path(exc.path) if exc.path else None
+        if inner is None or not (inner == tmp or tmp in inner.parents):
+            raise
+        raise InputError(target / inner.relative_to(tmp), exc.message) from None
+
+
+def _move_into_place(tmp: Path, target: Path, requires: tuple[str, ...],
+                     patterns: tuple[str, ...]) -> None:
+    """Replace ``target`` (if it exists and looks like an earlier output) by ``tmp``; if the
+    last rename fails, the earlier output is put back."""
+    if not target.exists():
+        os.replace(tmp, target)
+        return
+    foreign = _unmarked(target, requires) or _foreign_entry(target, tmp, patterns)
+    if foreign is not None:
+        raise _not_replaced(target, foreign)
+    parent = target.parent if str(target.parent) else Path(".")
+    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
+    os.replace(target, old / "x")
+    try:
+        os.replace(tmp, target)
+    except OSError:
+        os.replace(old / "x", target)
+        os.rmdir(old)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def _foreign_entry(old: Path, new: Path, patterns: tuple[str, ...] = ()) -> str | None:
