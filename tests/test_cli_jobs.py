@@ -45,3 +45,23 @@ def test_jobs_below_the_minimum_are_usage_errors(command, jobs, tmp_path):
                              [command, str(SAMPLE / "calibration"), "--cols", "9", "--rows", "6",
                               "--square", "0.025", "--jobs", jobs, "-o", str(tmp_path / "o")])
     assert res.exit_code == 2 and "--jobs" in res.stderr
+
+
+def test_calibrate_caps_its_jobs(tmp_path, monkeypatch):
+    """calibrate hands the capped value to the pipeline (and warns)."""
+    import cgavs.commands._common as common
+    import cgavs.pipelines.calibrate
+
+    seen = {}
+
+    def stop(inputs, spec, options, **kwargs):
+        seen["jobs"] = options.jobs
+        raise SystemExit(0)
+
+    monkeypatch.setattr(cgavs.pipelines.calibrate, "calibrate", stop)
+    monkeypatch.setattr(common.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    args = ["calibrate", str(SAMPLE / "calibration"), "--cols", "9", "--rows", "6", "--square", "0.025",
+            "--jobs", "1000", "-o", str(tmp_path / "c.yaml")]
+    res = CliRunner().invoke(cli, args)
+    assert seen == {"jobs": 2}, res.output
+    assert "--jobs 1000 is more than the 2 CPU(s)" in res.stderr

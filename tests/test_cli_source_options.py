@@ -67,3 +67,17 @@ def test_the_right_options_reach_the_work(tmp_path):
     res = _estimate(tmp_path, SAMPLE / "log" / "scenes.mcap", "--tolerance", "0.01",
                     "--left-topic", "/left/image")
     assert res.exit_code == 1 and "the work started" in res.stderr
+
+
+def test_calibrate_mcap_options_with_a_folder(tmp_path, monkeypatch):
+    """calibrate has --left-topic/--right-topic too: the same usage error before the detection."""
+    import cgavs.pipelines.calibrate
+
+    monkeypatch.setattr(cgavs.pipelines.calibrate, "calibrate", _never)
+    folder = SAMPLE / "calibration"
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(
+        cli, ["calibrate", str(folder), "--cols", "9", "--rows", "6", "--square", "0.025",
+              "--left-topic", "/left", "-q", "-o", str(tmp_path / "c.yaml")])
+    assert res.exit_code == 2, res.stderr
+    assert f"--left-topic/--right-topic apply to MCAP logs only; {str(folder)!r} is not one" in res.stderr
+    assert not (tmp_path / "c.yaml").exists()

@@ -6,7 +6,9 @@ import click
 
 from cgavs.commands._common import (
     FiniteFloat,
+    capped_jobs,
     check_outputs,
+    check_source_options,
     output_option,
     progress,
     quiet_option,
@@ -149,6 +151,8 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
     from cgavs.vision.board import BoardSpec
 
     _check_inputs(inputs, left_glob, right_glob)
+    check_source_options(inputs[0] if inputs else None, left_glob, left_topic=left_topic,
+                         right_topic=right_topic)
     cli_board = {"type": board_type, "cols": cols, "rows": rows, "square": square,
                  "marker": marker, "dictionary": dictionary, "legacy": legacy,
                  "detector": detector}
@@ -180,7 +184,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
 
         check_output(report_dir, folder=True, expect=REPORT_FILES)
     options = CalibrateOptions(dist_model=dist_model, min_pairs=min_pairs,
-                               outlier_factor=outlier_factor, jobs=jobs, max_rms=max_rms)
+                               outlier_factor=outlier_factor, jobs=capped_jobs(jobs), max_rms=max_rms)
 
     def bar(items, total):
         return progress(items, total=total, desc="detecting", unit="pair", quiet=quiet)
