@@ -166,18 +166,26 @@ def _cannot_write(target: Path, exc: OSError) -> InputError:
     return InputError(target, f"cannot write: {exc.strerror or exc}")
 
 
+@contextlib.contextmanager
+def _no_room_names(target: Path) -> Iterator[None]:
+    """A full disk inside the block (an ``OSError`` of :data:`_NO_ROOM`) becomes
+    :func:`_cannot_write` naming ``target``; other exceptions pass unchanged."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.errno in _NO_ROOM:
+            raise _cannot_write(target, exc) from None
+        raise
+
+
 def _written(fh: IO, target: Path, *, sync: bool) -> Iterator[IO]:
     """Yield the open output ``fh`` to the caller's block, then flush (and with ``sync``
     fsync) and close it. An error of the output itself (a full disk on a write in the block,
     any error of the final flush, fsync or close) becomes :func:`_cannot_write` naming
     ``target``; any other exception of the block passes unchanged. ``fh`` is always closed."""
     try:
-        try:
+        with _no_room_names(target):
             yield fh
-        except OSError as exc:
-            if exc.errno in _NO_ROOM:
-                raise _cannot_write(target, exc) from None
-            raise
         try:
             fh.flush()
             if sync:
@@ -247,11 +255,8 @@ def _filled(tmp: Path, target: Path) -> Iterator[Path]:
     :class:`InputError` of a file in ``tmp`` (``atomic_write_text(tmp / "x.csv", ...)``)
     names the file as it will be in ``target``, not the temporary folder."""
     try:
-        yield tmp
-    except OSError as exc:
-        if exc.errno in _NO_ROOM:
-            raise _cannot_write(target, exc) from None
-        raise
+        with _no_room_names(target):
+            yield tmp
     except InputError as exc:
         inner = Path(exc.path) if exc.path else None
         if inner is None or not (inner == tmp or tmp in inner.parents):
