@@ -2,6 +2,7 @@
 
     python bench/estimate.py                 # full run (~3-5 min on 2 cores)
     python bench/estimate.py --quick         # fewer frames, 300-frame log
+    python bench/estimate.py --against ../old-checkout   # also an A/B of two trees (ratio)
 
 Measured in the same run, as ratios against baselines:
 
@@ -251,6 +252,40 @@ STAGES = (
 )
 
 
+_AB_CHILD = (
+    "import sys, time; sys.path.insert(0, sys.argv[1]); from pathlib import Path;"
+    "from cgavs.pipelines.estimate import run_estimate;"
+    "a = (Path(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4])); run_estimate(*a, end=0.05);"
+    "t = time.process_time(); run_estimate(*a);"
+    "print(time.process_time() - t)"
+)
+
+
+def against(tree: Path, log: Path, calib: Path, out: Path, n: int, reps: int) -> None:
+    """``estimate --jobs 1`` over ``log`` with this tree and ``tree``, alternating in fresh
+    processes (``reps`` each; the order flips every round), CPU of ``run_estimate`` only, after a
+    one-pair run that pays the imports, lens tables and first calls: the
+    ratio of two trees that this shared machine's drift (more than 10 % between runs) does not
+    blur, and whether their outputs are the same bytes."""
+    import statistics
+
+    cpu: dict[Path, list[float]] = {ROOT: [], tree: []}
+    outs = {ROOT: out.with_name("ab_this.csv"), tree: out.with_name("ab_other.csv")}
+    for r in range(reps):
+        for t in (ROOT, tree) if r % 2 == 0 else (tree, ROOT):
+            env = dict(os.environ, PYTHONPATH=str(t), OMP_NUM_THREADS="1")
+            res = subprocess.run([sys.executable, "-c", _AB_CHILD, str(t), str(log), str(calib),
+                                  str(outs[t])], env=env, capture_output=True, text=True, check=True)
+            cpu[t].append(float(res.stdout.strip().splitlines()[-1]))
+    a, b = (1e3 * min(cpu[t]) / n for t in (ROOT, tree))
+    ma, mb = (1e3 * statistics.median(cpu[t]) / n for t in (ROOT, tree))
+    same = outs[ROOT].read_bytes() == outs[tree].read_bytes()
+    print(f"\nA/B against {tree} (raw MCAP, --jobs 1, {reps} alternating fresh processes each, CPU of "
+          f"run_estimate): this tree {a:.2f} ms per pair ({1e3 / a:.1f} pairs/CPU-s), the other "
+          f"{b:.2f} ({1e3 / b:.1f}); ratio this/other {a / b:.3f} by the minimum, {ma / mb:.3f} by "
+          f"the median; outputs identical: {same}")
+
+
 def stage_profile(log: Path, calib: Path, n: int) -> None:
     """Cumulative CPU per stage of one ``--jobs 1`` estimate over ``log``, under cProfile."""
     import cProfile
@@ -282,6 +317,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="40 pairs, 300-frame log")
     ap.add_argument("--keep", type=Path, default=None, help="keep the generated data here")
+    ap.add_argument("--against", type=Path, default=None, metavar="TREE",
+                    help="also time estimate --jobs 1 on the raw log with another cgavs checkout "
+                         "(e.g. a git worktree of an older commit), alternating processes")
+    ap.add_argument("--against-reps", type=int, default=6, help="runs of each tree for --against")
     args = ap.parse_args()
     if args.quick:
         args.frames, args.mcap_frames = 40, 300
@@ -338,6 +377,8 @@ def main() -> None:
               f"identical: {same_input}; ok pairs {s1.ok}/{s1.rows}")
 
         stage_profile(raw_log, calib_path, n)
+        if args.against is not None:
+            against(args.against.resolve(), raw_log, calib_path, tmp / "ab.csv", n, args.against_reps)
 
         # per-image analysis and triangulation alone
         calib = read_calibration(calib_path)
