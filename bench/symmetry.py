@@ -41,6 +41,7 @@ an artefact of timing the detector in an otherwise idle process.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import subprocess
@@ -343,12 +344,18 @@ def bench_against(tree: str, quick: bool) -> None:
                     sym.vote = inner
                 line = ref.search_line(field, res.theta, res.r, K, (W, H), 2.0, min_cost=0.0)
                 t2 = time.process_time()
-                out.setdefault(name, (repr(res), line))
+                # the coarse candidates' costs come from the (float32) mirror cost: compared apart
+                out.setdefault(name, (repr(dataclasses.replace(res, coarse=())), line,
+                                      np.array(res.coarse, dtype=float).reshape(-1)))
                 if rep:  # the first round warms up
                     t[name]["det"].append(t1 - t0)
                     t[name]["vote"].append(sum(spent))
                     t[name]["search"].append(t2 - t1)
-        if out["this"] != out["other"]:
+        # the detector must agree exactly; the refined line to float32 rounding (the mirror
+        # costs are float32 since 2026-12-13: lines move by < 1e-6 rad and < 1e-4 px)
+        (det_a, line_a, co_a), (det_b, line_b, co_b) = out["this"], out["other"]
+        if (det_a != det_b or not np.allclose(line_a[:2], line_b[:2], rtol=0, atol=1e-4)
+                or co_a.shape != co_b.shape or not np.allclose(co_a, co_b, rtol=0, atol=1e-4)):
             raise SystemExit(f"results differ at {n} px: {out}")
 
         def col(key: str, t: dict = t) -> str:
