@@ -137,3 +137,23 @@ def test_cli_full_disk_keeps_the_earlier_output(refs, tmp_path, monkeypatch):
     assert res.exit_code == 1
     assert res.stderr.splitlines() == [f"cgavs: error: {out}: cannot write: {FULL}"]
     assert out.read_text() == "earlier\n" and _leftovers(tmp_path) == []
+
+
+def test_cli_full_disk_in_the_overlays_names_the_overlay_not_the_results(tmp_path, monkeypatch):
+    """The results file is open around the overlay writes: a full disk while a PNG is written
+    must name that PNG (in the overlay folder), not -o (a reviewer's reproduction)."""
+    sample = Path(__file__).resolve().parents[1] / "sample_data"
+    real = Path.write_bytes
+
+    def full_for_pngs(self, data):
+        if self.suffix == ".png":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", full_for_pngs)
+    out, ov = tmp_path / "refs.csv", tmp_path / "ov"
+    res = CliRunner().invoke(cli, ["estimate", str(sample / "scenes"), "--calib", str(sample / "rig.yaml"),
+                                   "--end", "2", "--overlay", str(ov), "-q", "-o", str(out)])
+    assert res.exit_code == 1
+    assert res.stderr.strip() == f"cgavs: error: {ov / '000000.png'}: cannot write: No space left on device"
+    assert not out.exists() and not ov.exists()

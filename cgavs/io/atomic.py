@@ -167,7 +167,7 @@ def _cannot_write(target: Path, exc: OSError) -> InputError:
 
 
 @contextlib.contextmanager
-def _no_room_names(target: Path) -> Iterator[None]:
+def full_disk_names(target: Path) -> Iterator[None]:
     """A full disk inside the block (an ``OSError`` of :data:`_NO_ROOM`) becomes
     :func:`_cannot_write` naming ``target``; other exceptions pass unchanged."""
     try:
@@ -184,7 +184,7 @@ def _written(fh: IO, target: Path, *, sync: bool) -> Iterator[IO]:
     any error of the final flush, fsync or close) becomes :func:`_cannot_write` naming
     ``target``; any other exception of the block passes unchanged. ``fh`` is always closed."""
     try:
-        with _no_room_names(target):
+        with full_disk_names(target):
             yield fh
         try:
             fh.flush()
@@ -255,7 +255,7 @@ def _filled(tmp: Path, target: Path) -> Iterator[Path]:
     :class:`InputError` of a file in ``tmp`` (``atomic_write_text(tmp / "x.csv", ...)``)
     names the file as it will be in ``target``, not the temporary folder."""
     try:
-        with _no_room_names(target):
+        with full_disk_names(target):
             yield tmp
     except InputError as exc:
         inner = Path(exc.path) if exc.path else None

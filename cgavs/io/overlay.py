@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import contextlib
 import os
+from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
-from cgavs.io.atomic import atomic_dir
+from cgavs.io.atomic import atomic_dir, full_disk_names
 from cgavs.io.calibration import StereoCalibration
 from cgavs.vision.image_lines import line_segment_in_image
 
@@ -81,6 +82,7 @@ class OverlayWriter:
 
     def __init__(self, path: str | os.PathLike[str], calib: StereoCalibration) -> None:
         self.calib = calib
+        self.path = path
         self._ctx = atomic_dir(path, expect=OVERLAY_FILES)
         self.dir = self._ctx.__enter__()
         self.count = 0
@@ -90,7 +92,11 @@ class OverlayWriter:
             img = render_overlay(fr.left, fr.right, self.calib, a, b, row)
             ok, buf = cv2.imencode(".png", img)
             if ok:
-                (self.dir / f"{int(fr.index):06d}.png").write_bytes(buf.tobytes())
+                name = f"{int(fr.index):06d}.png"
+                # a full disk names this PNG as it will be in the overlay folder (the caller's
+                # results file is open around this call and would otherwise be blamed)
+                with full_disk_names(Path(self.path) / name):
+                    (self.dir / name).write_bytes(buf.tobytes())
                 self.count += 1
 
     def finish(self) -> None:
