@@ -104,3 +104,15 @@ def test_unknown_compression_is_named() -> None:
     chunk = _chunks(_log(CompressionType.NONE, [10]))[0]
     with pytest.raises(UnsupportedCompressionError, match="brotli"):
         chunk_records(dataclasses.replace(chunk, compression="brotli"))
+
+
+def test_chunks_decoded_in_several_threads_at_once() -> None:
+    """zstd decompression contexts are not thread-safe: each thread gets its own."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    chunks = _chunks(_log(CompressionType.ZSTD, [2000] * 40))
+    expected = [[_fields(r) for r in chunk_records(c)] for c in chunks]
+    with ThreadPoolExecutor(4) as pool:
+        for _ in range(5):
+            got = list(pool.map(lambda c: [_fields(r) for r in chunk_records(c)], chunks * 4))
+            assert got == expected * 4

@@ -23,6 +23,7 @@ from __future__ import annotations
 import heapq
 import io
 import struct
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import BinaryIO
@@ -62,7 +63,7 @@ Record = tuple[Schema | None, Channel, Message]
 
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, record length
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
-_ZSTD = None  # one decompression context, reused (created on first use)
+_LOCAL = threading.local()  # one zstd decompression context per thread (they are not thread-safe)
 
 
 @dataclass
@@ -210,13 +211,13 @@ def chunk_data(chunk: Chunk) -> bytes:
     its ``uncompressed_crc`` unless that is 0 (no CRC written): raises mcap's
     ``CRCValidationError`` on a mismatch, as its ``breakup_chunk(validate_crc=True)`` does, and
     ``UnsupportedCompressionError`` for another compression or a missing decompressor."""
-    global _ZSTD
     if chunk.compression == "zstd":
         if zstandard is None:
             raise UnsupportedCompressionError("zstandard")
-        if _ZSTD is None:
-            _ZSTD = zstandard.ZstdDecompressor()
-        data = _ZSTD.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+        context = getattr(_LOCAL, "zstd", None)
+        if context is None:
+            context = _LOCAL.zstd = zstandard.ZstdDecompressor()
+        data = context.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
     elif chunk.compression == "lz4":
         if lz4_frame is None:
             raise UnsupportedCompressionError("lz4")
