@@ -200,22 +200,18 @@ def check_source_options(input: str | None, left: str | None = None, *,
     """A usage error (exit 2), before any work, for an option of the other kind of input
     than the one given (INPUT, else ``--left``): ``--left-topic``/``--right-topic`` and
     ``--tolerance`` apply to MCAP logs only, ``--fps`` to image folders only. The rules of
-    :func:`cgavs.io.sources.open_stereo_source`, which raises them as input errors."""
-    from cgavs.io.sources import is_mcap
+    :func:`cgavs.io.sources.open_stereo_source`, which raises them as input errors
+    (:func:`cgavs.io.sources.mismatched_option`)."""
+    from cgavs.io.sources import is_mcap, mismatched_option
 
     where = input if input is not None else left
     if where is None:
         return
-    if input is not None and is_mcap(input):
-        if fps is not None:
-            raise click.UsageError(f"--fps applies to image folders only (MCAP has log "
-                                   f"times); {input!r} is an MCAP log")
-        return
-    if left_topic is not None or right_topic is not None:
-        raise click.UsageError(f"--left-topic/--right-topic apply to MCAP logs only; "
-                               f"{where!r} is not one")
-    if tolerance is not None:
-        raise click.UsageError(f"--tolerance applies to MCAP logs only; {where!r} is not one")
+    reason = mismatched_option(input, left_topic=left_topic, right_topic=right_topic,
+                               tolerance=tolerance, fps=fps)
+    if reason is not None:
+        kind = "is an MCAP log" if input is not None and is_mcap(input) else "is not one"
+        raise click.UsageError(f"{reason}; {where!r} {kind}")
 
 
 def capped_jobs(jobs: int, cpus: int | None = None) -> int:

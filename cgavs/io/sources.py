@@ -139,6 +139,21 @@ def is_mcap(path: str | Path) -> bool:
     return str(path).lower().endswith(".mcap")
 
 
+def mismatched_option(input: str | Path | None, *, left_topic: str | None = None,
+                      right_topic: str | None = None, tolerance: float | None = None,
+                      fps: float | None = None) -> str | None:
+    """The reason an option does not apply to this kind of input, or ``None``:
+    ``left_topic``/``right_topic`` and ``tolerance`` apply to MCAP logs only, ``fps`` to
+    image folders and globs only (MCAP stamps are log times). ``input`` None means globs."""
+    if input is not None and is_mcap(input):
+        return "--fps applies to image folders only (MCAP has log times)" if fps is not None else None
+    if left_topic is not None or right_topic is not None:
+        return "--left-topic/--right-topic apply to MCAP logs only"
+    if tolerance is not None:
+        return "--tolerance applies to MCAP logs only"
+    return None
+
+
 def open_stereo_source(
     input: str | Path | None = None,
     *,
@@ -162,11 +177,13 @@ def open_stereo_source(
     """
     if start is not None and end is not None and end <= start:
         raise InputError(input, f"end ({end}) must be after start ({start})")
+    mismatch = mismatched_option(input, left_topic=left_topic, right_topic=right_topic,
+                                 tolerance=tolerance, fps=fps)
     if input is not None and is_mcap(input):
         if left is not None or right is not None:
             raise InputError(input, "--left/--right globs cannot be combined with an MCAP log")
-        if fps is not None:
-            raise InputError(input, "--fps applies to image folders only (MCAP has log times)")
+        if mismatch is not None:
+            raise InputError(input, mismatch)
         from cgavs.io.mcap_source import McapStereoSource
 
         return McapStereoSource(
@@ -177,11 +194,8 @@ def open_stereo_source(
             end=end,
             tolerance=tolerance,
         )
-    where = input if input is not None else left
-    if left_topic is not None or right_topic is not None:
-        raise InputError(where, "--left-topic/--right-topic apply to MCAP logs only")
-    if tolerance is not None:
-        raise InputError(where, "--tolerance applies to MCAP logs only")
+    if mismatch is not None:
+        raise InputError(input if input is not None else left, mismatch)
     if input is not None and Path(input).is_file():
         raise InputError(input, "not a folder or an .mcap log")
     return FolderSource(find_image_pairs(input, left=left, right=right), fps=fps, start=start,
