@@ -52,6 +52,16 @@ import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cgavs_exe() -> str:
+    """The ``cgavs`` of this interpreter's environment (not whichever is first on PATH: an older
+    install there would be measured instead of this tree)."""
+    exe = Path(sys.executable).with_name("cgavs")
+    return str(exe) if exe.exists() else (shutil.which("cgavs") or "cgavs")
+
+
+CGAVS = _cgavs_exe()
 sys.path.insert(0, str(ROOT))
 
 
@@ -60,9 +70,9 @@ def make_scenes(out: Path, count: int, seed: int) -> tuple[Path, Path, str]:
     calib = out / "rig.yaml"
     scenes = out / "scenes"
     try:
-        subprocess.run(["cgavs", "synth", "rig", str(calib), "--seed", str(seed), "-q"], check=True,
+        subprocess.run([CGAVS, "synth", "rig", str(calib), "--seed", str(seed), "-q"], check=True,
                        capture_output=True)
-        subprocess.run(["cgavs", "synth", "scenes", str(scenes), "--rig", str(calib), "--count", str(count),
+        subprocess.run([CGAVS, "synth", "scenes", str(scenes), "--rig", str(calib), "--count", str(count),
                         "--seed", str(seed), "-q"], check=True, capture_output=True)
         if (scenes / "left").is_dir():
             return scenes, calib, "cgavs synth scenes"

@@ -29,6 +29,16 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cgavs_exe() -> str:
+    """The ``cgavs`` of this interpreter's environment (not whichever is first on PATH: an older
+    install there would be measured instead of this tree)."""
+    exe = Path(sys.executable).with_name("cgavs")
+    return str(exe) if exe.exists() else (shutil.which("cgavs") or "cgavs")
+
+
+CGAVS = _cgavs_exe()
 sys.path.insert(0, str(ROOT))
 
 
@@ -57,13 +67,13 @@ def mcap_check(d: Path, colour: str, folder_csv: Path) -> str:
     lossless = d / "lossless.mcap"
     folder_to_mcap(d / "scenes", lossless, len(list((d / "scenes" / "left").iterdir())), fps=10.0)
     b = d / "check_lossless.csv"
-    sh("cgavs", "estimate", lossless, "--calib", d / "rig.yaml", "--color", colour, "-q", "-o", b)
+    sh(CGAVS, "estimate", lossless, "--calib", d / "rig.yaml", "--color", colour, "-q", "-o", b)
     a = d / "check_folder.csv"
-    sh("cgavs", "estimate", d / "scenes", "--calib", d / "rig.yaml", "--color", colour, "--fps", "10", "-q",
+    sh(CGAVS, "estimate", d / "scenes", "--calib", d / "rig.yaml", "--color", colour, "--fps", "10", "-q",
        "-o", a)
     exact = a.read_bytes() == b.read_bytes()
     c = d / "check_synth_mcap.csv"
-    sh("cgavs", "estimate", d / "scenes" / "scenes.mcap", "--calib", d / "rig.yaml", "--color", colour, "-q",
+    sh(CGAVS, "estimate", d / "scenes" / "scenes.mcap", "--calib", d / "rig.yaml", "--color", colour, "-q",
        "-o", c)
     fa = read_results(folder_csv)
     rc = read_results(c)
@@ -128,7 +138,7 @@ def by_kind(rows: list[dict], truth: list[dict]) -> str:
 
 
 def evaluate(results: Path, truth: Path) -> str:
-    res = subprocess.run(["cgavs", "evaluate", str(results), str(truth)], capture_output=True, text=True)
+    res = subprocess.run([CGAVS, "evaluate", str(results), str(truth)], capture_output=True, text=True)
     if res.returncode == 0:
         return res.stdout.rstrip() or res.stderr.rstrip()
     last = res.stderr.strip().splitlines()[-1] if res.stderr.strip() else str(res.returncode)
@@ -157,12 +167,12 @@ def main() -> None:
             colour = COLOURS[i % len(COLOURS)]
             d = tmp / f"rig{seed}"
             d.mkdir()
-            sh("cgavs", "synth", "rig", d / "rig.yaml", "--seed", seed, "-q")
-            sh("cgavs", "synth", "scenes", d / "scenes", "--rig", d / "rig.yaml", "--count", args.count,
+            sh(CGAVS, "synth", "rig", d / "rig.yaml", "--seed", seed, "-q")
+            sh(CGAVS, "synth", "scenes", d / "scenes", "--rig", d / "rig.yaml", "--count", args.count,
                "--seed", 100 + seed, "--colour", colour, "--mcap", "-q")
             truth = json.loads((d / "scenes" / "truth.json").read_text())
             refs = d / "refs.csv"
-            sh("cgavs", "estimate", d / "scenes", "--calib", d / "rig.yaml", "--color", colour, "--fps", "10",
+            sh(CGAVS, "estimate", d / "scenes", "--calib", d / "rig.yaml", "--color", colour, "--fps", "10",
                "--jobs", args.jobs, "-q", "-o", refs)
             rows = read_results(refs)
             print(f"== rig seed {seed}, {colour}: cgavs evaluate {refs} {d / 'scenes' / 'truth.json'}")

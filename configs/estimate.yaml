@@ -57,5 +57,12 @@ tracking:
   hold_window: true               # keep the result inside the window (false: the window only seeds the search)
   reacquire_cost: 0.6             # held window: above this mirror cost (px) also search globally, keep the cheaper line (null: never)
 
+plate:                            # thick plates (cgavs/vision/plate.py, docs/vision.md)
+  enabled: true                   # find the object's dominant flat face and refit both lines on its outline under one mirror plane
+  min_face_share: 0.7             # the face covers at least this share of the object in both images (else: not a plate, nothing changes)
+  band_sigmas: 4.0                # the face's brightness band around its fitted plane, in noise sigmas
+  rounds: 4                       # refits of the two lines and the 3D line (the mirror plane follows the 3D line)
+  cap: 2.0                        # cap of the face's mirror cost (pixels)
+
 diagnostics:
   keep_mask: true                 # return the component mask (for overlays)

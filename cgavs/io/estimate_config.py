@@ -24,6 +24,7 @@ from cgavs.errors import ConfigError
 from cgavs.io.config import Field, load_yaml, validate
 from cgavs.vision.edges import EdgeParams
 from cgavs.vision.params import EstimateParams, SegmentationParams, TrackingParams
+from cgavs.vision.plate import PlateParams
 from cgavs.vision.segmentation import COLOR_PRESETS
 from cgavs.vision.symmetry import SymmetryParams
 
@@ -117,6 +118,7 @@ def _sym_field(f) -> Field:
 
 
 _EDGE = EdgeParams()
+_PLATE = PlateParams()
 
 #: The schema of configs/estimate.yaml (section -> key -> Field).
 SCHEMA: dict[str, Any] = {
@@ -159,6 +161,17 @@ SCHEMA: dict[str, Any] = {
                                 lambda v: None if v is None or v >= 0 else "must be >= 0",
                                 doc="held window: above this mirror cost (px) search globally too, "
                                     "keep the cheaper line (null: never)"),
+    },
+    "plate": {
+        "enabled": Field(bool, _PLATE.enabled, None,
+                         doc="find a thick plate's flat face and refit both lines on its outline "
+                             "under one mirror plane (docs/vision.md, plates)"),
+        "min_face_share": Field(float, _PLATE.min_face_share, _between(0, 1, low_open=True),
+                                doc="the face covers at least this share of the object in both images"),
+        "band_sigmas": Field(float, _PLATE.band_sigmas, _positive,
+                             doc="the face's brightness band around its fitted plane, in noise sigmas"),
+        "rounds": Field(int, _PLATE.rounds, _positive, doc="refits of the two lines and the 3D line"),
+        "cap": Field(float, _PLATE.cap, _positive, doc="cap of the face's mirror cost (pixels)"),
     },
     "diagnostics": {
         "keep_mask": Field(bool, True, None, doc="return the component mask (for overlays)"),
@@ -252,5 +265,6 @@ def load_estimate_config(path: str | os.PathLike[str] | None,
         edges=EdgeParams(**cfg["edges"]),
         symmetry=SymmetryParams(**sym),
         tracking=TrackingParams(**cfg["tracking"]),
+        plate=PlateParams(**cfg["plate"]),
         keep_mask=cfg["diagnostics"]["keep_mask"],
     )

@@ -59,11 +59,13 @@ REQUIRED_COLUMNS: tuple[str, ...] = (
 #: (m) between the two viewing rays of the mass centres; ``mass_offset`` the distance (m) of
 #: their midpoint from ``L_Mref`` before it is projected onto the line; ``redetected`` which
 #: camera's line was searched again guided by the other camera (0 none, 1 left, 2 right, 3 both; see
-#: :mod:`cgavs.pipelines.redetect`).
+#: :mod:`cgavs.pipelines.redetect`); ``plate`` 1 when both lines were refitted on a thick plate's
+#: flat face (:mod:`cgavs.vision.plate`), else 0.
 DIAGNOSTIC_COLUMNS: tuple[str, ...] = (
     "left_reproj_theta", "left_reproj_r", "right_reproj_theta", "right_reproj_r",
     "left_reproj_angle_deg", "left_reproj_offset_px", "right_reproj_angle_deg", "right_reproj_offset_px",
     "plane_angle_deg", "baseline_angle_deg", "ray_gap", "mass_offset", "redetected",
+    "plate",
 )
 #: ``image_w, image_h``: the size (pixels) of the images the 2D columns were measured in. The
 #: line convention's centre ``(u0, v0) = ((w-1)/2, (h-1)/2)`` depends on it, so ``triangulate``

@@ -28,6 +28,7 @@ raised saying how far it got.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections import Counter, deque
@@ -56,7 +57,8 @@ Analyser = Callable[..., Any]
 @dataclass(frozen=True)
 class SideResult:
     """The compact, picklable per-image result: ``status`` ('ok' or a reason) and the 2D
-    features (NaN when missing); ``outline`` the mask outline (K, 2) when overlays are on."""
+    features (NaN when missing); ``outline`` the mask outline (K, 2) when overlays are on;
+    ``face`` a thick plate's face outline (:attr:`cgavs.vision.features.ImageFeatures.face`)."""
 
     status: str
     theta: float = math.nan
@@ -65,6 +67,7 @@ class SideResult:
     cx: float = math.nan
     cy: float = math.nan
     outline: np.ndarray | None = None
+    face: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -124,7 +127,9 @@ def _features_to_side(feat: Any, want_outline: bool, camera: CameraIntrinsics) -
     if math.isfinite(theta) and math.isfinite(r):
         t, rr = fold_line(theta, r)  # ARCHITECTURE.md: theta in [0, pi)
         theta, r = float(t), float(rr)
-    return SideResult(str(feat.status), theta, r, num("score"), num("cx"), num("cy"), outline)
+    face = getattr(feat, "face", None)
+    return SideResult(str(feat.status), theta, r, num("score"), num("cx"), num("cy"), outline,
+                      None if face is None else np.asarray(face, dtype=np.float64))
 
 
 def _outline(feat: Any, camera: CameraIntrinsics) -> np.ndarray | None:
@@ -395,17 +400,55 @@ def _is_complete(res: SideResult | None) -> bool:
         math.isfinite(v) for v in (res.theta, res.r, res.cx, res.cy))
 
 
+def _plate_lines(lefts: list[SideResult | None], rights: list[SideResult | None], idx: np.ndarray, ref: Any,
+                 ll: np.ndarray, rl: np.ndarray, lc: np.ndarray, rc: np.ndarray, rig: StereoRig,
+                 stereo: StereoParams, plate: Any) -> tuple[Any, np.ndarray]:
+    """The chunk's triangulation after :func:`cgavs.vision.plate.fit_plates` on the ``ok`` pairs
+    whose two images both have a plate face; a pair keeps its refitted lines only if they
+    triangulate ``ok`` (with the full consistency test) as well. ``lefts``/``rights`` get the
+    refitted lines (in place). Returns the references and which rows of ``idx`` were refitted."""
+    from cgavs.vision.plate import face_field, fit_plates
+
+    cand = [k for k, i in enumerate(idx) if ref.status[k] == "ok"
+            and lefts[i].face is not None and rights[i].face is not None]
+    done = np.zeros(idx.size, dtype=bool)
+    if not cand:
+        return ref, done
+    c = np.array(cand)
+    fields = [(face_field(lefts[idx[k]].face), face_field(rights[idx[k]].face)) for k in cand]
+    nl, nr, fitted = fit_plates(rig, fields, ll[c], rl[c], lc[c], rc[c], plate, stereo.min_plane_angle)
+    check = triangulate(rig, nl, nr, lc[c], rc[c], min_plane_angle=stereo.min_plane_angle,
+                        max_plane_ratio=stereo.max_plane_ratio, reproject=False)
+    keep = fitted & (check.status == "ok")
+    if not keep.any():
+        return ref, done
+    for j in np.flatnonzero(keep):
+        k = cand[j]
+        i = idx[k]
+        ll[k], rl[k] = nl[j], nr[j]
+        lefts[i] = dataclasses.replace(lefts[i], theta=float(nl[j, 0]), r=float(nl[j, 1]))
+        rights[i] = dataclasses.replace(rights[i], theta=float(nr[j, 0]), r=float(nr[j, 1]))
+        done[k] = True
+    ref = triangulate(rig, ll, rl, lc, rc, min_plane_angle=stereo.min_plane_angle,
+                      max_plane_ratio=stereo.max_plane_ratio)
+    return ref, done
+
+
 def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideResult | None],
                rig: StereoRig, stereo: StereoParams,
-               redetected: dict[int, int] | None = None) -> tuple[list[dict], Any, np.ndarray]:
+               redetected: dict[int, int] | None = None, plate: Any = None
+               ) -> tuple[list[dict], Any, np.ndarray]:
     """Rows of one chunk; also the batched :class:`StereoReferences` and which frames it covers.
 
-    ``redetected`` maps chunk positions to the camera re-detected (1 left, 2 right)."""
+    ``redetected`` maps chunk positions to the camera re-detected (1 left, 2 right); ``plate``
+    (:class:`cgavs.vision.plate.PlateParams`, or None: off) refits the lines of thick plates
+    (:func:`_plate_lines`; the lists then hold the refitted lines)."""
     rows = []
     both = np.array([_is_complete(a) and _is_complete(b) for a, b in zip(lefts, rights, strict=True)],
                     dtype=bool)
     idx = np.flatnonzero(both)
     ref = None
+    plated = np.zeros(idx.size, dtype=bool)
     if idx.size:
         ll = np.array([[lefts[i].theta, lefts[i].r] for i in idx])
         rl = np.array([[rights[i].theta, rights[i].r] for i in idx])
@@ -413,6 +456,8 @@ def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideRe
         rc = np.array([[rights[i].cx, rights[i].cy] for i in idx])
         ref = triangulate(rig, ll, rl, lc, rc, min_plane_angle=stereo.min_plane_angle,
                           max_plane_ratio=stereo.max_plane_ratio)
+        if plate is not None and getattr(plate, "enabled", False):
+            ref, plated = _plate_lines(lefts, rights, idx, ref, ll, rl, lc, rc, rig, stereo, plate)
     pos = {int(j): k for k, j in enumerate(idx)}
     for i, fr in enumerate(frames):
         err_l, err_r = _side_errors(fr.error)
@@ -431,6 +476,7 @@ def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideRe
             k = pos[i]
             status = str(ref.status[k])
             row["redetected"] = float((redetected or {}).get(i, 0))
+            row["plate"] = float(plated[k])
             if status == "ok":
                 row.update(geometry_values(ref, k))
             else:
@@ -444,16 +490,19 @@ def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideRe
 
 def rebuild_rows(rows: list[dict], frames: list, lefts: list[SideResult | None],
                  rights: list[SideResult | None], rig: StereoRig, stereo: StereoParams,
-                 redetected: dict[int, int]) -> list[dict]:
+                 redetected: dict[int, int], plate: Any = None) -> list[dict]:
     """``rows`` with the rows of the ``redetected`` chunk positions built again from the new
     ``lefts``/``rights`` (the others kept): the same rows as :func:`build_rows` of the whole
-    chunk, since a row depends only on its own frame (triangulation is batch-exact)."""
+    chunk, since a row depends only on its own frame (triangulation is batch-exact). Plate
+    refits (``plate``) are written back into ``lefts``/``rights``."""
     pos = sorted(redetected)
-    new, _ref, _idx = build_rows([frames[i] for i in pos], [lefts[i] for i in pos], [rights[i] for i in pos],
-                                 rig, stereo, {k: redetected[i] for k, i in enumerate(pos)})
+    sub_l, sub_r = [lefts[i] for i in pos], [rights[i] for i in pos]
+    new, _ref, _idx = build_rows([frames[i] for i in pos], sub_l, sub_r,
+                                 rig, stereo, {k: redetected[i] for k, i in enumerate(pos)}, plate)
     out = list(rows)
     for k, i in enumerate(pos):
         out[i] = new[k]
+        lefts[i], rights[i] = sub_l[k], sub_r[k]
     return out
 
 
@@ -599,9 +648,8 @@ def run_estimate(
             params = load_params(None, None)
     make_prior = make_prior or same_prior
     if params is not None and hasattr(params, "keep_mask"):
-        import dataclasses
-
         params = dataclasses.replace(params, keep_mask=overlay is not None)  # masks cost time
+    plate = getattr(params, "plate", None)  # thick plates' face refits (cgavs.vision.plate)
     from cgavs.io.sources import SourceTruncated, open_stereo_source
     from cgavs.vision.features import reuse_analyses
 
@@ -650,11 +698,11 @@ def run_estimate(
                         for fr, a, b in zip(chunk, lefts, rights, strict=True):
                             grey.add("left", fr.left, a)
                             grey.add("right", fr.right, b)
-                        rows, ref, idx = build_rows(chunk, lefts, rights, rig, stereo)
+                        rows, ref, idx = build_rows(chunk, lefts, rights, rig, stereo, plate=plate)
                         if redetector is not None:
                             lefts, rights, which = redetector.apply(chunk, lefts, rights, rows, ref, idx)
                             if which:
-                                rows = rebuild_rows(rows, chunk, lefts, rights, rig, stereo, which)
+                                rows = rebuild_rows(rows, chunk, lefts, rights, rig, stereo, which, plate)
                         for row in rows:
                             # the size the 2D columns were measured in (checked against the
                             # calibration by _check_size), so triangulate can check its calibration

@@ -88,6 +88,7 @@ def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
             k = pos[i]
             row["status"] = str(ref.status[k])
             row["redetected"] = r.get("redetected") if r.get("redetected") is not None else 0.0
+            row["plate"] = r.get("plate") if r.get("plate") is not None else 0.0
             row.update(geometry_values(ref, k) if row["status"] == "ok" else failed_geometry_values(ref, k))
         elif geo[i]:
             row["status"] = "incomplete_features"

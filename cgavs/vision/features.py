@@ -41,6 +41,7 @@ import numpy as np
 
 from cgavs.vision.edges import edge_pixels
 from cgavs.vision.lens import get_lut
+from cgavs.vision.plate import face_outline
 from cgavs.vision.refine import edge_field, line_cost, polish_line, rank_lines, search_line
 from cgavs.vision.segmentation import mass_centre, segment
 from cgavs.vision.subpixel import subpixel_edges, undistort_points_lut
@@ -81,7 +82,9 @@ class ImageFeatures:
     the edge pixels mapped by its harmonic homology, :mod:`cgavs.vision.refine`; NaN unless
     ``symmetry.refine: homology``); ``alternatives``: ``(theta, r, cost)`` of the coarse
     candidates of the global search (coarse precision, lowest cost first; see
-    :attr:`cgavs.vision.symmetry.SymmetryResult.coarse`), for a stereo caller to weigh.
+    :attr:`cgavs.vision.symmetry.SymmetryResult.coarse`), for a stereo caller to weigh;
+    ``face``: the outline ``(n, 2)`` (undistorted pixels) of the object's dominant flat face when
+    it looks like a thick plate (:func:`cgavs.vision.plate.face_outline`), else None.
     """
 
     status: str
@@ -100,6 +103,7 @@ class ImageFeatures:
     mask: np.ndarray | None = None
     cost: float = NAN
     alternatives: tuple[tuple[float, float, float], ...] = ()
+    face: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -164,7 +168,8 @@ def _prepare(image: np.ndarray, camera: CameraIntrinsics, params: EstimateParams
     cx, cy = mass_centre(comp, lut)
     full = comp.full_mask((h, w)) if params.keep_mask else None
     edges = edge_pixels(image, comp, params.edges)
-    base = dict(cx=cx, cy=cy, area=comp.area, n_edges=edges.count, mask=full)
+    face = face_outline(image, comp, lut, params.plate) if params.plate.enabled else None
+    base = dict(cx=cx, cy=cy, area=comp.area, n_edges=edges.count, mask=full, face=face)
     prep = _Prepared(image, camera, comp.roi_mask, base)
     if edges.count < 10:
         prep.early = ImageFeatures(status="no_edges", **base)

@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from cgavs.vision.edges import EdgeParams
+from cgavs.vision.plate import PlateParams
 from cgavs.vision.segmentation import COLOR_PRESETS, HSV
 from cgavs.vision.symmetry import SymmetryParams
 
@@ -50,4 +51,5 @@ class EstimateParams:
     edges: EdgeParams = field(default_factory=EdgeParams)
     symmetry: SymmetryParams = field(default_factory=SymmetryParams)
     tracking: TrackingParams = field(default_factory=TrackingParams)
+    plate: PlateParams = field(default_factory=PlateParams)
     keep_mask: bool = True

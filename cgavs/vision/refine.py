@@ -62,15 +62,21 @@ class EdgeField:
     x0: int
     y0: int
     homogeneous: np.ndarray  # (3, n): the mapped pixels as columns (x, y, 1)
+    #: raster cells per pixel of ``dt`` (its values are in cells: distances are ``dt / scale``)
+    scale: int = 1
     #: per ``(K, image size)``: what :func:`line_costs` needs besides the lines (see :func:`_frame`)
     frames: dict = dataclass_field(default_factory=dict, compare=False, repr=False)
 
 
-def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 400) -> EdgeField:
+def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 400, scale: int = 1
+               ) -> EdgeField:
     """Rasterise the points (rounded) and take the L2 distance transform of the box around them;
     the cost maps at most ``max_points`` of them (a position-hash subsample, order-independent),
     the distance transform uses all. (The homogeneous columns are filled into one array, and
-    ``x``, ``y`` of the field are its first two rows.)"""
+    ``x``, ``y`` of the field are its first two rows.) ``scale`` > 1: a raster of ``scale``
+    cells per pixel and the exact distance transform (``DIST_MASK_PRECISE``), for sub-pixel
+    outlines (:mod:`cgavs.vision.plate`); 1: whole pixels and the 5x5 mask, as the detector
+    always used."""
     x = np.asarray(x, np.float64)
     y = np.asarray(y, np.float64)
     lo, hi = np.minimum.reduce, np.maximum.reduce
@@ -78,14 +84,18 @@ def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 
     y0 = int(math.floor(float(lo(y)))) - margin
     w = int(math.ceil(float(hi(x)))) + margin - x0 + 1
     h = int(math.ceil(float(hi(y)))) + margin - y0 + 1
-    img = np.empty((h, w), np.uint8)
+    img = np.empty((h * scale, w * scale), np.uint8)
     img.fill(255)
-    img[np.rint(y - y0).astype(np.intp), np.rint(x - x0).astype(np.intp)] = 0
-    dt = cv2.distanceTransform(img, cv2.DIST_L2, cv2.DIST_MASK_5)
+    if scale == 1:
+        img[np.rint(y - y0).astype(np.intp), np.rint(x - x0).astype(np.intp)] = 0
+        dt = cv2.distanceTransform(img, cv2.DIST_L2, cv2.DIST_MASK_5)
+    else:
+        img[np.rint((y - y0) * scale).astype(np.intp), np.rint((x - x0) * scale).astype(np.intp)] = 0
+        dt = cv2.distanceTransform(img, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     xs, ys, _, _ = subsample(x, y, np.zeros(x.size, np.float32), max_points)
     hom = np.empty((3, xs.size))
     hom[0], hom[1], hom[2] = xs, ys, 1.0
-    return EdgeField(hom[0], hom[1], dt, x0, y0, hom)
+    return EdgeField(hom[0], hom[1], dt, x0, y0, hom, scale)
 
 
 def homology(theta: float, r: float, K: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -125,10 +135,14 @@ def costs(field: EdgeField, Ws: np.ndarray, cap: float) -> np.ndarray:
     mx -= field.x0
     my = M[:, 1] * iz
     my -= field.y0
+    s = field.scale
+    if s != 1:
+        mx *= s
+        my *= s
     d = cv2.remap(field.dt, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_CONSTANT, borderValue=cap)
-    np.minimum(d, cap, out=d)
-    return np.add.reduce(d, axis=1) / field.homogeneous.shape[1]
+                  borderMode=cv2.BORDER_CONSTANT, borderValue=cap * s)
+    np.minimum(d, cap * s, out=d)
+    return np.add.reduce(d, axis=1) / (field.homogeneous.shape[1] * s)
 
 
 def _maps(lines: list[tuple[float, float]], K: np.ndarray | None, size: tuple[int, int]) -> np.ndarray:
@@ -180,7 +194,8 @@ def _frame(field: EdgeField, K: np.ndarray | None, size: tuple[int, int]) -> tup
         hom[0] = field.x - u0
         hom[1] = field.y - v0
         hom[2] = 1.0
-        T = np.array([[1.0, 0.0, u0 - field.x0], [0.0, 1.0, v0 - field.y0], [0.0, 0.0, 1.0]])
+        sc = float(field.scale)  # distance-field cells per pixel
+        T = np.array([[sc, 0.0, sc * (u0 - field.x0)], [0.0, sc, sc * (v0 - field.y0)], [0.0, 0.0, 1.0]])
         H = None
         if K is not None:
             Kc = np.array([[1.0, 0.0, -u0], [0.0, 1.0, -v0], [0.0, 0.0, 1.0]]) @ np.asarray(K, np.float64)
@@ -191,7 +206,7 @@ def _frame(field: EdgeField, K: np.ndarray | None, size: tuple[int, int]) -> tup
 
 
 def line_costs(field: EdgeField, theta: np.ndarray, r: np.ndarray, K: np.ndarray | None,
-               size: tuple[int, int], cap: float) -> np.ndarray:
+               size: tuple[int, int], cap: float, vertex: np.ndarray | None = None) -> np.ndarray:
     """:func:`costs` of the homologies (``K=None``: reflections) of the lines ``(theta[k], r[k])``
     (float64 arrays), in centred coordinates and with fewer numpy calls than
     ``costs(field, _maps(lines, K, size), cap)``.
@@ -210,18 +225,27 @@ def line_costs(field: EdgeField, theta: np.ndarray, r: np.ndarray, K: np.ndarray
     digits (line angles by at most 8e-7 rad, offsets by 4e-5 px) and every accuracy figure is
     unchanged. Per call ~25 instead of ~40 numpy calls, no ``(m, 3, n)`` BLAS products (numpy's
     einsum is 3-4x faster than OpenBLAS for ``(3m, 3) @ (3, n)`` once m >= 9), and float32:
-    1.66 -> 1.38 (float64) -> 1.29 CPU ms of cost calls per image (replayed calls of 240 views)."""
+    1.66 -> 1.38 (float64) -> 1.29 CPU ms of cost calls per image (replayed calls of 240 views).
+
+    ``vertex`` (pixel homogeneous 3-vector, ``K`` then unused): the homologies
+    ``I - 2 v l^T / (v^T l)`` share this fixed vertex ``v`` instead of ``v = K K^T l`` (the
+    mirror plane of a planar face, :mod:`cgavs.vision.plate`); in centred coordinates
+    ``T a = -2 T v_c / (l^T v_c)`` with ``v_c`` the centred vertex."""
     m = theta.shape[0]
     if m > _REMAP_ROWS:  # cv2.remap maps have fewer than 2^15 rows
-        return np.concatenate([line_costs(field, theta[i:i + _REMAP_ROWS], r[i:i + _REMAP_ROWS], K, size, cap)
-                               for i in range(0, m, _REMAP_ROWS)])
-    hom, T, H = _frame(field, K, size)
+        return np.concatenate([line_costs(field, theta[i:i + _REMAP_ROWS], r[i:i + _REMAP_ROWS], K, size, cap,
+                                          vertex) for i in range(0, m, _REMAP_ROWS)])
+    hom, T, H = _frame(field, None if vertex is not None else K, size)
     L = np.empty((m, 3))
     np.cos(theta, out=L[:, 0])
     np.sin(theta, out=L[:, 1])
     np.negative(r, out=L[:, 2])
-    if H is None:  # a = -2 (cos, sin, 0), and T a = a
-        Ta = L * -2.0
+    if vertex is not None:
+        v = np.asarray(vertex, dtype=np.float64)
+        vc = np.array([v[0] - (size[0] - 1) / 2 * v[2], v[1] - (size[1] - 1) / 2 * v[2], v[2]])
+        Ta = (T @ vc)[None, :] * (-2.0 / (L @ vc))[:, None]
+    elif H is None:  # a = -2 (cos, sin, 0), and T a = scale * a
+        Ta = L * -2.0 if field.scale == 1 else L * (-2.0 * field.scale)
         Ta[:, 2] = 0.0
     else:
         Q = L @ H
@@ -234,6 +258,9 @@ def line_costs(field: EdgeField, theta: np.ndarray, r: np.ndarray, K: np.ndarray
     # small batches would not guarantee in float32
     M = np.einsum("kij,jn->kin", P.astype(np.float32), hom)
     mxy = M[:, :2] / M[:, 2:3]
+    if field.scale != 1:  # distances in cells of the finer raster
+        cap = cap * field.scale
+        n = n * field.scale
     d = cv2.remap(field.dt, mxy[:, 0], mxy[:, 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                   borderValue=cap)
     np.minimum(d, cap, out=d)
@@ -265,10 +292,12 @@ _GRID5_J.setflags(write=False)
 
 def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
                 size: tuple[int, int], cap: float, step_theta: float = math.radians(0.3),
-                step_r: float = 0.75, rounds: int = 6) -> tuple[float, float, float]:
+                step_r: float = 0.75, rounds: int = 6, vertex: np.ndarray | None = None
+                ) -> tuple[float, float, float]:
     """Minimise the cost near ``(theta, r)``: 3x3 pattern search (move to the best neighbour, or
     halve the steps when the centre is best), then a separable parabola through the last 3x3
-    whose centre was best. Returns ``(theta, r, cost)``.
+    whose centre was best. Returns ``(theta, r, cost)``. ``vertex``: a fixed homology vertex
+    (:func:`line_costs`).
 
     Fewer cost calls, same result: a round that follows a move (or the first round) also costs
     the 8 lines of the half-step grid around its centre, which is the next round's grid if the
@@ -292,7 +321,7 @@ def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
         else:
             n = 17 if moved and rnd < rounds - 1 else 9  # with the half-step grid ahead
             cost = line_costs(field, theta + _PAT_T[:n] * step_theta, r + _PAT_R[:n] * step_r, K, size,
-                              cap).tolist()
+                              cap, vertex).tolist()
             g = cost[:9]
             half = cost[9:] if n > 9 else None
         i = g.index(min(g))  # np.argmin: the first minimum
@@ -314,7 +343,7 @@ def refine_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None,
 
         theta += _vertex(g[1], g[4], g[7]) * st
         r += _vertex(g[3], g[4], g[5]) * sr
-    best = float(line_costs(field, np.array([theta]), np.array([r]), K, size, cap)[0])
+    best = float(line_costs(field, np.array([theta]), np.array([r]), K, size, cap, vertex)[0])
     return theta, r, best
 
 
@@ -385,20 +414,22 @@ def _subfield(field: EdgeField, n: int) -> EdgeField:
         xs, ys, _, _ = subsample(field.x, field.y, np.zeros(field.x.size, np.float32), n)
         hom = np.empty((3, xs.size))
         hom[0], hom[1], hom[2] = xs, ys, 1.0
-        got = field.frames[key] = EdgeField(hom[0], hom[1], field.dt, field.x0, field.y0, hom)
+        got = field.frames[key] = EdgeField(hom[0], hom[1], field.dt, field.x0, field.y0, hom, field.scale)
     return got
 
 
 def polish_line(field: EdgeField, theta: float, r: float, K: np.ndarray | None, size: tuple[int, int],
                 cap: float, step_theta: float = math.radians(0.1), step_r: float = 0.25,
-                moves: int = 3) -> tuple[float, float, float]:
+                moves: int = 3, vertex: np.ndarray | None = None) -> tuple[float, float, float]:
     """A last local refinement near an already good line, in one or a few cost calls: the
     5x5 grid ``theta + i step_theta``, ``r + j step_r`` (``|i|, |j| <= 2``) is evaluated at once;
     while its minimum lies on the border the grid is re-centred there (at most ``moves``
     times); then a separable parabola through the 3x3 around the minimum (as in
-    :func:`refine_line`). Returns ``(theta, r, cost)`` (the cost of the grid minimum)."""
+    :func:`refine_line`). Returns ``(theta, r, cost)`` (the cost of the grid minimum).
+    ``vertex``: a fixed homology vertex (:func:`line_costs`)."""
     for _ in range(moves + 1):
-        g = line_costs(field, theta + _GRID5_I * step_theta, r + _GRID5_J * step_r, K, size, cap).tolist()
+        g = line_costs(field, theta + _GRID5_I * step_theta, r + _GRID5_J * step_r, K, size, cap,
+                       vertex).tolist()
         i = g.index(min(g))  # np.argmin: the first minimum
         if g[12] <= g[i]:  # a tie with the centre keeps the centre
             i = 12
