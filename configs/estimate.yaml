@@ -61,7 +61,7 @@ plate:                            # thick plates (cgavs/vision/plate.py, docs/vi
   enabled: true                   # find the object's dominant flat face and refit both lines on its outline under one mirror plane
   min_face_share: 0.7             # the face covers at least this share of the object in both images (else: not a plate, nothing changes)
   band_sigmas: 4.0                # the face's brightness band around its fitted plane, in noise sigmas
-  rounds: 4                       # refits of the two lines and the 3D line (the mirror plane follows the 3D line)
+  rounds: 2                       # refits of the two lines, each under the mirror plane of the lines before
   cap: 2.0                        # cap of the face's mirror cost (pixels)
 
 diagnostics:

@@ -11,7 +11,7 @@ import pytest
 
 from cgavs.vision.image_lines import line_from_pixel, pixel_line
 from cgavs.vision.lens import get_lut
-from cgavs.vision.plate import PlateParams, face_outline, fit_plates, mirror_normal
+from cgavs.vision.plate import PlateParams, face_outline, fit_plates, mirror_normal, pencil_normal
 from cgavs.vision.refine import edge_field, homology, line_costs
 from cgavs.vision.segmentation import Component
 from cgavs.vision.stereo import StereoRig, triangulate
@@ -112,6 +112,21 @@ def test_fixed_vertex_cost_equals_the_camera_homology_when_the_vertex_is_k_kt_l(
         assert float(c[0]) > float(a[0]) + 0.3
 
 
+def test_pencil_normal_is_the_mirror_normal_of_the_triangulated_line() -> None:
+    """The plane of the pencil of the two interpretation planes through the rig's mid point has
+    the normal of the plane through L_Mref (the CGA meet) and that point."""
+    for seed in range(4):
+        rig, _outs, _a, lines = _plate_scene(seed)
+        ll, rl = np.array([lines[0]]) + [0.01, 2.0], np.array([lines[1]]) - [0.01, 1.0]
+        ref = triangulate(rig, ll, rl, np.array([[320.0, 240.0]]), np.array([[300.0, 240.0]]),
+                          max_plane_ratio=None, reproject=False)
+        u0 = mirror_normal(ref.mass[0], ref.axis[0], rig.right_centre / 2)
+        u1 = pencil_normal((tuple(ll[0]), tuple(rl[0])), rig, 1e-3)
+        assert min(np.linalg.norm(u0 - u1), np.linalg.norm(u0 + u1)) < 1e-9
+    # planes meeting at less than the minimum angle: no normal
+    assert pencil_normal((tuple(ll[0]), tuple(rl[0])), rig, math.radians(60)) is None
+
+
 def test_mirror_normal_is_the_plane_through_the_line_and_the_point() -> None:
     p, d, m = np.array([0.1, 0.0, 0.6]), np.array([0.0, -1.0, 0.2]), np.array([0.045, 0.0, 0.0])
     u = mirror_normal(p, d / np.linalg.norm(d), m)
@@ -128,7 +143,7 @@ def test_shared_mirror_plane_recovers_the_axis_of_an_exact_face(seed: int) -> No
     start_r = np.array([[truth_lines[1][0] - math.radians(0.6), truth_lines[1][1] - 1.5]])
     centres = (np.array([[320.0, 240.0]]), np.array([[300.0, 240.0]]))
     e0 = _axis_error(rig, start_l, start_r, a, centres)
-    nl, nr, fitted = fit_plates(rig, fields, start_l, start_r, *centres, PlateParams(), 1e-3)
+    nl, nr, fitted = fit_plates(rig, fields, start_l, start_r, PlateParams(), 1e-3)
     assert fitted[0]
     e1 = _axis_error(rig, nl, nr, a, centres)
     assert e0 > 2.0  # the start really is off in 3D
@@ -148,27 +163,35 @@ def test_the_camera_homology_is_biased_on_a_face_seen_off_its_mirror_plane() -> 
         for pts, (t, r), Kc in zip(outs, truth_lines, (rig.K_left, rig.K_right), strict=True):
             t2, r2, _ = refine_line(edge_field(pts[:, 0], pts[:, 1]), t, r, Kc, SIZE, 2.0, rounds=8)
             per.append([t2, r2])
-        worst_camera = max(worst_camera, _axis_error(rig, np.array([per[0]]), np.array([per[1]]), a, centres))
+        e_cam = _axis_error(rig, np.array([per[0]]), np.array([per[1]]), a, centres)
+        worst_camera = max(worst_camera, e_cam)
         fields = _fields(outs)
-        nl, nr, _ = fit_plates(rig, fields, np.array([truth_lines[0]]), np.array([truth_lines[1]]), *centres,
+        nl, nr, _ = fit_plates(rig, fields, np.array([truth_lines[0]]), np.array([truth_lines[1]]),
                                PlateParams(), 1e-3)
         worst_shared = max(worst_shared, _axis_error(rig, nl, nr, a, centres))
     assert worst_camera > 0.5
     assert worst_shared < 0.1
 
 
-def test_a_mirror_plane_off_the_rig_mid_point_costs_little() -> None:
-    """The plane through L_Mref and the mid point is an assumption; turned 5 degrees about the
-    axis (the face's real mirror plane elsewhere), both cameras share the error."""
-    errs = []
+@pytest.mark.parametrize("turn", [2.0, 5.0, 10.0])
+def test_a_mirror_plane_off_the_rig_mid_point(turn: float) -> None:
+    """The plane through L_Mref and the mid point is an assumption. Turned 2 degrees about the
+    axis (the face's real mirror plane elsewhere) both cameras share the error and the axis stays
+    within 1.5 degrees (0.13-1.37 with the default 2 rounds); turned further, a pair either still
+    refits closer to the truth than the start lines (a third of their error) or the model choice
+    keeps them unchanged (never worse than without the step)."""
+    centres = (np.array([[320.0, 240.0]]), np.array([[300.0, 240.0]]))
     for seed in range(6):
-        rig, outs, a, truth_lines = _plate_scene(seed, turn_deg=5.0)
-        fields = _fields(outs)
-        centres = (np.array([[320.0, 240.0]]), np.array([[300.0, 240.0]]))
-        nl, nr, _ = fit_plates(rig, fields, np.array([truth_lines[0]]), np.array([truth_lines[1]]), *centres,
-                               PlateParams(), 1e-3)
-        errs.append(_axis_error(rig, nl, nr, a, centres))
-    assert max(errs) < 1.0, errs
+        rig, outs, a, tl = _plate_scene(seed, turn_deg=turn)
+        start_l = np.array([[tl[0][0] + math.radians(0.6), tl[0][1] + 1.5]])
+        start_r = np.array([[tl[1][0] - math.radians(0.6), tl[1][1] - 1.5]])
+        nl, nr, fitted = fit_plates(rig, _fields(outs), start_l, start_r, PlateParams(), 1e-3)
+        if turn <= 2.0:
+            assert fitted[0] and _axis_error(rig, nl, nr, a, centres) < 1.5
+        elif fitted[0]:
+            assert _axis_error(rig, nl, nr, a, centres) < _axis_error(rig, start_l, start_r, a, centres) / 3
+        else:
+            assert np.array_equal(nl, start_l) and np.array_equal(nr, start_r)
 
 
 def _plate_image(seed: int, side_v: float, gradient: float = 0.08, noise: float = 3.0

@@ -170,7 +170,8 @@ SCHEMA: dict[str, Any] = {
                                 doc="the face covers at least this share of the object in both images"),
         "band_sigmas": Field(float, _PLATE.band_sigmas, _positive,
                              doc="the face's brightness band around its fitted plane, in noise sigmas"),
-        "rounds": Field(int, _PLATE.rounds, _positive, doc="refits of the two lines and the 3D line"),
+        "rounds": Field(int, _PLATE.rounds, _positive,
+                        doc="refits of the two lines, each under the mirror plane of the lines before"),
         "cap": Field(float, _PLATE.cap, _positive, doc="cap of the face's mirror cost (pixels)"),
     },
     "diagnostics": {

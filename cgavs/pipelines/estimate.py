@@ -416,7 +416,7 @@ def _plate_lines(lefts: list[SideResult | None], rights: list[SideResult | None]
         return ref, done
     c = np.array(cand)
     fields = [(face_field(lefts[idx[k]].face), face_field(rights[idx[k]].face)) for k in cand]
-    nl, nr, fitted = fit_plates(rig, fields, ll[c], rl[c], lc[c], rc[c], plate, stereo.min_plane_angle)
+    nl, nr, fitted = fit_plates(rig, fields, ll[c], rl[c], plate, stereo.min_plane_angle)
     check = triangulate(rig, nl, nr, lc[c], rc[c], min_plane_angle=stereo.min_plane_angle,
                         max_plane_ratio=stereo.max_plane_ratio, reproject=False)
     keep = fitted & (check.status == "ok")

@@ -25,8 +25,8 @@ by 2 / 5 / 10 degrees about the axis gives 0.10 / 0.24 / 0.46 degrees (median) i
 The face (:func:`face_outline`): inside the component's box, the brightness ``V = max(B, G, R)``
 (OpenCV's HSV V) of a flat face is a linear function of the pixel position plus noise (a
 directional light and a smooth shading gradient), while a side face differs by a step. The noise
-``sigma`` is measured on the image (1.4826 x the median absolute deviation of ``V`` minus its
-Gaussian blur of 1.5 px, x 1.25 for the blur's share of white noise, inside the eroded mask); the
+``sigma`` is measured on the image (1.4826 x the median of the absolute differences of
+horizontal neighbours inside the eroded mask, / sqrt 2); the
 face is the largest connected set of mask pixels within ``band_sigmas sigma`` (at least 2
 levels) of the plane ``a + b x + c y`` fitted, twice, by least squares to the pixels within the
 band (starting from the mode of ``V``), opened by 3x3. Its outer contour (integer raw pixels,
@@ -47,11 +47,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from cgavs.vision.image_lines import fold_line
+from cgavs.vision.image_lines import fold_line, normalised_line
 from cgavs.vision.lens import UndistortLUT
-from cgavs.vision.refine import EdgeField, edge_field, refine_line
+from cgavs.vision.refine import EdgeField, edge_field, polish_line, refine_line
 from cgavs.vision.segmentation import Component
-from cgavs.vision.stereo import StereoRig, triangulate
+from cgavs.vision.stereo import StereoRig
 
 #: the histogram test of :func:`face_outline`: at least this fraction of ``min_face_share`` of the
 #: mask within ``_QUICK_BAND`` brightness levels of the mode (on the 480 synthetic frames every
@@ -59,6 +59,9 @@ from cgavs.vision.stereo import StereoRig, triangulate
 _QUICK_SHARE = 0.7
 _QUICK_BAND = 12
 _OPEN = np.ones((3, 3), np.uint8)
+#: the grid of :func:`camera_model_cost`'s polish
+_POLISH_STEP_THETA = math.radians(0.15)
+_POLISH_STEP_R = 0.4
 _ERODE = np.ones((5, 5), np.uint8)
 
 
@@ -67,21 +70,30 @@ class PlateParams:
     """``enabled``: look for a plate's flat face and refit its lines (:mod:`cgavs.vision.plate`);
     ``min_face_share``: the face must cover at least this share of the component in both images;
     ``band_sigmas``: the face's brightness band in noise sigmas; ``rounds``: refits of the two
-    lines and ``L_Mref``; ``cap``: the mirror cost's cap (px)."""
+    lines (each from the mirror plane of the lines before); ``cap``: the mirror cost's cap (px)."""
 
     enabled: bool = True
     min_face_share: float = 0.7
     band_sigmas: float = 4.0
-    rounds: int = 4
+    rounds: int = 2
     cap: float = 2.0
 
 
-def _noise_sigma(V: np.ndarray, inner: np.ndarray) -> float:
-    hp = V - cv2.GaussianBlur(V, (0, 0), 1.5)
-    vals = hp[inner]
-    if vals.size < 20:
+def _noise_sigma(V8: np.ndarray, inner: np.ndarray) -> float:
+    """The brightness noise ``sigma`` from horizontal neighbour differences inside ``inner``:
+    ``1.4826 median |V(x+1) - V(x)| / sqrt(2)`` (the median of the integer differences from
+    their histogram, interpolated inside its bin; a smooth shading gradient adds well under a
+    level per pixel)."""
+    both = inner[:, 1:] & inner[:, :-1]
+    d = cv2.absdiff(V8[:, 1:], V8[:, :-1])[both]
+    if d.size < 20:
         return math.nan
-    return 1.4826 * 1.25 * float(np.median(np.abs(vals - np.median(vals))))
+    c = np.cumsum(np.bincount(d, minlength=256))
+    half = d.size / 2
+    k = int(np.searchsorted(c, half))  # the bin holding the median
+    below = float(c[k - 1]) if k else 0.0
+    med = k - 0.5 + (half - below) / max(float(c[k] - below), 1.0)  # bin k spans [k - 0.5, k + 0.5)
+    return 1.4826 * max(med, 0.25) / math.sqrt(2.0)
 
 
 def _plane_inliers(x: np.ndarray, y: np.ndarray, v: np.ndarray, keep: np.ndarray, band: float
@@ -126,7 +138,7 @@ def face_outline(image: np.ndarray, comp: Component, lut: UndistortLUT, params: 
         return None
     V = V8.astype(np.float32)
     mask = mask8 > 0
-    sigma = _noise_sigma(V, cv2.erode(mask8, _ERODE) > 0)
+    sigma = _noise_sigma(V8, cv2.erode(mask8, _ERODE) > 0)
     if not math.isfinite(sigma):
         return None
     band = max(2.0, params.band_sigmas * sigma)
@@ -176,6 +188,26 @@ def mirror_normal(point: np.ndarray, direction: np.ndarray, mid: np.ndarray) -> 
     return u / n if n > 1e-12 else None
 
 
+def pencil_normal(lines: Lines, rig: StereoRig, min_plane_angle: float) -> np.ndarray | None:
+    """The unit normal ``u`` (left frame) of the plane through the meet of the two interpretation
+    planes and the rig's mid point ``m``, without the meet: that plane is the member of the
+    pencil ``pi_r(m) pi_l - pi_l(m) pi_r`` through ``m``, with ``pi_l(X) = n_l . X`` (through
+    ``c_l = 0``) and ``pi_r(X) = n_r . (X - c_r)``, ``n`` the planes' unit normals
+    (:func:`cgavs.vision.image_lines.normalised_line`, the right one turned into the left frame
+    by ``R^T``). Equal to :func:`mirror_normal` of ``L_Mref`` (tests/test_vision_plate.py). None
+    when the planes meet at less than ``min_plane_angle`` (rad) or ``m`` lies on their meet."""
+    (tl, rl), (tr, rr) = lines
+    n_l = normalised_line(np.array(tl), np.array(rl), rig.K_left, rig.image_size)
+    n_r = normalised_line(np.array(tr), np.array(rr), rig.K_right, rig.image_size) @ rig.R  # R^T n_r
+    sin = float(np.linalg.norm(np.cross(n_l, n_r)))
+    if sin < math.sin(min_plane_angle):
+        return None
+    m = rig.right_centre / 2
+    u = float(n_r @ (m - rig.right_centre)) * n_l - float(n_l @ m) * n_r
+    norm = float(np.linalg.norm(u))
+    return u / norm if norm > 1e-12 else None
+
+
 #: distance-field cells per pixel of a face outline's field. 2 (exact transform) is finer on exact
 #: outlines (3D axis 0.04 instead of 0.26 deg median on tests/test_vision_plate.py's faces) but
 #: the rendered faces' integer contours carry +-0.5 px anyway: on the 480 synthetic frames 15
@@ -192,11 +224,11 @@ def face_field(outline: np.ndarray) -> EdgeField:
 def refit_lines(fields: tuple[EdgeField, EdgeField], lines: Lines, u: np.ndarray, rig: StereoRig,
                 cap: float) -> PlateFit:
     """Each face's symmetry line under the homology with the vertex ``K_l u`` (left) and
-    ``K_r R u`` (right), refined from ``lines`` (:func:`cgavs.vision.refine.refine_line`, 8
-    rounds) and folded to ``theta`` in ``[0, pi)``."""
+    ``K_r R u`` (right), refined from ``lines`` (:func:`cgavs.vision.refine.refine_line`) and
+    folded to ``theta`` in ``[0, pi)``."""
     out = []
     for field, (theta, r), v in zip(fields, lines, (rig.K_left @ u, rig.K_right @ (rig.R @ u)), strict=True):
-        t, rr, cost = refine_line(field, theta, r, None, rig.image_size, cap, rounds=8, vertex=v)
+        t, rr, cost = refine_line(field, theta, r, None, rig.image_size, cap, vertex=v)
         t, rr = fold_line(t, rr)
         out.append((float(t), float(rr), cost))
     return PlateFit(out[0][:2], out[1][:2], out[0][2], out[1][2])
@@ -204,53 +236,48 @@ def refit_lines(fields: tuple[EdgeField, EdgeField], lines: Lines, u: np.ndarray
 
 def camera_model_cost(fields: tuple[EdgeField, EdgeField], lines: Lines, rig: StereoRig, cap: float) -> float:
     """The summed mirror cost of the two face outlines under the solid-of-revolution model (each
-    camera's own homology ``v = K K^T l``, :mod:`cgavs.vision.refine`), refined from ``lines``:
-    what :func:`fit_plates` compares the shared mirror plane against."""
+    camera's own homology ``v = K K^T l``, :mod:`cgavs.vision.refine`), polished from ``lines``
+    (the detector's lines, that model's optimum on the silhouette, which the face mostly is;
+    :func:`cgavs.vision.refine.polish_line`, 0.15 deg x 0.4 px, re-centred up to 3 times: the same
+    choices as a full refinement on the 480 synthetic frames, at ~1/4 of its cost): what
+    :func:`fit_plates` compares the shared mirror plane against."""
     total = 0.0
     for field, (theta, r), K in zip(fields, lines, (rig.K_left, rig.K_right), strict=True):
-        total += refine_line(field, theta, r, K, rig.image_size, cap, rounds=8)[2]
+        total += polish_line(field, theta, r, K, rig.image_size, cap, step_theta=_POLISH_STEP_THETA,
+                             step_r=_POLISH_STEP_R)[2]
     return total
 
 
 def fit_plates(rig: StereoRig, fields: list[tuple[EdgeField, EdgeField]], left_line: np.ndarray,
-               right_line: np.ndarray, left_c: np.ndarray, right_c: np.ndarray, params: PlateParams,
-               min_plane_angle: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The plate lines of ``N`` pairs: ``params.rounds`` times, triangulate the current lines
-    (:func:`cgavs.vision.stereo.triangulate`, without the consistency ratio), take the shared
-    mirror normal :func:`mirror_normal` of ``L_Mref`` and the rig's mid point, and refit both
-    lines (:func:`refit_lines`). A pair keeps the refitted lines only if its two faces cost less
-    under the shared mirror plane than under each camera's own homology
-    (:func:`camera_model_cost`): a model choice on the same outlines. A region of flat shade on
-    a solid of revolution (the body of a cup in shadow, below its lit lid) is a "face" too, but
-    it is symmetric under the camera's homology, not under one mirror plane; on the 480
-    synthetic frames 12 of the 14 solids of revolution with faces in both images chose the
-    camera's homology, 66 of the 83 plates the shared plane.
+               right_line: np.ndarray, params: PlateParams, min_plane_angle: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The plate lines of ``N`` pairs: ``params.rounds`` times, the shared mirror normal of the
+    current lines (:func:`pencil_normal`: the plane through their meet ``L_Mref`` and the rig's
+    mid point) and both lines refitted under it (:func:`refit_lines`). A pair keeps the refitted
+    lines only if its two faces cost less under the shared mirror plane than under each
+    camera's own homology (:func:`camera_model_cost`): a model choice on the same outlines. A
+    region of flat shade on a solid of revolution (the body of a cup in shadow, below its lit
+    lid) is a "face" too, but it is symmetric under the camera's homology, not under one mirror
+    plane; on the 480 synthetic frames 12 of the 14 solids of revolution with faces in both
+    images chose the camera's homology, 66 of the 83 plates the shared plane.
 
     Returns the new ``(N, 2)`` left and right lines (the given ones where not kept) and which
     pairs were refitted."""
     ll = np.array(left_line, dtype=float, copy=True)
     rl = np.array(right_line, dtype=float, copy=True)
-    n = ll.shape[0]
-    fitted = np.ones(n, dtype=bool)
-    cost = np.full(n, math.inf)
-    mid = rig.right_centre / 2
-    for _ in range(params.rounds):
-        idx = np.flatnonzero(fitted)
-        if not idx.size:
-            break
-        ref = triangulate(rig, ll[idx], rl[idx], left_c[idx], right_c[idx], min_plane_angle=min_plane_angle,
-                          max_plane_ratio=None, reproject=False)
-        for k, i in enumerate(idx):
-            u = mirror_normal(ref.mass[k], ref.axis[k], mid) if ref.status[k] == "ok" else None
+    fitted = np.zeros(ll.shape[0], dtype=bool)
+    for i in range(ll.shape[0]):
+        cost = math.inf
+        for _ in range(params.rounds):
+            u = pencil_normal((tuple(ll[i]), tuple(rl[i])), rig, min_plane_angle)
             if u is None:
-                fitted[i] = False
-                continue
+                cost = math.inf
+                break
             fit = refit_lines(fields[i], (tuple(ll[i]), tuple(rl[i])), u, rig, params.cap)
             ll[i], rl[i] = fit.left, fit.right
-            cost[i] = fit.left_cost + fit.right_cost
-    for i in np.flatnonzero(fitted):
+            cost = fit.left_cost + fit.right_cost
         start = (tuple(left_line[i]), tuple(right_line[i]))
-        fitted[i] = cost[i] < camera_model_cost(fields[i], start, rig, params.cap)
+        fitted[i] = cost < math.inf and cost < camera_model_cost(fields[i], start, rig, params.cap)
     ll[~fitted] = left_line[~fitted]
     rl[~fitted] = right_line[~fitted]
     return ll, rl, fitted
