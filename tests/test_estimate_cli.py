@@ -129,7 +129,7 @@ def test_image_size_columns_and_triangulate_size_check(scenes, tmp_path):
         rows = read_results(outs[fmt])
         assert [(r["image_w"], r["image_h"]) for r in rows] == [(w, h)] * 5, fmt
     header = outs["csv"].read_text().splitlines()[0].split(",")
-    assert header[-2:] == ["image_w", "image_h"] and header.index("redetected") == len(header) - 3
+    assert header[-2:] == ["image_w", "image_h"] and header[-4:-2] == ["redetected", "plate"]
     data["image_size"] = [w + 2, h]  # same K, R, T: only the image centre moves
     calib2 = tmp_path / "calib_wide.yaml"
     calib2.write_text(yaml.safe_dump(data))

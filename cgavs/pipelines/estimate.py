@@ -417,21 +417,27 @@ def _plate_lines(lefts: list[SideResult | None], rights: list[SideResult | None]
     c = np.array(cand)
     fields = [(face_field(lefts[idx[k]].face), face_field(rights[idx[k]].face)) for k in cand]
     nl, nr, fitted = fit_plates(rig, fields, ll[c], rl[c], plate, stereo.min_plane_angle)
-    check = triangulate(rig, nl, nr, lc[c], rc[c], min_plane_angle=stereo.min_plane_angle,
-                        max_plane_ratio=stereo.max_plane_ratio, reproject=False)
-    keep = fitted & (check.status == "ok")
-    if not keep.any():
+    if not fitted.any():
         return ref, done
-    for j in np.flatnonzero(keep):
-        k = cand[j]
-        i = idx[k]
-        ll[k], rl[k] = nl[j], nr[j]
-        lefts[i] = dataclasses.replace(lefts[i], theta=float(nl[j, 0]), r=float(nl[j, 1]))
-        rights[i] = dataclasses.replace(rights[i], theta=float(nr[j, 0]), r=float(nr[j, 1]))
-        done[k] = True
-    ref = triangulate(rig, ll, rl, lc, rc, min_plane_angle=stereo.min_plane_angle,
+    new_l, new_r = ll.copy(), rl.copy()
+    new_l[c[fitted]], new_r[c[fitted]] = nl[fitted], nr[fitted]
+    # one call for the chunk (a call costs ~2 ms whatever its size); a refit that is not ok
+    # (rare) goes back to the detector's lines, which were
+    new = triangulate(rig, new_l, new_r, lc, rc, min_plane_angle=stereo.min_plane_angle,
                       max_plane_ratio=stereo.max_plane_ratio)
-    return ref, done
+    done[c[fitted]] = True
+    bad = done & (new.status != "ok")
+    if bad.any():
+        done &= ~bad
+        new_l[bad], new_r[bad] = ll[bad], rl[bad]
+        new = triangulate(rig, new_l, new_r, lc, rc, min_plane_angle=stereo.min_plane_angle,
+                          max_plane_ratio=stereo.max_plane_ratio)
+    for k in np.flatnonzero(done):
+        i = idx[k]
+        lefts[i] = dataclasses.replace(lefts[i], theta=float(new_l[k, 0]), r=float(new_l[k, 1]))
+        rights[i] = dataclasses.replace(rights[i], theta=float(new_r[k, 0]), r=float(new_r[k, 1]))
+    ll[:], rl[:] = new_l, new_r
+    return new, done
 
 
 def build_rows(frames: list, lefts: list[SideResult | None], rights: list[SideResult | None],

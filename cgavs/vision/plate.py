@@ -16,11 +16,13 @@ outlines it alone gives 1.3 degrees of 3D axis error (median; 0.00 with the true
 
 ``u`` is not observed; it is taken from the stereo estimate, as the normal of the plane through
 the current 3D line ``L_Mref`` (point ``p``, direction ``d``) and the rig's mid point ``m``
-(half way between the camera centres): ``u = d x (m - p)`` (normalised), and the lines and
-``L_Mref`` are refitted in turn (:data:`PlateParams.rounds` times). A plate facing the rig has
-its mirror plane near ``m``; when it does not, both cameras get the *same* wrong ``u``, whose
-effect is common to both lines and is not amplified by the meet: on exact outlines ``u`` turned
-by 2 / 5 / 10 degrees about the axis gives 0.10 / 0.24 / 0.46 degrees (median) in 3D.
+(half way between the camera centres): ``u = d x (m - p)``, computed without the meet as the
+plane of the two interpretation planes' pencil through ``m`` (:func:`pencil_normal`); the lines
+are refitted under it and ``u`` taken again (:data:`PlateParams.rounds` times). A plate facing
+the rig has its mirror plane near ``m``; when it does not, both cameras get the *same* wrong
+``u``, whose effect is common to both lines and is not amplified by the meet (turned 2 degrees
+about the axis: 0.13-1.37 degrees in 3D on exact faces; turned further, the model choice of
+:func:`fit_plates` often keeps the detector's lines; tests/test_vision_plate.py).
 
 The face (:func:`face_outline`): inside the component's box, the brightness ``V = max(B, G, R)``
 (OpenCV's HSV V) of a flat face is a linear function of the pixel position plus noise (a
@@ -47,7 +49,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from cgavs.vision.image_lines import fold_line, normalised_line
+from cgavs.vision.image_lines import fold_line
 from cgavs.vision.lens import UndistortLUT
 from cgavs.vision.refine import EdgeField, edge_field, polish_line, refine_line
 from cgavs.vision.segmentation import Component
@@ -192,13 +194,18 @@ def pencil_normal(lines: Lines, rig: StereoRig, min_plane_angle: float) -> np.nd
     """The unit normal ``u`` (left frame) of the plane through the meet of the two interpretation
     planes and the rig's mid point ``m``, without the meet: that plane is the member of the
     pencil ``pi_r(m) pi_l - pi_l(m) pi_r`` through ``m``, with ``pi_l(X) = n_l . X`` (through
-    ``c_l = 0``) and ``pi_r(X) = n_r . (X - c_r)``, ``n`` the planes' unit normals
-    (:func:`cgavs.vision.image_lines.normalised_line`, the right one turned into the left frame
-    by ``R^T``). Equal to :func:`mirror_normal` of ``L_Mref`` (tests/test_vision_plate.py). None
-    when the planes meet at less than ``min_plane_angle`` (rad) or ``m`` lies on their meet."""
-    (tl, rl), (tr, rr) = lines
-    n_l = normalised_line(np.array(tl), np.array(rl), rig.K_left, rig.image_size)
-    n_r = normalised_line(np.array(tr), np.array(rr), rig.K_right, rig.image_size) @ rig.R  # R^T n_r
+    ``c_l = 0``) and ``pi_r(X) = n_r . (X - c_r)``, ``n`` the planes' unit normals ``K^T l``
+    (as :func:`cgavs.vision.image_lines.normalised_line`, on scalars; the right one turned into
+    the left frame by ``R^T``). Equal to :func:`mirror_normal` of ``L_Mref``
+    (tests/test_vision_plate.py). None when the planes meet at less than ``min_plane_angle``
+    (rad) or ``m`` lies on their meet."""
+    u0, v0 = (rig.image_size[0] - 1) / 2, (rig.image_size[1] - 1) / 2
+    normals = []
+    for (theta, r), K in zip(lines, (rig.K_left, rig.K_right), strict=True):
+        c, si = math.cos(theta), math.sin(theta)
+        n = K.T @ np.array([c, si, -(r + u0 * c + v0 * si)])  # K^T l: the plane through the centre
+        normals.append(n / np.linalg.norm(n))
+    n_l, n_r = normals[0], normals[1] @ rig.R  # R^T n_r: the right plane's normal in the left frame
     sin = float(np.linalg.norm(np.cross(n_l, n_r)))
     if sin < math.sin(min_plane_angle):
         return None
@@ -258,8 +265,8 @@ def fit_plates(rig: StereoRig, fields: list[tuple[EdgeField, EdgeField]], left_l
     camera's own homology (:func:`camera_model_cost`): a model choice on the same outlines. A
     region of flat shade on a solid of revolution (the body of a cup in shadow, below its lit
     lid) is a "face" too, but it is symmetric under the camera's homology, not under one mirror
-    plane; on the 480 synthetic frames 12 of the 14 solids of revolution with faces in both
-    images chose the camera's homology, 66 of the 83 plates the shared plane.
+    plane; on the 480 synthetic frames the step refits 73 of the 89 plates and 1 of the 391
+    solids of revolution.
 
     Returns the new ``(N, 2)`` left and right lines (the given ones where not kept) and which
     pairs were refitted."""
