@@ -102,17 +102,31 @@ def _plane_inliers(x: np.ndarray, y: np.ndarray, v: np.ndarray, keep: np.ndarray
                    ) -> np.ndarray | None:
     """Which of the mask pixels ``(x, y)`` (centred coordinates) of brightness ``v`` lie within
     ``band`` of the least-squares plane ``a + b x + c y`` through the pixels ``keep`` (normal
-    equations from the sums)."""
+    equations from the sums, solved by Cramer's rule). No BLAS or LAPACK call: on this kind of
+    machine a multithreaded ``dot`` of 10-40k elements wakes OpenBLAS's threads, whose spinning
+    cost more CPU than the whole face (analyse_image 1.5x with it)."""
     xs, ys, vs = x[keep], y[keep], v[keep]
-    if xs.size < 10:
+    n = xs.size
+    if n < 10:
         return None
-    A = np.array([[xs.size, xs.sum(), ys.sum()], [0.0, xs @ xs, xs @ ys], [0.0, 0.0, ys @ ys]])
-    A[1, 0], A[2, 0], A[2, 1] = A[0, 1], A[0, 2], A[1, 2]
-    try:
-        a, b, c = np.linalg.solve(A, np.array([vs.sum(), xs @ vs, ys @ vs]))
-    except np.linalg.LinAlgError:
+    sx, sy, sv = float(xs.sum()), float(ys.sum()), float(vs.sum())
+    sxx, sxy, syy = float((xs * xs).sum()), float((xs * ys).sum()), float((ys * ys).sum())
+    sxv, syv = float((xs * vs).sum()), float((ys * vs).sum())
+    A = ((float(n), sx, sy), (sx, sxx, sxy), (sy, sxy, syy))
+    rhs = (sv, sxv, syv)
+
+    def det(m: tuple) -> float:
+        return (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))
+
+    d = det(A)
+    if not abs(d) > 1e-9 * max(1.0, abs(A[0][0] * A[1][1] * A[2][2])):
         return None
-    return np.abs(v - (a + b * x + c * y)) <= band
+    a, b, c = (det(tuple(tuple(rhs[r] if col == j else A[r][col] for col in range(3)) for r in range(3))) / d
+               for j in range(3))
+    res = v - (a + b * x + c * y)
+    return np.abs(res, out=res) <= band
 
 
 def face_outline(image: np.ndarray, comp: Component, lut: UndistortLUT, params: PlateParams
