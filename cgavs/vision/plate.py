@@ -129,6 +129,16 @@ def _plane_inliers(x: np.ndarray, y: np.ndarray, v: np.ndarray, keep: np.ndarray
     return np.abs(res, out=res) <= band
 
 
+def _v_histogram(roi: np.ndarray, mask8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``V = max(B, G, R)`` of a BGR (or grey) ROI and its 256-bin histogram under ``mask8``."""
+    if roi.ndim == 3:
+        b, g, r = cv2.split(roi)[:3]
+        V8 = cv2.max(cv2.max(b, g), r)
+    else:
+        V8 = np.ascontiguousarray(roi)
+    return V8, cv2.calcHist([V8], [0], mask8, [256], [0, 256]).ravel()
+
+
 def face_outline(image: np.ndarray, comp: Component, lut: UndistortLUT, params: PlateParams
                  ) -> np.ndarray | None:
     """The outline ``(n, 2)`` (undistorted pixels, float64) of the dominant flat face of the
@@ -139,19 +149,19 @@ def face_outline(image: np.ndarray, comp: Component, lut: UndistortLUT, params: 
     x0, y0, w, h = comp.bbox
     mask8 = comp.roi_mask
     roi = image[y0:y0 + h, x0:x0 + w]
-    if roi.ndim == 3:
-        b, g, r = cv2.split(roi)[:3]
-        V8 = cv2.max(cv2.max(b, g), r)
-    else:
-        V8 = np.ascontiguousarray(roi)
-    hist = cv2.calcHist([V8], [0], mask8, [256], [0, 256]).ravel()
+    # the histogram test on every second row and column (a quarter of the work for the images
+    # that stop here), the rest at full resolution
+    hist = _v_histogram(roi[::2, ::2], np.ascontiguousarray(mask8[::2, ::2]))[1]
     area = float(hist.sum())
-    if area < 50:
+    if area < 12:
         return None
     mode = int(np.argmax(np.convolve(hist, np.ones(5), "same")))
     quick = hist[max(mode - _QUICK_BAND, 0):mode + _QUICK_BAND + 1].sum()
     if quick < _QUICK_SHARE * params.min_face_share * area:
         return None
+    V8, hist = _v_histogram(roi, mask8)
+    area = float(hist.sum())
+    mode = int(np.argmax(np.convolve(hist, np.ones(5), "same")))
     V = V8.astype(np.float32)
     mask = mask8 > 0
     sigma = _noise_sigma(V8, cv2.erode(mask8, _ERODE) > 0)
