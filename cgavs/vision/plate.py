@@ -61,10 +61,6 @@ from cgavs.vision.stereo import StereoRig
 _QUICK_SHARE = 0.7
 _QUICK_BAND = 12
 _OPEN = np.ones((3, 3), np.uint8)
-#: :func:`fit_plates` stops refitting when the mirror plane turned by less than this: on the 480
-#: synthetic frames the refit's lines move ~0.05 deg per degree of the plane, and the plane moves
-#: less than 0.25 deg after the first refit in ~3/4 of the plates
-_SAME_PLANE_COS = math.cos(math.radians(0.25))
 #: the grid of :func:`camera_model_cost`'s polish
 _POLISH_STEP_THETA = math.radians(0.15)
 _POLISH_STEP_R = 0.4
@@ -303,15 +299,11 @@ def fit_plates(rig: StereoRig, fields: list[tuple[EdgeField, EdgeField]], left_l
     fitted = np.zeros(ll.shape[0], dtype=bool)
     for i in range(ll.shape[0]):
         cost = math.inf
-        prev = None
         for _ in range(params.rounds):
             u = pencil_normal((tuple(ll[i]), tuple(rl[i])), rig, min_plane_angle)
             if u is None:
                 cost = math.inf
                 break
-            if prev is not None and abs(float(u @ prev)) > _SAME_PLANE_COS:
-                break  # the lines are already fitted under (nearly) this plane
-            prev = u
             fit = refit_lines(fields[i], (tuple(ll[i]), tuple(rl[i])), u, rig, params.cap)
             ll[i], rl[i] = fit.left, fit.right
             cost = fit.left_cost + fit.right_cost
