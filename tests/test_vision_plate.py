@@ -268,9 +268,8 @@ def test_a_finer_field_measures_distances_in_pixels() -> None:
     coarse, fine = edge_field(pts[:, 0], pts[:, 1]), edge_field(pts[:, 0], pts[:, 1], scale=4)
     # every point shifted by (0.3, 0.4) px: a distance of 0.5 px from its own point (if nearest)
     shifted = pts + [0.3, 0.4]
-    from scipy.spatial import cKDTree
-
-    truth = np.minimum(cKDTree(pts).query(shifted)[0], 2.0).mean()
+    nearest = np.sqrt(((shifted[:, None, :] - pts[None, :, :]) ** 2).sum(-1)).min(axis=1)
+    truth = np.minimum(nearest, 2.0).mean()
     W = np.array([[1.0, 0, 0.3], [0, 1.0, 0.4], [0, 0, 1.0]])
     f_fine = edge_field(pts[:, 0], pts[:, 1], scale=4, max_points=1000)
     assert abs(float(costs(f_fine, W[None], 2.0)[0]) - truth) < 0.05
