@@ -29,16 +29,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from estimate import CGAVS  # noqa: E402  (bench/estimate.py: this environment's cgavs)
 
-
-def _cgavs_exe() -> str:
-    """The ``cgavs`` of this interpreter's environment (not whichever is first on PATH: an older
-    install there would be measured instead of this tree)."""
-    exe = Path(sys.executable).with_name("cgavs")
-    return str(exe) if exe.exists() else (shutil.which("cgavs") or "cgavs")
-
-
-CGAVS = _cgavs_exe()
 sys.path.insert(0, str(ROOT))
 
 

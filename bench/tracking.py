@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from estimate import cpu_timed, folder_to_raw_mcap  # noqa: E402
+from estimate import CGAVS, cpu_timed, folder_to_raw_mcap  # noqa: E402
 
 
 def main() -> None:
@@ -48,9 +48,9 @@ def main() -> None:
         for seed in args.rigs:
             d = tmp / f"seq{seed}"
             d.mkdir(parents=True)
-            subprocess.run(["cgavs", "synth", "rig", str(d / "rig.yaml"), "--seed", str(seed), "-q"],
+            subprocess.run([CGAVS, "synth", "rig", str(d / "rig.yaml"), "--seed", str(seed), "-q"],
                            check=True)
-            subprocess.run(["cgavs", "synth", "scenes", str(d / "scenes"), "--rig", str(d / "rig.yaml"),
+            subprocess.run([CGAVS, "synth", "scenes", str(d / "scenes"), "--rig", str(d / "rig.yaml"),
                             "--count", str(args.count), "--seed", str(100 + seed), "--motion", "smooth",
                             "--colour", "random", "-q"], check=True)
             folder_to_raw_mcap(d / "scenes", d / "raw.mcap")
