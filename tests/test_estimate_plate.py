@@ -74,13 +74,23 @@ def test_plate_step_beats_the_silhouette_lines_and_leaves_the_rest(plates, tmp_p
 
 
 def test_triangulate_reproduces_the_plate_rows(plates, tmp_path: Path) -> None:
+    """The 2D columns of a plate row are the refitted lines (not the detector's), and the 3D
+    columns come from them: ``cgavs triangulate`` of the file gives the same axes."""
     d, calib, _axes, _kinds = plates
-    run_estimate(d, calib, tmp_path / "on.csv", params=load_params(None, {"color": "red"}), fps=10.0)
+    params = load_params(None, {"color": "red"})
+    run_estimate(d, calib, tmp_path / "on.csv", params=params, fps=10.0)
+    off_params = dataclasses.replace(params, plate=PlateParams(enabled=False))
+    run_estimate(d, calib, tmp_path / "off.csv", params=off_params, fps=10.0)
     run_triangulate(tmp_path / "on.csv", calib, tmp_path / "again.csv")
     a, b = read_results(tmp_path / "on.csv"), read_results(tmp_path / "again.csv")
+    off = read_results(tmp_path / "off.csv")
     assert any(r["plate"] == 1.0 for r in a)
-    for ra, rb in zip(a, b, strict=True):
-        assert ra["status"] == rb["status"] and ra["plate"] == rb["plate"]
+    axis = ("axis_dx", "axis_dy", "axis_dz")
+    for ra, rb, ro in zip(a, b, off, strict=True):
+        assert ra["status"] == rb["status"]
         if ra["status"] == "ok":
-            np.testing.assert_allclose([ra[k] for k in ("axis_dx", "axis_dy", "axis_dz")],
-                                       [rb[k] for k in ("axis_dx", "axis_dy", "axis_dz")], atol=1e-9)
+            np.testing.assert_allclose([ra[k] for k in axis], [rb[k] for k in axis], atol=1e-9)
+        if ra["plate"] == 1.0:  # refitted lines, and an axis that differs from the detector's
+            assert (ra["left_theta"], ra["left_r"], ra["right_theta"], ra["right_r"]) != \
+                (ro["left_theta"], ro["left_r"], ro["right_theta"], ro["right_r"])
+            assert max(abs(ra[k] - ro[k]) for k in axis) > 1e-6

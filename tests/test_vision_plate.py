@@ -279,3 +279,13 @@ def test_a_finer_field_measures_distances_in_pixels() -> None:
         b = line_costs(fine, np.array([theta]), np.array([r]), None, SIZE, 2.0)[0]
         c = costs(fine, reflection(theta, r, SIZE)[None], 2.0)[0]
         assert abs(a - b) < 0.35 and abs(b - c) < 1e-3
+
+
+@pytest.mark.parametrize("shape", [(300, 1), (1, 300), (2, 2)])
+def test_face_outline_of_a_component_one_or_two_pixels_wide_is_none(shape: tuple[int, int]) -> None:
+    """(A reviewer's reproduction: a 1 px wide component, possible with open_px 0, crashed.)"""
+    h, w = shape
+    img = np.zeros((480, 640, 3), np.uint8)
+    img[100:100 + h, 200:200 + w] = (0, 0, 200)
+    comp = Component((200, 100, w, h), h * w, np.full((h, w), 255, np.uint8))
+    assert face_outline(img, comp, get_lut(K, np.zeros(5), (480, 640)), PlateParams()) is None

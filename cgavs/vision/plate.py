@@ -86,6 +86,8 @@ def _noise_sigma(V8: np.ndarray, inner: np.ndarray) -> float:
     ``1.4826 median |V(x+1) - V(x)| / sqrt(2)`` (the median of the integer differences from
     their histogram, interpolated inside its bin; a smooth shading gradient adds well under a
     level per pixel)."""
+    if V8.shape[1] < 2:
+        return math.nan
     both = inner[:, 1:] & inner[:, :-1]
     d = cv2.absdiff(V8[:, 1:], V8[:, :-1])[both]
     if d.size < 20:
@@ -147,6 +149,8 @@ def face_outline(image: np.ndarray, comp: Component, lut: UndistortLUT, params: 
     within :data:`_QUICK_BAND` levels of its mode must reach :data:`_QUICK_SHARE` x
     ``min_face_share``) ends most solids of revolution before any pixel-wise work."""
     x0, y0, w, h = comp.bbox
+    if w < 3 or h < 3:  # no face (and no neighbour differences) in a component 1-2 px wide
+        return None
     mask8 = comp.roi_mask
     roi = image[y0:y0 + h, x0:x0 + w]
     # the histogram test on every second row and column (a quarter of the work for the images
@@ -164,7 +168,9 @@ def face_outline(image: np.ndarray, comp: Component, lut: UndistortLUT, params: 
     mode = int(np.argmax(np.convolve(hist, np.ones(5), "same")))
     V = V8.astype(np.float32)
     mask = mask8 > 0
-    sigma = _noise_sigma(V8, cv2.erode(mask8, _ERODE) > 0)
+    # the box's border counts as outside: the component touches its box on all four sides
+    inner = cv2.erode(mask8, _ERODE, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+    sigma = _noise_sigma(V8, inner)
     if not math.isfinite(sigma):
         return None
     band = max(2.0, params.band_sigmas * sigma)
