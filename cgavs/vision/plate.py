@@ -295,7 +295,7 @@ def fit_plates(rig: StereoRig, fields: list[tuple[EdgeField, EdgeField]], left_l
     camera's own homology (:func:`camera_model_cost`): a model choice on the same outlines. A
     region of flat shade on a solid of revolution (the body of a cup in shadow, below its lit
     lid) is a "face" too, but it is symmetric under the camera's homology, not under one mirror
-    plane; on the 480 synthetic frames the step refits 73 of the 89 plates and 2 of the 391
+    plane; on the 480 synthetic frames the step refits 73 of the 89 plates and 3 of the 391
     solids of revolution.
 
     Returns the new ``(N, 2)`` left and right lines (the given ones where not kept) and which
