@@ -421,8 +421,8 @@ def _plate_lines(lefts: list[SideResult | None], rights: list[SideResult | None]
         return ref, done
     new_l, new_r = ll.copy(), rl.copy()
     new_l[c[fitted]], new_r[c[fitted]] = nl[fitted], nr[fitted]
-    # one call for the chunk (a call costs ~2 ms whatever its size); a refit that is not ok
-    # (rare) goes back to the detector's lines, which were
+    # one call for the chunk (a call costs ~2 ms whatever its size); a refit that does not
+    # triangulate ok (rare) goes back to the detector's lines, which did
     new = triangulate(rig, new_l, new_r, lc, rc, min_plane_angle=stereo.min_plane_angle,
                       max_plane_ratio=stereo.max_plane_ratio)
     done[c[fitted]] = True
@@ -436,7 +436,6 @@ def _plate_lines(lefts: list[SideResult | None], rights: list[SideResult | None]
         i = idx[k]
         lefts[i] = dataclasses.replace(lefts[i], theta=float(new_l[k, 0]), r=float(new_l[k, 1]))
         rights[i] = dataclasses.replace(rights[i], theta=float(new_r[k, 0]), r=float(new_r[k, 1]))
-    ll[:], rl[:] = new_l, new_r
     return new, done
 
 
