@@ -245,7 +245,7 @@ def line_costs(field: EdgeField, theta: np.ndarray, r: np.ndarray, K: np.ndarray
         vc = np.array([v[0] - (size[0] - 1) / 2 * v[2], v[1] - (size[1] - 1) / 2 * v[2], v[2]])
         Ta = (T @ vc)[None, :] * (-2.0 / (L @ vc))[:, None]
     elif H is None:  # a = -2 (cos, sin, 0), and T a = scale * a
-        Ta = L * -2.0 if field.scale == 1 else L * (-2.0 * field.scale)
+        Ta = L * (-2.0 * field.scale)  # -2.0 * 1 is exactly -2.0: unscaled fields as before
         Ta[:, 2] = 0.0
     else:
         Q = L @ H
