@@ -91,6 +91,16 @@ class LazyGroup(click.Group):
             # `cgavs estimate ... -o - | head`: the reader went away; stop quietly like cat does.
             _silence_stdout()
             sys.exit(1)
+        except OSError as exc:
+            # a failed read or write that no command turned into an InputError: name the file
+            # when the error knows it, else it was the standard output (`-o -` to a full disk)
+            if _debug(ctx):
+                raise
+            reason = exc.strerror or str(exc)
+            if exc.filename is not None:
+                _fail(f"{exc.filename}: {reason}")
+            _silence_stdout()
+            _fail(f"cannot write to the standard output: {reason}")
         except Exception as exc:  # noqa: BLE001 - the last line of defence of a CLI
             if _debug(ctx):
                 raise

@@ -157,3 +157,18 @@ def test_cli_full_disk_in_the_overlays_names_the_overlay_not_the_results(tmp_pat
     assert res.exit_code == 1
     assert res.stderr.strip() == f"cgavs: error: {ov / '000000.png'}: cannot write: No space left on device"
     assert not out.exists() and not ov.exists()
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_cli_stdout_on_a_full_device_is_one_line(refs):
+    """`-o -` with the standard output on a full device (a real process: CliRunner would capture
+    the output): one error line naming the standard output, exit status 1, no traceback."""
+    import subprocess
+    import sys
+
+    with open("/dev/full", "w") as full:
+        res = subprocess.run([sys.executable, "-m", "cgavs.cli", "triangulate", str(refs), "--calib",
+                              str(SAMPLE / "rig.yaml"), "-q", "-o", "-"], stdout=full,
+                             stderr=subprocess.PIPE, text=True, env={**os.environ, "CGAVS_DEBUG": ""})
+    assert res.returncode == 1
+    assert res.stderr.splitlines() == [f"cgavs: error: cannot write to the standard output: {FULL}"]
