@@ -104,3 +104,27 @@ def test_null_optional_values_are_allowed(tmp_path):
     r, t = _files(tmp_path, truth, [_row(x) for x in _truth(3)])
     res = CliRunner().invoke(cli, ["evaluate", r, t, "--json", "-q"])
     assert res.exit_code == 0, res.output
+
+
+def _stamp_error(tmp_path, truth, stamps) -> str:
+    r, t = _files(tmp_path, truth, [_row(x, stamp=s) for x, s in zip(truth, stamps, strict=True)])
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(cli, ["evaluate", r, t, "-q", "--match", "stamp"])
+    assert res.exit_code == 1 and len(res.stderr.splitlines()) == 1, res.stderr
+    return res.stderr.strip().removeprefix(f"cgavs: error: {r}: ")
+
+
+def test_folder_stamps_of_another_frame_rate_suggest_fps(tmp_path):
+    """An image folder estimated without ``--fps`` has stamps ``frame / 1``; the truth's are 0.1 s
+    apart. Before: '... matches no truth frame within 0.05 s; wrong truth file?'."""
+    # a null mcap_left_stamp falls back to stamp (0, 0.1, 0.2, 0.3; before: "matching by stamp
+    # needs 'mcap_left_stamp' or 'stamp' in every frame")
+    truth = [{**t, "mcap_left_stamp": None} for t in _truth(4)]
+    assert _stamp_error(tmp_path, truth, [0.0, 1.0, 2.0, 3.0]) == (
+        "frame 1: stamp 1.0 matches no truth frame within 0.05 s; the rows are 1 s apart, the truth "
+        "frames 0.1 s: for an image folder, rerun cgavs estimate with --fps 10")
+
+
+def test_stamps_of_the_right_rate_but_shifted_blame_the_truth_file(tmp_path):
+    truth = [{**t, "mcap_left_stamp": None} for t in _truth(4)]
+    assert _stamp_error(tmp_path, truth, [5.0, 5.1, 5.2, 5.3]) == (
+        "frame 0: stamp 5.0 matches no truth frame within 0.05 s; wrong truth file?")

@@ -129,8 +129,25 @@ def load_results(path: str | os.PathLike[str]) -> list[dict]:
 
 
 def _truth_stamp(rec: dict) -> float | None:
-    v = rec.get("mcap_left_stamp", rec.get("stamp"))
+    """``mcap_left_stamp``, or ``stamp`` where that is missing or null."""
+    v = rec.get("mcap_left_stamp")
+    if v is None:
+        v = rec.get("stamp")
     return None if v is None else float(v)
+
+
+def _stamp_hint(rows: list[dict], truth_spacing: np.ndarray) -> str:
+    """What to check when a row's stamp matches no truth frame: a frame period that differs from
+    the truth's (an image folder estimated without, or with another, ``--fps``: its stamps are
+    ``frame / fps``), else the truth file itself."""
+    got = np.diff(np.sort([float(r["stamp"]) for r in rows if r.get("stamp") is not None]))
+    got, want = got[got > 0], truth_spacing[truth_spacing > 0]
+    if got.size and want.size:
+        a, b = float(np.median(got)), float(np.median(want))
+        if abs(a - b) > 0.1 * b:
+            return (f"the rows are {a:.4g} s apart, the truth frames {b:.4g} s: for an image folder, "
+                    f"rerun cgavs estimate with --fps {1.0 / b:.4g}")
+    return "wrong truth file?"
 
 
 def match(rows: list[dict], truth: list[dict], how: str = "auto", allow_missing: bool = False,
@@ -172,7 +189,7 @@ def match(rows: list[dict], truth: list[dict], how: str = "auto", allow_missing:
             k = int(np.argmin(np.abs(ts - r["stamp"])))
             if abs(ts[k] - r["stamp"]) > tol:
                 raise InputError(results_path, f"frame {r['frame']}: stamp {r['stamp']!r} matches no truth "
-                                               f"frame within {tol:.4g} s; wrong truth file?")
+                                               f"frame within {tol:.4g} s; {_stamp_hint(rows, spacing)}")
             f = int(expected[k]["frame"])
             if f in found:
                 raise InputError(results_path, f"frames {found[f]['frame']} and {r['frame']} both match "
