@@ -26,6 +26,8 @@ GOOD = {"xyz": "0 0 0.1", "rpy": "0 0 0", "axis": "0 0 1", "lower": "-1", "upper
     ("lower", "2", "joint 'j1': limit lower 2 is above upper 1"),
     ("lower", "nan", "joint 'j1': lower is not a number: 'nan'"),
     ("velocity", "nan", "joint 'j1': velocity is not a number: 'nan'"),
+    # before: read as no speed limit
+    ("velocity", "-2", "joint 'j1': limit velocity -2 is negative"),
     # before: 'unexpected ValueError: ... axis direction must be a non-zero 3-vector'
     ("xyz", "0 nan 0.1", "joint 'j1' origin xyz: expected 3 finite numbers, got '0 nan 0.1'"),
     ("axis", "0 0 inf", "joint 'j1' axis: expected 3 finite numbers, got '0 0 inf'"),
@@ -47,3 +49,11 @@ def test_the_good_file_loads(tmp_path):
     path.write_text(URDF.format(**GOOD))
     model = load_model(path)
     assert model.n == 2 and model.joint_names == ("j1", "j2")
+
+
+def test_a_zero_velocity_limit_is_no_limit(tmp_path):
+    """``velocity="0"`` (what CAD exporters write when no limit was set) is no speed limit."""
+    path = tmp_path / "two.urdf"
+    path.write_text(URDF.format(**{**GOOD, "velocity": "0"}))
+    model = load_model(path)
+    assert model.joints[0].velocity == float("inf") and model.joints[1].velocity == 1.0

@@ -99,7 +99,9 @@ def _parse_joint(el: ET.Element, source: str | None) -> _UJoint:
     if lower > upper:
         raise InputError(source, f"{where}: limit lower {lower:g} is above upper {upper:g}")
     velocity = _attr_float(lim, "velocity", inf, where, source)
-    if velocity <= 0:
+    if velocity < 0:
+        raise InputError(source, f"{where}: limit velocity {velocity:g} is negative")
+    if velocity == 0:  # CAD exporters write velocity="0" for "not given": no speed limit
         velocity = inf
     return _UJoint(name, jtype, parent.get("link"), child.get("link"),  # type: ignore[arg-type]
                    homogeneous(rpy_matrix(*rpy), xyz), axis / max(np.linalg.norm(axis), 1e-300),
