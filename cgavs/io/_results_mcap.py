@@ -164,7 +164,7 @@ def read_mcap_rows(path: Path) -> list[dict]:
                 if channel.message_encoding != "json":
                     raise InputError(path, f"{ROWS_TOPIC}: expected JSON, got {channel.message_encoding}")
                 rows.append(json.loads(message.data))
-    except (McapError, ValueError, OSError, EOFError) as exc:
+    except (McapError, ValueError, OSError, EOFError, RecursionError) as exc:
         raise InputError(path, f"cannot read MCAP results after {len(rows)} rows: {exc}") from None
     if not rows:
         raise InputError(path, f"no {ROWS_TOPIC} messages: not a cgavs results MCAP")

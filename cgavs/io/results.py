@@ -98,7 +98,9 @@ def format_float(value: Any) -> str:
 
 
 def normalise_row(row: Mapping[str, Any]) -> Row:
-    """A row with every column: ``frame`` int, ``status`` str, floats or ``None`` (NaN -> None)."""
+    """A row with every column: ``frame`` int, ``status`` str, floats or ``None`` (NaN and
+    infinities -> None: no value, which every format can hold; the readers refuse an infinity
+    in a file, which only a hand edit can put there)."""
     unknown = set(row) - set(COLUMNS)
     if unknown:
         raise ValueError(f"unknown result columns: {sorted(unknown)}")
@@ -109,7 +111,7 @@ def normalise_row(row: Mapping[str, Any]) -> Row:
             out[c] = None
         else:
             f = float(v)
-            out[c] = None if math.isnan(f) else f
+            out[c] = f if math.isfinite(f) else None
     return {c: out[c] for c in COLUMNS}
 
 
@@ -245,9 +247,12 @@ def _parse_float(text: str, path: Any, line: int, col: str) -> float | None:
     if text == "":
         return None
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
         raise InputError(path, f"line {line}: column {col}: not a number: {text!r}") from None
+    if math.isinf(value):  # (NaN is "no value", like an empty cell)
+        raise InputError(path, f"line {line}: column {col}: not a finite number: {text!r}")
+    return value
 
 
 def _read_csv(path: Path, text: str, required: Sequence[str]) -> list[Row]:
@@ -295,6 +300,8 @@ def _read_jsonl(path: Path, text: str, required: Sequence[str]) -> list[Row]:
             obj = json.loads(line)
         except json.JSONDecodeError as exc:
             raise InputError(path, f"line {lineno}: invalid JSON: {exc.msg}") from None
+        except (ValueError, RecursionError) as exc:  # an integer of > 4300 digits, deep nesting
+            raise InputError(path, f"line {lineno}: invalid JSON: {_first_line(exc)}") from None
         if not isinstance(obj, dict):
             raise InputError(path, f"line {lineno}: expected a JSON object")
         missing = [c for c in required if c not in obj]
@@ -302,6 +309,23 @@ def _read_jsonl(path: Path, text: str, required: Sequence[str]) -> list[Row]:
             raise InputError(path, f"line {lineno}: missing key(s) {', '.join(missing)}")
         rows.append(_checked_row(obj, path, f"line {lineno}"))
     return rows
+
+
+def _finite(v: int | float) -> bool:
+    """A float that is finite (an int too big for a float, 10**400, is not)."""
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
+
+
+def _short(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
+
+
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).splitlines() or [type(exc).__name__])[0]
 
 
 def _checked_status(status: Any, path: Any, where: str) -> str:
@@ -320,6 +344,8 @@ def _checked_row(obj: Mapping[str, Any], path: Any, where: str) -> Row:
         v = row.get(c)
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
             raise InputError(path, f"{where}: {c}: expected a number or null, got {v!r}")
+        if v is not None and not (isinstance(v, float) and math.isnan(v)) and not _finite(v):
+            raise InputError(path, f"{where}: {c}: expected a finite number, got {_short(v)}")
     if not isinstance(row.get("frame"), int) or isinstance(row.get("frame"), bool):
         raise InputError(path, f"{where}: frame: expected an integer, got {row.get('frame')!r}")
     return normalise_row(row)

@@ -29,6 +29,7 @@ every definition). Units in the report: degrees, pixels, millimetres.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -56,8 +57,10 @@ def load_truth(path: str | os.PathLike[str]) -> list[dict]:
         raise InputError(p, "no such truth file")
     try:
         data = json.loads(p.read_text(encoding="utf-8-sig"))  # -sig: an editor's BOM
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(p, f"not a JSON truth file: {exc}") from None
+    except (OSError, ValueError, RecursionError) as exc:  # ValueError: bad JSON, bad UTF-8,
+        # an integer of > 4300 digits; RecursionError: nesting deeper than the parser's stack
+        first = (str(exc).splitlines() or [type(exc).__name__])[0]
+        raise InputError(p, f"not a JSON truth file: {first}") from None
     if not isinstance(data, list) or not data:
         raise InputError(p, "expected a non-empty JSON list with one object per frame")
     seen: set[int] = set()
@@ -84,7 +87,18 @@ def _checked_frame(rec: Any, i: int, p: Path) -> int:
 
 
 def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+    """A finite int or float (not a bool; not an int too large for a float, 10**400)."""
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
+
+
+def _short(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
 
 
 def _has_bool(v: Any) -> bool:
@@ -100,7 +114,7 @@ def _check_values(rec: dict, frame: int, p: Path) -> None:
                 raise InputError(p, f"frame {frame}: {key}: {want}, got true/false")
             try:
                 arr = np.asarray(rec[key], dtype=float)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise InputError(p, f"frame {frame}: {key}: expected numbers") from None
             if arr.shape != shape or not np.all(np.isfinite(arr)):
                 raise InputError(p, f"frame {frame}: {key}: {want}")
@@ -111,11 +125,12 @@ def _check_values(rec: dict, frame: int, p: Path) -> None:
                             f"got {rec['image_size']!r}")
     length = rec.get("axis_length")
     if length is not None and not (_is_number(length) and length > 0):
-        raise InputError(p, f"frame {frame}: axis_length: expected a positive number, got {length!r}")
+        raise InputError(p, f"frame {frame}: axis_length: expected a positive number, "
+                            f"got {_short(length)}")
     for key in ("stamp", "mcap_left_stamp"):
         if rec.get(key) is not None and not _is_number(rec[key]):
             raise InputError(p, f"frame {frame}: {key}: expected a number (seconds) or null, "
-                                f"got {rec[key]!r}")
+                                f"got {_short(rec[key])}")
     if rec.get("mcap_dropped") is not None and not isinstance(rec["mcap_dropped"], bool):
         raise InputError(p, f"frame {frame}: mcap_dropped: expected true/false or null, "
                             f"got {rec['mcap_dropped']!r}")
