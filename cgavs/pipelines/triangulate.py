@@ -116,6 +116,24 @@ def check_image_size(rows: list[dict[str, Any]], calib: StereoCalibration, path:
                                    f"({calib_name})")
 
 
+def check_positions(rows: list[dict[str, Any]], calib: StereoCalibration, path: Any) -> None:
+    """Refuse 2D columns no image of ``calib.image_size`` can have given: a mass centre more than
+    one image width or height outside the image, or a line farther than two image diagonals
+    from its centre (``|r|``; a symmetry line crosses the object, so ``|r|`` is at most half a
+    diagonal, plus the undistortion's reach). Such numbers only come from a damaged or
+    hand-edited file, and would triangulate into an ``ok`` row of nonsense."""
+    w, h = (float(v) for v in calib.image_size)
+    r_max = 2.0 * float(np.hypot(w, h))
+    for row in rows:
+        for side in ("left", "right"):
+            for key, lo, hi in ((f"{side}_cx", -w, 2 * w), (f"{side}_cy", -h, 2 * h),
+                                (f"{side}_r", -r_max, r_max)):
+                v = row.get(key)
+                if v is not None and not lo <= v <= hi:
+                    raise InputError(path, f"frame {row['frame']}: {key} = {v:g} px is outside any "
+                                           f"{w:g}x{h:g} image (allowed {lo:g}..{hi:g})")
+
+
 def behind_camera_warning(rows: list[dict[str, Any]], calib_name: str) -> str | None:
     """:class:`cgavs.pipelines.rig_check.BehindCheck`'s warning for a list of rows."""
     check = BehindCheck()
@@ -135,6 +153,7 @@ def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration |
     if not rows:
         raise InputError(features, "no rows")
     check_image_size(rows, calib, features, calib_name)
+    check_positions(rows, calib, features)
     new = triangulate_rows(rows, calib, stereo)
     n = write_results(output, new, fmt, image_size=tuple(calib.image_size))
     warning = behind_camera_warning(new, calib_name)

@@ -251,8 +251,11 @@ def triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, l
     for name, a in (("right_line", right_line), ("left_c", left_c), ("right_c", right_c)):
         if a.shape != (n, 2):
             raise ValueError(f"{name}: expected shape ({n}, 2), got {a.shape}")
-    return _triangulate(rig, left_line, right_line, left_c, right_c, min_plane_angle, max_plane_ratio,
-                        reproject)
+    # lines or centres far outside any image (r = 1e308 in a hand-edited file) overflow to
+    # inf/NaN: such a frame ends degenerate_planes (or with NaN columns), without numpy warnings
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _triangulate(rig, left_line, right_line, left_c, right_c, min_plane_angle, max_plane_ratio,
+                            reproject)
 
 
 def _triangulate(rig: StereoRig, left_line: np.ndarray, right_line: np.ndarray, left_c: np.ndarray,

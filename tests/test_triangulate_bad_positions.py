@@ -1,0 +1,55 @@
+"""``cgavs triangulate`` on 2D columns no image can have given (a hand-edited or damaged file).
+Before: ``left_cx = 1e308`` triangulated into an ``ok`` row of nonsense (mass 0.58 m off the
+axis), and ``left_r = 1e308`` printed numpy overflow warnings."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from test_triangulate_warnings import RIG, _features
+
+from cgavs.cli import cli
+from cgavs.io.calibration import read_calibration
+from cgavs.io.results import write_results
+from cgavs.vision.stereo import StereoRig, triangulate
+
+
+@pytest.mark.parametrize("key, value, allowed", [
+    ("left_cx", 1e308, "-640..1280"), ("right_cy", -500.0, "-480..960"),
+    ("left_r", 1e308, "-1600..1600"), ("right_r", -1700.0, "-1600..1600"),
+])
+def test_positions_outside_any_image_are_refused(tmp_path, key, value, allowed):
+    rows = _features()
+    rows[1][key] = value
+    refs, out = tmp_path / "refs.csv", tmp_path / "out.csv"
+    write_results(refs, rows)
+    out.write_text("earlier\n")
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(
+        cli, ["triangulate", str(refs), "--calib", str(RIG), "-o", str(out), "-q"])
+    assert res.exit_code == 1
+    assert res.stderr.splitlines() == [f"cgavs: error: {refs}: frame 1: {key} = {value:g} px is outside "
+                                       f"any 640x480 image (allowed {allowed})"]
+    assert out.read_text() == "earlier\n"
+
+
+def test_positions_near_the_border_still_triangulate(tmp_path):
+    rows = _features()
+    rows[0]["left_cx"], rows[0]["left_cy"] = -600.0, 900.0  # off the image, within one size of it
+    refs, out = tmp_path / "refs.csv", tmp_path / "out.csv"
+    write_results(refs, rows)
+    res = CliRunner().invoke(cli, ["triangulate", str(refs), "--calib", str(RIG), "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+
+
+def test_the_geometry_of_a_line_at_the_float_limit_has_no_warnings():
+    """The library call (no range check there): an overflowing line is degenerate, silently."""
+    rig = StereoRig.from_calibration(read_calibration(RIG))
+    rows = _features(1)[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ref = triangulate(rig, [[rows["left_theta"], 1e308]], [[rows["right_theta"], rows["right_r"]]],
+                          [[rows["left_cx"], rows["left_cy"]]], [[rows["right_cx"], rows["right_cy"]]])
+    assert ref.status[0] == "degenerate_planes" and np.isnan(ref.axis[0]).all()
