@@ -280,3 +280,28 @@ def test_a_calibration_without_a_board_as_board_config(tmp_path) -> None:
     line = _assert_one_line_error(_run(["pairs", "--board-config", str(rig), "--quiet"], out), out)
     assert line == (f"cgavs: error: {rig}: board: a calibration without a board: section (from "
                     "'cgavs synth rig'?); give a board config or --cols/--rows/--square")
+
+
+def test_the_same_images_for_both_cameras_are_refused(tmp_path, pairs) -> None:
+    """``--left`` and ``--right`` naming the same images give a rig of no baseline (4.9e-10 m):
+    before, exit 0 with that calibration (only a 'looks swapped' warning), which estimate and
+    triangulate then accepted."""
+    data = _folder(tmp_path / "in", pairs[:6])
+    glob = str(data / "left" / "*.png")
+    out = tmp_path / "calib.yaml"
+    res = _run(["--left", glob, "--right", glob, *QBOARD], out)
+    _assert_one_line_error(res, out, "the two cameras are", "m apart (less than 1 % of a 0.025 m board "
+                           "square)", "the same images for both cameras?")
+
+
+@pytest.mark.parametrize("px", [2, 8, 12])
+@pytest.mark.parametrize("board", [[], ["--board", "charuco", "--cols", "10", "--rows", "7",
+                                           "--marker", "0.018"]])
+def test_images_too_small_for_a_board_are_a_clean_error(tmp_path, pairs, px, board) -> None:
+    """Before: 'unexpected error: OpenCV ... (-215:Assertion failed) blockSize % 2 == 1 &&
+    blockSize > 1 in function 'adaptiveThreshold'' for images under 16 px."""
+    small = [(cv2.resize(a, (px, px)), cv2.resize(b, (px, px))) for a, b in pairs[:5]]
+    data = _folder(tmp_path / "in", small)
+    out = tmp_path / "calib.yaml"
+    res = _run([str(data), *QBOARD, *board], out)
+    _assert_one_line_error(res, out, "found in any of the 5 pairs")

@@ -372,6 +372,13 @@ def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, i
     solution = solve(views, size, dist_model=options.dist_model, min_pairs=options.min_pairs,
                      factor=options.outlier_factor, joint=options.joint,
                      max_rms=options.max_rms, where=where)
+    baseline = float(np.linalg.norm(solution.stereo.T))
+    if not baseline >= 0.01 * spec.square:
+        # the same images for both cameras (or two copies of one camera): a rig of no baseline,
+        # with which nothing can be triangulated
+        raise InputError(where, f"the two cameras are {baseline:.3g} m apart (less than 1 % of a "
+                                f"{spec.square:g} m board square): the left and right images show the "
+                                "board from the same place (the same images for both cameras?)")
     if stopped:
         notes = (f"{stopped}; calibrated from the {len(detections)} pairs before it", *notes)
     calib = build_calibration(solution, size, spec, options, detections, skipped, notes)

@@ -159,6 +159,11 @@ class BoardDetection:
         return int(self.corners.shape[0])
 
 
+#: images smaller than this (either side) have no board: OpenCV's chessboard search fails an
+#: assertion below 16 px
+MIN_IMAGE_PX = 16
+
+
 def _none(size: tuple[int, int], reason: str) -> BoardDetection:
     return BoardDetection(np.zeros((0, 2)), np.zeros(0, dtype=int), "none", size, reason)
 
@@ -261,6 +266,10 @@ def _charuco(grey: np.ndarray, spec: BoardSpec) -> BoardDetection:
 def detect_board(image: np.ndarray, spec: BoardSpec) -> BoardDetection:
     """Find the board of ``spec`` in ``image`` (grey or BGR uint8); see the module docstring."""
     grey = to_grey(image)
+    size = (int(grey.shape[1]), int(grey.shape[0]))
+    if min(size) < MIN_IMAGE_PX:  # OpenCV's detectors assert on such images (adaptiveThreshold)
+        return _none(size, f"image {size[0]}x{size[1]} is too small to find a board in "
+                           f"(< {MIN_IMAGE_PX} px)")
     if spec.kind == "chessboard":
         return _chessboard(grey, spec)
     return _charuco(grey, spec)
