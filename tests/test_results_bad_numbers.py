@@ -1,8 +1,8 @@
-"""Results and truth files with numbers JSON or CSV can hold but the tools cannot use: an
-infinity, an integer too large for a float, an integer of more digits than Python converts,
-nesting deeper than the parser's stack. Each is one error line naming the file; before, each
-was an 'unexpected' error (a JSON writer's ValueError on inf, OverflowError, TypeError,
-RecursionError) or, for inf in a CSV, a crash only when the output was JSONL or MCAP."""
+"""Results and truth files with numbers JSON or CSV can hold but the tools cannot use. An
+infinity is no value (as NaN or an empty cell); an integer too large for a float, an integer of
+more digits than Python converts, nesting deeper than the parser's stack are one error line
+naming the file. Before, each was an 'unexpected' error (a JSON writer's ValueError on inf,
+OverflowError, TypeError, RecursionError)."""
 
 from __future__ import annotations
 
@@ -37,22 +37,30 @@ def _csv_with(tmp_path: Path, column: str, text: str) -> Path:
     return bad
 
 
-@pytest.mark.parametrize("text", ["inf", "-inf", "1e400"])
+@pytest.mark.parametrize("text", ["inf", "-inf", "1e400", "nan", ""])
 @pytest.mark.parametrize("out", ["out.csv", "out.jsonl", "out.mcap"])
-def test_an_infinite_csv_cell_is_refused_whatever_the_output(tmp_path, text, out):
+def test_a_non_finite_csv_cell_is_no_value_whatever_the_output(tmp_path, text, out):
+    """Before: an ``inf`` score was copied to the output, which JSONL and MCAP could not write
+    ('unexpected ValueError: Out of range float values are not JSON compliant')."""
+    from cgavs.io.results import read_results
+
     bad = _csv_with(tmp_path, "left_score", text)
-    line = _one_error(["triangulate", str(bad), "--calib", str(SAMPLE / "rig.yaml"), "-q",
-                       "-o", str(tmp_path / out)])
-    assert line == f"cgavs: error: {bad}: line 2: column left_score: not a finite number: {text!r}"
-    assert not (tmp_path / out).exists()
-
-
-def test_a_nan_csv_cell_is_still_no_value(tmp_path):
-    bad = _csv_with(tmp_path, "left_score", "nan")
     res = CliRunner().invoke(cli, ["triangulate", str(bad), "--calib", str(SAMPLE / "rig.yaml"), "-q",
-                                   "-o", str(tmp_path / "out.jsonl")])
+                                   "-o", str(tmp_path / out)])
     assert res.exit_code == 0, res.output
-    assert json.loads((tmp_path / "out.jsonl").read_text().splitlines()[0])["left_score"] is None
+    rows = read_results(tmp_path / out)
+    assert rows[0]["left_score"] is None and rows[1]["left_score"] == 1.0
+
+
+def test_a_non_finite_line_offset_leaves_the_row_without_3d(tmp_path):
+    from cgavs.io.results import read_results
+
+    bad = _csv_with(tmp_path, "left_r", "inf")
+    res = CliRunner().invoke(cli, ["triangulate", str(bad), "--calib", str(SAMPLE / "rig.yaml"), "-q",
+                                   "-o", str(tmp_path / "out.csv")])
+    assert res.exit_code == 0, res.output
+    rows = read_results(tmp_path / "out.csv")
+    assert rows[0]["status"] == "incomplete_features" and rows[0]["left_r"] is None
 
 
 def _jsonl_with(tmp_path: Path, value_text: str) -> Path:
@@ -67,8 +75,7 @@ def _jsonl_with(tmp_path: Path, value_text: str) -> Path:
 
 
 @pytest.mark.parametrize("value_text, problem", [
-    ("Infinity", "left_score: expected a finite number, got inf"),
-    ("9" * 400, "left_score: expected a finite number, got 99999999999999999999... (400 characters)"),
+    ("9" * 400, "left_score: a number too large for a float: 99999999999999999999... (400 characters)"),
     ("9" * 5000, "invalid JSON: Exceeds the limit (4300 digits) for integer string conversion: value "
                  "has 5000 digits; use sys.set_int_max_str_digits() to increase the limit"),
 ])
@@ -128,3 +135,10 @@ def test_the_writers_write_an_infinity_as_no_value(tmp_path, fmt):
     back = read_results(path)[0]
     assert back["ray_gap"] is None and back["left_score"] is None
     assert back["left_theta"] == pytest.approx(row["left_theta"], abs=0)
+
+
+def test_a_jsonl_infinity_is_no_value(tmp_path):
+    from cgavs.io.results import read_results
+
+    bad = _jsonl_with(tmp_path, "Infinity")
+    assert read_results(bad)[0]["left_score"] is None

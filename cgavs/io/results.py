@@ -99,8 +99,8 @@ def format_float(value: Any) -> str:
 
 def normalise_row(row: Mapping[str, Any]) -> Row:
     """A row with every column: ``frame`` int, ``status`` str, floats or ``None`` (NaN and
-    infinities -> None: no value, which every format can hold; the readers refuse an infinity
-    in a file, which only a hand edit can put there)."""
+    infinities -> None: no value, which every format can hold; read from a file, ``inf`` or
+    ``Infinity`` is no value too, as ``nan`` or an empty cell)."""
     unknown = set(row) - set(COLUMNS)
     if unknown:
         raise ValueError(f"unknown result columns: {sorted(unknown)}")
@@ -250,9 +250,7 @@ def _parse_float(text: str, path: Any, line: int, col: str) -> float | None:
         value = float(text)
     except ValueError:
         raise InputError(path, f"line {line}: column {col}: not a number: {text!r}") from None
-    if math.isinf(value):  # (NaN is "no value", like an empty cell)
-        raise InputError(path, f"line {line}: column {col}: not a finite number: {text!r}")
-    return value
+    return value  # (NaN and infinities become "no value" in normalise_row, like an empty cell)
 
 
 def _read_csv(path: Path, text: str, required: Sequence[str]) -> list[Row]:
@@ -344,8 +342,8 @@ def _checked_row(obj: Mapping[str, Any], path: Any, where: str) -> Row:
         v = row.get(c)
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
             raise InputError(path, f"{where}: {c}: expected a number or null, got {v!r}")
-        if v is not None and not (isinstance(v, float) and math.isnan(v)) and not _finite(v):
-            raise InputError(path, f"{where}: {c}: expected a finite number, got {_short(v)}")
+        if isinstance(v, int) and not _finite(v):  # (a float inf or NaN is "no value")
+            raise InputError(path, f"{where}: {c}: a number too large for a float: {_short(v)}")
     if not isinstance(row.get("frame"), int) or isinstance(row.get("frame"), bool):
         raise InputError(path, f"{where}: frame: expected an integer, got {row.get('frame')!r}")
     return normalise_row(row)
