@@ -43,6 +43,10 @@ class Disturbance:
             np.asarray(self.amplitude, dtype=float), (6,)).copy())
         object.__setattr__(self, "phase", np.broadcast_to(
             np.asarray(self.phase, dtype=float), (6,)).copy())
+        if not (self.hold > 0 and np.isfinite(self.hold)):
+            raise ValueError(f"hold must be a positive number of seconds, got {self.hold!r}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0 (numpy.random.default_rng), got {self.seed}")
 
     @property
     def bound(self) -> float:

@@ -41,12 +41,23 @@ class ExpressionError(ValueError):
     """An expression that does not parse or uses something outside the whitelist."""
 
 
+def _as_float(value: int | float) -> float:
+    """``float(value)``; an integer beyond the float range (``10**400``) is an
+    :class:`ExpressionError` (not ``OverflowError``)."""
+    try:
+        return float(value)
+    except OverflowError:
+        raise ExpressionError(f"the number of {len(str(abs(value)))} digits is beyond the "
+                              "float range (about 1.8e308)") from None
+
+
 def _check(node: ast.AST) -> None:
     if isinstance(node, ast.Expression):
         _check(node.body)
     elif isinstance(node, ast.Constant):
         if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
             raise ExpressionError(f"only numbers are allowed, not {node.value!r}")
+        _as_float(node.value)
     elif isinstance(node, ast.Name):
         if node.id != "t" and node.id not in CONSTANTS:
             raise ExpressionError(f"unknown name {node.id!r} (allowed: t, "
@@ -103,7 +114,7 @@ def compile_expression(text: str | int | float) -> Callable[[np.ndarray], np.nda
     if isinstance(text, bool):
         raise ExpressionError(f"expected a number or an expression of t, got {text!r}")
     if isinstance(text, (int, float)):
-        value = float(text)
+        value = _as_float(text)
         return lambda t: np.full(np.shape(t), value)
     if not isinstance(text, str):
         raise ExpressionError(f"expected a number or an expression of t, got {text!r}")

@@ -66,11 +66,32 @@ def paper_reference(t: np.ndarray) -> Reference:
     return Reference(t, x, xdot, "paper eq. (43)")
 
 
+#: Largest reference position (m from the robot base) and given velocity (m/s, 1/s): far
+#: beyond any workspace, and small enough that the norms of errors and rates stay finite (a
+#: position of 1e300 m printed numpy overflow warnings).
+MAX_MAGNITUDE = 1e6
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    """Rows of ``v`` divided by their length; components near the float limit (1e300) are
+    scaled by the row's largest first, so the squares do not overflow."""
+    with np.errstate(over="ignore", under="ignore"):
+        n = np.linalg.norm(v, axis=-1, keepdims=True)
+    if np.isinf(n).any() and np.isfinite(v).all():
+        v = v / np.max(np.abs(v), axis=-1, keepdims=True)
+        n = np.linalg.norm(v, axis=-1, keepdims=True)
     if np.any(n < 1e-12):
         raise ValueError("reference direction has zero length")
     return v / n
+
+
+def _check_magnitude(values: np.ndarray, t: np.ndarray, what: str, unit: str) -> None:
+    """``ValueError`` when a row of ``values`` (T, k) is larger than :data:`MAX_MAGNITUDE`."""
+    big = np.abs(values).max(axis=-1) > MAX_MAGNITUDE
+    if np.any(big):
+        k = int(np.argmax(big))
+        raise ValueError(f"{what} {np.abs(values[k]).max():.3g} {unit} at t = {float(t[k]):g} "
+                         f"is larger than {MAX_MAGNITUDE:g} {unit}")
 
 
 def expression_reference(t: np.ndarray, position: Sequence[str | float],
@@ -79,7 +100,8 @@ def expression_reference(t: np.ndarray, position: Sequence[str | float],
     """A reference from 3 + 3 expressions of ``t`` (velocity: 6 optional expressions).
 
     Raises :class:`cgavs.control.expressions.ExpressionError` for a bad expression and
-    ``ValueError`` when a value is not finite or a direction has zero length.
+    ``ValueError`` when a value is not finite, a position or given velocity is larger than
+    :data:`MAX_MAGNITUDE` or a direction has zero length.
     """
     t = np.asarray(t, dtype=float)
     fp = [compile_expression(e) for e in position]
@@ -93,6 +115,7 @@ def expression_reference(t: np.ndarray, position: Sequence[str | float],
         bad = ~np.isfinite(np.concatenate([p, d], -1)).all(-1)
         if np.any(bad):
             raise ValueError(f"not finite at t = {float(tt[np.argmax(bad)]):g}")
+        _check_magnitude(p, tt, "position", "m")
         return np.concatenate([p, _unit(d)], -1)
 
     x = pose(t)
@@ -103,6 +126,7 @@ def expression_reference(t: np.ndarray, position: Sequence[str | float],
         xdot = np.stack([f(t) for f in fv], -1)
         if not np.isfinite(xdot).all():
             raise ValueError("velocity is not finite")
+        _check_magnitude(xdot, t, "velocity", "m/s or 1/s")
     else:
         h = 1e-6 * np.maximum(1.0, np.abs(t))[:, None]
         xdot = (pose(t + h[:, 0]) - pose(t - h[:, 0])) / (2 * h)

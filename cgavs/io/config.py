@@ -26,9 +26,9 @@ _MISSING = object()
 
 @dataclass(frozen=True)
 class Field:
-    """One key: its type (``float`` accepts ints, not NaN or infinities; ``bool`` is never a
-    number), default, an optional check returning an error message or ``None``, and whether
-    it is required."""
+    """One key: its type (``float`` accepts ints, not NaN, infinities or ints beyond the float
+    range such as ``10**400``; ``bool`` is never a number), default, an optional check
+    returning an error message or ``None``, and whether it is required."""
 
     type: type | tuple[type, ...]
     default: Any = None
@@ -113,6 +113,25 @@ def _type_name(typ: type | tuple[type, ...]) -> str:
     return " or ".join(names.get(t, t.__name__) for t in types)
 
 
+def number_text(value: Any) -> str:
+    """``repr(value)`` for a message, except that an integer of more than 20 digits (one a
+    float cannot hold, ``10**400``) is described by its length, not printed in full."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10 ** 20:
+        return f"an integer of {len(str(abs(value)))} digits"
+    return repr(value)
+
+
+def finite_number(value: Any) -> bool:
+    """True for an int or float (not a bool) that is a finite float: not NaN, not an
+    infinity, and not an integer too large for a float (``10**400``)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond the float range
+        return False
+
+
 def validate(data: Any, schema: dict, path: str | os.PathLike[str] | None, prefix: str = "") -> dict:
     """Check ``data`` against ``schema``; return a new dict with defaults filled in."""
     if data is None:
@@ -139,7 +158,11 @@ def validate(data: Any, schema: dict, path: str | os.PathLike[str] | None, prefi
         if not _type_ok(value, spec.type):
             raise ConfigError(path, dotted, f"expected {_type_name(spec.type)}, got {value!r}")
         if isinstance(value, int) and not isinstance(value, bool) and spec.type is float:
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:  # 10**400: a finite int, but beyond any float
+                raise ConfigError(path, dotted, "expected a finite number, got "
+                                                f"{number_text(value)}") from None
         if isinstance(value, float) and not math.isfinite(value):
             raise ConfigError(path, dotted, f"expected a finite number, got {value}")
         if spec.check is not None:

@@ -43,10 +43,10 @@ from typing import Any
 import numpy as np
 
 from cgavs.errors import ConfigError, InputError
-from cgavs.io.config import Field, load_yaml, validate
+from cgavs.io.config import Field, finite_number, load_yaml, validate
 from cgavs.robot.dh import CONVENTIONS, DHRow, dh_link, model_from_dh
 from cgavs.robot.frames import homogeneous
-from cgavs.robot.model import RobotModel
+from cgavs.robot.model import RobotModel, unit_vector
 from cgavs.robot.urdf import model_from_urdf_string
 
 _LENGTH = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
@@ -60,7 +60,7 @@ def _is_num(v: Any) -> bool:
 def _vec3(v: Any) -> str | None:
     if not (isinstance(v, list) and len(v) == 3 and all(_is_num(x) for x in v)):
         return f"expected a list of 3 numbers, got {v!r}"
-    if not all(math.isfinite(x) for x in v):
+    if not all(finite_number(x) for x in v):  # also 10**400, beyond the float range
         return "values must be finite"
     return None
 
@@ -69,7 +69,7 @@ def _nonzero3(v: Any) -> str | None:
     problem = _vec3(v)
     if problem:
         return problem
-    if math.sqrt(sum(x * x for x in v)) < 1e-12:
+    if unit_vector(v) is None:  # no squares of the values: 1e300 is a direction too
         return "axis has zero length"
     return None
 

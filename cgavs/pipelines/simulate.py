@@ -41,29 +41,57 @@ if TYPE_CHECKING:
 # configuration
 
 
-def _num_or_vec(size: int, positive: bool = False, nonneg: bool = False) -> Callable:
+#: Largest damping (``controller.damping``, ``damping_max``), disturbance amplitude and
+#: ``reference.translation`` (SI units: m, m/s, 1/s): far beyond any physical value, and small
+#: enough that their squares and norms stay finite (1e200 overflowed with numpy warnings).
+LARGE = 1e6
+#: Largest ``reachability.samples``: the batched IK holds about 2 kB per sample (arm7), so
+#: 1e5 samples are some 200 MB and 15 s; 1e12 was 'unexpected MemoryError'.
+MAX_REACH_SAMPLES = 100_000
+#: Seeds of ``numpy.random.default_rng``: non-negative (numpy refuses -1); below 2**64.
+SEED_LIMIT = 2 ** 64
+
+
+def _number(x: Any) -> bool:
+    from cgavs.io.config import finite_number
+
+    return finite_number(x)
+
+
+def _text(x: Any) -> str:
+    from cgavs.io.config import number_text
+
+    return number_text(x)
+
+
+def _num_or_vec(size: int, positive: bool = False, nonneg: bool = False,
+                at_most: float | None = None) -> Callable:
     def check(v: Any) -> str | None:
         vals = v if isinstance(v, list) else [v]
         if isinstance(v, list) and len(v) != size:
             return f"expected a number or a list of {size} numbers, got {len(v)} values"
         for x in vals:
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                return f"expected numbers, got {x!r}"
+            if not _number(x):
+                return f"expected numbers, got {_text(x)}"
             if positive and x <= 0:
                 return f"must be > 0, got {x!r}"
             if nonneg and x < 0:
                 return f"must be >= 0, got {x!r}"
+            if at_most is not None and abs(x) > at_most:
+                return f"must be at most {at_most:g} in size, got {x!r}"
         return None
     return check
 
 
-def _vec(size: int | None = None) -> Callable:
+def _vec(size: int | None = None, at_most: float | None = None) -> Callable:
     def check(v: Any) -> str | None:
         if size is not None and len(v) != size:
             return f"expected {size} values, got {len(v)}"
         for x in v:
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                return f"expected numbers, got {x!r}"
+            if not _number(x):
+                return f"expected numbers, got {_text(x)}"
+            if at_most is not None and abs(x) > at_most:
+                return f"must be at most {at_most:g} in size, got {x!r}"
         return None
     return check
 
@@ -74,6 +102,24 @@ def _pos(v: Any) -> str | None:
 
 def _nonneg(v: Any) -> str | None:
     return None if v >= 0 and math.isfinite(v) else f"must be >= 0, got {v!r}"
+
+
+def _pos_at_most(hi: float) -> Callable:
+    def check(v: Any) -> str | None:
+        return None if 0 < v <= hi else f"must be > 0 and at most {hi:g}, got {v!r}"
+    return check
+
+
+def _nonneg_at_most(hi: float) -> Callable:
+    def check(v: Any) -> str | None:
+        return None if 0 <= v <= hi else f"must be >= 0 and at most {hi:g}, got {v!r}"
+    return check
+
+
+def _int_range(lo: int, hi: int, hi_text: str) -> Callable:
+    def check(v: Any) -> str | None:
+        return None if lo <= v <= hi else f"must be between {lo} and {hi_text}, got {_text(v)}"
+    return check
 
 
 def _one_of(*options: str) -> Callable:
@@ -89,6 +135,8 @@ def _exprs(size: int) -> Callable:
         for x in v:
             if isinstance(x, bool) or not isinstance(x, (int, float, str)):
                 return f"expected a number or an expression of t, got {x!r}"
+            if not isinstance(x, str) and not _number(x):
+                return f"expected a finite number or an expression of t, got {_text(x)}"
         return None
     return check
 
@@ -96,6 +144,12 @@ def _exprs(size: int) -> Callable:
 def _matrix3(v: Any) -> str | None:
     if len(v) != 3 or any(not isinstance(r, list) or len(r) != 3 for r in v):
         return "expected a 3x3 matrix (3 lists of 3 numbers)"
+    for row in v:
+        for x in row:
+            if not _number(x):
+                return f"expected a 3x3 matrix of numbers, got {_text(x)}"
+            if abs(x) > 1 + 1e-6:  # no entry of a rotation is larger (and R^T R stays finite)
+                return f"expected a proper rotation matrix (entries within [-1, 1]), got {x!r}"
     R = np.array(v, dtype=float)
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
         return "expected a proper rotation matrix"
@@ -124,8 +178,9 @@ def schema() -> dict:
             "feedforward": F(bool, False, doc="add J+ xdot_ref"),
             "oriented": F(bool, False, doc="track +d_ref only (default: nearer of +-d_ref)"),
             "task": F(str, "pose", _one_of("pose", "position", "direction", "look_at")),
-            "damping": F(float, 1e-3, _pos, doc="DLS damping mu_min"),
-            "damping_max": F(float, 0.05, _nonneg, doc="extra DLS damping at singularities"),
+            "damping": F(float, 1e-3, _pos_at_most(LARGE), doc="DLS damping mu_min"),
+            "damping_max": F(float, 0.05, _nonneg_at_most(LARGE),
+                             doc="extra DLS damping at singularities"),
             "manipulability_threshold": F(float, 0.0, _nonneg, doc="w0 (0: constant damping)"),
             "nullspace_gain": F(float, 0.0, _nonneg, doc="k0 of the posture term"),
             "posture": F(list, None, _vec(), doc="null-space posture (default: mid-range)"),
@@ -138,11 +193,11 @@ def schema() -> dict:
         },
         "disturbance": {
             "kind": F(str, "none", _one_of("none", "constant", "sinusoidal", "random")),
-            "amplitude": F((float, list), 0.0, _num_or_vec(6, nonneg=True)),
+            "amplitude": F((float, list), 0.0, _num_or_vec(6, nonneg=True, at_most=LARGE)),
             "frequency": F(float, 1.0, _nonneg, doc="Hz (sinusoidal)"),
             "phase": F((float, list), 0.0, _num_or_vec(6), doc="rad (sinusoidal)"),
-            "seed": F(int, 0),
-            "hold": F(float, 0.01, _pos, doc="s between random draws"),
+            "seed": F(int, 0, _int_range(0, SEED_LIMIT - 1, "2**64 - 1")),
+            "hold": F(float, 0.01, _pos, doc="s between random draws (at least dt)"),
         },
         "reference": {
             "kind": F(str, "paper", _one_of("paper", "expressions", "file")),
@@ -153,7 +208,7 @@ def schema() -> dict:
             "direction_columns": F(str, "axis", _one_of("axis", "view")),
             "time_offset": F(float, 0.0, doc="s added to the first valid stamp"),
             "rotation": F(list, None, _matrix3, doc="R of x_base = R x + t"),
-            "translation": F(list, None, _vec(3), doc="t of x_base = R x + t"),
+            "translation": F(list, None, _vec(3, at_most=LARGE), doc="t of x_base = R x + t"),
         },
         "metrics": {
             "after": F(float, 1.0, _nonneg, doc="start of the steady-state window (s)"),
@@ -163,7 +218,7 @@ def schema() -> dict:
         },
         "reachability": {
             "check": F(bool, True),
-            "samples": F(int, 101, lambda v: None if v >= 2 else "must be >= 2"),
+            "samples": F(int, 101, _int_range(2, MAX_REACH_SAMPLES, f"{MAX_REACH_SAMPLES:,}")),
         },
         "output": {
             "plots": F(bool, True),
@@ -241,6 +296,13 @@ def parse_config(raw: Any, path: Path, references: str | os.PathLike[str] | None
                                       f"{data['duration']:g} s")
     if data["duration"] / data["dt"] > 5e6:
         raise ConfigError(path, "dt", "more than 5 million steps; use a larger step")
+    dist = data["disturbance"]
+    if dist["kind"] == "random" and dist["hold"] < data["dt"] * (1 - 1e-9):
+        # a draw per step at most: shorter holds are redrawn between the samples the loop
+        # uses (the same seed would give a different disturbance at another step), and
+        # 1e-100 asked for 5e97 draws ('invalid value encountered in cast', then IndexError)
+        raise ConfigError(path, "disturbance.hold", f"must be at least the step dt = "
+                                                    f"{data['dt']:g} s, got {dist['hold']:g}")
     ref = data["reference"]
     ref_path = None
     if references is not None:
@@ -366,11 +428,24 @@ def _read_reference_file(cfg: SimConfig, t: np.ndarray):
     from cgavs.control.references import Reference
 
     dirs = np.stack([arr[c][ok] for c in dcols], -1)
-    if np.any(np.linalg.norm(dirs, axis=1) < 1e-9):
-        raise InputError(path, f"a valid row has a zero {kind} direction")
+    with np.errstate(over="ignore"):  # 1e300 squared: inf, not zero
+        if np.any(np.linalg.norm(dirs, axis=1) < 1e-9):
+            raise InputError(path, f"a valid row has a zero {kind} direction")
+    scale = np.abs(dirs).max(axis=1, keepdims=True)  # only the direction of the row matters:
+    dirs = np.where(scale > 1e150, dirs / scale, dirs)  # 1e300 would overflow in R d, |d|
     R = None if ref["rotation"] is None else np.array(ref["rotation"], float)
     tr = None if ref["translation"] is None else np.array(ref["translation"], float)
-    pts, dirs = transform_samples(pts, dirs, R, tr)
+    from cgavs.control.references import MAX_MAGNITUDE
+
+    big = ~(np.abs(pts) <= MAX_MAGNITUDE).all(axis=1)  # before R and t: 1e300 would overflow
+    with np.errstate(over="ignore", invalid="ignore"):
+        pts, dirs = transform_samples(pts, dirs, R, tr)
+    big |= ~(np.abs(pts) <= MAX_MAGNITUDE).all(axis=1)
+    if big.any():  # the norms of the errors would overflow (1e300 printed numpy warnings)
+        k = int(np.argmax(big))
+        raise InputError(path, f"a valid row's position (stamp {stamps[k]:g}) has a "
+                               f"coordinate beyond +-{MAX_MAGNITUDE:g} m in the robot base "
+                               "frame")
     t0 = float(stamps.min()) + ref["time_offset"]
     reference = sampled_reference(t + t0, stamps, pts, dirs, source=str(path))
     steps = np.diff(stamps)
@@ -664,7 +739,8 @@ def trajectory_csv(run: RunOutput, every: int = 1) -> str:
 
     ep, ed = errors(run.s)
     table = np.column_stack([run.t, run.q, run.u, run.x, run.ref, run.s, run.lam, ep, ed])
-    idx = np.arange(0, table.shape[0], every)
+    # an every beyond the run is its first and last samples (np.arange refuses 10**400)
+    idx = np.arange(0, table.shape[0], min(every, table.shape[0]))
     if idx[-1] != table.shape[0] - 1:
         idx = np.append(idx, table.shape[0] - 1)
     table = table[idx]

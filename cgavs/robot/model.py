@@ -19,6 +19,7 @@ converts a file's declared units.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -37,6 +38,24 @@ def _frozen_array(x: object, shape: tuple[int, ...], what: str = "") -> np.ndarr
         raise ValueError(f"{what} must be finite, got {a.tolist()}")
     a.setflags(write=False)
     return a
+
+
+def unit_vector(v: object) -> np.ndarray | None:
+    """``v / |v|`` for a finite 3-vector of length at least 1e-12, else ``None``.
+
+    A vector with components near the float limit (``[1e300, 1e300, 0]``) is scaled by its
+    largest component first, so its square does not overflow (numpy printed 'overflow
+    encountered in dot' and the axis was then called zero): it is simply its unit vector.
+    """
+    d = np.array(v, dtype=float)
+    if d.shape != (3,) or not np.all(np.isfinite(d)):
+        return None
+    with np.errstate(over="ignore", under="ignore"):
+        norm = float(np.linalg.norm(d))
+    if math.isinf(norm):
+        d = d / np.max(np.abs(d))
+        norm = float(np.linalg.norm(d))
+    return None if norm < 1e-12 else d / norm
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,12 +78,11 @@ class Joint:
         if self.type not in JOINT_TYPES:
             raise ValueError(f"joint {self.name!r}: type must be one of {JOINT_TYPES}")
         point = _frozen_array(self.point, (3,), f"joint {self.name!r}: axis point")
-        direction = np.array(self.direction, dtype=float)
-        norm = float(np.linalg.norm(direction)) if direction.shape == (3,) else 0.0
-        if not np.isfinite(norm) or norm < 1e-12:
+        direction = unit_vector(self.direction)
+        if direction is None:
             raise ValueError(f"joint {self.name!r}: axis direction must be a non-zero 3-vector")
         object.__setattr__(self, "point", point)
-        object.__setattr__(self, "direction", _frozen_array(direction / norm, (3,)))
+        object.__setattr__(self, "direction", _frozen_array(direction, (3,)))
         for key in ("lower", "upper", "velocity"):
             object.__setattr__(self, key, float(getattr(self, key)))
         if not self.lower <= self.upper:
@@ -112,11 +130,9 @@ class RobotModel:
             raise ValueError("a robot model needs at least one joint")
         object.__setattr__(self, "joints", joints)
         object.__setattr__(self, "ee_point", _frozen_array(self.ee_point, (3,), "end-effector point"))
-        d = np.array(self.ee_direction, dtype=float)
-        norm = float(np.linalg.norm(d)) if d.shape == (3,) else 0.0
-        if not np.isfinite(norm) or norm < 1e-12:
+        d = unit_vector(self.ee_direction)
+        if d is None:
             raise ValueError("end-effector direction must be a non-zero 3-vector")
-        d = d / norm
         object.__setattr__(self, "ee_direction", _frozen_array(d, (3,)))
         if self.ee_rotation is None:
             rot = _frame_with_z(d)

@@ -24,7 +24,7 @@ import numpy as np
 
 from cgavs.errors import InputError
 from cgavs.robot.frames import clean, homogeneous, rpy_matrix
-from cgavs.robot.model import Joint, RobotModel
+from cgavs.robot.model import Joint, RobotModel, unit_vector
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,8 @@ def _parse_joint(el: ET.Element, source: str | None) -> _UJoint:
     ax = el.find("axis")
     axis = _floats(None if ax is None else ax.get("xyz"), 3, (1, 0, 0), f"{where} axis",
                    source)
-    if jtype != "fixed" and np.linalg.norm(axis) < 1e-12:
+    unit = unit_vector(axis)  # 1e300 components: scaled first, no overflow warning
+    if jtype != "fixed" and unit is None:
         raise InputError(source, f"{where}: axis has zero length")
     lim = el.find("limit")
     if jtype in ("revolute", "prismatic") and lim is None:
@@ -104,7 +105,7 @@ def _parse_joint(el: ET.Element, source: str | None) -> _UJoint:
     if velocity == 0:  # CAD exporters write velocity="0" for "not given": no speed limit
         velocity = inf
     return _UJoint(name, jtype, parent.get("link"), child.get("link"),  # type: ignore[arg-type]
-                   homogeneous(rpy_matrix(*rpy), xyz), axis / max(np.linalg.norm(axis), 1e-300),
+                   homogeneous(rpy_matrix(*rpy), xyz), axis if unit is None else unit,
                    lower, upper, velocity)
 
 
