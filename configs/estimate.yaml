@@ -64,5 +64,11 @@ plate:                            # thick plates (cgavs/vision/plate.py, docs/vi
   rounds: 2                       # refits of the two lines, each under the mirror plane of the lines before
   cap: 2.0                        # cap of the face's mirror cost (pixels)
 
+occlusion:                        # occluders in front of the object (cgavs/vision/occlusion.py, docs/vision.md)
+  enabled: true                   # second search on an occluder-aware mirror cost when the line is poorly matched
+  min_cost: 0.8                   # look for an occluder only above this mirror cost of the line (pixels)
+  min_field_cost: 0.5             # search again only if the line costs more than this on the occluder-aware field (pixels)
+  margin: 0.2                     # keep the second line if it is cheaper by more than this there (pixels)
+
 diagnostics:
   keep_mask: true                 # return the component mask (for overlays)

@@ -23,6 +23,7 @@ from typing import Any
 from cgavs.errors import ConfigError
 from cgavs.io.config import Field, load_yaml, validate
 from cgavs.vision.edges import EdgeParams
+from cgavs.vision.occlusion import OcclusionParams
 from cgavs.vision.params import EstimateParams, SegmentationParams, TrackingParams
 from cgavs.vision.plate import PlateParams
 from cgavs.vision.segmentation import COLOR_PRESETS
@@ -119,6 +120,7 @@ def _sym_field(f) -> Field:
 
 _EDGE = EdgeParams()
 _PLATE = PlateParams()
+_OCC = OcclusionParams()
 
 #: The schema of configs/estimate.yaml (section -> key -> Field).
 SCHEMA: dict[str, Any] = {
@@ -173,6 +175,18 @@ SCHEMA: dict[str, Any] = {
         "rounds": Field(int, _PLATE.rounds, _positive,
                         doc="refits of the two lines, each under the mirror plane of the lines before"),
         "cap": Field(float, _PLATE.cap, _positive, doc="cap of the face's mirror cost (pixels)"),
+    },
+    "occlusion": {
+        "enabled": Field(bool, _OCC.enabled, None,
+                         doc="second search on an occluder-aware mirror cost when the line is poorly "
+                             "matched (cgavs/vision/occlusion.py)"),
+        "min_cost": Field(float, _OCC.min_cost, _non_negative,
+                          doc="look for an occluder only above this mirror cost of the line (pixels)"),
+        "min_field_cost": Field(float, _OCC.min_field_cost, _non_negative,
+                                doc="search again only if the line costs more than this on the "
+                                    "occluder-aware field (pixels)"),
+        "margin": Field(float, _OCC.margin, _non_negative,
+                        doc="keep the second line if it is cheaper by more than this there (pixels)"),
     },
     "diagnostics": {
         "keep_mask": Field(bool, True, None, doc="return the component mask (for overlays)"),
@@ -267,5 +281,6 @@ def load_estimate_config(path: str | os.PathLike[str] | None,
         symmetry=SymmetryParams(**sym),
         tracking=TrackingParams(**cfg["tracking"]),
         plate=PlateParams(**cfg["plate"]),
+        occlusion=OcclusionParams(**cfg["occlusion"]),
         keep_mask=cfg["diagnostics"]["keep_mask"],
     )

@@ -31,6 +31,7 @@ Status values: ``ok``; ``no_object`` (no component of at least ``min_area`` pixe
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -41,8 +42,9 @@ import numpy as np
 
 from cgavs.vision.edges import edge_pixels
 from cgavs.vision.lens import get_lut
+from cgavs.vision.occlusion import boundary_pixels, find_occluder, occluded_field
 from cgavs.vision.plate import face_outline
-from cgavs.vision.refine import edge_field, line_cost, polish_line, rank_lines, search_line
+from cgavs.vision.refine import edge_field, line_cost, line_costs, polish_line, rank_lines, search_line
 from cgavs.vision.segmentation import mass_centre, segment
 from cgavs.vision.subpixel import subpixel_edges, undistort_points_lut
 from cgavs.vision.symmetry import detect_symmetry, fold_line
@@ -134,6 +136,11 @@ class _Prepared:
     psi: np.ndarray | None = None
     field: object = None
     found: ImageFeatures | None = None  # the result of the global search (no theta window)
+    comp: object = None  # the component, the lens table and the raw integer edge pixels
+    lut: object = None
+    ex: np.ndarray | None = None
+    ey: np.ndarray | None = None
+    occluded: object = None  # the occluder-aware _Prepared (False: looked for, none)
 
 
 #: ``{key: _Prepared}`` while :func:`reuse_analyses` is active, else None.
@@ -170,7 +177,7 @@ def _prepare(image: np.ndarray, camera: CameraIntrinsics, params: EstimateParams
     edges = edge_pixels(image, comp, params.edges)
     face = face_outline(image, comp, lut, params.plate) if params.plate.enabled else None
     base = dict(cx=cx, cy=cy, area=comp.area, n_edges=edges.count, mask=full, face=face)
-    prep = _Prepared(image, camera, comp.roi_mask, base)
+    prep = _Prepared(image, camera, comp.roi_mask, base, comp=comp, lut=lut, ex=edges.x, ey=edges.y)
     if edges.count < 10:
         prep.early = ImageFeatures(status="no_edges", **base)
         return prep
@@ -244,6 +251,56 @@ def _lost_track(found: ImageFeatures, tracking: TrackingParams) -> bool:
 
 def _search(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams, prior_theta: float | None,
             window: float | None, size: tuple[int, int]) -> ImageFeatures:
+    """:func:`_search_edges`, then, for a poorly matched line, the same search on the
+    occluder-aware edge set and field (``occlusion``, :mod:`cgavs.vision.occlusion`): its line wins
+    if it is cheaper by more than ``occlusion.margin`` on that field. Lines with a cost up to
+    ``occlusion.min_cost``, views without an occluder and second lines that do not win leave the
+    result exactly as without the step."""
+    found = _search_edges(prep, camera, params, prior_theta, window, size)
+    op = params.occlusion
+    if not (op.enabled and found.status == "ok" and found.cost > op.min_cost):
+        return found
+    alt = _occluded(prep, params, size)
+    if alt is None:
+        return found
+    Kh = np.asarray(camera.K, dtype=np.float64)
+    cap = params.symmetry.rerank_cap
+    c0 = float(line_costs(alt.field, np.array([found.theta]), np.array([found.r]), Kh, size, cap)[0])
+    if not c0 > op.min_field_cost:
+        return found
+    second = _search_edges(alt, camera, params, prior_theta, window, size)
+    if second.status != "ok":
+        return found
+    c1 = float(line_costs(alt.field, np.array([second.theta]), np.array([second.r]), Kh, size, cap)[0])
+    if not c1 < c0 - op.margin:
+        return found
+    # the reported cost stays the plain field's (what the stereo steps compare across views)
+    cost = line_cost(prep.field, second.theta, second.r, Kh, size, cap)
+    return dataclasses.replace(second, cost=cost, n_edges=found.n_edges)
+
+
+def _occluded(prep: _Prepared, params: EstimateParams, size: tuple[int, int]) -> _Prepared | None:
+    """The occluder-aware copy of ``prep`` (edge pixels on the occluder's outline dropped, the
+    field with the occluder free), cached on ``prep``; None without an occluder."""
+    if prep.occluded is None:
+        prep.occluded = False
+        seg = params.segmentation
+        occ = find_occluder(prep.image, prep.comp, seg.hsv_lower, seg.hsv_upper)
+        if occ is not None and prep.field is not None:
+            keep = ~boundary_pixels(occ, prep.ex, prep.ey)
+            w, h = size
+            ux = prep.X.astype(np.float64) + (w - 1) / 2
+            uy = prep.Y.astype(np.float64) + (h - 1) / 2
+            field = occluded_field(ux, uy, keep, occ, prep.lut)
+            if field is not None:
+                alt = _Prepared(prep.image, prep.camera, prep.roi_mask, prep.base)
+                alt.X, alt.Y, alt.psi, alt.field = prep.X[keep], prep.Y[keep], prep.psi[keep], field
+                prep.occluded = alt
+    return prep.occluded or None
+
+
+def _search_edges(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams,
+                  prior_theta: float | None, window: float | None, size: tuple[int, int]) -> ImageFeatures:
     """The detector, the candidates' ranking and the refinement on prepared edge pixels."""
     sp = params.symmetry
     Kh = np.asarray(camera.K, dtype=np.float64)

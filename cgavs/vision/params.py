@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from cgavs.vision.edges import EdgeParams
+from cgavs.vision.occlusion import OcclusionParams
 from cgavs.vision.plate import PlateParams
 from cgavs.vision.segmentation import COLOR_PRESETS, HSV
 from cgavs.vision.symmetry import SymmetryParams
@@ -52,4 +53,5 @@ class EstimateParams:
     symmetry: SymmetryParams = field(default_factory=SymmetryParams)
     tracking: TrackingParams = field(default_factory=TrackingParams)
     plate: PlateParams = field(default_factory=PlateParams)
+    occlusion: OcclusionParams = field(default_factory=OcclusionParams)
     keep_mask: bool = True
