@@ -187,6 +187,8 @@ SCHEMA: dict[str, Any] = {
                                     "occluder-aware field (pixels)"),
         "margin": Field(float, _OCC.margin, _non_negative,
                         doc="keep the second line if it is cheaper by more than this there (pixels)"),
+        "min_turn_deg": Field(float, _OCC.min_turn_deg, _non_negative,
+                              doc="... and turned by at least this from the first line (degrees)"),
     },
     "diagnostics": {
         "keep_mask": Field(bool, True, None, doc="return the component mask (for overlays)"),

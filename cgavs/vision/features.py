@@ -167,7 +167,7 @@ def reuse_analyses() -> Iterator[None]:
 def _reuse_key(image: np.ndarray, camera: object, params: EstimateParams, bbox: tuple) -> tuple:
     # everything after the segmentation depends on these (the segmentation parameters and the
     # prior only choose the component; the tracking window is handled by the caller)
-    return (id(image), id(camera), params.edges, params.symmetry, params.keep_mask, bbox)
+    return (id(image), id(camera), params.edges, params.symmetry, params.occlusion, params.keep_mask, bbox)
 
 
 def _prepare(image: np.ndarray, camera: CameraIntrinsics, params: EstimateParams, comp, lut) -> _Prepared:
@@ -272,7 +272,7 @@ def _search(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams, p
     if second.status != "ok":
         return found
     c1 = float(line_costs(alt.field, np.array([second.theta]), np.array([second.r]), Kh, size, cap)[0])
-    if not c1 < c0 - op.margin:
+    if not c1 < c0 - op.margin or _angle_deg(second.theta, found.theta) < op.min_turn_deg:
         return found
     # the reported cost stays the plain field's (what the stereo steps compare across views)
     cost = line_cost(prep.field, second.theta, second.r, Kh, size, cap)

@@ -50,8 +50,6 @@ GRID_POINTS = 100
 #: ... and the best this many grid lines of the subset are costed on all pixels
 GRID_TOP = 3
 
-_K3 = np.ones((3, 3), np.uint8)
-
 
 @dataclass(frozen=True)
 class EdgeField:
@@ -71,17 +69,17 @@ class EdgeField:
 
 
 def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 400, scale: int = 1,
-               free: tuple[np.ndarray, np.ndarray] | None = None) -> EdgeField:
+               free: tuple[np.ndarray, np.ndarray, list[int]] | None = None) -> EdgeField:
     """Rasterise the points (rounded) and take the L2 distance transform of the box around them;
     the cost maps at most ``max_points`` of them (a position-hash subsample, order-independent),
     the distance transform uses all. (The homogeneous columns are filled into one array, and
     ``x``, ``y`` of the field are its first two rows.) ``scale`` > 1: a raster of ``scale``
     cells per pixel and the exact distance transform (``DIST_MASK_PRECISE``), for sub-pixel
     outlines (:mod:`cgavs.vision.plate`); 1: whole pixels and the 5x5 mask, as the detector
-    always used. ``free`` (points ``(fx, fy)``, scale 1 only): the field box also covers them, and
-    the distance is 0 on their (rounded, 3x3-dilated) cells: mapped pixels landing there cost
-    nothing (an occluder's pixels, :mod:`cgavs.vision.occlusion`); the mapped pixels are ``x, y``
-    only."""
+    always used. ``free`` (``(fx, fy, sizes)``, scale 1 only): closed polygons, the points
+    ``(fx, fy)`` split into runs of ``sizes``; the field box also covers them, and the distance is
+    0 on and inside them (rounded, ``cv2.fillPoly``): mapped pixels landing there cost nothing
+    (an occluder, :mod:`cgavs.vision.occlusion`); the mapped pixels are ``x, y`` only."""
     x = np.asarray(x, np.float64)
     y = np.asarray(y, np.float64)
     lo, hi = np.minimum.reduce, np.maximum.reduce
@@ -102,8 +100,11 @@ def edge_field(x: np.ndarray, y: np.ndarray, margin: int = 8, max_points: int = 
         dt = cv2.distanceTransform(img, cv2.DIST_L2, cv2.DIST_MASK_5)
         if free is not None:
             cells = np.zeros((h, w), np.uint8)
-            cells[np.rint(by[x.size:] - y0).astype(np.intp), np.rint(bx[x.size:] - x0).astype(np.intp)] = 255
-            dt[cv2.dilate(cells, _K3) > 0] = 0.0
+            poly = np.empty((bx.size - x.size, 2), np.int32)
+            poly[:, 0] = np.rint(bx[x.size:] - x0)
+            poly[:, 1] = np.rint(by[x.size:] - y0)
+            cv2.fillPoly(cells, np.split(poly, np.cumsum(free[2])[:-1]), 255)
+            dt[cells > 0] = 0.0
     else:
         img[np.rint((y - y0) * scale).astype(np.intp), np.rint((x - x0) * scale).astype(np.intp)] = 0
         dt = cv2.distanceTransform(img, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
