@@ -149,7 +149,7 @@ def find_occluder(image: np.ndarray, comp: Component, lower: tuple, upper: tuple
         x, y, cw, ch, area = (int(v) for v in cstats[k])
         sub = (labc[y:y + ch, x:x + cw] == k) & (other[y:y + ch, x:x + cw] > 0)
         filled = int(np.count_nonzero(sub))
-        if filled < FILL * area:
+        if filled == 0 or filled < FILL * area:
             continue
         sy, sx = np.unravel_index(int(np.argmax(sub)), sub.shape)
         if out[y + sy, x + sx]:  # already part of an occluder
