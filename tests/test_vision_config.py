@@ -34,6 +34,23 @@ def test_shipped_config_is_the_defaults_and_documents_every_key() -> None:
             assert "#" in line, key  # every key carries a comment
 
 
+def test_every_numeric_key_has_a_documented_range() -> None:
+    """The bounds are in the schema's doc strings and in configs/estimate.yaml's comments,
+    and the shipped defaults lie inside them."""
+    text = (ROOT / "configs" / "estimate.yaml").read_text()
+    for sec, fields in SCHEMA.items():
+        for key, spec in fields.items():
+            types = spec.type if isinstance(spec.type, tuple) else (spec.type,)
+            if not ({int, float} & set(types)):
+                continue
+            rng = spec.check.range_text
+            assert spec.doc.endswith(rng), (sec, key)
+            line = next(ln for ln in text.splitlines() if ln.strip().startswith(key + ":"))
+            assert line.rstrip().endswith(rng), (sec, key, line)
+            if spec.default is not None:
+                assert spec.check(spec.default) is None, (sec, key)
+
+
 def test_params_are_frozen() -> None:
     p = load_estimate_config(None, {})
     assert isinstance(p, EstimateParams)
@@ -57,6 +74,29 @@ def test_params_are_frozen() -> None:
     ({"symmetry": {"min_edge_angle_deg": 95}}, "symmetry.min_edge_angle_deg"),
     ({"symmetry": {"theta_step_deg": 60}}, "symmetry.theta_step_deg"),
     ({"tracking": {"reacquire_cost": -1}}, "tracking.reacquire_cost"),
+    # before: accepted, then OpenCV 'Insufficient memory', std::bad_alloc, MemoryError (17 TiB),
+    # all memory, or minutes to hours per image
+    ({"segmentation": {"open_px": 1000000000}}, "segmentation.open_px"),
+    ({"segmentation": {"close_px": 100000}}, "segmentation.close_px"),
+    ({"edges": {"subpixel_sigma": 1.0e+6}}, "edges.subpixel_sigma"),
+    ({"symmetry": {"r_step": 1.0e-9}}, "symmetry.r_step"),
+    ({"symmetry": {"theta_step_deg": 1.0e-9}}, "symmetry.theta_step_deg"),
+    ({"symmetry": {"search_span_deg": 1.0e+6, "search_span_px": 1.0e+6, "search_min_cost": 0}},
+     "symmetry.search_span_deg"),
+    ({"symmetry": {"search_span_px": 1.0e+6}}, "symmetry.search_span_px"),
+    ({"symmetry": {"blur_sigma": 1.0e+6}}, "symmetry.blur_sigma"),
+    ({"symmetry": {"fine_window_deg": 1.0e+6}}, "symmetry.fine_window_deg"),
+    ({"symmetry": {"row_width": 1.0e-9}}, "symmetry.row_width"),
+    ({"symmetry": {"max_points": 10**9}}, "symmetry.max_points"),
+    ({"symmetry": {"coarse_candidates": 10**6}}, "symmetry.coarse_candidates"),
+    ({"tracking": {"theta_window_deg": 1.0e+6}}, "tracking.theta_window_deg"),
+    ({"plate": {"rounds": 10**9}}, "plate.rounds"),
+    # each key within its range, together too many angle bins or vote cells
+    ({"symmetry": {"theta_step_deg": 0.01, "fine_window_deg": 90}}, "symmetry.fine_window_deg"),
+    ({"symmetry": {"theta_step_deg": 0.05}, "tracking": {"theta_window_deg": 60}},
+     "tracking.theta_window_deg"),
+    ({"symmetry": {"coarse_theta_step_deg": 0.1, "coarse_max_points": 20000}},
+     "symmetry.coarse_theta_step_deg"),
 ])
 def test_bad_file_one_line_error(tmp_path: Path, data: dict, key: str) -> None:
     p = write(tmp_path, data)

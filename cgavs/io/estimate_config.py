@@ -32,14 +32,6 @@ __all__ = ["SCHEMA", "EstimateParams", "SegmentationParams", "TrackingParams", "
            "parse_hsv"]
 
 
-def _positive(v: Any) -> str | None:
-    return None if v > 0 else "must be > 0"
-
-
-def _non_negative(v: Any) -> str | None:
-    return None if v >= 0 else "must be >= 0"
-
-
 def _one_of(*names: str):
     def check(v: Any) -> str | None:
         return None if v in names else f"must be one of {', '.join(names)}, got {v!r}"
@@ -99,22 +91,82 @@ def _between(lo: float, hi: float, low_open: bool = False):
     """A check: ``lo <= v <= hi`` (``lo < v`` with ``low_open``)."""
     def check(v: Any) -> str | None:
         ok = (lo < v if low_open else lo <= v) and v <= hi
-        return None if ok else f"must be {'>' if low_open else '>='} {lo:g} and <= {hi:g}"
+        return None if ok else f"must be {'>' if low_open else '>='} {lo:g} and <= {hi:g}, got {v:g}"
+    check.range_text = _range_text(lo, hi, low_open)  # type: ignore[attr-defined]
     return check
+
+
+def _range_text(lo: float, hi: float, low_open: bool = False) -> str:
+    """``[lo, hi]`` (``(lo, hi]`` with ``low_open``), as the docs and configs/estimate.yaml show it."""
+    return f"{'(' if low_open else '['}{lo:g}, {hi:g}]"
+
+
+def _optional(check):
+    """``check`` that also accepts ``None`` (null)."""
+    def opt(v: Any) -> str | None:
+        return None if v is None else check(v)
+    opt.range_text = check.range_text + " or null"  # type: ignore[attr-defined]
+    return opt
+
+
+def _field(typ, default, check, doc: str) -> Field:
+    """A :class:`Field` whose doc string ends with the range of its check (when it has one)."""
+    rng = getattr(check, "range_text", None)
+    return Field(typ, default, check, doc=f"{doc}; {rng}" if rng else doc)
+
+
+#: Bounds of every numeric key (see :data:`SCHEMA`): what the vision code allocates or loops
+#: over grows with these, so none may make one image take gigabytes or minutes.
+#:
+#: * segmentation kernels: an elliptical kernel of ``k`` px costs ~k^2 per pixel (k = 51:
+#:   30 ms for 640 x 480; ``close_px: 100000`` ran for ever, ``open_px: 1e9`` was OpenCV's
+#:   'Insufficient memory'); areas at most 10^10 px (a 100000 x 100000 image).
+#: * ``edges.subpixel_sigma``: the blur's kernel and box margin are ~4 sigma (1e6 was
+#:   std::bad_alloc); Canny thresholds above 2000 find nothing (the largest 3x3 Sobel L2
+#:   magnitude of an 8-bit image is 4 * 255 * sqrt(2) = 1443).
+#: * symmetry: the vote's arrays are (angle bins) x (pixels) (``theta_step_deg: 1e-9`` asked
+#:   for 17 TiB), the accumulator has ``2 radius / r_step`` columns, the key packs
+#:   ``2 radius / row_width`` rows, the blur's kernel is ~8 sigma bins, the grid search costs
+#:   ``(2 span_deg / 1.5 + 1) (2 span_px / 2 + 1)`` lines; windows beyond 90 degrees are the whole
+#:   half circle; ``r`` is quantised to 1/4 px, so finer r bins only cost. Across keys
+#:   (:func:`_check_vote_sizes`): a pass has at most :data:`MAX_ANGLE_BINS` angle bins and
+#:   (angle bins) x (its pixel limit) at most :data:`MAX_VOTE_CELLS` (the defaults: fine 9 x
+#:   5000, coarse 60 x 600; 2e6 cells are ~100 MB of keys).
+#: * caps and costs in pixels at most 100 (the mirror cost is a mean distance capped there).
+MAX_VOTE_CELLS = 2_000_000
+MAX_ANGLE_BINS = 2001
+_BOUNDS: dict[str, dict[str, Any]] = {
+    "segmentation": {"open_px": _between(0, 51), "close_px": _between(0, 51),
+                     "min_area_px": _between(1, 10**10)},
+    "edges": {"canny_low": _between(0, 2000), "canny_high": _between(0, 2000),
+              "sobel_threshold": _between(0, 1, low_open=True), "subpixel_sigma": _between(0, 10)},
+    "symmetry": {
+        "theta_step_deg": _between(0.01, 45), "r_step": _between(0.25, 100),
+        "row_width": _between(0.1, 4), "min_pair_dist": _between(0, 100000),
+        "max_pair_dist": _between(0, 100000, low_open=True), "gradient_power": _between(0, 10),
+        "min_edge_angle_deg": _between(0, 90), "blur_sigma": _between(0, 10),
+        "max_points": _between(10, 20000), "coarse_theta_step_deg": _between(0.1, 45),
+        "coarse_row_width": _between(0.1, 4), "coarse_r_step": _between(0.25, 100),
+        "coarse_max_points": _between(10, 20000), "coarse_min_points": _between(10, 20000),
+        "coarse_band": _between(0, 10), "coarse_candidates": _between(1, 50),
+        "coarse_keep_ratio": _between(0, 1, low_open=True), "fine_window_deg": _between(0, 90),
+        "fine_band": _between(0, 1000), "rerank_cap": _between(0, 100, low_open=True),
+        "search_span_deg": _between(0, 90), "search_span_px": _between(0, 100),
+        "search_min_cost": _between(0, 100), "polish_cap": _between(0, 100),
+        "min_score": _between(0, 1),
+    },
+    "tracking": {"theta_window_deg": _optional(_between(0, 90, low_open=True)),
+                 "reacquire_cost": _optional(_between(0, 100))},
+    "plate": {"min_face_share": _between(0, 1, low_open=True), "band_sigmas": _between(0, 100, low_open=True),
+              "rounds": _between(1, 10), "cap": _between(0, 100, low_open=True)},
+}
 
 
 def _sym_field(f) -> Field:
     checks = {"refine": _one_of("none", "midpoints", "homology"),
-              "rerank": _one_of("none", "reflection", "homology"), "gradient_power": _non_negative,
-              "blur_sigma": _non_negative, "min_edge_angle_deg": _between(0, 90),
-              "min_score": _between(0, 1), "theta_step_deg": _between(0, 45, low_open=True),
-              "coarse_theta_step_deg": _between(0, 45, low_open=True),
-              "min_pair_dist": _non_negative, "fine_band": _non_negative,
-              "coarse_band": _non_negative, "search_span_deg": _non_negative,
-              "search_span_px": _non_negative, "polish_cap": _non_negative,
-              "search_min_cost": _non_negative}
+              "rerank": _one_of("none", "reflection", "homology"), **_BOUNDS["symmetry"]}
     typ = {float: float, int: int, str: str}[type(f.default)]
-    return Field(typ, f.default, checks.get(f.name, _positive), doc=_SYM_DOC.get(f.name, ""))
+    return _field(typ, f.default, checks[f.name], _SYM_DOC.get(f.name, ""))
 
 
 _EDGE = EdgeParams()
@@ -127,9 +179,10 @@ SCHEMA: dict[str, Any] = {
                        doc="preset: " + ", ".join(COLOR_PRESETS) + " (ignored if hsv_lower/upper set)"),
         "hsv_lower": Field((list, type(None)), None, _hsv_check, doc="[H, S, V] lower bound"),
         "hsv_upper": Field((list, type(None)), None, _hsv_check, doc="[H, S, V] upper bound"),
-        "open_px": Field(int, 3, _non_negative, doc="opening kernel (pixels, 0: off)"),
-        "close_px": Field(int, 5, _non_negative, doc="closing kernel (pixels, 0: off)"),
-        "min_area_px": Field(int, 200, _positive, doc="smallest component accepted (pixels)"),
+        "open_px": _field(int, 3, _BOUNDS["segmentation"]["open_px"], "opening kernel (pixels, 0: off)"),
+        "close_px": _field(int, 5, _BOUNDS["segmentation"]["close_px"], "closing kernel (pixels, 0: off)"),
+        "min_area_px": _field(int, 200, _BOUNDS["segmentation"]["min_area_px"],
+                              "smallest component accepted (pixels)"),
         "component": Field(str, "nearest", _one_of("largest", "nearest"),
                            doc="largest, or nearest to the previous frame's centre "
                                "(among those of >= 10 % of its area)"),
@@ -140,39 +193,37 @@ SCHEMA: dict[str, Any] = {
         "method": Field(str, _EDGE.method, _one_of("canny", "sobel"), doc="edge operator"),
         "source": Field(str, _EDGE.source, _one_of("mask", "image"),
                         doc="edges of the binary mask, or of the masked grey image"),
-        "canny_low": Field(float, _EDGE.canny_low, _non_negative, doc="Canny low threshold"),
-        "canny_high": Field(float, _EDGE.canny_high, _non_negative, doc="Canny high threshold"),
-        "sobel_threshold": Field(float, _EDGE.sobel_threshold, _positive,
-                                 doc="Sobel: fraction of the largest gradient magnitude"),
+        "canny_low": _field(float, _EDGE.canny_low, _BOUNDS["edges"]["canny_low"], "Canny low threshold"),
+        "canny_high": _field(float, _EDGE.canny_high, _BOUNDS["edges"]["canny_high"], "Canny high threshold"),
+        "sobel_threshold": _field(float, _EDGE.sobel_threshold, _BOUNDS["edges"]["sobel_threshold"],
+                                  "Sobel: fraction of the largest gradient magnitude"),
         "subpixel": Field(bool, _EDGE.subpixel, None,
                           doc="move edge pixels to the colour-gradient maximum across the edge"),
-        "subpixel_sigma": Field(float, _EDGE.subpixel_sigma, _non_negative,
-                                doc="Gaussian smoothing before the sub-pixel search (pixels)"),
+        "subpixel_sigma": _field(float, _EDGE.subpixel_sigma, _BOUNDS["edges"]["subpixel_sigma"],
+                                 "Gaussian smoothing before the sub-pixel search (pixels)"),
     },
     "symmetry": {f.name: _sym_field(f) for f in fields(SymmetryParams)},
     "tracking": {
-        "theta_window_deg": Field((float, type(None)), None,
-                                  lambda v: None if v is None or v > 0 else "must be > 0",
-                                  doc="search only +- this around the previous frame's angle"),
+        "theta_window_deg": _field((float, type(None)), None, _BOUNDS["tracking"]["theta_window_deg"],
+                                   "search only +- this around the previous frame's angle (degrees)"),
         "hold_window": Field(bool, True, None,
                              doc="keep the result inside the window (false: the window only seeds "
                                  "the search)"),
-        "reacquire_cost": Field((float, type(None)), 0.6,
-                                lambda v: None if v is None or v >= 0 else "must be >= 0",
-                                doc="held window: above this mirror cost (px) search globally too, "
-                                    "keep the cheaper line (null: never)"),
+        "reacquire_cost": _field((float, type(None)), 0.6, _BOUNDS["tracking"]["reacquire_cost"],
+                                 "held window: above this mirror cost (px) search globally too, "
+                                 "keep the cheaper line (null: never)"),
     },
     "plate": {
         "enabled": Field(bool, _PLATE.enabled, None,
                          doc="find a thick plate's flat face and refit both lines on its outline "
                              "under one mirror plane (docs/vision.md, plates)"),
-        "min_face_share": Field(float, _PLATE.min_face_share, _between(0, 1, low_open=True),
-                                doc="the face covers at least this share of the object in both images"),
-        "band_sigmas": Field(float, _PLATE.band_sigmas, _positive,
-                             doc="the face's brightness band around its fitted plane, in noise sigmas"),
-        "rounds": Field(int, _PLATE.rounds, _positive,
-                        doc="refits of the two lines, each under the mirror plane of the lines before"),
-        "cap": Field(float, _PLATE.cap, _positive, doc="cap of the face's mirror cost (pixels)"),
+        "min_face_share": _field(float, _PLATE.min_face_share, _BOUNDS["plate"]["min_face_share"],
+                                 "the face covers at least this share of the object in both images"),
+        "band_sigmas": _field(float, _PLATE.band_sigmas, _BOUNDS["plate"]["band_sigmas"],
+                              "the face's brightness band around its fitted plane, in noise sigmas"),
+        "rounds": _field(int, _PLATE.rounds, _BOUNDS["plate"]["rounds"],
+                         "refits of the two lines, each under the mirror plane of the lines before"),
+        "cap": _field(float, _PLATE.cap, _BOUNDS["plate"]["cap"], "cap of the face's mirror cost (pixels)"),
     },
     "diagnostics": {
         "keep_mask": Field(bool, True, None, doc="return the component mask (for overlays)"),
@@ -227,6 +278,32 @@ def _apply_overrides(cfg: dict, overrides: dict[str, Any]) -> None:
         cfg[section][name] = float(value) if spec.type is float and isinstance(value, int) else value
 
 
+def _check_vote_sizes(cfg: dict, path: str | os.PathLike[str] | None) -> None:
+    """The sizes of the detector's votes that several keys set together (see :data:`_BOUNDS`):
+    the fine pass (``2 fine_window_deg / theta_step_deg + 1`` angle bins, also the tracking
+    window's) on up to ``max_points`` pixels, the coarse pass (``180 / coarse_theta_step_deg``
+    bins) on up to ``coarse_max_points``. A ``ConfigError`` naming the window or step key."""
+    sym, trk = cfg["symmetry"], cfg["tracking"]
+    step = sym["theta_step_deg"]
+    fine = 2 * round(sym["fine_window_deg"] / step) + 1
+    if sym["rerank"] == "none":  # no ranking: every coarse candidate gets its fine window
+        fine = min(sym["coarse_candidates"] * fine, round(180.0 / step) + fine)
+    passes = [("symmetry.fine_window_deg", fine, sym["max_points"], "max_points", "symmetry.theta_step_deg")]
+    if trk["theta_window_deg"] is not None:
+        passes.append(("tracking.theta_window_deg", 2 * max(round(trk["theta_window_deg"] / step), 1) + 1,
+                       sym["max_points"], "max_points", "symmetry.theta_step_deg"))
+    passes.append(("symmetry.coarse_theta_step_deg", max(round(180.0 / sym["coarse_theta_step_deg"]), 1),
+                   sym["coarse_max_points"], "coarse_max_points", "symmetry.coarse_theta_step_deg"))
+    for key, bins, points, pname, step_key in passes:
+        if bins > MAX_ANGLE_BINS:
+            raise ConfigError(path, key, f"{bins} angle bins of {step_key} in one vote, more than "
+                                         f"{MAX_ANGLE_BINS}: use a coarser step or a narrower window")
+        if bins * points > MAX_VOTE_CELLS:
+            raise ConfigError(path, key, f"{bins} angle bins x symmetry.{pname} {points} = "
+                                         f"{bins * points} vote cells, more than {MAX_VOTE_CELLS}: use a "
+                                         f"coarser step, a narrower window or fewer points")
+
+
 def load_estimate_config(path: str | os.PathLike[str] | None,
                          overrides: dict[str, Any] | None = None) -> EstimateParams:
     """Read ``path`` (None: defaults only), apply ``overrides`` and validate; see the module
@@ -254,6 +331,7 @@ def load_estimate_config(path: str | os.PathLike[str] | None,
         raise ConfigError(path, "symmetry.min_pair_dist",
                           f"must be below symmetry.max_pair_dist ({sym['min_pair_dist']:g} >= "
                           f"{sym['max_pair_dist']:g}: no pair could vote)")
+    _check_vote_sizes(cfg, path)
     edges = cfg["edges"]
     if edges["canny_low"] > edges["canny_high"]:
         raise ConfigError(path, "edges.canny_low", f"must not exceed edges.canny_high "

@@ -1040,7 +1040,8 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     half_w = int(round(math.radians(p.fine_window_deg) / step))
     band_point = None
     if prior_theta is not None and window_deg is not None:
-        half_w = max(int(round(math.radians(window_deg) / step)), 1)
+        # (a window beyond 90 degrees is the whole half circle; an infinite one had no bin count)
+        half_w = max(int(round(math.radians(min(window_deg, 90.0)) / step)), 1)
         centres = [prior_theta]
     else:
         cstep = math.radians(p.coarse_theta_step_deg)
