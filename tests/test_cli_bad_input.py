@@ -437,10 +437,22 @@ def test_duplicate_joint_names_are_refused(tmp_path):
 
 
 @pytest.mark.parametrize("option, value, message", [
-    ("--fps", "0", "Invalid value for '--fps': expected a finite number > 0, got 0.0"),
-    ("--fps", "nan", "Invalid value for '--fps': expected a finite number > 0, got nan"),
-    ("--tolerance", "-1", "Invalid value for '--tolerance': expected a finite number >= 0, got -1.0"),
-    ("--start", "nan", "Invalid value for '--start': expected a finite number, got nan"),
+    ("--fps", "0", "Invalid value for '--fps': expected a finite number >= 0.001 and <= 1e+06, got 0.0"),
+    ("--fps", "nan", "Invalid value for '--fps': expected a finite number >= 0.001 and <= 1e+06, got nan"),
+    ("--tolerance", "-1", "Invalid value for '--tolerance': expected a finite number >= 0 and <= 3600, "
+                          "got -1.0"),
+    ("--start", "nan", "Invalid value for '--start': expected a finite number >= -1.84467e+10 and "
+                       "<= 1.84467e+10 (s; MCAP log times are uint64 ns), got nan"),
+    # before: exit 0 with 'inf' stamps (1e-310 passed the > 0 test)
+    ("--fps", "1e-310", "Invalid value for '--fps': expected a finite number >= 0.001 and <= 1e+06, "
+                        "got 1e-310"),
+    ("--fps", "1e7", "Invalid value for '--fps': expected a finite number >= 0.001 and <= 1e+06"),
+    # before: accepted (pairs anything)
+    ("--tolerance", "1e300", "Invalid value for '--tolerance': expected a finite number >= 0 and <= 3600"),
+    # before (an MCAP log): 'unexpected OverflowError: cannot convert float infinity to integer'
+    ("--start", "1e300", "Invalid value for '--start': expected a finite number >= -1.84467e+10"),
+    ("--start", "-1e300", "Invalid value for '--start': expected a finite number >= -1.84467e+10"),
+    ("--end", "1e300", "Invalid value for '--end': expected a finite number >= -1.84467e+10"),
 ])
 def test_estimate_bad_numeric_options_are_usage_errors(tmp_path, scenes, option, value, message):
     """Before: exit 1 with 'cgavs: error: fps must be positive, got 0.0' (no option named;
@@ -449,6 +461,30 @@ def test_estimate_bad_numeric_options_are_usage_errors(tmp_path, scenes, option,
                  tmp_path / "r.csv")
     assert result.exit_code == 2 and message in result.stderr
     assert not (tmp_path / "r.csv").exists()
+
+
+@pytest.mark.parametrize("option", ["--start", "--end"])
+def test_estimate_mcap_time_beyond_uint64_ns_is_a_usage_error(tmp_path, option):
+    """Before: 'cgavs: error: unexpected OverflowError: cannot convert float infinity to
+    integer' (seconds to nanoseconds of the log time), exit 1; an earlier output is kept."""
+    log = SAMPLE / "log" / "scenes.mcap"
+    out = tmp_path / "r.csv"
+    out.write_text("PRECIOUS\n")
+    result = run("estimate", log, "--calib", SAMPLE / "log" / "rig.yaml", option, "1e300", "-o", out)
+    assert result.exit_code == 2, result.stderr
+    assert f"Invalid value for '{option}'" in result.stderr and "uint64" in result.stderr
+    assert out.read_text() == "PRECIOUS\n"
+
+
+def test_mcap_source_refuses_a_time_beyond_uint64_ns():
+    """The library too: an InputError naming the log, not an OverflowError."""
+    from cgavs.errors import InputError
+    from cgavs.io.mcap_source import McapStereoSource
+
+    log = SAMPLE / "log" / "scenes.mcap"
+    with pytest.raises(InputError) as exc:
+        McapStereoSource(log, start=1e300)
+    assert str(log) in str(exc.value) and "uint64" in str(exc.value)
 
 
 # --------------------------------------------------------------------------------------------

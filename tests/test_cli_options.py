@@ -76,6 +76,25 @@ def test_non_finite_or_zero_values_are_usage_errors(tmp_path, args):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("args, option", [
+    (["synth", "rig", "--width", "1000000", "--height", "1000000"], "--width"),  # before: exit 0
+    (["synth", "rig", "--height", "16385"], "--height"),
+    (["synth", "scenes", "--rig", RIG, "--count", "100001"], "--count"),
+    (["synth", "scenes", "--rig", RIG, "--count", "1", "--fps", "1e-310"], "--fps"),  # before: inf stamps
+    (["synth", "calibration", "--rig", RIG, "--views", "1001"], "--views"),
+    (["synth", "calibration", "--rig", RIG, "--views", "1", "--cols", "51"], "--cols"),
+    (["synth", "calibration", "--rig", RIG, "--views", "1", "--square", "1e300"], "--square"),
+    (["estimate", SAMPLE / "scenes", "--calib", RIG, "--max-plane-ratio", "1e300"], "--max-plane-ratio"),
+])
+def test_sizes_and_counts_beyond_their_ranges_are_usage_errors(tmp_path, args, option):
+    """Before: accepted; synth rig --width 1000000 wrote a rig on which synth scenes died with
+    'unexpected MemoryError', and estimate --max-plane-ratio 1e300 widened the re-detection
+    window to infinity."""
+    out = tmp_path / "out"
+    usage_error(run(*args, "-o", out), f"Invalid value for '{option}'")
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("command", [["rig"], ["scenes", "--rig", RIG, "--count", "1"],
                                      ["calibration", "--rig", RIG, "--views", "1"]])
 def test_negative_seed_is_a_usage_error(tmp_path, command):

@@ -84,6 +84,10 @@ def test_hand_typed_minimal_file(tmp_path):
     (lambda d: d["right"]["K"][1].__setitem__(1, 1e300), "right.K: nearly singular"),
     (lambda d: d["left"]["K"][0].__setitem__(1, 1e15), "left.K: nearly singular"),
     (lambda d: d.__setitem__("T", [1e300, 0.0, 0.0]), "T: baseline component 1e+300 is larger than 1e+09"),
+    # before: accepted; synth scenes then died with 'unexpected MemoryError'
+    (lambda d: d.__setitem__("image_size", [10**12, 10**12]),
+     "image_size: 1000000000000x1000000000000 px: a side above 100000 px is not a camera image"),
+    (lambda d: d.__setitem__("image_size", [640, 100001]), "image_size: 640x100001 px: a side above 100000"),
 ])
 def test_bad_files_are_one_line_errors(tmp_path, mutate, message):
     good = tmp_path / "good.yaml"

@@ -29,3 +29,28 @@ def test_rig_is_plausible_and_deterministic(tmp_path):
     other = runner.invoke(cli, ["synth", "rig", str(tmp_path / "c.yaml"), "--seed", "8"])
     assert other.exit_code == 0
     assert (tmp_path / "c.yaml").read_bytes() != (tmp_path / "a.yaml").read_bytes()
+
+
+def test_synth_refuses_a_rig_larger_than_it_renders(tmp_path):
+    """Before: synth scenes on a rig of 1,000,000 x 1,000,000 px was 'unexpected MemoryError';
+    the reader takes sides up to 100000 px, synth renders up to 16384."""
+    import yaml
+    from click.testing import CliRunner
+
+    from cgavs.cli import cli
+    from cgavs.io.calibration import write_calibration
+    from cgavs.synth.rig import random_rig
+
+    rig = tmp_path / "big.yaml"
+    write_calibration(rig, random_rig(1))
+    data = yaml.safe_load(rig.read_text())
+    data["image_size"] = [20000, 480]
+    rig.write_text(yaml.safe_dump(data))
+    for cmd in (["scenes", "--count", "1"], ["calibration", "--views", "1"]):
+        result = CliRunner(env={"CGAVS_DEBUG": None}).invoke(
+            cli, ["synth", *cmd, "--rig", str(rig), "-o", str(tmp_path / "out")])
+        assert result.exit_code == 1, result.stderr
+        assert result.stderr.splitlines() == [
+            f"cgavs: error: {rig}: image_size: 20000x480 px is larger than synth renders "
+            "(at most 16384 px a side)"]
+        assert not (tmp_path / "out").exists()

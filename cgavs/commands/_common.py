@@ -306,10 +306,10 @@ def plane_test_options(func):  # noqa: ANN001, ANN201 - a click decorator
     from cgavs.vision.stereo import MAX_PLANE_RATIO, MIN_PLANE_ANGLE
 
     func = click.option(
-        "--max-plane-ratio", type=FiniteFloat(0.0), default=MAX_PLANE_RATIO, show_default=True,
+        "--max-plane-ratio", type=FiniteFloat(0.0, 100.0), default=MAX_PLANE_RATIO, show_default=True,
         help="Largest ratio of the plane angle to the angle the baseline subtends at the mass "
              "centre; above it (a wrong line in one image) the frame is 'inconsistent_planes'. "
-             "0 turns the test off.")(func)
+             "0 turns the test off; at most 100 (it also widens the re-detection window).")(func)
     return click.option(
         "--min-plane-angle", type=FiniteFloat(0.0, 90.0),
         default=round(math.degrees(MIN_PLANE_ANGLE), 9), show_default=True,

@@ -20,19 +20,36 @@ from cgavs.commands._common import (
     warn,
 )
 
+#: ``--start``/``--end`` at most this many seconds either way: MCAP log times are uint64
+#: nanoseconds (``2**64`` ns = 1.8e10 s), and a value beyond them has no nanosecond count
+#: (``--start 1e300`` was 'unexpected OverflowError: cannot convert float infinity to integer').
+MAX_TIME_S = 2.0 ** 64 / 1e9
+#: ``--fps`` range: image-folder stamps are ``frame / fps`` and become nanoseconds in MCAP
+#: results (uint64), so a tiny rate gave ``inf`` stamps (``--fps 1e-310``, exit 0) and anything
+#: below 1e-3 (a frame every 17 minutes) would leave the uint64 range after ~18,000 frames.
+FPS_RANGE = (1e-3, 1e6)
+#: ``--tolerance`` at most an hour: a wider left/right pairing window pairs unrelated frames.
+MAX_TOLERANCE_S = 3600.0
 
-def _number(minimum: float | None = None, strict: bool = False):  # noqa: ANN202 - a click callback
+
+def _number(minimum: float | None = None, strict: bool = False,  # noqa: ANN202 - a click callback
+            maximum: float | None = None, why: str = ""):
     """A click callback: the option, if given, must be a finite number (``> minimum`` when
-    ``strict``, else ``>= minimum``); otherwise a usage error (exit 2)."""
+    ``strict``, else ``>= minimum``; ``<= maximum``); otherwise a usage error (exit 2) that
+    states the range (and ``why``, when given)."""
     def check(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
         if value is None:
             return value
         bad = not math.isfinite(value) or (minimum is not None and (
-            value <= minimum if strict else value < minimum))
+            value <= minimum if strict else value < minimum)) or (
+            maximum is not None and value > maximum)
         if bad:
-            need = "a finite number" if minimum is None else (
-                f"a finite number {'>' if strict else '>='} {minimum:g}")
-            raise click.BadParameter(f"expected {need}, got {value}")
+            need = "a finite number"
+            if minimum is not None:
+                need += f" {'>' if strict else '>='} {minimum:g}"
+            if maximum is not None:
+                need += f"{' and' if minimum is not None else ''} <= {maximum:g}"
+            raise click.BadParameter(f"expected {need}{why}, got {value}")
         return value
     return check
 
@@ -69,13 +86,18 @@ def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str |
 @click.option("--right", default=None, help="Glob (or folder) of right images, instead of INPUT.")
 @click.option("--left-topic", default=None, help="MCAP topic of the left camera.")
 @click.option("--right-topic", default=None, help="MCAP topic of the right camera.")
-@click.option("--start", type=float, default=None, callback=_number(),
-              help="Start time (s; MCAP: from the log start).")
-@click.option("--end", type=float, default=None, callback=_number(), help="End time (s, exclusive).")
-@click.option("--fps", type=float, default=None, callback=_number(0, strict=True),
-              help="Frame rate of image folders (sets the stamps).")
-@click.option("--tolerance", type=float, default=None, callback=_number(0),
-              help="MCAP left/right pairing tolerance (s; default half the median frame period).")
+@click.option("--start", type=float, default=None,
+              callback=_number(-MAX_TIME_S, maximum=MAX_TIME_S, why=" (s; MCAP log times are uint64 ns)"),
+              help="Start time (s; MCAP: from the log start, or Unix time when >= 1e9; "
+                   "|value| <= 1.8e10).")
+@click.option("--end", type=float, default=None,
+              callback=_number(-MAX_TIME_S, maximum=MAX_TIME_S, why=" (s; MCAP log times are uint64 ns)"),
+              help="End time (s, exclusive; |value| <= 1.8e10).")
+@click.option("--fps", type=float, default=None, callback=_number(FPS_RANGE[0], maximum=FPS_RANGE[1]),
+              help="Frame rate of image folders (sets the stamps; 0.001 to 1e6).")
+@click.option("--tolerance", type=float, default=None, callback=_number(0, maximum=MAX_TOLERANCE_S),
+              help="MCAP left/right pairing tolerance (s, 0 to 3600; default half the median frame "
+                   "period).")
 @click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True,
               help="Processes: 2 runs the left and right cameras in parallel (same output bytes).")
 @click.option("--overlay", type=click.Path(file_okay=False), default=None, callback=no_stdout,

@@ -7,6 +7,18 @@ import click
 from cgavs.commands._common import FiniteFloat, check_outputs, quiet_option, summary
 from cgavs.text import counted
 
+#: Bounds of the size and count options (usage errors, exit 2). Images are rendered whole in
+#: memory (a few float32 copies of w x h x 3), so a side of at most 16384 px keeps one view
+#: within a few GB (--width 1000000 wrote a rig that synth scenes then died on with
+#: 'unexpected MemoryError'); counts are capped where a run would take hours.
+MIN_SIDE, MAX_SIDE = 16, 16384
+MAX_COUNT = 100_000  # synth scenes --count (~50 pairs/s at 640 x 480: about half an hour)
+MAX_VIEWS = 1000  # synth calibration --views
+MAX_BOARD = 50  # synth calibration --cols/--rows (inner corners)
+#: --fps: stamps are frame / fps and the MCAP log times frame * 1e9 / fps ns (uint64)
+FPS_RANGE = (1e-3, 1e6)
+MAX_SQUARE = 1.0  # synth calibration --square (m)
+
 
 def _output_option(folder: bool) -> click.Option:
     """``-o/--output``, the same as the positional OUTPUT (every other command takes ``-o``)."""
@@ -56,8 +68,10 @@ def synth() -> None:
 @click.argument("output", required=False, type=click.Path(dir_okay=False))
 @_output_option(folder=False)
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Random seed (>= 0).")
-@click.option("--width", type=click.IntRange(16), default=640, show_default=True)
-@click.option("--height", type=click.IntRange(16), default=480, show_default=True)
+@click.option("--width", type=click.IntRange(MIN_SIDE, MAX_SIDE), default=640, show_default=True,
+              help="Image width (px, 16 to 16384).")
+@click.option("--height", type=click.IntRange(MIN_SIDE, MAX_SIDE), default=480, show_default=True,
+              help="Image height (px, 16 to 16384).")
 @quiet_option
 def rig_cmd(output: str | None, output_opt: str | None, seed: int, width: int, height: int,
             quiet: bool) -> None:
@@ -81,13 +95,14 @@ def rig_cmd(output: str | None, output_opt: str | None, seed: int, width: int, h
 @_output_option(folder=True)
 @click.option("--rig", "rig", required=True, type=click.Path(dir_okay=False),
               help="Rig calibration YAML (e.g. from 'cgavs synth rig').")
-@click.option("--count", type=click.IntRange(1), default=20, show_default=True, help="Stereo frames.")
+@click.option("--count", type=click.IntRange(1, MAX_COUNT), default=20, show_default=True,
+              help="Stereo frames (1 to 100000).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Random seed (>= 0).")
 @click.option("--mcap", is_flag=True, help="Also write OUT_DIR/scenes.mcap (ROS 2 images).")
 @click.option("--format", "fmt", type=click.Choice(["png", "jpg"]), default="png", show_default=True,
               help="Image file format.")
-@click.option("--fps", type=FiniteFloat(0, min_open=True), default=10.0, show_default=True,
-              help="Frame rate of the stamps.")
+@click.option("--fps", type=FiniteFloat(*FPS_RANGE), default=10.0, show_default=True,
+              help="Frame rate of the stamps (0.001 to 1e6).")
 @click.option("--occlusion", type=FiniteFloat(0, 1), default=0.3, show_default=True,
               help="Probability of a distractor in front of the object.")
 @click.option("--colour", "--color", "colour", default="red", show_default=True,
@@ -139,12 +154,14 @@ def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int
               help="Rig calibration YAML (e.g. from 'cgavs synth rig').")
 @click.option("--board", type=click.Choice(["chessboard", "charuco"]), default="chessboard",
               show_default=True)
-@click.option("--views", type=click.IntRange(1), default=15, show_default=True, help="Stereo views.")
-@click.option("--cols", type=click.IntRange(2), default=9, show_default=True, help="Inner corners per row.")
-@click.option("--rows", type=click.IntRange(2), default=6, show_default=True,
-              help="Inner corners per column.")
-@click.option("--square", type=FiniteFloat(min=1e-4), default=0.025, show_default=True,
-              help="Square size (m).")
+@click.option("--views", type=click.IntRange(1, MAX_VIEWS), default=15, show_default=True,
+              help="Stereo views (1 to 1000).")
+@click.option("--cols", type=click.IntRange(2, MAX_BOARD), default=9, show_default=True,
+              help="Inner corners per row (2 to 50).")
+@click.option("--rows", type=click.IntRange(2, MAX_BOARD), default=6, show_default=True,
+              help="Inner corners per column (2 to 50).")
+@click.option("--square", type=FiniteFloat(1e-4, MAX_SQUARE), default=0.025, show_default=True,
+              help="Square size (m, 0.0001 to 1).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Random seed (>= 0).")
 @click.option("--format", "fmt", type=click.Choice(["png", "jpg"]), default="png", show_default=True)
 @quiet_option

@@ -60,6 +60,9 @@ def _matrix(data: Any, shape: tuple[int, ...], path: Any, key: str) -> np.ndarra
 MAX_K_CONDITION = 1e12
 #: Largest baseline component, in the unit of ``T`` (the board's square unit).
 MAX_BASELINE = 1e9
+#: Largest ``image_size`` side (px): the readers allocate per-pixel tables of that size
+#: (undistortion maps, rendered images), so a typo of 10^12 px was a MemoryError later.
+MAX_IMAGE_SIDE = 100_000
 
 
 def _condition(K: np.ndarray) -> float:
@@ -107,6 +110,9 @@ def calibration_from_dict(data: Any, path: str | os.PathLike[str] | None = None)
     if (not isinstance(size, (list, tuple)) or len(size) != 2
             or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)):
         raise InputError(path, f"image_size: expected [width, height] in pixels, got {size!r}")
+    if max(size) > MAX_IMAGE_SIDE:  # (a 10^12-pixel side was read, then allocated per image)
+        raise InputError(path, f"image_size: {size[0]}x{size[1]} px: a side above {MAX_IMAGE_SIDE} px "
+                               "is not a camera image")
     R = _matrix(data["R"], (3, 3), path, "R")
     if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
         raise InputError(path, "R: not a rotation matrix")

@@ -71,6 +71,7 @@ from cgavs.text import counted
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 ABSOLUTE_TIME = 1e9  # start/end at or above this are Unix seconds
+MAX_TIME_S = 2.0 ** 64 / 1e9  # |start|, |end| at most this: log times are uint64 nanoseconds
 _PERIOD_SAMPLES = 64
 _SCAN_MESSAGES = 256  # messages read to discover topics when a log has no summary
 
@@ -390,6 +391,10 @@ class McapStereoSource(StereoSource):
         def to_ns(value: float | None) -> int | None:
             if value is None:
                 return None
+            if not (math.isfinite(value) and abs(value) <= MAX_TIME_S):
+                # (1e300 s has no nanosecond count: int(inf) was an OverflowError)
+                raise InputError(self.path, f"start/end {value:g} s is outside the MCAP log-time range "
+                                            f"(uint64 ns: |value| <= {MAX_TIME_S:.4g} s)")
             base = 0 if value >= ABSOLUTE_TIME else origin
             return int(round(value * 1e9)) + int(base or 0)
 

@@ -39,6 +39,21 @@ LEFT_TOPIC = "/stereo/left/image_raw"
 RIGHT_TOPIC = "/stereo/right/image_raw/compressed"
 #: ``motion`` values of :func:`synth_scenes`
 MOTIONS = ("none", "smooth")
+#: the largest image side (px) the renderers take: a view is rendered whole in memory (a few
+#: float32 copies of w x h x 3), so a rig of 1,000,000 x 1,000,000 px was 'unexpected MemoryError'
+MAX_IMAGE_SIDE = 16384
+
+
+def _rig(rig: str | os.PathLike[str] | StereoCalibration) -> StereoCalibration:
+    """The rig (read from its YAML unless given), refused when its images are larger than
+    :data:`MAX_IMAGE_SIDE` on a side (an ``InputError`` naming the file)."""
+    calib = rig if isinstance(rig, StereoCalibration) else read_calibration(rig)
+    w, h = calib.image_size
+    if max(w, h) > MAX_IMAGE_SIDE:
+        raise InputError(None if isinstance(rig, StereoCalibration) else rig,
+                         f"image_size: {w}x{h} px is larger than synth renders "
+                         f"(at most {MAX_IMAGE_SIDE} px a side)")
+    return calib
 #: random streams of a smooth sequence's scene and path (frame streams are ``[seed, i]``)
 SEQUENCE_STREAM, PATH_STREAM = 0x5E0, 0x5E1
 
@@ -77,7 +92,7 @@ def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | 
     (:mod:`cgavs.synth.motion`; the scene from ``default_rng([seed, SEQUENCE_STREAM])``, the
     path from ``default_rng([seed, PATH_STREAM])``), a sequence for tracking.
     """
-    calib = rig if isinstance(rig, StereoCalibration) else read_calibration(rig)
+    calib = _rig(rig)
     if count < 1:
         raise InputError(None, f"--count must be at least 1, got {count}")
     if motion not in MOTIONS:
@@ -162,7 +177,7 @@ def synth_calibration(out_dir: str | os.PathLike[str],
     )
     from cgavs.synth.render import Effects, Lighting
 
-    calib = rig if isinstance(rig, StereoCalibration) else read_calibration(rig)
+    calib = _rig(rig)
     if board not in ("chessboard", "charuco"):
         raise InputError(None, f"unknown board {board!r} (expected chessboard or charuco)")
     if views < 1:
