@@ -71,10 +71,10 @@ plate:                            # thick plates (cgavs/vision/plate.py, docs/vi
 
 occlusion:                        # occluders in front of the object (cgavs/vision/occlusion.py, docs/vision.md)
   enabled: true                   # second search on an occluder-aware mirror cost when the line is poorly matched
-  min_cost: 1.0                   # look for an occluder only above this mirror cost of the line (pixels)
-  min_field_cost: 0.7             # search again only if the line costs more than this on the occluder-aware field (pixels)
-  margin: 0.2                     # keep the second line if it is cheaper by more than this there (pixels)
-  min_turn_deg: 3.0               # ... and turned by at least this from the first line (degrees)
+  min_cost: 1.0                   # look for an occluder only above this mirror cost of the line (pixels); [0, 100]
+  min_field_cost: 0.7             # search again only if the line costs more than this on the occluder-aware field (pixels); [0, 100]
+  margin: 0.2                     # keep the second line if it is cheaper by more than this there (pixels); [0, 100]
+  min_turn_deg: 3.0               # ... and turned by at least this from the first line (degrees); [0, 90]
 
 diagnostics:
   keep_mask: true                 # return the component mask (for overlays)

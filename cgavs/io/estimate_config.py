@@ -160,6 +160,8 @@ _BOUNDS: dict[str, dict[str, Any]] = {
                  "reacquire_cost": _optional(_between(0, 100))},
     "plate": {"min_face_share": _between(0, 1, low_open=True), "band_sigmas": _between(0, 100, low_open=True),
               "rounds": _between(1, 10), "cap": _between(0, 100, low_open=True)},
+    "occlusion": {"min_cost": _between(0, 100), "min_field_cost": _between(0, 100),
+                  "margin": _between(0, 100), "min_turn_deg": _between(0, 90)},
 }
 
 
@@ -231,15 +233,15 @@ SCHEMA: dict[str, Any] = {
         "enabled": Field(bool, _OCC.enabled, None,
                          doc="second search on an occluder-aware mirror cost when the line is poorly "
                              "matched (cgavs/vision/occlusion.py)"),
-        "min_cost": Field(float, _OCC.min_cost, _non_negative,
-                          doc="look for an occluder only above this mirror cost of the line (pixels)"),
-        "min_field_cost": Field(float, _OCC.min_field_cost, _non_negative,
-                                doc="search again only if the line costs more than this on the "
-                                    "occluder-aware field (pixels)"),
-        "margin": Field(float, _OCC.margin, _non_negative,
-                        doc="keep the second line if it is cheaper by more than this there (pixels)"),
-        "min_turn_deg": Field(float, _OCC.min_turn_deg, _non_negative,
-                              doc="... and turned by at least this from the first line (degrees)"),
+        "min_cost": _field(float, _OCC.min_cost, _BOUNDS["occlusion"]["min_cost"],
+                           "look for an occluder only above this mirror cost of the line (pixels)"),
+        "min_field_cost": _field(float, _OCC.min_field_cost, _BOUNDS["occlusion"]["min_field_cost"],
+                                 "search again only if the line costs more than this on the "
+                                 "occluder-aware field (pixels)"),
+        "margin": _field(float, _OCC.margin, _BOUNDS["occlusion"]["margin"],
+                         "keep the second line if it is cheaper by more than this there (pixels)"),
+        "min_turn_deg": _field(float, _OCC.min_turn_deg, _BOUNDS["occlusion"]["min_turn_deg"],
+                               "... and turned by at least this from the first line (degrees)"),
     },
     "diagnostics": {
         "keep_mask": Field(bool, True, None, doc="return the component mask (for overlays)"),
