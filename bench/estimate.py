@@ -3,6 +3,7 @@
     python bench/estimate.py                 # full run (~3-5 min on 2 cores)
     python bench/estimate.py --quick         # fewer frames, 300-frame log
     python bench/estimate.py --against ../old-checkout   # also an A/B of two trees (ratio)
+    python bench/estimate.py --config configs/estimate_fast.yaml   # every run with that config
 
 Measured in the same run, as ratios against baselines:
 
@@ -208,7 +209,7 @@ def cpu_timed(fn, *args, **kwargs) -> tuple[float, float, object]:
 _CHILD = r"""
 import json, resource, sys, time
 sys.path.insert(0, {root!r})
-mode, log, calib, out = sys.argv[1:5]
+mode, log, calib, out, config = sys.argv[1:6]
 t0 = time.perf_counter()
 if mode == "decode":
     from cgavs.io.sources import open_stereo_source
@@ -217,8 +218,8 @@ if mode == "decode":
         for fr in src:
             n += 1
 else:
-    from cgavs.pipelines.estimate import run_estimate
-    n = run_estimate(log, calib, out).rows
+    from cgavs.pipelines.estimate import load_params, run_estimate
+    n = run_estimate(log, calib, out, params=load_params(config or None, None)).rows
 dt = time.perf_counter() - t0
 hwm = [line for line in open("/proc/self/status") if line.startswith("VmHWM:")]
 # ru_maxrss survives fork+exec on Linux (it would report the parent's peak); VmHWM is this image's
@@ -228,9 +229,10 @@ print(json.dumps({{"frames": n, "seconds": dt, "cpu": ru.ru_utime + ru.ru_stime,
 """
 
 
-def child(mode: str, log: Path, calib: Path, out: Path) -> dict:
+def child(mode: str, log: Path, calib: Path, out: Path, config: Path | None = None) -> dict:
     code = _CHILD.format(root=str(ROOT))
-    res = subprocess.run([sys.executable, "-c", code, mode, str(log), str(calib), str(out)], check=True,
+    res = subprocess.run([sys.executable, "-c", code, mode, str(log), str(calib), str(out),
+                          "" if config is None else str(config)], check=True,
                          capture_output=True, text=True)
     return json.loads(res.stdout.strip().splitlines()[-1])
 
@@ -264,14 +266,16 @@ STAGES = (
 
 _AB_CHILD = (
     "import sys, time; sys.path.insert(0, sys.argv[1]); from pathlib import Path;"
-    "from cgavs.pipelines.estimate import run_estimate;"
-    "a = (Path(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4])); run_estimate(*a, end=0.05);"
-    "t = time.process_time(); run_estimate(*a);"
+    "from cgavs.pipelines.estimate import load_params, run_estimate;"
+    "p = load_params(sys.argv[5] or None, None);"
+    "a = (Path(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4])); run_estimate(*a, end=0.05, params=p);"
+    "t = time.process_time(); run_estimate(*a, params=p);"
     "print(time.process_time() - t)"
 )
 
 
-def against(tree: Path, log: Path, calib: Path, out: Path, n: int, reps: int) -> None:
+def against(tree: Path, log: Path, calib: Path, out: Path, n: int, reps: int,
+            config: Path | None = None) -> None:
     """``estimate --jobs 1`` over ``log`` with this tree and ``tree``, alternating in fresh
     processes (``reps`` each; the order flips every round), CPU of ``run_estimate`` only, after a
     one-pair run that pays the imports, lens tables and first calls: the
@@ -285,7 +289,8 @@ def against(tree: Path, log: Path, calib: Path, out: Path, n: int, reps: int) ->
         for t in (ROOT, tree) if r % 2 == 0 else (tree, ROOT):
             env = dict(os.environ, PYTHONPATH=str(t), OMP_NUM_THREADS="1")
             res = subprocess.run([sys.executable, "-c", _AB_CHILD, str(t), str(log), str(calib),
-                                  str(outs[t])], env=env, capture_output=True, text=True, check=True)
+                                  str(outs[t]), "" if config is None else str(config)], env=env,
+                                 capture_output=True, text=True, check=True)
             cpu[t].append(float(res.stdout.strip().splitlines()[-1]))
     a, b = (1e3 * min(cpu[t]) / n for t in (ROOT, tree))
     ma, mb = (1e3 * statistics.median(cpu[t]) / n for t in (ROOT, tree))
@@ -296,7 +301,7 @@ def against(tree: Path, log: Path, calib: Path, out: Path, n: int, reps: int) ->
           f"the median; outputs identical: {same}")
 
 
-def stage_profile(log: Path, calib: Path, n: int) -> None:
+def stage_profile(log: Path, calib: Path, n: int, params: object = None) -> None:
     """Cumulative CPU per stage of one ``--jobs 1`` estimate over ``log``, under cProfile."""
     import cProfile
     import pstats
@@ -305,7 +310,7 @@ def stage_profile(log: Path, calib: Path, n: int) -> None:
 
     prof = cProfile.Profile(time.process_time)
     prof.enable()
-    run_estimate(log, calib, log.with_suffix(".prof.csv"))
+    run_estimate(log, calib, log.with_suffix(".prof.csv"), params=params)
     prof.disable()
     st = pstats.Stats(prof).stats  # {(file, line, name): (cc, nc, tt, ct, callers)}
     total = max(v[3] for v in st.values())
@@ -331,13 +336,14 @@ def main() -> None:
                     help="also time estimate --jobs 1 on the raw log with another cgavs checkout "
                          "(e.g. a git worktree of an older commit), alternating processes")
     ap.add_argument("--against-reps", type=int, default=6, help="runs of each tree for --against")
+    ap.add_argument("--config", type=Path, default=None,
+                    help="an estimate config for every estimate run (e.g. configs/estimate_fast.yaml)")
     args = ap.parse_args()
     if args.quick:
         args.frames, args.mcap_frames = 40, 300
 
     from cgavs.io.calibration import read_calibration
-    from cgavs.io.estimate_config import load_estimate_config
-    from cgavs.pipelines.estimate import run_estimate
+    from cgavs.pipelines.estimate import load_params, run_estimate
     from cgavs.vision.features import analyse_image
     from cgavs.vision.stereo import StereoRig, triangulate
 
@@ -353,7 +359,11 @@ def main() -> None:
         raw_log = tmp / "raw.mcap"
         folder_to_raw_mcap(scenes, raw_log, fps=10.0)
         decode_only(raw_log)
-        inputs = (("PNG folder", scenes, {"fps": 10.0}), ("raw MCAP (bgr8 Image)", raw_log, {}))
+        est_params = load_params(args.config, None)
+        if args.config is not None:
+            print(f"config: {args.config}")
+        inputs = (("PNG folder", scenes, {"fps": 10.0, "params": est_params}),
+                  ("raw MCAP (bgr8 Image)", raw_log, {"params": est_params}))
         rows, outs, goal, rest = [], {}, {}, {}
         for label, src, kw in inputs:
             t_dec, c_dec, _ = cpu_timed(decode_only, src)
@@ -386,13 +396,14 @@ def main() -> None:
         print(f"jobs 1 and jobs 2 outputs identical: {same_jobs}; PNG folder and raw MCAP outputs "
               f"identical: {same_input}; ok pairs {s1.ok}/{s1.rows}")
 
-        stage_profile(raw_log, calib_path, n)
+        stage_profile(raw_log, calib_path, n, est_params)
         if args.against is not None:
-            against(args.against.resolve(), raw_log, calib_path, tmp / "ab.csv", n, args.against_reps)
+            against(args.against.resolve(), raw_log, calib_path, tmp / "ab.csv", n, args.against_reps,
+                    None if args.config is None else args.config.resolve())
 
         # per-image analysis and triangulation alone
         calib = read_calibration(calib_path)
-        params = load_estimate_config(None, {})
+        params = est_params
         import dataclasses
 
         params = dataclasses.replace(params, keep_mask=False)
@@ -445,7 +456,7 @@ def main() -> None:
         res = {}
         for mode in ("decode", "estimate"):
             for k in (short, long_):
-                r = child(mode, logs[k], calib_path, tmp / f"m{k}.csv")
+                r = child(mode, logs[k], calib_path, tmp / f"m{k}.csv", args.config)
                 res[mode, k] = r
                 print(f"{mode:28s} {k:7d} {r['maxrss_mb']:8.1f} {r['frames'] / r['seconds']:9.1f} "
                       f"{r['frames'] / r['cpu']:12.1f}")

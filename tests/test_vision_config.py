@@ -131,3 +131,16 @@ def test_bad_override_one_line_error(overrides: dict, flag: str) -> None:
         load_estimate_config(None, overrides)
     msg = str(exc.value)
     assert "\n" not in msg and flag in msg
+
+
+def test_the_fast_preset_is_the_defaults_without_plates_and_occluders() -> None:
+    """configs/estimate_fast.yaml loads, switches off exactly the two tail-mending steps and
+    leaves every other setting at its default."""
+    import dataclasses
+
+    fast = load_estimate_config(ROOT / "configs" / "estimate_fast.yaml", {})
+    default = load_estimate_config(None, {})
+    assert not fast.plate.enabled and not fast.occlusion.enabled
+    assert default.plate.enabled and default.occlusion.enabled
+    back = dataclasses.replace(fast, plate=default.plate, occlusion=default.occlusion)
+    assert back == default
