@@ -75,7 +75,7 @@ def _jsonl_with(tmp_path: Path, value_text: str) -> Path:
 
 
 @pytest.mark.parametrize("value_text, problem", [
-    ("9" * 400, "left_score: a number too large for a float: 99999999999999999999... (400 characters)"),
+    ("9" * 400, "left_score: a number too large for a float: an integer of 400 digits"),
     ("9" * 5000, "invalid JSON: Exceeds the limit (4300 digits) for integer string conversion: value "
                  "has 5000 digits; use sys.set_int_max_str_digits() to increase the limit"),
 ])
@@ -96,9 +96,9 @@ def test_jsonl_nested_deeper_than_the_parser_goes(tmp_path):
 
 @pytest.mark.parametrize("edit, problem", [
     (lambda t: t.__setitem__("axis_length", 10 ** 400),
-     "frame 0: axis_length: expected a positive number, got 10000000000000000000... (401 characters)"),
+     "frame 0: axis_length: expected a positive number, got an integer of 401 digits"),
     (lambda t: t.__setitem__("stamp", -10 ** 400),
-     "frame 0: stamp: expected a number (seconds) or null, got -1000000000000000000... (402 characters)"),
+     "frame 0: stamp: expected a number (seconds) or null, got an integer of 401 digits"),
     (lambda t: t.__setitem__("axis_dir", [10 ** 400, 0, 0]), "frame 0: axis_dir: expected numbers"),
 ])
 def test_truth_integers_too_large_for_a_float(tmp_path, edit, problem):

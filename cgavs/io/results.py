@@ -41,6 +41,7 @@ import numpy as np
 
 from cgavs.errors import InputError
 from cgavs.io.atomic import atomic_open
+from cgavs.io.config import finite_number, number_text
 
 REQUIRED_COLUMNS: tuple[str, ...] = (
     "frame", "stamp", "status",
@@ -309,19 +310,6 @@ def _read_jsonl(path: Path, text: str, required: Sequence[str]) -> list[Row]:
     return rows
 
 
-def _finite(v: int | float) -> bool:
-    """A float that is finite (an int too big for a float, 10**400, is not)."""
-    try:
-        return math.isfinite(float(v))
-    except OverflowError:
-        return False
-
-
-def _short(v: Any) -> str:
-    text = repr(v)
-    return text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
-
-
 def _first_line(exc: BaseException) -> str:
     return (str(exc).splitlines() or [type(exc).__name__])[0]
 
@@ -342,8 +330,8 @@ def _checked_row(obj: Mapping[str, Any], path: Any, where: str) -> Row:
         v = row.get(c)
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
             raise InputError(path, f"{where}: {c}: expected a number or null, got {v!r}")
-        if isinstance(v, int) and not _finite(v):  # (a float inf or NaN is "no value")
-            raise InputError(path, f"{where}: {c}: a number too large for a float: {_short(v)}")
+        if isinstance(v, int) and not finite_number(v):  # (a float inf or NaN is "no value")
+            raise InputError(path, f"{where}: {c}: a number too large for a float: {number_text(v)}")
     if not isinstance(row.get("frame"), int) or isinstance(row.get("frame"), bool):
         raise InputError(path, f"{where}: frame: expected an integer, got {row.get('frame')!r}")
     return normalise_row(row)

@@ -29,7 +29,6 @@ every definition). Units in the report: degrees, pixels, millimetres.
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -37,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from cgavs.errors import InputError
+from cgavs.io.config import finite_number, number_text
 from cgavs.synth import metrics as M
 from cgavs.text import counted
 
@@ -86,21 +86,6 @@ def _checked_frame(rec: Any, i: int, p: Path) -> int:
     return frame
 
 
-def _is_number(v: Any) -> bool:
-    """A finite int or float (not a bool; not an int too large for a float, 10**400)."""
-    if not isinstance(v, (int, float)) or isinstance(v, bool):
-        return False
-    try:
-        return math.isfinite(float(v))
-    except OverflowError:
-        return False
-
-
-def _short(v: Any) -> str:
-    text = repr(v)
-    return text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
-
-
 def _has_bool(v: Any) -> bool:
     return isinstance(v, bool) or (isinstance(v, list) and any(map(_has_bool, v)))
 
@@ -124,13 +109,13 @@ def _check_values(rec: dict, frame: int, p: Path) -> None:
         raise InputError(p, f"frame {frame}: image_size: expected [width, height] > 0, "
                             f"got {rec['image_size']!r}")
     length = rec.get("axis_length")
-    if length is not None and not (_is_number(length) and length > 0):
+    if length is not None and not (finite_number(length) and length > 0):
         raise InputError(p, f"frame {frame}: axis_length: expected a positive number, "
-                            f"got {_short(length)}")
+                            f"got {number_text(length)}")
     for key in ("stamp", "mcap_left_stamp"):
-        if rec.get(key) is not None and not _is_number(rec[key]):
+        if rec.get(key) is not None and not finite_number(rec[key]):
             raise InputError(p, f"frame {frame}: {key}: expected a number (seconds) or null, "
-                                f"got {_short(rec[key])}")
+                                f"got {number_text(rec[key])}")
     if rec.get("mcap_dropped") is not None and not isinstance(rec["mcap_dropped"], bool):
         raise InputError(p, f"frame {frame}: mcap_dropped: expected true/false or null, "
                             f"got {rec['mcap_dropped']!r}")
