@@ -254,11 +254,12 @@ def _search(prep: _Prepared, camera: CameraIntrinsics, params: EstimateParams, p
     """:func:`_search_edges`, then, for a poorly matched line, the same search on the
     occluder-aware edge set and field (``occlusion``, :mod:`cgavs.vision.occlusion`): its line wins
     if it is cheaper by more than ``occlusion.margin`` on that field. Lines with a cost up to
-    ``occlusion.min_cost``, views without an occluder and second lines that do not win leave the
-    result exactly as without the step."""
+    ``occlusion.min_cost``, views without an occluder, searches inside a theta window (tracking,
+    re-detection: a cross axis is outside the window anyway) and second lines that do not win
+    leave the result exactly as without the step."""
     found = _search_edges(prep, camera, params, prior_theta, window, size)
     op = params.occlusion
-    if not (op.enabled and found.status == "ok" and found.cost > op.min_cost):
+    if not (op.enabled and prior_theta is None and found.status == "ok" and found.cost > op.min_cost):
         return found
     alt = _occluded(prep, params, size)
     if alt is None:
