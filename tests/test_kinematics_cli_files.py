@@ -52,3 +52,22 @@ def test_a_bad_export_fails_before_anything_is_written(tmp_path):
     res = _run("--export", tmp_path / "missing" / "exp.yaml", "-o", out, "-q")
     assert res.exit_code == 1 and "cannot write: folder" in res.stderr
     assert not out.exists()
+
+
+def test_q_file_rows_with_more_or_fewer_fields_than_the_header_are_errors(tmp_path):
+    """Before: a row with an extra field was read (its extra value ignored, so a shifted row
+    gave the wrong joints silently); a short row was an error only when a q column was cut."""
+    for row, got in (("1,2,3", 3), ("1", 1)):
+        qf = tmp_path / "q.csv"
+        qf.write_text(f"q1,q2\n0.1,0.2\n{row}\n")
+        res = _run("--q-file", qf, "-q")
+        assert res.exit_code == 1, res.output
+        assert res.stderr.strip() == (f"cgavs: error: {qf}: line 3: expected 2 fields (as the header), "
+                                      f"got {got}")
+
+
+def test_a_trajectory_file_with_extra_columns_still_reads(tmp_path):
+    qf = tmp_path / "trajectory.csv"
+    qf.write_text("t,pan,tilt,err\n0,0.5,0.25,9\n0.1,0.6,0.3,8\n")
+    res = _run("--q-file", qf, "--json", "-q")
+    assert res.exit_code == 0, res.output

@@ -80,8 +80,9 @@ def _read_q_file(path: str, n: int, names: tuple[str, ...]) -> np.ndarray:
     for lineno, ln in rows:
         fields = [f.strip() for f in ln.split(",")] if "," in ln else ln.split()
         if cols is not None:
-            if len(fields) <= max(cols):
-                raise InputError(p, f"line {lineno}: too few columns")
+            if len(fields) != len(header):  # a shifted or cut row would read the wrong joints
+                raise InputError(p, f"line {lineno}: expected {len(header)} fields (as the header), "
+                                    f"got {len(fields)}")
             fields = [fields[c] for c in cols]
         try:
             values = [float(f) for f in fields]
