@@ -142,3 +142,15 @@ def test_a_jsonl_infinity_is_no_value(tmp_path):
 
     bad = _jsonl_with(tmp_path, "Infinity")
     assert read_results(bad)[0]["left_score"] is None
+
+
+def test_a_jsonl_key_given_twice_is_an_error(tmp_path):
+    """As a CSV column named twice. Before: the last value was used silently."""
+    good = tmp_path / "good.jsonl"
+    write_results(good, [_row(t) for t in _truth(2)])
+    first, *rest = good.read_text().splitlines()
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text("\n".join([first[:-1] + ',"left_score":0.5}', *rest]) + "\n")
+    line = _one_error(["triangulate", str(bad), "--calib", str(SAMPLE / "rig.yaml"), "-q",
+                       "-o", str(tmp_path / "out.csv")])
+    assert line == f"cgavs: error: {bad}: line 1: key 'left_score' appears twice"

@@ -296,7 +296,9 @@ def _read_jsonl(path: Path, text: str, required: Sequence[str]) -> list[Row]:
         if not line.strip():
             continue
         try:
-            obj = json.loads(line)
+            obj = json.loads(line, object_pairs_hook=_unique_keys)
+        except _DuplicateKey as exc:  # which of the two values is meant? (a CSV refuses it too)
+            raise InputError(path, f"line {lineno}: key {exc.key!r} appears twice") from None
         except json.JSONDecodeError as exc:
             raise InputError(path, f"line {lineno}: invalid JSON: {exc.msg}") from None
         except (ValueError, RecursionError) as exc:  # an integer of > 4300 digits, deep nesting
@@ -308,6 +310,23 @@ def _read_jsonl(path: Path, text: str, required: Sequence[str]) -> list[Row]:
             raise InputError(path, f"line {lineno}: missing key(s) {', '.join(missing)}")
         rows.append(_checked_row(obj, path, f"line {lineno}"))
     return rows
+
+
+class _DuplicateKey(Exception):
+    def __init__(self, key: str) -> None:
+        super().__init__(key)
+        self.key = key
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``json.loads``' object hook: the object, or :class:`_DuplicateKey` for a key given twice
+    (``json`` itself keeps the last value silently)."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
+    return out
 
 
 def _first_line(exc: BaseException) -> str:
