@@ -512,3 +512,21 @@ def test_peaks_min_ratio_leaves_out_the_weaker_peaks_only(wrap: bool) -> None:
         assert got == [pk for pk in full if pk[2] >= q * full[0][2]]
         dropped += len(full) - len(got)
     assert dropped > 50
+
+
+def test_a_window_too_wide_for_the_vote_size_votes_on_a_subsample() -> None:
+    """A 90-degree window at 0.05-degree bins (3601 bins, what the stereo re-detection can ask
+    with a fine ``theta_step_deg``) on all pixels would be (bins x pixels) > MAX_VOTE_CELLS:
+    it votes on a uniform subsample instead, says so, and still finds the line. Before: a
+    vote of that many cells (with 0.01-degree bins and 20000 pixels: several GB)."""
+    from cgavs.vision.symmetry import MAX_VOTE_CELLS
+
+    X, Y, psi = mirrored_outline(0.9, 5.0, seed=2)
+    fine = SymmetryParams(theta_step_deg=0.05)
+    res = detect_symmetry(X, Y, psi, fine, prior_theta=0.9, window_deg=90)
+    bins = 2 * round(90 / 0.05) + 1
+    assert bins * X.size > MAX_VOTE_CELLS  # the case this test is about
+    assert res.subsampled and res.n_used == MAX_VOTE_CELLS // bins and res.n_points == X.size
+    assert abs(angle_err(res.theta, 0.9)) < 0.5
+    narrow = detect_symmetry(X, Y, psi, fine, prior_theta=0.9, window_deg=8)
+    assert not narrow.subsampled and narrow.n_used == X.size

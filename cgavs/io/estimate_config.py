@@ -27,7 +27,7 @@ from cgavs.vision.occlusion import OcclusionParams
 from cgavs.vision.params import EstimateParams, SegmentationParams, TrackingParams
 from cgavs.vision.plate import PlateParams
 from cgavs.vision.segmentation import COLOR_PRESETS
-from cgavs.vision.symmetry import SymmetryParams
+from cgavs.vision.symmetry import MAX_VOTE_CELLS, SymmetryParams
 
 __all__ = ["SCHEMA", "EstimateParams", "SegmentationParams", "TrackingParams", "load_estimate_config",
            "parse_hsv"]
@@ -134,7 +134,6 @@ def _field(typ, default, check, doc: str) -> Field:
 #:   (angle bins) x (its pixel limit) at most :data:`MAX_VOTE_CELLS` (the defaults: fine 9 x
 #:   5000, coarse 60 x 600; 2e6 cells are ~100 MB of keys).
 #: * caps and costs in pixels at most 100 (the mirror cost is a mean distance capped there).
-MAX_VOTE_CELLS = 2_000_000
 MAX_ANGLE_BINS = 2001
 _BOUNDS: dict[str, dict[str, Any]] = {
     "segmentation": {"open_px": _between(0, 51), "close_px": _between(0, 51),

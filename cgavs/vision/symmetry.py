@@ -307,6 +307,11 @@ _GATE = 4
 _PHI_CELLS = 4096
 #: mirror gate used by :func:`detect_symmetry` (degrees; ``None`` would switch it off)
 MIRROR_TOL_DEG = 20.0
+#: a vote's (angle bins) x (pixels) at most this (~100 MB of keys): a theta window that needs
+#: more (the stereo re-detection's, wide with a fine ``theta_step_deg``) votes on a uniform
+#: subsample of the pixels (:func:`subsample`, reported as ``subsampled``); the config check
+#: (cgavs/io/estimate_config.py) keeps the configured passes within it
+MAX_VOTE_CELLS = 2_000_000
 _STATS: list | None = None  # debugging: (K, n, + keys with partners, listed pairs, kept pairs) per vote
 
 
@@ -1043,6 +1048,9 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
         # (a window beyond 90 degrees is the whole half circle; an infinite one had no bin count)
         half_w = max(int(round(math.radians(min(window_deg, 90.0)) / step)), 1)
         centres = [prior_theta]
+        if (2 * half_w + 1) * n_used > MAX_VOTE_CELLS:
+            Xs, Ys, Ps, _ = subsample(Xs, Ys, Ps, max(MAX_VOTE_CELLS // (2 * half_w + 1), 2))
+            n_used, sub = int(Xs.size), True
     else:
         cstep = math.radians(p.coarse_theta_step_deg)
         n_coarse = max(int(round(math.pi / cstep)), 1)
