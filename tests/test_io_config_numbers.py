@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from cgavs.io.config import load_yaml, parse_yaml
-from cgavs.pipelines.simulate import load_config, parse_sweeps
+from cgavs.pipelines.simulate import Sweep, load_config, parse_sweeps
 
 ARM7 = str(Path(__file__).resolve().parents[1] / "configs" / "robots" / "arm7.yaml")
 
@@ -43,4 +43,5 @@ def test_a_simulate_config_with_exponent_numbers_loads(tmp_path):
 
 
 def test_sweep_values_in_exponent_form_are_numbers():
-    assert parse_sweeps(["controller.epsilon=1e1,5e1"]) == [("controller.epsilon", [10.0, 50.0])]
+    assert parse_sweeps(["controller.epsilon=1e1,5e1"]) == [
+        Sweep("controller.epsilon", (10.0, 50.0), ("1e1", "5e1"))]

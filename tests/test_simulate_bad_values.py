@@ -107,7 +107,7 @@ def test_a_bad_value_is_one_line_naming_the_key(tmp_path, over, message):
 @pytest.mark.parametrize("spec, message", [
     # before: 'unexpected OverflowError: (34, 'Numerical result out of range')'
     ("controller.damping=1e200", "controller.damping: must be > 0 and at most 1e+06, got "
-                                 "1e+200 (from --sweep controller.damping=1e+200)"),
+                                 "1e+200 (from --sweep controller.damping=1e200)"),
     # before: 'unexpected MemoryError'
     ("reachability.samples=1000000000000",
      "reachability.samples: must be between 2 and 100,000, got 1000000000000 (from --sweep "

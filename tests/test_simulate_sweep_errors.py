@@ -68,6 +68,24 @@ def test_a_bad_sweep_value_is_named(cfg, tmp_path, spec, message):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("spec, message", [
+    # before: "(from --sweep controller.epsilon=true)", "=inf", "=16": the parsed value, not
+    # what was typed
+    ("controller.epsilon=yes", "controller.epsilon: expected a number, got True "
+                               "(from --sweep controller.epsilon=yes)"),
+    ("controller.epsilon=1e999", "controller.epsilon: expected a finite number, got inf "
+                                 "(from --sweep controller.epsilon=1e999)"),
+    ("controller.epsilon= 0x10 ,-3", "controller.epsilon: must be a positive number, got -3.0 "
+                                     "(from --sweep controller.epsilon=-3)"),
+    ("nosuch.key=1e1", "nosuch: unknown key (known keys: controller, disturbance, dt, duration, "
+                       "initial_q, integrator, limits, metrics, output, reachability, reference, "
+                       "robot) (from --sweep nosuch.key=1e1)"),
+])
+def test_the_note_quotes_the_value_as_typed(cfg, tmp_path, spec, message):
+    line = error_line(cfg, "--sweep", spec, "-o", tmp_path / "o")
+    assert line == f"cgavs: error: {cfg}: {message}"
+
+
 def test_a_swept_robot_file_that_is_missing_is_named(cfg, tmp_path):
     """Before: 'cgavs: error: .../none.yaml: no such file', a file the config never names."""
     line = error_line(cfg, "--sweep", "robot=none.yaml", "-o", tmp_path / "o")

@@ -275,14 +275,14 @@ def resolve_path(value: str, config_path: Path) -> Path:
 class SimConfig:
     """A validated config: ``data`` (defaults filled in), its ``path``, the resolved
     ``robot_path`` and ``reference_path`` (or ``None``), the sweep ``label`` and the
-    ``sweep`` values applied over the file (``(key, value)`` pairs)."""
+    ``sweep`` values applied over the file (``(key, value, text)`` items, :class:`Sweep`)."""
 
     data: dict
     path: Path
     robot_path: Path
     reference_path: Path | None
     label: str = ""
-    sweep: tuple[tuple[str, Any], ...] = ()
+    sweep: tuple[tuple[str, Any, str], ...] = ()
 
 
 def parse_config(raw: Any, path: Path, references: str | os.PathLike[str] | None = None,
@@ -321,9 +321,11 @@ def parse_config(raw: Any, path: Path, references: str | os.PathLike[str] | None
 
 
 def load_config(path: str | os.PathLike[str], references: str | os.PathLike[str] | None = None,
-                overrides: Sequence[tuple[str, Any]] = (), label: str = "") -> SimConfig:
-    """Read ``path`` and apply dotted ``overrides`` (``--sweep`` values) before validating;
-    an error a swept value caused says so (see :func:`swept`)."""
+                overrides: Sequence[tuple[str, Any] | tuple[str, Any, str]] = (), label: str = ""
+                ) -> SimConfig:
+    """Read ``path`` and apply dotted ``overrides`` (``--sweep`` values: ``(key, value)``, or
+    ``(key, value, text)`` with the value's text as typed) before validating; an error a swept
+    value caused says so (see :func:`swept`)."""
     from cgavs.io.config import load_yaml
 
     p = Path(path)
@@ -333,7 +335,7 @@ def load_config(path: str | os.PathLike[str], references: str | os.PathLike[str]
         raise ConfigError(p, "top level", "expected a mapping")
     sweep = tuple(overrides)
     with swept(sweep):
-        for key, value in sweep:
+        for key, value, *_text in sweep:
             try:
                 _set_dotted(raw, key, value)
             except ConfigError as exc:
@@ -373,10 +375,12 @@ def _caused_by(exc: InputError, key: str, paths: dict[str, Path | None]) -> bool
 
 
 @contextlib.contextmanager
-def swept(sweep: Sequence[tuple[str, Any]], paths: dict[str, Path | None] | None = None
+def swept(sweep: Sequence[tuple[str, Any] | tuple[str, Any, str]], paths: dict[str, Path | None] | None = None
           ) -> Iterator[None]:
     """Re-raise an :class:`InputError` that a ``--sweep`` value caused with
     ``(from --sweep KEY=VALUE)`` appended: the file is fine, the command line is not.
+    ``sweep``: ``(key, value)`` or ``(key, value, text)`` items; ``VALUE`` is the text as typed
+    when given (``yes``, not the parsed ``true``), else :func:`sweep_text` of the value.
     ``paths``: the files swept keys name (``{"robot": cfg.robot_path}``)."""
     try:
         yield
@@ -386,7 +390,7 @@ def swept(sweep: Sequence[tuple[str, Any]], paths: dict[str, Path | None] | None
         hit = next((kv for kv in sweep if _caused_by(exc, kv[0], paths or {})), None)
         if hit is None:
             raise
-        note = f"(from --sweep {hit[0]}={sweep_text(hit[1])})"
+        note = f"(from --sweep {hit[0]}={hit[2] if len(hit) > 2 else sweep_text(hit[1])})"
         noted = (ConfigError(exc.path, exc.key, f"{_problem(exc)} {note}")
                  if isinstance(exc, ConfigError) else InputError(exc.path, f"{exc.message} {note}"))
         noted.from_sweep = True
@@ -823,8 +827,23 @@ def comparison_csv(runs: Sequence[RunOutput]) -> str:
     return buf.getvalue()
 
 
-def parse_sweeps(specs: Sequence[str]) -> list[tuple[str, list[Any]]]:
-    """``["controller.epsilon=10,50", ...]`` -> ``[("controller.epsilon", [10, 50]), ...]``.
+@dataclass(frozen=True)
+class Sweep:
+    """One ``--sweep KEY=V1,V2,...``: the dotted key, its values (YAML scalars) and the text
+    of each value as typed (what an error quotes: ``1e999``, not the parsed ``inf``)."""
+
+    key: str
+    values: tuple[Any, ...]
+    texts: tuple[str, ...]
+
+    def items(self) -> list[tuple[str, Any, str]]:
+        """``(key, value, text)`` of each value: the overrides of :func:`load_config`."""
+        return [(self.key, v, t) for v, t in zip(self.values, self.texts, strict=True)]
+
+
+def parse_sweeps(specs: Sequence[str]) -> list[Sweep]:
+    """``["controller.epsilon=10,50", ...]`` -> ``[Sweep("controller.epsilon", (10, 50),
+    ("10", "50")), ...]``.
 
     Values are read as YAML scalars; ``;`` separates values instead of ``,`` when a value is
     itself a list (``initial_q=[0,0,0];[0,1,0]``).
@@ -838,22 +857,24 @@ def parse_sweeps(specs: Sequence[str]) -> list[tuple[str, list[Any]]]:
         key, values = spec.split("=", 1)
         key = key.strip()
         parts = values.split(";") if ";" in values else values.split(",")
+        texts = tuple(v.strip() for v in parts if v.strip())
         try:
-            vals = [parse_yaml(v.strip()) for v in parts if v.strip()]
+            vals = tuple(parse_yaml(t) for t in texts)
         except yaml.YAMLError:
             raise InputError(None, f"--sweep {spec!r}: values must be YAML scalars") from None
         if not key or not vals:
             raise InputError(None, f"--sweep {spec!r}: expected KEY=V1,V2,...")
-        out.append((key, vals))
+        out.append(Sweep(key, vals, texts))
     return out
 
 
-def _label(items: Sequence[tuple[str, Any]]) -> str:
-    """Folder name of one sweep combination: ``epsilon=10_K=3``, ``initial_q=0,0.5,1``."""
+def _label(items: Sequence[tuple[str, Any, str]]) -> str:
+    """Folder name of one sweep combination: ``epsilon=10_K=3``, ``initial_q=0,0.5,1`` (from
+    the parsed values: ``1e1`` and ``10`` name the same folder)."""
     def text(v: Any) -> str:
         return ",".join(map(text, v)) if isinstance(v, list) else str(v)
 
-    label = "_".join(f"{k.split('.')[-1]}={text(v)}" for k, v in items)
+    label = "_".join(f"{k.split('.')[-1]}={text(v)}" for k, v, *_ in items)
     return "".join(ch if ch.isalnum() or ch in "=._-," else "-" for ch in label)
 
 
@@ -910,14 +931,14 @@ def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
     parsed = parse_sweeps(sweeps)
     cfg_path = Path(config)
     if parsed:
-        combos = list(itertools.product(*[[(k, v) for v in vals] for k, vals in parsed]))
+        combos = list(itertools.product(*[sw.items() for sw in parsed]))
         cfgs = [load_config(cfg_path, references, list(c), _label(c)) for c in combos]
-        for k, vals in parsed:
+        for sw in parsed:
             try:
-                _get_dotted(cfgs[0].data, k)
+                _get_dotted(cfgs[0].data, sw.key)
             except (KeyError, TypeError):
-                raise ConfigError(cfg_path, k, f"unknown key (from --sweep {k}="
-                                               f"{sweep_text(vals[0])})") from None
+                raise ConfigError(cfg_path, sw.key, f"unknown key (from --sweep {sw.key}="
+                                                    f"{sw.texts[0]})") from None
     else:
         cfgs = [load_config(cfg_path, references)]
     if check_inputs is not None:
