@@ -190,3 +190,24 @@ def test_colour_images_with_a_black_frame_give_no_warning(scenes, tmp_path):
     _, folder, calib, _ = scenes  # frame 3 right is all black (no_object_right)
     res = run("estimate", folder, "--calib", calib, "--color", "red", "-o", tmp_path / "c.csv")
     assert res.exit_code == 0 and "warning" not in res.stderr
+
+
+def test_a_missing_image_keeps_the_frame_numbers_and_warns_also_quietly(scenes, tmp_path):
+    """Before: with left/0001 gone, image 0002 came out as frame 1, stamp 0.1 (every later frame
+    shifted), and only the summary's 'unpaired right 1' said so, which -q hides."""
+    import shutil
+
+    _, folder, calib, _ = scenes
+    gap = tmp_path / "gap"
+    shutil.copytree(folder, gap)
+    removed = sorted((gap / "left").iterdir())[1]
+    removed.unlink()
+    res = run("estimate", gap, "--calib", calib, "--color", "red", "--fps", "10", "-q", "-o", tmp_path / "g.csv")
+    assert res.exit_code == 0, res.output
+    rows = read_results(tmp_path / "g.csv")
+    assert [r["frame"] for r in rows] == [0, 2, 3, 4]
+    assert [r["stamp"] for r in rows] == pytest.approx([0.0, 0.2, 0.3, 0.4])
+    partner = gap / "right" / removed.name
+    assert res.stderr.splitlines() == [
+        f"cgavs: warning: 1 right image without a left partner (e.g. {str(partner)!r}): not in the "
+        "results; the other pairs keep the frame numbers of their names"]

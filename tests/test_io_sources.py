@@ -77,6 +77,26 @@ def test_left_right_word_removed_and_missing_partner_counted(tmp_path):
     assert "1 left and 0 right without partner" in src.description
 
 
+def test_a_missing_image_leaves_a_gap_in_the_frame_numbers_and_is_named(tmp_path):
+    """Before: with left/0001.png missing, 0002 became frame 1 (stamp 0.1) and every later frame
+    shifted; evaluate then scored it against the truth of 0001. Now the numbers follow the names
+    (the scenes' truth and an MCAP log of them number the same way) and a warning names the
+    partnerless image (the summary's unpaired counts are hidden by --quiet)."""
+    names = [f"{i:04d}.png" for i in range(5)]
+    _lr_folder(tmp_path, [n for n in names if n != "0001.png"], [n for n in names if n != "0003.png"])
+    src = open_stereo_source(tmp_path, fps=10.0, start=0.15)
+    frames = list(src)
+    assert [(f.index, f.left_name) for f in frames] == [(2, "0002.png"), (4, "0004.png")]
+    assert [f.stamp for f in frames] == pytest.approx([0.2, 0.4])
+    assert src.warning == (
+        f"1 left image without a right partner (e.g. {str(tmp_path / 'left' / '0003.png')!r}) and "
+        f"1 right image without a left partner (e.g. {str(tmp_path / 'right' / '0001.png')!r}): not in "
+        "the results; the other pairs keep the frame numbers of their names")
+    complete = tmp_path / "complete"
+    _lr_folder(complete, names, names)
+    assert open_stereo_source(complete).warning is None
+
+
 def test_different_names_same_count_pair_by_order(tmp_path):
     _lr_folder(tmp_path, ["a1.png", "a2.png"], ["b_7.png", "b_9.png"])
     listing = find_image_pairs(tmp_path)

@@ -14,6 +14,11 @@ whose key has no partner are counted as unpaired (``left10.jpg`` without ``right
 If no key is shared but both sides have the same number of files, they are paired in
 sorted ("natural": ``img2 < img10``) order. Otherwise it is an error.
 
+Frame numbers: a pair matched by name is numbered by its key's position among *all* keys of
+both sides in natural order, so a missing image leaves a gap instead of renumbering every
+later pair (``left/0001.png`` missing: ``0002`` is still frame 2, stamp ``2 / fps``, as in the
+scenes' truth and an MCAP log of them); pairs matched by order are numbered 0, 1, 2, ...
+
 Files that are not images (by extension, see :data:`cgavs.io.images.IMAGE_EXTENSIONS`)
 are skipped and counted (``skipped_files``); hidden files (``.DS_Store``) are ignored
 without counting; sub-folders are ignored.
@@ -38,7 +43,8 @@ class ImagePairs:
     """The result of matching: ``pairs`` of (left, right) paths in order, plus counts.
 
     ``matched_by`` is ``'name'`` or ``'order'``; ``unmatched_left``/``unmatched_right``
-    list the files that found no partner.
+    list the files that found no partner; ``indices`` the frame number of each pair (see the
+    module docstring; empty: ``0, 1, 2, ...``).
     """
 
     pairs: tuple[tuple[Path, Path], ...]
@@ -47,6 +53,11 @@ class ImagePairs:
     skipped_files: int
     matched_by: str
     description: str
+    indices: tuple[int, ...] = ()
+
+    def index(self, k: int) -> int:
+        """The frame number of pair ``k``."""
+        return self.indices[k] if self.indices else k
 
 
 def natural_key(text: str) -> tuple[tuple[int, int | str], ...]:
@@ -119,12 +130,15 @@ def match_pairs(
                 )
         ordered = sorted(common, key=natural_key)
         pairs = tuple((left_keys[k], right_keys[k]) for k in ordered)
+        position = {k: i for i, k in enumerate(sorted(left_keys.keys() | right_keys.keys(), key=natural_key))}
+        indices = tuple(position[k] for k in ordered)
         un_l = tuple(p for k, p in left_keys.items() if k not in common)
         un_r = tuple(p for k, p in right_keys.items() if k not in common)
         how = "name"
     elif len(left) == len(right):
         pairs = tuple(zip(left, right, strict=True))
         un_l, un_r = (), ()
+        indices = ()
         how = "order"
     else:
         raise InputError(
@@ -138,7 +152,7 @@ def match_pairs(
         text += f", {len(un_l)} left and {len(un_r)} right without partner"
     if skipped:
         text += f", {skipped} non-image files skipped"
-    return ImagePairs(pairs, un_l, un_r, skipped, how, text)
+    return ImagePairs(pairs, un_l, un_r, skipped, how, text, indices)
 
 
 def _side_folders(folder: Path) -> tuple[Path, Path] | None:

@@ -40,6 +40,7 @@ from cgavs.io.source_types import (
     StereoSource,
     combine_errors,
 )
+from cgavs.text import counted
 
 __all__ = [
     "FolderSource",
@@ -70,7 +71,9 @@ def _load(path: Path) -> tuple[object, str | None]:
 class FolderSource(StereoSource):
     """Pairs of image files (see :func:`cgavs.io.image_pairs.find_image_pairs`).
 
-    Images are read lazily, one pair per step, so memory does not grow with the folder.
+    Images are read lazily, one pair per step, so memory does not grow with the folder. A pair's
+    frame number (and its stamp, ``frame / fps``) is :meth:`ImagePairs.index`: images without a
+    partner leave a gap, and :attr:`warning` names them.
     """
 
     def __init__(
@@ -91,8 +94,22 @@ class FolderSource(StereoSource):
         self._selected = [i for i in range(len(pairs.pairs)) if self._in_range(self._stamp(i))]
         self._reset()
 
-    def _stamp(self, index: int) -> float:
+    def _stamp(self, k: int) -> float:
+        index = self.pairs.index(k)
         return index / self.fps if self.fps else float(index)
+
+    @property
+    def warning(self) -> str | None:
+        """A ``cgavs: warning:`` line when images have no partner: their frames are not in the
+        results (the summary's ``unpaired`` counts are hidden by ``--quiet``)."""
+        un_l, un_r = self.pairs.unmatched_left, self.pairs.unmatched_right
+        if not (un_l or un_r):
+            return None
+        parts = [f"{counted(len(files), side + ' image')} without a {other} partner (e.g. "
+                 f"{str(files[0])!r})" for files, side, other in ((un_l, "left", "right"),
+                                                                  (un_r, "right", "left")) if files]
+        return (" and ".join(parts) + ": not in the results; the other pairs keep the frame "
+                "numbers of their names")
 
     def _in_range(self, stamp: float) -> bool:
         return (self.start is None or stamp >= self.start) and (
@@ -121,7 +138,7 @@ class FolderSource(StereoSource):
             self._counters.decode_errors += (left_err is not None) + (right_err is not None)
             self._counters.paired += 1
             yield StereoFrame(
-                index=i,
+                index=self.pairs.index(i),
                 stamp=self._stamp(i),
                 left=left,
                 right=right,
