@@ -202,7 +202,8 @@ def test_a_missing_image_keeps_the_frame_numbers_and_warns_also_quietly(scenes, 
     shutil.copytree(folder, gap)
     removed = sorted((gap / "left").iterdir())[1]
     removed.unlink()
-    res = run("estimate", gap, "--calib", calib, "--color", "red", "--fps", "10", "-q", "-o", tmp_path / "g.csv")
+    res = run("estimate", gap, "--calib", calib, "--color", "red", "--fps", "10", "-q",
+              "-o", tmp_path / "g.csv")
     assert res.exit_code == 0, res.output
     rows = read_results(tmp_path / "g.csv")
     assert [r["frame"] for r in rows] == [0, 2, 3, 4]
