@@ -127,3 +127,33 @@ def test_malformed_hsv_alone_names_the_value(tmp_path, flag):
     usage_error(run("estimate", SAMPLE / "scenes", "--calib", RIG, flag, "0,0,0", "-o", out),
                 "give both or neither")
     assert not out.exists()
+
+
+def test_inverted_hsv_s_v_bounds_are_a_usage_error_naming_the_options(tmp_path):
+    """Before: 'cgavs: error: segmentation.hsv_lower: S and V lower bounds above the upper ones',
+    exit 1: a config key the user never typed, and no values. From a config file it stays an
+    error of that file (exit 1), now with the values."""
+    out = tmp_path / "r.csv"
+    usage_error(run("estimate", SAMPLE / "scenes", "--calib", RIG, "--hsv-lower", "10,255,255",
+                    "--hsv-upper", "10,0,0", "-o", out),
+                "--hsv-lower/--hsv-upper: S and V lower bounds (255, 255) above the upper ones (0, 0)")
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("segmentation:\n  hsv_lower: [0, 200, 200]\n  hsv_upper: [10, 100, 255]\n")
+    res = run("estimate", SAMPLE / "scenes", "--calib", RIG, "--config", cfg, "-o", out)
+    assert res.exit_code == 1
+    assert res.stderr.splitlines() == [f"cgavs: error: {cfg}: segmentation.hsv_lower: S and V lower "
+                                       "bounds (200, 200) above the upper ones (100, 255)"]
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("command", [["estimate", "--calib", RIG], ["calibrate", "--cols", "9", "--rows", "6",
+                                                                    "--square", "0.025"]])
+@pytest.mark.parametrize("flag", ["--left", "--right"])
+def test_an_empty_glob_is_a_usage_error(tmp_path, command, flag):
+    """Before: '--left ""' (an unset shell variable) globbed the current folder: the error listed
+    its files, and a folder holding as many images as right/ would have been used silently."""
+    other = "--right" if flag == "--left" else "--left"
+    out = tmp_path / "out.yaml"
+    usage_error(run(*command, flag, "", other, str(SAMPLE / "scenes" / "right" / "*"), "-o", out),
+                f"Invalid value for '{flag}': empty pattern")
+    assert not out.exists()

@@ -15,6 +15,14 @@ import click
 T = TypeVar("T")
 
 
+def image_glob(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """click callback of ``--left``/``--right``: an empty pattern (an unset shell variable) is a
+    usage error; a glob of ``''`` would be the current folder."""
+    if value is not None and not value.strip():
+        raise click.BadParameter("empty pattern (an unset shell variable?)")
+    return value
+
+
 def no_stdout(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
     """click callback of a folder option: ``-`` (stdout) is a usage error."""
     if value == "-":

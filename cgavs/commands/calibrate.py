@@ -9,6 +9,7 @@ from cgavs.commands._common import (
     capped_jobs,
     check_outputs,
     check_source_options,
+    image_glob,
     output_option,
     progress,
     quiet_option,
@@ -88,8 +89,10 @@ def _check_inputs(inputs: tuple[str, ...], left: str | None, right: str | None) 
 
 @click.command("calibrate")
 @click.argument("inputs", nargs=-1, type=click.Path())
-@click.option("--left", "left_glob", help="Glob (or folder) of left images, with --right.")
-@click.option("--right", "right_glob", help="Glob (or folder) of right images, with --left.")
+@click.option("--left", "left_glob", callback=image_glob,
+              help="Glob (or folder) of left images, with --right.")
+@click.option("--right", "right_glob", callback=image_glob,
+              help="Glob (or folder) of right images, with --left.")
 @click.option("--left-topic", help="MCAP: the left image topic.")
 @click.option("--right-topic", help="MCAP: the right image topic.")
 @click.option("--board", "board_type", type=click.Choice(["chessboard", "charuco"]),

@@ -11,6 +11,7 @@ from cgavs.commands._common import (
     check_outputs,
     check_source_options,
     check_writable,
+    image_glob,
     no_stdout,
     output_option,
     plane_test_options,
@@ -82,8 +83,10 @@ def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str |
               help="Upper HSV bound (a lower H above the upper H wraps through red).")
 @click.option("--format", "fmt", type=click.Choice(["csv", "jsonl", "mcap"]), default=None,
               help="Output format (default: from the output's suffix, else csv).")
-@click.option("--left", default=None, help="Glob (or folder) of left images, instead of INPUT.")
-@click.option("--right", default=None, help="Glob (or folder) of right images, instead of INPUT.")
+@click.option("--left", default=None, callback=image_glob,
+              help="Glob (or folder) of left images, instead of INPUT.")
+@click.option("--right", default=None, callback=image_glob,
+              help="Glob (or folder) of right images, instead of INPUT.")
 @click.option("--left-topic", default=None, help="MCAP topic of the left camera.")
 @click.option("--right-topic", default=None, help="MCAP topic of the right camera.")
 @click.option("--start", type=float, default=None,

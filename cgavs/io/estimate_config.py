@@ -334,7 +334,11 @@ def load_estimate_config(path: str | os.PathLike[str] | None,
         raise ConfigError(path, "segmentation.hsv_lower", "hsv_lower and hsv_upper go together")
     if lo is not None:
         if lo[1] > hi[1] or lo[2] > hi[2]:
-            raise ConfigError(path, "segmentation.hsv_lower", "S and V lower bounds above the upper ones")
+            given = "hsv_lower" in (overrides or {})  # from --hsv-lower/--hsv-upper: a usage error
+            raise ConfigError(None if given else path,
+                              "--hsv-lower/--hsv-upper" if given else "segmentation.hsv_lower",
+                              f"S and V lower bounds ({lo[1]}, {lo[2]}) above the upper ones "
+                              f"({hi[1]}, {hi[2]})")
         lower, upper, color = tuple(lo), tuple(hi), None
     else:
         color = seg["color"]
