@@ -53,3 +53,33 @@ def test_the_geometry_of_a_line_at_the_float_limit_has_no_warnings():
         ref = triangulate(rig, [[rows["left_theta"], 1e308]], [[rows["right_theta"], rows["right_r"]]],
                           [[rows["left_cx"], rows["left_cy"]]], [[rows["right_cx"], rows["right_cy"]]])
     assert ref.status[0] == "degenerate_planes" and np.isnan(ref.axis[0]).all()
+
+
+@pytest.mark.parametrize("stamp", [1.7e18, 1e300, 1.845e10])
+def test_stamps_beyond_an_mcap_log_time_are_refused_for_mcap_output(tmp_path, stamp):
+    """Before: 'unexpected error: argument out of range' (mcap's uint64 writer) for stamps in
+    nanoseconds, 'unexpected OverflowError' for 1e300. CSV output keeps any finite stamp."""
+    rows = _features()
+    rows[1]["stamp"] = stamp
+    refs, out = tmp_path / "refs.csv", tmp_path / "out.mcap"
+    write_results(refs, rows)
+    out.write_bytes(b"earlier")
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(
+        cli, ["triangulate", str(refs), "--calib", str(RIG), "-o", str(out), "-q"])
+    assert res.exit_code == 1
+    assert res.stderr.splitlines() == [
+        f"cgavs: error: {refs}: frame 1: stamp {stamp:g} s is beyond an MCAP log time (at most 1.845e+10 s: "
+        "uint64 nanoseconds; stamps in nanoseconds?); write CSV or JSONL, or convert the stamps to seconds"]
+    assert out.read_bytes() == b"earlier"
+    csv_out = tmp_path / "o.csv"
+    res = CliRunner().invoke(cli, ["triangulate", str(refs), "--calib", str(RIG), "-o", str(csv_out), "-q"])
+    assert res.exit_code == 0, res.output
+
+
+def test_the_largest_mcap_stamp_is_written(tmp_path):
+    rows = _features()
+    rows[1]["stamp"] = 1.8e10
+    refs, out = tmp_path / "refs.csv", tmp_path / "out.mcap"
+    write_results(refs, rows)
+    res = CliRunner().invoke(cli, ["triangulate", str(refs), "--calib", str(RIG), "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output

@@ -16,6 +16,7 @@ empty 3D columns.
 
 from __future__ import annotations
 
+import math
 import os
 from collections import Counter
 from dataclasses import dataclass
@@ -30,6 +31,7 @@ from cgavs.io.results import (
     GEOMETRY_COLUMNS,
     IMAGE_COLUMNS,
     REQUIRED_COLUMNS,
+    guess_format,
     read_results,
     rows_to_arrays,
     write_results,
@@ -134,6 +136,23 @@ def check_positions(rows: list[dict[str, Any]], calib: StereoCalibration, path: 
                                            f"{w:g}x{h:g} image (allowed {lo:g}..{hi:g})")
 
 
+#: the largest stamp an MCAP log can hold (s): log times are uint64 nanoseconds
+MCAP_MAX_STAMP_S = (2**64 - 1) / 1e9
+
+
+def check_stamps_for_mcap(rows: list[dict[str, Any]], path: Any) -> None:
+    """Refuse stamps an MCAP output cannot hold as a log time (``0 <= stamp * 1e9 < 2**64``;
+    a negative or missing stamp is written as the frame number, as before): a hand-made file
+    whose stamps are in nanoseconds (1.7e18) had given 'unexpected error: argument out of
+    range' from mcap's writer. CSV and JSONL outputs keep any finite stamp."""
+    for row in rows:
+        v = row.get("stamp")
+        if v is not None and math.isfinite(v) and v * 1e9 >= 2.0**64:
+            raise InputError(path, f"frame {row['frame']}: stamp {v:g} s is beyond an MCAP log time "
+                                   f"(at most {MCAP_MAX_STAMP_S:.4g} s: uint64 nanoseconds; stamps in "
+                                   "nanoseconds?); write CSV or JSONL, or convert the stamps to seconds")
+
+
 def behind_camera_warning(rows: list[dict[str, Any]], calib_name: str) -> str | None:
     """:class:`cgavs.pipelines.rig_check.BehindCheck`'s warning for a list of rows."""
     check = BehindCheck()
@@ -154,6 +173,8 @@ def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration |
         raise InputError(features, "no rows")
     check_image_size(rows, calib, features, calib_name)
     check_positions(rows, calib, features)
+    if guess_format(output, fmt) == "mcap":
+        check_stamps_for_mcap(rows, features)
     new = triangulate_rows(rows, calib, stereo)
     n = write_results(output, new, fmt, image_size=tuple(calib.image_size))
     warning = behind_camera_warning(new, calib_name)
