@@ -140,3 +140,29 @@ def test_swapped_real_rig_is_reported(tmp_path) -> None:
     assert calib.T[0] > 0 and calib.right_centre[0] < 0
     assert calib.extra["warnings"] == [lines[0].removeprefix("cgavs: warning: ")]
     assert calib.extra["rms"] < 0.3
+
+
+def test_a_board_that_never_moved_is_refused_and_the_earlier_file_kept(tmp_path) -> None:
+    """Before: six noisy copies of one real pair calibrated with exit 0, RMS 0.11 px, no warning,
+    and fx 296 px for the right camera (538 in truth), a baseline 2.3x too long. Poses that do
+    not constrain the camera leave the focal length uncertain by several percent (the real 13
+    pairs: 0.08 %); the result is refused."""
+    rng = np.random.default_rng(0)
+    frozen = tmp_path / "frozen"
+    frozen.mkdir()
+    for side in ("left", "right"):
+        image = cv2.imread(str(DATA / f"{side}03.jpg")).astype(float)
+        for i in range(1, 7):
+            noisy = np.clip(image + rng.normal(0.0, 2.0, image.shape), 0, 255).astype(np.uint8)
+            cv2.imwrite(str(frozen / f"{side}0{i}.png"), noisy)
+    out = tmp_path / "calib.yaml"
+    out.write_text("earlier\n")
+    result = CliRunner(env={"CGAVS_DEBUG": None}).invoke(
+        cli, ["calibrate", str(frozen), "--cols", "9", "--rows", "6", "--square", "0.025", "-o", str(out)])
+    assert result.exit_code == 1
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"cgavs: error: {frozen}: "), lines
+    assert "the 6 views do not pin down the focal length (+-" in lines[0]
+    assert lines[0].endswith("%, more than 1 %): the board is in (almost) the same pose in every view; "
+                             "tilt it and move it about between views"), lines
+    assert out.read_text() == "earlier\n"

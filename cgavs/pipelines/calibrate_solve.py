@@ -17,6 +17,13 @@ stereo left, stereo right), exceeds ``factor`` (3) times that column's median (a
 redone, for at most ``max_rounds`` rounds and never below ``min_pairs`` views (the worst go
 first). Each drop keeps its reason.
 
+Poses that do not constrain the camera (the same board pose in every view: a board that never
+moved, a frozen driver saving one frame again and again) can give a low RMS and a calibration
+that is far off (6 noisy copies of one real pair: RMS 0.11 px, fx 296 px for 538, baseline 2.3x
+the truth). ``calibrateCamera``'s standard deviations of ``fx``/``fy`` tell: a result whose
+focal length is uncertain by more than :data:`MAX_F_STD` (1 %) of itself is refused (the three
+real rigs of ``shared/data``: 0.04-0.08 %; those 6 copies: 2.2 % and 5.6 %).
+
 Distortion models: ``"5"`` = ``[k1, k2, p1, p2, k3]``, ``"rational"`` = ``[k1, k2, p1, p2,
 k3, k4, k5, k6]`` (``CALIB_RATIONAL_MODEL``).
 """
@@ -36,6 +43,8 @@ DIST_MODELS: dict[str, tuple[int, int]] = {
     "rational": (cv2.CALIB_RATIONAL_MODEL, 8),
 }
 _CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-10)
+#: a camera fit whose fx or fy standard deviation exceeds this fraction of it is refused
+MAX_F_STD = 0.01
 
 
 @dataclass(frozen=True)
@@ -59,12 +68,14 @@ class View:
 
 @dataclass(frozen=True)
 class CameraFit:
-    """``calibrateCamera`` result: K, distortion, RMS (px) and per-view RMS (px)."""
+    """``calibrateCamera`` result: K, distortion, RMS (px), per-view RMS (px) and the larger
+    of the standard deviations of ``fx`` and ``fy`` relative to them (NaN: not estimated)."""
 
     K: np.ndarray
     dist: np.ndarray
     rms: float
     per_view: np.ndarray
+    f_rel_std: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -120,10 +131,14 @@ def fit_camera(obj: list[np.ndarray], img: list[np.ndarray], size: tuple[int, in
                dist_model: str = "5") -> CameraFit:
     """``cv2.calibrateCamera`` on views ``obj[i]`` ``(N_i, 3)`` / ``img[i]`` ``(N_i, 2)``."""
     flags, n_dist = DIST_MODELS[dist_model]
-    rms, K, dist, _, _, _, _, per_view = cv2.calibrateCameraExtended(
+    rms, K, dist, _, _, std, _, per_view = cv2.calibrateCameraExtended(
         _f32(obj, 3), _f32(img, 2), size, None, None, flags=flags, criteria=_CRITERIA)
-    return CameraFit(K=np.asarray(K, float), dist=np.asarray(dist, float).ravel()[:n_dist],
-                     rms=float(rms), per_view=np.asarray(per_view, float).ravel())
+    K = np.asarray(K, float)
+    std = np.asarray(std, float).ravel()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f_rel = float(np.max(np.abs(std[:2] / np.diag(K)[:2]))) if std.size >= 2 else float("nan")
+    return CameraFit(K=K, dist=np.asarray(dist, float).ravel()[:n_dist], rms=float(rms),
+                     per_view=np.asarray(per_view, float).ravel(), f_rel_std=f_rel)
 
 
 def _pad(dist: np.ndarray, dist_model: str) -> np.ndarray:
@@ -217,7 +232,7 @@ def find_outliers(errors: np.ndarray, factor: float = 3.0, floor_px: float = 0.1
 
 
 def _check_sane(stereo: StereoFit, size: tuple[int, int], max_rms: float, n: int,
-                where: str | None) -> None:
+                where: str | None, cameras: tuple[CameraFit, CameraFit] | None = None) -> None:
     hint = ("degenerate board poses (tilt the board and move it about), wrong --cols/--rows, "
             "or left and right images not taken at the same time?")
     if not stereo.rms <= max_rms:
@@ -229,6 +244,12 @@ def _check_sane(stereo: StereoFit, size: tuple[int, int], max_rms: float, n: int
         if not (0 <= cx <= w and 0 <= cy <= h and K[0, 0] > 0 and K[1, 1] > 0):
             raise InputError(where, f"{side} camera: principal point ({cx:.4g}, {cy:.4g}) outside "
                              f"the {w}x{h} image: {hint}")
+    for side, fit in zip(("left", "right"), cameras or (), strict=True):
+        if not fit.f_rel_std <= MAX_F_STD and not np.isnan(fit.f_rel_std):
+            raise InputError(where, f"{side} camera: the {n} views do not pin down the focal length "
+                             f"(+-{100 * fit.f_rel_std:.2g} %, more than {100 * MAX_F_STD:g} %): the board "
+                             "is in (almost) the same pose in every view; tilt it and move it about "
+                             "between views")
 
 
 def solve(views: list[View], size: tuple[int, int], *, dist_model: str = "5",
@@ -256,7 +277,7 @@ def solve(views: list[View], size: tuple[int, int], *, dist_model: str = "5",
         dropped += [Dropped(used[i].name, reason, rnd) for i, reason, _ in outliers]
         used = [v for i, v in enumerate(used) if i not in bad]
         left, right, stereo = _fit_all(used, size, dist_model, joint, where)
-    _check_sane(stereo, size, max_rms, len(used), where)
+    _check_sane(stereo, size, max_rms, len(used), where, (left, right))
     warnings = []
     centre = -stereo.R.T @ stereo.T
     if centre[0] < 0:
