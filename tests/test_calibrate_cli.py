@@ -305,3 +305,21 @@ def test_images_too_small_for_a_board_are_a_clean_error(tmp_path, pairs, px, boa
     out = tmp_path / "calib.yaml"
     res = _run([str(data), *QBOARD, *board], out)
     _assert_one_line_error(res, out, "found in any of the 5 pairs")
+
+
+def test_a_log_damaged_before_its_first_pair_says_so(tmp_path):
+    """Before: 'no image pairs found' for a log whose only chunk fails its CRC (estimate said
+    'truncated or corrupt MCAP ... CRCValidationError' for the same file)."""
+    log = tmp_path / "flip.mcap"
+    data = bytearray((Path(__file__).parent / "data" / "io_sources" / "opencv_stereo_jpeg_2pairs.mcap")
+                     .read_bytes())
+    data[len(data) // 2:len(data) // 2 + 4] = b"\xde\xad\xbe\xef"
+    log.write_bytes(bytes(data))
+    out = tmp_path / "calib.yaml"
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(
+        cli, ["calibrate", str(log), "--cols", "9", "--rows", "6", "--square", "0.025", "-o", str(out)])
+    assert res.exit_code == 1
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"cgavs: error: {log}: truncated or corrupt MCAP: read "
+                                                   "stopped after 0 frames"), lines
+    assert not out.exists()

@@ -349,7 +349,8 @@ def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, i
     ``stopped``: why reading ended early (a truncated log), reported in the error or kept
     as a warning in the file; ``notes``: other warnings about the input for the file."""
     if not detections:
-        raise InputError(where, "no image pairs found")
+        # a log damaged before its first pair says so (as estimate does), not "no pairs"
+        raise InputError(where, stopped if stopped else "no image pairs found")
     if size is None:
         raise InputError(where, f"none of the {len(detections)} pairs could be read")
     skipped = [(p.name, p.skip) for p in detections if p.skip]
