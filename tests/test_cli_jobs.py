@@ -3,7 +3,7 @@ minimum stay usage errors (exit 2).
 
 Before: ``calibrate -j 1000`` on 15 pairs started 15 detection workers on a 2-CPU machine
 (one per pair, up to 1000). ``estimate --jobs`` never uses more than two workers (one per
-camera), so it needs no cap.
+camera): above 2 it says so (before: silently, although docs/cli.md promised a warning).
 """
 
 from __future__ import annotations
@@ -65,3 +65,22 @@ def test_calibrate_caps_its_jobs(tmp_path, monkeypatch):
     res = CliRunner().invoke(cli, args)
     assert seen == {"jobs": 2}, res.output
     assert "--jobs 1000 is more than the 2 CPU(s)" in res.stderr
+
+
+def test_estimate_says_it_uses_at_most_two_workers(tmp_path, monkeypatch):
+    import cgavs.pipelines.estimate
+
+    seen = {}
+
+    def stop(*args, **kwargs):
+        seen["jobs"] = kwargs["jobs"]
+        raise SystemExit(0)
+
+    monkeypatch.setattr(cgavs.pipelines.estimate, "run_estimate", stop)
+    for jobs, warning in (("2", ""), ("8", "cgavs: warning: --jobs 8: estimate uses at most 2 worker "
+                                           "processes (one per camera); using 2\n")):
+        args = ["estimate", str(SAMPLE / "scenes"), "--calib", str(SAMPLE / "rig.yaml"), "--jobs", jobs,
+                "-o", str(tmp_path / "r.csv")]
+        res = CliRunner().invoke(cli, args)
+        assert seen.pop("jobs") == 2, res.output
+        assert res.stderr == warning

@@ -161,6 +161,10 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
     def bar(items, total):
         return progress(items, total=total, desc="estimate", unit="pair", quiet=quiet)
 
+    if jobs > 2:  # one worker per camera's prior chain (docs/estimate.md, "Jobs and priors")
+        warn(f"--jobs {jobs}: estimate uses at most 2 worker processes (one per camera); using 2")
+        jobs = 2
+
     try:
         result = run_estimate(input, calib, output, params=params, fmt=fmt, left=left, right=right,
                               left_topic=left_topic, right_topic=right_topic, start=start, end=end, fps=fps,
