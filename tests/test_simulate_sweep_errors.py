@@ -159,3 +159,72 @@ def test_an_error_in_the_robot_file_is_not_blamed_on_another_sweep(cfg, tmp_path
     cfg.write_text(yaml.safe_dump(data))
     line = error_line(cfg, "--sweep", "controller.K=1,2", "-o", tmp_path / "o")
     assert line.endswith("joints[1].axis.direction: axis has zero length")
+
+
+# --------------------------------------------------------------------------------------------
+# a key swept twice, a value given twice, an empty value: usage errors (exit 2) before any run
+
+
+def usage_error(*args: str | Path) -> str:
+    """The last line (click's ``Error: ...``) of a ``cgavs simulate ARGS`` usage error (exit 2)."""
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(cli, ["simulate", *map(str, args)])
+    assert res.exit_code == 2, (res.exit_code, res.output)
+    return res.stderr.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("specs, message", [
+    # before: exit 0, folders epsilon=1_epsilon=3 and epsilon=2_epsilon=3, both run with 3
+    (["controller.epsilon=1,2", "controller.epsilon=3"], "controller.epsilon is swept twice"),
+    ([" controller.epsilon =1", "controller.epsilon=1"], "controller.epsilon is swept twice"),
+    # a whole section and a key inside it: the later one would override the earlier one
+    (["controller={epsilon: 5}", "controller.epsilon=3"],
+     "controller.epsilon is swept twice (also as part of controller)"),
+    (["controller.epsilon=3", "controller={epsilon: 5}"],
+     "controller.epsilon is swept twice (also as part of controller)"),
+])
+def test_a_key_swept_twice_is_a_usage_error(cfg, tmp_path, specs, message):
+    args = [a for s in specs for a in ("--sweep", s)]
+    line = usage_error(cfg, *args, "-o", tmp_path / "o")
+    assert line == f"Error: Invalid value for '--sweep': {message}"
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("spec, message", [
+    # before: 'cgavs: error: .o.<random>.tmp/epsilon=10: File exists' (an internal folder)
+    ("controller.epsilon=10,10", "controller.epsilon: value 10 given twice"),
+    # before: two identical runs, in folders epsilon=10 and epsilon=10.0
+    ("controller.epsilon=10,20,1e1", "controller.epsilon: value 10 given twice (as 10 and 1e1)"),
+    ("controller.law=sign,tanh,sign", "controller.law: value sign given twice"),
+    ("initial_q=[0,0];[0.0,0]", "initial_q: value [0,0] given twice (as [0,0] and [0.0,0])"),
+])
+def test_a_value_given_twice_is_a_usage_error(cfg, tmp_path, spec, message):
+    line = usage_error(cfg, "--sweep", spec, "-o", tmp_path / "o")
+    assert line == f"Error: Invalid value for '--sweep': {message}"
+    assert not (tmp_path / "o").exists()
+
+
+def test_values_that_would_share_a_folder_are_a_usage_error(cfg, tmp_path):
+    """Before: 'cgavs: error: .o.<random>.tmp/robot=a-x.yaml: File exists' after the runs
+    (both names are written to the folder 'robot=a-x.yaml')."""
+    line = usage_error(cfg, "--sweep", "robot=a/x.yaml,a-x.yaml", "-o", tmp_path / "o")
+    assert line == ("Error: Invalid value for '--sweep': runs robot=a/x.yaml and robot=a-x.yaml "
+                    "would share the folder 'robot=a-x.yaml'")
+
+
+def test_true_and_1_are_different_values():
+    """``True == 1`` in Python; as --sweep values they are not a repeat."""
+    from cgavs.pipelines.simulate import Sweep, parse_sweeps
+
+    assert parse_sweeps(["disturbance.seed=1,true"]) == [
+        Sweep("disturbance.seed", (1, True), ("1", "true"))]
+
+
+@pytest.mark.parametrize("spec, message", [
+    # before: read as controller.epsilon=1,2 (the empty value skipped without a word)
+    ("controller.epsilon=1,,2", "controller.epsilon: empty value at position 2 in '1,,2'"),
+    ("controller.epsilon=1,2,", "controller.epsilon: empty value at position 3 in '1,2,'"),
+    ("initial_q=[0,0];;[1,1]", "initial_q: empty value at position 2 in '[0,0];;[1,1]'"),
+])
+def test_an_empty_sweep_value_is_a_usage_error(cfg, tmp_path, spec, message):
+    line = usage_error(cfg, "--sweep", spec, "-o", tmp_path / "o")
+    assert line == f"Error: Invalid value for '--sweep': {message}"

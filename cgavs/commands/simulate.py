@@ -10,14 +10,16 @@ from cgavs.commands._common import check_outputs, output_option, quiet_option, s
 
 
 def _check_sweeps(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> tuple[str, ...]:
-    """A malformed ``--sweep`` is a usage error (exit 2), before any file is read."""
+    """A malformed ``--sweep`` (also a key swept twice, a value given twice, an empty value)
+    is a usage error (exit 2), before any file is read."""
     from cgavs.errors import InputError
     from cgavs.pipelines.simulate import parse_sweeps
 
     try:
         parse_sweeps(value)
     except InputError as exc:
-        raise click.BadParameter(exc.message.removeprefix("--sweep ")) from None
+        raise click.BadParameter(exc.message.removeprefix("--sweep: ").removeprefix("--sweep ")
+                                 ) from None
     return value
 
 

@@ -846,7 +846,11 @@ def parse_sweeps(specs: Sequence[str]) -> list[Sweep]:
     ("10", "50")), ...]``.
 
     Values are read as YAML scalars; ``;`` separates values instead of ``,`` when a value is
-    itself a list (``initial_q=[0,0,0];[0,1,0]``).
+    itself a list (``initial_q=[0,0,0];[0,1,0]``). Refused (``InputError``; the command makes
+    it a usage error): an empty value (``1,,2`` was read as ``1,2``), a value given twice
+    (``10,1e1``: two runs, one folder), a key swept twice or inside another swept key (the
+    later ``--sweep`` overrode the earlier one under both labels), and two runs whose folder
+    names (:func:`_label`) would be the same.
     """
     from cgavs.io.config import parse_yaml
 
@@ -857,20 +861,75 @@ def parse_sweeps(specs: Sequence[str]) -> list[Sweep]:
         key, values = spec.split("=", 1)
         key = key.strip()
         parts = values.split(";") if ";" in values else values.split(",")
-        texts = tuple(v.strip() for v in parts if v.strip())
+        texts = tuple(v.strip() for v in parts)
+        if not key or not any(texts):
+            raise InputError(None, f"--sweep {spec!r}: expected KEY=V1,V2,...")
+        if not all(texts):
+            raise InputError(None, f"--sweep {key}: empty value at position "
+                                   f"{texts.index('') + 1} in {values.strip()!r}")
         try:
             vals = tuple(parse_yaml(t) for t in texts)
         except yaml.YAMLError:
             raise InputError(None, f"--sweep {spec!r}: values must be YAML scalars") from None
-        if not key or not vals:
-            raise InputError(None, f"--sweep {spec!r}: expected KEY=V1,V2,...")
-        out.append(Sweep(key, vals, texts))
+        sweep = Sweep(key, vals, texts)
+        _check_repeats(sweep)
+        out.append(sweep)
+    _check_keys(out)
+    _check_labels(out)
     return out
+
+
+def _same_value(a: Any, b: Any) -> bool:
+    """``a == b`` for swept values, with ``true`` not equal to ``1`` (Python's ``True == 1``)
+    and lists compared item by item (``[0,0]`` and ``[0.0,0]`` are the same)."""
+    if isinstance(a, list) or isinstance(b, list):
+        return isinstance(a, list) and isinstance(b, list) and len(a) == len(b) and \
+            all(map(_same_value, a, b))
+    return isinstance(a, bool) == isinstance(b, bool) and a == b
+
+
+def _check_repeats(sweep: Sweep) -> None:
+    """An ``InputError`` for a value of ``sweep`` given twice (compared parsed: ``10`` and
+    ``1e1`` are one value); the message quotes both texts when they differ."""
+    for j, (v, text) in enumerate(zip(sweep.values, sweep.texts, strict=True)):
+        i = next((i for i in range(j) if _same_value(sweep.values[i], v)), None)
+        if i is not None:
+            first = sweep.texts[i]
+            both = "" if first == text else f" (as {first} and {text})"
+            raise InputError(None, f"--sweep {sweep.key}: value {first} given twice{both}")
+
+
+def _check_keys(sweeps: Sequence[Sweep]) -> None:
+    """An ``InputError`` for a key swept twice, or inside a swept section (``controller`` and
+    ``controller.epsilon``): the later value would silently override the earlier one."""
+    for j, b in enumerate(sweeps):
+        for a in sweeps[:j]:
+            if a.key == b.key:
+                raise InputError(None, f"--sweep: {a.key} is swept twice")
+            outer, inner = sorted((a.key, b.key), key=len)
+            if inner.startswith((outer + ".", outer + "[")):
+                raise InputError(None, f"--sweep: {inner} is swept twice (also as part of "
+                                       f"{outer})")
+
+
+def _check_labels(sweeps: Sequence[Sweep]) -> None:
+    """An ``InputError`` when two combinations would get one folder name (``a/x.yaml`` and
+    ``a-x.yaml`` are both ``robot=a-x.yaml``): the second could not be written."""
+    seen: dict[str, tuple[tuple[str, Any, str], ...]] = {}
+    for combo in itertools.product(*[sw.items() for sw in sweeps]):
+        label = _label(combo)
+        if label in seen:
+            def typed(c: Sequence[tuple[str, Any, str]]) -> str:
+                return " ".join(f"{k}={t}" for k, _, t in c)
+
+            raise InputError(None, f"--sweep: runs {typed(seen[label])} and {typed(combo)} would "
+                                   f"share the folder {label!r}")
+        seen[label] = combo
 
 
 def _label(items: Sequence[tuple[str, Any, str]]) -> str:
     """Folder name of one sweep combination: ``epsilon=10_K=3``, ``initial_q=0,0.5,1`` (from
-    the parsed values: ``1e1`` and ``10`` name the same folder)."""
+    the parsed values: ``1e1`` names the folder ``epsilon=10.0``)."""
     def text(v: Any) -> str:
         return ",".join(map(text, v)) if isinstance(v, list) else str(v)
 
