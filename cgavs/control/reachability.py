@@ -8,10 +8,12 @@ with the joint positions clamped to their limits and, when unoriented, the neare
 ``+-d_ref``. A sample is *reachable* when the residual ends below
 ``tol_position`` and ``tol_direction_deg`` on the controlled rows. The report gives the worst
 residual and where it occurs, the closest approach of any joint to its limits along the
-solutions (the Panda with eq. (43)'s ``+y`` approach direction ends on joint 6's limit near
-``x = -0.2``), and the joint speed the reference's own motion needs, ``|J^+ xdot_ref|``
-against ``qd_max``. Newton from one seed can miss a solution that exists, so "unreachable"
-means "not found from q0 within the limits", which is what the controller would face.
+solutions, as a fraction of the joint's range (the Panda with eq. (43)'s ``+y`` approach
+direction ends on joint 6's limit near ``x = -0.2``; a locked or an unlimited joint has no
+such fraction and is left out, :func:`limit_margins`), and the joint speed the reference's
+own motion needs, ``|J^+ xdot_ref|`` against ``qd_max``. Newton from one seed can miss a
+solution that exists, so "unreachable" means "not found from q0 within the limits", which is
+what the controller would face.
 """
 
 from __future__ import annotations
@@ -25,6 +27,22 @@ from cgavs.control.references import Reference
 from cgavs.robot.ik import descend
 from cgavs.robot.kinematics import pose_jacobian
 from cgavs.robot.model import RobotModel
+
+
+def limit_margins(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample and joint of ``q`` (B, n): the distance to the nearer limit as a fraction of
+    the joint's range, and whether the joint is at a limit (within 1e-9 of the range, or of
+    1 rad or m without one).
+
+    The fraction needs a finite, non-zero range: a locked joint (``lower == upper``) and a
+    joint unlimited on a side get ``inf`` (left out of the minimum; dividing printed numpy's
+    'invalid value encountered in divide' and gave NaN). A locked joint is always at its
+    limits; an unlimited side never is.
+    """
+    ranged = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+    span = np.where(ranged, hi - lo, 1.0)       # finite: lo is never +inf nor hi -inf
+    dist = np.minimum(q - lo, hi - q)           # inf towards an unlimited side
+    return np.where(ranged, dist / span, np.inf), dist < 1e-9 * span
 
 
 def check_reachability(chain: Chain | RobotModel, reference: Reference, q0: np.ndarray,
@@ -73,11 +91,11 @@ def check_reachability(chain: Chain | RobotModel, reference: Reference, q0: np.n
         s[:, :3] = 0.0
     ep, ed = errors(s)
     ok = (ep < tol_position) & (ed < tol_direction_deg)
-    span = np.where(np.isfinite(hi - lo), hi - lo, np.inf)
-    margin = np.minimum(q - lo, hi - q) / span                     # fraction of the range
+    margin, at_limits = limit_margins(q, lo, hi)
     worst = int(np.argmax(ep / tol_position + ed / tol_direction_deg))
-    jm = np.unravel_index(int(np.argmin(margin)), margin.shape)
-    at_limit = [int(j) + 1 for j in np.nonzero(margin[worst] < 1e-9)[0]]
+    jm = np.unravel_index(int(np.argmin(margin)), margin.shape) if np.isfinite(margin).any() \
+        else None
+    at_limit = [int(j) + 1 for j in np.nonzero(at_limits[worst])[0]]
     xd = reference.xdot[idx]
     qd_need = np.abs(dls_apply(Jt, xd[:, rows][:, :, None], mu2)[..., 0])
     finite = np.isfinite(model.qd_max)
@@ -89,8 +107,9 @@ def check_reachability(chain: Chain | RobotModel, reference: Reference, q0: np.n
         "worst_reference_position": xr[worst, :3].tolist(),
         "joints_at_limit_at_worst": at_limit,
         "first_unreachable_t": float(reference.t[idx[np.argmin(ok)]]) if not ok.all() else None,
-        "min_limit_margin_fraction": float(margin[jm]), "min_margin_joint": int(jm[1]) + 1,
-        "min_margin_t": float(reference.t[idx[jm[0]]]),
+        "min_limit_margin_fraction": None if jm is None else float(margin[jm]),
+        "min_margin_joint": None if jm is None else int(jm[1]) + 1,
+        "min_margin_t": None if jm is None else float(reference.t[idx[jm[0]]]),
         "reference_speed_ratio_to_limits": speed_ratio,
     }
     warnings = []
