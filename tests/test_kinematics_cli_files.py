@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from click.testing import CliRunner
 
 from cgavs.cli import cli
@@ -71,3 +72,41 @@ def test_a_trajectory_file_with_extra_columns_still_reads(tmp_path):
     qf.write_text("t,pan,tilt,err\n0,0.5,0.25,9\n0.1,0.6,0.3,8\n")
     res = _run("--q-file", qf, "--json", "-q")
     assert res.exit_code == 0, res.output
+
+
+@pytest.mark.parametrize("text, position", [("1,,2", 2), (",1,2", 1), ("1,2,", 3), ("1, ,2", 2)])
+def test_an_empty_q_value_is_a_usage_error(text, position):
+    """Before: '1,,2' was read as q = [1, 2] (the empty value skipped without a word)."""
+    res = _run("--q", text)
+    assert res.exit_code == 2, res.output
+    assert res.stderr.strip().splitlines()[-1] == (
+        f"Error: Invalid value: --q: empty value at position {position} in {text!r}")
+
+
+@pytest.mark.parametrize("text", ["1,2", "1, 2", "1 2", " 1,2 "])
+def test_q_separated_by_commas_or_spaces_still_reads(text):
+    res = _run("--q", text, "--json", "-q")
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["q"] == [1.0, 2.0]
+
+
+@pytest.mark.parametrize("content, line", [
+    ("0.1,0.2\n1,,2\n", "line 2: empty value at position 2 in '1,,2'"),
+    ("q1,q2\n0.1,0.2\n,0.5\n", "line 3: empty value at position 1 in ',0.5'"),
+    ("t,pan,tilt\n0,0.5,\n", "line 2: empty value at position 3 in '0,0.5,'"),
+])
+def test_an_empty_value_in_a_q_file_row_is_named(tmp_path, content, line):
+    """Before: 'line N: not a number in ...', which does not say what is wrong."""
+    qf = tmp_path / "q.csv"
+    qf.write_text(content)
+    res = _run("--q-file", qf, "-q")
+    assert res.exit_code == 1, res.output
+    assert res.stderr.strip() == f"cgavs: error: {qf}: {line}"
+
+
+def test_an_empty_cell_outside_the_q_columns_is_fine(tmp_path):
+    qf = tmp_path / "trajectory.csv"
+    qf.write_text("t,pan,tilt,note\n0,0.5,0.25,\n")
+    res = _run("--q-file", qf, "--json", "-q")
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["q"] == [0.5, 0.25]

@@ -25,8 +25,20 @@ def _check_export_suffix(export: str | None) -> None:
                                "give it a .yaml name")
 
 
+def _empty_field(fields: list[str], positions: range | list[int]) -> int | None:
+    """The first of ``positions`` (0-based) whose field is empty, or ``None``: ``1,,2`` is a
+    mistake, not the two values ``1, 2``."""
+    return next((k for k in positions if not fields[k].strip()), None)
+
+
 def _parse_q(text: str, n: int, what: str) -> list[float]:
-    parts = [p for p in text.replace(",", " ").split() if p]
+    """Joint values of ``--q``: comma separated (spaces also separate); an empty value
+    (``1,,2``, ``1,2,``) is a usage error naming its position."""
+    fields = text.split(",")
+    empty = _empty_field(fields, range(len(fields))) if len(fields) > 1 else None
+    if empty is not None:
+        raise click.BadParameter(f"{what}: empty value at position {empty + 1} in {text!r}")
+    parts = " ".join(fields).split()
     try:
         values = [float(p) for p in parts]
     except ValueError:
@@ -83,6 +95,10 @@ def _read_q_file(path: str, n: int, names: tuple[str, ...]) -> np.ndarray:
             if len(fields) != len(header):  # a shifted or cut row would read the wrong joints
                 raise InputError(p, f"line {lineno}: expected {len(header)} fields (as the header), "
                                     f"got {len(fields)}")
+        empty = _empty_field(fields, range(len(fields)) if cols is None else sorted(cols))
+        if empty is not None:  # before 'not a number in ...', which did not say what was wrong
+            raise InputError(p, f"line {lineno}: empty value at position {empty + 1} in {ln!r}")
+        if cols is not None:
             fields = [fields[c] for c in cols]
         try:
             values = [float(f) for f in fields]
