@@ -212,3 +212,20 @@ def test_a_missing_image_keeps_the_frame_numbers_and_warns_also_quietly(scenes, 
     assert res.stderr.splitlines() == [
         f"cgavs: warning: 1 right image without a left partner (e.g. {str(partner)!r}): not in the "
         "results; the other pairs keep the frame numbers of their names"]
+
+
+def test_the_same_images_for_both_cameras_are_refused(scenes, tmp_path):
+    """Before: --left and --right naming the same images gave exit 0 and every row
+    degenerate_planes, with no hint (calibrate already refused the same mistake)."""
+    _, folder, calib, _ = scenes
+    glob = str(folder / "left" / "*.png")
+    out = tmp_path / "r.csv"
+    out.write_text("earlier\n")
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(
+        cli, ["estimate", "--left", glob, "--right", glob, "--calib", str(calib), "-o", str(out)])
+    assert res.exit_code == 1
+    first = sorted((folder / "left").glob("*.png"))[0]
+    assert res.stderr.splitlines() == [
+        f"cgavs: error: {glob}: 5 pairs of 5 use the same file for both cameras (e.g. {str(first)!r}): "
+        "--left and --right must name each camera's own images"]
+    assert out.read_text() == "earlier\n"

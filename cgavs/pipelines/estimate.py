@@ -596,6 +596,19 @@ def same_prior(feat: Any) -> Any:
     return feat
 
 
+def _check_distinct_cameras(source: Any, where: Any) -> None:
+    """Refuse image pairs that are one file for both cameras (``--left`` and ``--right`` globs
+    naming the same images): before, every row came out ``degenerate_planes`` with no hint."""
+    pairs = getattr(getattr(source, "pairs", None), "pairs", None)
+    if not pairs:
+        return
+    same = [a for a, b in pairs if os.path.realpath(a) == os.path.realpath(b)]
+    if same:
+        raise InputError(where, f"{counted(len(same), 'pair')} of {len(pairs)} use the same file for both "
+                                f"cameras (e.g. {str(same[0])!r}): --left and --right must name each "
+                                "camera's own images")
+
+
 def load_params(config: str | os.PathLike[str] | None, overrides: dict[str, Any] | None) -> Any:
     from cgavs.io.estimate_config import load_estimate_config
 
@@ -680,6 +693,7 @@ def run_estimate(
         source = open_stereo_source(input, left=left, right=right, left_topic=left_topic,
                                     right_topic=right_topic, start=start, end=end, fps=fps,
                                     tolerance=tolerance)
+        _check_distinct_cameras(source, where)
     except BaseException:
         if overlay_writer is not None:
             overlay_writer.abort()
