@@ -653,6 +653,16 @@ def test_estimate_bad_colour_in_the_config_file_stays_a_file_error(tmp_path, sce
     assert line.startswith(f"cgavs: error: {cfg}: segmentation.color: unknown colour 'purple'")
 
 
+def test_a_null_colour_in_the_config_file_says_null(tmp_path, scenes):
+    """Before: 'unknown colour None' (Python's None, not the YAML the user wrote)."""
+    cfg = tmp_path / "e.yaml"
+    cfg.write_text("segmentation: {color: null}\n")
+    line = one_error(run("estimate", scenes, "--calib", SAMPLE / "rig.yaml", "--config", cfg,
+                         "-o", tmp_path / "r.csv"))
+    assert line == (f"cgavs: error: {cfg}: segmentation.color: no colour (null) (presets: red, orange, "
+                    "yellow, green, cyan, blue, magenta; or give hsv_lower and hsv_upper)")
+
+
 def test_simulate_bad_output_fails_before_the_run(tmp_path, sim_config, monkeypatch):
     """Before: '-o missing/run' failed only after every run of the sweep had been simulated."""
     import cgavs.pipelines.simulate as pipeline

@@ -344,8 +344,10 @@ def load_estimate_config(path: str | os.PathLike[str] | None,
         color = seg["color"]
         if color not in COLOR_PRESETS:
             where = "--color" if "color" in (overrides or {}) else "segmentation.color"
+            what = "no colour (null)" if color is None else f"unknown colour {color!r}"
             raise ConfigError(None if where == "--color" else path, where,
-                              f"unknown colour {color!r} (presets: {', '.join(COLOR_PRESETS)})")
+                              f"{what} (presets: {', '.join(COLOR_PRESETS)}; or give hsv_lower and "
+                              "hsv_upper)")
         lower, upper = COLOR_PRESETS[color]
     sym = cfg["symmetry"]
     if not sym["min_pair_dist"] < sym["max_pair_dist"]:
