@@ -396,6 +396,41 @@ def check_unique_frames(rows: Sequence[Mapping[str, Any]], path: Any) -> None:
         seen[f] = i
 
 
+def image_limits(w: float, h: float) -> dict[str, tuple[float, float]]:
+    """The range (px) a value of each kind can have in a ``w`` x ``h`` image: ``x`` and ``y`` of
+    a point (a mass centre, a segment end) at most one image width or height outside the
+    image, ``r`` of a line at most two image diagonals from the centre (a symmetry line crosses
+    the object, so ``|r|`` is at most half a diagonal, plus the undistortion's reach)."""
+    r_max = 2.0 * float(np.hypot(w, h))
+    return {"x": (-w, 2.0 * w), "y": (-h, 2.0 * h), "r": (-r_max, r_max)}
+
+
+def outside_image(name: str, value: float, kind: str, w: float, h: float) -> str | None:
+    """The problem of ``value`` (``name``, a ``kind`` of :func:`image_limits`) when no
+    ``w`` x ``h`` image can have given it, else ``None``. Such numbers only come from a damaged
+    or hand-edited file (``triangulate`` and ``evaluate`` refuse them)."""
+    lo, hi = image_limits(w, h)[kind]
+    if lo <= value <= hi:
+        return None
+    return f"{name} = {value:g} px is outside any {w:g}x{h:g} image (allowed {lo:g}..{hi:g})"
+
+
+#: The 2D columns with a position in the image, and their kind (:func:`image_limits`).
+POSITION_COLUMNS: dict[str, str] = {f"{side}_{c}": k for side in ("left", "right")
+                                    for c, k in (("cx", "x"), ("cy", "y"), ("r", "r"))}
+
+
+def position_problem(row: Mapping[str, Any], w: float, h: float) -> str | None:
+    """The first column of :data:`POSITION_COLUMNS` in ``row`` that no ``w`` x ``h`` image can
+    have given (:func:`outside_image`), else ``None``."""
+    for key, kind in POSITION_COLUMNS.items():
+        v = row.get(key)
+        problem = None if v is None else outside_image(key, v, kind, w, h)
+        if problem:
+            return problem
+    return None
+
+
 def rows_to_arrays(rows: Sequence[Mapping[str, Any]],
                    columns: Sequence[str] = FLOAT_COLUMNS) -> dict[str, np.ndarray]:
     """Column arrays (float64, NaN for missing) of ``rows``: the batched view ``triangulate`` uses."""

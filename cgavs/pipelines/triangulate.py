@@ -30,6 +30,7 @@ from cgavs.io.results import (
     GEOMETRY_COLUMNS,
     IMAGE_COLUMNS,
     REQUIRED_COLUMNS,
+    position_problem,
     read_results,
     rows_to_arrays,
     write_results,
@@ -117,21 +118,16 @@ def check_image_size(rows: list[dict[str, Any]], calib: StereoCalibration, path:
 
 
 def check_positions(rows: list[dict[str, Any]], calib: StereoCalibration, path: Any) -> None:
-    """Refuse 2D columns no image of ``calib.image_size`` can have given: a mass centre more than
-    one image width or height outside the image, or a line farther than two image diagonals
-    from its centre (``|r|``; a symmetry line crosses the object, so ``|r|`` is at most half a
-    diagonal, plus the undistortion's reach). Such numbers only come from a damaged or
-    hand-edited file, and would triangulate into an ``ok`` row of nonsense."""
+    """Refuse 2D columns no image of ``calib.image_size`` can have given
+    (:func:`cgavs.io.results.position_problem`: a mass centre more than one image width or
+    height outside the image, or a line farther than two image diagonals from its centre).
+    Such numbers only come from a damaged or hand-edited file, and would triangulate into an
+    ``ok`` row of nonsense."""
     w, h = (float(v) for v in calib.image_size)
-    r_max = 2.0 * float(np.hypot(w, h))
     for row in rows:
-        for side in ("left", "right"):
-            for key, lo, hi in ((f"{side}_cx", -w, 2 * w), (f"{side}_cy", -h, 2 * h),
-                                (f"{side}_r", -r_max, r_max)):
-                v = row.get(key)
-                if v is not None and not lo <= v <= hi:
-                    raise InputError(path, f"frame {row['frame']}: {key} = {v:g} px is outside any "
-                                           f"{w:g}x{h:g} image (allowed {lo:g}..{hi:g})")
+        problem = position_problem(row, w, h)
+        if problem:
+            raise InputError(path, f"frame {row['frame']}: {problem}")
 
 
 def behind_camera_warning(rows: list[dict[str, Any]], calib_name: str) -> str | None:
