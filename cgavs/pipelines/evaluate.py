@@ -10,6 +10,15 @@ holding ``truth.json``. Every value is checked when present (finite numbers of t
 shape, not true/false; ``axis_length`` and ``image_size`` positive; stamps numbers or null;
 ``mcap_dropped`` true/false or null): a bad one is an :class:`InputError` naming the frame.
 
+Numbers no rig can produce are refused too (a damaged or hand-edited file; they overflowed
+into numpy warnings and frames left out of a metric without a word): a truth or results 3D
+value (``axis_point``, ``axis_dir``, ``mass_centre``, ``axis_ends``, ``axis_length``;
+``mass_*``, ``axis_*``) beyond :data:`MAX_COORDINATE_M`, and a 2D value outside any image of
+the frame's size, with ``triangulate``'s bounds (:func:`cgavs.io.results.image_limits`: a
+line's ``r`` within two image diagonals, a point within one image size of the image). The size
+is the results' ``image_w, image_h``, else the truth's ``image_size``, else the largest image
+a calibration may have (:data:`cgavs.io.calibration.MAX_IMAGE_SIDE` a side).
+
 Matching (``match``):
 
 * ``frame`` -- result ``frame`` == truth ``frame``. Every result frame must be in the truth
@@ -30,13 +39,16 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cgavs.errors import InputError
+from cgavs.io.calibration import MAX_IMAGE_SIDE
 from cgavs.io.config import finite_number, number_text
+from cgavs.io.results import outside_image, position_problem
 from cgavs.synth import metrics as M
 from cgavs.text import counted
 
@@ -46,6 +58,13 @@ RESULT_REQUIRED = ("frame", "stamp", "status", "left_theta", "left_r", "right_th
 _SHAPES = {"axis_point": (3,), "axis_dir": (3,), "mass_centre": (3,), "left_line": (2,),
            "right_line": (2,), "axis_ends": (2, 3), "left_segment": (2, 2), "right_segment": (2, 2),
            "image_size": (2,)}
+#: Largest |value| of a 3D coordinate or length (m), or of an axis direction's component: a
+#: thousand kilometres, far beyond any stereo rig's reach, and small enough that no product
+#: of two such numbers overflows (1e300 squared did).
+MAX_COORDINATE_M = 1e6
+#: The 3D values checked against :data:`MAX_COORDINATE_M`, and their unit.
+_TRUTH_3D = {"axis_point": "m", "axis_dir": "", "mass_centre": "m", "axis_ends": "m"}
+_RESULT_3D = {"mass_x": "m", "mass_y": "m", "mass_z": "m", "axis_dx": "", "axis_dy": "", "axis_dz": ""}
 
 
 def load_truth(path: str | os.PathLike[str]) -> list[dict]:
@@ -103,15 +122,22 @@ def _check_values(rec: dict, frame: int, p: Path) -> None:
                 raise InputError(p, f"frame {frame}: {key}: expected numbers") from None
             if arr.shape != shape or not np.all(np.isfinite(arr)):
                 raise InputError(p, f"frame {frame}: {key}: {want}")
-    if np.linalg.norm(rec["axis_dir"]) < 1e-12:
-        raise InputError(p, f"frame {frame}: axis_dir: zero vector")
     if "image_size" in rec and min(rec["image_size"]) <= 0:
         raise InputError(p, f"frame {frame}: image_size: expected [width, height] > 0, "
                             f"got {rec['image_size']!r}")
+    if "image_size" in rec and max(rec["image_size"]) > MAX_IMAGE_SIDE:
+        w, h = rec["image_size"]
+        raise InputError(p, f"frame {frame}: image_size: {w:g}x{h:g} px: a side above "
+                            f"{MAX_IMAGE_SIDE} px is not a camera image")
     length = rec.get("axis_length")
     if length is not None and not (finite_number(length) and length > 0):
         raise InputError(p, f"frame {frame}: axis_length: expected a positive number, "
                             f"got {number_text(length)}")
+    problem = _truth_problem(rec)
+    if problem:
+        raise InputError(p, f"frame {frame}: {problem}")
+    if np.linalg.norm(rec["axis_dir"]) < 1e-12:  # (after _truth_problem: 1e308 squared overflows)
+        raise InputError(p, f"frame {frame}: axis_dir: zero vector")
     for key in ("stamp", "mcap_left_stamp"):
         if rec.get(key) is not None and not finite_number(rec[key]):
             raise InputError(p, f"frame {frame}: {key}: expected a number (seconds) or null, "
@@ -119,6 +145,73 @@ def _check_values(rec: dict, frame: int, p: Path) -> None:
     if rec.get("mcap_dropped") is not None and not isinstance(rec["mcap_dropped"], bool):
         raise InputError(p, f"frame {frame}: mcap_dropped: expected true/false or null, "
                             f"got {rec['mcap_dropped']!r}")
+
+
+def _implausible(name: str, value: float, unit: str, lo: float = -MAX_COORDINATE_M) -> str | None:
+    """The problem of a 3D ``value`` outside ``lo..MAX_COORDINATE_M``, else ``None``."""
+    if lo <= value <= MAX_COORDINATE_M:
+        return None
+    u = f" {unit}" if unit else ""
+    return f"{name} = {value:g}{u} is not plausible for any rig (allowed {lo:g}..{MAX_COORDINATE_M:g}{u})"
+
+
+def _indexed(name: str, value: Any) -> Iterator[tuple[str, float]]:
+    """``("axis_ends[1][2]", v)`` for every number of the (nested) list ``value``."""
+    if isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from _indexed(f"{name}[{i}]", v)
+    else:
+        yield name, float(value)
+
+
+def _truth_problem(rec: dict) -> str | None:
+    """The first value of a (shape-checked) truth frame no rig can produce (see the module
+    docstring), else ``None``; 2D values against the frame's ``image_size``, else the largest
+    image a calibration may have."""
+    for key, unit in _TRUTH_3D.items():
+        for name, v in _indexed(key, rec.get(key, [])):
+            if problem := _implausible(name, v, unit):
+                return problem
+    if rec.get("axis_length") is not None and (problem := _implausible(
+            "axis_length", rec["axis_length"], "m", lo=0.0)):
+        return problem
+    w, h = (float(v) for v in rec.get("image_size", (MAX_IMAGE_SIDE, MAX_IMAGE_SIDE)))
+    for side in ("left", "right"):
+        if problem := outside_image(f"{side}_line[1]", float(rec[f"{side}_line"][1]), "r", w, h):
+            return problem
+        for name, v in _indexed(f"{side}_segment", rec.get(f"{side}_segment", [])):
+            if problem := outside_image(name, v, "x" if name.endswith("[0]") else "y", w, h):
+                return problem
+    return None
+
+
+def _row_image_size(row: dict, truth: dict, path: Any) -> tuple[float, float]:
+    """The size of the images ``row`` was measured in: its ``image_w, image_h``, else the
+    truth frame's ``image_size``, else the largest image a calibration may have."""
+    w, h = row.get("image_w"), row.get("image_h")
+    if w is None or h is None:
+        return tuple(float(v) for v in truth.get("image_size", (MAX_IMAGE_SIDE, MAX_IMAGE_SIDE)))
+    for key, v in (("image_w", w), ("image_h", h)):
+        if not 1 <= v <= MAX_IMAGE_SIDE:
+            raise InputError(path, f"frame {row['frame']}: {key} = {v:g} px is not the size of a "
+                                   f"camera image (allowed 1..{MAX_IMAGE_SIDE})")
+    return float(w), float(h)
+
+
+def check_result_values(pairs: list[tuple[dict, dict | None]], path: Any) -> None:
+    """Refuse result rows with a number no rig can produce (see the module docstring): a 3D
+    column beyond :data:`MAX_COORDINATE_M` or a 2D column outside any image of the row's size
+    (``triangulate``'s check). Every row is checked, whatever its status."""
+    for t, r in pairs:
+        if r is None:
+            continue
+        w, h = _row_image_size(r, t, path)
+        problem = position_problem(r, w, h)
+        for key, unit in _RESULT_3D.items():
+            if problem is None and r.get(key) is not None:
+                problem = _implausible(key, r[key], unit)
+        if problem:
+            raise InputError(path, f"frame {r['frame']}: {problem}")
 
 
 def load_results(path: str | os.PathLike[str]) -> list[dict]:
@@ -256,15 +349,16 @@ def evaluate_pairs(pairs: list[tuple[dict, dict | None]]) -> dict:
     c_true = _arr(pairs, "mass_centre", (3,))
     ends = _arr(pairs, "axis_ends", (2, 3))
     length = _arr(pairs, "axis_length", ())
-    with np.errstate(invalid="ignore", divide="ignore"):
+    # a zero axis is nan; values beyond the file checks (a library call) overflow to inf or nan
+    with np.errstate(all="ignore"):
         ang3 = M.axis_angle_error_deg(axis, d_true)
         to_axis = M.point_line_distance(mass, p_true, d_true)
         to_mass = np.linalg.norm(mass - c_true, axis=-1)
         centre_off = M.point_line_distance(ends.mean(axis=1), mass, axis)
-    ok3 = detected & (ang3 <= M.SUCCESS_ANGLE_DEG) & (centre_off <= M.SUCCESS_FRACTION * length)
-    per["axis_angle_deg"] = np.where(detected, ang3, np.nan)
-    per["mass_to_axis_mm"] = np.where(detected, to_axis * 1000, np.nan)
-    per["mass_to_centre_mm"] = np.where(detected, to_mass * 1000, np.nan)
+        ok3 = detected & (ang3 <= M.SUCCESS_ANGLE_DEG) & (centre_off <= M.SUCCESS_FRACTION * length)
+        per["axis_angle_deg"] = np.where(detected, ang3, np.nan)
+        per["mass_to_axis_mm"] = np.where(detected, to_axis * 1000, np.nan)
+        per["mass_to_centre_mm"] = np.where(detected, to_mass * 1000, np.nan)
     has_len = np.isfinite(length) & np.isfinite(ends).all(axis=(1, 2))
     for i, (t, r) in enumerate(pairs):
         row = {"frame": int(t["frame"]), "result_frame": None if r is None else int(r["frame"]),
@@ -305,6 +399,7 @@ def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str
     if not rows:
         raise InputError(results, "no result rows")
     how, pairs = match(rows, tr, match_by, allow_missing, results, _truth_file(truth))
+    check_result_values(pairs, results)
     report = evaluate_pairs(pairs)
     report["matched_by"] = how
     report["results_file"] = str(results)
@@ -349,13 +444,16 @@ _LABELS = {
 
 
 def format_table(report: dict) -> str:
-    """The human-readable report."""
+    """The human-readable report. Error statistics with 3 decimals, from 1e6 on in exponent
+    form (no value prints more digits than the column is wide)."""
 
     def pct(v: float | None) -> str:
         return "n/a" if v is None else f"{100 * v:5.1f} %"
 
     def num(v: float | None) -> str:
-        return "-" if v is None else f"{v:.3f}"
+        if v is None:
+            return "-"
+        return f"{v:.3f}" if abs(v) < 1e6 else f"{v:.3e}"
 
     lines = [
         f"frames      {report['frames']} truth, {report['results']} results (matched by "

@@ -1,0 +1,146 @@
+"""``cgavs evaluate`` on numbers no rig can produce, a truth of another image size, a truth
+file given as RESULTS and ``ok`` rows without usable values (red team, session 8: V7, V8,
+V11, V12, V13). Each test failed on the code before the fix."""
+
+from __future__ import annotations
+
+import warnings
+
+import pytest
+from click.testing import CliRunner
+from test_evaluate import _files, _row, _truth
+from test_evaluate_bad_truth import _error
+
+from cgavs.cli import cli
+from cgavs.pipelines.evaluate import evaluate_pairs, format_table
+
+#: A numpy warning is an error here (pytest would otherwise catch it before stderr does).
+pytestmark = pytest.mark.filterwarnings("error")
+
+
+def _invoke(*args: str):
+    return CliRunner(env={"CGAVS_DEBUG": None}).invoke(cli, ["evaluate", *args])
+
+
+def _sized(rows: list[dict], w: float = 640.0, h: float = 480.0) -> list[dict]:
+    """``rows`` with ``image_w, image_h`` as estimate writes them."""
+    return [{**r, "image_w": w, "image_h": h} for r in rows]
+
+
+# --- V7: implausible truth numbers ------------------------------------------------------------
+
+@pytest.mark.parametrize("key, value, message", [
+    # before: exit 0, numpy 'overflow encountered in multiply', frame 0 left out of x_Mref's n
+    ("axis_point", [1e200, 0.0, 0.6],
+     "frame 0: axis_point[0] = 1e+200 m is not plausible for any rig (allowed -1e+06..1e+06 m)"),
+    ("mass_centre", [1e308, 1e308, 1e308],
+     "frame 0: mass_centre[0] = 1e+308 m is not plausible for any rig (allowed -1e+06..1e+06 m)"),
+    ("axis_dir", [0.0, 1e308, 1e308],
+     "frame 0: axis_dir[1] = 1e+308 is not plausible for any rig (allowed -1e+06..1e+06)"),
+    ("axis_ends", [[0.0, 0.0, 0.6], [0.0, 0.0, -2e6]],
+     "frame 0: axis_ends[1][2] = -2e+06 m is not plausible for any rig (allowed -1e+06..1e+06 m)"),
+    ("axis_length", 1e300,
+     "frame 0: axis_length = 1e+300 m is not plausible for any rig (allowed 0..1e+06 m)"),
+    # the same bounds as triangulate's for 2D columns (a 640x480 truth)
+    ("left_line", [1.0, 1e300],
+     "frame 0: left_line[1] = 1e+300 px is outside any 640x480 image (allowed -1600..1600)"),
+    ("right_segment", [[300.0, 100.0], [300.0, 1000.0]],
+     "frame 0: right_segment[1][1] = 1000 px is outside any 640x480 image (allowed -480..960)"),
+])
+def test_implausible_truth_numbers_are_refused(tmp_path, key, value, message):
+    truth = _truth(4)
+    truth[0][key] = value
+    assert _error(tmp_path, truth) == message
+
+
+def test_a_truth_without_image_size_is_bounded_by_the_largest_image(tmp_path):
+    """No ``image_size``: the largest image a calibration may have (100000 px a side)."""
+    truth = _truth(3)
+    for t in truth:
+        del t["image_size"]
+    truth[1]["left_line"] = [1.0, -1e9]
+    assert _error(tmp_path, truth) == ("frame 1: left_line[1] = -1e+09 px is outside any "
+                                       "100000x100000 image (allowed -282843..282843)")
+
+
+# --- V7 / V8: implausible results numbers ---------------------------------------------------
+
+@pytest.mark.parametrize("key, value, message", [
+    # before: exit 0, numpy overflow warnings, frame 0 left out of a metric
+    ("mass_x", 1e300, "frame 0: mass_x = 1e+300 m is not plausible for any rig "
+                      "(allowed -1e+06..1e+06 m)"),
+    ("axis_dz", -1e300, "frame 0: axis_dz = -1e+300 is not plausible for any rig "
+                        "(allowed -1e+06..1e+06)"),
+    # before: exit 0, a 300-digit p95 in the table
+    ("left_r", 1e300, "frame 0: left_r = 1e+300 px is outside any 640x480 image "
+                      "(allowed -1600..1600)"),
+    ("right_cx", 5000.0, "frame 0: right_cx = 5000 px is outside any 640x480 image "
+                         "(allowed -640..1280)"),
+])
+def test_implausible_result_numbers_are_refused(tmp_path, key, value, message):
+    truth = _truth(4)
+    rows = _sized([_row(t) for t in truth])
+    rows[0][key] = value
+    r, t = _files(tmp_path, truth, rows)
+    report = tmp_path / "report.txt"
+    report.write_text("earlier\n")
+    res = _invoke(r, t, "-q", "-o", str(report))
+    assert res.exit_code == 1
+    assert res.stderr.splitlines() == [f"cgavs: error: {r}: {message}"]
+    assert report.read_text() == "earlier\n"
+
+
+def test_results_without_image_size_take_the_truth_image_size(tmp_path):
+    truth = _truth(3)
+    rows = [_row(t) for t in truth]  # (no image_w, image_h columns)
+    rows[2]["right_r"] = -2000.0
+    r, t = _files(tmp_path, truth, rows)
+    res = _invoke(r, t, "-q")
+    assert res.exit_code == 1
+    assert res.stderr.splitlines() == [f"cgavs: error: {r}: frame 2: right_r = -2000 px is outside "
+                                       "any 640x480 image (allowed -1600..1600)"]
+
+
+def test_an_implausible_image_size_of_the_results_is_refused(tmp_path):
+    truth = _truth(3)
+    for t in truth:
+        del t["image_size"]
+    rows = _sized([_row(t) for t in truth])
+    rows[1]["image_w"] = 1e300
+    r, t = _files(tmp_path, truth, rows)
+    res = _invoke(r, t, "-q")
+    assert res.exit_code == 1
+    assert res.stderr.splitlines() == [f"cgavs: error: {r}: frame 1: image_w = 1e+300 px is not the "
+                                       "size of a camera image (allowed 1..100000)"]
+
+
+def test_the_metrics_never_print_numpy_warnings():
+    """The library call (no range checks there): overflowing values give no value, silently."""
+    truth = _truth(2)
+    rows = [_row(t) for t in truth]
+    rows[0].update(mass_x=1e300, axis_dx=1e300)
+    truth[1]["axis_point"] = [1e200, 0.0, 0.0]
+    truth[1]["mass_centre"] = [1e308, 1e308, 1e308]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        report = evaluate_pairs(list(zip(truth, rows, strict=True)))
+    assert report["detected"] == 2
+
+
+def _report(median: float, p95: float) -> dict:
+    """A report as :func:`evaluate_pairs` returns it, with every metric ``(4, median, p95)``."""
+    keys = ("left_angle_deg", "left_offset_px", "right_angle_deg", "right_offset_px",
+            "axis_angle_deg", "mass_to_axis_mm", "mass_to_centre_mm")
+    return {"frames": 4, "results": 4, "matched_by": "frame", "detected": 4, "detection_rate": 1.0,
+            "success_rate": 1.0, "success_rate_left_2d": 1.0, "success_rate_right_2d": 1.0,
+            "success_rule": "rule", "metrics": {k: {"n": 4, "median": median, "p95": p95} for k in keys}}
+
+
+def test_the_table_never_prints_hundreds_of_digits():
+    """Before: ``left line offset (px)  4  0.532  8499999999999997472256...`` (300 digits)."""
+    table = format_table(_report(0.532, 8.5e299))
+    assert "left line offset (px)             4      0.532 8.500e+299" in table.splitlines()
+    ordinary = format_table(_report(0.5321, 999999.9994))
+    assert "left line offset (px)             4      0.532 999999.999" in ordinary.splitlines()
+    assert "left line offset (px)             4 -1.000e+06  1.000e+06" in \
+        format_table(_report(-1e6, 1e6)).splitlines()
