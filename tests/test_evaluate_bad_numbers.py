@@ -4,7 +4,9 @@ V11, V12, V13). Each test failed on the code before the fix."""
 
 from __future__ import annotations
 
+import json
 import warnings
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -12,6 +14,8 @@ from test_evaluate import _files, _row, _truth
 from test_evaluate_bad_truth import _error
 
 from cgavs.cli import cli
+from cgavs.errors import InputError
+from cgavs.io.results import read_results
 from cgavs.pipelines.evaluate import evaluate_pairs, format_table
 
 #: A numpy warning is an error here (pytest would otherwise catch it before stderr does).
@@ -144,3 +148,48 @@ def test_the_table_never_prints_hundreds_of_digits():
     assert "left line offset (px)             4      0.532 999999.999" in ordinary.splitlines()
     assert "left line offset (px)             4 -1.000e+06  1.000e+06" in \
         format_table(_report(-1e6, 1e6)).splitlines()
+
+
+# --- V11: a truth file given as RESULTS ----------------------------------------------------
+
+@pytest.mark.parametrize("indent", [None, 1])
+def test_a_truth_file_given_as_results_says_so(tmp_path, indent):
+    """Before: 'line 1: invalid JSON: Expecting value' (pretty-printed, as synth writes it) or
+    'line 1: expected a JSON object' (on one line)."""
+    truth = _truth(3)
+    r, t = _files(tmp_path, truth, [_row(x) for x in truth])
+    Path(t).write_text(json.dumps(truth, indent=indent))
+    res = _invoke(t, r, "-q")
+    assert res.exit_code == 1
+    assert res.stderr.splitlines() == [
+        f"cgavs: error: {t}: a JSON list, not a results file (one JSON object per line); is it a "
+        "truth file? (evaluate takes RESULTS, then TRUTH)"]
+
+
+def test_a_truth_file_as_simulate_references_says_so(tmp_path):
+    from test_simulate_cli import _ptu_cfg
+
+    truth = tmp_path / "truth.json"
+    truth.write_text(json.dumps(_truth(2), indent=1))
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(
+        cli, ["simulate", str(_ptu_cfg(tmp_path)), "--references", str(truth), "-o", str(tmp_path / "o")])
+    assert res.exit_code == 1
+    assert res.stderr.splitlines() == [f"cgavs: error: {truth}: a JSON list, not a results file "
+                                       "(one JSON object per line); is it a truth file?"]
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[\n 1,\n 2\n]\n", "a JSON list, not a results file (one JSON object per line)"),
+    ('{\n "frame": 0,\n "status": "ok"\n}\n',
+     "a JSON object over 4 lines, not a results file (one JSON object per line)"),
+    # still as before: not one JSON document
+    ('{"frame": 0, "stamp": 0}\n{"frame": 1,\n', "line 2: invalid JSON: Expecting property name "
+                                                 "enclosed in double quotes"),
+    ("[\n 1,\n", "line 1: invalid JSON: Expecting value"),
+])
+def test_one_json_document_is_not_read_as_a_bad_line(tmp_path, text, message):
+    p = tmp_path / "r.jsonl"
+    p.write_text(text)
+    with pytest.raises(InputError) as err:
+        read_results(p, required=("frame",))
+    assert err.value.message == message

@@ -290,7 +290,51 @@ def _read_csv(path: Path, text: str, required: Sequence[str]) -> list[Row]:
     return rows
 
 
+class NotResultsError(InputError):
+    """A JSONL results file that is one JSON document (a list, or an object over several
+    lines): a results file holds one object per line. ``truth_like``: a list of truth frames
+    (``cgavs synth scenes``' ``truth.json``), so a caller can add how its arguments go."""
+
+    def __init__(self, path: Any, message: str, truth_like: bool) -> None:
+        super().__init__(path, message)
+        self.truth_like = truth_like
+
+
+#: Keys of a ``truth.json`` frame that no results row has.
+_TRUTH_KEYS = frozenset({"axis_point", "axis_dir", "mass_centre", "left_line", "right_line"})
+
+
+def _whole_document(path: Path, text: str) -> NotResultsError | None:
+    """:class:`NotResultsError` when ``text`` (a JSONL file with a bad line) is one JSON list,
+    or one JSON object over several lines; ``None`` when it is not one JSON document either
+    (the bad line is then the problem). Before, ``truth.json`` given where results go was
+    'line 1: invalid JSON: Expecting value', as if the file were not valid JSON."""
+    try:
+        doc = json.loads(text)
+    except (ValueError, RecursionError):
+        return None
+    where = "not a results file (one JSON object per line)"
+    if isinstance(doc, list):
+        truth_like = any(isinstance(d, dict) and _TRUTH_KEYS <= d.keys() for d in doc)
+        hint = "; is it a truth file?" if truth_like else ""
+        return NotResultsError(path, f"a JSON list, {where}{hint}", truth_like)
+    lines = len(text.strip().splitlines())
+    if isinstance(doc, dict) and lines > 1:
+        return NotResultsError(path, f"a JSON object over {lines} lines, {where}", False)
+    return None
+
+
 def _read_jsonl(path: Path, text: str, required: Sequence[str]) -> list[Row]:
+    try:
+        return _read_jsonl_lines(path, text, required)
+    except InputError as exc:
+        whole = None if isinstance(exc, NotResultsError) else _whole_document(path, text)
+        if whole is not None:
+            raise whole from None
+        raise
+
+
+def _read_jsonl_lines(path: Path, text: str, required: Sequence[str]) -> list[Row]:
     rows: list[Row] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
         if not line.strip():

@@ -48,7 +48,7 @@ import numpy as np
 from cgavs.errors import InputError
 from cgavs.io.calibration import MAX_IMAGE_SIDE
 from cgavs.io.config import finite_number, number_text
-from cgavs.io.results import outside_image, position_problem
+from cgavs.io.results import NotResultsError, outside_image, position_problem
 from cgavs.synth import metrics as M
 from cgavs.text import counted
 
@@ -394,7 +394,12 @@ def evaluate_pairs(pairs: list[tuple[dict, dict | None]]) -> dict:
 def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str], *,
                    match_by: str = "auto", allow_missing: bool = False) -> dict:
     """Read both files, match the frames and score (see the module docstring)."""
-    rows = load_results(results)
+    try:
+        rows = load_results(results)
+    except NotResultsError as exc:  # the two arguments swapped, a common slip
+        if not exc.truth_like:
+            raise
+        raise InputError(exc.path, f"{exc.message} (evaluate takes RESULTS, then TRUTH)") from None
     tr = load_truth(truth)
     if not rows:
         raise InputError(results, "no result rows")
