@@ -193,3 +193,35 @@ def test_one_json_document_is_not_read_as_a_bad_line(tmp_path, text, message):
     with pytest.raises(InputError) as err:
         read_results(p, required=("frame",))
     assert err.value.message == message
+
+
+# --- V12: image sizes -------------------------------------------------------------------------
+
+def test_a_truth_of_another_image_size_is_refused(tmp_path):
+    """Before: exit 0, frame 0's left offset 63 px instead of 0 (another image centre)."""
+    truth = _truth(4)
+    truth[1]["image_size"] = [320, 240]
+    r, t = _files(tmp_path, truth, _sized([_row(x) for x in _truth(4)]))
+    res = _invoke(r, t, "-q")
+    assert res.exit_code == 1
+    assert res.stderr.splitlines() == [f"cgavs: error: {t}: frame 1: truth image 320x240, the results "
+                                       "measured in 640x480 images (image_w, image_h)"]
+
+
+def test_results_of_another_image_size_are_refused(tmp_path):
+    truth = _truth(4)
+    rows = [_row(x) for x in truth]
+    rows = _sized(rows[:2]) + _sized(rows[2:], 320.0, 240.0)
+    r, t = _files(tmp_path, truth, rows)
+    res = _invoke(r, t, "-q")
+    assert res.exit_code == 1
+    assert res.stderr.splitlines() == [f"cgavs: error: {t}: frame 2: truth image 640x480, the results "
+                                       "measured in 320x240 images (image_w, image_h)"]
+
+
+def test_results_without_image_columns_are_not_checked(tmp_path):
+    truth = _truth(4)
+    truth[0]["image_size"] = [320, 240]
+    r, t = _files(tmp_path, truth, [_row(x) for x in _truth(4)])
+    res = _invoke(r, t, "-q")
+    assert res.exit_code == 0, res.output

@@ -9,6 +9,8 @@ used when present: ``axis_ends`` [[3], [3]] and ``axis_length`` (3D success rule
 holding ``truth.json``. Every value is checked when present (finite numbers of the right
 shape, not true/false; ``axis_length`` and ``image_size`` positive; stamps numbers or null;
 ``mcap_dropped`` true/false or null): a bad one is an :class:`InputError` naming the frame.
+A truth ``image_size`` must equal the matched row's ``image_w, image_h`` where both are given
+(:func:`check_image_sizes`).
 
 Numbers no rig can produce are refused too (a damaged or hand-edited file; they overflowed
 into numpy warnings and frames left out of a metric without a word): a truth or results 3D
@@ -196,6 +198,24 @@ def _row_image_size(row: dict, truth: dict, path: Any) -> tuple[float, float]:
             raise InputError(path, f"frame {row['frame']}: {key} = {v:g} px is not the size of a "
                                    f"camera image (allowed 1..{MAX_IMAGE_SIDE})")
     return float(w), float(h)
+
+
+def check_image_sizes(pairs: list[tuple[dict, dict | None]], truth_path: Any) -> None:
+    """Refuse a truth frame whose ``image_size`` differs from its result row's ``image_w,
+    image_h`` (when both are given): the lines are relative to the image centre ``((w-1)/2,
+    (h-1)/2)``, so the 2D offsets would change silently (``triangulate`` refuses the same
+    against a calibration). Rows without those columns (older or hand-made files) and truth
+    frames without ``image_size`` are not checked."""
+    for t, r in pairs:
+        if r is None or "image_size" not in t or (r.get("image_w") is None and r.get("image_h") is None):
+            continue
+        w, h = (float(v) for v in t["image_size"])
+        rw, rh = r.get("image_w"), r.get("image_h")
+        if rw != w or rh != h:
+            def size(v: Any) -> str:
+                return "?" if v is None else f"{v:g}"
+            raise InputError(truth_path, f"frame {t['frame']}: truth image {w:g}x{h:g}, the results "
+                                         f"measured in {size(rw)}x{size(rh)} images (image_w, image_h)")
 
 
 def check_result_values(pairs: list[tuple[dict, dict | None]], path: Any) -> None:
@@ -404,6 +424,7 @@ def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str
     if not rows:
         raise InputError(results, "no result rows")
     how, pairs = match(rows, tr, match_by, allow_missing, results, _truth_file(truth))
+    check_image_sizes(pairs, _truth_file(truth))
     check_result_values(pairs, results)
     report = evaluate_pairs(pairs)
     report["matched_by"] = how
