@@ -225,3 +225,45 @@ def test_results_without_image_columns_are_not_checked(tmp_path):
     r, t = _files(tmp_path, truth, [_row(x) for x in _truth(4)])
     res = _invoke(r, t, "-q")
     assert res.exit_code == 0, res.output
+
+
+# --- V13: ok rows without usable values ---------------------------------------------------------
+
+def test_ok_rows_without_usable_3d_values_get_a_warning(tmp_path):
+    """Before: 'detection 100.0 % (4/4)' and '3D axis angle (deg)  3 ...' without a word."""
+    truth = _truth(5)
+    rows = [_row(t) for t in truth]
+    rows[1].update(axis_dx=0.0, axis_dy=0.0, axis_dz=0.0)
+    rows[0]["mass_y"] = None
+    rows[3]["mass_x"] = None
+    rows[4]["status"] = "no_object_left"
+    rows[4]["mass_x"] = None  # (not ok: not expected to have 3D values)
+    r, t = _files(tmp_path, truth, rows)
+    expected = [
+        f"{r}: 1 frame with status ok has no usable 3D axis (axis_dx, axis_dy, axis_dz; frame 1): "
+        "counted as detected, not as 3D successes, left out of the 3D axis angle error statistics",
+        f"{r}: 2 frames with status ok have no usable x_Mref (mass_x, mass_y, mass_z; frames 0, 3): "
+        "counted as detected, not as 3D successes, left out of the x_Mref distance statistics"]
+    for args in ((), ("--json",)):
+        res = _invoke(r, t, "-q", *args)
+        assert res.exit_code == 0, res.output
+        assert res.stderr.splitlines() == [f"cgavs: warning: {w}" for w in expected]
+    report = json.loads(res.stdout)
+    assert report["warnings"] == expected
+    assert report["detected"] == 4 and report["success_rate"] == pytest.approx(1 / 5)
+    m = report["metrics"]
+    assert (m["axis_angle_deg"]["n"], m["mass_to_axis_mm"]["n"], m["left_angle_deg"]["n"]) == (3, 2, 4)
+
+
+def test_ok_rows_without_a_line_get_a_warning(tmp_path):
+    truth = _truth(8)
+    rows = [_row(t) for t in truth]
+    for i in range(7):
+        rows[i]["right_r"] = None
+    r, t = _files(tmp_path, truth, rows)
+    res = _invoke(r, t, "-q")
+    assert res.exit_code == 0, res.output
+    assert res.stderr.splitlines() == [
+        f"cgavs: warning: {r}: 7 frames with status ok have no usable right line (right_theta, "
+        "right_r; frames 0, 1, 2, 3, 4, ...): counted as detected, not as right 2D successes, left "
+        "out of the right line error statistics"]

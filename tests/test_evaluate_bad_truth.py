@@ -74,7 +74,8 @@ def test_no_stamps_to_match_by_names_the_truth_file(tmp_path):
 
 
 def test_an_infinite_result_value_gives_no_numpy_warning(tmp_path):
-    """Before: 'RuntimeWarning: invalid value encountered in cos' lines on stderr."""
+    """Before: 'RuntimeWarning: invalid value encountered in cos' lines on stderr. (An inf is
+    no value: since session 8 the frame left out of the left line statistics is named.)"""
     truth = _truth(3)
     rows = [_row(x) for x in truth]
     rows[1]["left_theta"] = float("inf")
@@ -82,7 +83,11 @@ def test_an_infinite_result_value_gives_no_numpy_warning(tmp_path):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = CliRunner().invoke(cli, ["evaluate", r, t, "--json", "-q"])
-    assert res.exit_code == 0 and res.stderr == ""
+    assert res.exit_code == 0
+    assert res.stderr.splitlines() == [
+        f"cgavs: warning: {r}: 1 frame with status ok has no usable left line (left_theta, left_r; "
+        "frame 1): counted as detected, not as left 2D successes, left out of the left line error "
+        "statistics"]
     assert [str(w.message) for w in caught] == []
     report = json.loads(res.stdout)  # strict JSON: no Infinity
     assert report["per_frame"][1]["left_angle_deg"] is None

@@ -34,7 +34,10 @@ Matching (``match``):
 
 A frame is *detected* when its ``status`` is ``ok``. Rates are over the expected truth
 frames; the error statistics over the detected frames (see :mod:`cgavs.synth.metrics` for
-every definition). Units in the report: degrees, pixels, millimetres.
+every definition). Units in the report: degrees, pixels, millimetres. A detected frame whose
+row lacks the 3D axis, x_Mref or a line (empty, or an all-zero axis) stays detected, fails that
+success rule and is left out of those statistics, with a warning naming the frames
+(:func:`incomplete_warnings`; in the table's stderr and in ``--json``'s ``warnings``).
 """
 
 from __future__ import annotations
@@ -430,7 +433,7 @@ def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str
     report["matched_by"] = how
     report["results_file"] = str(results)
     report["truth_file"] = str(truth)
-    report["warnings"] = mismatch_warnings(report, truth)
+    report["warnings"] = incomplete_warnings(report, results) + mismatch_warnings(report, truth)
     return report
 
 
@@ -438,6 +441,36 @@ def _truth_file(truth: str | os.PathLike[str]) -> Path:
     """The truth file ``truth`` names (the folder's ``truth.json`` for a folder)."""
     p = Path(truth)
     return p / "truth.json" if p.is_dir() else p
+
+
+#: The values an ``ok`` row may lack (what the warning names, the per-frame errors they give,
+#: the success they count against, and the statistics they are left out of).
+_INCOMPLETE = (
+    ("3D axis (axis_dx, axis_dy, axis_dz", ("axis_angle_deg",), "3D", "3D axis angle error"),
+    ("x_Mref (mass_x, mass_y, mass_z", ("mass_to_axis_mm", "mass_to_centre_mm"), "3D", "x_Mref distance"),
+    ("left line (left_theta, left_r", ("left_angle_deg", "left_offset_px"), "left 2D", "left line error"),
+    ("right line (right_theta, right_r", ("right_angle_deg", "right_offset_px"), "right 2D",
+     "right line error"),
+)
+
+
+def incomplete_warnings(report: dict, results: str | os.PathLike[str]) -> list[str]:
+    """One warning per kind of value (:data:`_INCOMPLETE`) that detected frames (status ``ok``)
+    lack or cannot be scored by (empty, or an all-zero axis): such a frame stays detected (its
+    status says so, and its other errors count), fails that success rule and is left out of
+    those error statistics, whose ``n`` is then smaller than ``detected``. Before, it was left
+    out without a word; ``triangulate`` would mark such a row ``incomplete_features``."""
+    out = []
+    for what, keys, success, stats in _INCOMPLETE:
+        frames = [f["result_frame"] for f in report["per_frame"]
+                  if f["detected"] and any(f[k] is None for k in keys)]
+        if frames:
+            n = len(frames)
+            listed = ", ".join(map(str, frames[:5])) + (", ..." if n > 5 else "")
+            out.append(f"{results}: {counted(n, 'frame')} with status ok {'has' if n == 1 else 'have'} "
+                       f"no usable {what}; {'frame' if n == 1 else 'frames'} {listed}): counted as "
+                       f"detected, not as {success} successes, left out of the {stats} statistics")
+    return out
 
 
 #: Median 2D line angle error (degrees, both cameras) above which results and truth look unrelated.
