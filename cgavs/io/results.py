@@ -290,7 +290,51 @@ def _read_csv(path: Path, text: str, required: Sequence[str]) -> list[Row]:
     return rows
 
 
+class NotResultsError(InputError):
+    """A JSONL results file that is one JSON document (a list, or an object over several
+    lines): a results file holds one object per line. ``truth_like``: a list of truth frames
+    (``cgavs synth scenes``' ``truth.json``), so a caller can add how its arguments go."""
+
+    def __init__(self, path: Any, message: str, truth_like: bool) -> None:
+        super().__init__(path, message)
+        self.truth_like = truth_like
+
+
+#: Keys of a ``truth.json`` frame that no results row has.
+_TRUTH_KEYS = frozenset({"axis_point", "axis_dir", "mass_centre", "left_line", "right_line"})
+
+
+def _whole_document(path: Path, text: str) -> NotResultsError | None:
+    """:class:`NotResultsError` when ``text`` (a JSONL file with a bad line) is one JSON list,
+    or one JSON object over several lines; ``None`` when it is not one JSON document either
+    (the bad line is then the problem). Before, ``truth.json`` given where results go was
+    'line 1: invalid JSON: Expecting value', as if the file were not valid JSON."""
+    try:
+        doc = json.loads(text)
+    except (ValueError, RecursionError):
+        return None
+    where = "not a results file (one JSON object per line)"
+    if isinstance(doc, list):
+        truth_like = any(isinstance(d, dict) and _TRUTH_KEYS <= d.keys() for d in doc)
+        hint = "; is it a truth file?" if truth_like else ""
+        return NotResultsError(path, f"a JSON list, {where}{hint}", truth_like)
+    lines = len(text.strip().splitlines())
+    if isinstance(doc, dict) and lines > 1:
+        return NotResultsError(path, f"a JSON object over {lines} lines, {where}", False)
+    return None
+
+
 def _read_jsonl(path: Path, text: str, required: Sequence[str]) -> list[Row]:
+    try:
+        return _read_jsonl_lines(path, text, required)
+    except InputError as exc:
+        whole = None if isinstance(exc, NotResultsError) else _whole_document(path, text)
+        if whole is not None:
+            raise whole from None
+        raise
+
+
+def _read_jsonl_lines(path: Path, text: str, required: Sequence[str]) -> list[Row]:
     rows: list[Row] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
@@ -394,6 +438,41 @@ def check_unique_frames(rows: Sequence[Mapping[str, Any]], path: Any) -> None:
         if f in seen:
             raise InputError(path, f"frame {f} appears twice (rows {seen[f]} and {i})")
         seen[f] = i
+
+
+def image_limits(w: float, h: float) -> dict[str, tuple[float, float]]:
+    """The range (px) a value of each kind can have in a ``w`` x ``h`` image: ``x`` and ``y`` of
+    a point (a mass centre, a segment end) at most one image width or height outside the
+    image, ``r`` of a line at most two image diagonals from the centre (a symmetry line crosses
+    the object, so ``|r|`` is at most half a diagonal, plus the undistortion's reach)."""
+    r_max = 2.0 * float(np.hypot(w, h))
+    return {"x": (-w, 2.0 * w), "y": (-h, 2.0 * h), "r": (-r_max, r_max)}
+
+
+def outside_image(name: str, value: float, kind: str, w: float, h: float) -> str | None:
+    """The problem of ``value`` (``name``, a ``kind`` of :func:`image_limits`) when no
+    ``w`` x ``h`` image can have given it, else ``None``. Such numbers only come from a damaged
+    or hand-edited file (``triangulate`` and ``evaluate`` refuse them)."""
+    lo, hi = image_limits(w, h)[kind]
+    if lo <= value <= hi:
+        return None
+    return f"{name} = {value:g} px is outside any {w:g}x{h:g} image (allowed {lo:g}..{hi:g})"
+
+
+#: The 2D columns with a position in the image, and their kind (:func:`image_limits`).
+POSITION_COLUMNS: dict[str, str] = {f"{side}_{c}": k for side in ("left", "right")
+                                    for c, k in (("cx", "x"), ("cy", "y"), ("r", "r"))}
+
+
+def position_problem(row: Mapping[str, Any], w: float, h: float) -> str | None:
+    """The first column of :data:`POSITION_COLUMNS` in ``row`` that no ``w`` x ``h`` image can
+    have given (:func:`outside_image`), else ``None``."""
+    for key, kind in POSITION_COLUMNS.items():
+        v = row.get(key)
+        problem = None if v is None else outside_image(key, v, kind, w, h)
+        if problem:
+            return problem
+    return None
 
 
 def rows_to_arrays(rows: Sequence[Mapping[str, Any]],
