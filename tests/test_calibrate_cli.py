@@ -200,6 +200,8 @@ def test_truncated_mcap_calibrates_from_the_frames_before_the_cut(tmp_path, pair
     assert result.exit_code == 0, result.output
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("cgavs: warning: ") and "truncated" in lines[0]
+    # the warning names the log (before: 'truncated or corrupt MCAP: ...' without it)
+    assert lines[0].startswith(f"cgavs: warning: {log}: truncated or corrupt MCAP"), lines
     calib = read_calibration(out)
     assert 5 <= calib.extra["views"]["used"] < len(pairs)
     assert "truncated" in calib.extra["warnings"][0]

@@ -381,7 +381,8 @@ def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, i
                                 f"{spec.square:g} m board square): the left and right images show the "
                                 "board from the same place (the same images for both cameras?)")
     if stopped:
-        notes = (f"{stopped}; calibrated from the {len(detections)} pairs before it", *notes)
+        log = f"{where}: " if where else ""  # the warning line names the log, as an error would
+        notes = (f"{log}{stopped}; calibrated from the {len(detections)} pairs before it", *notes)
     calib = build_calibration(solution, size, spec, options, detections, skipped, notes)
     return calib, solution, skipped
 
