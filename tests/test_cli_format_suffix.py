@@ -81,3 +81,17 @@ def test_kinematics_export_under_a_urdf_name_is_a_usage_error(name, tmp_path):
     assert res.exit_code == 2, res.stderr
     assert f"does not match the suffix {Path(name).suffix}" in res.stderr
     assert not out.exists() and res.stdout == ""
+
+
+@pytest.mark.parametrize("command", ["estimate", "triangulate"])
+@pytest.mark.parametrize(("name", "tool"), [("refs.csv.gz", "gzip"), ("refs.jsonl.xz", "xz"),
+                                           ("r.ZST", "zstd")])
+def test_a_compression_suffix_is_a_usage_error(command, name, tool, tmp_path, no_work):
+    """Before: '-o refs.csv.gz' wrote plain CSV under a name that says gzip."""
+    out = tmp_path / name
+    res = _run(*_inputs(command, tmp_path), "--calib", SAMPLE / "rig.yaml", "-o", out)
+    assert res.exit_code == 2, res.stderr
+    suffix = Path(name).suffix.lower()
+    assert (f"-o {str(out)!r}: compressed output ({suffix}) is not written; give a plain name, or pipe: "
+            f"-o - | {tool} > {name}") in " ".join(res.stderr.split())
+    assert not out.exists()

@@ -190,11 +190,23 @@ def _suffix_format(output: str) -> tuple[str, str] | None:
     return suffix, implied
 
 
+#: compression suffixes of ``-o`` (cgavs writes none of them) -> the tool that would
+_COMPRESSED = {".gz": "gzip", ".bz2": "bzip2", ".xz": "xz", ".zst": "zstd", ".lz4": "lz4", ".zip": "zip"}
+
+
 def check_format(fmt: str | None, output: str | None) -> None:
     """A usage error (exit 2), before any work, when an explicit ``--format`` contradicts
     the results format the suffix of ``-o`` names (``--format csv -o o.mcap`` would write
-    CSV text into a ``.mcap`` file). ``-o -`` (stdout) and unknown suffixes take any format."""
-    if fmt is None or not output or output == "-":
+    CSV text into a ``.mcap`` file). ``-o -`` (stdout) and unknown suffixes take any format.
+    A compression suffix (``-o refs.csv.gz``) is a usage error too: the file would be plain
+    text under a name that says gzip."""
+    if not output or output == "-":
+        return
+    suffix = Path(output).suffix.lower()
+    if suffix in _COMPRESSED:
+        raise click.UsageError(f"-o {output!r}: compressed output ({suffix}) is not written; give a plain "
+                               f"name, or pipe: -o - | {_COMPRESSED[suffix]} > {Path(output).name}")
+    if fmt is None:
         return
     known = _suffix_format(output)
     if known is not None and known[1] != fmt:
