@@ -133,3 +133,20 @@ def test_stamps_of_the_right_rate_but_shifted_blame_the_truth_file(tmp_path):
     truth = [{**t, "mcap_left_stamp": None} for t in _truth(4)]
     assert _stamp_error(tmp_path, truth, [5.0, 5.1, 5.2, 5.3]) == (
         "frame 0: stamp 5.0 matches no truth frame within 0.05 s; wrong truth file?")
+
+
+@pytest.mark.parametrize("fmt", ["csv", "jsonl", "one-row jsonl"])
+def test_a_results_file_given_as_truth_says_so(tmp_path, fmt):
+    """Before: 'not a JSON truth file: Expecting value: line 1 column 1 (char 0)', which does not
+    say that the arguments are most likely swapped (the mirror of a truth given as RESULTS)."""
+    from cgavs.io.results import write_results
+
+    rows = [_row(x) for x in _truth(2)]
+    name = "r.csv" if fmt == "csv" else "r.jsonl"
+    results = tmp_path / name
+    write_results(results, rows[:1] if fmt == "one-row jsonl" else rows)
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(cli, ["evaluate", str(results), str(results), "-q"])
+    assert res.exit_code == 1
+    [line] = res.stderr.splitlines()
+    assert line.startswith(f"cgavs: error: {results}: not a JSON truth file: ")
+    assert line.endswith("(evaluate takes RESULTS, then TRUTH)"), line

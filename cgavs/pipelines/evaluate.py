@@ -84,7 +84,10 @@ def load_truth(path: str | os.PathLike[str]) -> list[dict]:
     except (OSError, ValueError, RecursionError) as exc:  # ValueError: bad JSON, bad UTF-8,
         # an integer of > 4300 digits; RecursionError: nesting deeper than the parser's stack
         first = (str(exc).splitlines() or [type(exc).__name__])[0]
-        raise InputError(p, f"not a JSON truth file: {first}") from None
+        hint = _results_hint(p)
+        raise InputError(p, f"not a JSON truth file: {first}{hint}") from None
+    if isinstance(data, dict) and "frame" in data and "status" in data:  # a one-row JSONL results file
+        raise InputError(p, "not a JSON truth file: one results row (evaluate takes RESULTS, then TRUTH)")
     if not isinstance(data, list) or not data:
         raise InputError(p, "expected a non-empty JSON list with one object per frame")
     seen: set[int] = set()
@@ -95,6 +98,27 @@ def load_truth(path: str | os.PathLike[str]) -> list[dict]:
         seen.add(frame)
         _check_values(rec, frame, p)
     return data
+
+
+_RESULTS_HINT = "; it looks like a results file (evaluate takes RESULTS, then TRUTH)"
+
+
+def _results_hint(p: Path) -> str:
+    """:data:`_RESULTS_HINT` when the file starts like an estimate results file (a CSV header
+    from ``frame,stamp,status`` or a JSONL row with those keys), else ``""``: a TRUTH that is a
+    results file is most often the two arguments swapped."""
+    try:
+        with p.open(encoding="utf-8-sig", errors="replace") as f:
+            head = f.readline(4096)
+    except OSError:
+        return ""
+    if head.startswith("frame,") and ",status" in head:
+        return _RESULTS_HINT
+    try:
+        row = json.loads(head)
+    except ValueError:
+        return ""
+    return _RESULTS_HINT if isinstance(row, dict) and {"frame", "status"} <= row.keys() else ""
 
 
 def _checked_frame(rec: Any, i: int, p: Path) -> int:
