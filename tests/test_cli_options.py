@@ -157,3 +157,28 @@ def test_an_empty_glob_is_a_usage_error(tmp_path, command, flag):
     usage_error(run(*command, flag, "", other, str(SAMPLE / "scenes" / "right" / "*"), "-o", out),
                 f"Invalid value for '{flag}': empty pattern")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("args", [
+    ["estimate", SAMPLE / "scenes", "--calib", RIG, "-o"],
+    ["triangulate", "REFS", "--calib", RIG, "-o"],
+    ["evaluate", "REFS", SAMPLE / "scenes", "-o"],
+    ["synth", "rig"],
+    ["kinematics", REPO / "configs" / "robots" / "ptu.yaml", "--q", "0,0", "--export"],
+])
+def test_a_file_output_ending_in_a_slash_is_a_usage_error(tmp_path, refs, args):
+    """Before: '-o results/' with no such folder wrote a *file* 'results' (exit 0), which then
+    blocked 'mkdir results'."""
+    out = f"{tmp_path / 'results'}/"
+    args = [refs if a == "REFS" else a for a in args]
+    flag = {"synth": "OUTPUT", "kinematics": "--export"}.get(str(args[0]), "-o")
+    usage_error(run(*args, out), f"{flag} {out!r} ends in '/', a folder name")
+    assert not (tmp_path / "results").exists()
+
+
+def test_a_folder_output_may_end_in_a_slash(tmp_path):
+    out = f"{tmp_path / 'ov'}/"
+    res = run("estimate", SAMPLE / "scenes", "--calib", RIG, "--overlay", out, "-q", "-o", tmp_path / "r.csv",
+              "--end", "0.15", "--fps", "10")
+    assert res.exit_code == 0, res.stderr
+    assert (tmp_path / "ov").is_dir()

@@ -144,6 +144,15 @@ def _shown(path: Path) -> str:
         return str(path)
 
 
+def check_file_name(flag: str, path: str, folders: Iterable[str] = ()) -> None:
+    """A usage error when a file output ends in a path separator (``-o results/``): the
+    writer would make a *file* ``results`` (when no such folder exists), which then blocks
+    ``mkdir results``. Folder outputs (``folders``) may end in one."""
+    if flag not in set(folders) and str(path).endswith(("/", os.sep)):
+        raise click.UsageError(f"{flag} {path!r} ends in '/', a folder name; {flag} is a file: give a "
+                               "file name")
+
+
 def check_outputs(outputs: dict[str, str | None], inputs: dict[str, str | None], *,
                   images: Iterable[tuple[str, str | None]] = (),
                   folders: Iterable[str] = ()) -> None:
@@ -163,6 +172,8 @@ def check_outputs(outputs: dict[str, str | None], inputs: dict[str, str | None],
     """
     folders = set(folders)
     given = {flag: path for flag, path in outputs.items() if path and path != "-"}
+    for flag, path in given.items():
+        check_file_name(flag, path, folders)
     seen: dict[Path, str] = {}
     for flag, path in given.items():
         key = _resolved(path)

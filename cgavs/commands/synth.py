@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from cgavs.commands._common import FiniteFloat, check_outputs, quiet_option, summary
+from cgavs.commands._common import FiniteFloat, check_file_name, check_outputs, quiet_option, summary
 from cgavs.text import counted
 
 #: Bounds of the size and count options (usage errors, exit 2). Images are rendered whole in
@@ -37,6 +37,8 @@ def _one_output(positional: str | None, option: str | None, name: str) -> str:
     out = positional if positional is not None else option
     if name == "OUT_DIR" and out == "-":
         raise click.UsageError("OUT_DIR is a folder; '-' (stdout) is for tables only")
+    if name != "OUT_DIR":
+        check_file_name(name, out)
     return out
 
 
