@@ -228,3 +228,18 @@ def test_true_and_1_are_different_values():
 def test_an_empty_sweep_value_is_a_usage_error(cfg, tmp_path, spec, message):
     line = usage_error(cfg, "--sweep", spec, "-o", tmp_path / "o")
     assert line == f"Error: Invalid value for '--sweep': {message}"
+
+
+@pytest.mark.parametrize("key", ["reference.file=a.csv,b.csv", "reference.kind=file,paper"])
+def test_references_and_a_sweep_of_the_references_are_a_usage_error(cfg, tmp_path, key):
+    """Before: --references won silently, and the runs were labelled (folders, comparison.csv)
+    by reference files they never read."""
+    refs = tmp_path / "refs.csv"
+    refs.write_text("frame,stamp,status\n")
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(
+        cli, ["simulate", str(cfg), "--references", str(refs), "--sweep", key, "-o", str(tmp_path / "o")])
+    assert res.exit_code == 2, res.output
+    name = key.split("=")[0]
+    assert f"Error: --references and --sweep {name} both set the references of every run; drop one" \
+        in res.stderr
+    assert not (tmp_path / "o").exists()

@@ -42,8 +42,16 @@ def simulate(config: str, output: str, references: str | None, sweeps: tuple[str
       cgavs simulate configs/ptu_tracking.yaml --references refs.csv -o ptu/
       cgavs simulate configs/paper_section6.yaml --sweep controller.epsilon=10,50,200 -o eps/
     """
-    from cgavs.pipelines.simulate import run_simulate
+    from cgavs.pipelines.simulate import parse_sweeps, run_simulate
 
+    if references is not None:
+        # --references sets reference.kind and reference.file of every run: a sweep of them
+        # would label runs by values that are not used
+        clash = next((sw.key for sw in parse_sweeps(sweeps)
+                      if sw.key in ("reference", "reference.kind", "reference.file")), None)
+        if clash is not None:
+            raise click.UsageError(f"--references and --sweep {clash} both set the references of "
+                                   "every run; drop one")
     check_outputs({"-o": output}, {"config": config, "references": references}, folders={"-o"})
     bars = []
 
