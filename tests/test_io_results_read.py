@@ -70,3 +70,19 @@ def test_a_quoted_csv_status_with_a_comma_is_an_input_error(tmp_path):
     p.write_text(header + "\n" + row.replace(",ok,", ',"o,k",') + "\n")
     with pytest.raises(InputError, match=r"line 2: status: expected a plain word"):
         read_results(p, required=REQUIRED_COLUMNS[:13])
+
+
+@pytest.mark.parametrize("fmt", ["csv", "jsonl", "mcap"])
+@pytest.mark.parametrize("name", ["refs.dat", "refs", "refs.bin"])
+def test_a_results_file_with_an_unknown_suffix_reads_by_its_content(tmp_path, fmt, name):
+    """Before: 'estimate --format jsonl -o refs.dat' (allowed) wrote a file its own readers
+    refused ('missing column(s) frame, stamp, ...'; MCAP: 'cannot read: utf-8 codec ...')."""
+    from cgavs.io.results import write_results
+
+    rows = [{"frame": 0, "stamp": 0.5, "status": "ok", "left_theta": 0.1, "left_r": 2.0},
+            {"frame": 1, "stamp": 0.6, "status": "no_object_left", "left_theta": None, "left_r": None}]
+    p = tmp_path / name
+    write_results(p, rows, fmt, image_size=(640, 480))
+    got = read_results(p, required=("frame", "stamp", "status"))
+    assert [(r["frame"], r["stamp"], r["status"], r["left_r"]) for r in got] == [
+        (0, 0.5, "ok", 2.0), (1, 0.6, "no_object_left", None)]

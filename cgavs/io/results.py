@@ -400,11 +400,28 @@ def _checked_row(obj: Mapping[str, Any], path: Any, where: str) -> Row:
     return normalise_row(row)
 
 
+def _known_suffix(p: Path) -> bool:
+    return p.suffix.lower() in {".csv", ".jsonl", ".json", ".ndjson", ".mcap"}
+
+
+def sniff_format(path: str | os.PathLike[str]) -> str:
+    """The format of a results file whose suffix names none (``refs.dat``, which ``estimate
+    --format jsonl -o refs.dat`` may write): ``mcap`` for MCAP's magic bytes, ``jsonl`` when
+    the first non-blank character is ``{``, else ``csv``."""
+    with open(path, "rb") as f:
+        head = f.read(256)
+    if head.startswith(b"\x89MCAP"):
+        return "mcap"
+    text = head.lstrip(b"\xef\xbb\xbf \t\r\n")
+    return "jsonl" if text.startswith(b"{") else "csv"
+
+
 def read_results(path: str | os.PathLike[str], fmt: str | None = None,
                  required: Sequence[str] = REQUIRED_COLUMNS) -> list[Row]:
     """Read a results file written by :func:`write_results` (or by hand: CSV with at least
     ``required`` columns; missing optional columns read as ``None``). A ``frame`` given twice is
-    an :class:`InputError` (see :func:`check_unique_frames`)."""
+    an :class:`InputError` (see :func:`check_unique_frames`). The format: ``fmt``, else the
+    suffix, else the content (:func:`sniff_format`)."""
     p = Path(path)
     if not p.exists():
         raise InputError(p, "no such file")
@@ -412,7 +429,7 @@ def read_results(path: str | os.PathLike[str], fmt: str | None = None,
         raise InputError(p, "is a folder, expected a results file")
     if p.is_file() and p.stat().st_size == 0:
         raise InputError(p, "empty results file")
-    kind = guess_format(p, fmt)
+    kind = guess_format(p, fmt) if fmt or _known_suffix(p) else sniff_format(p)
     # every row needs its frame (normalise_row, the duplicate check), whatever the caller asks
     required = ("frame", *(c for c in required if c != "frame"))
     if kind == "mcap":
