@@ -150,3 +150,14 @@ def test_a_results_file_given_as_truth_says_so(tmp_path, fmt):
     [line] = res.stderr.splitlines()
     assert line.startswith(f"cgavs: error: {results}: not a JSON truth file: ")
     assert line.endswith("(evaluate takes RESULTS, then TRUTH)"), line
+
+
+def test_an_unknown_status_in_the_results_gets_a_warning(tmp_path):
+    """Before: 'garbage' statuses gave 0 % detection with no word."""
+    rows = [_row(x) for x in _truth(2)]
+    rows[0]["status"] = "garbage"
+    r, t = _files(tmp_path, _truth(2), rows)
+    res = CliRunner().invoke(cli, ["evaluate", r, t, "-q"])
+    assert res.exit_code == 0, res.output
+    assert (f"cgavs: warning: {r}: 1 row with a status cgavs does not write (e.g. 'garbage' in frame 0): "
+            "counted as failed frames, their 3D columns unused") in res.stderr.splitlines()

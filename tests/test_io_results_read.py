@@ -86,3 +86,25 @@ def test_a_results_file_with_an_unknown_suffix_reads_by_its_content(tmp_path, fm
     got = read_results(p, required=("frame", "stamp", "status"))
     assert [(r["frame"], r["stamp"], r["status"], r["left_r"]) for r in got] == [
         (0, 0.5, "ok", 2.0), (1, 0.6, "no_object_left", None)]
+
+
+@pytest.mark.parametrize("status, fixed", [("OK", "ok"), ("No_Object_Left", "no_object_left"),
+                                           ("DEGENERATE_PLANES", "degenerate_planes")])
+def test_a_known_status_in_other_letter_case_is_an_error(tmp_path, status, fixed):
+    """Before: 'OK' was read as a failure reason: triangulate emptied every 3D column with exit
+    0, evaluate reported 0 % detection without a word."""
+    p = tmp_path / "r.csv"
+    p.write_text(HAND.replace(",ok,", f",{status},"))
+    with pytest.raises(InputError) as err:
+        read_results(p, required=REQUIRED_COLUMNS[:13])
+    assert str(err.value) == f"{p}: line 2: status {status!r}: statuses are lower case ({fixed!r})"
+
+
+@pytest.mark.parametrize("status, known", [
+    ("ok", True), ("inconsistent_planes", True), ("no_object_right", True), ("corrupt_both", True),
+    ("corrupt_left+no_object_right", True), ("missing_left", True), ("garbage", False), ("ok_left", False),
+    ("no_object_up", False), ("corrupt_left+", False), ("", False)])
+def test_known_statuses(status, known):
+    from cgavs.io.results import known_status
+
+    assert known_status(status) is known

@@ -83,3 +83,17 @@ def test_the_largest_mcap_stamp_is_written(tmp_path):
     write_results(refs, rows)
     res = CliRunner().invoke(cli, ["triangulate", str(refs), "--calib", str(RIG), "-o", str(out), "-q"])
     assert res.exit_code == 0, res.output
+
+
+def test_an_unknown_status_gets_a_warning(tmp_path):
+    """Before: a status cgavs does not write ('garbage') silently made the row a failure and
+    emptied its 3D columns (exit 0, no word)."""
+    rows = _features()
+    rows[1]["status"] = "garbage"
+    refs, out = tmp_path / "refs.csv", tmp_path / "out.csv"
+    write_results(refs, rows)
+    res = CliRunner().invoke(cli, ["triangulate", str(refs), "--calib", str(RIG), "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    assert res.stderr.splitlines() == [
+        f"cgavs: warning: {refs}: 1 row with a status cgavs does not write (e.g. 'garbage' in frame 1): "
+        "counted as failed frames, their 3D columns unused"]

@@ -42,6 +42,7 @@ import numpy as np
 from cgavs.errors import InputError
 from cgavs.io.atomic import atomic_open
 from cgavs.io.config import finite_number, number_text
+from cgavs.text import counted
 
 REQUIRED_COLUMNS: tuple[str, ...] = (
     "frame", "stamp", "status",
@@ -377,12 +378,43 @@ def _first_line(exc: BaseException) -> str:
     return (str(exc).splitlines() or [type(exc).__name__])[0]
 
 
+#: the statuses ``cgavs estimate`` writes besides per-camera reasons (docs/estimate.md, "Statuses")
+PAIR_STATUSES = frozenset({"ok", "degenerate_planes", "inconsistent_planes", "incomplete_features"})
+#: the per-camera reasons, written as ``<reason>_left``/``_right``/``_both`` joined by ``+``
+CAMERA_REASONS = frozenset({"corrupt", "unreadable", "no_object", "no_edges", "no_symmetry", "missing"})
+
+
+def known_status(status: str) -> bool:
+    """True for a status ``cgavs estimate`` writes: one of :data:`PAIR_STATUSES`, or per-camera
+    reasons ``<reason>_<left|right|both>`` (:data:`CAMERA_REASONS`) joined by ``+``
+    (``corrupt_left+no_object_right``)."""
+    if status in PAIR_STATUSES:
+        return True
+    parts = status.split("+")
+    return all(p.rpartition("_")[0] in CAMERA_REASONS and p.rpartition("_")[2] in ("left", "right", "both")
+               for p in parts)
+
+
+def unknown_status_warning(rows: Sequence[Mapping[str, Any]], path: Any) -> str | None:
+    """A warning line when rows carry statuses :func:`known_status` does not know (a hand-made
+    file: ``garbage``): they count as failed frames, and their 3D columns are not used."""
+    odd = [(r["frame"], r["status"]) for r in rows if r.get("status") and not known_status(r["status"])]
+    if not odd:
+        return None
+    frame, status = odd[0]
+    return (f"{path}: {counted(len(odd), 'row')} with a status cgavs does not "
+            f"write (e.g. {status!r} in frame {frame}): counted as failed frames, their 3D columns unused")
+
+
 def _checked_status(status: Any, path: Any, where: str) -> str:
-    """``status`` if it is a plain word (or empty); a CSV row could not hold anything else."""
+    """``status`` if it is a plain word (or empty); a CSV row could not hold anything else. A
+    known status in other letter case (``OK``) is an error: it would count as a failure."""
     if status is None:
         return ""
     if not isinstance(status, str) or any(ch in status for ch in ',"\n\r'):
         raise InputError(path, f"{where}: status: expected a plain word such as 'ok', got {status!r}")
+    if status != status.lower() and known_status(status.lower()):
+        raise InputError(path, f"{where}: status {status!r}: statuses are lower case ({status.lower()!r})")
     return status
 
 

@@ -53,7 +53,7 @@ import numpy as np
 from cgavs.errors import InputError
 from cgavs.io.calibration import MAX_IMAGE_SIDE
 from cgavs.io.config import finite_number, number_text
-from cgavs.io.results import NotResultsError, outside_image, position_problem
+from cgavs.io.results import NotResultsError, outside_image, position_problem, unknown_status_warning
 from cgavs.synth import metrics as M
 from cgavs.text import counted
 
@@ -116,7 +116,7 @@ def _results_hint(p: Path) -> str:
         return _RESULTS_HINT
     try:
         row = json.loads(head)
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: a deeply nested first line
         return ""
     return _RESULTS_HINT if isinstance(row, dict) and {"frame", "status"} <= row.keys() else ""
 
@@ -457,7 +457,9 @@ def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str
     report["matched_by"] = how
     report["results_file"] = str(results)
     report["truth_file"] = str(truth)
-    report["warnings"] = incomplete_warnings(report, results) + mismatch_warnings(report, truth)
+    odd = unknown_status_warning(rows, results)
+    report["warnings"] = ([odd] if odd else []) + incomplete_warnings(report, results) + \
+        mismatch_warnings(report, truth)
     return report
 
 

@@ -35,6 +35,7 @@ from cgavs.io.results import (
     position_problem,
     read_results,
     rows_to_arrays,
+    unknown_status_warning,
     write_results,
 )
 from cgavs.pipelines.estimate import failed_geometry_values, geometry_values
@@ -173,6 +174,6 @@ def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration |
         check_stamps_for_mcap(rows, features)
     new = triangulate_rows(rows, calib, stereo)
     n = write_results(output, new, fmt, image_size=tuple(calib.image_size))
-    warning = behind_camera_warning(new, calib_name)
+    warnings = (unknown_status_warning(rows, features), behind_camera_warning(new, calib_name))
     return TriangulateSummary(n, dict(Counter(r["status"] for r in new)), str(output),
-                              () if warning is None else (warning,))
+                              tuple(w for w in warnings if w is not None))
