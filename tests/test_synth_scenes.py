@@ -159,3 +159,32 @@ def test_lens_distortion_is_applied_exactly(rig):
             raw.append(_mirror_iou(view.object_full, *truth[f"{side}_line"]))
     assert min(good) > 0.94
     assert max(np.subtract(good, raw)) > 0.05
+
+
+@pytest.mark.parametrize("fps", [100.0, 1000.0])
+def test_mcap_pairs_are_the_truth_frames_at_high_fps(tmp_path, fps):
+    """At any --fps the log's right message stays nearer to its own left message than to
+    the next frame's (the offset was 1-6 ms whatever the period, so at 100 fps the MCAP
+    source paired frame 3's left image with frame 2's right one): every pair the source
+    finds is one truth frame's left and right message, the dropped frame's left message is
+    the only unpaired one, and the truth's mcap stamps are the log times."""
+    from cgavs.io.sources import open_stereo_source
+
+    small = random_rig(3, 64, 48)
+    count = 8  # seed 2 at 100 fps: 7 pairs and 1 unpaired left, as expected, but 3 of them crossed
+    truth = synth_scenes(tmp_path / "s", small, count=count, seed=2, mcap=True, fmt="jpg", fps=fps)
+    period = 1.0 / fps
+    with open_stereo_source(tmp_path / "s" / "scenes.mcap") as source:
+        frames = list(source)
+        stats = source.stats
+    assert (stats.paired, stats.unpaired_left, stats.unpaired_right) == (count - 1, 1, 0)
+    expected = [t for t in truth if not t["mcap_dropped"]]
+    assert [t["frame"] for t in expected] == [0, 1, 2, 3, 5, 6, 7]
+    for frame, rec in zip(frames, expected, strict=True):
+        left_ns = int(frame.left_name.rsplit("@", 1)[1])
+        right_ns = int(frame.right_name.rsplit("@", 1)[1])
+        assert left_ns == 1_700_000_000_000_000_000 + round(rec["frame"] * 1e9 / fps)
+        assert abs(left_ns / 1e9 - rec["mcap_left_stamp"]) < 1e-6
+        assert abs(right_ns / 1e9 - rec["mcap_right_stamp"]) < 1e-6
+        # the documented cap: the right message at most 10 % of the period after the left one
+        assert 0 < right_ns - left_ns <= 0.1 * period * 1e9

@@ -12,8 +12,10 @@ Frame ``i`` uses the random stream ``default_rng([seed, i])`` only, so a frame d
 depend on the count and the same seed gives the same bytes (``motion="smooth"``: the sequence's
 scene and path have streams of their own, frame ``i`` draws only its sensor noise and stamps).
 In the MCAP log frame ``i`` has left stamp ``t0 + i / fps`` and right stamp a few milliseconds
-later (1-6 ms, seeded); the right image of one frame (the middle one) is left out
-(``mcap_dropped`` in its truth).
+later (1-6 ms, seeded; when 6 ms is more than :data:`RIGHT_OFFSET_MAX_FRACTION` of the frame
+period, the same draw scaled down to at most that fraction, so a right message is always far
+nearer to its own left message than to the next one); the right image of one frame (the
+middle one) is left out (``mcap_dropped`` in its truth).
 """
 
 from __future__ import annotations
@@ -37,6 +39,12 @@ from cgavs.synth.scene import HUES, random_scene, render_scene, rig_cameras, sce
 MCAP_T0_NS = 1_700_000_000_000_000_000
 LEFT_TOPIC = "/stereo/left/image_raw"
 RIGHT_TOPIC = "/stereo/right/image_raw/compressed"
+#: the right message's delay after the left one is at most this fraction of the frame period
+#: ``1 / fps`` (the 1-6 ms draw, scaled by ``cap / 6 ms`` when the cap is below 6 ms): readers
+#: pair within half a period (``estimate``'s default tolerance), and a fixed 1-6 ms crossed
+#: frames at 100 fps. Up to 16.7 fps the cap is at least 6 ms, so the logs are the same bytes
+#: as before it.
+RIGHT_OFFSET_MAX_FRACTION = 0.1
 #: ``motion`` values of :func:`synth_scenes`
 MOTIONS = ("none", "smooth")
 #: the largest image side (px) the renderers take: a view is rendered whole in memory (a few
@@ -103,6 +111,9 @@ def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | 
     noise = NoiseBank(calib.image_size, seed)
     ext = "jpg" if fmt in ("jpg", "jpeg") else "png"
     dropped = count // 2 if (mcap and count >= 3) else None
+    # the right message's largest delay (ns; int() floors: never above the fraction, and
+    # --fps <= 1e6 keeps it >= 100 ns, so a scaled delay is >= 16 ns)
+    max_delay_ns = max(6, int(RIGHT_OFFSET_MAX_FRACTION * 1e9 / fps))
     truth: list[dict] = []
     frames = range(count) if progress is None else progress(range(count))
     with atomic_dir(out_dir) as tmp, contextlib.ExitStack() as stack:
@@ -136,7 +147,10 @@ def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | 
             rec["right_visible"] = view_visibility(right)
             if mcap:
                 t_left = MCAP_T0_NS + int(round(i * 1e9 / fps))
-                t_right = t_left + int(rng.integers(1_000_000, 6_000_000))
+                delay = int(rng.integers(1_000_000, 6_000_000))  # drawn at any fps: same streams
+                if max_delay_ns < 6_000_000:  # a short period: the draw scaled to [cap / 6, cap)
+                    delay = delay * max_delay_ns // 6_000_000
+                t_right = t_left + delay
                 writer.write_raw(LEFT_TOPIC, t_left, left.image, "left_camera")
                 if i != dropped:
                     writer.write_compressed(RIGHT_TOPIC, t_right, right.image, "right_camera")
