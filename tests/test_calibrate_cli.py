@@ -115,6 +115,20 @@ def test_no_board_in_any_pair(tmp_path, pairs) -> None:
                            "no 9x6 chessboard found in any of the 3 pairs")
 
 
+def test_no_charuco_board_in_any_pair_names_the_charuco_options(tmp_path, pairs) -> None:
+    """The hint names what a ChArUco search depends on beyond --cols/--rows: what they
+    count, the dictionary (the one used) and the marker size (before: only '(check --board,
+    --cols/--rows)', though a board of another dictionary is never found)."""
+    small = [(cv2.resize(a, (160, 120)), cv2.resize(b, (160, 120))) for a, b in pairs[:3]]
+    data = _folder(tmp_path / "in", small, blank_both=(0, 1, 2))
+    out = tmp_path / "calib.yaml"
+    line = _assert_one_line_error(_run([str(data), "--board", "charuco", "--cols", "10", "--rows", "7",
+                                        "--square", "0.025", "--marker", "0.018", "--quiet"], out), out)
+    assert line == (f"cgavs: error: {data}: no 10x7 ChArUco board found in any of the 3 pairs "
+                    "(check --board, --cols/--rows (squares for ChArUco), --dictionary "
+                    "(DICT_4X4_50 used) and --marker)")
+
+
 def test_too_few_usable_pairs(tmp_path, pairs) -> None:
     data = _folder(tmp_path / "in", pairs[:6], blank_right=(0, 1, 2))
     out = tmp_path / "calib.yaml"
@@ -257,6 +271,42 @@ def test_a_bad_board_config_value_names_the_file(tmp_path, extra: str, message: 
     out = tmp_path / "calib.yaml"
     line = _assert_one_line_error(_run(["pairs", "--board-config", str(cfg), "--quiet"], out), out)
     assert line == f"cgavs: error: {cfg}: {message}"
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    # synth's ChArUco board: cols/rows inner corners, squares_x/y squares; they must agree
+    ("type: charuco\ncols: 9\nrows: 6\nsquare: 0.025\nmarker: 0.018\nsquares_x: 10\n"
+     "squares_y: 8\n", "squares_y: 8 squares do not go with rows: 6 inner corners (squares_y "
+                       "is rows + 1)"),
+    ("type: chessboard\ncols: 9\nrows: 6\nsquare: 0.025\nsquares_x: 10\nsquares_y: 7\n",
+     "squares_x: squares_x/squares_y describe a ChArUco board (type: charuco), got type chessboard"),
+    ("type: charuco\nsquare: 0.025\nmarker: 0.018\nsquares_x: 10\n",
+     "squares_y: missing (squares_x is given)"),
+])
+def test_a_bad_synth_style_charuco_board_config_names_the_file(tmp_path, text: str, message: str
+                                                               ) -> None:
+    cfg = tmp_path / "truth.yaml"
+    cfg.write_text("board:\n" + "".join(f"  {line}\n" for line in text.splitlines()))
+    out = tmp_path / "calib.yaml"
+    line = _assert_one_line_error(_run(["pairs", "--board-config", str(cfg), "--quiet"], out), out)
+    assert line == f"cgavs: error: {cfg}: {message}"
+
+
+def test_a_charuco_board_config_in_squares_x_y_alone(tmp_path, pairs) -> None:
+    """``squares_x/y`` without cols/rows are calibrate's cols/rows (squares); --cols/--rows on
+    the command line still win. Checked through the no-board error, which names the size."""
+    small = [(cv2.resize(a, (160, 120)), cv2.resize(b, (160, 120))) for a, b in pairs[:3]]
+    data = _folder(tmp_path / "in", small, blank_both=(0, 1, 2))
+    cfg = tmp_path / "board.yaml"
+    cfg.write_text("type: charuco\nsquare: 0.04\nmarker: 0.03\nsquares_x: 7\nsquares_y: 5\n"
+                   "dictionary: 5x5_100\n")
+    out = tmp_path / "calib.yaml"
+    line = _assert_one_line_error(_run([str(data), "--board-config", str(cfg), "--quiet"], out), out)
+    assert "no 7x5 ChArUco board found in any of the 3 pairs" in line
+    assert "(DICT_5X5_100 used)" in line
+    line = _assert_one_line_error(_run([str(data), "--board-config", str(cfg), "--cols", "8",
+                                        "--quiet"], out), out)
+    assert "no 8x5 ChArUco board found in any of the 3 pairs" in line
 
 
 def test_an_earlier_calibration_is_a_board_config(tmp_path, pairs) -> None:

@@ -209,3 +209,37 @@ def test_align_pair_undoes_every_re_reading_of_the_grid(cols: int, rows: int) ->
         fixed, changed = align_pair(left, right, spec)
         np.testing.assert_array_equal(fixed.corners, right_true)
         assert changed == (k != 0)
+
+
+def test_charuco_views_from_cgavs_synth_calibrate_with_their_truth_as_board_config(tmp_path) -> None:
+    """The documented round trip for ChArUco (as for chessboards): ``calibrate VIEWS
+    --board-config VIEWS/truth.yaml``. synth's ``board:`` section counts inner corners
+    (cols 9, rows 6) and gives ``squares_x/y`` (10 x 7) and its dictionary (5x5_100); it was
+    refused with ``squares_x: unknown key``, and calibrate's own defaults (DICT_4X4_50) find
+    no board in these views."""
+    from click.testing import CliRunner
+
+    from cgavs.cli import cli
+    from cgavs.io.calibration import calibration_from_dict, read_calibration
+    from cgavs.io.config import load_yaml
+
+    runner = CliRunner()
+    rig, views, out = tmp_path / "rig.yaml", tmp_path / "views", tmp_path / "calib.yaml"
+    assert runner.invoke(cli, ["synth", "rig", str(rig), "--quiet"]).exit_code == 0
+    result = runner.invoke(cli, ["synth", "calibration", str(views), "--rig", str(rig),
+                                 "--board", "charuco", "--views", "6", "--seed", "5", "--quiet"])
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(cli, ["calibrate", str(views), "--board-config", str(views / "truth.yaml"),
+                                 "--jobs", "1", "--quiet", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    calib = read_calibration(out)
+    assert calib.extra["board"] == {"type": "charuco", "cols": 10, "rows": 7, "square": 0.025,
+                                    "counts": "squares", "marker": 0.018,
+                                    "dictionary": "DICT_5X5_100", "legacy": False}
+    true_rig = calibration_from_dict(load_yaml(views / "truth.yaml")["rig"])
+    for cam, ref in ((calib.left, true_rig.left), (calib.right, true_rig.right)):
+        idx = ([0, 1, 0, 1], [0, 1, 2, 2])
+        assert np.abs(cam.K[idx] / ref.K[idx] - 1).max() < 0.01
+    assert abs(calib.baseline / true_rig.baseline - 1) < 0.01
+    assert _rotation_error_deg(calib.R, true_rig.R) < 0.2
+    assert calib.extra["views"]["used"] >= 5

@@ -178,6 +178,8 @@ def calibration_cmd(out_dir: str | None, output_opt: str | None, rig: str, board
     Example:
       cgavs synth calibration views/ --rig rig.yaml --board chessboard --views 15
       cgavs calibrate views/ --cols 9 --rows 6 --square 0.025 -o calib.yaml
+      cgavs synth calibration cviews/ --rig rig.yaml --board charuco --views 10
+      cgavs calibrate cviews/ --board-config cviews/truth.yaml -o calib.yaml
     """
     from cgavs.commands._common import progress
     from cgavs.pipelines.synth import synth_calibration

@@ -356,10 +356,14 @@ def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, i
     skipped = [(p.name, p.skip) for p in detections if p.skip]
     usable = [p for p in detections if not p.skip]
     if not any(p.left is not None and (p.left.found or p.right.found) for p in detections):
-        what = (f"{spec.cols}x{spec.rows} chessboard" if spec.kind == "chessboard"
-                else f"{spec.cols}x{spec.rows} ChArUco board")
+        if spec.kind == "chessboard":
+            what, check = f"{spec.cols}x{spec.rows} chessboard", "--board, --cols/--rows"
+        else:  # a board of another dictionary or marker size is never found either
+            what = f"{spec.cols}x{spec.rows} ChArUco board"
+            check = (f"--board, --cols/--rows (squares for ChArUco), --dictionary "
+                     f"({spec.dictionary} used) and --marker")
         raise InputError(where, f"no {what} found in any of the {len(detections)} pairs "
-                         "(check --board, --cols/--rows)")
+                         f"(check {check})")
     if len(usable) < options.min_pairs:
         msg = (f"only {len(usable)} usable pairs of {len(detections)}, need at least "
                f"{options.min_pairs}")
