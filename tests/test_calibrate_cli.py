@@ -375,3 +375,18 @@ def test_a_log_damaged_before_its_first_pair_says_so(tmp_path):
     assert len(lines) == 1 and lines[0].startswith(f"cgavs: error: {log}: truncated or corrupt MCAP: read "
                                                    "stopped after 0 frames"), lines
     assert not out.exists()
+
+
+def test_a_square_given_in_millimetres_gets_a_warning(tmp_path, pairs) -> None:
+    """Before: '--square 25' (mm for m) calibrated a 114 m baseline without a word, and every
+    3D result downstream was 1000x too large."""
+    data = _folder(tmp_path / "in", pairs[:6])
+    out = tmp_path / "calib.yaml"
+    res = _run([str(data), "--cols", "9", "--rows", "6", "--square", "25", "--quiet"], out)
+    assert res.exit_code == 0, res.output
+    warning = ("a board square of 25 m: --square is in metres (a 25 mm square is 0.025); the baseline "
+               "and every 3D result scale with it")
+    assert res.stderr.splitlines() == [f"cgavs: warning: {warning}"]
+    assert read_calibration(out).extra["warnings"] == [warning]
+    res = _run([str(data), "--cols", "9", "--rows", "6", "--square", "0.025", "--quiet"], out)
+    assert res.exit_code == 0 and res.stderr == ""

@@ -340,6 +340,12 @@ def build_calibration(solution: Solution, size: tuple[int, int], spec: BoardSpec
         R=R, T=T, extra=extra)
 
 
+#: a board square above this (m) is most likely given in millimetres (``--square 25``): a
+#: warning, not an error (a big outdoor board is possible); ``--square 1``, a calibration in
+#: square units (a board whose size is not known), stays quiet
+MAX_PLAUSIBLE_SQUARE_M = 2.0
+
+
 def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, int] | None,
                          spec: BoardSpec, options: CalibrateOptions, where: str | None = None,
                          stopped: str | None = None, notes: tuple[str, ...] = ()
@@ -384,6 +390,9 @@ def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, i
         raise InputError(where, f"the two cameras are {baseline:.3g} m apart (less than 1 % of a "
                                 f"{spec.square:g} m board square): the left and right images show the "
                                 "board from the same place (the same images for both cameras?)")
+    if spec.square > MAX_PLAUSIBLE_SQUARE_M:
+        notes = (*notes, f"a board square of {spec.square:g} m: --square is in metres (a 25 mm square is "
+                         f"0.025); the baseline and every 3D result scale with it")
     if stopped:
         log = f"{where}: " if where else ""  # the warning line names the log, as an error would
         notes = (f"{log}{stopped}; calibrated from the {len(detections)} pairs before it", *notes)
