@@ -78,7 +78,7 @@ def test_stamps_beyond_an_mcap_log_time_are_refused_for_mcap_output(tmp_path, st
 
 def test_the_largest_mcap_stamp_is_written(tmp_path):
     rows = _features()
-    rows[1]["stamp"] = 1.8e10
+    rows[-1]["stamp"] = 1.8e10  # the last row: the stamps stay in order
     refs, out = tmp_path / "refs.csv", tmp_path / "out.mcap"
     write_results(refs, rows)
     res = CliRunner().invoke(cli, ["triangulate", str(refs), "--calib", str(RIG), "-o", str(out), "-q"])
@@ -97,3 +97,25 @@ def test_an_unknown_status_gets_a_warning(tmp_path):
     assert res.stderr.splitlines() == [
         f"cgavs: warning: {refs}: 1 row with a status cgavs does not write (e.g. 'garbage' in frame 1): "
         "counted as failed frames, their 3D columns unused"]
+
+
+@pytest.mark.parametrize("change, message", [
+    ({1: -10.0}, "frame 1: stamp -10 s is negative: an MCAP log time is at least 0; write CSV or JSONL"),
+    ({1: None}, "frame 1: no stamp; an MCAP output needs one per row (its log time): write CSV or JSONL"),
+    ({0: 5.0, 1: 4.0}, "frame 1: stamp 4 s is before the previous row's (5 s, frame 0): an MCAP log is in "
+                       "time order; sort the rows by stamp, or write CSV or JSONL"),
+])
+def test_stamps_that_cannot_be_mcap_log_times_are_refused(tmp_path, change, message):
+    """Before: negative or empty stamps became log times of a few nanoseconds (the frame
+    number), and rows out of stamp order came back sorted through the index (another order
+    than the CSV of the same run); exit 0 each time."""
+    rows = _features()
+    for k, stamp in change.items():
+        rows[k]["stamp"] = stamp
+    refs, out = tmp_path / "refs.csv", tmp_path / "out.mcap"
+    write_results(refs, rows)
+    res = CliRunner(env={"CGAVS_DEBUG": None}).invoke(
+        cli, ["triangulate", str(refs), "--calib", str(RIG), "-o", str(out), "-q"])
+    assert res.exit_code == 1
+    assert res.stderr.splitlines() == [f"cgavs: error: {refs}: {message}"]
+    assert not out.exists()

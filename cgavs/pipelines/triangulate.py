@@ -138,16 +138,31 @@ MCAP_MAX_STAMP_S = (2**64 - 1) / 1e9
 
 
 def check_stamps_for_mcap(rows: list[dict[str, Any]], path: Any) -> None:
-    """Refuse stamps an MCAP output cannot hold as a log time (``0 <= stamp * 1e9 < 2**64``;
-    a negative or missing stamp is written as the frame number, as before): a hand-made file
-    whose stamps are in nanoseconds (1.7e18) had given 'unexpected error: argument out of
-    range' from mcap's writer. CSV and JSONL outputs keep any finite stamp."""
+    """Refuse stamps an MCAP output cannot hold as its messages' log times: a stamp must be
+    given, ``0 <= stamp * 1e9 < 2**64`` (uint64 nanoseconds), and not smaller than the row
+    before it (an MCAP log is in time order; read back through its index, rows out of order
+    came back sorted, in another order than the CSV of the same run). A hand-made file whose
+    stamps are in nanoseconds (1.7e18) had given 'unexpected error: argument out of range';
+    negative or empty stamps had become log times of a few nanoseconds (the frame number).
+    CSV and JSONL outputs keep any finite stamp."""
+    last = None
     for row in rows:
-        v = row.get("stamp")
-        if v is not None and math.isfinite(v) and v * 1e9 >= 2.0**64:
-            raise InputError(path, f"frame {row['frame']}: stamp {v:g} s is beyond an MCAP log time "
+        v, frame = row.get("stamp"), row["frame"]
+        if v is None or not math.isfinite(v):
+            raise InputError(path, f"frame {frame}: no stamp; an MCAP output needs one per row (its "
+                                   "log time): write CSV or JSONL")
+        if v < 0:
+            raise InputError(path, f"frame {frame}: stamp {v:g} s is negative: an MCAP log time is at "
+                                   "least 0; write CSV or JSONL")
+        if v * 1e9 >= 2.0**64:
+            raise InputError(path, f"frame {frame}: stamp {v:g} s is beyond an MCAP log time "
                                    f"(at most {MCAP_MAX_STAMP_S:.4g} s: uint64 nanoseconds; stamps in "
                                    "nanoseconds?); write CSV or JSONL, or convert the stamps to seconds")
+        if last is not None and v < last[1]:
+            raise InputError(path, f"frame {frame}: stamp {v:g} s is before the previous row's "
+                                   f"({last[1]:g} s, frame {last[0]}): an MCAP log is in time order; sort "
+                                   "the rows by stamp, or write CSV or JSONL")
+        last = (frame, v)
 
 
 def behind_camera_warning(rows: list[dict[str, Any]], calib_name: str) -> str | None:
