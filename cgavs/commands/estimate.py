@@ -20,11 +20,8 @@ from cgavs.commands._common import (
     summary,
     warn,
 )
+from cgavs.io.source_types import MAX_TIME_S
 
-#: ``--start``/``--end`` at most this many seconds either way: MCAP log times are uint64
-#: nanoseconds (``2**64`` ns = 1.8e10 s), and a value beyond them has no nanosecond count
-#: (``--start 1e300`` was 'unexpected OverflowError: cannot convert float infinity to integer').
-MAX_TIME_S = 2.0 ** 64 / 1e9
 #: ``--fps`` range: image-folder stamps are ``frame / fps`` and become nanoseconds in MCAP
 #: results (uint64), so a tiny rate gave ``inf`` stamps (``--fps 1e-310``, exit 0) and anything
 #: below 1e-3 (a frame every 17 minutes) would leave the uint64 range after ~18,000 frames.

@@ -65,13 +65,12 @@ from cgavs.io.mcap_index import (
     read_index,
     sample_times,
 )
-from cgavs.io.source_types import SourceTruncated, StereoFrame, StereoSource, combine_errors
+from cgavs.io.source_types import MAX_TIME_S, SourceTruncated, StereoFrame, StereoSource, combine_errors
 from cgavs.io.stamp_pairing import LEFT, RIGHT, Paired, median_period, pair_stream
 from cgavs.text import counted
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 ABSOLUTE_TIME = 1e9  # start/end at or above this are Unix seconds
-MAX_TIME_S = 2.0 ** 64 / 1e9  # |start|, |end| at most this: log times are uint64 nanoseconds
 _PERIOD_SAMPLES = 64
 _SCAN_MESSAGES = 256  # messages read to discover topics when a log has no summary
 

@@ -15,6 +15,11 @@ import numpy as np
 
 from cgavs.errors import InputError
 
+#: the largest |time| (s) a stamp, ``--start`` or ``--end`` may have: MCAP log times are uint64
+#: nanoseconds (``2**64`` ns = 1.8e10 s); a value beyond has no nanosecond count
+#: (``--start 1e300`` was 'unexpected OverflowError: cannot convert float infinity to integer')
+MAX_TIME_S = 2.0 ** 64 / 1e9
+
 
 @dataclass(frozen=True, eq=False)
 class StereoFrame:

@@ -38,6 +38,7 @@ from cgavs.io.results import (
     unknown_status_warning,
     write_results,
 )
+from cgavs.io.source_types import MAX_TIME_S
 from cgavs.pipelines.estimate import failed_geometry_values, geometry_values
 from cgavs.pipelines.rig_check import BehindCheck
 from cgavs.text import counted
@@ -133,10 +134,6 @@ def check_positions(rows: list[dict[str, Any]], calib: StereoCalibration, path: 
             raise InputError(path, f"frame {row['frame']}: {problem}")
 
 
-#: the largest stamp an MCAP log can hold (s): log times are uint64 nanoseconds
-MCAP_MAX_STAMP_S = (2**64 - 1) / 1e9
-
-
 def check_stamps_for_mcap(rows: list[dict[str, Any]], path: Any) -> None:
     """Refuse stamps an MCAP output cannot hold as its messages' log times: a stamp must be
     given, ``0 <= stamp * 1e9 < 2**64`` (uint64 nanoseconds), and not smaller than the row
@@ -154,9 +151,9 @@ def check_stamps_for_mcap(rows: list[dict[str, Any]], path: Any) -> None:
         if v < 0:
             raise InputError(path, f"frame {frame}: stamp {v:g} s is negative: an MCAP log time is at "
                                    "least 0; write CSV or JSONL")
-        if v * 1e9 >= 2.0**64:
+        if v >= MAX_TIME_S:
             raise InputError(path, f"frame {frame}: stamp {v:g} s is beyond an MCAP log time "
-                                   f"(at most {MCAP_MAX_STAMP_S:.4g} s: uint64 nanoseconds; stamps in "
+                                   f"(at most {MAX_TIME_S:.4g} s: uint64 nanoseconds; stamps in "
                                    "nanoseconds?); write CSV or JSONL, or convert the stamps to seconds")
         if last is not None and v < last[1]:
             raise InputError(path, f"frame {frame}: stamp {v:g} s is before the previous row's "
