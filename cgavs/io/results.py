@@ -137,14 +137,18 @@ def jsonl_line(row: Mapping[str, Any]) -> str:
     return json.dumps(normalise_row(row), allow_nan=False, separators=(",", ":")) + "\n"
 
 
+#: the results format each output suffix names (any other suffix: csv when writing; when
+#: reading, the content decides, :func:`sniff_format`)
+_SUFFIX_FORMATS = {".csv": "csv", ".jsonl": "jsonl", ".json": "jsonl", ".ndjson": "jsonl", ".mcap": "mcap"}
+
+
 def guess_format(path: str | os.PathLike[str], fmt: str | None = None) -> str:
     """``fmt`` if given, else from the suffix (``.jsonl``/``.json``, ``.mcap``, else csv)."""
     if fmt:
         if fmt not in FORMATS:
             raise InputError(None, f"unknown results format {fmt!r} (expected one of {', '.join(FORMATS)})")
         return fmt
-    suffix = Path(str(path)).suffix.lower()
-    return {".jsonl": "jsonl", ".json": "jsonl", ".ndjson": "jsonl", ".mcap": "mcap"}.get(suffix, "csv")
+    return _SUFFIX_FORMATS.get(Path(str(path)).suffix.lower(), "csv")
 
 
 # --------------------------------------------------------------------------------------------
@@ -432,10 +436,6 @@ def _checked_row(obj: Mapping[str, Any], path: Any, where: str) -> Row:
     return normalise_row(row)
 
 
-def _known_suffix(p: Path) -> bool:
-    return p.suffix.lower() in {".csv", ".jsonl", ".json", ".ndjson", ".mcap"}
-
-
 def sniff_format(path: str | os.PathLike[str]) -> str:
     """The format of a results file whose suffix names none (``refs.dat``, which ``estimate
     --format jsonl -o refs.dat`` may write): ``mcap`` for MCAP's magic bytes, ``jsonl`` when
@@ -461,7 +461,7 @@ def read_results(path: str | os.PathLike[str], fmt: str | None = None,
         raise InputError(p, "is a folder, expected a results file")
     if p.is_file() and p.stat().st_size == 0:
         raise InputError(p, "empty results file")
-    kind = guess_format(p, fmt) if fmt or _known_suffix(p) else sniff_format(p)
+    kind = guess_format(p, fmt) if fmt or p.suffix.lower() in _SUFFIX_FORMATS else sniff_format(p)
     # every row needs its frame (normalise_row, the duplicate check), whatever the caller asks
     required = ("frame", *(c for c in required if c != "frame"))
     if kind == "mcap":
