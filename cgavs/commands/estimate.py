@@ -20,12 +20,8 @@ from cgavs.commands._common import (
     summary,
     warn,
 )
-from cgavs.io.source_types import MAX_TIME_S
+from cgavs.io.source_types import FPS_RANGE, MAX_TIME_S
 
-#: ``--fps`` range: image-folder stamps are ``frame / fps`` and become nanoseconds in MCAP
-#: results (uint64), so a tiny rate gave ``inf`` stamps (``--fps 1e-310``, exit 0) and anything
-#: below 1e-3 (a frame every 17 minutes) would leave the uint64 range after ~18,000 frames.
-FPS_RANGE = (1e-3, 1e6)
 #: ``--tolerance`` at most an hour: a wider left/right pairing window pairs unrelated frames.
 MAX_TOLERANCE_S = 3600.0
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from cgavs.commands._common import FiniteFloat, check_file_name, check_outputs, quiet_option, summary
+from cgavs.io.source_types import FPS_RANGE
 from cgavs.text import counted
 
 #: Bounds of the size and count options (usage errors, exit 2). Images are rendered whole in
@@ -15,8 +16,6 @@ MIN_SIDE, MAX_SIDE = 16, 16384
 MAX_COUNT = 100_000  # synth scenes --count (~50 pairs/s at 640 x 480: about half an hour)
 MAX_VIEWS = 1000  # synth calibration --views
 MAX_BOARD = 50  # synth calibration --cols/--rows (inner corners)
-#: --fps: stamps are frame / fps and the MCAP log times frame * 1e9 / fps ns (uint64)
-FPS_RANGE = (1e-3, 1e6)
 MAX_SQUARE = 1.0  # synth calibration --square (m)
 
 

@@ -19,6 +19,11 @@ from cgavs.errors import InputError
 #: nanoseconds (``2**64`` ns = 1.8e10 s); a value beyond has no nanosecond count
 #: (``--start 1e300`` was 'unexpected OverflowError: cannot convert float infinity to integer')
 MAX_TIME_S = 2.0 ** 64 / 1e9
+#: the frame rates (``--fps``) of image folders and synthetic logs: stamps are ``frame / fps``
+#: and become uint64 nanoseconds in MCAP, so a tiny rate gave ``inf`` stamps (``--fps 1e-310``,
+#: exit 0) and anything below 1e-3 (a frame every 17 minutes) would leave the uint64 range after
+#: ~18,000 frames
+FPS_RANGE = (1e-3, 1e6)
 
 
 @dataclass(frozen=True, eq=False)
