@@ -40,7 +40,8 @@ from cgavs.control import (  # noqa: E402
 )
 from cgavs.control.loop import simulate_scalar  # noqa: E402
 from cgavs.io.robot_model import load_model  # noqa: E402
-from cgavs.pipelines.simulate import _scalar_kernel, load_config  # noqa: E402
+from cgavs.io.simulate_config import load_config  # noqa: E402
+from cgavs.pipelines.simulate import _scalar_kernel  # noqa: E402
 from cgavs.robot import pose_jacobian  # noqa: E402
 from cgavs.robot.evaluator import PoseEvaluator  # noqa: E402
 

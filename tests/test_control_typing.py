@@ -11,7 +11,8 @@ import pytest
 import cgavs.control
 
 MODULES = ["cgavs.control." + m.name for m in pkgutil.iter_modules(cgavs.control.__path__)] + [
-    "cgavs.pipelines.simulate", "cgavs.robot.frames", "cgavs.robot.model"]
+    "cgavs.pipelines.simulate", "cgavs.pipelines.simulate_output", "cgavs.io.simulate_config",
+    "cgavs.io.sweep", "cgavs.robot.frames", "cgavs.robot.model"]
 
 
 def _public_callables(name):

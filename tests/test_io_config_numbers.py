@@ -12,7 +12,8 @@ import pytest
 import yaml
 
 from cgavs.io.config import load_yaml, parse_yaml
-from cgavs.pipelines.simulate import Sweep, load_config, parse_sweeps
+from cgavs.io.simulate_config import load_config
+from cgavs.io.sweep import Sweep, parse_sweeps
 
 ARM7 = str(Path(__file__).resolve().parents[1] / "configs" / "robots" / "arm7.yaml")
 

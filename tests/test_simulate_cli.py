@@ -135,7 +135,8 @@ def test_ptu_optical_axis_converges_to_view_line_from_references(tmp_path):
 
 
 def test_shipped_ptu_config_converges():
-    from cgavs.pipelines.simulate import load_config, run_group
+    from cgavs.io.simulate_config import load_config
+    from cgavs.pipelines.simulate import run_group
 
     cfg = load_config(ROOT / "configs" / "ptu_tracking.yaml",
                       overrides=[("duration", 3.0), ("output.plots", False)])

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from cgavs.control.metrics import errors
-from cgavs.pipelines.simulate import load_config, run_group
+from cgavs.io.simulate_config import load_config
+from cgavs.pipelines.simulate import run_group
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 

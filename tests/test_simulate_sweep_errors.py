@@ -213,7 +213,7 @@ def test_values_that_would_share_a_folder_are_a_usage_error(cfg, tmp_path):
 
 def test_true_and_1_are_different_values():
     """``True == 1`` in Python; as --sweep values they are not a repeat."""
-    from cgavs.pipelines.simulate import Sweep, parse_sweeps
+    from cgavs.io.sweep import Sweep, parse_sweeps
 
     assert parse_sweeps(["disturbance.seed=1,true"]) == [
         Sweep("disturbance.seed", (1, True), ("1", "true"))]

@@ -13,7 +13,7 @@ def _check_sweeps(ctx: click.Context, param: click.Parameter, value: tuple[str, 
     """A malformed ``--sweep`` (also a key swept twice, a value given twice, an empty value)
     is a usage error (exit 2), before any file is read."""
     from cgavs.errors import InputError
-    from cgavs.pipelines.simulate import parse_sweeps
+    from cgavs.io.sweep import parse_sweeps
 
     try:
         parse_sweeps(value)
@@ -42,7 +42,8 @@ def simulate(config: str, output: str, references: str | None, sweeps: tuple[str
       cgavs simulate configs/ptu_tracking.yaml --references refs.csv -o ptu/
       cgavs simulate configs/paper_section6.yaml --sweep controller.epsilon=10,50,200 -o eps/
     """
-    from cgavs.pipelines.simulate import parse_sweeps, run_simulate
+    from cgavs.io.sweep import parse_sweeps
+    from cgavs.pipelines.simulate import run_simulate
 
     if references is not None:
         # --references sets reference.kind and reference.file of every run: a sweep of them

@@ -1,11 +1,13 @@
 """``cgavs simulate``: a robot, a controller and a reference in, a trajectory folder out.
 
-Flow: read and validate the YAML config (every key in :data:`SCHEMA`), load the robot
+Flow: read and validate the YAML config (:mod:`cgavs.io.simulate_config`; ``--sweep``:
+:mod:`cgavs.io.sweep`), load the robot
 (``cgavs.io.robot_model.load_model``), build the reference on the integrator's half-step grid (the
 paper's eq. 43, expressions of ``t``, or a ``cgavs estimate`` references file), check
 eq. (38), the discretisation bound and the reference's reachability up front, run the loop
 (batched over ``--sweep`` values where they are batchable), then write per run
-``trajectory.csv``, ``metrics.json`` and PNG plots (Figs. 6-8) into an atomic folder.
+``trajectory.csv``, ``metrics.json`` and PNG plots (Figs. 6-8) into an atomic folder
+(:mod:`cgavs.pipelines.simulate_output`).
 
 References file (``reference.kind: file`` or ``--references``): rows with ``status == ok``
 and finite ``stamp``, the position columns (``mass_x..z``, x_Mref) and the direction columns
@@ -17,390 +19,26 @@ mapped into the robot base frame by ``x_base = R x + t`` (``reference.rotation``
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import itertools
 import json
 import math
 import os
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yaml
 
 from cgavs.errors import ConfigError, InputError
+from cgavs.io.simulate_config import BATCHABLE, SimConfig, get_dotted, load_config, set_dotted
+from cgavs.io.sweep import parse_sweeps, sweep_label, swept_config
+from cgavs.pipelines.simulate_output import comparison_csv, write_run
 
 if TYPE_CHECKING:
     from cgavs.control.references import Reference
     from cgavs.robot.model import RobotModel
-
-# --------------------------------------------------------------------------------------------
-# configuration
-
-
-#: Largest damping (``controller.damping``, ``damping_max``), disturbance amplitude and
-#: ``reference.translation`` (SI units: m, m/s, 1/s): far beyond any physical value, and small
-#: enough that their squares and norms stay finite (1e200 overflowed with numpy warnings).
-LARGE = 1e6
-#: Largest ``reachability.samples``: the batched IK holds about 2 kB per sample (arm7), so
-#: 1e5 samples are some 200 MB and 15 s; 1e12 was 'unexpected MemoryError'.
-MAX_REACH_SAMPLES = 100_000
-#: Seeds of ``numpy.random.default_rng``: non-negative (numpy refuses -1); below 2**64.
-SEED_LIMIT = 2 ** 64
-
-
-def _number(x: Any) -> bool:
-    from cgavs.io.config import finite_number
-
-    return finite_number(x)
-
-
-def _text(x: Any) -> str:
-    from cgavs.io.config import number_text
-
-    return number_text(x)
-
-
-def _num_or_vec(size: int, positive: bool = False, nonneg: bool = False,
-                at_most: float | None = None) -> Callable:
-    def check(v: Any) -> str | None:
-        vals = v if isinstance(v, list) else [v]
-        if isinstance(v, list) and len(v) != size:
-            return f"expected a number or a list of {size} numbers, got {len(v)} values"
-        for x in vals:
-            if not _number(x):
-                return f"expected numbers, got {_text(x)}"
-            if positive and x <= 0:
-                return f"must be > 0, got {x!r}"
-            if nonneg and x < 0:
-                return f"must be >= 0, got {x!r}"
-            if at_most is not None and abs(x) > at_most:
-                return f"must be at most {at_most:g} in size, got {x!r}"
-        return None
-    return check
-
-
-def _vec(size: int | None = None, at_most: float | None = None) -> Callable:
-    def check(v: Any) -> str | None:
-        if size is not None and len(v) != size:
-            return f"expected {size} values, got {len(v)}"
-        for x in v:
-            if not _number(x):
-                return f"expected numbers, got {_text(x)}"
-            if at_most is not None and abs(x) > at_most:
-                return f"must be at most {at_most:g} in size, got {x!r}"
-        return None
-    return check
-
-
-def _pos(v: Any) -> str | None:
-    return None if v > 0 and math.isfinite(v) else f"must be a positive number, got {v!r}"
-
-
-def _nonneg(v: Any) -> str | None:
-    return None if v >= 0 and math.isfinite(v) else f"must be >= 0, got {v!r}"
-
-
-def _pos_at_most(hi: float) -> Callable:
-    def check(v: Any) -> str | None:
-        return None if 0 < v <= hi else f"must be > 0 and at most {hi:g}, got {v!r}"
-    return check
-
-
-def _nonneg_at_most(hi: float) -> Callable:
-    def check(v: Any) -> str | None:
-        return None if 0 <= v <= hi else f"must be >= 0 and at most {hi:g}, got {v!r}"
-    return check
-
-
-def _int_range(lo: int, hi: int, hi_text: str) -> Callable:
-    def check(v: Any) -> str | None:
-        return None if lo <= v <= hi else f"must be between {lo} and {hi_text}, got {_text(v)}"
-    return check
-
-
-def _one_of(*options: str) -> Callable:
-    def check(v: Any) -> str | None:
-        return None if v in options else f"must be one of {', '.join(options)}, got {v!r}"
-    return check
-
-
-def _exprs(size: int) -> Callable:
-    def check(v: Any) -> str | None:
-        if len(v) != size:
-            return f"expected {size} expressions, got {len(v)}"
-        for x in v:
-            if isinstance(x, bool) or not isinstance(x, (int, float, str)):
-                return f"expected a number or an expression of t, got {x!r}"
-            if not isinstance(x, str) and not _number(x):
-                return f"expected a finite number or an expression of t, got {_text(x)}"
-        return None
-    return check
-
-
-def _matrix3(v: Any) -> str | None:
-    if len(v) != 3 or any(not isinstance(r, list) or len(r) != 3 for r in v):
-        return "expected a 3x3 matrix (3 lists of 3 numbers)"
-    for row in v:
-        for x in row:
-            if not _number(x):
-                return f"expected a 3x3 matrix of numbers, got {_text(x)}"
-            if abs(x) > 1 + 1e-6:  # no entry of a rotation is larger (and R^T R stays finite)
-                return f"expected a proper rotation matrix (entries within [-1, 1]), got {x!r}"
-    R = np.array(v, dtype=float)
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-        return "expected a proper rotation matrix"
-    return None
-
-
-def _import_field():
-    from cgavs.io.config import Field
-
-    return Field
-
-
-def schema() -> dict:
-    """The config schema (``cgavs.io.config`` fields); see ``configs/paper_section6.yaml``."""
-    F = _import_field()
-    return {
-        "robot": F(str, required=True, doc="robot model (relative to this file or configs/)"),
-        "initial_q": F(list, None, _vec(), doc="initial joint positions (default: zeros)"),
-        "duration": F(float, 10.0, _pos, doc="simulated time (s)"),
-        "dt": F(float, 0.001, _pos, doc="integration step (s)"),
-        "integrator": F(str, "rk4", _one_of("rk4", "euler")),
-        "controller": {
-            "law": F(str, "tanh", _one_of("tanh", "sign", "proportional", "super_twisting")),
-            "K": F((float, list), 7.5, _num_or_vec(6, positive=True), doc="diagonal gains"),
-            "epsilon": F(float, 50.0, _pos, doc="sigmoid slope of eq. (40)"),
-            "feedforward": F(bool, False, doc="add J+ xdot_ref"),
-            "oriented": F(bool, False, doc="track +d_ref only (default: nearer of +-d_ref)"),
-            "task": F(str, "pose", _one_of("pose", "position", "direction", "look_at")),
-            "damping": F(float, 1e-3, _pos_at_most(LARGE), doc="DLS damping mu_min"),
-            "damping_max": F(float, 0.05, _nonneg_at_most(LARGE),
-                             doc="extra DLS damping at singularities"),
-            "manipulability_threshold": F(float, 0.0, _nonneg, doc="w0 (0: constant damping)"),
-            "nullspace_gain": F(float, 0.0, _nonneg, doc="k0 of the posture term"),
-            "posture": F(list, None, _vec(), doc="null-space posture (default: mid-range)"),
-            "sta_k1": F(float, 3.0, _pos, doc="super-twisting k1"),
-            "sta_k2": F(float, 6.0, _pos, doc="super-twisting k2"),
-        },
-        "limits": {
-            "position": F(bool, True),
-            "velocity": F(str, "scale", _one_of("scale", "clip", "off")),
-        },
-        "disturbance": {
-            "kind": F(str, "none", _one_of("none", "constant", "sinusoidal", "random")),
-            "amplitude": F((float, list), 0.0, _num_or_vec(6, nonneg=True, at_most=LARGE)),
-            "frequency": F(float, 1.0, _nonneg, doc="Hz (sinusoidal)"),
-            "phase": F((float, list), 0.0, _num_or_vec(6), doc="rad (sinusoidal)"),
-            "seed": F(int, 0, _int_range(0, SEED_LIMIT - 1, "2**64 - 1")),
-            "hold": F(float, 0.01, _pos, doc="s between random draws (at least dt)"),
-        },
-        "reference": {
-            "kind": F(str, "paper", _one_of("paper", "expressions", "file")),
-            "position": F(list, None, _exprs(3)),
-            "direction": F(list, None, _exprs(3)),
-            "velocity": F(list, None, _exprs(6)),
-            "file": F(str, None, doc="references file (relative to this file)"),
-            "direction_columns": F(str, "axis", _one_of("axis", "view")),
-            "time_offset": F(float, 0.0, doc="s added to the first valid stamp"),
-            "rotation": F(list, None, _matrix3, doc="R of x_base = R x + t"),
-            "translation": F(list, None, _vec(3, at_most=LARGE), doc="t of x_base = R x + t"),
-        },
-        "metrics": {
-            "after": F(float, 1.0, _nonneg, doc="start of the steady-state window (s)"),
-            "position_tol": F(float, 1e-3, _pos),
-            "direction_tol_deg": F(float, 1.0, _pos),
-            "hf_cutoff": F(float, 50.0, _pos, doc="Hz"),
-        },
-        "reachability": {
-            "check": F(bool, True),
-            "samples": F(int, 101, _int_range(2, MAX_REACH_SAMPLES, f"{MAX_REACH_SAMPLES:,}")),
-        },
-        "output": {
-            "plots": F(bool, True),
-            "every": F(int, 1, lambda v: None if v >= 1 else "must be >= 1",
-                       doc="write every k-th sample"),
-        },
-    }
-
-
-#: Keys that differ between members of one batched run (``--sweep`` over them is one batch).
-BATCHABLE = ("initial_q", "controller.K", "controller.epsilon", "controller.damping",
-             "controller.damping_max", "controller.manipulability_threshold",
-             "controller.nullspace_gain", "controller.posture", "controller.sta_k1",
-             "controller.sta_k2", "disturbance.kind", "disturbance.amplitude",
-             "disturbance.frequency", "disturbance.phase", "disturbance.seed", "disturbance.hold")
-
-
-def _set_dotted(data: dict, key: str, value: Any) -> None:
-    parts = key.split(".")
-    node = data
-    for p in parts[:-1]:
-        if node.get(p) is None:
-            node[p] = {}
-        if not isinstance(node[p], dict):
-            raise ConfigError(None, key, f"{p!r} is not a section")
-        node = node[p]
-    node[parts[-1]] = value
-
-
-def _get_dotted(data: dict, key: str) -> Any:
-    node: Any = data
-    for p in key.split("."):
-        node = node[p]
-    return node
-
-
-def _package_configs() -> Path:
-    return Path(__file__).resolve().parent.parent.parent / "configs"
-
-
-def resolve_path(value: str, config_path: Path) -> Path:
-    """``value`` as given if absolute; else relative to the config's folder, then to the
-    package's ``configs/`` folder."""
-    p = Path(value)
-    if p.is_absolute():
-        return p
-    for base in (config_path.parent, _package_configs()):
-        if (base / p).exists():
-            return base / p
-    return config_path.parent / p
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """A validated config: ``data`` (defaults filled in), its ``path``, the resolved
-    ``robot_path`` and ``reference_path`` (or ``None``), the sweep ``label`` and the
-    ``sweep`` values applied over the file (``(key, value, text)`` items, :class:`Sweep`)."""
-
-    data: dict
-    path: Path
-    robot_path: Path
-    reference_path: Path | None
-    label: str = ""
-    sweep: tuple[tuple[str, Any, str], ...] = ()
-
-
-def parse_config(raw: Any, path: Path, references: str | os.PathLike[str] | None = None,
-                 label: str = "") -> SimConfig:
-    """Validate a parsed YAML document; ``references`` (``--references``) overrides the file."""
-    from cgavs.io.config import validate
-
-    data = validate(raw, schema(), path)
-    if data["dt"] > data["duration"]:
-        raise ConfigError(path, "dt", f"step {data['dt']:g} s is larger than the duration "
-                                      f"{data['duration']:g} s")
-    if data["duration"] / data["dt"] > 5e6:
-        raise ConfigError(path, "dt", "more than 5 million steps; use a larger step")
-    dist = data["disturbance"]
-    if dist["kind"] == "random" and dist["hold"] < data["dt"] * (1 - 1e-9):
-        # a draw per step at most: shorter holds are redrawn between the samples the loop
-        # uses (the same seed would give a different disturbance at another step), and
-        # 1e-100 asked for 5e97 draws ('invalid value encountered in cast', then IndexError)
-        raise ConfigError(path, "disturbance.hold", f"must be at least the step dt = "
-                                                    f"{data['dt']:g} s, got {dist['hold']:g}")
-    ref = data["reference"]
-    ref_path = None
-    if references is not None:
-        ref["kind"] = "file"
-        ref_path = Path(references)
-    elif ref["kind"] == "file":
-        if not ref["file"]:
-            raise ConfigError(path, "reference.file", "kind 'file' needs a file "
-                                                      "(or --references)")
-        ref_path = resolve_path(ref["file"], path)
-    if ref["kind"] == "expressions" and (ref["position"] is None or ref["direction"] is None):
-        raise ConfigError(path, "reference.position" if ref["position"] is None
-                          else "reference.direction", "kind 'expressions' needs 3 position "
-                                                      "and 3 direction expressions")
-    return SimConfig(data, path, resolve_path(data["robot"], path), ref_path, label)
-
-
-def load_config(path: str | os.PathLike[str], references: str | os.PathLike[str] | None = None,
-                overrides: Sequence[tuple[str, Any] | tuple[str, Any, str]] = (), label: str = ""
-                ) -> SimConfig:
-    """Read ``path`` and apply dotted ``overrides`` (``--sweep`` values: ``(key, value)``, or
-    ``(key, value, text)`` with the value's text as typed) before validating; an error a swept
-    value caused says so (see :func:`swept`)."""
-    from cgavs.io.config import load_yaml
-
-    p = Path(path)
-    raw = load_yaml(p)
-    raw = {} if raw is None else copy.deepcopy(raw)
-    if not isinstance(raw, dict):
-        raise ConfigError(p, "top level", "expected a mapping")
-    sweep = tuple(overrides)
-    with swept(sweep):
-        for key, value, *_text in sweep:
-            try:
-                _set_dotted(raw, key, value)
-            except ConfigError as exc:
-                raise ConfigError(p, key, _problem(exc)) from None
-        cfg = parse_config(raw, p, references, label)
-    return replace(cfg, sweep=sweep)
-
-
-def _problem(exc: InputError) -> str:
-    """The message of ``exc`` without its file and key."""
-    key = getattr(exc, "key", "")
-    return exc.message.removeprefix(f"{key}: ") if key else exc.message
-
-
-def sweep_text(value: Any) -> str:
-    """A ``--sweep`` value written as on the command line: ``abc``, ``10``, ``[0,0.5,1]``."""
-    if isinstance(value, list):
-        return "[" + ",".join(map(sweep_text, value)) + "]"
-    if value is None or isinstance(value, bool):
-        return json.dumps(value)
-    return str(value)
-
-
-def _caused_by(exc: InputError, key: str, paths: dict[str, Path | None]) -> bool:
-    """True when the swept ``key`` is the cause of ``exc``: an error in the file a swept path
-    key (``robot``, ``reference.file``) names, or an error of the config (not of those files)
-    at the key, inside it (``reference.position[0]``) or at a section holding it (an unknown
-    section)."""
-    where = None if exc.path is None else Path(exc.path)
-    named = paths.get(key)
-    if named is not None and where == named:
-        return True
-    if not isinstance(exc, ConfigError) or where in {p for p in paths.values() if p is not None}:
-        return False
-    return (exc.key == key or exc.key.startswith((key + ".", key + "["))
-            or key.startswith(exc.key + "."))
-
-
-@contextlib.contextmanager
-def swept(sweep: Sequence[tuple[str, Any] | tuple[str, Any, str]], paths: dict[str, Path | None] | None = None
-          ) -> Iterator[None]:
-    """Re-raise an :class:`InputError` that a ``--sweep`` value caused with
-    ``(from --sweep KEY=VALUE)`` appended: the file is fine, the command line is not.
-    ``sweep``: ``(key, value)`` or ``(key, value, text)`` items; ``VALUE`` is the text as typed
-    when given (``yes``, not the parsed ``true``), else :func:`sweep_text` of the value.
-    ``paths``: the files swept keys name (``{"robot": cfg.robot_path}``)."""
-    try:
-        yield
-    except InputError as exc:
-        if getattr(exc, "from_sweep", False):
-            raise
-        hit = next((kv for kv in sweep if _caused_by(exc, kv[0], paths or {})), None)
-        if hit is None:
-            raise
-        note = f"(from --sweep {hit[0]}={hit[2] if len(hit) > 2 else sweep_text(hit[1])})"
-        noted = (ConfigError(exc.path, exc.key, f"{_problem(exc)} {note}")
-                 if isinstance(exc, ConfigError) else InputError(exc.path, f"{exc.message} {note}"))
-        noted.from_sweep = True
-        raise noted from None
-
-
-def swept_config(cfg: SimConfig) -> contextlib.AbstractContextManager[None]:
-    """:func:`swept` for the values of one config (also the robot and reference files)."""
-    return swept(cfg.sweep, {"robot": cfg.robot_path, "reference.file": cfg.reference_path})
-
 
 # --------------------------------------------------------------------------------------------
 # building the run
@@ -528,7 +166,7 @@ def _initial_q(cfg: SimConfig, n: int) -> np.ndarray:
 def _group_key(cfg: SimConfig) -> str:
     data = copy.deepcopy(cfg.data)
     for key in BATCHABLE:
-        _set_dotted(data, key, None)
+        set_dotted(data, key, None)
     return json.dumps([data, str(cfg.robot_path), str(cfg.reference_path)], sort_keys=True,
                       default=str)
 
@@ -724,219 +362,6 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
     return runs, result.wall_time
 
 
-# --------------------------------------------------------------------------------------------
-# writing
-
-
-def trajectory_columns(n: int) -> list[str]:
-    """Header of ``trajectory.csv`` (ARCHITECTURE.md, then the extras)."""
-    cols = ["t", *[f"q{j + 1}" for j in range(n)], *[f"u{j + 1}" for j in range(n)],
-            "px", "py", "pz", "dx", "dy", "dz",
-            "ref_px", "ref_py", "ref_pz", "ref_dx", "ref_dy", "ref_dz",
-            *[f"s{i + 1}" for i in range(6)]]
-    return cols + [f"lambda{i + 1}" for i in range(6)] + ["pos_err", "dir_err_deg"]
-
-
-def trajectory_csv(run: RunOutput, every: int = 1) -> str:
-    """``trajectory.csv`` text: one row per (every-th) sample, ``%.10g`` numbers."""
-    from cgavs.control.metrics import errors
-
-    ep, ed = errors(run.s)
-    table = np.column_stack([run.t, run.q, run.u, run.x, run.ref, run.s, run.lam, ep, ed])
-    # an every beyond the run is its first and last samples (np.arange refuses 10**400)
-    idx = np.arange(0, table.shape[0], min(every, table.shape[0]))
-    if idx[-1] != table.shape[0] - 1:
-        idx = np.append(idx, table.shape[0] - 1)
-    table = table[idx]
-    cols = trajectory_columns(run.q.shape[1])
-    fmt = ",".join(["%.10g"] * table.shape[1])
-    body = "\n".join(fmt % tuple(row) for row in table.tolist())
-    return ",".join(cols) + "\n" + body + "\n"
-
-
-def write_run(folder: Path, run: RunOutput) -> None:
-    """Write ``trajectory.csv``, ``metrics.json`` and the plots of one run into ``folder``."""
-    from cgavs.control import plots
-    from cgavs.control.metrics import errors
-    from cgavs.io.atomic import atomic_write_bytes, atomic_write_text
-
-    out = run.cfg.data["output"]
-    atomic_write_text(folder / "trajectory.csv", trajectory_csv(run, out["every"]))
-    atomic_write_text(folder / "metrics.json", json.dumps(_jsonable(run.report), indent=2,
-                                                          sort_keys=False) + "\n")
-    if out["plots"]:
-        ch = run.model
-        ep, ed = errors(run.s)
-        title = f"{run.report['robot']}: {run.report['law']}" + \
-            (f" ({run.cfg.label})" if run.cfg.label else "")
-        figs = {
-            "pose.png": plots.pose_figure(run.t, run.x, run.ref, f"{title}: pose (cf. Fig. 6)"),
-            "joint_velocities.png": plots.joint_velocity_figure(
-                run.t, run.u, ch.qd_max, f"{title}: joint velocities (cf. Fig. 7)"),
-            "joint_angles.png": plots.joint_angle_figure(
-                run.t, run.q, ch.q_lower, ch.q_upper, f"{title}: joint angles (cf. Fig. 8)"),
-            "errors.png": plots.error_figure(run.t, ep, ed, f"{title}: tracking errors"),
-        }
-        for name, fig in figs.items():
-            atomic_write_bytes(folder / name, plots.figure_png(fig))
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
-
-
-COMPARISON_COLUMNS = ("run", "law", "K", "epsilon", "pos_err_rms_after_m", "pos_err_final_m",
-                      "dir_err_rms_after_deg", "pos_settled_s", "dir_settled_s",
-                      "chattering_tv_per_s", "hf_power", "peak_joint_speed", "velocity_hits",
-                      "position_hits", "eq38_satisfied", "warnings")
-
-
-def comparison_csv(runs: Sequence[RunOutput]) -> str:
-    """One row per run: the sweep's comparison table."""
-    import csv
-    import io
-
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(COMPARISON_COLUMNS)
-    for r in runs:
-        rep, m = r.report, r.report["metrics"]
-        vals = [r.cfg.label or "run", rep["law"], "/".join(f"{k:g}" for k in rep["K"]),
-                f"{rep['epsilon']:g}", m["position_error"]["rms_after_m"],
-                m["position_error"]["final_m"], m["direction_error"]["rms_after_deg"],
-                m["position_error"]["settled_time_s"], m["direction_error"]["settled_time_s"],
-                m["chattering"]["total_variation_per_s"], m["chattering"]["hf_power"],
-                m["peak_joint_speed"]["max_rad_s"], m["limit_hits"]["velocity_total"],
-                m["limit_hits"]["position_total"], rep["stability"].get("satisfied"),
-                len(rep["warnings"])]
-        writer.writerow(["" if v is None else (f"{v:.6g}" if isinstance(v, float) else str(v))
-                         for v in vals])
-    return buf.getvalue()
-
-
-@dataclass(frozen=True)
-class Sweep:
-    """One ``--sweep KEY=V1,V2,...``: the dotted key, its values (YAML scalars) and the text
-    of each value as typed (what an error quotes: ``1e999``, not the parsed ``inf``)."""
-
-    key: str
-    values: tuple[Any, ...]
-    texts: tuple[str, ...]
-
-    def items(self) -> list[tuple[str, Any, str]]:
-        """``(key, value, text)`` of each value: the overrides of :func:`load_config`."""
-        return [(self.key, v, t) for v, t in zip(self.values, self.texts, strict=True)]
-
-
-def parse_sweeps(specs: Sequence[str]) -> list[Sweep]:
-    """``["controller.epsilon=10,50", ...]`` -> ``[Sweep("controller.epsilon", (10, 50),
-    ("10", "50")), ...]``.
-
-    Values are read as YAML scalars; ``;`` separates values instead of ``,`` when a value is
-    itself a list (``initial_q=[0,0,0];[0,1,0]``). Refused (``InputError``; the command makes
-    it a usage error): an empty value (``1,,2`` was read as ``1,2``), a value given twice
-    (``10,1e1``: two runs, one folder), a key swept twice or inside another swept key (the
-    later ``--sweep`` overrode the earlier one under both labels), and two runs whose folder
-    names (:func:`_label`) would be the same.
-    """
-    from cgavs.io.config import parse_yaml
-
-    out = []
-    for spec in specs:
-        if "=" not in spec:
-            raise InputError(None, f"--sweep {spec!r}: expected KEY=V1,V2,...")
-        key, values = spec.split("=", 1)
-        key = key.strip()
-        parts = values.split(";") if ";" in values else values.split(",")
-        texts = tuple(v.strip() for v in parts)
-        if not key or not any(texts):
-            raise InputError(None, f"--sweep {spec!r}: expected KEY=V1,V2,...")
-        if not all(texts):
-            raise InputError(None, f"--sweep {key}: empty value at position "
-                                   f"{texts.index('') + 1} in {values.strip()!r}")
-        try:
-            vals = tuple(parse_yaml(t) for t in texts)
-        except yaml.YAMLError:
-            raise InputError(None, f"--sweep {spec!r}: values must be YAML scalars") from None
-        sweep = Sweep(key, vals, texts)
-        _check_repeats(sweep)
-        out.append(sweep)
-    _check_keys(out)
-    _check_labels(out)
-    return out
-
-
-def _same_value(a: Any, b: Any) -> bool:
-    """``a == b`` for swept values, with ``true`` not equal to ``1`` (Python's ``True == 1``)
-    and lists compared item by item (``[0,0]`` and ``[0.0,0]`` are the same)."""
-    if isinstance(a, list) or isinstance(b, list):
-        return isinstance(a, list) and isinstance(b, list) and len(a) == len(b) and \
-            all(map(_same_value, a, b))
-    return isinstance(a, bool) == isinstance(b, bool) and a == b
-
-
-def _check_repeats(sweep: Sweep) -> None:
-    """An ``InputError`` for a value of ``sweep`` given twice (compared parsed: ``10`` and
-    ``1e1`` are one value); the message quotes both texts when they differ."""
-    for j, (v, text) in enumerate(zip(sweep.values, sweep.texts, strict=True)):
-        i = next((i for i in range(j) if _same_value(sweep.values[i], v)), None)
-        if i is not None:
-            first = sweep.texts[i]
-            both = "" if first == text else f" (as {first} and {text})"
-            raise InputError(None, f"--sweep {sweep.key}: value {first} given twice{both}")
-
-
-def _check_keys(sweeps: Sequence[Sweep]) -> None:
-    """An ``InputError`` for a key swept twice, or inside a swept section (``controller`` and
-    ``controller.epsilon``): the later value would silently override the earlier one."""
-    for j, b in enumerate(sweeps):
-        for a in sweeps[:j]:
-            if a.key == b.key:
-                raise InputError(None, f"--sweep: {a.key} is swept twice")
-            outer, inner = sorted((a.key, b.key), key=len)
-            if inner.startswith((outer + ".", outer + "[")):
-                raise InputError(None, f"--sweep: {inner} is swept twice (also as part of "
-                                       f"{outer})")
-
-
-def _check_labels(sweeps: Sequence[Sweep]) -> None:
-    """An ``InputError`` when two combinations would get one folder name (``a/x.yaml`` and
-    ``a-x.yaml`` are both ``robot=a-x.yaml``): the second could not be written."""
-    seen: dict[str, tuple[tuple[str, Any, str], ...]] = {}
-    for combo in itertools.product(*[sw.items() for sw in sweeps]):
-        label = _label(combo)
-        if label in seen:
-            def typed(c: Sequence[tuple[str, Any, str]]) -> str:
-                return " ".join(f"{k}={t}" for k, _, t in c)
-
-            raise InputError(None, f"--sweep: runs {typed(seen[label])} and {typed(combo)} would "
-                                   f"share the folder {label!r}")
-        seen[label] = combo
-
-
-def _label(items: Sequence[tuple[str, Any, str]]) -> str:
-    """Folder name of one sweep combination: ``epsilon=10_K=3``, ``initial_q=0,0.5,1`` (from
-    the parsed values: ``1e1`` names the folder ``epsilon=10.0``)."""
-    def text(v: Any) -> str:
-        return ",".join(map(text, v)) if isinstance(v, list) else str(v)
-
-    label = "_".join(f"{k.split('.')[-1]}={text(v)}" for k, v, *_ in items)
-    return "".join(ch if ch.isalnum() or ch in "=._-," else "-" for ch in label)
-
-
 @dataclass(frozen=True)
 class SimulateSummary:
     """What the command reports: runs, loop wall time and the warnings of every run."""
@@ -991,10 +416,10 @@ def run_simulate(config: str | os.PathLike[str], output: str | os.PathLike[str],
     cfg_path = Path(config)
     if parsed:
         combos = list(itertools.product(*[sw.items() for sw in parsed]))
-        cfgs = [load_config(cfg_path, references, list(c), _label(c)) for c in combos]
+        cfgs = [load_config(cfg_path, references, list(c), sweep_label(c)) for c in combos]
         for sw in parsed:
             try:
-                _get_dotted(cfgs[0].data, sw.key)
+                get_dotted(cfgs[0].data, sw.key)
             except (KeyError, TypeError):
                 raise ConfigError(cfg_path, sw.key, f"unknown key (from --sweep {sw.key}="
                                                     f"{sw.texts[0]})") from None
