@@ -12,3 +12,8 @@ def counted(n: int, noun: str, plural: str | None = None) -> str:
 def output_name(path: object) -> str:
     """How a message names an output: ``"stdout"`` for ``-``, else the path."""
     return "stdout" if str(path) == "-" else str(path)
+
+
+def input_name(path: object) -> str:
+    """How a message names an input: ``"stdin"`` for ``-``, else the path."""
+    return "stdin" if str(path) == "-" else str(path)

@@ -115,6 +115,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
 
     INPUT is a folder with left/ and right/ (or leftNN/rightNN files), or an .mcap log
     (two image topics are found automatically); --left/--right globs instead of INPUT also work.
+    INPUT cannot be '-' (stdin): save a piped log to a file first.
     One row per pair; a pair that fails keeps its row with a status (no_object_left, ...).
 
     \b
@@ -130,6 +131,9 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
         raise click.UsageError("give INPUT (a folder or an .mcap log) or both --left and --right")
     if input is not None and (left is not None or right is not None):
         raise click.UsageError("give INPUT or --left/--right, not both")
+    if input == "-":  # an MCAP log is read by seeking (its index), twice with --jobs 2
+        raise click.UsageError("estimate reads images from a folder or an .mcap file; stdin "
+                               "('-') is not supported (save the log to a file first)")
     if fmt == "mcap" and output == "-":
         raise click.UsageError("--format mcap needs a file for -o")
     check_format(fmt, output)

@@ -19,7 +19,7 @@ from cgavs.commands._common import (
 
 
 @click.command("triangulate")
-@click.argument("features", type=click.Path(dir_okay=False))
+@click.argument("features", type=click.Path(dir_okay=False, allow_dash=True))
 @click.option("--calib", "calib", required=True, type=click.Path(dir_okay=False),
               help="Stereo calibration YAML (image_size, K, R, T are used).")
 @click.option("--format", "fmt", type=click.Choice(["csv", "jsonl", "mcap"]), default=None,
@@ -30,11 +30,13 @@ from cgavs.commands._common import (
 def triangulate(features: str, calib: str, fmt: str | None, min_plane_angle: float, max_plane_ratio: float,
                 output: str, quiet: bool) -> None:
     """Recompute x_Mref, L_Mref and L_Vref of every row of FEATURES (an estimate results file)
-    from its 2D columns, e.g. with a new calibration.
+    from its 2D columns, e.g. with a new calibration. FEATURES '-' reads standard input
+    (CSV, JSONL or MCAP, told by its content).
 
     \b
     Example:
       cgavs triangulate refs.csv --calib new_calib.yaml -o refs_new.csv
+      cgavs estimate scenes/ --calib a.yaml -q -o - | cgavs triangulate - --calib b.yaml -o refs_b.csv
     """
     from cgavs.pipelines.triangulate import run_triangulate
     from cgavs.vision.stereo import StereoParams

@@ -6,6 +6,7 @@ only on the rows. Foxglove messages use the protobuf schemas of ``foxglove-schem
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from pathlib import Path
@@ -151,14 +152,16 @@ class McapResultsWriter:
         return msg
 
 
-def read_mcap_rows(path: Path) -> list[dict]:
-    """The JSON rows of ``/cgavs/references`` in an MCAP written by :class:`McapResultsWriter`."""
+def read_mcap_rows(path: Path | str, data: bytes | None = None) -> list[dict]:
+    """The JSON rows of ``/cgavs/references`` in an MCAP written by :class:`McapResultsWriter`:
+    the file ``path``, or with ``data`` those bytes (standard input; ``path`` names them in
+    messages)."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
     rows: list[dict] = []
     try:
-        with open(path, "rb") as fh:
+        with open(path, "rb") if data is None else io.BytesIO(data) as fh:
             reader = make_reader(fh)
             for _schema, channel, message in reader.iter_messages(topics=[ROWS_TOPIC]):
                 if channel.message_encoding != "json":

@@ -42,6 +42,7 @@ import numpy as np
 from cgavs.errors import InputError
 from cgavs.io.atomic import atomic_open
 from cgavs.io.config import finite_number, number_text
+from cgavs.io.stdin import STDIN_NAME, is_stdin, read_stdin_bytes
 from cgavs.text import counted
 
 REQUIRED_COLUMNS: tuple[str, ...] = (
@@ -436,16 +437,22 @@ def _checked_row(obj: Mapping[str, Any], path: Any, where: str) -> Row:
     return normalise_row(row)
 
 
-def sniff_format(path: str | os.PathLike[str]) -> str:
-    """The format of a results file whose suffix names none (``refs.dat``, which ``estimate
-    --format jsonl -o refs.dat`` may write): ``mcap`` for MCAP's magic bytes, ``jsonl`` when
-    the first non-blank character is ``{``, else ``csv``."""
-    with open(path, "rb") as f:
-        head = f.read(256)
+def sniff_bytes(head: bytes) -> str:
+    """The results format of content starting with ``head``: ``mcap`` for MCAP's magic bytes,
+    ``jsonl`` when the first non-blank character (after a byte-order mark) is ``{``, or ``[``
+    (a JSON list: the JSONL reader names it, ``a JSON list, not a results file``), else
+    ``csv``."""
     if head.startswith(b"\x89MCAP"):
         return "mcap"
     text = head.lstrip(b"\xef\xbb\xbf \t\r\n")
-    return "jsonl" if text.startswith(b"{") else "csv"
+    return "jsonl" if text.startswith((b"{", b"[")) else "csv"
+
+
+def sniff_format(path: str | os.PathLike[str]) -> str:
+    """The format of a results file whose suffix names none (``refs.dat``, which ``estimate
+    --format jsonl -o refs.dat`` may write), by its content (:func:`sniff_bytes`)."""
+    with open(path, "rb") as f:
+        return sniff_bytes(f.read(256))
 
 
 def read_results(path: str | os.PathLike[str], fmt: str | None = None,
@@ -453,7 +460,13 @@ def read_results(path: str | os.PathLike[str], fmt: str | None = None,
     """Read a results file written by :func:`write_results` (or by hand: CSV with at least
     ``required`` columns; missing optional columns read as ``None``). A ``frame`` given twice is
     an :class:`InputError` (see :func:`check_unique_frames`). The format: ``fmt``, else the
-    suffix, else the content (:func:`sniff_format`)."""
+    suffix, else the content (:func:`sniff_format`). ``path == "-"`` reads standard input
+    whole (CSV, JSONL or MCAP, told by ``fmt``, else by the content); errors name it
+    ``stdin``, and an empty input is one."""
+    if is_stdin(path):
+        data = read_stdin_bytes()
+        kind = guess_format(path, fmt) if fmt else sniff_bytes(data[:256])
+        return _parse_results(STDIN_NAME, kind, required, data)
     p = Path(path)
     if not p.exists():
         raise InputError(p, "no such file")
@@ -462,19 +475,26 @@ def read_results(path: str | os.PathLike[str], fmt: str | None = None,
     if p.is_file() and p.stat().st_size == 0:
         raise InputError(p, "empty results file")
     kind = guess_format(p, fmt) if fmt or p.suffix.lower() in _SUFFIX_FORMATS else sniff_format(p)
+    return _parse_results(p, kind, required)
+
+
+def _parse_results(path: Path | str, kind: str, required: Sequence[str],
+                   data: bytes | None = None) -> list[Row]:
+    """The checked rows of the results file ``path`` in format ``kind``; with ``data``, of
+    those bytes (standard input), ``path`` then only naming them in messages."""
     # every row needs its frame (normalise_row, the duplicate check), whatever the caller asks
     required = ("frame", *(c for c in required if c != "frame"))
     if kind == "mcap":
         from cgavs.io._results_mcap import read_mcap_rows
 
-        rows = [_checked_row(r, p, f"message {i}") for i, r in enumerate(read_mcap_rows(p))]
+        rows = [_checked_row(r, path, f"message {i}") for i, r in enumerate(read_mcap_rows(path, data))]
     else:
         try:  # utf-8-sig: a CSV saved by a spreadsheet starts with a byte-order mark
-            text = p.read_text(encoding="utf-8-sig")
+            text = Path(path).read_text(encoding="utf-8-sig") if data is None else data.decode("utf-8-sig")
         except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(p, f"cannot read: {exc}") from None
-        rows = _read_jsonl(p, text, required) if kind == "jsonl" else _read_csv(p, text, required)
-    check_unique_frames(rows, p)
+            raise InputError(path, f"cannot read: {exc}") from None
+        rows = _read_jsonl(path, text, required) if kind == "jsonl" else _read_csv(path, text, required)
+    check_unique_frames(rows, path)
     return rows
 
 

@@ -45,7 +45,7 @@ from cgavs.io.calibration import MAX_IMAGE_SIDE
 from cgavs.io.results import NotResultsError, position_problem, unknown_status_warning
 from cgavs.io.truth import implausible, load_truth
 from cgavs.synth import metrics as M
-from cgavs.text import counted
+from cgavs.text import counted, input_name
 
 RESULT_REQUIRED = ("frame", "stamp", "status", "left_theta", "left_r", "right_theta", "right_r",
                    "mass_x", "mass_y", "mass_z", "axis_dx", "axis_dy", "axis_dz")
@@ -100,7 +100,8 @@ def check_result_values(pairs: list[tuple[dict, dict | None]], path: Any) -> Non
 
 
 def load_results(path: str | os.PathLike[str]) -> list[dict]:
-    """Rows of an estimate results file (CSV or JSONL) via :func:`cgavs.io.results.read_results`."""
+    """Rows of an estimate results file (CSV, JSONL or MCAP; ``-``: standard input) via
+    :func:`cgavs.io.results.read_results`."""
     from cgavs.io.results import read_results
 
     return read_results(path, required=RESULT_REQUIRED)
@@ -278,7 +279,10 @@ def evaluate_pairs(pairs: list[tuple[dict, dict | None]]) -> dict:
 
 def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str], *,
                    match_by: str = "auto", allow_missing: bool = False) -> dict:
-    """Read both files, match the frames and score (see the module docstring)."""
+    """Read both files, match the frames and score (see the module docstring). ``results``
+    ``-`` is standard input (named ``stdin`` in messages, ``-`` in the report's
+    ``results_file``)."""
+    name = input_name(results)
     try:
         rows = load_results(results)
     except NotResultsError as exc:  # the two arguments swapped, a common slip
@@ -287,16 +291,16 @@ def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str
         raise InputError(exc.path, f"{exc.message} (evaluate takes RESULTS, then TRUTH)") from None
     tr = load_truth(truth)
     if not rows:
-        raise InputError(results, "no result rows")
-    how, pairs = match(rows, tr, match_by, allow_missing, results, _truth_file(truth))
+        raise InputError(name, "no result rows")
+    how, pairs = match(rows, tr, match_by, allow_missing, name, _truth_file(truth))
     check_image_sizes(pairs, _truth_file(truth))
-    check_result_values(pairs, results)
+    check_result_values(pairs, name)
     report = evaluate_pairs(pairs)
     report["matched_by"] = how
     report["results_file"] = str(results)
     report["truth_file"] = str(truth)
-    odd = unknown_status_warning(rows, results)
-    report["warnings"] = ([odd] if odd else []) + incomplete_warnings(report, results) + \
+    odd = unknown_status_warning(rows, name)
+    report["warnings"] = ([odd] if odd else []) + incomplete_warnings(report, name) + \
         mismatch_warnings(report, truth)
     return report
 

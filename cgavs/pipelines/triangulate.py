@@ -41,7 +41,7 @@ from cgavs.io.results import (
 from cgavs.io.source_types import MAX_TIME_S
 from cgavs.pipelines.estimate import failed_geometry_values, geometry_values
 from cgavs.pipelines.rig_check import BehindCheck
-from cgavs.text import counted
+from cgavs.text import counted, input_name
 from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
 
 GEOMETRY_STATUSES = frozenset({"ok", "degenerate_planes", "inconsistent_planes", ""})
@@ -173,19 +173,21 @@ def behind_camera_warning(rows: list[dict[str, Any]], calib_name: str) -> str | 
 def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration | str | os.PathLike[str],
                     output: str | os.PathLike[str], *, fmt: str | None = None,
                     stereo: StereoParams = StereoParams()) -> TriangulateSummary:
-    """Read ``features``, recompute, write ``output`` (atomically)."""
+    """Read ``features`` (``-``: standard input, named ``stdin`` in messages), recompute,
+    write ``output`` (atomically)."""
     calib_name = "calibration" if isinstance(calib, StereoCalibration) else str(calib)
     if not isinstance(calib, StereoCalibration):
         calib = read_calibration(calib)
     rows = read_results(features, required=REQUIRED_COLUMNS[:3] + FEATURE_COLUMNS)
+    name = input_name(features)
     if not rows:
-        raise InputError(features, "no rows")
-    check_image_size(rows, calib, features, calib_name)
-    check_positions(rows, calib, features)
+        raise InputError(name, "no rows")
+    check_image_size(rows, calib, name, calib_name)
+    check_positions(rows, calib, name)
     if guess_format(output, fmt) == "mcap":
-        check_stamps_for_mcap(rows, features)
+        check_stamps_for_mcap(rows, name)
     new = triangulate_rows(rows, calib, stereo)
     n = write_results(output, new, fmt, image_size=tuple(calib.image_size))
-    warnings = (unknown_status_warning(rows, features), behind_camera_warning(new, calib_name))
+    warnings = (unknown_status_warning(rows, name), behind_camera_warning(new, calib_name))
     return TriangulateSummary(n, dict(Counter(r["status"] for r in new)), str(output),
                               tuple(w for w in warnings if w is not None))
