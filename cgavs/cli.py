@@ -39,7 +39,7 @@ COMMANDS: dict[str, str] = {
 SHORT_HELP: dict[str, str] = {
     "calibrate": "Calibrate a stereo rig from chessboard or ChArUco image pairs.",
     "estimate": "3D symmetry references (x_Mref, L_Mref, L_Vref) of a coloured object in stereo images.",
-    "evaluate": "Score RESULTS (estimate CSV/JSONL) against TRUTH (truth.json or its folder).",
+    "evaluate": "Score RESULTS (estimate CSV/JSONL/MCAP) against TRUTH (truth.json or its folder).",
     "kinematics": "Forward kinematics and pose Jacobian of a robot model at given joint values.",
     "simulate": "Simulate a robot tracking a pose reference with a sliding-mode controller.",
     "synth": "Synthetic data with exact ground truth.",

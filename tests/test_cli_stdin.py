@@ -185,7 +185,7 @@ def _help(command: str) -> str:
 def test_help_says_which_inputs_take_stdin():
     assert "FEATURES '-' reads standard input" in _help("triangulate")
     ev = _help("evaluate")
-    assert "'-' reads standard input" in ev and "its folder; not stdin" in ev
+    assert "RESULTS '-' reads standard input" in ev and "TRUTH cannot be '-'" in ev
     assert "JSON when it ends in .json or with --json, else the table" in ev
     assert "INPUT cannot be '-' (stdin)" in _help("estimate")
 

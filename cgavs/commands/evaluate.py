@@ -41,8 +41,8 @@ def report_is_json(as_json: bool, output: str) -> bool:
 @quiet_option
 def evaluate(results: str, truth: str, as_json: bool, match_by: str, allow_missing: bool,
              output: str, quiet: bool) -> None:
-    """Score RESULTS (estimate CSV/JSONL/MCAP; '-' reads standard input) against TRUTH
-    (truth.json or its folder; not stdin).
+    """Score RESULTS (estimate CSV/JSONL/MCAP) against TRUTH (truth.json or its folder).
+    RESULTS '-' reads standard input (its format told by the content); TRUTH cannot be '-'.
 
     Detection rate, success rate (axis within 10 deg and its centre within 0.2 of the
     axis length, in 3D and per image), and for detected frames the median and 95th
