@@ -85,10 +85,12 @@ def test_violated_conditions_are_warnings():
 
 
 def test_panda_plus_y_leaves_the_limits_minus_y_fits():
-    """The issue's note on the Panda: eq. (43)'s +y approach direction leaves the joint limits
-    near x = -0.2, while -y fits the whole path with margin. (From the home seed the solver
-    ends with joints 1, 2 and 4 on their limits at the worst sample; which joints bind depends
-    on the IK branch, the issue names joint 6.)"""
+    """The issue's note on the Panda: from the home configuration, eq. (43)'s +y approach
+    direction leaves the joint limits near x = -0.2 on the branch the solver follows, while -y
+    fits the whole path with margin. (From the home seed the solver ends with joints 1, 2 and 4
+    on their limits at the worst sample; which joints bind depends on the IK branch, the issue
+    names joint 6.) This is a property of the branch, not of the robot: see
+    :func:`test_panda_plus_y_is_reachable_on_another_branch`."""
     from cgavs.control import Chain, Reference, check_reachability, paper_reference, time_grid
     from cgavs.io.robot_model import load_model
 
@@ -104,3 +106,20 @@ def test_panda_plus_y_leaves_the_limits_minus_y_fits():
     assert plus["joints_at_limit_at_worst"]
     assert plus["warnings"] and "not reachable" in plus["warnings"][0]
     assert minus["reachable"] and minus["max_position_residual_m"] < 1e-9
+
+
+def test_panda_plus_y_is_reachable_on_another_branch():
+    """Red-team round 3: an independent global IK (own MDH kinematics, bounded least squares
+    with random restarts, every bound shrunk by 0.1 rad) found this configuration on the +y
+    path at x = -0.2; from it the check finds the whole +y path reachable, so the docs' claim
+    is about the home seed's branch only."""
+    from cgavs.control import Chain, check_reachability, paper_reference, time_grid
+    from cgavs.io.robot_model import load_model
+
+    model = load_model(CONFIGS / "robots" / "panda.yaml")
+    seed = np.array([1.425, -1.533, 2.098, -2.767, 2.76, 3.429, 0.673])
+    assert np.all(seed > model.q_lower + 0.09) and np.all(seed < model.q_upper - 0.09)
+    chain = Chain.from_model(model)
+    ref = paper_reference(time_grid(3.2, 0.01))
+    res = check_reachability(chain, ref, seed, oriented=True, samples=33, iterations=150)
+    assert res["reachable"] and res["max_position_residual_m"] < 1e-9 and not res["warnings"]

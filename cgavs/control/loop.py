@@ -159,7 +159,8 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
                         for c in controllers])
     q_lo, q_hi, qd = limits.q_lower, limits.q_upper, limits.qd_max
     pos_lim = limits.position and bool(np.any(np.isfinite(q_lo) | np.isfinite(q_hi)))
-    vel_mode = limits.velocity if np.any(np.isfinite(qd)) else "off"
+    has_qd = bool(np.any(np.isfinite(qd)))
+    vel_mode = limits.velocity if has_qd else "off"
     inv_qd = 1.0 / qd
     guard_lo, guard_hi = q_lo + 1e-12, q_hi - 1e-12
     ref_x, ref_xd = reference.x, reference.xdot
@@ -261,6 +262,8 @@ def simulate(kinematics: Kinematics, n: int, controllers: list[ControllerParams]
                 np.clip(u, -qd, qd, out=u)
                 if record:
                     vel_hits[over] += 1
+        elif record and has_qd:  # limits off: the ratio the law asks for, nothing enforces it
+            np.maximum(demand, (np.abs(u) * inv_qd).max(axis=1), out=demand)
         if record:
             k = i // 2
             out_q[k] = q

@@ -163,13 +163,13 @@ def generate_step_source(n: int, ctrl: ControllerParams, q_lower: np.ndarray,
     a("    hv = -1")
     a("    dm = 0.0")
     finite = [j for j in range(n) if math.isfinite(qd_max[j])]
+    for j in finite:  # the demand ratio, also with the limits off (nothing then enforces it)
+        a(f"    e{j} = abs(u{j})*{_lit(1.0 / qd_max[j])}")
+        a(f"    if e{j} > dm:")
+        a(f"        dm = e{j}")
+        if velocity_mode == "scale":
+            a(f"        hv = {j}")
     if velocity_mode != "off" and finite:
-        for j in finite:
-            a(f"    e{j} = abs(u{j})*{_lit(1.0 / qd_max[j])}")
-            a(f"    if e{j} > dm:")
-            a(f"        dm = e{j}")
-            if velocity_mode == "scale":
-                a(f"        hv = {j}")
         if velocity_mode == "scale":
             a("    if dm > 1.0:")
             a("        sc = 1.0/dm")

@@ -262,12 +262,22 @@ class SimConfig:
     sweep: tuple[tuple[str, Any, str], ...] = ()
 
 
+def _velocity_off(raw: Any) -> Any:
+    """``raw`` with ``limits.velocity: false`` read as ``'off'``: YAML 1.1 reads a bare ``off``
+    (``velocity: off``, ``--sweep limits.velocity=off``) as false, and in the closed set
+    ``scale | clip | off`` false can only mean off."""
+    limits = raw.get("limits") if isinstance(raw, dict) else None
+    if isinstance(limits, dict) and limits.get("velocity") is False:
+        return {**raw, "limits": {**limits, "velocity": "off"}}
+    return raw
+
+
 def parse_config(raw: Any, path: Path, references: str | os.PathLike[str] | None = None,
                  label: str = "") -> SimConfig:
     """Validate a parsed YAML document; ``references`` (``--references``) overrides the file."""
     from cgavs.io.config import validate
 
-    data = validate(raw, schema(), path)
+    data = validate(_velocity_off(raw), schema(), path)
     if data["dt"] > data["duration"]:
         raise ConfigError(path, "dt", f"step {data['dt']:g} s is larger than the duration "
                                       f"{data['duration']:g} s")

@@ -326,15 +326,21 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
                                 "the previous row's stamp; the first of each was used")
         s = result.s[b]
         rows = list(ctrls[b].rows)
-        s_ctrl = s.copy()
-        s_ctrl[:, [i for i in range(6) if i not in rows]] = 0.0
-        met = run_metrics(result.t, result.q[b], result.u[b], s_ctrl, model.qd_max,
+        met = run_metrics(result.t, result.q[b], result.u[b], s, model.qd_max,
                           result.velocity_hits[b], result.position_hits[b], m["after"],
                           m["position_tol"], m["direction_tol_deg"], m["hf_cutoff"])
+        # the part of the pose the task leaves free is measured (as in trajectory.csv) but not
+        # tracked: flagged, not zeroed (zeros read as a perfect fit)
+        for block, idx in (("position_error", (0, 1, 2)), ("direction_error", (3, 4, 5))):
+            met[block]["controlled"] = any(i in rows for i in idx)
         hits = met["limit_hits"]
-        demand = float(result.demand_ratio[b])
+        demand = float(result.demand_ratio[b]) if np.any(np.isfinite(model.qd_max)) else math.nan
         met["peak_joint_speed"]["demand_ratio_to_limit"] = demand if math.isfinite(demand) \
             else None
+        if lim_cfg["velocity"] == "off" and demand > 1.0:
+            worst = int(np.argmax(met["peak_joint_speed"]["per_joint_rad_s"] / model.qd_max)) + 1
+            warnings.append(f"joint speed limits are off (limits.velocity: off): the law asked up to "
+                            f"{demand:.3g}x the robot's limits (mostly joint {worst})")
         if hits["velocity_total"]:
             worst = int(np.argmax(hits["velocity_per_joint"])) + 1
             warnings.append(f"joint speed limits bound at {hits['velocity_total']} samples "

@@ -93,7 +93,8 @@ COMPARISON_COLUMNS = ("run", "law", "K", "epsilon", "pos_err_rms_after_m", "pos_
 
 
 def comparison_csv(runs: Sequence[RunOutput]) -> str:
-    """One row per run: the sweep's comparison table."""
+    """One row per run: the sweep's comparison table (the error columns of a part of the pose
+    the run's task does not control are empty)."""
     import csv
     import io
 
@@ -102,10 +103,13 @@ def comparison_csv(runs: Sequence[RunOutput]) -> str:
     writer.writerow(COMPARISON_COLUMNS)
     for r in runs:
         rep, m = r.report, r.report["metrics"]
+        # a part of the pose the task does not control: empty cells (not a tracking figure)
+        pe, de = (m[k] if m[k].get("controlled", True) else {}
+                  for k in ("position_error", "direction_error"))
         vals = [r.cfg.label or "run", rep["law"], "/".join(f"{k:g}" for k in rep["K"]),
-                f"{rep['epsilon']:g}", m["position_error"]["rms_after_m"],
-                m["position_error"]["final_m"], m["direction_error"]["rms_after_deg"],
-                m["position_error"]["settled_time_s"], m["direction_error"]["settled_time_s"],
+                f"{rep['epsilon']:g}", pe.get("rms_after_m"),
+                pe.get("final_m"), de.get("rms_after_deg"),
+                pe.get("settled_time_s"), de.get("settled_time_s"),
                 m["chattering"]["total_variation_per_s"], m["chattering"]["hf_power"],
                 m["peak_joint_speed"]["max_rad_s"], m["limit_hits"]["velocity_total"],
                 m["limit_hits"]["position_total"], rep["stability"].get("satisfied"),
