@@ -30,6 +30,14 @@ one's); header stamps are not used. ``start``/``end`` are seconds relative to th
 Unix seconds; the range is ``[start, end)``. ``tolerance`` (seconds) defaults to half the
 median frame period, the median of the intervals between the first 64 messages of each
 image topic (infinite when a topic has a single message).
+
+Ambiguous pairing. When the right messages of those first 64 are a median of more than a
+quarter of the frame period from their nearest left message
+(:func:`cgavs.io.stamp_pairing.ambiguous_offset`), :attr:`McapStereoSource.warnings` has a line
+saying so (the cameras are not synchronised, or the topics are not one stereo pair): a pair
+then joins images up to half a frame apart and jitter can swap partners. An explicit
+``tolerance`` below that quarter period (which forms no such pair) silences it. Every pass
+counts its pairs more than a quarter period apart in ``stats.ambiguous_pairs``.
 """
 
 from __future__ import annotations
@@ -66,7 +74,15 @@ from cgavs.io.mcap_index import (
     sample_times,
 )
 from cgavs.io.source_types import MAX_TIME_S, SourceTruncated, StereoFrame, StereoSource, combine_errors
-from cgavs.io.stamp_pairing import LEFT, RIGHT, Paired, median_period, pair_stream
+from cgavs.io.stamp_pairing import (
+    AMBIGUOUS_FRACTION,
+    LEFT,
+    RIGHT,
+    Paired,
+    ambiguous_offset,
+    median_period,
+    pair_stream,
+)
 from cgavs.text import counted
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -345,6 +361,28 @@ class McapStereoSource(StereoSource):
             return None
         return f"{self.path}: summary section unusable ({problem}); read the log linearly"
 
+    @property
+    def pairing_warning(self) -> str | None:
+        """One line when pairing by log time is ambiguous: the sampled right messages are a
+        median of more than :data:`~cgavs.io.stamp_pairing.AMBIGUOUS_FRACTION` of the frame
+        period from the nearest left message (see the module docstring); ``None`` otherwise,
+        and when an explicit tolerance is below that fraction (no such pair is formed)."""
+        offset, period = self.pair_offset_ns, self.period_ns
+        if offset is None or period is None or self.tolerance * 1e9 < AMBIGUOUS_FRACTION * period:
+            return None
+        return (f"{self.path}: right messages are {offset / 1e6:.3g} ms (median) from the nearest "
+                f"left message, {offset / period:.2f} of the {period / 1e6:.3g} ms frame period: "
+                "pairing by log time is ambiguous and a pair may join images from different "
+                "instants (a wrong 3D line marked ok); check the cameras' synchronisation, give "
+                "--left-topic/--right-topic if these topics are not one stereo pair, or a "
+                f"--tolerance below {AMBIGUOUS_FRACTION * period / 1e9:.3g} s to keep only close "
+                "pairs")
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """:attr:`warning` (summary section) and :attr:`pairing_warning`, those that apply."""
+        return tuple(w for w in (self.warning, self.pairing_warning) if w)
+
     # -- opening ---------------------------------------------------------------------------
     def _choose_topics(
         self, topics: list, left: str | None, right: str | None
@@ -435,11 +473,22 @@ class McapStereoSource(StereoSource):
             tried = all(t in checked or tries[t] > _PERIOD_SAMPLES for t in times)
             if (indexed_times is not None or enough_times) and tried:
                 break
-        firsts = (sorted(v)[: _PERIOD_SAMPLES + 1] for v in times.values())
-        periods = [p for p in (median_period(v) for v in firsts) if p is not None]
+        firsts = {t: sorted(v)[: _PERIOD_SAMPLES + 1] for t, v in times.items()}
+        periods = [p for p in (median_period(v) for v in firsts.values()) if p is not None]
         self.period_ns = max(periods) if periods else None
         self.tolerance = self.period_ns / 2e9 if self.period_ns is not None else float("inf")
         self._first_times = times
+        #: median distance (ns) of the sampled right messages from the nearest left one when
+        #: it makes the pairing ambiguous, else ``None`` (see :attr:`pairing_warning`)
+        self.pair_offset_ns = ambiguous_offset(firsts[self.left_topic], firsts[self.right_topic],
+                                               self.period_ns)
+
+    def _tolerance_ns(self) -> float:
+        """:attr:`tolerance` in ns; the default exactly half the period (``tolerance * 1e9``
+        can round a hair below it, and a gap of exactly half a period would then not pair)."""
+        if self.period_ns is not None and self.tolerance == self.period_ns / 2e9:
+            return self.period_ns / 2
+        return self.tolerance * 1e9
 
     @property
     def length_hint(self) -> int | None:
@@ -476,10 +525,12 @@ class McapStereoSource(StereoSource):
     def __iter__(self) -> Iterator[StereoFrame]:
         c = self._counters
         c.paired = c.unpaired_left = c.unpaired_right = c.dropped = c.decode_errors = 0
+        c.ambiguous_pairs = 0
         c.stopped = None
         failure: list[BaseException] = []
         self._in_range = 0
-        tol_ns = self.tolerance * 1e9
+        tol_ns = self._tolerance_ns()
+        far_ns = AMBIGUOUS_FRACTION * self.period_ns if self.period_ns is not None else math.inf
         ordered = self.log.indexed
         last_stamp: float | None = None
         last_ns: int | None = None
@@ -493,6 +544,7 @@ class McapStereoSource(StereoSource):
             left, left_err = self._decode(event.left)
             right, right_err = self._decode(event.right)
             c.decode_errors += (left_err is not None) + (right_err is not None)
+            c.ambiguous_pairs += abs(event.right_time - event.left_time) > far_ns
             last_ns, last_stamp = event.left_time, event.left_time / 1e9
             frame = StereoFrame(
                 index=c.paired,

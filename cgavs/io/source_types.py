@@ -70,6 +70,9 @@ class SourceStats:
     - ``dropped``: images/messages outside ``start``/``end``;
     - ``decode_errors``: images that could not be decoded (each side counts once);
     - ``skipped_files``: non-image files ignored in the input folders;
+    - ``ambiguous_pairs``: MCAP pairs whose left and right log times are more than a quarter of
+      the frame period apart (:data:`cgavs.io.stamp_pairing.AMBIGUOUS_FRACTION`): jitter can
+      give such an image the wrong partner; 0 for folders;
     - ``stopped``: why reading stopped early (truncated or corrupt log), else ``None``.
     """
 
@@ -80,6 +83,7 @@ class SourceStats:
     decode_errors: int = 0
     skipped_files: int = 0
     stopped: str | None = None
+    ambiguous_pairs: int = 0
 
     def as_dict(self) -> dict[str, int | str | None]:
         """The counters as a plain dict (for JSON summaries)."""
@@ -97,6 +101,7 @@ class _Counters:
     decode_errors: int = 0
     skipped_files: int = 0
     stopped: str | None = None
+    ambiguous_pairs: int = 0
     extra: dict[str, int] = field(default_factory=dict)
 
     def snapshot(self) -> SourceStats:
@@ -108,6 +113,7 @@ class _Counters:
             self.decode_errors,
             self.skipped_files,
             self.stopped,
+            self.ambiguous_pairs,
         )
 
 
@@ -160,6 +166,17 @@ class StereoSource(ABC):
     def length_hint(self) -> int | None:
         """Best estimate of the number of frames (exact when :attr:`length` is known)."""
         return self.length
+
+    @property
+    def warning(self) -> str | None:
+        """A line about the input as a whole for the user (no ``cgavs: warning:`` prefix), or
+        ``None``; sources override it."""
+        return None
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """Every such line (:attr:`warning` here; the MCAP source adds its pairing check)."""
+        return (self.warning,) if self.warning else ()
 
     def __len__(self) -> int:
         n = self.length

@@ -9,12 +9,27 @@ of the other side (``t_a <= t_b``).
 - else, if the next message ``a2`` of ``a``'s side is strictly closer to ``b``,
   ``a`` is unpaired (``b`` goes to ``a2`` or later); otherwise ``(a, b)`` is a pair.
 
+Ties are decided by time order, never by chance: a gap equal to the tolerance pairs; a ``b``
+as far from ``a2`` as from ``a`` goes to ``a``, the earlier one; messages of both sides at the
+same time take the left one as ``a``. So with the right camera exactly half a period late
+(left ``0, P, 2P``, right ``P/2, 3P/2``) every right message pairs with the left message
+*before* it, and with it exactly half a period early (right ``0, P``, left ``P/2, 3P/2``) every
+left message pairs with the right one before it: the first message of the stream sets the
+chain. Both are pairs of images half a frame apart; :func:`ambiguous_offset` tells.
+
 A decision is taken only when the messages it depends on are known: a side's future
 messages are assumed no earlier than the latest time seen on that side (per-topic time
 order, which holds for recorded logs) or, when ``ordered`` is true (input in global
 log-time order, as the indexed MCAP reader gives), than the latest time seen at all. Each
 side waits in a queue of at most ``max_queue`` items; on overflow the oldest is declared
 unpaired, which bounds memory even when one camera stops sending.
+
+Ambiguity. With the right camera offset by ``d`` from the left one (``0 <= d <= P/2``, ``P``
+the frame period) a right message's own partner is ``d`` away and the other left neighbour
+``P - d``; the margin ``P - 2d`` shrinks to zero at ``d = P/2``, where stamp jitter of
+``(P - 2d)/2`` swaps partners and any partner is an image half a frame away in time (a moving
+object gives a wrong 3D line). :func:`ambiguous_offset` flags offsets above
+:data:`AMBIGUOUS_FRACTION` of the period.
 """
 
 from __future__ import annotations
@@ -29,6 +44,14 @@ import numpy as np
 T = TypeVar("T")
 
 LEFT, RIGHT = 0, 1
+
+#: offsets ``d`` above this fraction of the frame period ``P`` make the pairing ambiguous. At
+#: ``d <= P/4`` the wrong neighbour (``P - d``) is at least three times as far as the partner
+#: and a swap needs jitter of at least ``(P - 2d)/2 >= P/4`` (a quarter frame, far more than
+#: any recorder's); it is also the midpoint between synchronised cameras (``d = 0``) and a tie
+#: (``d = P/2``). Normal logs are far below it: a few ms at 10-30 fps is 0.01-0.2 P, and
+#: ``cgavs synth scenes`` logs are at most 0.1 P (``RIGHT_OFFSET_MAX_FRACTION``).
+AMBIGUOUS_FRACTION = 0.25
 
 
 @dataclass(frozen=True)
@@ -56,6 +79,35 @@ def median_period(times: Iterable[int]) -> float | None:
     if t.size < 2:
         return None
     return float(np.median(np.diff(t)))
+
+
+def nearest_offsets(left_times: Iterable[int], right_times: Iterable[int]) -> np.ndarray:
+    """Distance from each right time to the nearest left time (``int64``, same unit), for the
+    right times within the span of the left ones (a right message before the first or after
+    the last left one has only one neighbour: not a measure of the offset); empty when no
+    right time is in that span."""
+    left = np.sort(np.fromiter(left_times, dtype=np.int64))
+    right = np.fromiter(right_times, dtype=np.int64)
+    if left.size == 0:
+        return np.empty(0, dtype=np.int64)
+    right = right[(right >= left[0]) & (right <= left[-1])]
+    after = np.searchsorted(left, right).clip(0, left.size - 1)  # first left >= right
+    before = (after - 1).clip(0)
+    return np.minimum(np.abs(left[after] - right), np.abs(right - left[before]))
+
+
+def ambiguous_offset(left_times: Iterable[int], right_times: Iterable[int],
+                     period: float | None) -> float | None:
+    """The median of :func:`nearest_offsets` when it exceeds :data:`AMBIGUOUS_FRACTION` of
+    ``period`` (pairing by time is then ambiguous, see the module docstring), else ``None``
+    (also without a period or without a right time inside the left times' span)."""
+    if period is None or not period > 0:
+        return None
+    offsets = nearest_offsets(left_times, right_times)
+    if offsets.size == 0:
+        return None
+    median = float(np.median(offsets))
+    return median if median > AMBIGUOUS_FRACTION * period else None
 
 
 class _Pairer(Generic[T]):

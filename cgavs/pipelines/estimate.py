@@ -94,8 +94,8 @@ class EstimateSummary:
         if failed:
             text += " (" + ", ".join(f"{k}: {v}" for k, v in failed.items()) + ")"
         st = self.source_stats
-        extras = [f"{k.replace('_', ' ')} {st[k]}" for k in ("unpaired_left", "unpaired_right", "dropped")
-                  if st.get(k)]
+        extras = [f"{k.replace('_', ' ')} {st[k]}"
+                  for k in ("unpaired_left", "unpaired_right", "dropped", "ambiguous_pairs") if st.get(k)]
         if extras:
             text += "; " + ", ".join(extras)
         return text + f" -> {self.output}"
@@ -777,8 +777,8 @@ def run_estimate(
             analysis.close()
         stats = source.stats.as_dict()
         description = source.description
-        source_warning = getattr(source, "warning", None)  # e.g. a damaged MCAP summary
-    warnings = tuple(w for w in (source_warning, grey.warning(), behind.warning(str(calib_path))) if w)
+        source_warnings = source.warnings  # e.g. a damaged MCAP summary, ambiguous pairing
+    warnings = tuple(w for w in (*source_warnings, grey.warning(), behind.warning(str(calib_path))) if w)
     summary = EstimateSummary(count, dict(statuses), description, stats, str(output),
                               truncated=str(truncated) if truncated is not None else None,
                               warnings=warnings)
