@@ -777,7 +777,8 @@ def run_estimate(
             analysis.close()
         stats = source.stats.as_dict()
         description = source.description
-        source_warnings = source.warnings  # e.g. a damaged MCAP summary, ambiguous pairing
+        # e.g. a damaged MCAP summary, ambiguous pairing (a duck-typed source may have neither)
+        source_warnings = getattr(source, "warnings", (getattr(source, "warning", None),))
     warnings = tuple(w for w in (*source_warnings, grey.warning(), behind.warning(str(calib_path))) if w)
     summary = EstimateSummary(count, dict(statuses), description, stats, str(output),
                               truncated=str(truncated) if truncated is not None else None,
