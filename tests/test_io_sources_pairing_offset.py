@@ -138,27 +138,23 @@ def test_exactly_half_a_period_pairs_the_first_message_with_the_next(tmp_path, p
     the earlier message gets the partner, so right-late pairs each right image with the left
     one before it and right-early each left image with the right one before it; every message
     pairs (a gap equal to the default tolerance, half the period, pairs: also for periods
-    whose half does not survive the trip through seconds), and the warning is given."""
-    half = period // 2
-    log = _stamp_log(tmp_path / "tie.mcap", half if late else -half, period=period)
+    whose half does not survive the trip through seconds), and the warning is given. The
+    bare pairing gives the same, in log-time order or one side after the other (the rule
+    itself is unchanged from before: these lines guard it)."""
+    n, half = 12, period // 2
+    offset = half if late else -half
+    left = [(LEFT, i * period, i) for i in range(n)]
+    right = [(RIGHT, i * period + offset, i) for i in range(n)]
+    for ordered, messages in ((True, sorted(left + right, key=lambda m: (m[1], m[0]))),
+                              (False, left + right)):
+        events = list(pair_stream(messages, half, ordered=ordered))
+        assert [(e.left, e.right) for e in events] == [(i, i) for i in range(n)]
+        assert all(isinstance(e, Paired) for e in events)
+    log = _stamp_log(tmp_path / "tie.mcap", offset, n=n, period=period)
     src = open_stereo_source(log)
-    assert _frames(src) == [(i, i) for i in range(12)]
+    assert _frames(src) == [(i, i) for i in range(n)]
     assert (src.stats.unpaired_left, src.stats.unpaired_right) == (0, 0)
     assert src.pairing_warning is not None and ", 0.50 of the " in src.pairing_warning
-
-
-@pytest.mark.parametrize("ordered", [True, False])
-@pytest.mark.parametrize("late", [True, False], ids=["right-late", "right-early"])
-def test_tie_rule_of_the_pairing_itself(ordered, late):
-    """The same tie rule on bare stamps, in log-time order or one side after the other
-    (guards the documented rule; unchanged from before)."""
-    n, half = 10, P // 2
-    left = [(LEFT, i * P, i) for i in range(n)]
-    right = [(RIGHT, i * P + (half if late else -half), i) for i in range(n)]
-    messages = sorted(left + right, key=lambda m: (m[1], m[0])) if ordered else left + right
-    events = list(pair_stream(messages, half, ordered=ordered))
-    assert [(e.left, e.right) for e in events if isinstance(e, Paired)] == [(i, i) for i in range(n)]
-    assert len(events) == n
 
 
 @pytest.mark.parametrize("fps", [10.0, 100.0])
@@ -194,6 +190,8 @@ def scenes(tmp_path_factory):
 
 
 def test_estimate_warns_about_a_half_period_offset_also_quietly(scenes, tmp_path):
+    """0.45 P: one warning line, also with -q, and the summary counts the far pairs; a
+    synchronised log (3 ms at 10 fps) prints what it printed before."""
     _, folder, calib = scenes
     log = _scenes_log(folder, tmp_path / "far.mcap", int(0.45 * P))
     runner = CliRunner()
@@ -203,19 +201,16 @@ def test_estimate_warns_about_a_half_period_offset_also_quietly(scenes, tmp_path
                                   "-o", str(out), *quiet])
         assert res.exit_code == 0, res.output
         warnings = [ln for ln in res.stderr.splitlines() if ln.startswith("cgavs: warning:")]
+        assert len(warnings) == 1, res.stderr
+        assert warnings[0].startswith(f"cgavs: warning: {log}: right messages are 45 ms (median)")
         assert warnings == [f"cgavs: warning: {open_stereo_source(log).pairing_warning}"]
-        assert f"cgavs: warning: {log}: right messages are 45 ms (median)" in warnings[0]
         if quiet:
             assert res.stderr.splitlines() == warnings
         else:
             assert "4 pairs: 4 ok, 0 failed; ambiguous pairs 4 -> " in res.stderr
-
-
-def test_estimate_on_a_synchronised_log_says_nothing_new(scenes, tmp_path):
-    _, folder, calib = scenes
     log = _scenes_log(folder, tmp_path / "near.mcap", 3_000_000)
-    res = CliRunner().invoke(cli, ["estimate", str(log), "--calib", str(calib), "--color", "red",
-                                   "-o", str(tmp_path / "refs.csv")])
+    res = runner.invoke(cli, ["estimate", str(log), "--calib", str(calib), "--color", "red",
+                              "-o", str(tmp_path / "refs.csv")])
     assert res.exit_code == 0, res.output
     assert "warning" not in res.stderr and "ambiguous" not in res.stderr
     assert res.stderr.splitlines()[-1] == f"4 pairs: 4 ok, 0 failed -> {tmp_path / 'refs.csv'}"
