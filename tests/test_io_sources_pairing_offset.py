@@ -95,7 +95,7 @@ def test_offset_near_half_a_period_warns(tmp_path, fraction):
     assert warning.startswith(f"{log}: right messages are 45 ms (median) from the nearest left "
                               "message, 0.45 of the 100 ms frame period: pairing by log time is "
                               "ambiguous")
-    assert "--left-topic/--right-topic" in warning and "--tolerance below 0.025 s" in warning
+    assert "--left-topic/--right-topic" in warning and "--tolerance of at most 0.025 s" in warning
     assert "\n" not in warning
     pairs = _frames(src)
     assert pairs == [(i, i) for i in range(12)]  # no jitter: still the own partner
@@ -122,11 +122,12 @@ def test_jitter_near_half_a_period_swaps_partners_and_warns(tmp_path):
     assert src.stats.ambiguous_pairs == len(pairs)
 
 
-def test_a_tolerance_below_a_quarter_period_silences_the_warning(tmp_path):
+def test_a_tolerance_of_at_most_a_quarter_period_silences_the_warning(tmp_path):
     log = _stamp_log(tmp_path / "far.mcap", int(0.45 * P))
     narrow = open_stereo_source(log, tolerance=0.02)  # 20 ms < P/4: no far pair can form
     assert narrow.pairing_warning is None
     assert _frames(narrow) == [] and narrow.stats.unpaired_left == 12
+    assert open_stereo_source(log, tolerance=0.025).pairing_warning is None  # the bound it names
     wide = open_stereo_source(log, tolerance=0.05)
     assert wide.pairing_warning is not None and len(_frames(wide)) == 12
 

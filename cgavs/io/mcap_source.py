@@ -36,7 +36,7 @@ quarter of the frame period from their nearest left message
 (:func:`cgavs.io.stamp_pairing.ambiguous_offset`), :attr:`McapStereoSource.warnings` has a line
 saying so (the cameras are not synchronised, or the topics are not one stereo pair): a pair
 then joins images up to half a frame apart and jitter can swap partners. An explicit
-``tolerance`` below that quarter period (which forms no such pair) silences it. Every pass
+``tolerance`` of at most that quarter period (which forms no such pair) silences it. Every pass
 counts its pairs more than a quarter period apart in ``stats.ambiguous_pairs``.
 """
 
@@ -101,6 +101,13 @@ def describe_damage(exc: BaseException) -> str:
     if isinstance(exc, OSError) and getattr(exc, "errno", None) == 22:
         return "the file is shorter than an MCAP footer"
     return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+
+def _round_down(value: float, digits: int = 3) -> float:
+    """``value > 0`` rounded down to ``digits`` significant digits (a bound printed for the
+    user to type back must not be above the true one)."""
+    scale = 10.0 ** (digits - 1 - math.floor(math.log10(value)))
+    return math.floor(value * scale) / scale
 
 
 @dataclass(frozen=True)
@@ -366,17 +373,18 @@ class McapStereoSource(StereoSource):
         """One line when pairing by log time is ambiguous: the sampled right messages are a
         median of more than :data:`~cgavs.io.stamp_pairing.AMBIGUOUS_FRACTION` of the frame
         period from the nearest left message (see the module docstring); ``None`` otherwise,
-        and when an explicit tolerance is below that fraction (no such pair is formed)."""
+        and when an explicit tolerance is at most that fraction of the period (no such pair
+        is formed)."""
         offset, period = self.pair_offset_ns, self.period_ns
-        if offset is None or period is None or self.tolerance * 1e9 < AMBIGUOUS_FRACTION * period:
+        if offset is None or period is None or self.tolerance * 1e9 <= AMBIGUOUS_FRACTION * period:
             return None
         return (f"{self.path}: right messages are {offset / 1e6:.3g} ms (median) from the nearest "
                 f"left message, {offset / period:.2f} of the {period / 1e6:.3g} ms frame period: "
                 "pairing by log time is ambiguous and a pair may join images from different "
                 "instants (a wrong 3D line marked ok); check the cameras' synchronisation, give "
                 "--left-topic/--right-topic if these topics are not one stereo pair, or a "
-                f"--tolerance below {AMBIGUOUS_FRACTION * period / 1e9:.3g} s to keep only close "
-                "pairs")
+                f"--tolerance of at most {_round_down(AMBIGUOUS_FRACTION * period / 1e9):g} s to keep "
+                "only close pairs")
 
     @property
     def warnings(self) -> tuple[str, ...]:
