@@ -4,7 +4,7 @@
 # shapes compose for n = 7, see docs/control.md), K = 7.5 I, 10 s at 1 kHz.
 #
 # The paper's MEXONE arm is not published: robots/arm7.yaml is the stand-in (S-R-S arm,
-# 0.32/0.28/0.10 m, iiwa-like limits). The paper gives no epsilon and no initial pose:
+# 0.30/0.30/0.08 m, iiwa-like limits). The paper gives no epsilon and no initial pose:
 # eps = 50 (boundary layer 1/eps = 2 cm, K*eps*dt = 0.375, well below the discrete bound 2)
 # and an initial configuration 0.22 m / 28 deg away from x_ref(0) are chosen here.
 robot: robots/arm7.yaml

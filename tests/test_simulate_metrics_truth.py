@@ -134,3 +134,58 @@ def test_comparison_leaves_the_free_part_empty(tmp_path):
     for r in rows:
         assert r["dir_err_rms_after_deg"] == "" and r["dir_settled_s"] == ""
         assert float(r["pos_err_rms_after_m"]) > 0
+
+
+def test_a_signed_constant_disturbance_is_lambda_itself(tmp_path):
+    """Before: 'disturbance.amplitude: must be >= 0' for a constant lambda pointing along -y.
+    The run's lambda columns are the signed amplitude; sinusoidal/random still need >= 0."""
+    amp = [0.05, -0.02, 0.0, 0.0, 0.0, 0.0]
+    cfg = write(tmp_path, "c.yaml",
+                config_text(f"disturbance: {{kind: constant, amplitude: {amp}}}\n", 0.1))
+    code, out = run(cfg, "-o", tmp_path / "c", "-q")
+    assert code == 0, out
+    tab = table(tmp_path / "c")
+    np.testing.assert_array_equal(np.stack([tab[f"lambda{i}"] for i in range(1, 7)], 1),
+                                  np.broadcast_to(amp, (tab["t"].size, 6)))
+    met = json.loads((tmp_path / "c" / "metrics.json").read_text())
+    assert met["disturbance"]["bound"] == pytest.approx(math.hypot(0.05, 0.02))
+    sin = write(tmp_path, "s.yaml",
+                config_text(f"disturbance: {{kind: sinusoidal, amplitude: {amp}}}\n", 0.1))
+    code, out = run(sin, "-o", tmp_path / "s", "-q")
+    assert code == 1
+    assert out.strip() == (f"cgavs: error: {sin}: disturbance.amplitude: must be >= 0 for kind "
+                           "'sinusoidal', got -0.02 (a signed lambda is kind 'constant')")
+
+
+def test_a_time_constant_longer_than_the_run_is_a_warning(tmp_path):
+    """Before: epsilon 1e-6 ran without a word (eq. 38 holds) and the arm barely moved."""
+    cfg = write(tmp_path, "e.yaml", config_text("controller: {epsilon: 1.0e-6}\n", 0.2))
+    code, out = run(cfg, "-o", tmp_path / "e")
+    assert code == 0, out
+    met = json.loads((tmp_path / "e" / "metrics.json").read_text())
+    assert met["stability"]["time_constant_s"] == pytest.approx(1 / (7.5 * 1e-6))
+    assert "time constant 1 / (K_min * epsilon) = 1.33e+05 s is longer than the run (0.2 s)" in out
+    tab = table(tmp_path / "e")
+    u = np.stack([tab[f"u{j}"] for j in range(1, 8)], axis=1)
+    assert np.abs(u).max() < 1e-4    # indeed: the arm barely moves (rad/s)
+    ok = write(tmp_path, "ok.yaml", config_text("", 0.2))
+    code, out = run(ok, "-o", tmp_path / "ok")
+    assert code == 0 and "time constant" not in out
+
+
+def test_a_singular_look_at_names_the_config(tmp_path):
+    """Before: 'cgavs: error: the control became non-finite ...' without the config file."""
+    ptu = ROOT / "configs" / "robots" / "ptu.yaml"
+    # the look-at point on the camera centre (the end-effector point at q = 0): r = |m - p| = 0
+    from cgavs.io.robot_model import load_model
+
+    p0 = [float(v) for v in load_model(ptu).ee_point]
+    text = (f"robot: {ptu}\nduration: 0.1\ndt: 0.002\noutput: {{plots: false}}\n"
+            f"controller: {{task: look_at}}\nreachability: {{check: false}}\n"
+            f"reference: {{kind: expressions, position: {[str(v) for v in p0]}, "
+            "direction: ['0', '0', '1']}\n")
+    cfg = write(tmp_path, "la.yaml", text)
+    code, out = run(cfg, "-o", tmp_path / "la")
+    assert code == 1
+    lines = [ln for ln in out.splitlines() if ln.startswith("cgavs: error:")]
+    assert len(lines) == 1 and lines[0].startswith(f"cgavs: error: {cfg}: the control became non-finite")

@@ -75,11 +75,17 @@ def chattering(t: np.ndarray, u: np.ndarray, cutoff: float) -> dict:
 
 
 def stability_check(ctrl: ControllerParams, xdot_ref: np.ndarray, lambda_max: np.ndarray,
-                    dt: float) -> dict:
-    """Eq. (38) and the discretisation bound, before the run.
+                    dt: float, duration: float | None = None) -> dict:
+    """Eq. (38), the discretisation bound and (with ``duration``) the time constant, before the
+    run.
 
     ``xdot_ref`` (T, 6) the reference rates; ``lambda_max`` (6,) the per-component
     disturbance bounds. Returns a JSON-ready dict with ``satisfied`` flags and ``warnings``.
+
+    Time constant: near the sliding surface ``tanh(eps s) ~ eps s``, so ``s' = -K eps s`` and the
+    error decays as ``exp(-t / tau)`` with ``tau = 1 / (K_min eps)`` (``1 / K_min`` for the
+    proportional law); ``tau`` longer than the run (e.g. ``epsilon: 1e-6``: ``tau`` ~ 1.3e5 s)
+    is a warning: the arm barely moves although eq. (38) holds.
     """
     rows = list(ctrl.rows)
     xd = np.asarray(xdot_ref, float)[:, rows]
@@ -106,6 +112,15 @@ def stability_check(ctrl: ControllerParams, xdot_ref: np.ndarray, lambda_max: np
         out.update({"margin": None, "satisfied": None,
                     "note": "proportional law: no reaching condition; steady error ~ "
                             "(||xdot_ref|| + ||lambda||) / K"})
+    tau = 1.0 / (k_min * ctrl.epsilon) if ctrl.law == "tanh" else \
+        1.0 / k_min if ctrl.law == "proportional" else None
+    if tau is not None:
+        out["time_constant_s"] = tau
+        if duration is not None and tau > duration:
+            gain = "K_min * epsilon" if ctrl.law == "tanh" else "K_min"
+            warnings.append(f"the law's time constant 1 / ({gain}) = {tau:.3g} s is longer than the run "
+                            f"({duration:g} s): the error barely decays (raise "
+                            f"{'epsilon or K' if ctrl.law == 'tanh' else 'K'})")
     k_max = float(np.max(ctrl.K[rows]))
     if ctrl.law == "tanh":
         value = k_max * ctrl.epsilon * dt

@@ -170,7 +170,8 @@ def schema() -> dict:
         },
         "disturbance": {
             "kind": F(str, "none", _one_of("none", "constant", "sinusoidal", "random")),
-            "amplitude": F((float, list), 0.0, _num_or_vec(6, nonneg=True, at_most=LARGE)),
+            "amplitude": F((float, list), 0.0, _num_or_vec(6, at_most=LARGE),
+                           doc="lambda itself (constant, signed); >= 0 for sinusoidal/random"),
             "frequency": F(float, 1.0, _nonneg, doc="Hz (sinusoidal)"),
             "phase": F((float, list), 0.0, _num_or_vec(6), doc="rad (sinusoidal)"),
             "seed": F(int, 0, _int_range(0, SEED_LIMIT - 1, "2**64 - 1")),
@@ -290,6 +291,13 @@ def parse_config(raw: Any, path: Path, references: str | os.PathLike[str] | None
         # 1e-100 asked for 5e97 draws ('invalid value encountered in cast', then IndexError)
         raise ConfigError(path, "disturbance.hold", f"must be at least the step dt = "
                                                     f"{data['dt']:g} s, got {dist['hold']:g}")
+    amp = dist["amplitude"] if isinstance(dist["amplitude"], list) else [dist["amplitude"]]
+    if dist["kind"] in ("sinusoidal", "random") and min(amp) < 0:
+        # a constant disturbance is lambda itself (any sign); a sinusoid's sign is its phase and
+        # a random one is drawn in [-a, a]
+        raise ConfigError(path, "disturbance.amplitude",
+                          f"must be >= 0 for kind {dist['kind']!r}, got {min(amp)!r} (a signed "
+                          "lambda is kind 'constant')")
     ref = data["reference"]
     ref_path = None
     if references is not None:

@@ -264,7 +264,7 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
 
     Returns the runs and the wall time of the loop (s).
     """
-    from cgavs.control.loop import Limits, simulate, simulate_scalar
+    from cgavs.control.loop import Limits, NonFiniteControlError, simulate, simulate_scalar
     from cgavs.control.metrics import run_metrics, stability_check
     from cgavs.control.reachability import check_reachability
     from cgavs.robot.evaluator import PoseEvaluator
@@ -281,18 +281,21 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
     outside = (q0 < model.q_lower - 1e-9) | (q0 > model.q_upper + 1e-9)
     kernel = _scalar_kernel(model) if len(cfgs) == 1 and \
         ctrls[0].manipulability_threshold == 0 else None
-    if kernel is not None:
-        result = simulate_scalar(kernel, n, ctrls[0], reference, q0[0], d0["dt"], limits,
-                                 lam[0] if np.any(lam) else None, d0["integrator"],
-                                 kin_offset=0, progress=progress)
-    else:
-        result = simulate(PoseEvaluator(model, len(cfgs)), n, ctrls, reference, q0, d0["dt"],
-                          limits, lam if np.any(lam) else None, d0["integrator"], progress)
+    try:
+        if kernel is not None:
+            result = simulate_scalar(kernel, n, ctrls[0], reference, q0[0], d0["dt"], limits,
+                                     lam[0] if np.any(lam) else None, d0["integrator"],
+                                     kin_offset=0, progress=progress)
+        else:
+            result = simulate(PoseEvaluator(model, len(cfgs)), n, ctrls, reference, q0, d0["dt"],
+                              limits, lam if np.any(lam) else None, d0["integrator"], progress)
+    except NonFiniteControlError as exc:  # name the config: the problem is in its settings
+        raise InputError(cfgs[0].path, str(exc)) from None
     runs = []
     for b, cfg in enumerate(cfgs):
         m = cfg.data["metrics"]
         stab = stability_check(ctrls[b], reference.xdot,
-                               np.abs(lam[b]).max(axis=0), cfg.data["dt"])
+                               np.abs(lam[b]).max(axis=0), cfg.data["dt"], cfg.data["duration"])
         stab["lambda_bound"] = max(stab["lambda_bound"], dists[b].bound
                                    if dists[b].kind != "none" else 0.0)
         warnings = list(stab.pop("warnings"))

@@ -18,7 +18,7 @@
 # shoulder (elbow bent 75 to 114 deg; reach 0.60 m), and 0.39 m to 0.52 m (58 to 98 deg)
 # for the opposite direction -y: the whole path is reachable either way, away from the
 # stretched-arm singularity and from the limits; tests/test_robot_reach.py solves the
-# inverse kinematics along the path with 0.1 rad of margin to every joint limit.
+# inverse kinematics along the path with 0.3 rad of margin to every joint limit.
 name: arm7
 description: >-
   7-DOF anthropomorphic S-R-S arm standing in for the paper's MEXONE arm (parameters not
