@@ -228,3 +228,13 @@ def test_a_json_list_under_an_unknown_suffix_is_named_as_such(tmp_path):
     with pytest.raises(NotResultsError, match=want) as exc:
         read_results(odd)
     assert exc.value.truth_like
+
+
+def test_summaries_name_stdout_for_dash(refs):
+    """Before: the closing summary of ``-o -`` ended in ``-> -``."""
+    res = _run("triangulate", refs["csv"], "--calib", CALIB, "-o", "-")
+    assert res.exit_code == 0, res.stderr
+    assert res.stderr.strip().splitlines()[-1].endswith("-> stdout")
+    res = _run("estimate", SCENES, "--calib", CALIB, "--color", "red", "-o", "-")
+    assert res.exit_code == 0, res.stderr
+    assert res.stderr.strip().splitlines()[-1].endswith("-> stdout")

@@ -215,3 +215,24 @@ def test_estimate_warns_about_a_half_period_offset_also_quietly(scenes, tmp_path
     assert res.exit_code == 0, res.output
     assert "warning" not in res.stderr and "ambiguous" not in res.stderr
     assert res.stderr.splitlines()[-1] == f"4 pairs: 4 ok, 0 failed -> {tmp_path / 'refs.csv'}"
+
+
+def test_calibrate_reports_an_ambiguous_pairing_too(tmp_path):
+    """Before: calibrate on such a log said nothing (a moving board then pairs views of two
+    instants); the warning is printed and kept in the calibration file's warnings."""
+    from cgavs.io.calibration import read_calibration
+
+    runner = CliRunner()
+    rig, views = tmp_path / "rig.yaml", tmp_path / "views"
+    assert runner.invoke(cli, ["synth", "rig", str(rig), "--quiet"]).exit_code == 0
+    res = runner.invoke(cli, ["synth", "calibration", str(views), "--rig", str(rig), "--views", "8",
+                              "--seed", "1", "--quiet"])
+    assert res.exit_code == 0, res.output
+    log = _scenes_log(views, tmp_path / "far.mcap", int(0.45 * P))
+    out = tmp_path / "calib.yaml"
+    res = runner.invoke(cli, ["calibrate", str(log), "--cols", "9", "--rows", "6", "--square",
+                              "0.025", "--jobs", "1", "-q", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    line = open_stereo_source(log).pairing_warning
+    assert line and f"cgavs: warning: {line}" in res.stderr.splitlines()
+    assert line in read_calibration(out).extra["warnings"]

@@ -426,10 +426,12 @@ def calibrate(inputs: tuple[str, ...] | list[str], spec: BoardSpec, options: Cal
         found = detect_pairs(frames, spec, jobs=max(0, options.jobs),
                              expected=source.length_hint)
         stats = source.stats
-    notes: tuple[str, ...] = ()
+        # the source's own lines (an MCAP log read linearly, an ambiguous stereo pairing), as
+        # estimate prints them
+        notes: tuple[str, ...] = tuple(getattr(source, "warnings", ()))
     if stats.unpaired_left or stats.unpaired_right:
-        notes = (f"{stats.unpaired_left} left and {stats.unpaired_right} right images had no "
-                 "partner and were not used",)
+        notes = (*notes, f"{stats.unpaired_left} left and {stats.unpaired_right} right images had "
+                         "no partner and were not used")
     calib, solution, skipped = calibrate_detections(found.pairs, found.image_size, spec, options,
                                                     where, found.stopped, notes)
     return CalibrationRun(calib, solution, found.pairs, tuple(skipped), found.image_size, where,

@@ -98,7 +98,7 @@ class EstimateSummary:
                   for k in ("unpaired_left", "unpaired_right", "dropped", "ambiguous_pairs") if st.get(k)]
         if extras:
             text += "; " + ", ".join(extras)
-        return text + f" -> {self.output}"
+        return text + f" -> {output_name(self.output)}"
 
 
 class EstimateTruncated(InputError):

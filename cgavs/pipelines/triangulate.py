@@ -41,7 +41,7 @@ from cgavs.io.results import (
 from cgavs.io.source_types import MAX_TIME_S
 from cgavs.pipelines.estimate import failed_geometry_values, geometry_values
 from cgavs.pipelines.rig_check import BehindCheck
-from cgavs.text import counted, input_name
+from cgavs.text import counted, input_name, output_name
 from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
 
 GEOMETRY_STATUSES = frozenset({"ok", "degenerate_planes", "inconsistent_planes", ""})
@@ -63,7 +63,7 @@ class TriangulateSummary:
         text = f"{counted(self.rows, 'row')}: {ok} ok, {sum(failed.values())} without 3D"
         if failed:
             text += " (" + ", ".join(f"{k}: {v}" for k, v in failed.items()) + ")"
-        return text + f" -> {self.output}"
+        return text + f" -> {output_name(self.output)}"
 
 
 def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
