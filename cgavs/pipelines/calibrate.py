@@ -426,9 +426,11 @@ def calibrate(inputs: tuple[str, ...] | list[str], spec: BoardSpec, options: Cal
         found = detect_pairs(frames, spec, jobs=max(0, options.jobs),
                              expected=source.length_hint)
         stats = source.stats
-        # the source's own lines (an MCAP log read linearly, an ambiguous stereo pairing), as
-        # estimate prints them
-        notes: tuple[str, ...] = tuple(getattr(source, "warnings", ()))
+        # an ambiguous stereo pairing of an MCAP log (views of two instants), as estimate warns;
+        # the source's other lines are reported here in calibrate's own words (unpaired images,
+        # a log cut short)
+        pairing = getattr(source, "pairing_warning", None)
+        notes: tuple[str, ...] = (pairing,) if pairing else ()
     if stats.unpaired_left or stats.unpaired_right:
         notes = (*notes, f"{stats.unpaired_left} left and {stats.unpaired_right} right images had "
                          "no partner and were not used")
