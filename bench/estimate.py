@@ -258,7 +258,7 @@ STAGES = (
     ("  refine_line (all calls)", "cgavs/vision/refine.py", "refine_line"),
     ("  line_costs (every mirror-cost call)", "cgavs/vision/refine.py", "line_costs"),
     ("re-detection (Redetector.apply)", "cgavs/pipelines/redetect.py", "apply"),
-    ("build_rows (with triangulate)", "cgavs/pipelines/estimate.py", "build_rows"),
+    ("build_rows (with triangulate)", "cgavs/pipelines/estimate_rows.py", "build_rows"),
     ("triangulate (all calls)", "cgavs/vision/stereo.py", "triangulate"),
     ("results writer", "cgavs/io/results.py", "write"),
 )

@@ -289,17 +289,18 @@ def test_jobs_2_images_through_shared_memory(tmp_path, monkeypatch):
     """With --jobs 2 the workers read the images from shared-memory blocks (reused from chunk to
     chunk) instead of pickles: same bytes as jobs 1, every block freed at the end."""
     import cgavs.pipelines.estimate as est
+    import cgavs.pipelines.estimate_analysis as ana
 
     monkeypatch.setattr(est, "CHUNK", 3)
     scenes, calib, _ = make_scenes(tmp_path, n=10, blank={(4, "right")}, corrupt={(7, "left")})
     created = []
-    real_pack = est._pack
+    real_pack = ana._pack
 
     def pack(images, free):
         got = real_pack(images, free)
         created.append(None if got is None else got[0].name)
         return got
-    monkeypatch.setattr(est, "_pack", pack)
+    monkeypatch.setattr(ana, "_pack", pack)
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     run_estimate(scenes, calib, a, analyser=fake_analyser, jobs=1)
     run_estimate(scenes, calib, b, analyser=fake_analyser, jobs=2)
@@ -315,7 +316,7 @@ def test_jobs_2_images_through_shared_memory(tmp_path, monkeypatch):
 def test_shared_memory_roundtrip_in_place(monkeypatch):
     """``_pack`` + ``_worker_run_shared``: the worker sees the same pixels (colour, grey, missing),
     read-only views into the block."""
-    import cgavs.pipelines.estimate as est
+    import cgavs.pipelines.estimate_analysis as est
 
     rng = np.random.default_rng(1)
     images = [rng.integers(0, 256, (48, 64, 3), dtype=np.uint8), None,

@@ -8,7 +8,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from cgavs.pipelines.estimate import SideResult, build_rows, rebuild_rows
+from cgavs.pipelines.estimate_analysis import SideResult
+from cgavs.pipelines.estimate_rows import build_rows, rebuild_rows
 from cgavs.vision.stereo import StereoParams, StereoRig
 
 K = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])

@@ -39,7 +39,7 @@ from cgavs.io.results import (
     write_results,
 )
 from cgavs.io.source_types import MAX_TIME_S
-from cgavs.pipelines.estimate import failed_geometry_values, geometry_values
+from cgavs.pipelines.estimate_rows import failed_geometry_values, geometry_values
 from cgavs.pipelines.rig_check import BehindCheck
 from cgavs.text import counted, input_name, output_name
 from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
