@@ -308,7 +308,7 @@ def test_topic_errors_list_the_image_topics(tmp_path):
     with pytest.raises(InputError, match="exactly 2"):
         open_stereo_source(log, left_topic="/l")
     one = _png_log(tmp_path, ["/only"], name="one.mcap")
-    with pytest.raises(InputError, match="found 1 image topics"):
+    with pytest.raises(InputError, match="found 1 image topic, expected"):
         open_stereo_source(one)
 
 

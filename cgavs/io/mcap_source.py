@@ -42,6 +42,7 @@ counts its pairs more than a quarter period apart in ``stats.ambiguous_pairs``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import struct
@@ -123,6 +124,22 @@ class ImageTopic:
 Record = tuple[Schema | None, Channel, Message]
 
 
+def _summary_gap(index: McapIndex) -> str | None:
+    """Why the summary cannot give the channels (``None``: it can): it lists none, or not the
+    schema of one of them."""
+    if not index.channels:
+        return NO_SUMMARY_CHANNELS
+    if any(c.schema_id != 0 and c.schema_id not in index.schemas for c in index.channels.values()):
+        return NO_SUMMARY_SCHEMAS
+    return None
+
+
+#: :attr:`_Log.index_problem` of a valid log whose summary leaves out the channel or schema
+#: records (read linearly, no warning: the records are in the data section)
+NO_SUMMARY_CHANNELS = "the summary lists no channels"
+NO_SUMMARY_SCHEMAS = "the summary lacks a channel's schema"
+
+
 class _Log:
     """An MCAP file opened for reading: index (if usable), channels, message iteration."""
 
@@ -149,6 +166,13 @@ class _Log:
         self.indexed = self.index is not None and self.index.chunk_count > 0
         if self.index is not None and not self.indexed:
             self.index_problem = "no chunk index"
+        #: the summary lists every channel and its schema (writers may leave them out:
+        #: ``repeat_channels``/``repeat_schemas`` false, rosbag2's ``noRepeatedChannels``); if
+        #: not, the channels are taken from the data section and the log is read linearly
+        self.summary_channels = self.index is not None and _summary_gap(self.index) is None
+        if self.indexed and not self.summary_channels:
+            self.indexed = False
+            self.index_problem = _summary_gap(self.index)
         self.offset: int | None = None  # byte offset reached by the last read
         self.data_complete = False  # linear read: the DataEnd record was reached
         self.dropped = 0  # linear read: messages on the topics outside the time range
@@ -175,33 +199,69 @@ class _Log:
             return index.statistics.message_start_time
         return index.first_time
 
-    def image_topics(self) -> list[tuple[ImageTopic, Channel, Schema | None]]:
-        """Channels whose schema is one of the supported image types, by topic name."""
-        counts: dict[int, int] = {}
-        if self.index is not None and self.index.channels:
+    def image_topics(self, wanted: tuple[str | None, str | None] = (None, None)
+                     ) -> list[tuple[ImageTopic, Channel, Schema | None]]:
+        """The topics whose channels have one of the supported image schemas, by name (a topic
+        on several channels, as after merging recordings, is one topic: its counts are added;
+        a channel the summary counts no message on is left out).
+
+        From the summary when it lists the channels; otherwise from the messages read from
+        the start (:meth:`_scan_channels`): until both ``wanted`` topics have appeared, or two
+        image topics and :data:`_SCAN_MESSAGES` messages after them (a camera that starts
+        later than that is not seen: name it), or the data ends or breaks."""
+        counts: dict[int, int] | None = None
+        if self.summary_channels:
             channels, schemas = self.index.channels, self.index.schemas
-            if self.index.statistics is not None:
-                counts = dict(self.index.statistics.channel_message_counts)
+            if self.index.statistics is not None:  # (an empty table: counts not written)
+                counts = dict(self.index.statistics.channel_message_counts) or None
         else:
-            channels, schemas = {}, {}
-            try:
-                for n, (schema, channel, _msg) in enumerate(self.records()):
+            channels, schemas = self._scan_channels(wanted)
+        by_topic: dict[str, tuple[ImageTopic, Channel, Schema | None]] = {}
+        for channel in channels.values():
+            schema = schemas.get(channel.schema_id)
+            if schema is None or schema.name not in IMAGE_SCHEMAS:
+                continue
+            count = None if counts is None else counts.get(channel.id, 0)
+            if count == 0:
+                continue  # declared, never published (ros2 bag record -a of a silent camera)
+            got = by_topic.get(channel.topic)
+            if got is not None:  # another channel of the same topic
+                old = got[0].count
+                count = None if old is None or count is None else old + count
+                by_topic[channel.topic] = (dataclasses.replace(got[0], count=count), *got[1:])
+                continue
+            by_topic[channel.topic] = (
+                ImageTopic(channel.topic, schema.name, channel.message_encoding, count), channel, schema)
+        return [by_topic[t] for t in sorted(by_topic)]
+
+    def _scan_channels(self, wanted: tuple[str | None, str | None]
+                       ) -> tuple[dict[int, Channel], dict[int, Schema]]:
+        """Channels and schemas of the messages read from the start (see :meth:`image_topics`);
+        a damaged log: those found before the damage (``scan_problem`` says why it stopped)."""
+        channels: dict[int, Channel] = {}
+        schemas: dict[int, Schema] = {}
+        named = {t for t in wanted if t is not None}
+        images: set[str] = set()
+        after = None  # the message count when the second image topic appeared
+        try:
+            for n, (schema, channel, _msg) in enumerate(self.records()):
+                if channel.id not in channels:
                     channels[channel.id] = channel
                     if schema is not None:
                         schemas[schema.id] = schema
-                    if n >= _SCAN_MESSAGES:
+                        if schema.name in IMAGE_SCHEMAS:
+                            images.add(channel.topic)
+                if len(named) == 2:
+                    if named <= images:
                         break
-            except Exception as exc:  # noqa: BLE001 - a damaged log: use what was found so far
-                self.scan_problem = describe_damage(exc)
-        found = []
-        for channel in channels.values():
-            schema = schemas.get(channel.schema_id)
-            if schema is not None and schema.name in IMAGE_SCHEMAS:
-                topic = ImageTopic(
-                    channel.topic, schema.name, channel.message_encoding, counts.get(channel.id)
-                )
-                found.append((topic, channel, schema))
-        return sorted(found, key=lambda x: x[0].topic)
+                    continue
+                if len(images) >= 2 and named <= images:
+                    after = n if after is None else after
+                    if n - after >= _SCAN_MESSAGES:
+                        break
+        except Exception as exc:  # noqa: BLE001 - a damaged log: use what was found so far
+            self.scan_problem = describe_damage(exc)
+        return channels, schemas
 
     def sample_times(
         self, topics: set[str], count: int, start_ns: int | None, end_ns: int | None
@@ -337,7 +397,7 @@ class McapStereoSource(StereoSource):
         self.path = Path(path)
         self.log = _Log(self.path)
         self._decoders = _Decoders()
-        topics = self.log.image_topics()
+        topics = self.log.image_topics((left_topic, right_topic))
         self.left_topic, self.right_topic, how = self._choose_topics(topics, left_topic, right_topic)
         self._topic_info = {t.topic: t for t, _c, _s in topics}
         self._resolve_range(start, end)
@@ -364,7 +424,8 @@ class McapStereoSource(StereoSource):
         e.g. a CRC mismatch) and was read linearly instead; ``None`` otherwise (an indexed
         read, or a log written without a summary)."""
         problem = self.log.index_problem
-        if problem is None or problem in ("no summary section", "no chunk index"):
+        if problem is None or problem in ("no summary section", "no chunk index", NO_SUMMARY_CHANNELS,
+                                          NO_SUMMARY_SCHEMAS):
             return None
         return f"{self.path}: summary section unusable ({problem}); read the log linearly"
 
@@ -409,13 +470,13 @@ class McapStereoSource(StereoSource):
         if len(names) < 2 and self.log.scan_problem is not None:
             raise InputError(
                 self.path,
-                f"truncated or corrupt MCAP: {len(names)} image topics found before the damage "
+                f"truncated or corrupt MCAP: {counted(len(names), 'image topic')} found before the damage "
                 f"(index: {self.log.index_problem}; reading stopped: {self.log.scan_problem})",
             )
         if len(names) != 2:
             raise InputError(
                 self.path,
-                f"found {len(names)} image topics, expected exactly 2; choose with "
+                f"found {counted(len(names), 'image topic')}, expected exactly 2; choose with "
                 f"--left-topic/--right-topic (image topics: {listing})",
             )
         if left is not None or right is not None:
@@ -473,8 +534,10 @@ class McapStereoSource(StereoSource):
                 try:
                     check_supported(self._decoders.image(schema, channel, message))
                     checked.add(topic)
-                except UnsupportedImage as exc:
-                    raise InputError(self.path, f"topic {topic}: {exc}") from None
+                except UnsupportedImage as exc:  # (its message names the topic when the decoder does)
+                    text = str(exc)
+                    raise InputError(self.path, text if text.startswith(f"topic {topic}:")
+                                     else f"topic {topic}: {text}") from None
                 except Exception:  # noqa: BLE001 - a corrupt first message: try the next
                     pass
             enough_times = all(len(v) > _PERIOD_SAMPLES for v in times.values())
@@ -511,7 +574,9 @@ class McapStereoSource(StereoSource):
         try:
             return message_to_array(self._decoders.image(schema, channel, message)), None
         except UnsupportedImage as exc:
-            raise InputError(self.path, f"topic {channel.topic}: {exc}") from None
+            text = str(exc)
+            raise InputError(self.path, text if text.startswith(f"topic {channel.topic}:")
+                             else f"topic {channel.topic}: {text}") from None
         except (ImageDecodeError, ValueError, IndexError, KeyError, TypeError, EOFError):
             return None, "corrupt"
         except Exception:  # noqa: BLE001 - protobuf/CDR errors have library-specific types

@@ -1,0 +1,172 @@
+"""MCAP layouts real recorders write (red-team round 4): no summary with busy non-image topics
+before the cameras, summaries that do not repeat the channel/schema records, one topic on two
+channels, a declared camera that never published, and a truncated recording of these. The
+truth: the pixels that went in (lossless PNG), compared with what the source yields."""
+
+from __future__ import annotations
+
+import base64
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from mcap.writer import IndexType
+from mcap.writer import Writer as McapWriter
+
+from cgavs.errors import InputError
+from cgavs.io.sources import SourceTruncated, list_image_topics, open_stereo_source
+
+T0 = 1_700_000_000_000_000_000  # ns
+PERIOD = 100_000_000  # 10 Hz
+LEFT, RIGHT = "/stereo/left/image", "/stereo/right/image"
+NO_SUMMARY = dict(use_chunking=False, index_types=IndexType.NONE, repeat_channels=False, repeat_schemas=False,
+                  use_statistics=False, use_summary_offsets=False)
+
+
+def image(i: int, side: int) -> np.ndarray:
+    return np.random.default_rng(10 * i + side).integers(0, 256, (24, 32, 3), dtype=np.uint8)
+
+
+def write_log(path: Path, n: int = 6, *, imu_before: int = 0, imu_every: int = 0, right_late: int = 0,
+              second_channel_from: int | None = None, silent_camera: bool = False, **options) -> Path:
+    """Foxglove JSON CompressedImage (PNG) stereo messages, right 2 ms after left, with plain
+    mcap ``Writer`` options; ``imu_before`` IMU messages before the first image and
+    ``imu_every`` after each pair; the right camera's first ``right_late`` frames missing;
+    frames from ``second_channel_from`` on go to a second channel of the same topics;
+    ``silent_camera``: a third image channel that never publishes."""
+    with path.open("wb") as f:
+        w = McapWriter(f, **options)
+        w.start()
+        schema = {"type": "object", "title": "foxglove.CompressedImage",
+                  "properties": {"data": {"type": "string", "contentEncoding": "base64"}}}
+        sid = w.register_schema("foxglove.CompressedImage", "jsonschema", json.dumps(schema).encode())
+        imu_sid = w.register_schema("sensor_msgs/msg/Imu", "jsonschema", b"{}")
+        imu = w.register_channel("/imu", "json", imu_sid)
+        chans = {LEFT: w.register_channel(LEFT, "json", sid), RIGHT: w.register_channel(RIGHT, "json", sid)}
+        if silent_camera:
+            w.register_channel("/stereo/middle/image", "json", sid)
+        t_imu = T0 - 10**9
+        for _ in range(imu_before):
+            t_imu += 1_000_000
+            w.add_message(imu, log_time=t_imu, publish_time=t_imu, data=b"{}")
+        for i in range(n):
+            if second_channel_from is not None and i == second_channel_from:
+                chans = {t: w.register_channel(t, "json", sid, {"offered_qos_profiles": "x"})
+                         for t in (LEFT, RIGHT)}
+            for side, topic in enumerate((LEFT, RIGHT)):
+                if side == 1 and i < right_late:
+                    continue
+                t = T0 + i * PERIOD + side * 2_000_000
+                ok, buf = cv2.imencode(".png", image(i, side))
+                body = {"timestamp": {"sec": t // 10**9, "nsec": t % 10**9}, "format": "png",
+                        "data": base64.b64encode(buf.tobytes()).decode()}
+                w.add_message(chans[topic], log_time=t, publish_time=t, data=json.dumps(body).encode())
+            for k in range(imu_every):
+                t = T0 + i * PERIOD + 3_000_000 + k * 100_000
+                w.add_message(imu, log_time=t, publish_time=t, data=b"{}")
+        w.finish()
+    return path
+
+
+def frames_match(src, indices) -> None:
+    frames = list(src)
+    assert [f.index for f in frames] == list(range(len(indices)))
+    for f, i in zip(frames, indices, strict=True):
+        assert np.array_equal(f.left, image(i, 0)) and np.array_equal(f.right, image(i, 1))
+
+
+def test_no_summary_with_busy_topics_before_the_cameras(tmp_path):
+    """Before: 'found 0 image topics' (only the first 256 messages were scanned for topics),
+    also with --left-topic/--right-topic."""
+    log = write_log(tmp_path / "imu.mcap", imu_before=300, imu_every=40, **NO_SUMMARY)
+    frames_match(open_stereo_source(log), range(6))
+    frames_match(open_stereo_source(log, left_topic=LEFT, right_topic=RIGHT), range(6))
+    assert [t for t, _s, _n in list_image_topics(log)] == [LEFT, RIGHT]
+
+
+def test_no_summary_with_a_late_camera(tmp_path):
+    """The right camera starts 3 frames (and 3 x 120 IMU messages) after the left one."""
+    log = write_log(tmp_path / "late.mcap", imu_every=120, right_late=3, **NO_SUMMARY)
+    src = open_stereo_source(log)
+    assert (src.left_topic, src.right_topic) == (LEFT, RIGHT)
+    frames_match(src, range(3, 6))
+    assert src.stats.unpaired_left == 3
+
+
+def test_truncated_recording_with_busy_topics_keeps_its_pairs(tmp_path):
+    """A killed recorder: the summary is lost, and before it 300 IMU messages came first.
+    Before: 'found 0 image topics' and no rows; now the pairs before the cut, then the
+    truncation error."""
+    full = write_log(tmp_path / "full.mcap", n=8, imu_before=300, imu_every=40, chunk_size=20_000)
+    data = full.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.8)])
+    src = open_stereo_source(cut)
+    got = []
+    with pytest.raises(SourceTruncated):
+        for f in src:
+            got.append(f)
+    assert len(got) >= 3
+    for f in got:
+        i = f.index
+        assert np.array_equal(f.left, image(i, 0)) and np.array_equal(f.right, image(i, 1))
+
+
+@pytest.mark.parametrize("options", [dict(repeat_channels=False), dict(repeat_schemas=False),
+                                     dict(repeat_channels=False, repeat_schemas=False)])
+def test_summary_without_channel_or_schema_records(tmp_path, options):
+    """Before: 'found 0 image topics (image topics: none)': the summary's chunk index was used,
+    but its channels (or schemas) were missing, so no chunk was read."""
+    log = write_log(tmp_path / "norep.mcap", **options)
+    src = open_stereo_source(log)
+    frames_match(src, range(6))
+    assert src.warnings == ()  # a valid log: read linearly without a word
+    frames_match(open_stereo_source(log, left_topic=LEFT, right_topic=RIGHT), range(6))
+
+
+@pytest.mark.parametrize("options", [{}, NO_SUMMARY])
+def test_one_topic_on_two_channels_is_one_topic(tmp_path, options):
+    """Before: 'found 4 image topics' (each topic listed twice), and with explicit topics the
+    summary said 'dropped -8'."""
+    log = write_log(tmp_path / "two.mcap", n=6, second_channel_from=3, **options)
+    assert [t for t, _s, _n in list_image_topics(log)] == [LEFT, RIGHT]
+    src = open_stereo_source(log)
+    frames_match(src, range(6))
+    assert src.stats.dropped == 0
+    if not options:
+        assert src.length_hint == 6
+
+
+def test_a_camera_that_never_published_is_not_an_image_topic(tmp_path):
+    """Before: with a summary, a declared channel without messages counted as a third image
+    topic ('found 3 image topics'); without a summary it did not."""
+    for name, options in (("sum.mcap", {}), ("nosum.mcap", NO_SUMMARY)):
+        log = write_log(tmp_path / name, silent_camera=True, **options)
+        frames_match(open_stereo_source(log), range(6))
+
+
+def test_topic_count_grammar(tmp_path):
+    log = write_log(tmp_path / "one.mcap", right_late=99)
+    with pytest.raises(InputError, match=r"found 1 image topic, expected exactly 2"):
+        open_stereo_source(log)
+
+
+def test_an_undecodable_channel_names_its_topic_once(tmp_path):
+    """Before: 'topic /l: topic /l: cannot decode message encoding ...' (a ros2idl schema)."""
+    log = tmp_path / "idl.mcap"
+    with log.open("wb") as f:
+        w = McapWriter(f)
+        w.start()
+        sid = w.register_schema("sensor_msgs/msg/Image", "ros2idl", b"module sensor_msgs {};")
+        ids = [w.register_channel(t, "cdr", sid) for t in (LEFT, RIGHT)]
+        for i in range(3):
+            for k, c in enumerate(ids):
+                t = T0 + i * PERIOD + k
+                w.add_message(c, log_time=t, publish_time=t, data=b"\x00\x01\x00\x00" + bytes(40))
+        w.finish()
+    with pytest.raises(InputError) as exc:
+        open_stereo_source(log)
+    text = str(exc.value)
+    assert text.count("topic /stereo/") == 1 and "cannot decode message encoding 'cdr'" in text
