@@ -30,12 +30,14 @@ def image(i: int, side: int) -> np.ndarray:
 
 
 def write_log(path: Path, n: int = 6, *, imu_before: int = 0, imu_every: int = 0, right_late: int = 0,
-              second_channel_from: int | None = None, silent_camera: bool = False, **options) -> Path:
+              second_channel_from: int | None = None, silent_camera: bool = False,
+              mime_base64: bool = False, **options) -> Path:
     """Foxglove JSON CompressedImage (PNG) stereo messages, right 2 ms after left, with plain
     mcap ``Writer`` options; ``imu_before`` IMU messages before the first image and
     ``imu_every`` after each pair; the right camera's first ``right_late`` frames missing;
     frames from ``second_channel_from`` on go to a second channel of the same topics;
-    ``silent_camera``: a third image channel that never publishes."""
+    ``silent_camera``: a third image channel that never publishes; ``mime_base64``: the data
+    as MIME base64 (line breaks every 76 characters), which Foxglove's JSON does not allow."""
     with path.open("wb") as f:
         w = McapWriter(f, **options)
         w.start()
@@ -60,8 +62,9 @@ def write_log(path: Path, n: int = 6, *, imu_before: int = 0, imu_every: int = 0
                     continue
                 t = T0 + i * PERIOD + side * 2_000_000
                 ok, buf = cv2.imencode(".png", image(i, side))
+                encode = base64.encodebytes if mime_base64 else base64.b64encode
                 body = {"timestamp": {"sec": t // 10**9, "nsec": t % 10**9}, "format": "png",
-                        "data": base64.b64encode(buf.tobytes()).decode()}
+                        "data": encode(buf.tobytes()).decode()}
                 w.add_message(chans[topic], log_time=t, publish_time=t, data=json.dumps(body).encode())
             for k in range(imu_every):
                 t = T0 + i * PERIOD + 3_000_000 + k * 100_000
@@ -170,3 +173,46 @@ def test_an_undecodable_channel_names_its_topic_once(tmp_path):
         open_stereo_source(log)
     text = str(exc.value)
     assert text.count("topic /stereo/") == 1 and "cannot decode message encoding 'cdr'" in text
+
+
+def test_a_log_none_of_whose_messages_decode_says_so(tmp_path):
+    """Before: exit 0, every row corrupt_both, and no word that the log itself (here: MIME
+    base64 with line breaks in Foxglove JSON) is the problem."""
+    from click.testing import CliRunner
+
+    from cgavs.cli import cli
+
+    log = write_log(tmp_path / "mime.mcap", mime_base64=True)
+    src = open_stereo_source(log)
+    frames = list(src)
+    assert len(frames) == 6 and all(f.error == "corrupt_both" for f in frames)
+    lines = [w for w in src.warnings if "could be decoded" in w]
+    assert len(lines) == 2 and all("none of the 6 messages of topic /stereo/" in w for w in lines)
+    assert "first error: " in lines[0]
+    good = write_log(tmp_path / "good.mcap")
+    src = open_stereo_source(good)
+    list(src)
+    assert src.warnings == ()
+    calib = Path(__file__).resolve().parents[1] / "sample_data" / "rig.yaml"
+    res = CliRunner().invoke(cli, ["estimate", str(log), "--calib", str(calib), "-q", "-o",
+                                   str(tmp_path / "r.csv")])
+    warned = [ln for ln in res.stderr.splitlines() if "could be decoded" in ln]
+    assert len(warned) == 2 and warned[0].startswith(f"cgavs: warning: {log}: none of the 6 messages")
+
+
+def test_a_recording_folder_names_its_log(tmp_path):
+    """Before: 'no image files among 2 files' for a rosbag2 folder (metadata.yaml + the log)."""
+    from click.testing import CliRunner
+
+    from cgavs.cli import cli
+
+    rec = tmp_path / "rosbag2_2026_12_14"
+    rec.mkdir()
+    (rec / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    write_log(rec / "rosbag2_2026_12_14_0.mcap")
+    calib = Path(__file__).resolve().parents[1] / "sample_data" / "rig.yaml"
+    res = CliRunner().invoke(cli, ["estimate", str(rec), "--calib", str(calib), "-o",
+                                   str(tmp_path / "r.csv")])
+    assert res.exit_code == 1
+    line = res.stderr.strip()
+    assert line.endswith(f"a recording folder (rosbag2)? give its log: {rec / 'rosbag2_2026_12_14_0.mcap'}")

@@ -89,9 +89,12 @@ def _images_in(folder: Path) -> tuple[list[Path], int]:
         raise InputError(folder, "empty folder")
     images = sorted((p for p in files if is_image_file(p)), key=lambda p: natural_key(p.name))
     if not images:
+        logs = sorted(p.name for p in files if p.suffix.lower() == ".mcap")
+        hint = (f"; a recording folder (rosbag2)? give its log: {folder / logs[0]}" if len(logs) == 1
+                else f"; it holds MCAP logs ({', '.join(logs)}): give one of them" if logs else "")
         raise InputError(
             folder,
-            f"no image files ({', '.join(sorted(IMAGE_EXTENSIONS))}) among {len(files)} files",
+            f"no image files ({', '.join(sorted(IMAGE_EXTENSIONS))}) among {len(files)} files{hint}",
         )
     return images, len(files) - len(images)
 

@@ -66,7 +66,6 @@ from cgavs.io.image_messages import (
     image_message,
     message_to_array,
 )
-from cgavs.io.images import ImageDecodeError
 from cgavs.io.mcap_index import (
     McapIndex,
     chunk_table,
@@ -397,6 +396,8 @@ class McapStereoSource(StereoSource):
         self.path = Path(path)
         self.log = _Log(self.path)
         self._decoders = _Decoders()
+        #: per topic, over the last pass: ``[decoded, failed, first error]``
+        self._decoded: dict[str, list] = {}
         topics = self.log.image_topics((left_topic, right_topic))
         self.left_topic, self.right_topic, how = self._choose_topics(topics, left_topic, right_topic)
         self._topic_info = {t.topic: t for t, _c, _s in topics}
@@ -449,8 +450,9 @@ class McapStereoSource(StereoSource):
 
     @property
     def warnings(self) -> tuple[str, ...]:
-        """:attr:`warning` (summary section) and :attr:`pairing_warning`, those that apply."""
-        return tuple(w for w in (self.warning, self.pairing_warning) if w)
+        """:attr:`warning` (summary section), :attr:`pairing_warning` and (after a pass)
+        :attr:`decode_warnings`, those that apply."""
+        return tuple(w for w in (self.warning, self.pairing_warning, *self.decode_warnings) if w)
 
     # -- opening ---------------------------------------------------------------------------
     def _choose_topics(
@@ -571,16 +573,28 @@ class McapStereoSource(StereoSource):
     # -- reading ---------------------------------------------------------------------------
     def _decode(self, record: Record) -> tuple[Any, str | None]:
         schema, channel, message = record
+        tally = self._decoded.setdefault(channel.topic, [0, 0, None])
         try:
-            return message_to_array(self._decoders.image(schema, channel, message)), None
+            image = message_to_array(self._decoders.image(schema, channel, message))
         except UnsupportedImage as exc:
             text = str(exc)
             raise InputError(self.path, text if text.startswith(f"topic {channel.topic}:")
                              else f"topic {channel.topic}: {text}") from None
-        except (ImageDecodeError, ValueError, IndexError, KeyError, TypeError, EOFError):
+        except Exception as exc:  # noqa: BLE001 - image, protobuf and CDR errors alike
+            tally[1] += 1
+            if tally[2] is None:
+                tally[2] = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
             return None, "corrupt"
-        except Exception:  # noqa: BLE001 - protobuf/CDR errors have library-specific types
-            return None, "corrupt"
+        tally[0] += 1
+        return image, None
+
+    @property
+    def decode_warnings(self) -> tuple[str, ...]:
+        """One line per topic of which no message of the last pass could be decoded: the log
+        (its schema, its encoding), not the images, is then the likely problem."""
+        return tuple(f"{self.path}: none of the {counted(bad, 'message')} of topic {topic} could be "
+                     f"decoded (first error: {first}); every row of it is corrupt"
+                     for topic, (good, bad, first) in sorted(self._decoded.items()) if bad and not good)
 
     def _tagged(self, failure: list[BaseException]) -> Iterator[tuple[int, int, Record]]:
         sides = {self.left_topic: LEFT, self.right_topic: RIGHT}
@@ -600,6 +614,7 @@ class McapStereoSource(StereoSource):
         c.paired = c.unpaired_left = c.unpaired_right = c.dropped = c.decode_errors = 0
         c.ambiguous_pairs = 0
         c.stopped = None
+        self._decoded = {}
         failure: list[BaseException] = []
         self._in_range = 0
         tol_ns = self._tolerance_ns()
