@@ -216,3 +216,69 @@ def test_a_recording_folder_names_its_log(tmp_path):
     assert res.exit_code == 1
     line = res.stderr.strip()
     assert line.endswith(f"a recording folder (rosbag2)? give its log: {rec / 'rosbag2_2026_12_14_0.mcap'}")
+
+
+def _write_events(path: Path, events, **options) -> Path:
+    """``events``: ``(topic, log_time, frame, side)`` written in the given (file) order."""
+    with path.open("wb") as f:
+        w = McapWriter(f, **options)
+        w.start()
+        schema = {"type": "object", "title": "foxglove.CompressedImage",
+                  "properties": {"data": {"type": "string", "contentEncoding": "base64"}}}
+        sid = w.register_schema("foxglove.CompressedImage", "jsonschema", json.dumps(schema).encode())
+        chans = {t: w.register_channel(t, "json", sid) for t in (LEFT, RIGHT)}
+        for topic, t, i, side in events:
+            ok, buf = cv2.imencode(".png", image(i, side))
+            body = {"timestamp": {"sec": t // 10**9, "nsec": t % 10**9}, "format": "png",
+                    "data": base64.b64encode(buf.tobytes()).decode()}
+            w.add_message(chans[topic], log_time=t, publish_time=t, data=json.dumps(body).encode())
+        w.finish()
+    return path
+
+
+@pytest.mark.parametrize("options", [NO_SUMMARY, {}])
+def test_a_topic_written_slightly_out_of_order_keeps_every_pair(tmp_path, options):
+    """Before (linear reads): left frame 3 written before left frame 2 lost a pair and
+    renumbered every later frame, without a word; the indexed read already sorted by time."""
+    events = [(topic, T0 + i * PERIOD + side * 2_000_000, i, side)
+              for i in range(8) for side, topic in enumerate((LEFT, RIGHT))]
+    events[4:8] = [events[6], events[5], events[4], events[7]]  # left 3, right 2, left 2, right 3
+    log = _write_events(tmp_path / "ooo.mcap", events, **options)
+    src = open_stereo_source(log)
+    frames_match(src, range(8))
+    assert src.stats.unpaired_left == src.stats.unpaired_right == 0
+
+
+def _ros_like_log(path: Path, schema_name: str, encoding: str, definition: bytes) -> Path:
+    with path.open("wb") as f:
+        w = McapWriter(f)
+        w.start()
+        sid = w.register_schema(schema_name, encoding, definition)
+        mid = w.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        ids = [w.register_channel(t, "cdr" if encoding != "ros1msg" else "ros1", sid) for t in (LEFT, RIGHT)]
+        extra = w.register_channel("/chatter", "cdr", mid)
+        for i in range(3):
+            for k, c in enumerate([*ids, extra]):
+                t = T0 + i * PERIOD + k
+                w.add_message(c, log_time=t, publish_time=t, data=b"\x00\x01\x00\x00" + bytes(40))
+        w.finish()
+    return path
+
+
+def test_an_empty_schema_definition_is_named(tmp_path):
+    """Before: 'unsupported image encoding ''' for an Image schema without its definition."""
+    log = _ros_like_log(tmp_path / "empty.mcap", "sensor_msgs/msg/Image", "ros2msg", b"")
+    with pytest.raises(InputError, match=r"topic /stereo/left/image: its schema sensor_msgs/msg/Image "
+                                         r"\(ros2msg\) has an empty definition"):
+        open_stereo_source(log)
+
+
+def test_a_log_without_image_topics_lists_the_others_and_names_ros1(tmp_path):
+    """Before: '(image topics: none)' and nothing else, also for a ROS 1 log converted to MCAP."""
+    log = _ros_like_log(tmp_path / "ros1.mcap", "sensor_msgs/Image", "ros1msg", b"uint32 height")
+    with pytest.raises(InputError) as exc:
+        open_stereo_source(log)
+    text = str(exc.value)
+    assert "found 0 image topics" in text
+    assert "other topics: /chatter (std_msgs/msg/String), /stereo/left/image (sensor_msgs/Image)" in text
+    assert text.endswith("ROS 1 messages (ros1msg) are not read: convert the log to ROS 2 first")

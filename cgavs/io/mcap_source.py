@@ -43,6 +43,7 @@ counts its pairs more than a quarter period apart in ``stats.ambiguous_pairs``.
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import json
 import math
 import struct
@@ -88,6 +89,9 @@ from cgavs.text import counted
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 ABSOLUTE_TIME = 1e9  # start/end at or above this are Unix seconds
 _PERIOD_SAMPLES = 64
+#: linear reads: messages of the two topics held to put them back in log-time order (each is
+#: an undecoded message, ~1 MB for a 640x480 raw image)
+REORDER_WINDOW = 8
 _SCAN_MESSAGES = 256  # messages read to discover topics when a log has no summary
 
 
@@ -176,6 +180,7 @@ class _Log:
         self.data_complete = False  # linear read: the DataEnd record was reached
         self.dropped = 0  # linear read: messages on the topics outside the time range
         self.scan_problem: str | None = None  # linear topic scan: why it stopped early
+        self.other_topics: list[tuple[str, str, str]] = []  # see image_topics
         self._table: tuple[tuple, Any] | None = None  # the last chunk table and its key
 
     def _chunk_table(self, f: Any, ids: set[int], start_ns: int | None, end_ns: int | None) -> Any:
@@ -216,9 +221,12 @@ class _Log:
         else:
             channels, schemas = self._scan_channels(wanted)
         by_topic: dict[str, tuple[ImageTopic, Channel, Schema | None]] = {}
+        others: set[tuple[str, str, str]] = set()
         for channel in channels.values():
             schema = schemas.get(channel.schema_id)
             if schema is None or schema.name not in IMAGE_SCHEMAS:
+                others.add((channel.topic, schema.name if schema else "no schema",
+                            schema.encoding if schema else ""))
                 continue
             count = None if counts is None else counts.get(channel.id, 0)
             if count == 0:
@@ -231,6 +239,8 @@ class _Log:
                 continue
             by_topic[channel.topic] = (
                 ImageTopic(channel.topic, schema.name, channel.message_encoding, count), channel, schema)
+        #: the other channels' ``(topic, schema name, schema encoding)``, for error messages
+        self.other_topics = sorted(o for o in others if o[0] not in by_topic)
         return [by_topic[t] for t in sorted(by_topic)]
 
     def _scan_channels(self, wanted: tuple[str | None, str | None]
@@ -354,6 +364,11 @@ class _Decoders:
             return found
         if channel.message_encoding == "json":
             found = json.loads
+        elif schema is not None and schema.encoding in ("ros2msg", "ros2idl", "protobuf") and not schema.data:
+            # decoded anyway it gave 'unsupported image encoding ""' (every field empty)
+            raise UnsupportedImage(f"topic {channel.topic}: its schema {schema.name} ({schema.encoding}) "
+                                   "has an empty definition (the recorder did not find the message "
+                                   "type); the messages cannot be decoded")
         else:
             for factory in self._factories:
                 found = factory.decoder_for(channel.message_encoding, schema)
@@ -479,7 +494,7 @@ class McapStereoSource(StereoSource):
             raise InputError(
                 self.path,
                 f"found {counted(len(names), 'image topic')}, expected exactly 2; choose with "
-                f"--left-topic/--right-topic (image topics: {listing})",
+                f"--left-topic/--right-topic (image topics: {listing}){self._other_topics_hint(names)}",
             )
         if left is not None or right is not None:
             other = names[1] if (left or right) == names[0] else names[0]
@@ -490,6 +505,18 @@ class McapStereoSource(StereoSource):
         if sides == ["left", "right"]:
             return names[0], names[1], ""
         return names[0], names[1], " (assigned in sorted order)"
+
+    def _other_topics_hint(self, names: list[str]) -> str:
+        """With no image topic at all: the log's other topics (up to 6), and a word on ROS 1
+        messages (``ros1msg`` schemas, e.g. ``sensor_msgs/Image``), which are not read."""
+        if names or not self.log.other_topics:
+            return ""
+        others = self.log.other_topics
+        text = "; other topics: " + ", ".join(f"{t} ({n})" for t, n, _e in others[:6])
+        text += f" and {len(others) - 6} more" if len(others) > 6 else ""
+        if any(e == "ros1msg" for _t, _n, e in others):
+            text += "; ROS 1 messages (ros1msg) are not read: convert the log to ROS 2 first"
+        return text
 
     def _resolve_range(self, start: float | None, end: float | None) -> None:
         origin = self.log.start_ns()
@@ -597,17 +624,30 @@ class McapStereoSource(StereoSource):
                      for topic, (good, bad, first) in sorted(self._decoded.items()) if bad and not good)
 
     def _tagged(self, failure: list[BaseException]) -> Iterator[tuple[int, int, Record]]:
+        """``(side, log time, record)`` of the two topics' messages: in log-time order when
+        indexed; in file order otherwise, put back in log-time order within a window of
+        :data:`REORDER_WINDOW` messages (a recorder may write a topic's messages slightly out
+        of order; the pairing assumes each topic in time order: a message written 2 places
+        late lost its pair and renumbered every later frame). Ties keep the file order."""
         sides = {self.left_topic: LEFT, self.right_topic: RIGHT}
+        window = 0 if self.log.indexed else REORDER_WINDOW
+        heap: list[tuple[int, int, Record]] = []
         try:
-            for record in self.log.records(set(sides), self.start_ns, self.end_ns):
+            for n, record in enumerate(self.log.records(set(sides), self.start_ns, self.end_ns)):
                 self._in_range += 1
-                yield sides[record[1].topic], record[2].log_time, record
+                heapq.heappush(heap, (record[2].log_time, n, record))
+                if len(heap) > window:
+                    t, _n, rec = heapq.heappop(heap)
+                    yield sides[rec[1].topic], t, rec
         except InputError:
             raise
         except Exception as exc:  # noqa: BLE001 - damaged log: stop, report below
             if not (self.log.data_complete and not self.log.indexed):
                 failure.append(exc)
             # else: every message was read; only the summary after DataEnd is damaged
+        while heap:  # the window's last messages (also those read before damage)
+            t, _n, rec = heapq.heappop(heap)
+            yield sides[rec[1].topic], t, rec
 
     def __iter__(self) -> Iterator[StereoFrame]:
         c = self._counters
