@@ -29,6 +29,15 @@ def image(i: int, side: int) -> np.ndarray:
     return np.random.default_rng(10 * i + side).integers(0, 256, (24, 32, 3), dtype=np.uint8)
 
 
+def _json_image_writer(f, options: dict) -> tuple[McapWriter, int]:
+    """A started mcap ``Writer`` (``options``) and its Foxglove JSON CompressedImage schema id."""
+    w = McapWriter(f, **options)
+    w.start()
+    schema = {"type": "object", "title": "foxglove.CompressedImage",
+              "properties": {"data": {"type": "string", "contentEncoding": "base64"}}}
+    return w, w.register_schema("foxglove.CompressedImage", "jsonschema", json.dumps(schema).encode())
+
+
 def write_log(path: Path, n: int = 6, *, imu_before: int = 0, imu_every: int = 0, right_late: int = 0,
               second_channel_from: int | None = None, silent_camera: bool = False,
               mime_base64: bool = False, **options) -> Path:
@@ -39,11 +48,7 @@ def write_log(path: Path, n: int = 6, *, imu_before: int = 0, imu_every: int = 0
     ``silent_camera``: a third image channel that never publishes; ``mime_base64``: the data
     as MIME base64 (line breaks every 76 characters), which Foxglove's JSON does not allow."""
     with path.open("wb") as f:
-        w = McapWriter(f, **options)
-        w.start()
-        schema = {"type": "object", "title": "foxglove.CompressedImage",
-                  "properties": {"data": {"type": "string", "contentEncoding": "base64"}}}
-        sid = w.register_schema("foxglove.CompressedImage", "jsonschema", json.dumps(schema).encode())
+        w, sid = _json_image_writer(f, options)
         imu_sid = w.register_schema("sensor_msgs/msg/Imu", "jsonschema", b"{}")
         imu = w.register_channel("/imu", "json", imu_sid)
         chans = {LEFT: w.register_channel(LEFT, "json", sid), RIGHT: w.register_channel(RIGHT, "json", sid)}
@@ -221,11 +226,7 @@ def test_a_recording_folder_names_its_log(tmp_path):
 def _write_events(path: Path, events, **options) -> Path:
     """``events``: ``(topic, log_time, frame, side)`` written in the given (file) order."""
     with path.open("wb") as f:
-        w = McapWriter(f, **options)
-        w.start()
-        schema = {"type": "object", "title": "foxglove.CompressedImage",
-                  "properties": {"data": {"type": "string", "contentEncoding": "base64"}}}
-        sid = w.register_schema("foxglove.CompressedImage", "jsonschema", json.dumps(schema).encode())
+        w, sid = _json_image_writer(f, options)
         chans = {t: w.register_channel(t, "json", sid) for t in (LEFT, RIGHT)}
         for topic, t, i, side in events:
             ok, buf = cv2.imencode(".png", image(i, side))
