@@ -41,7 +41,7 @@ from cgavs.control import (  # noqa: E402
 from cgavs.control.loop import simulate_scalar  # noqa: E402
 from cgavs.io.robot_model import load_model  # noqa: E402
 from cgavs.io.simulate_config import load_config  # noqa: E402
-from cgavs.pipelines.simulate import _scalar_kernel  # noqa: E402
+from cgavs.pipelines.simulate import scalar_kernel  # noqa: E402
 from cgavs.robot import pose_jacobian  # noqa: E402
 from cgavs.robot.evaluator import PoseEvaluator  # noqa: E402
 
@@ -119,7 +119,7 @@ def main() -> None:
     ctrl = ControllerParams(K=7.5, epsilon=cfg.data["controller"]["epsilon"])
     lim = Limits(model.q_lower, model.q_upper, model.qd_max)
     steps = int(round(args.duration / dt))
-    kern = _scalar_kernel(model)
+    kern = scalar_kernel(model)
     print(f"paper scenario: {model.name} ({n} joints), {steps} steps of {dt * 1e3:g} ms, "
           f"tanh law K = 7.5, eps = {ctrl.epsilon:g}; best of {r}")
 

@@ -17,3 +17,15 @@ def output_name(path: object) -> str:
 def input_name(path: object) -> str:
     """How a message names an input: ``"stdin"`` for ``-``, else the path."""
     return "stdin" if str(path) == "-" else str(path)
+
+
+def exception_text(exc: BaseException) -> str:
+    """``Type: message`` of an exception on one line (its first line: OpenCV's and other
+    libraries' messages span several), or ``Type`` when it has no message."""
+    first = (str(exc).strip().splitlines() or [""])[0].strip()
+    return f"{type(exc).__name__}: {first}" if first else type(exc).__name__
+
+
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type name when it has none)."""
+    return (str(exc).splitlines() or [type(exc).__name__])[0]

@@ -33,7 +33,7 @@ def refs(tmp_path_factory) -> dict[str, Path]:
     """The sample scenes' estimate results, as CSV, JSONL and MCAP files."""
     folder = tmp_path_factory.mktemp("refs")
     csv = folder / "refs.csv"
-    res = _run("estimate", SCENES, "--calib", CALIB, "-q", "-o", csv)
+    res = _run("estimate", SCENES, "--calib", CALIB, "--color", "red", "-q", "-o", csv)
     assert res.exit_code == 0, res.stderr
     rows = read_results(csv)
     out = {"csv": csv}
@@ -238,3 +238,18 @@ def test_summaries_name_stdout_for_dash(refs):
     res = _run("estimate", SCENES, "--calib", CALIB, "--color", "red", "-o", "-")
     assert res.exit_code == 0, res.stderr
     assert res.stderr.strip().splitlines()[-1].endswith("-> stdout")
+
+
+def test_stdin_at_a_terminal_is_an_error_not_a_wait(monkeypatch):
+    """Before: 'cgavs triangulate -' typed with nothing piped waited for end-of-file."""
+    import io
+
+    from cgavs.errors import InputError
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    monkeypatch.setattr("sys.stdin", Terminal(""))
+    with pytest.raises(InputError, match=r"^stdin: is a terminal, not a results file"):
+        read_results("-")

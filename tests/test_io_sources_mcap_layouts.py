@@ -201,6 +201,7 @@ def test_a_log_none_of_whose_messages_decode_says_so(tmp_path):
     calib = Path(__file__).resolve().parents[1] / "sample_data" / "rig.yaml"
     res = CliRunner().invoke(cli, ["estimate", str(log), "--calib", str(calib), "-q", "-o",
                                    str(tmp_path / "r.csv")])
+    assert res.exit_code == 0, res.output
     warned = [ln for ln in res.stderr.splitlines() if "could be decoded" in ln]
     assert len(warned) == 2 and warned[0].startswith(f"cgavs: warning: {log}: none of the 6 messages")
 
@@ -283,3 +284,49 @@ def test_a_log_without_image_topics_lists_the_others_and_names_ros1(tmp_path):
     assert "found 0 image topics" in text
     assert "other topics: /chatter (std_msgs/msg/String), /stereo/left/image (sensor_msgs/Image)" in text
     assert text.endswith("ROS 1 messages (ros1msg) are not read: convert the log to ROS 2 first")
+
+
+def test_a_message_out_of_order_beyond_the_window_is_warned(tmp_path):
+    """Beyond the 8-message window the pair may still be lost: now a warning says so (before:
+    silence, and every later frame renumbered)."""
+    events = [(topic, T0 + i * PERIOD + side * 2_000_000, i, side)
+              for i in range(12) for side, topic in enumerate((LEFT, RIGHT))]
+    late = events.pop(2)  # left frame 1, written 12 places later
+    events.insert(14, late)
+    log = _write_events(tmp_path / "far.mcap", events, **NO_SUMMARY)
+    src = open_stereo_source(log)
+    list(src)
+    assert src.late_warning is not None and src.late_warning in src.warnings
+    assert "1 message of the two topics were written more than 8 places out of log-time order" \
+        in src.late_warning
+    near = _write_events(tmp_path / "near.mcap", [e for e in events if e is not late] + [late][:0],
+                         **NO_SUMMARY)
+    src = open_stereo_source(near)
+    list(src)
+    assert src.late_warning is None
+
+
+def test_decode_warnings_are_one_line(tmp_path):
+    """Before: an OpenCV error (its message ends in a newline) split the warning in two lines:
+    here raw yuv422 (UYVY) of an odd width."""
+    path = tmp_path / "yuv.mcap"
+    with path.open("wb") as f:
+        w = McapWriter(f)
+        w.start()
+        schema = {"type": "object", "title": "foxglove.RawImage",
+                  "properties": {"data": {"type": "string", "contentEncoding": "base64"}}}
+        sid = w.register_schema("foxglove.RawImage", "jsonschema", json.dumps(schema).encode())
+        ids = [w.register_channel(t, "json", sid) for t in (LEFT, RIGHT)]
+        for i in range(3):
+            for k, c in enumerate(ids):
+                t = T0 + i * PERIOD + k
+                body = {"timestamp": {"sec": t // 10**9, "nsec": t % 10**9}, "width": 31,
+                        "height": 8, "encoding": "yuv422", "step": 62,
+                        "data": base64.b64encode(bytes(62 * 8)).decode()}
+                w.add_message(c, log_time=t, publish_time=t, data=json.dumps(body).encode())
+        w.finish()
+    src = open_stereo_source(path)
+    list(src)
+    lines = [x for x in src.warnings if "could be decoded" in x]
+    assert len(lines) == 2 and all("\n" not in x for x in lines)
+    assert all(x.endswith("); every row of it is corrupt") for x in lines)

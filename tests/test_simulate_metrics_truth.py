@@ -189,3 +189,30 @@ def test_a_singular_look_at_names_the_config(tmp_path):
     assert code == 1
     lines = [ln for ln in out.splitlines() if ln.startswith("cgavs: error:")]
     assert len(lines) == 1 and lines[0].startswith(f"cgavs: error: {cfg}: the control became non-finite")
+
+
+def test_a_sweep_names_the_run_whose_control_went_non_finite(tmp_path):
+    """Before: '(run 1 of 2)' (the batch position) or no run at all; now the sweep run."""
+    ptu = ROOT / "configs" / "robots" / "ptu.yaml"
+    from cgavs.io.robot_model import load_model
+
+    p0 = [float(v) for v in load_model(ptu).ee_point]
+    text = (f"robot: {ptu}\nduration: 0.1\ndt: 0.002\noutput: {{plots: false}}\n"
+            f"controller: {{task: look_at}}\nreachability: {{check: false}}\n"
+            f"reference: {{kind: expressions, position: {[str(v) for v in p0]}, "
+            "direction: ['0', '0', '1']}\n")
+    cfg = write(tmp_path, "la.yaml", text)
+    code, out = run(cfg, "--sweep", "controller.K=5,7.5", "-o", tmp_path / "la")
+    assert code == 1
+    line = [ln for ln in out.splitlines() if ln.startswith("cgavs: error:")][0]
+    assert line.startswith(f"cgavs: error: {cfg}: the control became non-finite")
+    assert line.endswith("(sweep run K=5)")
+
+
+def test_a_swept_bare_off_names_its_folder_off(tmp_path):
+    """Before: --sweep limits.velocity=scale,off wrote the run folder 'velocity=False'."""
+    cfg = write(tmp_path, "p.yaml", config_text("", 0.05))
+    code, out = run(cfg, "--sweep", "limits.velocity=scale,off", "-o", tmp_path / "sw", "-q")
+    assert code == 0, out
+    assert sorted(p.name for p in (tmp_path / "sw").iterdir() if p.is_dir()) == \
+        ["velocity=off", "velocity=scale"]

@@ -23,7 +23,6 @@ SymMV = dict[int, Poly]
 
 # ----------------------------------------------------------------------------- compact layouts
 # each layout: list of (name, {blade: coefficient}) giving the 32-vector of each compact basis el.
-_INF = {4: 1, 5: 1}  # einf = e4 + e5, as {vector number: coefficient}
 
 
 def _bl(*pairs: tuple[str, float]) -> dict[str, Fraction]:

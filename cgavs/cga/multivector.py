@@ -25,8 +25,6 @@ import numpy as np
 from . import _engine
 from . import _tables as t
 
-_I_INDEX = t.BLADE_INDEX["e12345"]
-
 
 class Multivector:
     """Multivector(s) of G(4,1); ``values`` has shape ``(*batch, 32)`` in ``BLADES`` order."""

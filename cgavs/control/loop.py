@@ -49,7 +49,12 @@ class NonFiniteControlError(GeometryError):
     """The closed loop produced a non-finite joint velocity or angle (NaN or inf).
 
     Raised instead of returning a trajectory full of NaN: e.g. a look-at point on the camera
-    centre (``r = |m - p| = 0``), a non-finite reference, or a diverging loop."""
+    centre (``r = |m - p| = 0``), a non-finite reference, or a diverging loop. ``run``: the
+    batch member (0-based) where it happened."""
+
+    def __init__(self, message: str, run: int = 0) -> None:
+        super().__init__(message)
+        self.run = run
 
 
 def _first_non_finite(u: np.ndarray, q: np.ndarray, dt: float) -> None:
@@ -61,7 +66,7 @@ def _first_non_finite(u: np.ndarray, q: np.ndarray, dt: float) -> None:
         raise NonFiniteControlError(
             f"the control became non-finite at t = {k * dt:.6g} s (run {b + 1} of "
             f"{bad.shape[1]}): a singular task (a look-at point on the camera centre?), a "
-            "non-finite reference or a diverging loop")
+            "non-finite reference or a diverging loop", run=int(b))
 
 
 @dataclass(frozen=True)

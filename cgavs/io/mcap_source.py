@@ -84,7 +84,7 @@ from cgavs.io.stamp_pairing import (
     median_period,
     pair_stream,
 )
-from cgavs.text import counted
+from cgavs.text import counted, exception_text
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 ABSOLUTE_TIME = 1e9  # start/end at or above this are Unix seconds
@@ -104,7 +104,7 @@ def describe_damage(exc: BaseException) -> str:
         return "the file ends inside a record"
     if isinstance(exc, OSError) and getattr(exc, "errno", None) == 22:
         return "the file is shorter than an MCAP footer"
-    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    return exception_text(exc)
 
 
 def _round_down(value: float, digits: int = 3) -> float:
@@ -413,6 +413,8 @@ class McapStereoSource(StereoSource):
         self._decoders = _Decoders()
         #: per topic, over the last pass: ``[decoded, failed, first error]``
         self._decoded: dict[str, list] = {}
+        #: last pass, linear read: messages earlier than one of their topic already yielded
+        self._late = 0
         topics = self.log.image_topics((left_topic, right_topic))
         self.left_topic, self.right_topic, how = self._choose_topics(topics, left_topic, right_topic)
         self._topic_info = {t.topic: t for t, _c, _s in topics}
@@ -465,9 +467,21 @@ class McapStereoSource(StereoSource):
 
     @property
     def warnings(self) -> tuple[str, ...]:
-        """:attr:`warning` (summary section), :attr:`pairing_warning` and (after a pass)
-        :attr:`decode_warnings`, those that apply."""
-        return tuple(w for w in (self.warning, self.pairing_warning, *self.decode_warnings) if w)
+        """:attr:`warning` (summary section), :attr:`pairing_warning` and, after a pass,
+        :attr:`decode_warnings` and the count of messages out of order beyond the linear read's
+        window; those that apply."""
+        return tuple(w for w in (self.warning, self.pairing_warning, *self.decode_warnings,
+                                 self.late_warning) if w)
+
+    @property
+    def late_warning(self) -> str | None:
+        """After a linear pass: one line when messages were out of log-time order beyond
+        :data:`REORDER_WINDOW` (the pairing may have lost them), else ``None``."""
+        if not self._late:
+            return None
+        return (f"{self.path}: {counted(self._late, 'message')} of the two topics were written more "
+                f"than {REORDER_WINDOW} places out of log-time order (linear read): their pairs may "
+                "be lost and later frames renumbered")
 
     # -- opening ---------------------------------------------------------------------------
     def _choose_topics(
@@ -607,10 +621,12 @@ class McapStereoSource(StereoSource):
             text = str(exc)
             raise InputError(self.path, text if text.startswith(f"topic {channel.topic}:")
                              else f"topic {channel.topic}: {text}") from None
+        except (MemoryError, RecursionError):
+            raise
         except Exception as exc:  # noqa: BLE001 - image, protobuf and CDR errors alike
             tally[1] += 1
             if tally[2] is None:
-                tally[2] = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+                tally[2] = exception_text(exc)  # one line (OpenCV's messages end in a newline)
             return None, "corrupt"
         tally[0] += 1
         return image, None
@@ -632,13 +648,22 @@ class McapStereoSource(StereoSource):
         sides = {self.left_topic: LEFT, self.right_topic: RIGHT}
         window = 0 if self.log.indexed else REORDER_WINDOW
         heap: list[tuple[int, int, Record]] = []
+        last = [-1, -1]  # per side, the log time last yielded
+
+        def out(t: int, rec: Record) -> tuple[int, int, Record]:
+            side = sides[rec[1].topic]
+            if t < last[side]:  # beyond the window: the pairing may lose it (counted, warned)
+                self._late += 1
+            last[side] = max(last[side], t)
+            return side, t, rec
+
         try:
             for n, record in enumerate(self.log.records(set(sides), self.start_ns, self.end_ns)):
                 self._in_range += 1
                 heapq.heappush(heap, (record[2].log_time, n, record))
                 if len(heap) > window:
                     t, _n, rec = heapq.heappop(heap)
-                    yield sides[rec[1].topic], t, rec
+                    yield out(t, rec)
         except InputError:
             raise
         except Exception as exc:  # noqa: BLE001 - damaged log: stop, report below
@@ -647,7 +672,7 @@ class McapStereoSource(StereoSource):
             # else: every message was read; only the summary after DataEnd is damaged
         while heap:  # the window's last messages (also those read before damage)
             t, _n, rec = heapq.heappop(heap)
-            yield sides[rec[1].topic], t, rec
+            yield out(t, rec)
 
     def __iter__(self) -> Iterator[StereoFrame]:
         c = self._counters
@@ -655,6 +680,7 @@ class McapStereoSource(StereoSource):
         c.ambiguous_pairs = 0
         c.stopped = None
         self._decoded = {}
+        self._late = 0
         failure: list[BaseException] = []
         self._in_range = 0
         tol_ns = self._tolerance_ns()

@@ -33,7 +33,7 @@ import io
 import json
 import math
 import os
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -43,7 +43,7 @@ from cgavs.errors import InputError
 from cgavs.io.atomic import atomic_open
 from cgavs.io.config import finite_number, number_text
 from cgavs.io.stdin import STDIN_NAME, is_stdin, read_stdin_bytes
-from cgavs.text import counted
+from cgavs.text import counted, first_line
 
 REQUIRED_COLUMNS: tuple[str, ...] = (
     "frame", "stamp", "status",
@@ -352,7 +352,7 @@ def _read_jsonl_lines(path: Path, text: str, required: Sequence[str]) -> list[Ro
         except json.JSONDecodeError as exc:
             raise InputError(path, f"line {lineno}: invalid JSON: {exc.msg}") from None
         except (ValueError, RecursionError) as exc:  # an integer of > 4300 digits, deep nesting
-            raise InputError(path, f"line {lineno}: invalid JSON: {_first_line(exc)}") from None
+            raise InputError(path, f"line {lineno}: invalid JSON: {first_line(exc)}") from None
         if not isinstance(obj, dict):
             raise InputError(path, f"line {lineno}: expected a JSON object")
         missing = [c for c in required if c not in obj]
@@ -377,10 +377,6 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
             raise _DuplicateKey(key)
         out[key] = value
     return out
-
-
-def _first_line(exc: BaseException) -> str:
-    return (str(exc).splitlines() or [type(exc).__name__])[0]
 
 
 #: the statuses ``cgavs estimate`` writes besides per-camera reasons (docs/estimate.md, "Statuses")
@@ -551,8 +547,3 @@ def rows_to_arrays(rows: Sequence[Mapping[str, Any]],
     for c in columns:
         out[c] = np.array([np.nan if r.get(c) is None else r[c] for r in rows], dtype=float)
     return out
-
-
-def iter_rows(rows: Iterable[Mapping[str, Any]]) -> Iterator[Row]:
-    for r in rows:
-        yield normalise_row(r)

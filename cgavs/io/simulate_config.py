@@ -268,7 +268,7 @@ def _velocity_off(raw: Any) -> Any:
     (``velocity: off``, ``--sweep limits.velocity=off``) as false, and in the closed set
     ``scale | clip | off`` false can only mean off."""
     limits = raw.get("limits") if isinstance(raw, dict) else None
-    if isinstance(limits, dict) and limits.get("velocity") is False:
+    if isinstance(limits, dict) and limits.get("velocity") is False:  # (sweep.OFF_KEYS)
         return {**raw, "limits": {**limits, "velocity": "off"}}
     return raw
 

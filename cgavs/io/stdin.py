@@ -27,10 +27,15 @@ def is_stdin(path: str | os.PathLike[str] | None) -> bool:
 
 def read_stdin_bytes() -> bytes:
     """All of standard input, as bytes (a text stream without ``buffer`` is encoded as UTF-8).
-    An empty input, a closed stdin or a read error is an :class:`InputError` naming ``stdin``."""
+    An empty input, a closed stdin, a read error or a terminal (nothing piped in: the read would
+    wait for end-of-file) is an :class:`InputError` naming ``stdin``."""
     stream = sys.stdin
     if stream is None:
         raise InputError(STDIN_NAME, "no standard input")
+    isatty = getattr(stream, "isatty", None)
+    if isatty is not None and isatty():  # '-' typed at a prompt: reading would wait for ^D
+        raise InputError(STDIN_NAME, "is a terminal, not a results file; pipe one into '-' "
+                                     "(cgavs estimate ... -o - | cgavs triangulate - ...)")
     try:
         data = getattr(stream, "buffer", stream).read()
     except (OSError, ValueError) as exc:  # ValueError: a closed stream

@@ -78,6 +78,11 @@ def swept_config(cfg: SimConfig) -> contextlib.AbstractContextManager[None]:
     return swept(cfg.sweep, {"robot": cfg.robot_path, "reference.file": cfg.reference_path})
 
 
+#: keys whose closed set of words includes ``off``, which YAML 1.1 reads as false (the config
+#: reader takes false as ``off`` there too: :mod:`cgavs.io.simulate_config`)
+OFF_KEYS = frozenset({"limits.velocity"})
+
+
 @dataclass(frozen=True)
 class Sweep:
     """One ``--sweep KEY=V1,V2,...``: the dotted key, its values (YAML scalars) and the text
@@ -122,6 +127,8 @@ def parse_sweeps(specs: Sequence[str]) -> list[Sweep]:
             vals = tuple(parse_yaml(t) for t in texts)
         except yaml.YAMLError:
             raise InputError(None, f"--sweep {spec!r}: values must be YAML scalars") from None
+        if key in OFF_KEYS:  # YAML 1.1 reads a bare 'off' as false (the run folder 'velocity=False')
+            vals = tuple("off" if v is False else v for v in vals)
         sweep = Sweep(key, vals, texts)
         _check_repeats(sweep)
         out.append(sweep)

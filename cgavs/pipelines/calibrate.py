@@ -426,11 +426,13 @@ def calibrate(inputs: tuple[str, ...] | list[str], spec: BoardSpec, options: Cal
         found = detect_pairs(frames, spec, jobs=max(0, options.jobs),
                              expected=source.length_hint)
         stats = source.stats
-        # an ambiguous stereo pairing of an MCAP log (views of two instants), as estimate warns;
-        # the source's other lines are reported here in calibrate's own words (unpaired images,
-        # a log cut short)
-        pairing = getattr(source, "pairing_warning", None)
-        notes: tuple[str, ...] = (pairing,) if pairing else ()
+        # an MCAP log's ambiguous stereo pairing (views of two instants), topics none of whose
+        # messages decoded, messages out of order beyond the linear read's window, as estimate
+        # warns; the source's other lines are reported here in calibrate's own words (unpaired
+        # images, a log cut short)
+        lines = (getattr(source, "pairing_warning", None), *getattr(source, "decode_warnings", ()),
+                 getattr(source, "late_warning", None))
+        notes: tuple[str, ...] = tuple(w for w in lines if w)
     if stats.unpaired_left or stats.unpaired_right:
         notes = (*notes, f"{stats.unpaired_left} left and {stats.unpaired_right} right images had "
                          "no partner and were not used")

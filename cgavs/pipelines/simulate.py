@@ -27,7 +27,7 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -187,7 +187,7 @@ class RunOutput:
     model: RobotModel
 
 
-def _scalar_kernel(model):
+def scalar_kernel(model: RobotModel) -> Callable[..., Any]:
     """The robot package's generated scalar ``p, d, J`` kernel (``transform=False``: outputs
     ``p`` (3), ``d`` (3), then ``J`` row-major, so ``kin_offset = 0``), checked at a test
     configuration against the paper's formulation written literally in CGA
@@ -279,7 +279,7 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
     limits = Limits(model.q_lower, model.q_upper, model.qd_max, lim_cfg["position"],
                     lim_cfg["velocity"])
     outside = (q0 < model.q_lower - 1e-9) | (q0 > model.q_upper + 1e-9)
-    kernel = _scalar_kernel(model) if len(cfgs) == 1 and \
+    kernel = scalar_kernel(model) if len(cfgs) == 1 and \
         ctrls[0].manipulability_threshold == 0 else None
     try:
         if kernel is not None:
@@ -289,8 +289,9 @@ def run_group(cfgs: Sequence[SimConfig], progress: Callable[[int], None] | None 
         else:
             result = simulate(PoseEvaluator(model, len(cfgs)), n, ctrls, reference, q0, d0["dt"],
                               limits, lam if np.any(lam) else None, d0["integrator"], progress)
-    except NonFiniteControlError as exc:  # name the config: the problem is in its settings
-        raise InputError(cfgs[0].path, str(exc)) from None
+    except NonFiniteControlError as exc:  # name the config (and the sweep run): its settings
+        label = cfgs[exc.run].label if 0 <= exc.run < len(cfgs) else ""
+        raise InputError(cfgs[0].path, str(exc) + (f" (sweep run {label})" if label else "")) from None
     runs = []
     for b, cfg in enumerate(cfgs):
         m = cfg.data["metrics"]

@@ -314,7 +314,7 @@ def get_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
     wanted; ``transform=False`` leaves ``T`` out (outputs start at ``p``)."""
     form = form or ("motor" if motor else "rt")
     key = ("kernel", jacobian, lines, motor, form) + (() if transform else ("no-T",))
-    k = model._cache.get(key)
+    k = model.cache.get(key)
     if k is None:
         src = build_kernel(model, jacobian, lines, motor=motor, form=form, transform=transform)
         src_q = build_kernel(model, jacobian, lines, trig=True, motor=motor, form=form,
@@ -323,7 +323,7 @@ def get_kernel(model: RobotModel, jacobian: bool, lines: bool = False,
         batch = compile_function(src.source, "kernel", ufunc_namespace())
         k = Kernel(scalar, batch, src, tuple(j.type == "revolute" for j in model.joints),
                    0.5 if form == "motor" else 1.0)
-        model._cache[key] = k
+        model.cache[key] = k
     return k
 
 
@@ -336,9 +336,3 @@ def motor_blades(r: np.ndarray, p: np.ndarray) -> np.ndarray:
                      -p[..., 1], -p[..., 2], -p[..., 3], -p[..., 0]], axis=-1)
 
 
-def blades_to_dq(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse of :func:`motor_blades`."""
-    b = np.asarray(b, dtype=float)
-    r = np.stack([b[..., 0], -b[..., 3], b[..., 2], -b[..., 1]], axis=-1)
-    p = np.stack([-b[..., 7], -b[..., 4], -b[..., 5], -b[..., 6]], axis=-1)
-    return r, p

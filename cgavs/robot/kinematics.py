@@ -92,7 +92,7 @@ def _single(model: RobotModel, q: object, jacobian: bool) -> np.ndarray | None:
         return None
     if len(values) != model.n:
         raise ValueError(f"{model.name}: q must have shape (..., {model.n}), got ({len(values)},)")
-    k = model._cache.get(("kernel", jacobian, False, False, "rt"))
+    k = model.cache.get(("kernel", jacobian, False, False, "rt"))
     if k is None:
         k = get_kernel(model, jacobian)
     return np.array(k.scalar(*values), dtype=float)

@@ -124,6 +124,12 @@ class RobotModel:
     source: str = ""
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
+    @property
+    def cache(self) -> dict:
+        """A memo of what is built from this model once (the generated kinematics kernels);
+        not part of the model's value (left out of equality and repr)."""
+        return self._cache
+
     def __post_init__(self) -> None:
         joints = tuple(self.joints)
         if not joints:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cgavs.synth.render import Body
-from cgavs.synth.scene import Scene, SceneObject, _in_view, _rot, prism_rotation
+from cgavs.synth.scene import Scene, SceneObject, axis_rotation, in_view, prism_rotation
 from cgavs.synth.shapes import Prism
 
 
@@ -63,7 +63,7 @@ def _pose(obj: SceneObject, mid: np.ndarray, d: np.ndarray, s: float) -> tuple[n
                                                                             np.ndarray, np.ndarray]:
     """Rotation, centroid, axis and axis ends of ``obj`` moved by ``s`` times the offsets ``d``."""
     body = obj.body
-    Q = _rot(2, s * d[3]) @ _rot(0, s * d[4])
+    Q = axis_rotation(2, s * d[3]) @ axis_rotation(0, s * d[4])
     c = obj.mass_centre + s * d[:3]
     a = Q @ obj.axis_dir
     if isinstance(body.shape, Prism):
@@ -87,7 +87,7 @@ def scene_at(base: Scene, path: MotionPath, t: float, cams: tuple, noise_seed: i
         R, c, a, ends = _pose(obj, mid, d, float(s))
         depth = float(c[2])
         margin = 0.25 * rad * cams[0].K[0, 0] / depth + 8
-        if s == 0.0 or _in_view(cams, np.vstack([ends, c]), margin=margin):
+        if s == 0.0 or in_view(cams, np.vstack([ends, c]), margin=margin):
             break
     body = Body(shape, R, c - R @ shape.centroid(), obj.body.material)
     moved = dataclasses.replace(obj, body=body, mass_centre=c, axis_dir=a / np.linalg.norm(a), axis_ends=ends)

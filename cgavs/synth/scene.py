@@ -120,7 +120,8 @@ def _object_shape(kind: str, rng: np.random.Generator) -> Revolution | Prism:
     return Prism(poly, th)
 
 
-def _rot(axis: int, ang: float) -> np.ndarray:
+def axis_rotation(axis: int, ang: float) -> np.ndarray:
+    """The rotation by ``ang`` (rad, right-handed) about coordinate axis ``axis`` (0 x, 1 y, 2 z)."""
     c, s = np.cos(ang), np.sin(ang)
     i, j = [(1, 2), (2, 0), (0, 1)][axis]
     R = np.eye(3)
@@ -128,7 +129,9 @@ def _rot(axis: int, ang: float) -> np.ndarray:
     return R
 
 
-def _in_view(cams: tuple[ViewCamera, ViewCamera], pts: np.ndarray, margin: float) -> bool:
+def in_view(cams: tuple[ViewCamera, ViewCamera], pts: np.ndarray, margin: float) -> bool:
+    """Whether the 3D points ``pts`` (N, 3) are at least 0.1 in front of both cameras and project
+    ``margin`` pixels inside both images."""
     for cam in cams:
         X = pts @ cam.R.T + cam.t
         if np.any(X[:, 2] < 0.1):
@@ -167,7 +170,8 @@ def _place_object(rng: np.random.Generator, cams: tuple[ViewCamera, ViewCamera],
         c = depth * np.array([xn, yn, 1.0])
         roll = rng.uniform(-50, 50) * shrink
         pitch = rng.uniform(-35, 35)
-        a = _rot(2, np.deg2rad(roll)) @ _rot(0, np.deg2rad(pitch)) @ np.array([0.0, -1.0, 0.0])
+        a = axis_rotation(2, np.deg2rad(roll)) @ axis_rotation(0, np.deg2rad(pitch)) \
+            @ np.array([0.0, -1.0, 0.0])
         a = -a if flip else a
         if isinstance(shape, Prism):
             R = prism_rotation(a, c, mid)
@@ -176,7 +180,7 @@ def _place_object(rng: np.random.Generator, cams: tuple[ViewCamera, ViewCamera],
         t = c - R @ cen_o
         ends = ends_o @ R.T + t
         _, rad = shape.bounding_sphere()
-        if _in_view(cams, np.vstack([ends, c]), margin=0.25 * rad * cams[0].K[0, 0] / depth + 8):
+        if in_view(cams, np.vstack([ends, c]), margin=0.25 * rad * cams[0].K[0, 0] / depth + 8):
             break
     return kind, shape, R, t, c, a, ends, length
 
@@ -292,7 +296,8 @@ def random_scene(calib: StereoCalibration, cams: tuple[ViewCamera, ViewCamera],
                 bodies.append(_distractor(rng, other[int(rng.integers(len(other)))], p, size))
                 break
     dist_bg = rng.uniform(1.3, 2.2)
-    Rb = _rot(0, np.deg2rad(rng.uniform(-15, 15))) @ _rot(1, np.deg2rad(rng.uniform(-15, 15)))
+    Rb = axis_rotation(0, np.deg2rad(rng.uniform(-15, 15))) \
+        @ axis_rotation(1, np.deg2rad(rng.uniform(-15, 15)))
     bg = Background(origin=np.array([0.0, 0.0, dist_bg]), e1=Rb[:, 0], e2=Rb[:, 1],
                     texture=_background_texture(rng, hue, other), texel_size=rng.uniform(0.006, 0.01))
     ldir = np.array([rng.uniform(-0.8, 0.8), rng.uniform(-1.2, -0.3), rng.uniform(-1.0, -0.3)])

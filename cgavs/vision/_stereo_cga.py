@@ -114,11 +114,6 @@ def camera_motor(R: np.ndarray, T: np.ndarray) -> cga.Multivector:
     return camera_pair(R, T).M
 
 
-def interpretation_plane(centre: cga.Multivector, line_opns: cga.Multivector) -> cga.Multivector:
-    """Eqs. (26)-(27): ``pi = undual(c ^ L*)``, normalised to a unit normal (IPNS ``n + delta einf``)."""
-    return (centre ^ line_opns).undual().normalized()
-
-
 def _cat(*values: np.ndarray) -> cga.Multivector:
     """The multivectors of the coefficient arrays ``values`` (each (n_i, 32)) as one batch,
     component-major like the big-batch products' results (whose kernels read component rows)."""
