@@ -330,3 +330,31 @@ def test_decode_warnings_are_one_line(tmp_path):
     lines = [x for x in src.warnings if "could be decoded" in x]
     assert len(lines) == 2 and all("\n" not in x for x in lines)
     assert all(x.endswith("); every row of it is corrupt") for x in lines)
+
+
+def test_a_third_camera_seen_only_later_is_warned(tmp_path):
+    """Without a summary the topics are chosen from the first messages; a third image topic
+    that starts later was ignored without a word (with a summary: 'found 3 image topics')."""
+    events = [(topic, T0 + i * PERIOD + side * 2_000_000, i, side)
+              for i in range(150) for side, topic in enumerate((LEFT, RIGHT))]
+    third = "/stereo/middle/image"  # from message ~290 on: after the scan's 2 + 256 messages
+    events += [(third, T0 + i * PERIOD + 5_000_000, i, 0) for i in range(145, 150)]
+    events.sort(key=lambda e: e[1])
+    path = tmp_path / "third.mcap"
+    with path.open("wb") as f:
+        w, sid = _json_image_writer(f, NO_SUMMARY)
+        chans = {}
+        for topic, t, i, side in events:
+            if topic not in chans:
+                chans[topic] = w.register_channel(topic, "json", sid)
+            ok, buf = cv2.imencode(".png", image(i, side))
+            body = {"format": "png", "data": base64.b64encode(buf.tobytes()).decode()}
+            w.add_message(chans[topic], log_time=t, publish_time=t, data=json.dumps(body).encode())
+        w.finish()
+    src = open_stereo_source(path)
+    assert (src.left_topic, src.right_topic) == (LEFT, RIGHT)
+    list(src)
+    assert src.late_topic_warning is not None and third in src.late_topic_warning
+    named = open_stereo_source(path, left_topic=LEFT, right_topic=RIGHT)
+    list(named)
+    assert named.late_topic_warning is None  # the user chose the pair

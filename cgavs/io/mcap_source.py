@@ -181,6 +181,9 @@ class _Log:
         self.dropped = 0  # linear read: messages on the topics outside the time range
         self.scan_problem: str | None = None  # linear topic scan: why it stopped early
         self.other_topics: list[tuple[str, str, str]] = []  # see image_topics
+        self.image_topic_names: set[str] = set()  # the image topics image_topics found
+        #: linear read: image topics first seen after image_topics' scan (a late third camera)
+        self.late_image_topics: set[str] = set()
         self._table: tuple[tuple, Any] | None = None  # the last chunk table and its key
 
     def _chunk_table(self, f: Any, ids: set[int], start_ns: int | None, end_ns: int | None) -> Any:
@@ -241,6 +244,7 @@ class _Log:
                 ImageTopic(channel.topic, schema.name, channel.message_encoding, count), channel, schema)
         #: the other channels' ``(topic, schema name, schema encoding)``, for error messages
         self.other_topics = sorted(o for o in others if o[0] not in by_topic)
+        self.image_topic_names = set(by_topic)
         return [by_topic[t] for t in sorted(by_topic)]
 
     def _scan_channels(self, wanted: tuple[str | None, str | None]
@@ -337,6 +341,10 @@ class _Log:
                     if channel is None:
                         raise ValueError(f"message on unknown channel {record.channel_id}")
                     if topics is not None and channel.topic not in topics:
+                        if channel.topic not in self.image_topic_names:
+                            schema = schemas.get(channel.schema_id)
+                            if schema is not None and schema.name in IMAGE_SCHEMAS:
+                                self.late_image_topics.add(channel.topic)
                         continue
                     if (start_ns is not None and record.log_time < start_ns) or (
                         end_ns is not None and record.log_time >= end_ns
@@ -416,6 +424,7 @@ class McapStereoSource(StereoSource):
         #: last pass, linear read: messages earlier than one of their topic already yielded
         self._late = 0
         topics = self.log.image_topics((left_topic, right_topic))
+        self._auto_topics = left_topic is None or right_topic is None
         self.left_topic, self.right_topic, how = self._choose_topics(topics, left_topic, right_topic)
         self._topic_info = {t.topic: t for t, _c, _s in topics}
         self._resolve_range(start, end)
@@ -468,10 +477,22 @@ class McapStereoSource(StereoSource):
     @property
     def warnings(self) -> tuple[str, ...]:
         """:attr:`warning` (summary section), :attr:`pairing_warning` and, after a pass,
-        :attr:`decode_warnings` and the count of messages out of order beyond the linear read's
-        window; those that apply."""
+        :attr:`decode_warnings`, :attr:`late_warning` and :attr:`late_topic_warning`; those that
+        apply."""
         return tuple(w for w in (self.warning, self.pairing_warning, *self.decode_warnings,
-                                 self.late_warning) if w)
+                                 self.late_warning, self.late_topic_warning) if w)
+
+    @property
+    def late_topic_warning(self) -> str | None:
+        """After a linear pass with topics chosen automatically: one line when another image
+        topic appeared only after the scan that chose them (a log with a summary would have
+        been refused with "found 3 image topics")."""
+        late = sorted(self.log.late_image_topics)
+        if not late or not self._auto_topics:
+            return None
+        return (f"{self.path}: image topic(s) {', '.join(late)} appear only later in the log; the "
+                f"stereo pair was chosen among the topics seen first ({self.left_topic}, "
+                f"{self.right_topic}): name the pair with --left-topic/--right-topic if it is not")
 
     @property
     def late_warning(self) -> str | None:
