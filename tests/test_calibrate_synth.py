@@ -243,3 +243,12 @@ def test_charuco_views_from_cgavs_synth_calibrate_with_their_truth_as_board_conf
     assert abs(calib.baseline / true_rig.baseline - 1) < 0.01
     assert _rotation_error_deg(calib.R, true_rig.R) < 0.2
     assert calib.extra["views"]["used"] >= 5
+
+
+@pytest.mark.parametrize("given", ["dict_6x6_250", "DICT_6X6_250", "6x6_250", "Dict_6x6_250"])
+def test_dictionary_names_in_any_letter_case(given) -> None:
+    """Before: 'dict_6x6_250' became 'DICT_DICT_6X6_250' (unknown ArUco dictionary)."""
+    import cv2
+
+    spec = BoardSpec("charuco", 7, 5, 0.04, marker=0.03, dictionary=given)
+    assert spec.dictionary == "DICT_6X6_250" and hasattr(cv2.aruco, spec.dictionary)

@@ -253,3 +253,26 @@ def test_stdin_at_a_terminal_is_an_error_not_a_wait(monkeypatch):
     monkeypatch.setattr("sys.stdin", Terminal(""))
     with pytest.raises(InputError, match=r"^stdin: is a terminal, not a results file"):
         read_results("-")
+
+
+def test_a_run_that_fails_part_way_writes_nothing_to_stdout(tmp_path):
+    """Before: 'estimate -o -' wrote the rows before an image of the wrong size (frame 18) and
+    then failed; 'triangulate -' downstream took them for a whole file (exit 0 without
+    pipefail) and replaced its earlier output."""
+    import shutil
+
+    import cv2
+
+    scenes = tmp_path / "scenes"
+    shutil.copytree(SCENES, scenes)
+    bad = sorted((scenes / "right").iterdir())[17]
+    cv2.imwrite(str(bad), cv2.resize(cv2.imread(str(bad)), (320, 240)))
+    res = _run("estimate", scenes, "--calib", CALIB, "--color", "red", "-q", "-o", "-")
+    assert res.exit_code == 1
+    assert res.stderr.strip() == (f"cgavs: error: {bad}: image size 320x240 does not match the "
+                                  f"calibration's 640x480 ({CALIB})")
+    assert res.stdout_bytes == b""
+    down = tmp_path / "down.csv"
+    down.write_text("old\n")
+    tri = _run("triangulate", "-", "--calib", CALIB, "-o", down, input=res.stdout_bytes)
+    assert tri.exit_code == 1 and down.read_text() == "old\n"

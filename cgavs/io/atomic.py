@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fnmatch
+import io
 import os
 import shutil
 import sys
@@ -112,7 +113,9 @@ def _in_place(target: Path) -> bool:
 def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iterator[IO]:
     """Open a temporary file for writing; on success rename it to ``path``.
 
-    ``path == "-"`` writes to stdout (text or binary per ``mode``) instead. An existing path
+    ``path == "-"`` writes to stdout (text or binary per ``mode``) instead, all at once on
+    success (a run that fails part-way writes nothing there: a pipeline's next command would
+    otherwise take the rows before the failure for a whole file). An existing path
     that is not a regular file (``/dev/null``, a FIFO) or lives in ``/dev`` or ``/proc``
     (``/dev/stdout``, ``/dev/fd/3``) is opened and written as it is, never replaced by a
     rename; a symbolic link elsewhere keeps pointing where it did (its target is replaced).
@@ -121,9 +124,11 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs) -> Iter
     part-way (a full disk in the block, the final flush or fsync), are an
     :class:`InputError` naming ``path`` (``<file>: cannot write: No space left on device``).
     """
-    if str(path) == "-":
+    if str(path) == "-":  # held until the end: a failed run writes nothing to the pipe either
+        held: IO = io.BytesIO() if "b" in mode else io.StringIO()
+        yield held
         stream = sys.stdout.buffer if "b" in mode else sys.stdout
-        yield stream
+        stream.write(held.getvalue())
         stream.flush()
         return
     target = check_output(path)

@@ -64,9 +64,8 @@ class BoardSpec:
     min_corners: int = 6
 
     def __post_init__(self) -> None:
-        name = str(self.dictionary)
-        if not name.startswith("DICT_"):  # accept "5x5_100" as DICT_5X5_100
-            object.__setattr__(self, "dictionary", "DICT_" + name.upper())
+        name = str(self.dictionary).upper()  # accept "5x5_100" and "dict_5x5_100" as DICT_5X5_100
+        object.__setattr__(self, "dictionary", name if name.startswith("DICT_") else "DICT_" + name)
         check_board(self)
 
     @property
