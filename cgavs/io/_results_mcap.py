@@ -24,6 +24,9 @@ ANNOTATION_TOPICS = {"left": "/cgavs/left/annotations", "right": "/cgavs/right/a
 FRAME_ID = "left_camera"
 #: Half length (m) of the drawn L_Mref segment around x_Mref.
 AXIS_HALF_LENGTH = 0.15
+#: Points of an image line's polyline: a straight line of the undistorted image is a curve in
+#: the raw one (33 points: within ~0.05 px of the curve for 640 x 480 images at k1 = -0.3)
+LINE_SAMPLES = 33
 
 _ROW_SCHEMA = {
     "type": "object",
@@ -45,12 +48,15 @@ def _all(row: dict, keys: tuple[str, ...]) -> bool:
 class McapResultsWriter:
     """Writes rows (already normalised) to an MCAP stream."""
 
-    def __init__(self, fh: IO[bytes], image_size: tuple[int, int] | None) -> None:
+    def __init__(self, fh: IO[bytes], image_size: tuple[int, int] | None,
+                 cameras: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
         from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
         from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
         from mcap_protobuf.schema import register_schema
 
         self.image_size = image_size
+        #: ``{"left": (K, dist), "right": ...}``: annotations in raw pixels (None: undistorted)
+        self.cameras = cameras
         self._w = McapWriter(fh, compression=CompressionType.ZSTD, enable_crcs=True)
         self._w.start(profile="", library="cgavs")
         row_schema = self._w.register_schema(
@@ -119,6 +125,12 @@ class McapResultsWriter:
         update.entities.append(ent)
         return update
 
+    def _raw(self, side: str, pts: np.ndarray) -> np.ndarray:
+        """Undistorted pixel positions (the rows' 2D columns) in the raw image of camera
+        ``side`` (through its lens: :func:`cgavs.vision.lens.distort_pixels`), where Foxglove
+        draws them over the recording's camera topic; unchanged without cameras."""
+        return _raw_points(self.cameras, side, pts)
+
     def _annotations(self, row: dict, side: str, t: int):
         from foxglove_schemas_protobuf.CircleAnnotation_pb2 import CircleAnnotation
         from foxglove_schemas_protobuf.Color_pb2 import Color
@@ -139,17 +151,27 @@ class McapResultsWriter:
                 seg = line_segment_in_image(np.array(row[key]), np.array(row[rkey]), (w, h))
                 if not np.all(np.isfinite(seg)):
                     continue
-                p = PointsAnnotation(type=PointsAnnotation.LINE_LIST, thickness=2.0, outline_color=color,
-                                     points=[Point2(x=seg[0], y=seg[1]), Point2(x=seg[2], y=seg[3])])
+                pts = self._raw(side, np.linspace(seg[:2], seg[2:], LINE_SAMPLES))
+                p = PointsAnnotation(type=PointsAnnotation.LINE_STRIP, thickness=2.0, outline_color=color,
+                                     points=[Point2(x=float(x), y=float(y)) for x, y in pts])
                 p.timestamp.FromNanoseconds(t)
                 msg.points.append(p)
         if row.get(f"{side}_cx") is not None and row.get(f"{side}_cy") is not None:
-            c = CircleAnnotation(diameter=8.0, thickness=2.0, position=Point2(x=row[f"{side}_cx"],
-                                                                               y=row[f"{side}_cy"]),
+            (cx, cy), = self._raw(side, np.array([[row[f"{side}_cx"], row[f"{side}_cy"]]]))
+            c = CircleAnnotation(diameter=8.0, thickness=2.0, position=Point2(x=float(cx), y=float(cy)),
                                  outline_color=Color(r=1.0, g=1.0, b=0.0, a=1.0))
             c.timestamp.FromNanoseconds(t)
             msg.circles.append(c)
         return msg
+
+
+def _raw_points(cameras: dict | None, side: str, pts: np.ndarray) -> np.ndarray:
+    if cameras is None or side not in cameras:
+        return pts
+    from cgavs.vision.lens import distort_pixels
+
+    K, dist = cameras[side]
+    return distort_pixels(K, dist, pts)
 
 
 def read_mcap_rows(path: Path | str, data: bytes | None = None) -> list[dict]:

@@ -160,10 +160,13 @@ class ResultsWriter:
     """Streams rows to an open file in one of :data:`FORMATS`.
 
     Use :func:`open_results` (atomic). ``image_size`` ``(w, h)`` is needed for the MCAP image
-    annotations (lines are clipped to the image).
+    annotations (lines are clipped to the image); ``cameras`` (``{"left": (K, dist), "right":
+    ...}``, e.g. :func:`calibration_cameras`) puts them in raw pixels, over the recording's own
+    camera images (the rows' 2D columns stay undistorted).
     """
 
-    def __init__(self, fh: IO, fmt: str, image_size: tuple[int, int] | None = None) -> None:
+    def __init__(self, fh: IO, fmt: str, image_size: tuple[int, int] | None = None,
+                 cameras: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
         self.fmt = fmt
         self.count = 0
         self._fh = fh
@@ -173,7 +176,7 @@ class ResultsWriter:
         elif fmt == "mcap":
             from cgavs.io._results_mcap import McapResultsWriter
 
-            self._mcap = McapResultsWriter(fh, image_size)
+            self._mcap = McapResultsWriter(fh, image_size, cameras)
 
     def write(self, row: Mapping[str, Any]) -> None:
         if self.fmt == "csv":
@@ -193,9 +196,16 @@ class ResultsWriter:
             self._mcap.finish()
 
 
+def calibration_cameras(calib: Any) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``{"left": (K, dist), "right": (K, dist)}`` of a :class:`~cgavs.io.calibration.StereoCalibration`."""
+    return {side: (np.asarray(cam.K, float), np.asarray(cam.dist, float))
+            for side, cam in (("left", calib.left), ("right", calib.right))}
+
+
 class _Opened:
-    def __init__(self, path: str | os.PathLike[str], fmt: str, image_size: tuple[int, int] | None) -> None:
-        self.path, self.fmt, self.image_size = path, fmt, image_size
+    def __init__(self, path: str | os.PathLike[str], fmt: str, image_size: tuple[int, int] | None,
+                 cameras: dict | None = None) -> None:
+        self.path, self.fmt, self.image_size, self.cameras = path, fmt, image_size, cameras
 
     def __enter__(self) -> ResultsWriter:
         if self.fmt == "mcap" and str(self.path) == "-":
@@ -205,7 +215,7 @@ class _Opened:
         self._ctx = atomic_open(self.path, mode, **kwargs)
         fh = self._ctx.__enter__()
         try:
-            self._writer = ResultsWriter(fh, self.fmt, self.image_size)
+            self._writer = ResultsWriter(fh, self.fmt, self.image_size, self.cameras)
         except BaseException as exc:
             self._ctx.__exit__(type(exc), exc, exc.__traceback__)
             raise
@@ -221,18 +231,18 @@ class _Opened:
 
 
 def open_results(path: str | os.PathLike[str], fmt: str | None = None,
-                 image_size: tuple[int, int] | None = None) -> _Opened:
+                 image_size: tuple[int, int] | None = None, cameras: dict | None = None) -> _Opened:
     """Context manager giving a :class:`ResultsWriter`; the file appears (atomically) on exit.
 
     ``path == "-"`` writes CSV/JSONL to stdout. On an exception nothing is written.
     """
-    return _Opened(path, guess_format(path, fmt), image_size)
+    return _Opened(path, guess_format(path, fmt), image_size, cameras)
 
 
 def write_results(path: str | os.PathLike[str], rows: Iterable[Mapping[str, Any]], fmt: str | None = None,
-                  image_size: tuple[int, int] | None = None) -> int:
+                  image_size: tuple[int, int] | None = None, cameras: dict | None = None) -> int:
     """Write all ``rows`` atomically; returns the number of rows."""
-    with open_results(path, fmt, image_size) as w:
+    with open_results(path, fmt, image_size, cameras) as w:
         w.write_many(rows)
         return w.count
 

@@ -45,7 +45,7 @@ import numpy as np
 
 from cgavs.errors import InputError
 from cgavs.io.calibration import StereoCalibration, read_calibration
-from cgavs.io.results import open_results
+from cgavs.io.results import calibration_cameras, open_results
 from cgavs.pipelines.estimate_analysis import Analyser, ChainAnalysis, SideResult, features_to_side
 from cgavs.pipelines.estimate_rows import build_rows, rebuild_rows
 from cgavs.pipelines.rig_check import BehindCheck
@@ -291,7 +291,8 @@ def run_estimate(
                              make_prior)
         try:
             image_w, image_h = (float(v) for v in calib.image_size)
-            with open_results(output, fmt, image_size=tuple(calib.image_size)) as writer:
+            with open_results(output, fmt, image_size=tuple(calib.image_size),
+                              cameras=calibration_cameras(calib)) as writer:
                 pending: deque = deque()
 
                 def drain(limit: int) -> None:

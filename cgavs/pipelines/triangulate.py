@@ -31,6 +31,7 @@ from cgavs.io.results import (
     GEOMETRY_COLUMNS,
     IMAGE_COLUMNS,
     REQUIRED_COLUMNS,
+    calibration_cameras,
     guess_format,
     position_problem,
     read_results,
@@ -187,7 +188,8 @@ def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration |
     if guess_format(output, fmt) == "mcap":
         check_stamps_for_mcap(rows, name)
     new = triangulate_rows(rows, calib, stereo)
-    n = write_results(output, new, fmt, image_size=tuple(calib.image_size))
+    n = write_results(output, new, fmt, image_size=tuple(calib.image_size),
+                      cameras=calibration_cameras(calib))
     warnings = (unknown_status_warning(rows, name), behind_camera_warning(new, calib_name))
     return TriangulateSummary(n, dict(Counter(r["status"] for r in new)), str(output),
                               tuple(w for w in warnings if w is not None))

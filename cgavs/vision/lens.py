@@ -82,3 +82,20 @@ def get_lut(K: np.ndarray, dist: np.ndarray, shape: tuple[int, int]) -> Undistor
         _CACHE.pop(next(iter(_CACHE)))
     _CACHE[key] = lut
     return lut
+
+
+def distort_pixels(K: np.ndarray, dist: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Raw (distorted) pixel positions ``(n, 2)`` of undistorted pixel positions ``pts`` of the
+    camera ``K``, ``dist`` (OpenCV's model, the inverse of :meth:`UndistortLUT.undistort_points`):
+    ``x_n = K^-1 (u, v, 1)`` on the plane ``z = 1``, then ``cv2.projectPoints`` with the lens."""
+    K = np.asarray(K, dtype=np.float64)
+    dist = np.asarray(dist, dtype=np.float64).ravel()
+    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+    if pts.size == 0 or not np.any(dist):
+        return pts.copy()
+    xn = np.empty((pts.shape[0], 3))
+    xn[:, 0] = (pts[:, 0] - K[0, 2] - K[0, 1] * (pts[:, 1] - K[1, 2]) / K[1, 1]) / K[0, 0]
+    xn[:, 1] = (pts[:, 1] - K[1, 2]) / K[1, 1]
+    xn[:, 2] = 1.0
+    out, _ = cv2.projectPoints(xn, np.zeros(3), np.zeros(3), K, dist)
+    return out.reshape(-1, 2)
