@@ -252,3 +252,44 @@ def test_dictionary_names_in_any_letter_case(given) -> None:
 
     spec = BoardSpec("charuco", 7, 5, 0.04, marker=0.03, dictionary=given)
     assert spec.dictionary == "DICT_6X6_250" and hasattr(cv2.aruco, spec.dictionary)
+
+
+def test_spread_subset_is_evenly_spaced() -> None:
+    from cgavs.pipelines.calibrate import spread_subset
+
+    assert spread_subset(list(range(10)), 4) == [0, 3, 6, 9]
+    assert spread_subset(list(range(5)), 9) == [0, 1, 2, 3, 4]
+    assert spread_subset(list(range(200)), 100)[::33] == [0, 66, 133, 199]
+    assert len(spread_subset(list(range(250)), 100)) == 100
+
+
+def test_max_pairs_solves_from_an_evenly_spaced_subset(tmp_path) -> None:
+    """Red-team round 5: the solve grows with the cube of the views (208 views: 56 s), with no
+    cap. --max-pairs (100 by default) solves from an evenly spaced subset and says so; the
+    calibration still recovers the truth."""
+    from click.testing import CliRunner
+
+    from cgavs.cli import cli
+    from cgavs.io.calibration import calibration_from_dict, read_calibration
+    from cgavs.io.config import load_yaml
+
+    runner = CliRunner()
+    rig, views = tmp_path / "rig.yaml", tmp_path / "views"
+    assert runner.invoke(cli, ["synth", "rig", str(rig), "--quiet"]).exit_code == 0
+    res = runner.invoke(cli, ["synth", "calibration", str(views), "--rig", str(rig), "--views", "12",
+                              "--seed", "3", "--quiet"])
+    assert res.exit_code == 0, res.output
+    out = tmp_path / "calib.yaml"
+    res = runner.invoke(cli, ["calibrate", str(views), "--cols", "9", "--rows", "6", "--square", "0.025",
+                              "--jobs", "1", "--max-pairs", "6", "-q", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    calib = read_calibration(out)
+    assert calib.extra["views"]["used"] <= 6
+    note = [w for w in calib.extra["warnings"] if "evenly spaced" in w]
+    assert len(note) == 1 and note[0].startswith("solved from 6 of the ")
+    assert f"cgavs: warning: {note[0]}" in res.stderr.splitlines()
+    truth = calibration_from_dict(load_yaml(views / "truth.yaml")["rig"])
+    assert abs(calib.baseline / truth.baseline - 1) < 0.01
+    res = runner.invoke(cli, ["calibrate", str(views), "--cols", "9", "--rows", "6", "--square", "0.025",
+                              "--max-pairs", "4", "-o", str(tmp_path / "x.yaml")])
+    assert res.exit_code == 1 and "--max-pairs 4 is below --min-pairs 5" in res.stderr

@@ -78,6 +78,9 @@ def _check_inputs(inputs: tuple[str, ...], left: str | None, right: str | None) 
               show_default=True, help="Distortion: 5 coefficients or the rational 8.")
 @click.option("--min-pairs", type=click.IntRange(3), default=5, show_default=True,
               help="Fewest usable pairs to calibrate from (at least 3).")
+@click.option("--max-pairs", type=click.IntRange(0), default=100, show_default=True,
+              help="Solve from at most this many usable pairs, evenly spaced (the solve grows "
+                   "with the cube of the number of views: 100 ~15 s, 200 ~1 min); 0 = all.")
 @click.option("--outlier-factor", type=FiniteFloat(1, min_open=True), default=3.0, show_default=True,
               help="Drop views whose error exceeds this times the median.")
 @click.option("--max-rms", type=FiniteFloat(0, min_open=True), default=2.0, show_default=True,
@@ -92,7 +95,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
               left_topic: str | None, right_topic: str | None, board_type: str | None,
               cols: int | None, rows: int | None, square: float | None, marker: float | None,
               dictionary: str | None, legacy: bool | None, detector: str | None,
-              board_config: str | None, dist_model: str, min_pairs: int,
+              board_config: str | None, dist_model: str, min_pairs: int, max_pairs: int,
               outlier_factor: float, max_rms: float, jobs: int, report_dir: str | None, output: str,
               quiet: bool) -> None:
     """Calibrate a stereo rig from chessboard or ChArUco image pairs.
@@ -150,7 +153,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
         from cgavs.pipelines.calibrate_report import REPORT_FILES
 
         check_output(report_dir, folder=True, expect=REPORT_FILES)
-    options = CalibrateOptions(dist_model=dist_model, min_pairs=min_pairs,
+    options = CalibrateOptions(dist_model=dist_model, min_pairs=min_pairs, max_pairs=max_pairs,
                                outlier_factor=outlier_factor, jobs=capped_jobs(jobs), max_rms=max_rms)
 
     def bar(items, total):

@@ -48,6 +48,9 @@ class CalibrateOptions:
 
     dist_model: str = "5"
     min_pairs: int = MIN_PAIRS
+    #: at most this many usable pairs are solved from (evenly spaced; 0: all), see
+    #: :func:`spread_subset`
+    max_pairs: int = 100
     outlier_factor: float = 3.0
     jobs: int = 0
     joint: bool = True
@@ -346,6 +349,17 @@ def build_calibration(solution: Solution, size: tuple[int, int], spec: BoardSpec
 MAX_PLAUSIBLE_SQUARE_M = 2.0
 
 
+def spread_subset(items: Sequence, n: int) -> list:
+    """``n`` of ``items`` evenly spaced over their order, the first and last included (the
+    board's poses along a recording: neighbours in time are nearly the same view)."""
+    if n >= len(items):
+        return list(items)
+    if n == 1:
+        return [items[0]]
+    idx = np.unique(np.round(np.linspace(0, len(items) - 1, n)).astype(int))
+    return [items[i] for i in idx]
+
+
 def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, int] | None,
                          spec: BoardSpec, options: CalibrateOptions, where: str | None = None,
                          stopped: str | None = None, notes: tuple[str, ...] = ()
@@ -379,6 +393,12 @@ def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, i
         if stopped:
             msg += f"; {stopped}"
         raise InputError(where, msg)
+    if 0 < options.max_pairs < len(usable):
+        n_all = len(usable)
+        usable = spread_subset(usable, options.max_pairs)
+        notes = (*notes, f"solved from {len(usable)} of the {n_all} usable pairs, evenly spaced "
+                         f"(--max-pairs {options.max_pairs}; 0 uses all: the solve grows with the cube "
+                         "of the number of views)")
     views = [make_view(p, spec) for p in usable]
     solution = solve(views, size, dist_model=options.dist_model, min_pairs=options.min_pairs,
                      factor=options.outlier_factor, joint=options.joint,
@@ -416,6 +436,9 @@ def calibrate(inputs: tuple[str, ...] | list[str], spec: BoardSpec, options: Cal
         raise InputError(None, "give an input folder or MCAP log, or both --left and --right")
     if options.min_pairs < 3:
         raise InputError(None, f"--min-pairs must be at least 3, got {options.min_pairs}")
+    if 0 < options.max_pairs < options.min_pairs:
+        raise InputError(None, f"--max-pairs {options.max_pairs} is below --min-pairs "
+                               f"{options.min_pairs}")
     where = str(source_input) if source_input is not None else f"{left} + {right}"
     with open_stereo_source(source_input, left=left, right=right, left_topic=left_topic,
                             right_topic=right_topic) as source:
