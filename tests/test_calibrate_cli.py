@@ -126,7 +126,8 @@ def test_no_charuco_board_in_any_pair_names_the_charuco_options(tmp_path, pairs)
                                         "--square", "0.025", "--marker", "0.018", "--quiet"], out), out)
     assert line == (f"cgavs: error: {data}: no 10x7 ChArUco board found in any of the 3 pairs "
                     "(check --board, --cols/--rows (squares for ChArUco), --dictionary "
-                    "(DICT_4X4_50 used) and --marker)")
+                    "(DICT_4X4_50 used), --marker and --legacy (boards of OpenCV < 4.6 with an "
+                    "even number of rows))")
 
 
 def test_too_few_usable_pairs(tmp_path, pairs) -> None:

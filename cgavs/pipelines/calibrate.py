@@ -381,7 +381,8 @@ def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, i
         else:  # a board of another dictionary or marker size is never found either
             what = f"{spec.cols}x{spec.rows} ChArUco board"
             check = (f"--board, --cols/--rows (squares for ChArUco), --dictionary "
-                     f"({spec.dictionary} used) and --marker")
+                     f"({spec.dictionary} used), --marker and --legacy (boards of OpenCV < 4.6 "
+                     "with an even number of rows)")
         raise InputError(where, f"no {what} found in any of the {len(detections)} pairs "
                          f"(check {check})")
     if len(usable) < options.min_pairs:
