@@ -173,18 +173,23 @@ def test_a_time_constant_longer_than_the_run_is_a_warning(tmp_path):
     assert code == 0 and "time constant" not in out
 
 
-def test_a_singular_look_at_names_the_config(tmp_path):
-    """Before: 'cgavs: error: the control became non-finite ...' without the config file."""
-    ptu = ROOT / "configs" / "robots" / "ptu.yaml"
-    # the look-at point on the camera centre (the end-effector point at q = 0): r = |m - p| = 0
+def singular_look_at(tmp_path: Path) -> Path:
+    """A pan-tilt config whose look-at point is the camera centre (the end-effector point at
+    q = 0): ``r = |m - p| = 0``, so the control is non-finite at once."""
     from cgavs.io.robot_model import load_model
 
+    ptu = ROOT / "configs" / "robots" / "ptu.yaml"
     p0 = [float(v) for v in load_model(ptu).ee_point]
     text = (f"robot: {ptu}\nduration: 0.1\ndt: 0.002\noutput: {{plots: false}}\n"
             f"controller: {{task: look_at}}\nreachability: {{check: false}}\n"
             f"reference: {{kind: expressions, position: {[str(v) for v in p0]}, "
             "direction: ['0', '0', '1']}\n")
-    cfg = write(tmp_path, "la.yaml", text)
+    return write(tmp_path, "la.yaml", text)
+
+
+def test_a_singular_look_at_names_the_config(tmp_path):
+    """Before: 'cgavs: error: the control became non-finite ...' without the config file."""
+    cfg = singular_look_at(tmp_path)
     code, out = run(cfg, "-o", tmp_path / "la")
     assert code == 1
     lines = [ln for ln in out.splitlines() if ln.startswith("cgavs: error:")]
@@ -193,15 +198,7 @@ def test_a_singular_look_at_names_the_config(tmp_path):
 
 def test_a_sweep_names_the_run_whose_control_went_non_finite(tmp_path):
     """Before: '(run 1 of 2)' (the batch position) or no run at all; now the sweep run."""
-    ptu = ROOT / "configs" / "robots" / "ptu.yaml"
-    from cgavs.io.robot_model import load_model
-
-    p0 = [float(v) for v in load_model(ptu).ee_point]
-    text = (f"robot: {ptu}\nduration: 0.1\ndt: 0.002\noutput: {{plots: false}}\n"
-            f"controller: {{task: look_at}}\nreachability: {{check: false}}\n"
-            f"reference: {{kind: expressions, position: {[str(v) for v in p0]}, "
-            "direction: ['0', '0', '1']}\n")
-    cfg = write(tmp_path, "la.yaml", text)
+    cfg = singular_look_at(tmp_path)
     code, out = run(cfg, "--sweep", "controller.K=5,7.5", "-o", tmp_path / "la")
     assert code == 1
     line = [ln for ln in out.splitlines() if ln.startswith("cgavs: error:")][0]
