@@ -289,3 +289,24 @@ def test_face_outline_of_a_component_one_or_two_pixels_wide_is_none(shape: tuple
     img[100:100 + h, 200:200 + w] = (0, 0, 200)
     comp = Component((200, 100, w, h), h * w, np.full((h, w), 255, np.uint8))
     assert face_outline(img, comp, get_lut(K, np.zeros(5), (480, 640)), PlateParams()) is None
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_face_from_the_segmentations_value_is_the_same_face(seed: int) -> None:
+    """The segmentation keeps its HSV value of the box (``Component.value``) and the face reads
+    it instead of computing ``max(B, G, R)`` again: the value must be that maximum exactly (numpy
+    on the pixels), and the outline must be the one found without it."""
+    from cgavs.vision.lens import get_lut
+    from cgavs.vision.segmentation import segment
+
+    img, _comp, _face = _plate_image(seed, side_v=120.0)
+    lut = get_lut(np.eye(3), np.zeros(5), img.shape[:2])
+    comp = segment(img, (0, 100, 50), (10, 255, 255), 3, 5, 200)
+    assert comp is not None and comp.value is not None
+    x, y, w, h = comp.bbox
+    np.testing.assert_array_equal(comp.value, img[y:y + h, x:x + w].max(axis=2))
+    bare = Component(comp.bbox, comp.area, comp.roi_mask)  # no value: computed from the image
+    with_value = face_outline(img, comp, lut, PlateParams())
+    without = face_outline(img, bare, lut, PlateParams())
+    assert with_value is not None and without is not None
+    np.testing.assert_array_equal(with_value, without)

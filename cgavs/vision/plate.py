@@ -131,9 +131,13 @@ def _plane_inliers(x: np.ndarray, y: np.ndarray, v: np.ndarray, keep: np.ndarray
     return np.abs(res, out=res) <= band
 
 
-def _v_histogram(roi: np.ndarray, mask8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``V = max(B, G, R)`` of a BGR (or grey) ROI and its 256-bin histogram under ``mask8``."""
-    if roi.ndim == 3:
+def _v_histogram(roi: np.ndarray, mask8: np.ndarray, value: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """``V = max(B, G, R)`` of a BGR (or grey) ROI and its 256-bin histogram under ``mask8``;
+    ``value``: that V already (the segmentation's HSV value of the same pixels)."""
+    if value is not None:
+        V8 = np.ascontiguousarray(value)
+    elif roi.ndim == 3:
         b, g, r = cv2.split(roi)[:3]
         V8 = cv2.max(cv2.max(b, g), r)
     else:
@@ -155,7 +159,9 @@ def face_outline(image: np.ndarray, comp: Component, lut: UndistortLUT, params: 
     roi = image[y0:y0 + h, x0:x0 + w]
     # the histogram test on every second row and column (a quarter of the work for the images
     # that stop here), the rest at full resolution
-    hist = _v_histogram(roi[::2, ::2], np.ascontiguousarray(mask8[::2, ::2]))[1]
+    value = comp.value  # the segmentation's HSV value of the box, when it kept it (the same V)
+    hist = _v_histogram(roi[::2, ::2], np.ascontiguousarray(mask8[::2, ::2]),
+                        None if value is None else value[::2, ::2])[1]
     area = float(hist.sum())
     if area < 12:
         return None
@@ -163,7 +169,7 @@ def face_outline(image: np.ndarray, comp: Component, lut: UndistortLUT, params: 
     quick = hist[max(mode - _QUICK_BAND, 0):mode + _QUICK_BAND + 1].sum()
     if quick < _QUICK_SHARE * params.min_face_share * area:
         return None
-    V8, hist = _v_histogram(roi, mask8)
+    V8, hist = _v_histogram(roi, mask8, value)
     area = float(hist.sum())
     mode = int(np.argmax(np.convolve(hist, np.ones(5), "same")))
     V = V8.astype(np.float32)

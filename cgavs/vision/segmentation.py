@@ -111,9 +111,18 @@ def hsv_mask(image: np.ndarray, lower: HSV, upper: HSV) -> np.ndarray:
     ``lower[0] > upper[0]`` wraps through red (see the module docstring). A grey image has no hue
     and saturation 0, so it only matches ranges with ``S`` lower bound 0.
     """
+    return mask_of_hsv(to_hsv(image), lower, upper)
+
+
+def to_hsv(image: np.ndarray) -> np.ndarray:
+    """OpenCV's 8-bit HSV of a BGR (or grey) image: ``V = max(B, G, R)`` exactly."""
     if image.ndim == 2:
         image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-    hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+    return cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+
+
+def mask_of_hsv(hsv: np.ndarray, lower: HSV, upper: HSV) -> np.ndarray:
+    """:func:`hsv_mask` of an image already converted by :func:`to_hsv`."""
     lo = np.array(lower, dtype=np.uint8)
     hi = np.array(upper, dtype=np.uint8)
     if lower[0] <= upper[0]:
@@ -198,6 +207,10 @@ class Component:
     bbox: tuple[int, int, int, int]
     area: int
     roi_mask: np.ndarray
+    #: the HSV value ``V = max(B, G, R)`` of the box (``uint8``, a view into the segmentation's
+    #: HSV image), when the segmentation had it; None otherwise (see
+    #: :func:`cgavs.vision.plate.face_outline`, which needs it)
+    value: np.ndarray | None = None
 
     def full_mask(self, shape: tuple[int, int]) -> np.ndarray:
         """The component as a full-size ``uint8`` mask of ``shape`` (h, w)."""
@@ -326,7 +339,8 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
     x0, y0 = max(k * sx - margin, 0), max(k * sy - margin, 0)
     x1, y1 = min(k * (sx + sw) + margin, w), min(k * (sy + sh) + margin, h)
     while True:
-        mask = clean_mask(hsv_mask(image[y0:y1, x0:x1], lower, upper), open_px, close_px)
+        hsv = to_hsv(image[y0:y1, x0:x1])
+        mask = clean_mask(mask_of_hsv(hsv, lower, upper), open_px, close_px)
         n, labels = _labels(mask)
         if n <= 1:
             return None
@@ -351,4 +365,5 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
         if not cut:
             break
         x0, y0, x1, y1 = 0, 0, w, h
-    return Component(bbox=(bx + x0, by + y0, bw, bh), area=area, roi_mask=sel[by:by + bh, bx:bx + bw].copy())
+    return Component(bbox=(bx + x0, by + y0, bw, bh), area=area, roi_mask=sel[by:by + bh, bx:bx + bw].copy(),
+                     value=hsv[by:by + bh, bx:bx + bw, 2])
