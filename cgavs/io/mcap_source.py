@@ -374,7 +374,7 @@ class _Decoders:
             found = json.loads
         elif schema is not None and schema.encoding in ("ros2msg", "ros2idl", "protobuf") and not schema.data:
             # decoded anyway it gave 'unsupported image encoding ""' (every field empty)
-            raise UnsupportedImage(f"topic {channel.topic}: its schema {schema.name} ({schema.encoding}) "
+            raise UnsupportedImage(f"its schema {schema.name} ({schema.encoding}) "
                                    "has an empty definition (the recorder did not find the message "
                                    "type); the messages cannot be decoded")
         else:
@@ -385,7 +385,7 @@ class _Decoders:
         if found is None:
             schema_text = f"{schema.name} ({schema.encoding})" if schema else "no schema"
             raise UnsupportedImage(
-                f"topic {channel.topic}: cannot decode message encoding "
+                f"cannot decode message encoding "
                 f"{channel.message_encoding!r} with {schema_text}"
             )
         self._cache[channel.id] = found
@@ -598,10 +598,8 @@ class McapStereoSource(StereoSource):
                 try:
                     check_supported(self._decoders.image(schema, channel, message))
                     checked.add(topic)
-                except UnsupportedImage as exc:  # (its message names the topic when the decoder does)
-                    text = str(exc)
-                    raise InputError(self.path, text if text.startswith(f"topic {topic}:")
-                                     else f"topic {topic}: {text}") from None
+                except UnsupportedImage as exc:
+                    raise InputError(self.path, f"topic {topic}: {exc}") from None
                 except Exception:  # noqa: BLE001 - a corrupt first message: try the next
                     pass
             enough_times = all(len(v) > _PERIOD_SAMPLES for v in times.values())
@@ -639,9 +637,7 @@ class McapStereoSource(StereoSource):
         try:
             image = message_to_array(self._decoders.image(schema, channel, message))
         except UnsupportedImage as exc:
-            text = str(exc)
-            raise InputError(self.path, text if text.startswith(f"topic {channel.topic}:")
-                             else f"topic {channel.topic}: {text}") from None
+            raise InputError(self.path, f"topic {channel.topic}: {exc}") from None
         except (MemoryError, RecursionError):
             raise
         except Exception as exc:  # noqa: BLE001 - image, protobuf and CDR errors alike
