@@ -28,12 +28,20 @@ Measured in the same run, as ratios against baselines:
 4. peak resident memory (``VmHWM`` of a fresh process) of estimate over an MCAP log of
    ``--mcap-frames`` frames (default 2,000) and one of a tenth of that, against a decode-only
    pass over the same logs: memory must not grow with the log.
+5. video: ``--sequence-rigs`` (default 6; 2 of 40 frames with ``--quick``) smooth
+   ``cgavs synth scenes --motion smooth`` sequences of ``--sequence-frames`` frames as raw MCAP
+   logs, the defaults (every frame searched
+   globally) against ``cgavs estimate --track`` (the authors' tracker: a theta window around each
+   camera's previous line, ``bench/tracking.py``), pairs per CPU-second and accuracy
+   (``cgavs evaluate``'s numbers); the scenes of 1-4 are unrelated poses, where tracking has no
+   previous line to use.
 
 Scenes: ``cgavs synth scenes`` (rig from ``cgavs synth rig``) when available, otherwise a
 fallback renderer (a red egg on a textured background); the output says which.
 Goal: >= 60 pairs/s on one core (pairs per CPU-second of ``--jobs 1``), reported per input: over
 the whole ``--frames`` run, and for a long log (the increment over a one-pair run of the same
-input, which pays what a run costs once: opening the input, reading calibration and config).
+input, which pays what a run costs once: opening the input, reading calibration and config),
+and for the video sequences with and without ``--track``.
 """
 
 from __future__ import annotations
@@ -338,9 +346,14 @@ def main() -> None:
     ap.add_argument("--against-reps", type=int, default=6, help="runs of each tree for --against")
     ap.add_argument("--config", type=Path, default=None,
                     help="an estimate config for every estimate run (e.g. configs/estimate_fast.yaml)")
+    ap.add_argument("--sequence-rigs", type=int, nargs="*", default=[1, 2, 3, 4, 5, 6],
+                    help="rig seeds of the smooth video sequences timed with and without --track "
+                         "(none: skip that part)")
+    ap.add_argument("--sequence-frames", type=int, default=60, help="frames per video sequence")
     args = ap.parse_args()
     if args.quick:
         args.frames, args.mcap_frames = 40, 300
+        args.sequence_rigs, args.sequence_frames = args.sequence_rigs[:2], 40
 
     from cgavs.io.calibration import read_calibration
     from cgavs.pipelines.estimate import load_params, run_estimate
@@ -465,12 +478,33 @@ def main() -> None:
         over = res["estimate", long_]["maxrss_mb"] / res["decode", long_]["maxrss_mb"]
         print(f"growth {long_}/{short} frames: estimate x{g_est:.3f}, decode-only x{g_dec:.3f}; "
               f"estimate / decode-only at {long_} frames: x{over:.2f}")
+        video = None
+        if args.sequence_rigs:
+            from tracking import compare, make_sequences, print_table
+
+            from cgavs.commands.estimate import TRACK_WINDOW_DEG
+
+            seq = make_sequences(tmp / "video", args.sequence_rigs, args.sequence_frames)
+            print(f"\nvideo: {len(seq)} smooth `cgavs synth scenes --motion smooth` sequences x "
+                  f"{args.sequence_frames} frames (raw MCAP), the defaults vs --track (window "
+                  f"{TRACK_WINDOW_DEG:g} deg), --jobs 1, alternating, best of 2:")
+            video = compare(seq, {"global search (defaults)": None,
+                                  f"--track ({TRACK_WINDOW_DEG:g} deg)": TRACK_WINDOW_DEG}, 2,
+                            args.config, verbose=False)
+            print_table(video)
         for label, (crate, rate, dec, c1_ms, steady) in goal.items():
             print(f"\ngoal >= 60 pairs/s on one core, {label}: {'met' if crate >= 60 else 'NOT met'} "
                   f"({crate:.1f} pairs per CPU-second over the {n}-pair run, {rate:.1f} pairs/s wall at "
                   f"this load; decoding alone allows {dec:.1f} pairs per CPU-second); a one-pair run "
                   f"costs {c1_ms:.1f} CPU ms, so a long log runs at {steady:.1f} pairs per CPU-second "
                   f"({'met' if steady >= 60 else 'NOT met'})")
+        if video is not None:
+            for name, rate, rep in video:
+                ax = rep["metrics"]["axis_angle_deg"]
+                print(f"\ngoal >= 60 pairs/s on one core, video (raw MCAP), {name}: "
+                      f"{'met' if rate >= 60 else 'NOT met'} ({rate:.1f} pairs per CPU-second; "
+                      f"detection {100 * rep['detection_rate']:.1f} %, 3D axis median {ax['median']:.3f} "
+                      f"/ p95 {ax['p95']:.2f} deg)")
     finally:
         if args.keep:
             shutil.copytree(tmp, args.keep, dirs_exist_ok=True)

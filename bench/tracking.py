@@ -29,6 +29,71 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from estimate import CGAVS, cpu_timed, folder_to_raw_mcap  # noqa: E402
 
 
+def make_sequences(tmp: Path, rigs: list[int], count: int) -> list[tuple[Path, str]]:
+    """For each rig seed: ``cgavs synth rig``, a ``--motion smooth`` sequence of ``count`` frames,
+    as a raw ``bgr8`` MCAP log ``seqN/raw.mcap``; returns ``(folder, colour)`` per sequence."""
+    from cgavs.pipelines.evaluate import load_truth
+
+    logs = []
+    for seed in rigs:
+        d = tmp / f"seq{seed}"
+        d.mkdir(parents=True)
+        subprocess.run([CGAVS, "synth", "rig", str(d / "rig.yaml"), "--seed", str(seed), "-q"], check=True)
+        subprocess.run([CGAVS, "synth", "scenes", str(d / "scenes"), "--rig", str(d / "rig.yaml"),
+                        "--count", str(count), "--seed", str(100 + seed), "--motion", "smooth",
+                        "--colour", "random", "-q"], check=True)
+        folder_to_raw_mcap(d / "scenes", d / "raw.mcap")
+        logs.append((d, load_truth(d / "scenes" / "truth.json")[0]["colour"]))
+    return logs
+
+
+def compare(logs: list[tuple[Path, str]], configs: dict[str, float | None], repeats: int,
+            base_config: Path | None = None, verbose: bool = True) -> list[tuple[str, float, dict]]:
+    """Each log estimated with each tracking window of ``configs`` (``None``: the global search),
+    alternating, ``repeats`` times (the minimum CPU time kept); returns ``(name, pairs per
+    CPU-second, evaluate_pairs report)`` per configuration."""
+    from cgavs.io.estimate_config import load_estimate_config
+    from cgavs.pipelines.estimate import run_estimate
+    from cgavs.pipelines.evaluate import evaluate_pairs, load_results, load_truth, match
+
+    cpu = {name: [0.0] * len(logs) for name in configs}
+    pairs: dict[str, list] = {name: [] for name in configs}
+    frames = 0
+    for rep in range(repeats):
+        for k, (d, colour) in enumerate(logs):
+            truth = load_truth(d / "scenes" / "truth.json")
+            frames += len(truth) if rep == 0 else 0
+            for name, window in configs.items():
+                params = load_estimate_config(base_config, {"color": colour})
+                params = dataclasses.replace(params, tracking=dataclasses.replace(
+                    params.tracking, theta_window_deg=window))
+                out = d / f"{'track' if window else 'global'}.csv"
+                _w, c, _summ = cpu_timed(run_estimate, d / "raw.mcap", d / "rig.yaml", out, params=params)
+                cpu[name][k] = c if rep == 0 else min(cpu[name][k], c)
+                if rep == 0:
+                    got = match(load_results(out), truth)[1]
+                    pairs[name] += got
+                    if verbose:
+                        one = evaluate_pairs(got)
+                        print(f"  sequence {d.name} ({truth[0]['kind']}, {colour}), {name}: detection "
+                              f"{100 * one['detection_rate']:.1f} %, 3D axis median "
+                              f"{one['metrics']['axis_angle_deg']['median']:.3f} deg")
+    return [(name, frames / sum(cpu[name]), evaluate_pairs(pairs[name])) for name in configs]
+
+
+def print_table(results: list[tuple[str, float, dict]]) -> None:
+    """The :func:`compare` results, rates as ratios against the first configuration's."""
+    base = results[0][1]
+    print(f"\n{'configuration':32s} {'pairs/CPU-s':>11s} {'x base':>7s} {'detect':>7s} "
+          f"{'3D med':>7s} {'3D p95':>7s} {'2D med':>7s} {'x_Mref med mm':>13s}")
+    for name, rate, rep in results:
+        m = rep["metrics"]
+        print(f"{name:32s} {rate:11.1f} {rate / base:7.3f} {100 * rep['detection_rate']:6.1f}% "
+              f"{m['axis_angle_deg']['median']:7.3f} {m['axis_angle_deg']['p95']:7.3f} "
+              f"{np.mean([m['left_angle_deg']['median'], m['right_angle_deg']['median']]):7.3f} "
+              f"{m['mass_to_axis_mm']['median']:13.3f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rigs", type=int, nargs="+", default=[1, 2, 3], help="rig and sequence seeds")
@@ -38,60 +103,13 @@ def main() -> None:
     ap.add_argument("--keep", type=Path, default=None, help="keep the sequences and results here")
     args = ap.parse_args()
 
-    from cgavs.io.estimate_config import load_estimate_config
-    from cgavs.pipelines.estimate import run_estimate
-    from cgavs.pipelines.evaluate import evaluate_pairs, load_results, load_truth, match
-
     with tempfile.TemporaryDirectory(prefix="bench_tracking_") as td:
         tmp = args.keep or Path(td)
-        logs = []
-        for seed in args.rigs:
-            d = tmp / f"seq{seed}"
-            d.mkdir(parents=True)
-            subprocess.run([CGAVS, "synth", "rig", str(d / "rig.yaml"), "--seed", str(seed), "-q"],
-                           check=True)
-            subprocess.run([CGAVS, "synth", "scenes", str(d / "scenes"), "--rig", str(d / "rig.yaml"),
-                            "--count", str(args.count), "--seed", str(100 + seed), "--motion", "smooth",
-                            "--colour", "random", "-q"], check=True)
-            folder_to_raw_mcap(d / "scenes", d / "raw.mcap")
-            colour = load_truth(d / "scenes" / "truth.json")[0]["colour"]
-            logs.append((d, colour))
+        logs = make_sequences(tmp, args.rigs, args.count)
         print(f"{len(logs)} smooth sequences x {args.count} frames, 640x480, raw MCAP; "
               f"load average at start: {os.getloadavg()[0]:.1f}")
-
         configs = {"global search (baseline)": None, f"tracking, window {args.window:g} deg": args.window}
-        cpu = {name: [0.0] * len(logs) for name in configs}
-        pairs = {name: [] for name in configs}
-        for rep in range(args.repeats):
-            for k, (d, colour) in enumerate(logs):
-                for name, window in configs.items():
-                    params = load_estimate_config(None, {"color": colour})
-                    params = dataclasses.replace(params, tracking=dataclasses.replace(
-                        params.tracking, theta_window_deg=window))
-                    out = d / f"{'track' if window else 'global'}.csv"
-                    _w, c, _summ = cpu_timed(run_estimate, d / "raw.mcap", d / "rig.yaml", out, params=params)
-                    cpu[name][k] = c if rep == 0 else min(cpu[name][k], c)
-                    if rep == 0:
-                        truth = load_truth(d / "scenes" / "truth.json")
-                        got = match(load_results(out), truth)[1]
-                        pairs[name] += got
-                        one = evaluate_pairs(got)
-                        print(f"  sequence {d.name} ({truth[0]['kind']}, {colour}), {name}: detection "
-                              f"{100 * one['detection_rate']:.1f} %, 3D axis median "
-                              f"{one['metrics']['axis_angle_deg']['median']:.3f} deg")
-
-        base = None
-        print(f"\n{'configuration':32s} {'pairs/CPU-s':>11s} {'x base':>7s} {'detect':>7s} "
-              f"{'3D med':>7s} {'3D p95':>7s} {'2D med':>7s} {'x_Mref med mm':>13s}")
-        for name in configs:
-            rate = len(logs) * args.count / sum(cpu[name])
-            base = base or rate
-            rep = evaluate_pairs(pairs[name])
-            m = rep["metrics"]
-            print(f"{name:32s} {rate:11.1f} {rate / base:7.3f} {100 * rep['detection_rate']:6.1f}% "
-                  f"{m['axis_angle_deg']['median']:7.3f} {m['axis_angle_deg']['p95']:7.3f} "
-                  f"{np.mean([m['left_angle_deg']['median'], m['right_angle_deg']['median']]):7.3f} "
-                  f"{m['mass_to_axis_mm']['median']:13.3f}")
+        print_table(compare(logs, configs, args.repeats))
 
 
 if __name__ == "__main__":

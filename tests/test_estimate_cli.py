@@ -229,3 +229,58 @@ def test_the_same_images_for_both_cameras_are_refused(scenes, tmp_path):
         f"cgavs: error: {glob}: 5 pairs of 5 use the same file for both cameras (e.g. {str(first)!r}): "
         "--left and --right must name each camera's own images"]
     assert out.read_text() == "earlier\n"
+
+
+def _window(*args, config=None):
+    from cgavs.commands.estimate import _load_params
+
+    track = {"--track": True, "--no-track": False}.get(args[0]) if args else None
+    window = float(args[1]) if len(args) > 1 else None
+    return _load_params(config, {}, track, window).tracking.theta_window_deg
+
+
+def test_track_flags_set_the_tracking_window(tmp_path):
+    """--track: the config's window, else 10 deg; --track-window: that; --no-track: none."""
+    cfg = tmp_path / "track6.yaml"
+    cfg.write_text("tracking:\n  theta_window_deg: 6.0\n")
+    assert _window() is None and _window(config=str(cfg)) == 6.0
+    assert _window("--track") == 10.0 and _window("--track", config=str(cfg)) == 6.0
+    assert _window("--track", 4) == 4.0 and _window("--track", 4, config=str(cfg)) == 4.0
+    assert _window("--no-track", config=str(cfg)) is None
+
+
+def test_track_gives_the_rows_of_the_config_window(scenes, tmp_path):
+    """``--track`` = a config with ``tracking.theta_window_deg: 10``; ``--no-track`` over that
+    config = the defaults."""
+    _, folder, calib, _ = scenes
+    cfg = tmp_path / "track10.yaml"
+    cfg.write_text("tracking:\n  theta_window_deg: 10.0\n")
+    outs = {}
+    for name, extra in (("flag", ["--track"]), ("config", ["--config", cfg]), ("default", []),
+                        ("off", ["--config", cfg, "--no-track"])):
+        outs[name] = tmp_path / f"{name}.csv"
+        res = run("estimate", folder, "--calib", calib, "-q", "-o", outs[name], *extra)
+        assert res.exit_code == 0, res.output
+    assert outs["flag"].read_bytes() == outs["config"].read_bytes()
+    assert outs["off"].read_bytes() == outs["default"].read_bytes()
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--track-window", "0"], "expected a finite number > 0 and <= 90"),
+    (["--track-window", "91"], "expected a finite number > 0 and <= 90"),
+    (["--no-track", "--track-window", "5"], "--track-window implies --track"),
+])
+def test_bad_track_options_are_usage_errors(scenes, tmp_path, args, message):
+    _, folder, calib, _ = scenes
+    out = tmp_path / "refs.csv"
+    res = run("estimate", folder, "--calib", calib, "-o", out, *args)
+    assert res.exit_code == 2 and message in res.output and not out.exists()
+
+
+def test_a_track_window_too_fine_for_the_vote_names_the_flag(scenes, tmp_path):
+    _, folder, calib, _ = scenes
+    cfg = tmp_path / "fine.yaml"
+    cfg.write_text("symmetry:\n  theta_step_deg: 0.05\n")
+    res = run("estimate", folder, "--calib", calib, "--config", cfg, "-o", tmp_path / "r.csv",
+              "--track-window", "80")
+    assert res.exit_code == 2 and "--track-window: 3201 angle bins" in res.output

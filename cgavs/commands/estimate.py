@@ -24,6 +24,9 @@ from cgavs.io.source_types import FPS_RANGE, MAX_TIME_S
 
 #: ``--tolerance`` at most an hour: a wider left/right pairing window pairs unrelated frames.
 MAX_TOLERANCE_S = 3600.0
+#: ``--track``'s window when the config sets none (degrees): ``python bench/tracking.py`` measured
+#: it on smooth sequences (docs/estimate.md, "Tracking").
+TRACK_WINDOW_DEG = 10.0
 
 
 def _number(minimum: float | None = None, strict: bool = False,  # noqa: ANN202 - a click callback
@@ -46,6 +49,35 @@ def _number(minimum: float | None = None, strict: bool = False,  # noqa: ANN202 
             raise click.BadParameter(f"expected {need}{why}, got {value}")
         return value
     return check
+
+
+def _load_params(config: str | None, overrides: dict, track: bool | None, window: float | None) -> object:
+    """The estimate parameters of ``config`` with the ``--color``/``--hsv-*`` ``overrides`` and
+    ``--track``/``--no-track``/``--track-window`` applied to ``tracking.theta_window_deg``:
+    ``--track-window`` sets it; ``--track`` keeps the config's window, or :data:`TRACK_WINDOW_DEG`
+    when it sets none; ``--no-track`` clears it; neither leaves the config's. A window the vote's
+    size limits refuse (with the config's ``theta_step_deg``) is a usage error naming the flag."""
+    import dataclasses
+
+    from cgavs.errors import ConfigError
+    from cgavs.pipelines.estimate import load_params
+
+    key = "tracking.theta_window_deg"
+    flag = "--track-window" if window is not None else "--track"
+    try:
+        params = load_params(config, overrides if window is None else {**overrides, key: window})
+        if track and window is None and params.tracking.theta_window_deg is None:
+            params = load_params(config, {**overrides, key: TRACK_WINDOW_DEG})
+    except ConfigError as exc:
+        if exc.path is None and exc.key.startswith("--"):  # a bad --color/--hsv-*: usage, exit 2
+            raise click.UsageError(exc.message) from None
+        if exc.key == key and (window is not None or track):
+            raise click.UsageError(f"{flag}: {exc.message.partition(': ')[2] or exc.message}") from None
+        raise
+    if track is False:
+        off = dataclasses.replace(params.tracking, theta_window_deg=None)
+        params = dataclasses.replace(params, tracking=off)
+    return params
 
 
 def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
@@ -99,6 +131,15 @@ def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str |
 @click.option("--overlay", type=click.Path(file_okay=False), default=None, callback=no_stdout,
               help="Folder for per-frame overlay PNGs (mask outline, detected and reprojected lines, "
                    "mass centre).")
+@click.option("--track/--no-track", default=None,
+              help="Tracking, for video (the authors' tracker): search each camera's line only "
+                   f"within +-tracking.theta_window_deg ({TRACK_WINDOW_DEG:g} if the config sets "
+                   "none) of its previous line, searching globally when that line fits poorly. "
+                   "Default: the config's (off in the built-in defaults); faster on sequences, not "
+                   "for unrelated pairs.")
+@click.option("--track-window", type=float, default=None, metavar="DEG",
+              callback=_number(0, strict=True, maximum=90),
+              help="Tracking window (degrees, 0 < DEG <= 90); implies --track.")
 @plane_test_options
 @click.option("--redetect/--no-redetect", default=True, show_default=True,
               help="Search an 'inconsistent_planes' frame's lines again, each camera guided by the "
@@ -109,8 +150,8 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
              hsv_upper: str | None, fmt: str | None, left: str | None, right: str | None,
              left_topic: str | None, right_topic: str | None, start: float | None, end: float | None,
              fps: float | None, tolerance: float | None, jobs: int, overlay: str | None,
-             min_plane_angle: float, max_plane_ratio: float, redetect: bool, output: str,
-             quiet: bool) -> None:
+             track: bool | None, track_window: float | None, min_plane_angle: float,
+             max_plane_ratio: float, redetect: bool, output: str, quiet: bool) -> None:
     """3D symmetry references (x_Mref, L_Mref, L_Vref) of a coloured object in stereo images.
 
     INPUT is a folder with left/ and right/ (or leftNN/rightNN files), or an .mcap log
@@ -122,9 +163,10 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
     Example:
       cgavs estimate scenes/ --calib calib.yaml --color red -o refs.csv
       cgavs estimate run.mcap --calib calib.yaml --format mcap -o refs.mcap --jobs 2
+      cgavs estimate video.mcap --calib calib.yaml --track -o refs.csv
     """
-    from cgavs.errors import ConfigError, InputError
-    from cgavs.pipelines.estimate import EstimateTruncated, load_params, run_estimate
+    from cgavs.errors import InputError
+    from cgavs.pipelines.estimate import EstimateTruncated, run_estimate
     from cgavs.vision.stereo import StereoParams
 
     if input is None and (left is None or right is None):
@@ -139,6 +181,8 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
     check_format(fmt, output)
     check_source_options(input, left, left_topic=left_topic, right_topic=right_topic,
                          tolerance=tolerance, fps=fps)
+    if track is False and track_window is not None:
+        raise click.UsageError("--track-window implies --track: drop --no-track or --track-window")
     if start is not None and end is not None and end <= start:
         raise click.UsageError(f"--end ({end:g}) must be after --start ({start:g})")
     check_outputs({"-o": output, "--overlay": overlay},
@@ -148,12 +192,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
     check_writable({"-o": output, "--overlay": overlay}, folders={"--overlay"})
     overrides = {k: v for k, v in (("color", color), ("hsv_lower", hsv_lower), ("hsv_upper", hsv_upper))
                  if v is not None}
-    try:
-        params = load_params(config, overrides)
-    except ConfigError as exc:
-        if exc.path is None and exc.key.startswith("--"):  # a bad --color/--hsv-*: usage, exit 2
-            raise click.UsageError(exc.message) from None
-        raise
+    params = _load_params(config, overrides, track, track_window)
 
     def bar(items, total):
         return progress(items, total=total, desc="estimate", unit="pair", quiet=quiet)
