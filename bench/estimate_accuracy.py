@@ -110,9 +110,10 @@ def own_summary(rows: list[dict], truth: list[dict]) -> dict[str, float]:
 
 
 def by_kind(rows: list[dict], truth: list[dict]) -> str:
-    """3D axis angle error by object kind (solids of revolution vs prisms) and occlusion."""
+    """3D axis angle error and the distance of x_Mref from the true axis (mm; the synthetic rigs
+    are in metres) by object kind (solids of revolution vs prisms) and occlusion."""
     tmap = {t["frame"]: t for t in truth}
-    groups: dict[str, list[float]] = {}
+    groups: dict[str, list[tuple[float, float]]] = {}
     for r in rows:
         if r["status"] != "ok":
             continue
@@ -120,13 +121,15 @@ def by_kind(rows: list[dict], truth: list[dict]) -> str:
         d = np.array(t["axis_dir"], float)
         a = np.array([r["axis_dx"], r["axis_dy"], r["axis_dz"]])
         err = math.degrees(math.acos(min(1.0, abs(float(a @ d)))))
+        w = np.array([r["mass_x"], r["mass_y"], r["mass_z"]]) - np.array(t["axis_point"], float)
+        off = 1e3 * float(np.linalg.norm(w - d * float(w @ d)))
         kind = "prisms" if t["kind"] == "prism" else "solids of revolution"
-        groups.setdefault(f"{kind}, {'occluded' if t['occluder'] else 'unoccluded'}", []).append(err)
-    lines = ["3D axis angle by kind              n   median     p95   > 3 deg"]
+        groups.setdefault(f"{kind}, {'occluded' if t['occluder'] else 'unoccluded'}", []).append((err, off))
+    lines = ["3D axis angle by kind              n   median     p95   > 3 deg   x_Mref to axis median mm"]
     for name in sorted(groups):
         v = np.array(groups[name])
-        lines.append(f"{name:32s} {v.size:4d} {np.median(v):8.3f} {np.percentile(v, 95):7.2f} "
-                     f"{int((v > 3).sum()):6d}")
+        lines.append(f"{name:32s} {len(v):4d} {np.median(v[:, 0]):8.3f} {np.percentile(v[:, 0], 95):7.2f} "
+                     f"{int((v[:, 0] > 3).sum()):6d} {np.median(v[:, 1]):12.2f}")
     return "\n".join(lines)
 
 
