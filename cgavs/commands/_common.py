@@ -227,10 +227,11 @@ def check_format(fmt: str | None, output: str | None) -> None:
 
 def check_source_options(input: str | None, left: str | None = None, *,
                          left_topic: str | None = None, right_topic: str | None = None,
-                         tolerance: float | None = None, fps: float | None = None) -> None:
+                         tolerance: float | None = None, fps: float | None = None,
+                         pair_by: str | None = None) -> None:
     """A usage error (exit 2), before any work, for an option of the other kind of input
-    than the one given (INPUT, else ``--left``): ``--left-topic``/``--right-topic`` and
-    ``--tolerance`` apply to MCAP logs only, ``--fps`` to image folders only. The rules of
+    than the one given (INPUT, else ``--left``): ``--left-topic``/``--right-topic``,
+    ``--tolerance`` and ``--pair-by`` apply to MCAP logs only, ``--fps`` to image folders only. The rules of
     :func:`cgavs.io.sources.open_stereo_source`, which raises them as input errors
     (:func:`cgavs.io.sources.mismatched_option`)."""
     from cgavs.io.sources import is_mcap, mismatched_option
@@ -239,7 +240,7 @@ def check_source_options(input: str | None, left: str | None = None, *,
     if where is None:
         return
     reason = mismatched_option(input, left_topic=left_topic, right_topic=right_topic,
-                               tolerance=tolerance, fps=fps)
+                               tolerance=tolerance, fps=fps, pair_by=pair_by)
     if reason is not None:
         kind = "is an MCAP log" if input is not None and is_mcap(input) else "is not one"
         raise click.UsageError(f"{reason}; {where!r} {kind}")
@@ -346,3 +347,16 @@ def plane_test_options(func):  # noqa: ANN001, ANN201 - a click decorator
         default=round(math.degrees(MIN_PLANE_ANGLE), 9), show_default=True,
         help="Smallest angle (degrees) between the two interpretation planes; below it the "
              "frame is 'degenerate_planes'.")(func)
+
+
+#: the start of ``--pair-by``'s help, shared by ``estimate`` and ``calibrate``
+PAIR_BY_HELP = ("MCAP: the time that pairs left/right messages: 'log' (the recorder's receive "
+                "time, default) or 'header' (the messages' capture stamps: header.stamp of ROS 2 "
+                "images, timestamp of Foxglove ones; a zero stamp is 'not set').")
+
+
+def pair_by_option(more: str = ""):  # noqa: ANN201 - a click decorator
+    """``--pair-by log|header`` (MCAP logs only; ``None`` when not given, which is ``log``);
+    ``more`` is appended to the help."""
+    return click.option("--pair-by", "pair_by", type=click.Choice(["log", "header"]), default=None,
+                        help=PAIR_BY_HELP + (" " + more if more else ""))

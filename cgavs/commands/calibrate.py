@@ -11,6 +11,7 @@ from cgavs.commands._common import (
     check_source_options,
     image_glob,
     output_option,
+    pair_by_option,
     progress,
     quiet_option,
     summary,
@@ -59,6 +60,7 @@ def _check_inputs(inputs: tuple[str, ...], left: str | None, right: str | None) 
               help="Glob (or folder) of right images, with --left.")
 @click.option("--left-topic", help="MCAP: the left image topic.")
 @click.option("--right-topic", help="MCAP: the right image topic.")
+@pair_by_option("With 'header' the views are paired on header stamps.")
 @click.option("--board", "board_type", type=click.Choice(["chessboard", "charuco"]),
               default=None, help="Board type [default: chessboard].")
 @click.option("--cols", type=int, help="Inner corners across (chessboard) or squares (ChArUco).")
@@ -92,7 +94,8 @@ def _check_inputs(inputs: tuple[str, ...], left: str | None, right: str | None) 
 @output_option(help="Calibration YAML to write.")
 @quiet_option
 def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | None,
-              left_topic: str | None, right_topic: str | None, board_type: str | None,
+              left_topic: str | None, right_topic: str | None, pair_by: str | None,
+              board_type: str | None,
               cols: int | None, rows: int | None, square: float | None, marker: float | None,
               dictionary: str | None, legacy: bool | None, detector: str | None,
               board_config: str | None, dist_model: str, min_pairs: int, max_pairs: int,
@@ -122,7 +125,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
 
     _check_inputs(inputs, left_glob, right_glob)
     check_source_options(inputs[0] if inputs else None, left_glob, left_topic=left_topic,
-                         right_topic=right_topic)
+                         right_topic=right_topic, pair_by=pair_by)
     cli_board = {"type": board_type, "cols": cols, "rows": rows, "square": square,
                  "marker": marker, "dictionary": dictionary, "legacy": legacy,
                  "detector": detector}
@@ -160,7 +163,7 @@ def calibrate(inputs: tuple[str, ...], left_glob: str | None, right_glob: str | 
         return progress(items, total=total, desc="detecting", unit="pair", quiet=quiet)
 
     result = run(inputs, spec, options, left=left_glob, right=right_glob,
-                 left_topic=left_topic, right_topic=right_topic, progress=bar)
+                 left_topic=left_topic, right_topic=right_topic, pair_by=pair_by, progress=bar)
     if report_dir:
         from cgavs.pipelines.calibrate_report import write_report
 

@@ -14,6 +14,7 @@ from cgavs.commands._common import (
     image_glob,
     no_stdout,
     output_option,
+    pair_by_option,
     plane_test_options,
     progress,
     quiet_option,
@@ -84,8 +85,8 @@ def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str |
 @click.option("--right-topic", default=None, help="MCAP topic of the right camera.")
 @click.option("--start", type=float, default=None,
               callback=_number(-MAX_TIME_S, maximum=MAX_TIME_S, why=" (s; MCAP log times are uint64 ns)"),
-              help="Start time (s; MCAP: from the log start, or Unix time when >= 1e9; "
-                   "|value| <= 1.8e10).")
+              help="Start time (s; MCAP: from the log start, or Unix time when >= 1e9, in the "
+                   "--pair-by time; |value| <= 1.8e10).")
 @click.option("--end", type=float, default=None,
               callback=_number(-MAX_TIME_S, maximum=MAX_TIME_S, why=" (s; MCAP log times are uint64 ns)"),
               help="End time (s, exclusive; |value| <= 1.8e10).")
@@ -94,6 +95,8 @@ def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str |
 @click.option("--tolerance", type=float, default=None, callback=_number(0, maximum=MAX_TOLERANCE_S),
               help="MCAP left/right pairing tolerance (s, 0 to 3600; default half the median frame "
                    "period).")
+@pair_by_option("With 'header' the pairing, the tolerance, --start/--end (from the earliest "
+                "header stamp) and the rows' stamp column are on header stamps (docs/estimate.md).")
 @click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True,
               help="Processes: 2 runs the left and right cameras in parallel (same output bytes).")
 @click.option("--overlay", type=click.Path(file_okay=False), default=None, callback=no_stdout,
@@ -108,7 +111,8 @@ def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str |
 def estimate(input: str | None, calib: str, config: str | None, color: str | None, hsv_lower: str | None,
              hsv_upper: str | None, fmt: str | None, left: str | None, right: str | None,
              left_topic: str | None, right_topic: str | None, start: float | None, end: float | None,
-             fps: float | None, tolerance: float | None, jobs: int, overlay: str | None,
+             fps: float | None, tolerance: float | None, pair_by: str | None, jobs: int,
+             overlay: str | None,
              min_plane_angle: float, max_plane_ratio: float, redetect: bool, output: str,
              quiet: bool) -> None:
     """3D symmetry references (x_Mref, L_Mref, L_Vref) of a coloured object in stereo images.
@@ -138,7 +142,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
         raise click.UsageError("--format mcap needs a file for -o")
     check_format(fmt, output)
     check_source_options(input, left, left_topic=left_topic, right_topic=right_topic,
-                         tolerance=tolerance, fps=fps)
+                         tolerance=tolerance, fps=fps, pair_by=pair_by)
     if start is not None and end is not None and end <= start:
         raise click.UsageError(f"--end ({end:g}) must be after --start ({start:g})")
     check_outputs({"-o": output, "--overlay": overlay},
@@ -165,7 +169,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
     try:
         result = run_estimate(input, calib, output, params=params, fmt=fmt, left=left, right=right,
                               left_topic=left_topic, right_topic=right_topic, start=start, end=end, fps=fps,
-                              tolerance=tolerance, jobs=jobs, overlay=overlay,
+                              tolerance=tolerance, pair_by=pair_by, jobs=jobs, overlay=overlay,
                               stereo=StereoParams(math.radians(min_plane_angle), max_plane_ratio or None),
                               redetect=redetect, progress=bar)
     except EstimateTruncated as exc:

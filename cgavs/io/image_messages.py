@@ -128,6 +128,44 @@ def image_message(schema_name: str, message: Any) -> ImageMessage:
     )
 
 
+def stamp_field(schema_name: str) -> str:
+    """The name of the capture-stamp field of an image schema, for messages: ROS 2's
+    ``header.stamp``, Foxglove's ``timestamp``."""
+    return "timestamp" if schema_name.startswith("foxglove.") else "header.stamp"
+
+
+def _time_ns(time: Any) -> int | None:
+    """A time object or dict in ns: ROS 2 ``builtin_interfaces/Time`` (``sec``, ``nanosec``),
+    protobuf ``google.protobuf.Timestamp`` (``seconds``, ``nanos``) or Foxglove JSON (``sec``,
+    ``nsec``); ``None`` when it has no seconds field."""
+    for sec_name, ns_names in (("sec", ("nanosec", "nsec")), ("seconds", ("nanos",))):
+        sec = _field(time, sec_name)
+        if sec is not None:
+            nsec = next((v for v in (_field(time, n) for n in ns_names) if v is not None), 0)
+            return int(sec) * 1_000_000_000 + int(nsec)
+    return None
+
+
+def header_stamp_ns(message: Any) -> int | None:
+    """The capture stamp (ns) of a decoded image message (ROS 2 object, protobuf object or JSON
+    dict): ``header.stamp`` when the message has a header (ROS 2), else ``timestamp`` (Foxglove);
+    ``None`` when it has neither, or a protobuf ``timestamp`` that was never set. Zero is returned
+    as 0: the caller decides that it means "not set"."""
+    header = _field(message, "header")
+    if header is not None:
+        stamp = _field(header, "stamp")
+        return None if stamp is None else _time_ns(stamp)
+    has_field = getattr(message, "HasField", None)
+    if has_field is not None:  # protobuf: an unset sub-message reads as zeros
+        try:
+            if not has_field("timestamp"):
+                return None
+        except ValueError:  # the schema has no such field
+            return None
+    stamp = _field(message, "timestamp")
+    return None if stamp is None else _time_ns(stamp)
+
+
 def check_supported(msg: ImageMessage) -> None:
     """Raise :class:`UnsupportedImage` unless the encoding/format is one cgavs converts."""
     if msg.kind == "raw":

@@ -24,12 +24,29 @@ topics, they are assigned by the words ``left``/``right`` in their names, or els
 order (first = left, said in :attr:`description`); any other number is an error listing
 the image topics.
 
-Times. ``stamp`` is the left message's log time in Unix seconds (``right_stamp`` the right
-one's); header stamps are not used. ``start``/``end`` are seconds relative to the log start
-(the summary's first message time, or the first message read) or, when ``>= 1e9``, absolute
+Times. ``pair_by`` chooses the time of a message: ``'log'`` (the default) its MCAP log time
+(receive time at the recorder), ``'header'`` its own capture stamp (``header.stamp`` of ROS 2
+images, ``timestamp`` of Foxglove ones; see "Pairing by header stamp" below). ``stamp`` is the
+left message's time in Unix seconds (``right_stamp`` the right one's). ``start``/``end`` are
+seconds of that time: relative to the log start (log time: the summary's first message time,
+or the first message read; header stamp: the earliest header stamp among the first
+:data:`_PERIOD_SAMPLES` + 1 messages of each of the two topics) or, when ``>= 1e9``, absolute
 Unix seconds; the range is ``[start, end)``. ``tolerance`` (seconds) defaults to half the
 median frame period, the median of the intervals between the first 64 messages of each
 image topic (infinite when a topic has a single message).
+
+Pairing by header stamp. Every message of the two topics is decoded (CDR, protobuf or JSON:
+the well-kept decoders, which read the whole message) when it is read, to get its stamp; the
+decoded message, not the raw record, waits for its partner, and its pixels are converted once
+it is paired, so no message is decoded twice. The stamps of a topic are put back in order
+within :data:`HEADER_REORDER_WINDOW` messages of that topic
+(:func:`cgavs.io.stamp_pairing.reorder_sides`); a message more out of order than that is not
+paired (counted unpaired, one warning line). A message whose stamp is zero or missing (a driver
+that does not set it), or that cannot be decoded, has no time: not paired, counted, one
+warning line per topic suggesting ``--pair-by log``; when the first messages of a topic have
+no stamp at all, opening the log is an :class:`~cgavs.errors.InputError`. The range
+``start``/``end`` is on header stamps, so the index cannot skip to it: every message before
+``start`` is read and decoded.
 
 Ambiguous pairing. When the right messages of those first 64 are a median of more than a
 quarter of the frame period from their nearest left message
@@ -64,8 +81,10 @@ from cgavs.io.image_messages import (
     ImageMessage,
     UnsupportedImage,
     check_supported,
+    header_stamp_ns,
     image_message,
     message_to_array,
+    stamp_field,
 )
 from cgavs.io.mcap_index import (
     McapIndex,
@@ -83,6 +102,7 @@ from cgavs.io.stamp_pairing import (
     ambiguous_offset,
     median_period,
     pair_stream,
+    reorder_sides,
 )
 from cgavs.text import counted, exception_text
 
@@ -92,6 +112,10 @@ _PERIOD_SAMPLES = 64
 #: linear reads: messages of the two topics held to put them back in log-time order (each is
 #: an undecoded message, ~1 MB for a 640x480 raw image)
 REORDER_WINDOW = 8
+#: pairing by header stamp: decoded messages held per topic to put its stamps back in order
+HEADER_REORDER_WINDOW = 8
+#: what ``pair_by`` may be: the MCAP log time or the messages' own capture stamps
+PAIR_BY = ("log", "header")
 _SCAN_MESSAGES = 256  # messages read to discover topics when a log has no summary
 
 
@@ -125,6 +149,16 @@ class ImageTopic:
 
 
 Record = tuple[Schema | None, Channel, Message]
+
+
+@dataclass(frozen=True)
+class StampedImage:
+    """A message read by header stamp: its topic, its log time and its decoded image fields
+    (pixels not converted yet)."""
+
+    topic: str
+    log_time: int
+    image: ImageMessage
 
 
 def _summary_gap(index: McapIndex) -> str | None:
@@ -396,6 +430,14 @@ class _Decoders:
         name = schema.name if schema is not None else ""
         return image_message(name, self.decoder(schema, channel)(message.data))
 
+    def stamped(self, schema: Schema | None, channel: Channel, message: Message
+                ) -> tuple[ImageMessage, int | None]:
+        """Decode a message once to its image fields and its header stamp in ns
+        (:func:`~cgavs.io.image_messages.header_stamp_ns`; raises as :meth:`image`)."""
+        name = schema.name if schema is not None else ""
+        decoded = self.decoder(schema, channel)(message.data)
+        return image_message(name, decoded), header_stamp_ns(decoded)
+
 
 def _side_of(topic: str) -> str | None:
     low = topic.lower()
@@ -415,20 +457,30 @@ class McapStereoSource(StereoSource):
         start: float | None = None,
         end: float | None = None,
         tolerance: float | None = None,
+        pair_by: str = "log",
     ) -> None:
         self.path = Path(path)
+        if pair_by not in PAIR_BY:
+            raise InputError(self.path, f"pair_by must be one of {', '.join(PAIR_BY)}, got {pair_by!r}")
+        #: ``'log'`` or ``'header'``: the time that pairs, selects and stamps the messages
+        self.pair_by = pair_by
         self.log = _Log(self.path)
         self._decoders = _Decoders()
         #: per topic, over the last pass: ``[decoded, failed, first error]``
         self._decoded: dict[str, list] = {}
         #: last pass, linear read: messages earlier than one of their topic already yielded
         self._late = 0
+        #: last pass, by header stamp: per topic ``[no stamp, out of order, outside the range]``
+        self._stampless: dict[str, list[int]] = {}
         topics = self.log.image_topics((left_topic, right_topic))
         self._auto_topics = left_topic is None or right_topic is None
         self.left_topic, self.right_topic, how = self._choose_topics(topics, left_topic, right_topic)
         self._topic_info = {t.topic: t for t, _c, _s in topics}
-        self._resolve_range(start, end)
-        self._check_encodings_and_period()
+        if pair_by == "header":
+            self._sample_header_stamps(start, end)
+        else:
+            self._resolve_range(start, end)
+            self._check_encodings_and_period()
         if tolerance is not None:
             if not tolerance >= 0:
                 raise InputError(self.path, f"tolerance must be >= 0 s, got {tolerance}")
@@ -436,6 +488,7 @@ class McapStereoSource(StereoSource):
         mode = "indexed" if self.log.indexed else f"linear read ({self.log.index_problem})"
         text = (
             f"{self.path}: MCAP, left {self.left_topic}, right {self.right_topic}{how}, "
+            f"{'pairing by header stamp, ' if pair_by == 'header' else ''}"
             f"pairing tolerance {self._tolerance_text()}, {mode}"
         )
         super().__init__(text)
@@ -468,19 +521,42 @@ class McapStereoSource(StereoSource):
             return None
         return (f"{self.path}: right messages are {offset / 1e6:.3g} ms (median) from the nearest "
                 f"left message, {offset / period:.2f} of the {period / 1e6:.3g} ms frame period: "
-                "pairing by log time is ambiguous and a pair may join images from different "
+                f"pairing by {self._time_name} is ambiguous and a pair may join images from different "
                 "instants (a wrong 3D line marked ok); check the cameras' synchronisation, give "
                 "--left-topic/--right-topic if these topics are not one stereo pair, or a "
                 f"--tolerance of at most {_round_down(AMBIGUOUS_FRACTION * period / 1e9):g} s to keep "
                 "only close pairs")
 
     @property
+    def _time_name(self) -> str:
+        return "header stamp" if self.pair_by == "header" else "log time"
+
+    @property
     def warnings(self) -> tuple[str, ...]:
         """:attr:`warning` (summary section), :attr:`pairing_warning` and, after a pass,
-        :attr:`decode_warnings`, :attr:`late_warning` and :attr:`late_topic_warning`; those that
-        apply."""
+        :attr:`decode_warnings`, :attr:`late_warning`, :attr:`stamp_warnings` and
+        :attr:`late_topic_warning`; those that apply."""
         return tuple(w for w in (self.warning, self.pairing_warning, *self.decode_warnings,
-                                 self.late_warning, self.late_topic_warning) if w)
+                                 self.late_warning, *self.stamp_warnings, self.late_topic_warning)
+                     if w)
+
+    @property
+    def stamp_warnings(self) -> tuple[str, ...]:
+        """After a pass by header stamp: one line per topic with messages that were not paired
+        for want of a usable stamp (zero or missing; out of order by more than
+        :data:`HEADER_REORDER_WINDOW` messages of the topic); empty otherwise."""
+        lines = []
+        for topic, (zero, late, _outside) in sorted(self._stampless.items()):
+            field = stamp_field(self._topic_info[topic].schema)
+            if zero:
+                lines.append(f"{self.path}: topic {topic}: {counted(zero, 'message')} with a zero or "
+                             f"missing {field} not paired (does the driver set it?); pair by log time "
+                             "with --pair-by log")
+            if late:
+                lines.append(f"{self.path}: topic {topic}: {counted(late, 'message')} whose {field} "
+                             f"is more than {HEADER_REORDER_WINDOW} messages of the topic out of order "
+                             "not paired (--pair-by log pairs by receive time)")
+        return tuple(lines)
 
     @property
     def late_topic_warning(self) -> str | None:
@@ -557,7 +633,11 @@ class McapStereoSource(StereoSource):
         origin = self.log.start_ns()
         if origin is None and any(v is not None and v < ABSOLUTE_TIME for v in (start, end)):
             origin = next((m.log_time for _s, _c, m in self._safe_records(None)), 0)
+        self._set_range(start, end, origin)
 
+    def _set_range(self, start: float | None, end: float | None, origin: int | None) -> None:
+        """``start_ns``/``end_ns`` from seconds: absolute when ``>= 1e9``, else from ``origin``
+        (ns, ``None`` = 0); a value with no uint64 nanosecond count is an ``InputError``."""
         def to_ns(value: float | None) -> int | None:
             if value is None:
                 return None
@@ -569,6 +649,75 @@ class McapStereoSource(StereoSource):
             return int(round(value * 1e9)) + int(base or 0)
 
         self.start_ns, self.end_ns = to_ns(start), to_ns(end)
+
+    def _in_time_range(self, t: int) -> bool:
+        """``t`` (ns) inside ``[start_ns, end_ns)``."""
+        return (self.start_ns is None or t >= self.start_ns) and (self.end_ns is None or t < self.end_ns)
+
+    def _sample_stamp(self, record: Record) -> int | None:
+        """Open by header stamp: a message's stamp (0 when zero or missing) after checking its
+        encoding (unsupported: an ``InputError``); ``None`` when it cannot be decoded."""
+        schema, channel, message = record
+        try:
+            image, stamp = self._decoders.stamped(schema, channel, message)
+            check_supported(image)
+        except UnsupportedImage as exc:
+            raise InputError(self.path, f"topic {channel.topic}: {exc}") from None
+        except Exception:  # noqa: BLE001 - a corrupt message: the pass reports it
+            return None
+        return stamp if stamp is not None and stamp > 0 else 0
+
+    def _sample_header_stamps(self, start: float | None, end: float | None) -> None:
+        """Open by header stamp: read the two topics from the log start, decoding each message,
+        to check their encodings, find the origin of a relative ``start``/``end`` (the earliest
+        stamp among the first ``2 * (_PERIOD_SAMPLES + 1)`` messages) and sample the stamps of
+        the first ``_PERIOD_SAMPLES + 1`` messages of each topic in the range for the period.
+        A topic whose messages in that head all have a zero or missing stamp is an
+        ``InputError`` (the driver does not set it: pair by log time)."""
+        need = _PERIOD_SAMPLES + 1
+        topics = (self.left_topic, self.right_topic)
+        head: list[tuple[str, int | None]] = []  # (topic, stamp) until the origin is known
+        kept: dict[str, list[int]] = {t: [] for t in topics}
+
+        def keep(topic: str, stamp: int | None) -> None:
+            if stamp and self._in_time_range(stamp) and len(kept[topic]) < need:
+                kept[topic].append(stamp)
+
+        def settle() -> None:
+            self._check_head_stamps(head)
+            origin = min((st for _t, st in head if st), default=None)
+            self._set_range(start, end, origin)
+            for topic, stamp in head:
+                keep(topic, stamp)
+
+        settled = False
+        for record in self._safe_records(set(topics)):
+            stamp = self._sample_stamp(record)
+            if settled:
+                keep(record[1].topic, stamp)
+                if all(len(v) >= need for v in kept.values()):
+                    break
+                continue
+            head.append((record[1].topic, stamp))
+            if len(head) >= 2 * need:
+                settle()
+                settled = True
+                if all(len(v) >= need for v in kept.values()):
+                    break
+        if not settled:
+            settle()
+        self._set_period(kept)
+
+    def _check_head_stamps(self, head: list[tuple[str, int | None]]) -> None:
+        """An ``InputError`` for the first topic of ``head`` whose decodable messages all have a
+        zero or missing stamp."""
+        for topic in (self.left_topic, self.right_topic):
+            stamps = [st for t, st in head if t == topic and st is not None]
+            if stamps and not any(stamps):
+                field = stamp_field(self._topic_info[topic].schema)
+                raise InputError(self.path, f"topic {topic}: {field} is zero or missing in the first "
+                                            f"{counted(len(stamps), 'message')} (the driver does not "
+                                            "set it?): pair by log time with --pair-by log")
 
     def _safe_records(
         self, topics: set[str] | None, start_ns: int | None = None, end_ns: int | None = None
@@ -606,6 +755,12 @@ class McapStereoSource(StereoSource):
             tried = all(t in checked or tries[t] > _PERIOD_SAMPLES for t in times)
             if (indexed_times is not None or enough_times) and tried:
                 break
+        self._set_period(times)
+
+    def _set_period(self, times: dict[str, list[int]]) -> None:
+        """Frame period (the larger of the two topics' median intervals over their first
+        ``_PERIOD_SAMPLES + 1`` sorted times), default tolerance and ambiguous offset from the
+        sampled times of the two topics."""
         firsts = {t: sorted(v)[: _PERIOD_SAMPLES + 1] for t, v in times.items()}
         periods = [p for p in (median_period(v) for v in firsts.values()) if p is not None]
         self.period_ns = max(periods) if periods else None
@@ -631,29 +786,61 @@ class McapStereoSource(StereoSource):
         return None if None in counts else min(counts)
 
     # -- reading ---------------------------------------------------------------------------
-    def _decode(self, record: Record) -> tuple[Any, str | None]:
-        schema, channel, message = record
-        tally = self._decoded.setdefault(channel.topic, [0, 0, None])
+    def _decode(self, item: Record | StampedImage) -> tuple[Any, str | None]:
+        """The pixels of a paired message (a raw record, or a :class:`StampedImage` decoded
+        already by :meth:`_stamped`): ``(array, None)`` or ``(None, 'corrupt')``."""
+        if isinstance(item, StampedImage):
+            return self._convert(item.topic, lambda: message_to_array(item.image))
+        schema, channel, message = item
+        return self._convert(channel.topic,
+                             lambda: message_to_array(self._decoders.image(schema, channel, message)))
+
+    def _convert(self, topic: str, convert: Callable[[], Any]) -> tuple[Any, str | None]:
+        """Run ``convert`` for a message of ``topic``, tallied in :attr:`_decoded`: an
+        unsupported encoding is an ``InputError``, any other failure a ``'corrupt'`` image."""
+        tally = self._decoded.setdefault(topic, [0, 0, None])
         try:
-            image = message_to_array(self._decoders.image(schema, channel, message))
+            image = convert()
+        except UnsupportedImage as exc:
+            raise InputError(self.path, f"topic {topic}: {exc}") from None
+        except (MemoryError, RecursionError):
+            raise
+        except Exception as exc:  # noqa: BLE001 - image, protobuf and CDR errors alike
+            self._tally_failure(tally, exc)
+            return None, "corrupt"
+        tally[0] += 1
+        return image, None
+
+    @staticmethod
+    def _tally_failure(tally: list, exc: BaseException) -> None:
+        """Count a failed message in a topic's ``[decoded, failed, first error]`` tally."""
+        tally[1] += 1
+        if tally[2] is None:
+            tally[2] = exception_text(exc)  # one line (OpenCV's messages end in a newline)
+
+    def _read_stamped(self, schema: Schema | None, channel: Channel, message: Message
+                      ) -> tuple[ImageMessage, int | None] | None:
+        """Pairing by header stamp: decode a message once (:meth:`_Decoders.stamped`); a failure
+        is tallied in :attr:`_decoded` and gives ``None`` (a success is tallied when the paired
+        message's pixels are converted)."""
+        try:
+            return self._decoders.stamped(schema, channel, message)
         except UnsupportedImage as exc:
             raise InputError(self.path, f"topic {channel.topic}: {exc}") from None
         except (MemoryError, RecursionError):
             raise
-        except Exception as exc:  # noqa: BLE001 - image, protobuf and CDR errors alike
-            tally[1] += 1
-            if tally[2] is None:
-                tally[2] = exception_text(exc)  # one line (OpenCV's messages end in a newline)
-            return None, "corrupt"
-        tally[0] += 1
-        return image, None
+        except Exception as exc:  # noqa: BLE001 - protobuf, CDR and JSON errors alike
+            self._tally_failure(self._decoded.setdefault(channel.topic, [0, 0, None]), exc)
+            return None
 
     @property
     def decode_warnings(self) -> tuple[str, ...]:
         """One line per topic of which no message of the last pass could be decoded: the log
         (its schema, its encoding), not the images, is then the likely problem."""
+        result = ("none was paired (no header stamp)" if self.pair_by == "header"
+                  else "every row of it is corrupt")
         return tuple(f"{self.path}: none of the {counted(bad, 'message')} of topic {topic} could be "
-                     f"decoded (first error: {first}); every row of it is corrupt"
+                     f"decoded (first error: {first}); {result}"
                      for topic, (good, bad, first) in sorted(self._decoded.items()) if bad and not good)
 
     def _tagged(self, failure: list[BaseException]) -> Iterator[tuple[int, int, Record]]:
@@ -691,6 +878,44 @@ class McapStereoSource(StereoSource):
             t, _n, rec = heapq.heappop(heap)
             yield out(t, rec)
 
+    def _stamped(self, failure: list[BaseException]) -> Iterator[tuple[int, int, StampedImage]]:
+        """``(side, header stamp, decoded message)`` of the two topics' messages in read order,
+        each decoded once here; those without a usable stamp (undecodable: tallied in
+        :attr:`_decoded`; zero or missing) or outside the range are counted in
+        :attr:`_stampless` and left out. Damage stops it as in :meth:`_tagged`."""
+        sides = {self.left_topic: LEFT, self.right_topic: RIGHT}
+        try:
+            for schema, channel, message in self.log.records(set(sides)):
+                topic = channel.topic
+                counts = self._stampless.setdefault(topic, [0, 0, 0])
+                decoded = self._read_stamped(schema, channel, message)
+                if decoded is None:
+                    self._no_time[sides[topic]] += 1
+                    continue
+                image, stamp = decoded
+                if stamp is None or stamp <= 0:
+                    counts[0] += 1
+                    self._no_time[sides[topic]] += 1
+                elif not self._in_time_range(stamp):
+                    counts[2] += 1
+                else:
+                    yield sides[topic], stamp, StampedImage(topic, message.log_time, image)
+        except InputError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - damaged log: stop, report in __iter__
+            if not (self.log.data_complete and not self.log.indexed):
+                failure.append(exc)
+
+    def _tagged_by_header(self, failure: list[BaseException]
+                          ) -> Iterator[tuple[int, int, StampedImage]]:
+        """:meth:`_stamped` with each topic's stamps put back in order within
+        :data:`HEADER_REORDER_WINDOW` messages; those beyond are counted and left out."""
+        def late(side: int, _time: int, item: StampedImage) -> None:
+            self._stampless[item.topic][1] += 1
+            self._no_time[side] += 1
+
+        return reorder_sides(self._stamped(failure), HEADER_REORDER_WINDOW, late)
+
     def __iter__(self) -> Iterator[StereoFrame]:
         c = self._counters
         c.paired = c.unpaired_left = c.unpaired_right = c.dropped = c.decode_errors = 0
@@ -698,14 +923,18 @@ class McapStereoSource(StereoSource):
         c.stopped = None
         self._decoded = {}
         self._late = 0
+        self._stampless = {}
+        self._no_time = [0, 0]  # per side: messages left out of the pairing (no usable stamp)
         failure: list[BaseException] = []
         self._in_range = 0
         tol_ns = self._tolerance_ns()
         far_ns = AMBIGUOUS_FRACTION * self.period_ns if self.period_ns is not None else math.inf
-        ordered = self.log.indexed
+        by_header = self.pair_by == "header"
+        ordered = self.log.indexed and not by_header  # header stamps have no global order
+        tagged = self._tagged_by_header(failure) if by_header else self._tagged(failure)
         last_stamp: float | None = None
         last_ns: int | None = None
-        for event in pair_stream(self._tagged(failure), tol_ns, ordered=ordered):
+        for event in pair_stream(tagged, tol_ns, ordered=ordered):
             if not isinstance(event, Paired):
                 if event.side == LEFT:
                     c.unpaired_left += 1
@@ -732,7 +961,11 @@ class McapStereoSource(StereoSource):
             c.paired += 1
             yield frame
         counts = [self._topic_info[t].count for t in (self.left_topic, self.right_topic)]
-        if not failure and None not in counts:
+        if by_header:
+            c.dropped = sum(v[2] for v in self._stampless.values())
+            c.unpaired_left += self._no_time[LEFT]
+            c.unpaired_right += self._no_time[RIGHT]
+        elif not failure and None not in counts:
             c.dropped = sum(counts) - self._in_range
         elif not self.log.indexed:
             c.dropped = self.log.dropped

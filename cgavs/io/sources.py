@@ -158,16 +158,19 @@ def is_mcap(path: str | Path) -> bool:
 
 def mismatched_option(input: str | Path | None, *, left_topic: str | None = None,
                       right_topic: str | None = None, tolerance: float | None = None,
-                      fps: float | None = None) -> str | None:
+                      fps: float | None = None, pair_by: str | None = None) -> str | None:
     """The reason an option does not apply to this kind of input, or ``None``:
-    ``left_topic``/``right_topic`` and ``tolerance`` apply to MCAP logs only, ``fps`` to
-    image folders and globs only (MCAP stamps are log times). ``input`` None means globs."""
+    ``left_topic``/``right_topic``, ``tolerance`` and ``pair_by`` apply to MCAP logs only,
+    ``fps`` to image folders and globs only (MCAP stamps are message times). ``input`` None
+    means globs."""
     if input is not None and is_mcap(input):
         return "--fps applies to image folders only (MCAP has log times)" if fps is not None else None
     if left_topic is not None or right_topic is not None:
         return "--left-topic/--right-topic apply to MCAP logs only"
     if tolerance is not None:
         return "--tolerance applies to MCAP logs only"
+    if pair_by is not None:
+        return "--pair-by applies to MCAP logs only"
     return None
 
 
@@ -182,10 +185,13 @@ def open_stereo_source(
     end: float | None = None,
     fps: float | None = None,
     tolerance: float | None = None,
+    pair_by: str | None = None,
 ) -> StereoSource:
     """Open a folder of pairs, two globs (``left``/``right``) or an ``.mcap`` log.
 
-    ``left_topic``/``right_topic`` and ``tolerance`` (seconds) apply to MCAP logs only,
+    ``left_topic``/``right_topic``, ``tolerance`` (seconds) and ``pair_by`` (``'log'``, the
+    default, or ``'header'``: the time that pairs, selects and stamps MCAP messages, see
+    :mod:`cgavs.io.mcap_source`) apply to MCAP logs only,
     ``fps`` to folders only (MCAP stamps are log times); giving them for the other kind
     of input is an :class:`InputError`, as is a missing input (the commands refuse those
     options earlier, as usage errors: :func:`cgavs.commands._common.check_source_options`).
@@ -195,7 +201,7 @@ def open_stereo_source(
     if start is not None and end is not None and end <= start:
         raise InputError(input, f"end ({end}) must be after start ({start})")
     mismatch = mismatched_option(input, left_topic=left_topic, right_topic=right_topic,
-                                 tolerance=tolerance, fps=fps)
+                                 tolerance=tolerance, fps=fps, pair_by=pair_by)
     if input is not None and is_mcap(input):
         if left is not None or right is not None:
             raise InputError(input, "--left/--right globs cannot be combined with an MCAP log")
@@ -210,6 +216,7 @@ def open_stereo_source(
             start=start,
             end=end,
             tolerance=tolerance,
+            pair_by=pair_by or "log",
         )
     if mismatch is not None:
         raise InputError(input if input is not None else left, mismatch)

@@ -19,7 +19,8 @@ chain. Both are pairs of images half a frame apart; :func:`ambiguous_offset` tel
 
 A decision is taken only when the messages it depends on are known: a side's future
 messages are assumed no earlier than the latest time seen on that side (per-topic time
-order, which holds for recorded logs) or, when ``ordered`` is true (input in global
+order, which holds for the log times of recorded logs; capture stamps read from the messages
+are put back in order first by :func:`reorder_sides`) or, when ``ordered`` is true (input in global
 log-time order, as the indexed MCAP reader gives), than the latest time seen at all. Each
 side waits in a queue of at most ``max_queue`` items; on overflow the oldest is declared
 unpaired, which bounds memory even when one camera stops sending.
@@ -34,8 +35,9 @@ object gives a wrong 3D line). :func:`ambiguous_offset` flags offsets above
 
 from __future__ import annotations
 
+import heapq
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
@@ -191,3 +193,39 @@ def pair_stream(
     for side, time, item in messages:
         yield from pairer.push(side, time, item)
     yield from pairer.finish()
+
+
+def reorder_sides(
+    messages: Iterable[tuple[int, int, T]],
+    window: int,
+    late: Callable[[int, int, T], None],
+) -> Iterator[tuple[int, int, T]]:
+    """Put each side's ``(side, time, item)`` messages back in time order within ``window``
+    messages of that side, which is what :func:`pair_stream` assumes of each side.
+
+    Each side holds up to ``window`` messages and yields its earliest when one more comes (ties
+    keep the input order); at the end both are emptied in time order. A message earlier than
+    one its side has already yielded (out of order by more than the window) is not yielded but
+    given to ``late(side, time, item)``. At most ``2 * window`` items are held. Only the order
+    within a side is restored: the two sides may come out interleaved in any way, as
+    :func:`pair_stream` with ``ordered=False`` allows.
+    """
+    heaps: tuple[list[tuple[int, int, T]], list[tuple[int, int, T]]] = ([], [])
+    last: list[int | None] = [None, None]  # per side, the time last yielded
+
+    def pop(side: int) -> tuple[int, int, T] | None:
+        time, _n, item = heapq.heappop(heaps[side])
+        if last[side] is not None and time < last[side]:
+            late(side, time, item)
+            return None
+        last[side] = time
+        return side, time, item
+
+    for n, (side, time, item) in enumerate(messages):
+        heapq.heappush(heaps[side], (time, n, item))
+        if len(heaps[side]) > window and (out := pop(side)) is not None:
+            yield out
+    while heaps[LEFT] or heaps[RIGHT]:
+        side = LEFT if heaps[LEFT] and (not heaps[RIGHT] or heaps[LEFT][0] <= heaps[RIGHT][0]) else RIGHT
+        if (out := pop(side)) is not None:
+            yield out

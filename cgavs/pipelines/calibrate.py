@@ -424,9 +424,12 @@ def calibrate_detections(detections: Sequence[PairDetection], size: tuple[int, i
 def calibrate(inputs: tuple[str, ...] | list[str], spec: BoardSpec, options: CalibrateOptions,
               *, left: str | None = None, right: str | None = None,
               left_topic: str | None = None, right_topic: str | None = None,
+              pair_by: str | None = None,
               progress: Callable[[Iterable, int | None], Iterable] | None = None
               ) -> CalibrationRun:
-    """Calibrate from one input (folder or MCAP) or two globs; see the module docstring."""
+    """Calibrate from one input (folder or MCAP) or two globs; see the module docstring.
+    ``pair_by`` (MCAP only): ``'log'`` (default) or ``'header'``, see
+    :func:`cgavs.io.sources.open_stereo_source`."""
     from cgavs.io.sources import open_stereo_source
 
     if len(inputs) > 1:
@@ -442,7 +445,7 @@ def calibrate(inputs: tuple[str, ...] | list[str], spec: BoardSpec, options: Cal
                                f"{options.min_pairs}")
     where = str(source_input) if source_input is not None else f"{left} + {right}"
     with open_stereo_source(source_input, left=left, right=right, left_topic=left_topic,
-                            right_topic=right_topic) as source:
+                            right_topic=right_topic, pair_by=pair_by) as source:
         where = source.description if source_input is None else where
         frames: Iterable = source
         if progress is not None:
@@ -455,7 +458,7 @@ def calibrate(inputs: tuple[str, ...] | list[str], spec: BoardSpec, options: Cal
         # warns; the source's other lines are reported here in calibrate's own words (unpaired
         # images, a log cut short)
         lines = (getattr(source, "pairing_warning", None), *getattr(source, "decode_warnings", ()),
-                 getattr(source, "late_warning", None))
+                 getattr(source, "late_warning", None), *getattr(source, "stamp_warnings", ()))
         notes: tuple[str, ...] = tuple(w for w in lines if w)
     if stats.unpaired_left or stats.unpaired_right:
         notes = (*notes, f"{stats.unpaired_left} left and {stats.unpaired_right} right images had "

@@ -214,6 +214,7 @@ def run_estimate(
     end: float | None = None,
     fps: float | None = None,
     tolerance: float | None = None,
+    pair_by: str | None = None,
     jobs: int = 1,
     overlay: str | os.PathLike[str] | None = None,
     stereo: StereoParams = StereoParams(),
@@ -276,7 +277,7 @@ def run_estimate(
     try:
         source = open_stereo_source(input, left=left, right=right, left_topic=left_topic,
                                     right_topic=right_topic, start=start, end=end, fps=fps,
-                                    tolerance=tolerance)
+                                    tolerance=tolerance, pair_by=pair_by)
         _check_distinct_cameras(source, where)
     except BaseException:
         if overlay_writer is not None:
