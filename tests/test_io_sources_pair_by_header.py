@@ -56,14 +56,14 @@ def _png(img: np.ndarray) -> dict:
     return dict(format="png", data=cv2.imencode(".png", img)[1].tobytes())
 
 
-def write_log(path: Path, flavour: str, messages) -> Path:
+def write_log(path: Path, flavour: str, messages, chunk_size: int = 1 << 20) -> Path:
     """``messages``: ``(topic, log_time_ns, stamp_ns, image)`` in writing order; ``flavour``
     ``{ros2,protobuf,json}_{raw,png}``; the stamp goes into ``header.stamp`` (ROS 2) or
     ``timestamp`` (Foxglove); a stamp of ``None`` leaves a Foxglove timestamp out."""
     encoding, kind = flavour.split("_")
     with path.open("wb") as f:
         if encoding == "ros2":
-            w = Ros2Writer(f)
+            w = Ros2Writer(f, chunk_size=chunk_size)
             schema = (w.register_msgdef("sensor_msgs/msg/Image", IMAGE_DEF) if kind == "raw" else
                       w.register_msgdef("sensor_msgs/msg/CompressedImage", COMPRESSED_DEF))
             for topic, t, stamp, img in messages:
@@ -102,15 +102,16 @@ def _frame_image(i: int, side: int) -> np.ndarray:
     return np.full((4, 4), i + 100 * side, np.uint8)
 
 
-def jittered(n: int, *, late_right: int = 65 * MS, stamp=lambda i, side: T0 + i * P):
+def jittered(n: int, *, late_right: int = 65 * MS, stamp=lambda i, side: T0 + i * P,
+             image=_frame_image):
     """Both cameras stamped ``T0 + i P`` (hardware sync); left delivered 5 ms later, right 5 ms
     (even frames) or ``late_right`` (odd frames) later: by log time an odd right message is
     closer to the next left one. In log-time order."""
     msgs = []
     for i in range(n):
         t = T0 + i * P
-        msgs.append((L_TOPIC, t + 5 * MS, stamp(i, 0), _frame_image(i, 0)))
-        msgs.append((R_TOPIC, t + (late_right if i % 2 else 5 * MS), stamp(i, 1), _frame_image(i, 1)))
+        msgs.append((L_TOPIC, t + 5 * MS, stamp(i, 0), image(i, 0)))
+        msgs.append((R_TOPIC, t + (late_right if i % 2 else 5 * MS), stamp(i, 1), image(i, 1)))
     return sorted(msgs, key=lambda m: m[1])
 
 
@@ -380,3 +381,55 @@ def test_calibrate_pairs_by_header(tmp_path):
     assert "warning" not in res.stderr
     calib = read_calibration(tmp_path / "header.yaml")
     assert "warnings" not in calib.extra or not calib.extra["warnings"]
+
+
+# -- memory -----------------------------------------------------------------------------------
+
+def _peak_by_header(path: Path) -> tuple[int, int]:
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        with open_stereo_source(path, pair_by="header") as src:
+            count = sum(1 for frame in src if frame.ok)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return count, peak
+
+
+def test_memory_by_header_does_not_grow_with_the_log(tmp_path):
+    """Streaming: a 6x longer log (jittered delivery, 3 kB images) peaks no higher (the queues
+    and each topic's reorder window are bounded)."""
+    img = np.random.default_rng(0).integers(0, 256, (48, 64), dtype=np.uint8)
+
+    def log(name: str, n: int) -> Path:
+        return write_log(tmp_path / name, "ros2_raw",
+                         jittered(n, late_right=45 * MS, image=lambda i, side: img),
+                         chunk_size=64 * 1024)
+
+    short, long = log("short.mcap", 150), log("long.mcap", 900)
+    _peak_by_header(short)  # warm-up: imports, generated decoders, caches
+    (n_short, peak_short), (n_long, peak_long) = _peak_by_header(short), _peak_by_header(long)
+    assert (n_short, n_long) == (150, 900)
+    assert peak_long < 1.1 * peak_short + 32 * 1024, (peak_short, peak_long)
+
+
+def test_truncated_log_by_header_yields_its_pairs_then_reports(tmp_path):
+    """Damage part-way: the pairs read before it come out, then ``SourceTruncated`` (which the
+    commands turn into one error line after writing those rows)."""
+    from cgavs.io.sources import SourceTruncated
+
+    img = np.random.default_rng(1).integers(0, 256, (48, 64), dtype=np.uint8)
+    log = write_log(tmp_path / "full.mcap", "ros2_raw",
+                    jittered(40, late_right=5 * MS, image=lambda i, side: img),
+                    chunk_size=16 * 1024)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(log.read_bytes()[: log.stat().st_size // 2])
+    src = open_stereo_source(cut, pair_by="header")
+    frames = []
+    with pytest.raises(SourceTruncated, match="truncated or corrupt MCAP: read stopped after"):
+        for frame in src:
+            frames.append(frame)
+    assert 5 < len(frames) < 40
+    assert [f.stamp for f in frames] == [(T0 + i * P) / 1e9 for i in range(len(frames))]

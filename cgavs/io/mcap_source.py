@@ -30,7 +30,7 @@ images, ``timestamp`` of Foxglove ones; see "Pairing by header stamp" below). ``
 left message's time in Unix seconds (``right_stamp`` the right one's). ``start``/``end`` are
 seconds of that time: relative to the log start (log time: the summary's first message time,
 or the first message read; header stamp: the earliest header stamp among the first
-:data:`_PERIOD_SAMPLES` + 1 messages of each of the two topics) or, when ``>= 1e9``, absolute
+34 messages of the two topics) or, when ``>= 1e9``, absolute
 Unix seconds; the range is ``[start, end)``. ``tolerance`` (seconds) defaults to half the
 median frame period, the median of the intervals between the first 64 messages of each
 image topic (infinite when a topic has a single message).
@@ -46,7 +46,9 @@ that does not set it), or that cannot be decoded, has no time: not paired, count
 warning line per topic suggesting ``--pair-by log``; when the first messages of a topic have
 no stamp at all, opening the log is an :class:`~cgavs.errors.InputError`. The range
 ``start``/``end`` is on header stamps, so the index cannot skip to it: every message before
-``start`` is read and decoded.
+``start`` is read and decoded. The period is the median interval of the first 17 stamps of
+each topic (``_HEADER_PERIOD_SAMPLES``; 65 log times otherwise, which the index gives without
+decoding).
 
 Ambiguous pairing. When the right messages of those first 64 are a median of more than a
 quarter of the frame period from their nearest left message
@@ -109,6 +111,9 @@ from cgavs.text import counted, exception_text
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 ABSOLUTE_TIME = 1e9  # start/end at or above this are Unix seconds
 _PERIOD_SAMPLES = 64
+#: pairing by header stamp: intervals per topic sampled for the period (each sampled stamp costs
+#: a decoded message, ~2 ms for a raw 640x480 image, where log times come from the index)
+_HEADER_PERIOD_SAMPLES = 16
 #: linear reads: messages of the two topics held to put them back in log-time order (each is
 #: an undecoded message, ~1 MB for a 640x480 raw image)
 REORDER_WINDOW = 8
@@ -670,11 +675,12 @@ class McapStereoSource(StereoSource):
     def _sample_header_stamps(self, start: float | None, end: float | None) -> None:
         """Open by header stamp: read the two topics from the log start, decoding each message,
         to check their encodings, find the origin of a relative ``start``/``end`` (the earliest
-        stamp among the first ``2 * (_PERIOD_SAMPLES + 1)`` messages) and sample the stamps of
-        the first ``_PERIOD_SAMPLES + 1`` messages of each topic in the range for the period.
+        stamp among the first ``2 * (_HEADER_PERIOD_SAMPLES + 1)`` messages) and sample the
+        stamps of the first ``_HEADER_PERIOD_SAMPLES + 1`` messages of each topic in the range
+        for the period.
         A topic whose messages in that head all have a zero or missing stamp is an
         ``InputError`` (the driver does not set it: pair by log time)."""
-        need = _PERIOD_SAMPLES + 1
+        need = _HEADER_PERIOD_SAMPLES + 1
         topics = (self.left_topic, self.right_topic)
         head: list[tuple[str, int | None]] = []  # (topic, stamp) until the origin is known
         kept: dict[str, list[int]] = {t: [] for t in topics}
