@@ -14,6 +14,7 @@ from cgavs.commands._common import (
     image_glob,
     no_stdout,
     output_option,
+    pair_by_option,
     plane_test_options,
     progress,
     quiet_option,
@@ -116,8 +117,8 @@ def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str |
 @click.option("--right-topic", default=None, help="MCAP topic of the right camera.")
 @click.option("--start", type=float, default=None,
               callback=_number(-MAX_TIME_S, maximum=MAX_TIME_S, why=" (s; MCAP log times are uint64 ns)"),
-              help="Start time (s; MCAP: from the log start, or Unix time when >= 1e9; "
-                   "|value| <= 1.8e10).")
+              help="Start time (s; MCAP: from the log start, or Unix time when >= 1e9, in the "
+                   "--pair-by time; |value| <= 1.8e10).")
 @click.option("--end", type=float, default=None,
               callback=_number(-MAX_TIME_S, maximum=MAX_TIME_S, why=" (s; MCAP log times are uint64 ns)"),
               help="End time (s, exclusive; |value| <= 1.8e10).")
@@ -126,6 +127,8 @@ def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str |
 @click.option("--tolerance", type=float, default=None, callback=_number(0, maximum=MAX_TOLERANCE_S),
               help="MCAP left/right pairing tolerance (s, 0 to 3600; default half the median frame "
                    "period).")
+@pair_by_option("With 'header' the pairing, the tolerance, --start/--end (from the earliest "
+                "header stamp) and the rows' stamp column are on header stamps (docs/estimate.md).")
 @click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True,
               help="Processes: 2 runs the left and right cameras in parallel (same output bytes).")
 @click.option("--overlay", type=click.Path(file_okay=False), default=None, callback=no_stdout,
@@ -149,9 +152,10 @@ def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str |
 def estimate(input: str | None, calib: str, config: str | None, color: str | None, hsv_lower: str | None,
              hsv_upper: str | None, fmt: str | None, left: str | None, right: str | None,
              left_topic: str | None, right_topic: str | None, start: float | None, end: float | None,
-             fps: float | None, tolerance: float | None, jobs: int, overlay: str | None,
-             track: bool | None, track_window: float | None, min_plane_angle: float,
-             max_plane_ratio: float, redetect: bool, output: str, quiet: bool) -> None:
+             fps: float | None, tolerance: float | None, pair_by: str | None, jobs: int,
+             overlay: str | None, track: bool | None, track_window: float | None,
+             min_plane_angle: float, max_plane_ratio: float, redetect: bool, output: str,
+             quiet: bool) -> None:
     """3D symmetry references (x_Mref, L_Mref, L_Vref) of a coloured object in stereo images.
 
     INPUT is a folder with left/ and right/ (or leftNN/rightNN files), or an .mcap log
@@ -180,7 +184,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
         raise click.UsageError("--format mcap needs a file for -o")
     check_format(fmt, output)
     check_source_options(input, left, left_topic=left_topic, right_topic=right_topic,
-                         tolerance=tolerance, fps=fps)
+                         tolerance=tolerance, fps=fps, pair_by=pair_by)
     if track is False and track_window is not None:
         raise click.UsageError("--track-window implies --track: drop --no-track or --track-window")
     if start is not None and end is not None and end <= start:
@@ -204,7 +208,7 @@ def estimate(input: str | None, calib: str, config: str | None, color: str | Non
     try:
         result = run_estimate(input, calib, output, params=params, fmt=fmt, left=left, right=right,
                               left_topic=left_topic, right_topic=right_topic, start=start, end=end, fps=fps,
-                              tolerance=tolerance, jobs=jobs, overlay=overlay,
+                              tolerance=tolerance, pair_by=pair_by, jobs=jobs, overlay=overlay,
                               stereo=StereoParams(math.radians(min_plane_angle), max_plane_ratio or None),
                               redetect=redetect, progress=bar)
     except EstimateTruncated as exc:
