@@ -257,9 +257,10 @@ def mass_centre(comp: Component, lut: UndistortLUT | None) -> tuple[float, float
         m = cv2.moments(comp.roi_mask, binaryImage=True)
         return x + m["m10"] / m["m00"], y + m["m01"] / m["m00"]
     sel = comp.roi_mask.astype(bool)
-    ux = lut.ux[y:y + h, x:x + w][sel]
-    uy = lut.uy[y:y + h, x:x + w][sel]
-    jac = lut.jac[y:y + h, x:x + w][sel]
+    tux, tuy, tjac = lut.rows(y, y + h)
+    ux = tux[y:y + h, x:x + w][sel]
+    uy = tuy[y:y + h, x:x + w][sel]
+    jac = tjac[y:y + h, x:x + w][sel]
     s = float(np.add.reduce(jac))
     return float(ux @ jac) / s, float(uy @ jac) / s
 

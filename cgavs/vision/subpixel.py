@@ -129,7 +129,7 @@ def undistort_points_lut(lut: UndistortLUT, x: np.ndarray, y: np.ndarray) -> tup
     y = np.asarray(y, np.float64)
     if lut.identity:
         return x, y
-    h, w = lut.ux.shape
+    h, w = lut.shape
     ok = np.isfinite(x) & np.isfinite(y)
     finite = bool(ok.all())
     xs = x if finite else np.where(ok, x, 0.0)
@@ -141,6 +141,7 @@ def undistort_points_lut(lut: UndistortLUT, x: np.ndarray, y: np.ndarray) -> tup
     gx = 1.0 - fx
     gy = 1.0 - fy
     at = j0 * w + i0
+    tux, tuy, _ = lut.rows(int(j0.min()), int(j0.max()) + 2) if j0.size else lut.rows(0, 0)
 
     def interp(t: np.ndarray) -> np.ndarray:
         t = t.ravel()
@@ -148,4 +149,4 @@ def undistort_points_lut(lut: UndistortLUT, x: np.ndarray, y: np.ndarray) -> tup
         bottom = t.take(at + w) * gx + t.take(at + (w + 1)) * fx
         v = top * gy + bottom * fy
         return v if finite else np.where(ok, v, np.nan)
-    return interp(lut.ux), interp(lut.uy)
+    return interp(tux), interp(tuy)
