@@ -188,6 +188,53 @@ def test_wrong_line_in_one_image_is_inconsistent():
     assert np.all(off.status == "ok")
 
 
+def _exact_random_lines(rig, rng, n):
+    """Exact pairs of random 3D lines (every direction) 0.5-0.8 m ahead; ``phi``: the angle of
+    each line to its viewing ray (degrees). Lines within 25 deg of the ray or the baseline
+    (near-degenerate) are left out."""
+    mass = np.column_stack([rng.uniform(-0.15, 0.15, n), rng.uniform(-0.1, 0.1, n), rng.uniform(0.5, 0.8, n)])
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    ray = mass / np.linalg.norm(mass, axis=1, keepdims=True)
+    phi = np.degrees(np.arccos(np.abs(np.sum(d * ray, axis=1))))
+    base = -rig.R.T @ rig.T
+    keep = (phi > 25) & (np.degrees(np.arccos(np.abs(d @ base) / np.linalg.norm(base))) > 25)
+    return mass[keep], d[keep], phi[keep]
+
+
+@pytest.mark.parametrize("ratio", [1.5, 3.0])
+def test_the_plane_ratio_test_is_a_prior_on_the_axis_pose(ratio):
+    """An exact pair's planes meet at ``beta``, the angle between the camera centres seen along
+    the axis from the object (independent geometry here), ~alpha / sin(phi) for an axis across
+    the baseline at ``phi`` from its viewing ray; the test keeps exactly the pairs with
+    ``beta <= ratio * alpha`` (docs/estimate.md, "Statuses": axes within ~48 deg of the image
+    plane at the default 1.5) and flags steeper ones, which two views cannot tell from a wrong
+    line through the mass centre; without the test (``None``) every exact pair is kept."""
+    rig = make_rig()
+    mass, d, phi = _exact_random_lines(rig, np.random.default_rng(11), 600)
+    ll, rl, lc, rc = views(rig, mass, d, mass)
+    ref = triangulate(rig, ll, rl, lc, rc, max_plane_ratio=ratio)
+    c_r = -rig.R.T @ rig.T
+    a, b = -mass, c_r - mass
+    alpha = np.arccos(np.sum(a * b, 1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1))
+    ap = a - np.sum(a * d, 1)[:, None] * d
+    bp = b - np.sum(b * d, 1)[:, None] * d
+    beta = np.arccos(np.sum(ap * bp, 1) / np.linalg.norm(ap, axis=1) / np.linalg.norm(bp, axis=1))
+    beta = np.minimum(beta, np.pi - beta)
+    fine = ref.status != "degenerate_planes"
+    np.testing.assert_allclose(ref.plane_angle[fine], beta[fine], atol=1e-9)
+    kept = fine & (beta < 0.99 * ratio * alpha)
+    assert kept.sum() > 200 and np.all(ref.status[kept] == "ok")
+    err = np.degrees(np.arccos(np.minimum(1.0, np.abs(np.sum(ref.axis[kept] * d[kept], axis=1)))))
+    assert err.max() < 1e-5  # degrees (arccos near 1)
+    steep = fine & (beta > 1.01 * ratio * alpha)
+    assert np.all(ref.status[steep] == "inconsistent_planes")
+    if ratio == 1.5:
+        assert steep.sum() > 20 and np.median(phi[steep]) < 45  # the flagged ones point at the rig
+        off = triangulate(rig, ll, rl, lc, rc, max_plane_ratio=None)
+        assert np.all(off.status[fine] == "ok")
+
+
 def test_transferred_line_predicts_the_true_line():
     """The line the other camera predicts passes through this camera's mass centre and lies
     within the re-detection window (max_plane_ratio * alpha) of the true line."""

@@ -48,7 +48,7 @@ from cgavs.io.calibration import StereoCalibration, read_calibration
 from cgavs.io.results import calibration_cameras, open_results
 from cgavs.pipelines.estimate_analysis import Analyser, ChainAnalysis, SideResult, features_to_side
 from cgavs.pipelines.estimate_rows import build_rows, rebuild_rows
-from cgavs.pipelines.rig_check import BehindCheck
+from cgavs.pipelines.rig_check import BehindCheck, inconsistent_warning
 from cgavs.text import counted, output_name
 from cgavs.vision.stereo import StereoParams, StereoRig
 
@@ -365,7 +365,8 @@ def run_estimate(
         description = source.description
         # e.g. a damaged MCAP summary, ambiguous pairing (a duck-typed source may have neither)
         source_warnings = getattr(source, "warnings", (getattr(source, "warning", None),))
-    warnings = tuple(w for w in (*source_warnings, grey.warning(), behind.warning(str(calib_path))) if w)
+    warnings = tuple(w for w in (*source_warnings, grey.warning(), behind.warning(str(calib_path)),
+                                 inconsistent_warning(statuses, stereo.max_plane_ratio)) if w)
     summary = EstimateSummary(count, dict(statuses), description, stats, str(output),
                               truncated=str(truncated) if truncated is not None else None,
                               warnings=warnings)

@@ -41,7 +41,7 @@ from cgavs.io.results import (
 )
 from cgavs.io.source_types import MAX_TIME_S
 from cgavs.pipelines.estimate_rows import failed_geometry_values, geometry_values
-from cgavs.pipelines.rig_check import BehindCheck
+from cgavs.pipelines.rig_check import BehindCheck, inconsistent_warning
 from cgavs.text import counted, input_name, output_name
 from cgavs.vision.stereo import StereoParams, StereoRig, triangulate
 
@@ -190,6 +190,8 @@ def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration |
     new = triangulate_rows(rows, calib, stereo)
     n = write_results(output, new, fmt, image_size=tuple(calib.image_size),
                       cameras=calibration_cameras(calib))
-    warnings = (unknown_status_warning(rows, name), behind_camera_warning(new, calib_name))
-    return TriangulateSummary(n, dict(Counter(r["status"] for r in new)), str(output),
+    statuses = dict(Counter(r["status"] for r in new))
+    warnings = (unknown_status_warning(rows, name), behind_camera_warning(new, calib_name),
+                inconsistent_warning(statuses, stereo.max_plane_ratio))
+    return TriangulateSummary(n, statuses, str(output),
                               tuple(w for w in warnings if w is not None))
