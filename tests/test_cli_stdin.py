@@ -90,7 +90,7 @@ def test_triangulate_empty_stdin_is_an_error_naming_stdin(tmp_path):
 @pytest.mark.parametrize(("data", "message"), [
     (b"frame,stamp\n1,2,3\n", "stdin: missing column(s) status,"),
     ("\ufeff{}\n".encode(), "stdin: line 1: missing key(s) frame,"),
-    (b"\x89MCAP0\r\nbroken", "stdin: cannot read MCAP results after 0 rows"),
+    (b"\x89MCAP0\r\nbroken", "stdin: truncated or corrupt MCAP: read stopped after 0 rows"),
     (b"\xff\xfe\x00", "stdin: cannot read: 'utf-8' codec can't decode"),
 ])
 def test_triangulate_bad_stdin_names_stdin(data, message):

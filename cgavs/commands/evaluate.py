@@ -69,9 +69,15 @@ def evaluate(results: str, truth: str, as_json: bool, match_by: str, allow_missi
         click.echo(text, nl=False)
     else:
         atomic_write_text(output, text)
+    truncated = report.get("results_truncated")
     for w in report.get("warnings", ()):
-        warn(w)
+        if w != truncated:  # (the error line below says it)
+            warn(w)
     det = report["detection_rate"]
     suc = report["success_rate"]
     summary(f"evaluated {counted(report['frames'], 'frame')}: detection {100 * det:.1f} %, success "
             + ("n/a" if suc is None else f"{100 * suc:.1f} %"), quiet)
+    if truncated:  # a truncated results MCAP: scored what was read, then exit 1 (as estimate)
+        from cgavs.errors import InputError
+
+        raise InputError(None, truncated)

@@ -10,6 +10,7 @@ import numpy as np
 
 from cgavs.commands._common import check_outputs, output_option, quiet_option, summary
 from cgavs.errors import InputError
+from cgavs.text import input_name
 
 #: Suffixes ``load_model`` reads as URDF: an ``--export`` (always joint-axis YAML) named so
 #: could not be read back.
@@ -60,16 +61,27 @@ def _is_number(text: str) -> bool:
 
 def _read_q_file(path: str, n: int, names: tuple[str, ...]) -> np.ndarray:
     """Rows of joint values: plain numbers (comma or whitespace separated, ``#`` comments), or
-    a CSV with a header naming columns ``q1..qn`` or the joint names (e.g. trajectory.csv)."""
-    p = Path(path)
-    if not p.exists():
-        raise InputError(p, "no such file")
-    if p.is_dir():
-        raise InputError(p, "is a folder, not a file of configurations")
-    try:
-        lines = p.read_text(encoding="utf-8-sig").splitlines()  # -sig: a spreadsheet's BOM
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(p, f"cannot read: {exc}") from None
+    a CSV with a header naming columns ``q1..qn`` or the joint names (e.g. trajectory.csv).
+    ``path`` ``-`` reads standard input (named ``stdin`` in messages; before, '-: no such file')."""
+    from cgavs.io.stdin import PIPE_EXAMPLES, STDIN_NAME, is_stdin, read_stdin_bytes
+
+    if is_stdin(path):
+        p: Path | str = STDIN_NAME
+        data = read_stdin_bytes("a file of configurations", PIPE_EXAMPLES["kinematics"])
+        try:
+            lines = data.decode("utf-8-sig").splitlines()
+        except UnicodeDecodeError as exc:
+            raise InputError(p, f"cannot read: {exc}") from None
+    else:
+        p = Path(path)
+        if not p.exists():
+            raise InputError(p, "no such file")
+        if p.is_dir():
+            raise InputError(p, "is a folder, not a file of configurations")
+        try:
+            lines = p.read_text(encoding="utf-8-sig").splitlines()  # -sig: a spreadsheet's BOM
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(p, f"cannot read: {exc}") from None
     rows = [(i + 1, ln.split("#")[0].strip()) for i, ln in enumerate(lines)]
     rows = [(i, ln) for i, ln in rows if ln]
     if not rows:
@@ -159,9 +171,9 @@ def _clean(a: np.ndarray) -> list:
 @click.option("--q", "qs", multiple=True, metavar="Q1,Q2,...",
               help="Joint values (rad / m), comma separated; repeat for several configurations. "
                    "Default: q = 0.")
-@click.option("--q-file", type=click.Path(dir_okay=False), default=None,
+@click.option("--q-file", type=click.Path(dir_okay=False, allow_dash=True), default=None,
               help="File of configurations, one per line (numbers, or a CSV with columns "
-                   "q1..qn such as simulate's trajectory.csv).")
+                   "q1..qn such as simulate's trajectory.csv); '-' reads standard input.")
 @click.option("--deg", is_flag=True, help="Revolute joint values are in degrees.")
 @click.option("--json", "as_json", is_flag=True,
               help="JSON: one object per configuration (a list for several).")
@@ -212,7 +224,7 @@ def kinematics(model_path: str, qs: tuple[str, ...], q_file: str | None, deg: bo
     if deg:
         q = np.where(model.revolute, np.deg2rad(q), q)
     if not np.all(np.isfinite(q)):  # finite values in degrees overflowing is all that is left
-        raise InputError(q_file, "joint values must be finite")
+        raise InputError(input_name(q_file), "joint values must be finite")
     pj = pose_jacobian(model, q)
     _check_finite(pj, model_path)
     lines = joint_lines(model, q) if with_lines else None

@@ -6,13 +6,16 @@ only on the rows. Foxglove messages use the protobuf schemas of ``foxglove-schem
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import math
+import struct
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
+from mcap.exceptions import EndOfFile, McapError
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
@@ -22,6 +25,7 @@ ROWS_TOPIC = "/cgavs/references"
 SCENE_TOPIC = "/cgavs/scene"
 ANNOTATION_TOPICS = {"left": "/cgavs/left/annotations", "right": "/cgavs/right/annotations"}
 FRAME_ID = "left_camera"
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 #: Half length (m) of the drawn L_Mref segment around x_Mref.
 AXIS_HALF_LENGTH = 0.15
 #: Points of an image line's polyline: a straight line of the undistorted image is a curve in
@@ -132,37 +136,67 @@ class McapResultsWriter:
         return _raw_points(self.cameras, side, pts)
 
     def _annotations(self, row: dict, side: str, t: int):
-        from foxglove_schemas_protobuf.CircleAnnotation_pb2 import CircleAnnotation
-        from foxglove_schemas_protobuf.Color_pb2 import Color
-        from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
-        from foxglove_schemas_protobuf.Point2_pb2 import Point2
-        from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
-
+        """The detected line, the reprojected line (``LINE_SAMPLES`` points each, clipped to
+        the image) and the mass centre of camera ``side``. Both lines are clipped, and all of
+        a row's points taken through the lens, in one call each (the same numbers as one call
+        per line and point, about a third of the time: 'triangulate -o x.mcap' was ~10x
+        slower than CSV, most of it per-call overhead here)."""
+        pb = _protobuf()
         from cgavs.vision.image_lines import line_segment_in_image
 
-        msg = ImageAnnotations()
+        msg = pb.ImageAnnotations()
+        lines: list[tuple[Any, np.ndarray]] = []
         if self.image_size is not None:
-            w, h = self.image_size
-            for key, color in ((f"{side}_theta", Color(r=0.0, g=1.0, b=0.0, a=1.0)),
-                               (f"{side}_reproj_theta", Color(r=1.0, g=0.2, b=0.2, a=1.0))):
-                rkey = key.replace("theta", "r")
-                if row.get(key) is None or row.get(rkey) is None:
-                    continue
-                seg = line_segment_in_image(np.array(row[key]), np.array(row[rkey]), (w, h))
-                if not np.all(np.isfinite(seg)):
-                    continue
-                pts = self._raw(side, np.linspace(seg[:2], seg[2:], LINE_SAMPLES))
-                p = PointsAnnotation(type=PointsAnnotation.LINE_STRIP, thickness=2.0, outline_color=color,
-                                     points=[Point2(x=float(x), y=float(y)) for x, y in pts])
-                p.timestamp.FromNanoseconds(t)
-                msg.points.append(p)
+            keys = [(key, color) for key, color in ((f"{side}_theta", _GREEN), (f"{side}_reproj_theta", _RED))
+                    if row.get(key) is not None and row.get(key.replace("theta", "r")) is not None]
+            if keys:
+                segs = line_segment_in_image(np.array([row[k] for k, _c in keys]),
+                                             np.array([row[k.replace("theta", "r")] for k, _c in keys]),
+                                             self.image_size)
+                lines = [(color, np.linspace(seg[:2], seg[2:], LINE_SAMPLES))
+                         for (_k, color), seg in zip(keys, segs, strict=True) if np.all(np.isfinite(seg))]
+        centre = None
         if row.get(f"{side}_cx") is not None and row.get(f"{side}_cy") is not None:
-            (cx, cy), = self._raw(side, np.array([[row[f"{side}_cx"], row[f"{side}_cy"]]]))
-            c = CircleAnnotation(diameter=8.0, thickness=2.0, position=Point2(x=float(cx), y=float(cy)),
-                                 outline_color=Color(r=1.0, g=1.0, b=0.0, a=1.0))
+            centre = np.array([[row[f"{side}_cx"], row[f"{side}_cy"]]])
+        parts = [pts for _c, pts in lines] + ([centre] if centre is not None else [])
+        if not parts:
+            return msg
+        raw = self._raw(side, np.concatenate(parts)).tolist()
+        for k, (color, _pts) in enumerate(lines):
+            p = pb.PointsAnnotation(type=pb.PointsAnnotation.LINE_STRIP, thickness=2.0,
+                                    outline_color=pb.Color(**color),
+                                    points=[pb.Point2(x=x, y=y)
+                                            for x, y in raw[k * LINE_SAMPLES:(k + 1) * LINE_SAMPLES]])
+            p.timestamp.FromNanoseconds(t)
+            msg.points.append(p)
+        if centre is not None:
+            cx, cy = raw[-1]
+            c = pb.CircleAnnotation(diameter=8.0, thickness=2.0, position=pb.Point2(x=cx, y=cy),
+                                    outline_color=pb.Color(**_YELLOW))
             c.timestamp.FromNanoseconds(t)
             msg.circles.append(c)
         return msg
+
+
+_GREEN = {"r": 0.0, "g": 1.0, "b": 0.0, "a": 1.0}
+_RED = {"r": 1.0, "g": 0.2, "b": 0.2, "a": 1.0}
+_YELLOW = {"r": 1.0, "g": 1.0, "b": 0.0, "a": 1.0}
+
+
+@functools.cache
+def _protobuf() -> Any:
+    """The Foxglove protobuf classes of the annotations, imported once (an import statement
+    per message had cost about 0.3 ms a row)."""
+    from types import SimpleNamespace
+
+    from foxglove_schemas_protobuf.CircleAnnotation_pb2 import CircleAnnotation
+    from foxglove_schemas_protobuf.Color_pb2 import Color
+    from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+    from foxglove_schemas_protobuf.Point2_pb2 import Point2
+    from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
+
+    return SimpleNamespace(CircleAnnotation=CircleAnnotation, Color=Color, ImageAnnotations=ImageAnnotations,
+                           Point2=Point2, PointsAnnotation=PointsAnnotation)
 
 
 def _raw_points(cameras: dict | None, side: str, pts: np.ndarray) -> np.ndarray:
@@ -174,23 +208,103 @@ def _raw_points(cameras: dict | None, side: str, pts: np.ndarray) -> np.ndarray:
     return distort_pixels(K, dist, pts)
 
 
-def read_mcap_rows(path: Path | str, data: bytes | None = None) -> list[dict]:
+class McapRows(list):
+    """The rows :func:`read_mcap_rows` read (a list), with ``warning``: why the summary section
+    could not be used when the rows were read linearly but completely (``None`` otherwise)."""
+
+    warning: str | None = None
+
+
+class McapRowsTruncated(InputError):
+    """A results MCAP that ends (or is damaged) before its data section does: ``rows`` are the
+    rows of every message read before the damage (each intact: a chunk is only used once its
+    CRC matched), the message says how far the read got."""
+
+    def __init__(self, path: Any, message: str, rows: list[dict]) -> None:
+        super().__init__(path, message)
+        self.rows = rows
+
+
+def _row_of(message: Any, channel: Any, path: Any, count: int) -> dict:
+    if channel.message_encoding != "json":
+        raise InputError(path, f"{ROWS_TOPIC}: expected JSON, got {channel.message_encoding}")
+    try:
+        return json.loads(message.data)
+    except (ValueError, RecursionError) as exc:  # (a damaged chunk fails its CRC before this)
+        raise InputError(path, f"{ROWS_TOPIC} message {count}: invalid JSON: {exc}") from None
+
+
+#: what mcap's readers raise on a damaged or cut file (EOFError, struct.error: a record cut short)
+_DAMAGE = (McapError, ValueError, OSError, EOFError, RecursionError, struct.error)
+
+
+def read_mcap_rows(path: Path | str, data: bytes | None = None) -> McapRows:
     """The JSON rows of ``/cgavs/references`` in an MCAP written by :class:`McapResultsWriter`:
     the file ``path``, or with ``data`` those bytes (standard input; ``path`` names them in
-    messages)."""
-    from mcap.exceptions import McapError
+    messages).
+
+    The log is read through its summary (index) first; when that fails (a truncated file has
+    no footer, a damaged summary), it is read again linearly from the start, as the image-log
+    reader does (:mod:`cgavs.io.mcap_source`): every row up to the data section's end is
+    returned with :attr:`McapRows.warning` set, and a file that ends or is damaged before it
+    raises :class:`McapRowsTruncated` holding the rows read before the damage and saying how
+    far it got. Before, a file cut by 50 bytes (its footer) was 'cannot read MCAP results
+    after 0 rows: unknown (opcode 0) record has length ... that exceeds limit'."""
     from mcap.reader import make_reader
 
-    rows: list[dict] = []
-    try:
-        with open(path, "rb") if data is None else io.BytesIO(data) as fh:
+    with open(path, "rb") if data is None else io.BytesIO(data) as fh:
+        if fh.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise InputError(path, "not an MCAP file (bad magic bytes)")
+        fh.seek(0)
+        rows = McapRows()
+        try:
             reader = make_reader(fh)
             for _schema, channel, message in reader.iter_messages(topics=[ROWS_TOPIC]):
-                if channel.message_encoding != "json":
-                    raise InputError(path, f"{ROWS_TOPIC}: expected JSON, got {channel.message_encoding}")
-                rows.append(json.loads(message.data))
-    except (McapError, ValueError, OSError, EOFError, RecursionError) as exc:
-        raise InputError(path, f"cannot read MCAP results after {len(rows)} rows: {exc}") from None
+                rows.append(_row_of(message, channel, path, len(rows)))
+        except _DAMAGE as exc:
+            indexed_problem = exc
+        else:
+            if not rows:
+                raise InputError(path, f"no {ROWS_TOPIC} messages: not a cgavs results MCAP")
+            return rows
+        rows = _read_linearly(fh, path, indexed_problem)
     if not rows:
         raise InputError(path, f"no {ROWS_TOPIC} messages: not a cgavs results MCAP")
     return rows
+
+
+def _read_linearly(fh: IO[bytes], path: Any, indexed_problem: BaseException) -> McapRows:
+    """The rows of a linear read of ``fh`` (see :func:`read_mcap_rows`)."""
+    from mcap.records import Channel, DataEnd, Message
+    from mcap.stream_reader import StreamReader
+
+    from cgavs.io.mcap_source import describe_damage
+    from cgavs.text import counted
+
+    fh.seek(0, io.SEEK_END)
+    size = fh.tell()
+    fh.seek(0)
+    rows = McapRows()
+    channels: dict[int, Any] = {}
+    offset = len(MCAP_MAGIC)  # (checked by the caller)
+    try:
+        for record in StreamReader(fh, skip_magic=False, validate_crcs=True, record_size_limit=size).records:
+            offset = fh.tell()
+            if isinstance(record, DataEnd):
+                problem = describe_damage(indexed_problem)
+                rows.warning = (f"{path}: summary section unusable ({problem}); read the rows "
+                                f"linearly: {counted(len(rows), 'row')}, the whole data section")
+                return rows
+            if isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message):
+                channel = channels.get(record.channel_id)
+                if channel is not None and channel.topic == ROWS_TOPIC:
+                    rows.append(_row_of(record, channel, path, len(rows)))
+        reason = "the file ends before the data section's end"
+    except _DAMAGE as exc:
+        reason = "the file ends inside a record" if isinstance(exc, EndOfFile) else describe_damage(exc)
+    last = f"last frame {rows[-1].get('frame')}, " if rows else ""
+    raise McapRowsTruncated(path, f"truncated or corrupt MCAP: read stopped after "
+                                  f"{counted(len(rows), 'row')} ({last}byte {offset} of {size}, "
+                                  f"linear read): {reason}", rows)

@@ -21,7 +21,12 @@ scenes' truth and an MCAP log of them); pairs matched by order are numbered 0, 1
 
 Files that are not images (by extension, see :data:`cgavs.io.images.IMAGE_EXTENSIONS`)
 are skipped and counted (``skipped_files``); hidden files (``.DS_Store``) are ignored
-without counting; sub-folders are ignored.
+without counting; sub-folders are ignored. A folder with both layouts 1 and 2 (``left/``,
+``right/`` and also ``left00.png``, ``right00.png`` of its own) is an error asking which are
+meant (before, the flat pairs were ignored silently); a folder holding only other
+sub-folders (``cam0/``, ``cam1/``) is an error naming them and the ``--left/--right`` that
+would take them (before: 'empty folder'). A ``--left``/``--right`` path that exists is
+taken as it is, even when it looks like a glob (``img[1].png``).
 """
 
 from __future__ import annotations
@@ -100,8 +105,10 @@ def _images_in(folder: Path) -> tuple[list[Path], int]:
 
 
 def _glob_images(pattern: str) -> tuple[list[Path], int]:
-    """Image files matching a glob (or in a folder given instead of a glob)."""
-    if not glob.has_magic(pattern):
+    """Image files matching a glob (or in a folder given instead of a glob). A path that
+    exists is taken as it is, before glob expansion: ``br/L/img[1].png`` is that file (as a
+    glob, ``[1]`` would match ``img1.png`` only: 'no files match this pattern')."""
+    if not glob.has_magic(pattern) or Path(pattern).exists():
         path = Path(pattern)
         if path.is_dir() or not path.exists():
             return _images_in(path)
@@ -165,6 +172,30 @@ def _side_folders(folder: Path) -> tuple[Path, Path] | None:
     return None
 
 
+def _flat_sides(folder: Path) -> tuple[int, int] | None:
+    """``(left, right)`` counts of the image files in ``folder`` itself named left*/right*
+    (layout 2) when there are some of both, else ``None``."""
+    counts = {"left": 0, "right": 0}
+    for p in _visible_files(folder):
+        word = _SIDE_WORD.search(p.stem) if is_image_file(p) else None
+        if word is not None:
+            counts[word.group(0).lower()] += 1
+    return (counts["left"], counts["right"]) if counts["left"] and counts["right"] else None
+
+
+def _only_subfolders(folder: Path) -> str:
+    """The message for a folder holding sub-folders but no files, none named left/right (was
+    'empty folder' for ``cam/`` holding ``cam0/`` and ``cam1/``)."""
+    names = sorted((p.name for p in folder.iterdir() if p.is_dir()), key=natural_key)
+    shown = ", ".join(f"{n}/" for n in names[:4]) + (", ..." if len(names) > 4 else "")
+    text = (f"holds only {len(names)} sub-folder{'s' if len(names) != 1 else ''} ({shown}), no files; "
+            "expected left/ and right/ sub-folders or image files named left*/right*")
+    if len(names) == 2:
+        a, b = (folder / n for n in names)
+        text += f"; for these, give --left '{a}/*' --right '{b}/*'"
+    return text
+
+
 def find_image_pairs(
     input: str | Path | None = None, *, left: str | None = None, right: str | None = None
 ) -> ImagePairs:
@@ -187,7 +218,15 @@ def find_image_pairs(
                 and not any(is_image_file(p) for p in _visible_files(folder))):
             have, missing = ("left", "right") if "left" in subdirs else ("right", "left")
             raise InputError(folder, f"has a {have}/ sub-folder but no {missing}/ sub-folder")
+        if sides is None and subdirs and not _visible_files(folder):
+            raise InputError(folder, _only_subfolders(folder))
         if sides is not None:
+            flat = _flat_sides(folder)
+            if flat is not None:
+                raise InputError(folder, f"holds left/ and right/ sub-folders and also {flat[0]} left and "
+                                         f"{flat[1]} right image files of its own: which are the pairs? "
+                                         f"give --left/--right (e.g. --left '{sides[0]}/*' --right "
+                                         f"'{sides[1]}/*') or move one set away")
             left_images, skip_l = _images_in(sides[0])
             right_images, skip_r = _images_in(sides[1])
             return match_pairs(left_images, right_images, where=str(folder), skipped=skip_l + skip_r)

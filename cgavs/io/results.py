@@ -11,6 +11,14 @@ eqs. 30-31, geometry diagnostics, see :mod:`cgavs.vision.stereo`; then the image
 undistorted pixels with ARCHITECTURE.md's line convention, 3D columns in metres in the left
 camera frame. A missing number is an empty CSV field / JSON ``null``.
 
+Columns of a user's own (any other name, "extra columns after them") are kept: a read row
+holds them after cgavs's columns, in the file's order (:func:`extra_columns`), and the writers
+take them as ``extra_columns``, after cgavs's own, so ``triangulate`` keeps them (also in
+place). A CSV cell is kept as its text (an empty cell: ``None``); a JSONL/MCAP value as the
+JSON value it is (NaN and infinities: ``null``); written as CSV, a value that is not text is
+its compact JSON (``true``, ``[1,2]``), ``None`` an empty cell. A CSV column without a name
+(a trailing comma) is not kept.
+
 Bytes are deterministic: floats are written with Python's shortest round-trip ``repr``
 (so reading gives back exactly the float that was written), integers as integers, and the
 MCAP writer uses no wall-clock time (log time = the frame's stamp).
@@ -100,11 +108,36 @@ def format_float(value: Any) -> str:
     return repr(v)
 
 
-def normalise_row(row: Mapping[str, Any]) -> Row:
+def extra_value(value: Any) -> Any:
+    """A value of a user's column as the writers keep it: a float NaN or infinity (also inside
+    a JSON list or object) -> ``None``, which every format can hold; anything else as it is."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, list):
+        return [extra_value(v) for v in value]
+    if isinstance(value, dict):
+        return {k: extra_value(v) for k, v in value.items()}
+    return value
+
+
+def extra_columns(rows: Iterable[Mapping[str, Any]]) -> tuple[str, ...]:
+    """The columns of ``rows`` that are not cgavs's (:data:`COLUMNS`), in first-seen order (a
+    CSV's header order): a user's own columns, which the writers keep after cgavs's."""
+    known = set(COLUMNS)
+    seen: dict[str, None] = {}
+    for r in rows:
+        for k in r:
+            if k not in known and k not in seen:
+                seen[k] = None
+    return tuple(seen)
+
+
+def normalise_row(row: Mapping[str, Any], extra: Sequence[str] = ()) -> Row:
     """A row with every column: ``frame`` int, ``status`` str, floats or ``None`` (NaN and
     infinities -> None: no value, which every format can hold; read from a file, ``inf`` or
-    ``Infinity`` is no value too, as ``nan`` or an empty cell)."""
-    unknown = set(row) - set(COLUMNS)
+    ``Infinity`` is no value too, as ``nan`` or an empty cell); then the ``extra`` columns (a
+    user's own, :func:`extra_value`; ``None`` where the row has none)."""
+    unknown = set(row) - set(COLUMNS) - set(extra)
     if unknown:
         raise ValueError(f"unknown result columns: {sorted(unknown)}")
     out: Row = {"frame": int(row["frame"]), "status": str(row.get("status") or "")}
@@ -115,27 +148,48 @@ def normalise_row(row: Mapping[str, Any]) -> Row:
         else:
             f = float(v)
             out[c] = f if math.isfinite(f) else None
-    return {c: out[c] for c in COLUMNS}
+    out = {c: out[c] for c in COLUMNS}
+    for c in extra:
+        out[c] = extra_value(row.get(c))
+    return out
 
 
-def csv_header() -> str:
-    return ",".join(COLUMNS) + "\n"
+def _csv_field(text: str) -> str:
+    """``text`` as one CSV field: quoted (``"`` doubled) when it holds a comma, a quote or a
+    line break, as ``csv.writer`` does."""
+    if any(ch in text for ch in ',"\r\n'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
 
 
-def csv_line(row: Mapping[str, Any]) -> str:
-    """One CSV line (with ``\\n``) of a normalised row."""
-    r = normalise_row(row)
+def _extra_text(value: Any) -> str:
+    """A user's column value as CSV text (see the module docstring)."""
+    if value is None:
+        return ""
+    if isinstance(value, str):
+        return value
+    return json.dumps(value, allow_nan=False, separators=(",", ":"), ensure_ascii=False)
+
+
+def csv_header(extra: Sequence[str] = ()) -> str:
+    return ",".join((*COLUMNS, *(_csv_field(c) for c in extra))) + "\n"
+
+
+def csv_line(row: Mapping[str, Any], extra: Sequence[str] = ()) -> str:
+    """One CSV line (with ``\\n``) of a normalised row (then its ``extra`` columns)."""
+    r = normalise_row(row, extra)
     fields = [str(r["frame"])]
     for c in COLUMNS[1:]:
         fields.append(r[c] if c == "status" else format_float(r[c]))
     if any(ch in r["status"] for ch in ',"\n'):
         raise ValueError(f"status must be a plain word, got {r['status']!r}")
+    fields.extend(_csv_field(_extra_text(r[c])) for c in extra)
     return ",".join(fields) + "\n"
 
 
-def jsonl_line(row: Mapping[str, Any]) -> str:
-    """One JSON line (with ``\\n``) of a normalised row."""
-    return json.dumps(normalise_row(row), allow_nan=False, separators=(",", ":")) + "\n"
+def jsonl_line(row: Mapping[str, Any], extra: Sequence[str] = ()) -> str:
+    """One JSON line (with ``\\n``) of a normalised row (then its ``extra`` columns)."""
+    return json.dumps(normalise_row(row, extra), allow_nan=False, separators=(",", ":")) + "\n"
 
 
 #: the results format each output suffix names (any other suffix: csv when writing; when
@@ -162,17 +216,21 @@ class ResultsWriter:
     Use :func:`open_results` (atomic). ``image_size`` ``(w, h)`` is needed for the MCAP image
     annotations (lines are clipped to the image); ``cameras`` (``{"left": (K, dist), "right":
     ...}``, e.g. :func:`calibration_cameras`) puts them in raw pixels, over the recording's own
-    camera images (the rows' 2D columns stay undistorted).
+    camera images (the rows' 2D columns stay undistorted). ``extra_columns``: a user's own
+    columns (:func:`extra_columns` of the rows read), written after cgavs's in every format
+    (MCAP: in the ``/cgavs/references`` JSON rows).
     """
 
     def __init__(self, fh: IO, fmt: str, image_size: tuple[int, int] | None = None,
-                 cameras: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+                 cameras: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+                 extra_columns: Sequence[str] = ()) -> None:
         self.fmt = fmt
         self.count = 0
+        self.extra = tuple(extra_columns)
         self._fh = fh
         self._mcap = None
         if fmt == "csv":
-            fh.write(csv_header())
+            fh.write(csv_header(self.extra))
         elif fmt == "mcap":
             from cgavs.io._results_mcap import McapResultsWriter
 
@@ -180,11 +238,11 @@ class ResultsWriter:
 
     def write(self, row: Mapping[str, Any]) -> None:
         if self.fmt == "csv":
-            self._fh.write(csv_line(row))
+            self._fh.write(csv_line(row, self.extra))
         elif self.fmt == "jsonl":
-            self._fh.write(jsonl_line(row))
+            self._fh.write(jsonl_line(row, self.extra))
         else:
-            self._mcap.write(normalise_row(row))
+            self._mcap.write(normalise_row(row, self.extra))
         self.count += 1
 
     def write_many(self, rows: Iterable[Mapping[str, Any]]) -> None:
@@ -204,8 +262,9 @@ def calibration_cameras(calib: Any) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 class _Opened:
     def __init__(self, path: str | os.PathLike[str], fmt: str, image_size: tuple[int, int] | None,
-                 cameras: dict | None = None) -> None:
+                 cameras: dict | None = None, extra_columns: Sequence[str] = ()) -> None:
         self.path, self.fmt, self.image_size, self.cameras = path, fmt, image_size, cameras
+        self.extra = tuple(extra_columns)
 
     def __enter__(self) -> ResultsWriter:
         if self.fmt == "mcap" and str(self.path) == "-":
@@ -215,7 +274,7 @@ class _Opened:
         self._ctx = atomic_open(self.path, mode, **kwargs)
         fh = self._ctx.__enter__()
         try:
-            self._writer = ResultsWriter(fh, self.fmt, self.image_size, self.cameras)
+            self._writer = ResultsWriter(fh, self.fmt, self.image_size, self.cameras, self.extra)
         except BaseException as exc:
             self._ctx.__exit__(type(exc), exc, exc.__traceback__)
             raise
@@ -231,26 +290,29 @@ class _Opened:
 
 
 def open_results(path: str | os.PathLike[str], fmt: str | None = None,
-                 image_size: tuple[int, int] | None = None, cameras: dict | None = None) -> _Opened:
+                 image_size: tuple[int, int] | None = None, cameras: dict | None = None,
+                 extra_columns: Sequence[str] = ()) -> _Opened:
     """Context manager giving a :class:`ResultsWriter`; the file appears (atomically) on exit.
 
     ``path == "-"`` writes CSV/JSONL to stdout. On an exception nothing is written.
     """
-    return _Opened(path, guess_format(path, fmt), image_size, cameras)
+    return _Opened(path, guess_format(path, fmt), image_size, cameras, extra_columns)
 
 
 def write_results(path: str | os.PathLike[str], rows: Iterable[Mapping[str, Any]], fmt: str | None = None,
-                  image_size: tuple[int, int] | None = None, cameras: dict | None = None) -> int:
-    """Write all ``rows`` atomically; returns the number of rows."""
-    with open_results(path, fmt, image_size, cameras) as w:
+                  image_size: tuple[int, int] | None = None, cameras: dict | None = None,
+                  extra_columns: Sequence[str] = ()) -> int:
+    """Write all ``rows`` atomically (with the user's ``extra_columns``); returns the number of rows."""
+    with open_results(path, fmt, image_size, cameras, extra_columns) as w:
         w.write_many(rows)
         return w.count
 
 
-def results_to_text(rows: Iterable[Mapping[str, Any]], fmt: str = "csv") -> str:
+def results_to_text(rows: Iterable[Mapping[str, Any]], fmt: str = "csv",
+                    extra_columns: Sequence[str] = ()) -> str:
     """CSV or JSONL text of ``rows`` (for tests and stdout)."""
     buf = io.StringIO()
-    w = ResultsWriter(buf, fmt)
+    w = ResultsWriter(buf, fmt, extra_columns=extra_columns)
     w.write_many(rows)
     return buf.getvalue()
 
@@ -284,6 +346,8 @@ def _read_csv(path: Path, text: str, required: Sequence[str]) -> list[Row]:
     if missing:
         raise InputError(path, f"missing column(s) {', '.join(missing)}")
     index = {c: header.index(c) for c in COLUMNS if c in header}
+    known = set(COLUMNS)
+    extra = [(h, i) for i, h in enumerate(header) if h and h not in known]  # a user's own
     rows: list[Row] = []
     for lineno, fields in enumerate(reader, start=2):
         if not fields:
@@ -302,7 +366,10 @@ def _read_csv(path: Path, text: str, required: Sequence[str]) -> list[Row]:
                 row[c] = _checked_status(fields[i].strip(), path, f"line {lineno}")
             else:
                 row[c] = _parse_float(fields[i], path, lineno, c)
-        rows.append(normalise_row(row))
+        row = normalise_row(row)
+        for c, i in extra:
+            row[c] = fields[i] if fields[i] != "" else None
+        rows.append(row)
     return rows
 
 
@@ -440,7 +507,11 @@ def _checked_row(obj: Mapping[str, Any], path: Any, where: str) -> Row:
             raise InputError(path, f"{where}: {c}: a number too large for a float: {number_text(v)}")
     if not isinstance(row.get("frame"), int) or isinstance(row.get("frame"), bool):
         raise InputError(path, f"{where}: frame: expected an integer, got {row.get('frame')!r}")
-    return normalise_row(row)
+    out = normalise_row(row)
+    for k, v in obj.items():  # a user's own keys, after cgavs's
+        if k not in out:
+            out[k] = extra_value(v)
+    return out
 
 
 def sniff_bytes(head: bytes) -> str:
@@ -461,16 +532,38 @@ def sniff_format(path: str | os.PathLike[str]) -> str:
         return sniff_bytes(f.read(256))
 
 
+class ResultRows(list):
+    """The rows :func:`read_results` returns (a list), with ``warnings``: lines about the
+    file that did not stop the read (an MCAP whose summary was unusable, read linearly)."""
+
+    warnings: tuple[str, ...] = ()
+
+
+class ResultsTruncated(InputError):
+    """A results MCAP that ends, or is damaged, before its data section does. ``rows`` are
+    the (checked) rows read before the damage; the message says how far the read got. A
+    caller that can go on with them (``triangulate``, ``evaluate``) catches it; for the
+    others it is the one-line error."""
+
+    def __init__(self, path: Any, message: str, rows: ResultRows) -> None:
+        super().__init__(path, message)
+        self.rows = rows
+
+
 def read_results(path: str | os.PathLike[str], fmt: str | None = None,
-                 required: Sequence[str] = REQUIRED_COLUMNS) -> list[Row]:
+                 required: Sequence[str] = REQUIRED_COLUMNS, pipe_example: str | None = None) -> ResultRows:
     """Read a results file written by :func:`write_results` (or by hand: CSV with at least
     ``required`` columns; missing optional columns read as ``None``). A ``frame`` given twice is
     an :class:`InputError` (see :func:`check_unique_frames`). The format: ``fmt``, else the
     suffix, else the content (:func:`sniff_format`). ``path == "-"`` reads standard input
     whole (CSV, JSONL or MCAP, told by ``fmt``, else by the content); errors name it
-    ``stdin``, and an empty input is one."""
+    ``stdin``, and an empty input is one (a terminal too: ``pipe_example`` says how to pipe
+    into the caller's command). Columns of other names are kept (see the module docstring).
+    A truncated MCAP raises :class:`ResultsTruncated` holding the rows read."""
     if is_stdin(path):
-        data = read_stdin_bytes()
+        from cgavs.io.stdin import PIPE_EXAMPLES
+
+        data = read_stdin_bytes("a results file", pipe_example or PIPE_EXAMPLES["triangulate"])
         kind = guess_format(path, fmt) if fmt else sniff_bytes(data[:256])
         return _parse_results(STDIN_NAME, kind, required, data)
     p = Path(path)
@@ -485,15 +578,23 @@ def read_results(path: str | os.PathLike[str], fmt: str | None = None,
 
 
 def _parse_results(path: Path | str, kind: str, required: Sequence[str],
-                   data: bytes | None = None) -> list[Row]:
+                   data: bytes | None = None) -> ResultRows:
     """The checked rows of the results file ``path`` in format ``kind``; with ``data``, of
     those bytes (standard input), ``path`` then only naming them in messages."""
     # every row needs its frame (normalise_row, the duplicate check), whatever the caller asks
     required = ("frame", *(c for c in required if c != "frame"))
+    warnings: tuple[str, ...] = ()
     if kind == "mcap":
-        from cgavs.io._results_mcap import read_mcap_rows
+        from cgavs.io._results_mcap import McapRowsTruncated, read_mcap_rows
 
-        rows = [_checked_row(r, path, f"message {i}") for i, r in enumerate(read_mcap_rows(path, data))]
+        try:
+            raw = read_mcap_rows(path, data)
+        except McapRowsTruncated as exc:
+            rows = ResultRows(_checked_row(r, path, f"message {i}") for i, r in enumerate(exc.rows))
+            check_unique_frames(rows, path)
+            raise ResultsTruncated(exc.path, exc.message, rows) from None
+        rows = [_checked_row(r, path, f"message {i}") for i, r in enumerate(raw)]
+        warnings = (raw.warning,) if raw.warning else ()
     else:
         try:  # utf-8-sig: a CSV saved by a spreadsheet starts with a byte-order mark
             text = Path(path).read_text(encoding="utf-8-sig") if data is None else data.decode("utf-8-sig")
@@ -501,7 +602,9 @@ def _parse_results(path: Path | str, kind: str, required: Sequence[str],
             raise InputError(path, f"cannot read: {exc}") from None
         rows = _read_jsonl(path, text, required) if kind == "jsonl" else _read_csv(path, text, required)
     check_unique_frames(rows, path)
-    return rows
+    out = ResultRows(rows)
+    out.warnings = warnings
+    return out
 
 
 def check_unique_frames(rows: Sequence[Mapping[str, Any]], path: Any) -> None:

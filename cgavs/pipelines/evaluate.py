@@ -42,7 +42,7 @@ import numpy as np
 
 from cgavs.errors import InputError
 from cgavs.io.calibration import MAX_IMAGE_SIDE
-from cgavs.io.results import NotResultsError, position_problem, unknown_status_warning
+from cgavs.io.results import NotResultsError, ResultsTruncated, position_problem, unknown_status_warning
 from cgavs.io.truth import implausible, load_truth
 from cgavs.synth import metrics as M
 from cgavs.text import counted, input_name
@@ -63,6 +63,27 @@ def _row_image_size(row: dict, truth: dict, path: Any) -> tuple[float, float]:
             raise InputError(path, f"frame {row['frame']}: {key} = {v:g} px is not the size of a "
                                    f"camera image (allowed 1..{MAX_IMAGE_SIDE})")
     return float(w), float(h)
+
+
+def check_result_image_columns(rows: list[dict], path: Any) -> None:
+    """Refuse a row whose ``image_w, image_h`` are no camera image's size: one given without
+    the other, not a whole number, or outside ``1..MAX_IMAGE_SIDE``. That is the results
+    file's fault (named ``path``); before, ``check_image_sizes`` named the truth file
+    (``truth.json: frame 2: truth image 640x480, the results measured in 0x480 images``)."""
+    for r in rows:
+        values = {c: r.get(c) for c in ("image_w", "image_h")}
+        given = [c for c, v in values.items() if v is not None]
+        if len(given) == 1:
+            other = "image_h" if given[0] == "image_w" else "image_w"
+            raise InputError(path, f"frame {r['frame']}: {given[0]} = {values[given[0]]:g} but {other} is "
+                                   "empty (give both image_w and image_h, or neither)")
+        for key, v in values.items():
+            if v is not None and not 1 <= v <= MAX_IMAGE_SIDE:
+                raise InputError(path, f"frame {r['frame']}: {key} = {v:g} px is not the size of a "
+                                       f"camera image (allowed 1..{MAX_IMAGE_SIDE})")
+            if v is not None and not float(v).is_integer():
+                raise InputError(path, f"frame {r['frame']}: {key} = {v:g} px is not a whole number "
+                                       "of pixels")
 
 
 def check_image_sizes(pairs: list[tuple[dict, dict | None]], truth_path: Any) -> None:
@@ -103,8 +124,9 @@ def load_results(path: str | os.PathLike[str]) -> list[dict]:
     """Rows of an estimate results file (CSV, JSONL or MCAP; ``-``: standard input) via
     :func:`cgavs.io.results.read_results`."""
     from cgavs.io.results import read_results
+    from cgavs.io.stdin import PIPE_EXAMPLES
 
-    return read_results(path, required=RESULT_REQUIRED)
+    return read_results(path, required=RESULT_REQUIRED, pipe_example=PIPE_EXAMPLES["evaluate"])
 
 
 def _truth_stamp(rec: dict) -> float | None:
@@ -115,11 +137,22 @@ def _truth_stamp(rec: dict) -> float | None:
     return None if v is None else float(v)
 
 
-def _stamp_hint(rows: list[dict], truth_spacing: np.ndarray) -> str:
-    """What to check when a row's stamp matches no truth frame: a frame period that differs from
+def _stamp_hint(rows: list[dict], truth_spacing: np.ndarray, truth_stamps: np.ndarray | None = None,
+                mcap_stamps: bool = False) -> str:
+    """What to check when a row's stamp matches no truth frame: stamps matched against the
+    truth's MCAP log times (``mcap_left_stamp``, ``mcap_stamps``) that are not log times
+    (an image folder's ``frame / fps``: ``--match frame``); a frame period that differs from
     the truth's (an image folder estimated without, or with another, ``--fps``: its stamps are
     ``frame / fps``), else the truth file itself."""
-    got = np.diff(np.sort([float(r["stamp"]) for r in rows if r.get("stamp") is not None]))
+    stamps = [float(r["stamp"]) for r in rows if r.get("stamp") is not None]
+    if mcap_stamps and truth_stamps is not None and stamps and truth_stamps.size:
+        lo, hi = min(stamps), max(stamps)
+        t_lo, t_hi = float(truth_stamps.min()), float(truth_stamps.max())
+        if hi < t_lo - 1.0 or lo > t_hi + 1.0:  # not the log's times at all
+            return (f"the stamps are matched to the truth's mcap_left_stamp (its MCAP log times, "
+                    f"{t_lo:.10g}..{t_hi:.10g} s), the rows' are {lo:.4g}..{hi:.4g} s (results of the image "
+                    "folder, frame / fps?): use --match frame, or evaluate the results of the log")
+    got = np.diff(np.sort(stamps))
     got, want = got[got > 0], truth_spacing[truth_spacing > 0]
     if got.size and want.size:
         a, b = float(np.median(got)), float(np.median(want))
@@ -157,6 +190,7 @@ def match(rows: list[dict], truth: list[dict], how: str = "auto", allow_missing:
         if not expected:
             raise InputError(where, "every frame is marked mcap_dropped: no frame to match by stamp")
         ts = np.array([_truth_stamp(t) if _truth_stamp(t) is not None else np.nan for t in expected])
+        mcap_stamps = any(t.get("mcap_left_stamp") is not None for t in expected)
         if np.isnan(ts).any():
             raise InputError(where, "matching by stamp needs 'mcap_left_stamp' or 'stamp' "
                                     "in every frame")
@@ -168,7 +202,8 @@ def match(rows: list[dict], truth: list[dict], how: str = "auto", allow_missing:
             k = int(np.argmin(np.abs(ts - r["stamp"])))
             if abs(ts[k] - r["stamp"]) > tol:
                 raise InputError(results_path, f"frame {r['frame']}: stamp {r['stamp']!r} matches no truth "
-                                               f"frame within {tol:.4g} s; {_stamp_hint(rows, spacing)}")
+                                               f"frame within {tol:.4g} s; "
+                                               f"{_stamp_hint(rows, spacing, ts, mcap_stamps)}")
             f = int(expected[k]["frame"])
             if f in found:
                 raise InputError(results_path, f"frames {found[f]['frame']} and {r['frame']} both match "
@@ -283,15 +318,21 @@ def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str
     ``-`` is standard input (named ``stdin`` in messages, ``-`` in the report's
     ``results_file``)."""
     name = input_name(results)
+    truncated = None
     try:
         rows = load_results(results)
     except NotResultsError as exc:  # the two arguments swapped, a common slip
         if not exc.truth_like:
             raise
         raise InputError(exc.path, f"{exc.message} (evaluate takes RESULTS, then TRUTH)") from None
+    except ResultsTruncated as exc:  # a cut results MCAP: score the rows before the damage
+        if not exc.rows:
+            raise
+        rows, truncated = exc.rows, exc
     tr = load_truth(truth)
     if not rows:
         raise InputError(name, "no result rows")
+    check_result_image_columns(rows, name)
     how, pairs = match(rows, tr, match_by, allow_missing, name, _truth_file(truth))
     check_image_sizes(pairs, _truth_file(truth))
     check_result_values(pairs, name)
@@ -300,8 +341,12 @@ def evaluate_files(results: str | os.PathLike[str], truth: str | os.PathLike[str
     report["results_file"] = str(results)
     report["truth_file"] = str(truth)
     odd = unknown_status_warning(rows, name)
-    report["warnings"] = ([odd] if odd else []) + incomplete_warnings(report, name) + \
-        mismatch_warnings(report, truth)
+    report["warnings"] = [*getattr(rows, "warnings", ()), *([odd] if odd else []),
+                          *incomplete_warnings(report, name), *mismatch_warnings(report, truth)]
+    if truncated is not None:
+        text = f"{truncated}; scored the {counted(len(rows), 'row')} before it"
+        report["warnings"].insert(0, text)
+        report["results_truncated"] = text
     return report
 
 

@@ -4,8 +4,15 @@ Reads a results file (CSV, JSONL or MCAP written by ``estimate``, or a hand-made
 least ``frame, stamp, status`` and the per-camera ``*_theta, *_r, *_score, *_cx, *_cy``
 columns), checks the images' ``image_w, image_h`` (when present) against the calibration's
 ``image_size``, and runs :func:`cgavs.vision.stereo.triangulate` once over all frames (batched),
-with a possibly new calibration (only ``K``, ``R``, ``T`` and ``image_size`` matter: the 2D
-columns are undistorted pixels).
+with a possibly new calibration (only ``K``, ``R``, ``T`` and ``image_size`` matter for the
+3D: the 2D columns are undistorted pixels; ``dist``, which a calibration file always has,
+only puts an MCAP output's image annotations in raw pixels).
+
+Columns of the user's own (names cgavs does not write) are kept, after cgavs's columns, in
+every output format (:func:`cgavs.io.results.extra_columns`), also in place (``-o`` the
+input). A truncated results MCAP (:class:`cgavs.io.results.ResultsTruncated`) is
+triangulated from the rows read before the damage, then :class:`TriangulateTruncated` says
+how far the read got (as ``estimate`` does for a truncated log).
 
 A row is recomputed when its status is ``ok``, ``degenerate_planes`` or ``inconsistent_planes``
 (or empty, for a hand-made file) and both cameras' ``theta, r, cx, cy`` are present; its status
@@ -31,7 +38,9 @@ from cgavs.io.results import (
     GEOMETRY_COLUMNS,
     IMAGE_COLUMNS,
     REQUIRED_COLUMNS,
+    ResultsTruncated,
     calibration_cameras,
+    extra_columns,
     guess_format,
     position_problem,
     read_results,
@@ -67,10 +76,21 @@ class TriangulateSummary:
         return text + f" -> {output_name(self.output)}"
 
 
+class TriangulateTruncated(InputError):
+    """The input was a truncated results MCAP: the rows read before the damage were
+    triangulated and written; ``summary`` is the run's :class:`TriangulateSummary`."""
+
+    def __init__(self, path: Any, message: str, summary: TriangulateSummary) -> None:
+        super().__init__(path, message)
+        self.summary = summary
+
+
 def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
                      stereo: StereoParams = StereoParams()) -> list[dict[str, Any]]:
-    """New rows: the 2D columns of ``rows`` with the 3D columns recomputed (see module docstring)."""
+    """New rows: the 2D columns of ``rows`` with the 3D columns recomputed (see module
+    docstring), then the user's own columns of each row (:func:`extra_columns`) as they were."""
     rig = StereoRig.from_calibration(calib)
+    extra = extra_columns(rows)
     arr = rows_to_arrays(rows, _NEEDED)
     complete = np.all(np.stack([np.isfinite(arr[c]) for c in _NEEDED]), axis=0) if rows else np.zeros(0, bool)
     geo = np.array([r["status"] in GEOMETRY_STATUSES for r in rows], dtype=bool)
@@ -98,6 +118,7 @@ def triangulate_rows(rows: list[dict[str, Any]], calib: StereoCalibration,
             row.update(geometry_values(ref, k) if row["status"] == "ok" else failed_geometry_values(ref, k))
         elif geo[i]:
             row["status"] = "incomplete_features"
+        row.update({c: r.get(c) for c in extra})
         out.append(row)
     return out
 
@@ -179,8 +200,14 @@ def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration |
     calib_name = "calibration" if isinstance(calib, StereoCalibration) else str(calib)
     if not isinstance(calib, StereoCalibration):
         calib = read_calibration(calib)
-    rows = read_results(features, required=REQUIRED_COLUMNS[:3] + FEATURE_COLUMNS)
     name = input_name(features)
+    truncated = None
+    try:
+        rows = read_results(features, required=REQUIRED_COLUMNS[:3] + FEATURE_COLUMNS)
+    except ResultsTruncated as exc:
+        if not exc.rows:
+            raise InputError(exc.path, f"{exc.message}; nothing written") from None
+        rows, truncated = exc.rows, exc
     if not rows:
         raise InputError(name, "no rows")
     check_image_size(rows, calib, name, calib_name)
@@ -189,9 +216,12 @@ def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration |
         check_stamps_for_mcap(rows, name)
     new = triangulate_rows(rows, calib, stereo)
     n = write_results(output, new, fmt, image_size=tuple(calib.image_size),
-                      cameras=calibration_cameras(calib))
+                      cameras=calibration_cameras(calib), extra_columns=extra_columns(new))
     statuses = dict(Counter(r["status"] for r in new))
-    warnings = (unknown_status_warning(rows, name), behind_camera_warning(new, calib_name),
+    warnings = (*rows.warnings, unknown_status_warning(rows, name), behind_camera_warning(new, calib_name),
                 inconsistent_warning(statuses, stereo.max_plane_ratio))
-    return TriangulateSummary(n, statuses, str(output),
-                              tuple(w for w in warnings if w is not None))
+    result = TriangulateSummary(n, statuses, str(output), tuple(w for w in warnings if w is not None))
+    if truncated is not None:
+        raise TriangulateTruncated(truncated.path, f"{truncated.message}; triangulated the "
+                                   f"{counted(n, 'row')} before it into {output_name(output)}", result)
+    return result
