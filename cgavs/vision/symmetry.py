@@ -422,6 +422,8 @@ def _split_table(tol_deg: float, min_edge_angle: float, s_c: int, dtype: str) ->
 
 _ROWS3 = np.arange(3)[:, None]
 _ROWS3.setflags(write=False)
+_ENDS = np.array([[0, 1], [1, 2]])  # rows of T (below): the first keys of both runs, their ends
+_ENDS.setflags(write=False)
 
 
 def _rotate(X: np.ndarray, Y: np.ndarray, Rcs: np.ndarray, rho: int, a_quant: int,
@@ -577,27 +579,24 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     blk = ((gs[1:] - gs[:-1]) == 1).nonzero()[0]  # two runs whose codes are one apart: a + and a - run
     # per block: first key of the first run, first key of the second, end of the second
     T = starts.take(blk + _ROWS3, mode="wrap")
-    kb = ((T[0] + 0.5) * (1.0 / W)).astype(np.intp)  # and its angle bin
+    kb = T[0] // W  # and its angle bin
     centre_q = None
     if band_point is not None and blk.size:
         rk = band_point[0] * c + band_point[1] * s
         bq = int(math.ceil(2.0 * band * a_quant))
         centre_q = np.rint(2.0 * (rk + rho) * a_quant).astype(dtype)
+        centre_q -= bq  # (the band's lower end: centre - bq, what the tests below subtract)
     if centre_q is not None:
         # blocks whose a_i + a_j range (runs are sorted by a) misses the band list nothing
-        ends = np.empty((4, blk.size), np.intp)  # the first keys of both runs, then their last ones
-        ends[:2] = T[:2]
-        np.subtract(T[1:], 1, out=ends[2:])
+        ends = T.take(_ENDS, axis=0, mode="wrap")  # (2, 2, nb): the first keys of both runs,
+        ends[1] -= 1  # then their last ones
         av = srt.take(ends, mode="wrap")
         av >>= L
         av &= amask
-        cb = centre_q.take(kb, mode="wrap")
-        lo = av[0] + av[1]  # a_i + a_j ranges from lo to hi
-        lo -= cb
-        ok_b = lo <= bq
-        hi = av[2] + av[3]
-        hi -= cb
-        ok_b &= hi >= -bq
+        sums = av[:, 0] + av[:, 1]  # a_i + a_j ranges from sums[0] to sums[1]
+        sums -= centre_q.take(kb, mode="wrap")  # (both minus centre - bq)
+        ok_b = sums[0] <= 2 * bq
+        ok_b &= sums[1] >= 0
         hit = ok_b.nonzero()[0]
         T = T.take(hit, axis=1, mode="wrap")
         kb = kb.take(hit, mode="wrap")
@@ -608,10 +607,11 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     cpl = pl.cumsum()
     E = int(cpl[-1])
     # per key of a first run (its block's record repeated): elem - arange(E), jb + its first
-    # pair's index, the length of the second run, the angle bin
+    # pair's index (the first partner T[1] plus the second run's length T[2] - T[1]), the length
+    # of the second run, the angle bin
     M = np.empty((nb, 4), np.intp)
     np.subtract(T[1], cpl, out=M[:, 0])
-    M[:, 1] = T[1]
+    M[:, 1] = T[2]
     np.subtract(T[2], T[1], out=M[:, 2])
     M[:, 3] = kb
     M = M.repeat(pl, axis=0)
@@ -621,7 +621,6 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     cec = ecnt.cumsum()
     tot = int(cec[-1])
     jb = M[:, 1] - cec  # its first partner minus its first pair's index
-    jb += ecnt
     ve = srt.take(elem, mode="wrap")
     ke = M[:, 3]  # angle bin of each key
     # A block is two adjacent runs whose codes are one apart, a + run and a - run (with copies
@@ -635,15 +634,15 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     # and then Z >> L = da. X = Z - 2^L (1 - dmin) turns |da| >= dmin into one unsigned test.
     ae = ve >> L
     ae &= amask  # a of each key
+    ae <<= 1
+    ae += 1 - dmin_q  # 2 a_i + 1 - dmin
     PD = np.empty((E, 2 if centre_q is not None else 1), dtype)
     np.add(ve, (1 << s_s) - _GATE + (1 << L) * (1 - dmin_q), out=PD[:, 0])
     if centre_q is not None:
         # a_i + a_j - centre + bq = (2 a_i - centre + bq) + da in [0, 2 bq]; with the level
         # part (in [0, 2 _GATE] for a pair within the gate):
         # X + 2^L (2 a_i - centre + bq + 1 - dmin) in [0, 2^L (2 bq + 1) - 1]
-        de = ae << 1
-        de -= centre_q.take(ke, mode="wrap")
-        de += bq + 1 - dmin_q
+        de = ae - centre_q.take(ke, mode="wrap")  # (centre_q holds centre - bq)
         np.left_shift(de, L, out=PD[:, 1])
     r = np.arange(E).repeat(ecnt)  # pair -> its key of the first run
     j = jb.take(r, mode="wrap")
@@ -665,8 +664,6 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     Xs = X.take(sel, mode="wrap")
     wi = Xs & lmask  # l_j - l_i + _GATE (the weight table below is indexed by l_i - l_j + _GATE)
     Xs >>= L  # da + dmin - 1
-    ae <<= 1
-    ae += 1 - dmin_q
     asum = ae.take(rs, mode="wrap")
     asum += Xs  # a_i + a_j
     if m_int and m_bin & (m_bin - 1) == 0:
