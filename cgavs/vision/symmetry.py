@@ -1002,6 +1002,14 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
     return theta, r, n_used
 
 
+@lru_cache(maxsize=8)
+def _coarse_thetas(n: int) -> np.ndarray:
+    """The coarse pass's angle bins ``arange(n) * (pi / n)``; cached, read-only."""
+    th = np.arange(n) * (math.pi / n)
+    th.setflags(write=False)
+    return th
+
+
 def _fine_bins(centres: list[float], step: float, half_w: int) -> tuple[np.ndarray, list[int]]:
     """The fine pass's angle bins: the indices ``i`` (theta = ``i * step``) within ``half_w`` bins
     of the bin of each centre, merged and sorted (int64), and the bounds ``[0, ..., size]`` of
@@ -1051,7 +1059,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     else:
         cstep = math.radians(p.coarse_theta_step_deg)
         n_coarse = max(int(round(math.pi / cstep)), 1)
-        cth = np.arange(n_coarse) * (math.pi / n_coarse)
+        cth = _coarse_thetas(n_coarse)
         # about one pixel per coarse row and outline crossing (spacing ~ coarse_row_width), but
         # never fewer than coarse_min_points: a sparse coarse pass misses small objects' axes
         n_c = min(p.coarse_max_points,
@@ -1090,10 +1098,12 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
         centres = [th for th, _ in cands]
         if len(cands) == 1 and p.fine_band > 0:
             th_c, r_c = cands[0]
-            n_c = np.array([math.cos(th_c), math.sin(th_c)])
-            c_e = np.array([float(_mean(Xs)), float(_mean(Ys))])
-            foot = c_e - (float(c_e @ n_c) - r_c) * n_c
-            band_point = (float(foot[0]), float(foot[1]))
+            # the foot of the centroid on the line, in scalar float64 arithmetic (the numbers of
+            # the 2-vector expression c - (c . n - r) n; numpy's 2-element dot has no FMA)
+            nx, ny = math.cos(th_c), math.sin(th_c)
+            ex, ey = float(_mean(Xs)), float(_mean(Ys))
+            d_e = float(ex * nx + ey * ny - r_c)
+            band_point = (ex - d_e * nx, ey - d_e * ny)
     idx, cuts = _fine_bins(centres, step, half_w)
     thetas = idx * step
     acc, pairs = vote(Xs, Ys, Ps, thetas, r_step=p.r_step, r_max=rho, row_width=p.row_width,
