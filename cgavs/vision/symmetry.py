@@ -442,14 +442,15 @@ def _rotate(X: np.ndarray, Y: np.ndarray, Rcs: np.ndarray, rho: int, a_quant: in
     return np.einsum("ij,jk->ik", R, P).astype(dtype)
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=128)
 def _angle_terms(theta_bytes: bytes, a_quant: int, row_width: float
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """What :func:`_vote_mirror` needs of its angle bins ``np.frombuffer(theta_bytes)`` (float64):
     ``c, s = cos, sin``, their cells ``tq`` (:func:`_cells`) and ``Rcs``, the angle part of
     :func:`_rotate`'s coefficients as float32, rows ``k`` ``(c a_quant, s a_quant)`` and rows
     ``K + k`` ``(-s / row_width, c / row_width)``. Cached (the coarse pass has the same bins in
-    every image: ~25 us per image); read-only."""
+    every image: ~25 us per image; a fine window recurs whenever an axis falls in the same bin
+    again, and 128 entries of a few hundred bytes each keep many: ~30 us per miss); read-only."""
     thetas = np.frombuffer(theta_bytes, np.float64)
     K = thetas.size
     c, s = np.cos(thetas), np.sin(thetas)
@@ -685,7 +686,10 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     pairs = None
     if return_pairs:
         amid = asum * (0.5 / a_quant) - rho
-        bmid = ((ve.take(rs, mode="wrap") >> s_r) + 0.5) * row_width - rho
+        if row_width == 1.0:  # (x + 0.5) * 1 - rho = x + (0.5 - rho): half-integers, exact
+            bmid = (ve.take(rs, mode="wrap") >> s_r) + (0.5 - rho)
+        else:
+            bmid = ((ve.take(rs, mode="wrap") >> s_r) + 0.5) * row_width - rho
         pairs = Pairs(kr, amid, bmid, w)
     return acc.reshape(K, nr), pairs
 
