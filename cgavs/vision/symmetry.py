@@ -422,6 +422,8 @@ def _split_table(tol_deg: float, min_edge_angle: float, s_c: int, dtype: str) ->
 
 _ROWS3 = np.arange(3)[:, None]
 _ROWS3.setflags(write=False)
+_ENDS = np.array([[0, 1], [1, 2]])  # rows of T (below): the first keys of both runs, their ends
+_ENDS.setflags(write=False)
 
 
 def _rotate(X: np.ndarray, Y: np.ndarray, Rcs: np.ndarray, rho: int, a_quant: int,
@@ -440,14 +442,15 @@ def _rotate(X: np.ndarray, Y: np.ndarray, Rcs: np.ndarray, rho: int, a_quant: in
     return np.einsum("ij,jk->ik", R, P).astype(dtype)
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=128)
 def _angle_terms(theta_bytes: bytes, a_quant: int, row_width: float
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """What :func:`_vote_mirror` needs of its angle bins ``np.frombuffer(theta_bytes)`` (float64):
     ``c, s = cos, sin``, their cells ``tq`` (:func:`_cells`) and ``Rcs``, the angle part of
     :func:`_rotate`'s coefficients as float32, rows ``k`` ``(c a_quant, s a_quant)`` and rows
     ``K + k`` ``(-s / row_width, c / row_width)``. Cached (the coarse pass has the same bins in
-    every image: ~25 us per image); read-only."""
+    every image: ~25 us per image; a fine window recurs whenever an axis falls in the same bin
+    again, and 128 entries of a few hundred bytes each keep many: ~30 us per miss); read-only."""
     thetas = np.frombuffer(theta_bytes, np.float64)
     K = thetas.size
     c, s = np.cos(thetas), np.sin(thetas)
@@ -577,27 +580,24 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     blk = ((gs[1:] - gs[:-1]) == 1).nonzero()[0]  # two runs whose codes are one apart: a + and a - run
     # per block: first key of the first run, first key of the second, end of the second
     T = starts.take(blk + _ROWS3, mode="wrap")
-    kb = ((T[0] + 0.5) * (1.0 / W)).astype(np.intp)  # and its angle bin
+    kb = T[0] // W  # and its angle bin
     centre_q = None
     if band_point is not None and blk.size:
         rk = band_point[0] * c + band_point[1] * s
         bq = int(math.ceil(2.0 * band * a_quant))
         centre_q = np.rint(2.0 * (rk + rho) * a_quant).astype(dtype)
+        centre_q -= bq  # (the band's lower end: centre - bq, what the tests below subtract)
     if centre_q is not None:
         # blocks whose a_i + a_j range (runs are sorted by a) misses the band list nothing
-        ends = np.empty((4, blk.size), np.intp)  # the first keys of both runs, then their last ones
-        ends[:2] = T[:2]
-        np.subtract(T[1:], 1, out=ends[2:])
+        ends = T.take(_ENDS, axis=0, mode="wrap")  # (2, 2, nb): the first keys of both runs,
+        ends[1] -= 1  # then their last ones
         av = srt.take(ends, mode="wrap")
         av >>= L
         av &= amask
-        cb = centre_q.take(kb, mode="wrap")
-        lo = av[0] + av[1]  # a_i + a_j ranges from lo to hi
-        lo -= cb
-        ok_b = lo <= bq
-        hi = av[2] + av[3]
-        hi -= cb
-        ok_b &= hi >= -bq
+        sums = av[:, 0] + av[:, 1]  # a_i + a_j ranges from sums[0] to sums[1]
+        sums -= centre_q.take(kb, mode="wrap")  # (both minus centre - bq)
+        ok_b = sums[0] <= 2 * bq
+        ok_b &= sums[1] >= 0
         hit = ok_b.nonzero()[0]
         T = T.take(hit, axis=1, mode="wrap")
         kb = kb.take(hit, mode="wrap")
@@ -608,10 +608,11 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     cpl = pl.cumsum()
     E = int(cpl[-1])
     # per key of a first run (its block's record repeated): elem - arange(E), jb + its first
-    # pair's index, the length of the second run, the angle bin
+    # pair's index (the first partner T[1] plus the second run's length T[2] - T[1]), the length
+    # of the second run, the angle bin
     M = np.empty((nb, 4), np.intp)
     np.subtract(T[1], cpl, out=M[:, 0])
-    M[:, 1] = T[1]
+    M[:, 1] = T[2]
     np.subtract(T[2], T[1], out=M[:, 2])
     M[:, 3] = kb
     M = M.repeat(pl, axis=0)
@@ -621,7 +622,6 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     cec = ecnt.cumsum()
     tot = int(cec[-1])
     jb = M[:, 1] - cec  # its first partner minus its first pair's index
-    jb += ecnt
     ve = srt.take(elem, mode="wrap")
     ke = M[:, 3]  # angle bin of each key
     # A block is two adjacent runs whose codes are one apart, a + run and a - run (with copies
@@ -635,15 +635,15 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     # and then Z >> L = da. X = Z - 2^L (1 - dmin) turns |da| >= dmin into one unsigned test.
     ae = ve >> L
     ae &= amask  # a of each key
+    ae <<= 1
+    ae += 1 - dmin_q  # 2 a_i + 1 - dmin
     PD = np.empty((E, 2 if centre_q is not None else 1), dtype)
     np.add(ve, (1 << s_s) - _GATE + (1 << L) * (1 - dmin_q), out=PD[:, 0])
     if centre_q is not None:
         # a_i + a_j - centre + bq = (2 a_i - centre + bq) + da in [0, 2 bq]; with the level
         # part (in [0, 2 _GATE] for a pair within the gate):
         # X + 2^L (2 a_i - centre + bq + 1 - dmin) in [0, 2^L (2 bq + 1) - 1]
-        de = ae << 1
-        de -= centre_q.take(ke, mode="wrap")
-        de += bq + 1 - dmin_q
+        de = ae - centre_q.take(ke, mode="wrap")  # (centre_q holds centre - bq)
         np.left_shift(de, L, out=PD[:, 1])
     r = np.arange(E).repeat(ecnt)  # pair -> its key of the first run
     j = jb.take(r, mode="wrap")
@@ -665,8 +665,6 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     Xs = X.take(sel, mode="wrap")
     wi = Xs & lmask  # l_j - l_i + _GATE (the weight table below is indexed by l_i - l_j + _GATE)
     Xs >>= L  # da + dmin - 1
-    ae <<= 1
-    ae += 1 - dmin_q
     asum = ae.take(rs, mode="wrap")
     asum += Xs  # a_i + a_j
     if m_int and m_bin & (m_bin - 1) == 0:
@@ -688,7 +686,10 @@ def _vote_mirror(X: np.ndarray, Y: np.ndarray, psi: np.ndarray, thetas: np.ndarr
     pairs = None
     if return_pairs:
         amid = asum * (0.5 / a_quant) - rho
-        bmid = ((ve.take(rs, mode="wrap") >> s_r) + 0.5) * row_width - rho
+        if row_width == 1.0:  # (x + 0.5) * 1 - rho = x + (0.5 - rho): half-integers, exact
+            bmid = (ve.take(rs, mode="wrap") >> s_r) + (0.5 - rho)
+        else:
+            bmid = ((ve.take(rs, mode="wrap") >> s_r) + 0.5) * row_width - rho
         pairs = Pairs(kr, amid, bmid, w)
     return acc.reshape(K, nr), pairs
 
@@ -1005,6 +1006,14 @@ def fit_midpoints(pairs: Pairs, thetas: np.ndarray, theta: float, r: float, *, b
     return theta, r, n_used
 
 
+@lru_cache(maxsize=8)
+def _coarse_thetas(n: int) -> np.ndarray:
+    """The coarse pass's angle bins ``arange(n) * (pi / n)``; cached, read-only."""
+    th = np.arange(n) * (math.pi / n)
+    th.setflags(write=False)
+    return th
+
+
 def _fine_bins(centres: list[float], step: float, half_w: int) -> tuple[np.ndarray, list[int]]:
     """The fine pass's angle bins: the indices ``i`` (theta = ``i * step``) within ``half_w`` bins
     of the bin of each centre, merged and sorted (int64), and the bounds ``[0, ..., size]`` of
@@ -1054,7 +1063,7 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
     else:
         cstep = math.radians(p.coarse_theta_step_deg)
         n_coarse = max(int(round(math.pi / cstep)), 1)
-        cth = np.arange(n_coarse) * (math.pi / n_coarse)
+        cth = _coarse_thetas(n_coarse)
         # about one pixel per coarse row and outline crossing (spacing ~ coarse_row_width), but
         # never fewer than coarse_min_points: a sparse coarse pass misses small objects' axes
         n_c = min(p.coarse_max_points,
@@ -1093,10 +1102,12 @@ def detect_symmetry(X: np.ndarray, Y: np.ndarray, psi: np.ndarray | None, params
         centres = [th for th, _ in cands]
         if len(cands) == 1 and p.fine_band > 0:
             th_c, r_c = cands[0]
-            n_c = np.array([math.cos(th_c), math.sin(th_c)])
-            c_e = np.array([float(_mean(Xs)), float(_mean(Ys))])
-            foot = c_e - (float(c_e @ n_c) - r_c) * n_c
-            band_point = (float(foot[0]), float(foot[1]))
+            # the foot of the centroid on the line, in scalar float64 arithmetic (the numbers of
+            # the 2-vector expression c - (c . n - r) n; numpy's 2-element dot has no FMA)
+            nx, ny = math.cos(th_c), math.sin(th_c)
+            ex, ey = float(_mean(Xs)), float(_mean(Ys))
+            d_e = float(ex * nx + ey * ny - r_c)
+            band_point = (ex - d_e * nx, ey - d_e * ny)
     idx, cuts = _fine_bins(centres, step, half_w)
     thetas = idx * step
     acc, pairs = vote(Xs, Ys, Ps, thetas, r_step=p.r_step, r_max=rho, row_width=p.row_width,
