@@ -302,6 +302,39 @@ def _select_in(mask: np.ndarray, min_area: int, near: tuple[float, float] | None
     return int(pick) + 1, labels, stats, bx0, by0
 
 
+def _flood(mask: np.ndarray, coarse: np.ndarray, rs: slice, cs: slice, first: int, hits: int
+           ) -> tuple[np.ndarray, int, tuple[int, int, int, int]] | None:
+    """The 8-connected component of ``mask`` through the ``first`` coarse pixel that lies in it
+    (``mask[rs, cs][coarse]``, ``hits`` of them non-zero): ``(sel, area, bbox)``, its 0/255 mask
+    (a view), pixel count and bounding box, from one ``cv2.floodFill``, when it holds every coarse
+    pixel in the mask (the component :func:`_vote` would pick, as it has all the votes); None
+    otherwise. One fill of the ~20,000-pixel object costs ~27 us, against ~57 us for the labels,
+    ``compare``, ``countNonZero`` and ``boundingRect`` of :func:`_vote`."""
+    qi, qj = divmod(int(np.flatnonzero(coarse)[first]), coarse.shape[1])
+    seed = (cs.start + cs.step * qj, rs.start + rs.step * qi)
+    h, w = mask.shape
+    filled = np.zeros((h + 2, w + 2), np.uint8)
+    area, _, _, rect = cv2.floodFill(mask, filled, seed, 0, 0, 0, 8 | cv2.FLOODFILL_MASK_ONLY | (255 << 8))
+    sel = filled[1:-1, 1:-1]
+    if hits > 1 and np.count_nonzero(sel[rs, cs][coarse]) != hits:
+        return None  # coarse pixels in other components too: vote
+    return sel, int(area), tuple(int(v) for v in rect)
+
+
+def _vote(mask: np.ndarray, coarse: np.ndarray, rs: slice, cs: slice
+          ) -> tuple[np.ndarray, int, tuple[int, int, int, int]]:
+    """``(sel, area, bbox)`` of the full-resolution component of ``mask`` that covers most of the
+    coarse component's pixels ``mask[rs, cs][coarse]`` (ties: the lowest label), at least one of
+    which is in the mask."""
+    n, labels = _labels(mask)
+    votes = np.bincount(labels[rs, cs][coarse], minlength=n)
+    votes[0] = 0
+    pick = int(votes.argmax())
+    # the statistics of the picked component only (OpenCV's are its bounding box and pixel count)
+    sel = cv2.compare(labels, pick, cv2.CMP_EQ)
+    return sel, cv2.countNonZero(sel), cv2.boundingRect(sel)
+
+
 def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: int, min_area: int,
             near: tuple[float, float] | None = None, lut: UndistortLUT | None = None,
             coarse_first: bool = True, near_area: float | None = None) -> Component | None:
@@ -342,23 +375,20 @@ def segment(image: np.ndarray, lower: HSV, upper: HSV, open_px: int, close_px: i
     while True:
         hsv = to_hsv(image[y0:y1, x0:x1])
         mask = clean_mask(mask_of_hsv(hsv, lower, upper), open_px, close_px)
-        n, labels = _labels(mask)
-        if n <= 1:
+        # the mask under the coarse component's pixels: coarse pixel (i, j) is full-resolution
+        # pixel (k i, k j), inside the box (x0 <= k sx, k (sx + sw - 1) < x1)
+        rs = slice(k * sy - y0, k * (sy + sh) - y0, k)
+        cs = slice(k * sx - x0, k * (sx + sw) - x0, k)
+        hit = mask[rs, cs][coarse]
+        first = int(hit.argmax())
+        if not hit[first]:  # no full-resolution object pixel under the coarse component
             return None
-        # full-resolution labels under the coarse component's pixels: coarse pixel (i, j) is
-        # full-resolution pixel (k i, k j), inside the box (x0 <= k sx, k (sx + sw - 1) < x1)
-        fine = labels[k * sy - y0:k * (sy + sh) - y0:k, k * sx - x0:k * (sx + sw) - x0:k]
-        votes = np.bincount(fine[coarse], minlength=n)
-        votes[0] = 0
-        pick = int(votes.argmax())
-        if votes[pick] == 0:
-            return None
-        # the statistics of the picked component only (OpenCV's are its bounding box and pixel count)
-        sel = cv2.compare(labels, pick, cv2.CMP_EQ)
-        area = cv2.countNonZero(sel)
+        got = _flood(mask, coarse, rs, cs, first, int(np.count_nonzero(hit)))
+        if got is None:
+            got = _vote(mask, coarse, rs, cs)
+        sel, area, (bx, by, bw, bh) = got
         if area < min_area:
             return None
-        bx, by, bw, bh = cv2.boundingRect(sel)
         # a component cut by the box (a part thinner than the coarse grid, lost at half
         # resolution, sticking out of the margin): redo on the whole image
         cut = (bx == 0 < x0) or (by == 0 < y0) or (bx + bw == x1 - x0 and x1 < w) or \
