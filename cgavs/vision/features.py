@@ -32,6 +32,7 @@ Status values: ``ok``; ``no_object`` (no component of at least ``min_area`` pixe
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -46,7 +47,7 @@ from cgavs.vision.occlusion import boundary_pixels, find_occluder, occluded_fiel
 from cgavs.vision.plate import face_outline
 from cgavs.vision.refine import edge_field, line_cost, line_costs, polish_line, rank_lines, search_line
 from cgavs.vision.segmentation import mass_centre, segment
-from cgavs.vision.subpixel import subpixel_edges, undistort_points_lut
+from cgavs.vision.subpixel import subpixel_edges, undistort_positions_lut
 from cgavs.vision.symmetry import detect_symmetry, fold_line
 
 if TYPE_CHECKING:
@@ -170,6 +171,14 @@ def _reuse_key(image: np.ndarray, camera: object, params: EstimateParams, bbox: 
     return (id(image), id(camera), params.edges, params.symmetry, params.occlusion, params.keep_mask, bbox)
 
 
+@functools.lru_cache(maxsize=8)
+def _centre(w: int, h: int) -> np.ndarray:
+    """``[[(w - 1) / 2], [(h - 1) / 2]]`` (float64, read-only): the image centre, as a column."""
+    c = np.array([[(w - 1) / 2], [(h - 1) / 2]])
+    c.setflags(write=False)
+    return c
+
+
 def _prepare(image: np.ndarray, camera: CameraIntrinsics, params: EstimateParams, comp, lut) -> _Prepared:
     h, w = image.shape[:2]
     cx, cy = mass_centre(comp, lut)
@@ -182,12 +191,16 @@ def _prepare(image: np.ndarray, camera: CameraIntrinsics, params: EstimateParams
         prep.early = ImageFeatures(status="no_edges", **base)
         return prep
     if params.edges.subpixel:
-        sx, sy = subpixel_edges(image, edges.x, edges.y, edges.psi, sigma=params.edges.subpixel_sigma)
-        ux, uy = undistort_points_lut(lut, sx, sy)
+        P = np.empty((2, edges.count))
+        P[0], P[1] = subpixel_edges(image, edges.x, edges.y, edges.psi, sigma=params.edges.subpixel_sigma)
+        U = undistort_positions_lut(lut, P)  # (2, n): rows ux, uy
+        ux, uy = U
+        XY = (U - _centre(w, h)).astype(np.float32)  # one call for X and Y
+        prep.X, prep.Y = XY[0], XY[1]
     else:
         ux, uy = lut.lookup(edges.x, edges.y)
-    prep.X = (ux - (w - 1) / 2).astype(np.float32)
-    prep.Y = (uy - (h - 1) / 2).astype(np.float32)
+        prep.X = (ux - (w - 1) / 2).astype(np.float32)
+        prep.Y = (uy - (h - 1) / 2).astype(np.float32)
     prep.psi = edges.psi
     sp = params.symmetry
     prep.field = edge_field(ux, uy) if sp.rerank != "none" or sp.refine == "homology" else None

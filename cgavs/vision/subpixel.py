@@ -32,6 +32,7 @@ bilinear interpolation of the per-camera tables of :mod:`cgavs.vision.lens`.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import cv2
@@ -119,34 +120,58 @@ def subpixel_edges(image: np.ndarray, x: np.ndarray, y: np.ndarray, psi: np.ndar
 def undistort_points_lut(lut: UndistortLUT, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Undistorted positions of real-valued raw pixel positions: bilinear interpolation (float64)
     of the tables of ``lut`` (exact at pixel centres, where it equals ``lut.lookup``; beyond the
-    border the last cells are extrapolated linearly; NaN positions give NaN).
-
-    The cell is ``i0 = clip(floor(x), 0, w - 2)``, taken as ``trunc(clip(x, 0, w - 2))`` (the same
-    integer for every finite ``x``), and the four corners are read with flat ``take``s from the
-    raveled tables: the same float64 arithmetic as 2-D fancy indexing, 0.16 -> 0.10 ms CPU per
-    image (435 edge pixels)."""
+    border the last cells are extrapolated linearly; NaN positions give NaN); the two rows of
+    :func:`undistort_positions_lut` of the stacked positions, in the shape of ``x``."""
     x = np.asarray(x, np.float64)
     y = np.asarray(y, np.float64)
     if lut.identity:
         return x, y
-    h, w = lut.shape
-    ok = np.isfinite(x) & np.isfinite(y)
-    finite = bool(ok.all())
-    xs = x if finite else np.where(ok, x, 0.0)
-    ys = y if finite else np.where(ok, y, 0.0)
-    i0 = np.minimum(np.maximum(xs, 0), w - 2).astype(np.intp)
-    j0 = np.minimum(np.maximum(ys, 0), h - 2).astype(np.intp)
-    fx = xs - i0  # outside [0, 1] beyond the border: linear extrapolation of the last cells
-    fy = ys - j0
-    gx = 1.0 - fx
-    gy = 1.0 - fy
-    at = j0 * w + i0
-    tux, tuy, _ = lut.rows(int(j0.min()), int(j0.max()) + 2) if j0.size else lut.rows(0, 0)
+    P = np.empty((2, x.size))
+    P[0] = x.ravel()
+    P[1] = y.ravel()
+    U = undistort_positions_lut(lut, P)
+    return U[0].reshape(x.shape), U[1].reshape(y.shape)
 
-    def interp(t: np.ndarray) -> np.ndarray:
-        t = t.ravel()
-        top = t.take(at) * gx + t.take(at + 1) * fx
-        bottom = t.take(at + w) * gx + t.take(at + (w + 1)) * fx
-        v = top * gy + bottom * fy
-        return v if finite else np.where(ok, v, np.nan)
-    return interp(tux), interp(tuy)
+
+def undistort_positions_lut(lut: UndistortLUT, P: np.ndarray) -> np.ndarray:
+    """:func:`undistort_points_lut` of the positions ``P`` (``(2, n)``: rows x, y), as ``(2, n)``
+    float64 (rows ux, uy; ``P`` itself as float64 for an identity table).
+
+    The cell is ``i0 = clip(floor(x), 0, w - 2)``, taken as ``trunc(clip(x, 0, w - 2))`` (the same
+    integer for every finite ``x``), and the four corners are read with flat ``take``s from the
+    raveled tables: the same float64 arithmetic as 2-D fancy indexing, 0.16 -> 0.10 ms CPU per
+    image (435 edge pixels). Each step is one numpy call for x and y (and for both tables):
+    ~25 us less."""
+    P = np.asarray(P, np.float64)
+    if lut.identity:
+        return P
+    h, w = lut.shape
+    n = P.shape[1]
+    # all finite unless the sum is not (a NaN or an infinity propagates): no per-element test then
+    finite = math.isfinite(float(np.add.reduce(P, axis=None)))
+    if not finite:
+        ok = np.isfinite(P).all(axis=0)
+        finite = bool(ok.all())
+    Q = P if finite else np.where(ok, P, 0.0)
+    ij = np.minimum(np.maximum(Q, 0), _limits(w, h)).astype(np.intp)
+    f = Q - ij  # outside [0, 1] beyond the border: linear extrapolation of the last cells
+    g = 1.0 - f
+    at = ij[1] * w + ij[0]
+    lo, hi = (int(np.minimum.reduce(ij[1])), int(np.maximum.reduce(ij[1])) + 2) if n else (0, 0)
+    tux, tuy, _ = lut.rows(lo, hi)
+    # both tables' four corners (top-left, bottom-left, top-right, bottom-right) in one array
+    at4 = at + np.array([0, w, 1, w + 1])[:, None]
+    corners = np.empty((2, 4, n), tux.dtype)
+    tux.ravel().take(at4, out=corners[0])
+    tuy.ravel().take(at4, out=corners[1])
+    rows = corners[:, :2] * g[0] + corners[:, 2:] * f[0]  # (2, 2, n): each table's top and bottom
+    U = rows[:, 0] * g[1] + rows[:, 1] * f[1]
+    return U if finite else np.where(ok, U, np.nan)
+
+
+@functools.lru_cache(maxsize=8)
+def _limits(w: int, h: int) -> np.ndarray:
+    """``[[w - 2], [h - 2]]`` (float64, read-only): the last cell's corner in x and y."""
+    lim = np.array([[w - 2.0], [h - 2.0]])
+    lim.setflags(write=False)
+    return lim
