@@ -123,15 +123,30 @@ def to_hsv(image: np.ndarray) -> np.ndarray:
 
 def mask_of_hsv(hsv: np.ndarray, lower: HSV, upper: HSV) -> np.ndarray:
     """:func:`hsv_mask` of an image already converted by :func:`to_hsv`."""
+    bounds = _bounds(tuple(lower), tuple(upper))
+    if len(bounds) == 1:
+        return cv2.inRange(hsv, *bounds[0])
+    return cv2.bitwise_or(cv2.inRange(hsv, *bounds[0]), cv2.inRange(hsv, *bounds[1]))
+
+
+@functools.lru_cache(maxsize=32)
+def _bounds(lower: HSV, upper: HSV) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """The ``(lo, hi)`` ``uint8`` bound arrays of the ``inRange`` calls of :func:`mask_of_hsv`
+    (two for a range through red), made once per range (read-only)."""
     lo = np.array(lower, dtype=np.uint8)
     hi = np.array(upper, dtype=np.uint8)
     if lower[0] <= upper[0]:
-        return cv2.inRange(hsv, lo, hi)
-    hi1 = hi.copy()
-    hi1[0] = 179
-    lo2 = lo.copy()
-    lo2[0] = 0
-    return cv2.bitwise_or(cv2.inRange(hsv, lo, hi1), cv2.inRange(hsv, lo2, hi))
+        pairs = ((lo, hi),)
+    else:
+        hi1 = hi.copy()
+        hi1[0] = 179
+        lo2 = lo.copy()
+        lo2[0] = 0
+        pairs = ((lo, hi1), (lo2, hi))
+    for pair in pairs:
+        for a in pair:
+            a.setflags(write=False)
+    return pairs
 
 
 @functools.lru_cache(maxsize=16)
