@@ -111,9 +111,10 @@ def _plane_inliers(x: np.ndarray, y: np.ndarray, v: np.ndarray, keep: np.ndarray
     n = xs.size
     if n < 10:
         return None
-    sx, sy, sv = float(xs.sum()), float(ys.sum()), float(vs.sum())
-    sxx, sxy, syy = float((xs * xs).sum()), float((xs * ys).sum()), float((ys * ys).sum())
-    sxv, syv = float((xs * vs).sum()), float((ys * vs).sum())
+    add = np.add.reduce  # ndarray.sum without its Python wrapper (the same pairwise sums)
+    sx, sy, sv = float(add(xs)), float(add(ys)), float(add(vs))
+    sxx, sxy, syy = float(add(xs * xs)), float(add(xs * ys)), float(add(ys * ys))
+    sxv, syv = float(add(xs * vs)), float(add(ys * vs))
     A = ((float(n), sx, sy), (sx, sxx, sxy), (sy, sxy, syy))
     rhs = (sv, sxv, syv)
 
@@ -145,6 +146,17 @@ def _v_histogram(roi: np.ndarray, mask8: np.ndarray, value: np.ndarray | None = 
     return V8, cv2.calcHist([V8], [0], mask8, [256], [0, 256]).ravel()
 
 
+def _mode(hist: np.ndarray, area: float) -> int:
+    """The brightness level whose 5-bin window of the (float32) histogram of ``area`` pixels
+    holds the most: ``argmax(np.convolve(hist, np.ones(5), "same"))``, the window sums by
+    ``cv2.boxFilter`` when they are exact in float32 (integer counts below 2^24; 6 instead of
+    10 us)."""
+    if not area < 2.0 ** 24:
+        return int(np.argmax(np.convolve(hist, np.ones(5), "same")))
+    sums = cv2.boxFilter(hist.reshape(1, -1), -1, (5, 1), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    return int(sums.argmax())
+
+
 def face_outline(image: np.ndarray, comp: Component, lut: UndistortLUT, params: PlateParams
                  ) -> np.ndarray | None:
     """The outline ``(n, 2)`` (undistorted pixels, float64) of the dominant flat face of the
@@ -165,13 +177,13 @@ def face_outline(image: np.ndarray, comp: Component, lut: UndistortLUT, params: 
     area = float(hist.sum())
     if area < 12:
         return None
-    mode = int(np.argmax(np.convolve(hist, np.ones(5), "same")))
+    mode = _mode(hist, area)
     quick = hist[max(mode - _QUICK_BAND, 0):mode + _QUICK_BAND + 1].sum()
     if quick < _QUICK_SHARE * params.min_face_share * area:
         return None
     V8, hist = _v_histogram(roi, mask8, value)
     area = float(hist.sum())
-    mode = int(np.argmax(np.convolve(hist, np.ones(5), "same")))
+    mode = _mode(hist, area)
     V = V8.astype(np.float32)
     mask = mask8 > 0
     # the box's border counts as outside: the component touches its box on all four sides
