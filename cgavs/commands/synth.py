@@ -8,10 +8,11 @@ from cgavs.commands._common import FiniteFloat, check_file_name, check_outputs, 
 from cgavs.io.source_types import FPS_RANGE
 from cgavs.text import counted
 
-#: Bounds of the size and count options (usage errors, exit 2). Images are rendered whole in
-#: memory (a few float32 copies of w x h x 3), so a side of at most 16384 px keeps one view
-#: within a few GB (--width 1000000 wrote a rig that synth scenes then died on with
-#: 'unexpected MemoryError'); counts are capped where a run would take hours.
+#: Bounds of the size and count options (usage errors, exit 2). Views are rendered in row
+#: blocks, so memory is about 5 bytes a pixel a view (its uint8 image and masks) plus ~100 MB
+#: whatever the size (docs/synth.md, "Memory"); 16384 px a side keeps a frame to minutes
+#: (--width 1000000 wrote a rig that synth scenes then died on with 'unexpected MemoryError');
+#: counts are capped where a run would take hours.
 MIN_SIDE, MAX_SIDE = 16, 16384
 MAX_COUNT = 100_000  # synth scenes --count (~50 pairs/s at 640 x 480: about half an hour)
 MAX_VIEWS = 1000  # synth calibration --views
@@ -143,6 +144,8 @@ def scenes_cmd(out_dir: str | None, output_opt: str | None, rig: str, count: int
                          progress=lambda it: progress(it, total=count, desc="render", unit="pair",
                                                       quiet=quiet))
     dt = time.perf_counter() - t0
+    # frames with more than 3 % of the object hidden by another body in either view (an object
+    # that is not in front of both cameras is refused while placing it, so --occlusion 0 gives 0)
     occluded = sum(1 for r in truth if min(r["left_visible"], r["right_visible"]) < 0.97)
     summary(f"wrote {out_dir}: {counted(len(truth), 'stereo frame')} ({occluded} partly occluded), "
             f"{len(truth) / dt:.1f} pairs/s" + (", scenes.mcap" if mcap else ""), quiet)

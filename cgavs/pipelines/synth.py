@@ -28,7 +28,7 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from cgavs.errors import InputError
+from cgavs.errors import GeometryError, InputError
 from cgavs.io.atomic import atomic_dir
 from cgavs.io.calibration import StereoCalibration, read_calibration, write_calibration
 from cgavs.synth.motion import random_path, scene_at
@@ -47,8 +47,9 @@ RIGHT_TOPIC = "/stereo/right/image_raw/compressed"
 RIGHT_OFFSET_MAX_FRACTION = 0.1
 #: ``motion`` values of :func:`synth_scenes`
 MOTIONS = ("none", "smooth")
-#: the largest image side (px) the renderers take: a view is rendered whole in memory (a few
-#: float32 copies of w x h x 3), so a rig of 1,000,000 x 1,000,000 px was 'unexpected MemoryError'
+#: the largest image side (px) the renderers take: views are rendered in row blocks (about 5
+#: bytes a pixel for a view's image and masks, plus a block), but a side of 16384 px is already
+#: minutes a frame; a rig of 1,000,000 x 1,000,000 px was 'unexpected MemoryError'
 MAX_IMAGE_SIDE = 16384
 
 
@@ -87,6 +88,16 @@ def encode_image(image: np.ndarray, fmt: str) -> bytes:
     return buf.tobytes()
 
 
+def _placed(rig: str | os.PathLike[str] | StereoCalibration, what: str, draw: Callable):
+    """``draw()`` (a random scene or board pose); a :class:`GeometryError` (nothing could be
+    placed in view of both cameras: the rig's fault) becomes an :class:`InputError` naming
+    the rig file and ``what`` was being drawn."""
+    try:
+        return draw()
+    except GeometryError as exc:
+        raise InputError(None if isinstance(rig, StereoCalibration) else rig, f"{what}: {exc}") from None
+
+
 def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | StereoCalibration,
                  *, count: int = 20, seed: int = 0, mcap: bool = False, fmt: str = "png",
                  fps: float = 10.0, occlusion_prob: float = 0.3, colour: str | None = "red",
@@ -116,7 +127,8 @@ def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | 
     max_delay_ns = max(6, int(RIGHT_OFFSET_MAX_FRACTION * 1e9 / fps))
     truth: list[dict] = []
     frames = range(count) if progress is None else progress(range(count))
-    with atomic_dir(out_dir) as tmp, contextlib.ExitStack() as stack:
+    # an earlier run with --mcap left scenes.mcap: a rerun without it replaces the folder too
+    with atomic_dir(out_dir, replaces=("scenes.mcap",)) as tmp, contextlib.ExitStack() as stack:
         (tmp / "left").mkdir()
         (tmp / "right").mkdir()
         if mcap:
@@ -127,13 +139,15 @@ def synth_scenes(out_dir: str | os.PathLike[str], rig: str | os.PathLike[str] | 
                                                 "left_topic": LEFT_TOPIC, "right_topic": RIGHT_TOPIC})
         base = path = None
         if motion == "smooth":
-            base = random_scene(calib, cams, np.random.default_rng([int(seed), SEQUENCE_STREAM]),
-                                occlusion_prob, colour=colour)
+            base = _placed(rig, "the sequence", lambda: random_scene(
+                calib, cams, np.random.default_rng([int(seed), SEQUENCE_STREAM]), occlusion_prob,
+                colour=colour))
             path = random_path(np.random.default_rng([int(seed), PATH_STREAM]))
         for i in frames:
             rng = np.random.default_rng([int(seed), int(i)])
             if base is None:
-                scene = random_scene(calib, cams, rng, occlusion_prob, colour=colour)
+                scene = _placed(rig, f"frame {i}", lambda rng=rng: random_scene(
+                    calib, cams, rng, occlusion_prob, colour=colour))
             else:
                 scene = scene_at(base, path, i / fps, cams, noise_seed=int(rng.integers(2**31 - 2)))
             left, right = render_scene(scene, cams, noise)
@@ -214,7 +228,8 @@ def synth_calibration(out_dir: str | os.PathLike[str],
         for i in items:
             rng = np.random.default_rng([int(seed), int(i), 0xB0A])
             partial = i in partial_views
-            R, t = random_board_pose(rng, cams, spec, partial=partial)
+            R, t = _placed(rig, f"view {i}", lambda rng=rng, partial=partial: random_board_pose(
+                rng, cams, spec, partial=partial))
             ldir = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.8, -0.1), -1.0])
             light = Lighting(ldir / np.linalg.norm(ldir), rng.uniform(0.45, 0.6), rng.uniform(0.35, 0.5),
                              (rng.uniform(-0.4, 0.4), rng.uniform(-0.4, 0.4)), rng.uniform(0.0, 0.3))

@@ -26,7 +26,7 @@ import numpy as np
 
 from cgavs.errors import GeometryError
 from cgavs.synth.geometry import ViewCamera
-from cgavs.synth.render import Effects, Lighting, NoiseBank
+from cgavs.synth.render import Effects, Lighting, NoiseBank, block_rows, blur_kernel, noise_blocks, row_blocks
 
 DICTIONARIES = {"4x4_50": cv2.aruco.DICT_4X4_50, "5x5_100": cv2.aruco.DICT_5X5_100,
                 "6x6_250": cv2.aruco.DICT_6X6_250}
@@ -97,15 +97,18 @@ def board_texture(spec: BoardSpec, ppsq: int = 64) -> BoardTexture:
     return BoardTexture(img, x0 - spec.square, y0 - spec.square, spec.square / ppsq)
 
 
-def _plane_maps(cam: ViewCamera, R: np.ndarray, t: np.ndarray, tex: BoardTexture) -> np.ndarray:
-    """Remap coordinates ``(H, W, 2)`` of the board texture at every (sub)pixel ray."""
+def _plane_maps(cam: ViewCamera, R: np.ndarray, t: np.ndarray, tex: BoardTexture,
+                rays: np.ndarray | None = None) -> np.ndarray:
+    """Remap coordinates ``(n, W, 2)`` of the board texture at the (sub)pixel ``rays``
+    (default: every ray of ``cam``)."""
     # normalised point (x, y, 1) ~ G (X_b, Y_b, 1), G = [Rc R e1 | Rc R e2 | Rc t + tc]
     Rc = cam.R @ R
     G = np.stack([Rc[:, 0], Rc[:, 1], cam.R @ t + cam.t], axis=1)
     S = np.array([[1 / tex.texel, 0, -tex.x_min / tex.texel - 0.5],
                   [0, 1 / tex.texel, -tex.y_min / tex.texel - 0.5], [0, 0, 1]])
     Hm = S @ np.linalg.inv(G)
-    rays = cam.rays
+    if rays is None:
+        rays = cam.ray_rows(0, cam.grid[1])
     maps = cv2.perspectiveTransform(rays.reshape(-1, 1, 2).astype(np.float64), Hm)
     # rays meeting the plane behind the camera map nowhere
     n_c = Rc[:, 2]
@@ -118,38 +121,50 @@ def _plane_maps(cam: ViewCamera, R: np.ndarray, t: np.ndarray, tex: BoardTexture
 
 def render_board_view(cam: ViewCamera, spec: BoardSpec, tex: BoardTexture, R: np.ndarray,
                       t: np.ndarray, light: Lighting, fx: Effects, wall: float = 0.4,
-                      noise: NoiseBank | None = None) -> np.ndarray:
-    """Grey-world BGR ``uint8`` image of the board in front of a plain wall."""
-    maps = _plane_maps(cam, R, t, tex)
-    face = cv2.remap(tex.image, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                     borderValue=0).astype(np.float32)
-    on_board = cv2.remap(np.full(tex.image.shape, 255, np.uint8), maps, None, cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=0).astype(np.float32) / 255
+                      noise: NoiseBank | None = None, rows: int | None = None) -> np.ndarray:
+    """Grey-world BGR ``uint8`` image of the board in front of a plain wall.
+
+    Rendered in blocks of ``rows`` image rows (default :func:`~cgavs.synth.render.block_rows`)
+    with the blur's half width more on both sides, as :func:`~cgavs.synth.render.render_view`:
+    the memory does not grow with the image beyond its ``uint8`` result, the bytes are the same.
+    """
+    w, h = cam.size
+    ss = cam.ss
+    rows = block_rows(cam) if rows is None else int(rows)
+    out = np.empty((h, w, 3), np.uint8)
     ldir = np.asarray(light.direction, float)
     ldir /= np.linalg.norm(ldir)
     normal = -(R[:, 2])                                    # printed face towards the cameras
     shade = light.ambient + light.diffuse * max(0.0, float(normal @ ldir))
-    albedo = 0.07 + 0.83 * face / 255                      # black ink 0.07, white paper 0.9
-    img = (on_board * albedo * shade + (1 - on_board) * wall) * 255
-    if cam.ss > 1:
-        img = cv2.resize(img, cam.size, interpolation=cv2.INTER_AREA)
-    h, w = img.shape
+    ones = np.full(tex.image.shape, 255, np.uint8)
     x = np.linspace(-0.5, 0.5, w, dtype=np.float32)[None, :]
-    y = np.linspace(-0.5, 0.5, h, dtype=np.float32)[:, None]
-    gain = 1.0 + light.gradient[0] * x + light.gradient[1] * y - light.vignette * 2 * (x * x + y * y)
-    img = img * np.clip(gain, 0.05, None)
-    if fx.blur_sigma > 0:
-        k = 2 * int(np.ceil(3 * fx.blur_sigma)) + 1
-        img = cv2.GaussianBlur(img, (k, k), fx.blur_sigma)
-    img = cv2.cvtColor(img.astype(np.float32), cv2.COLOR_GRAY2BGR)
-    img *= np.array([0.97, 1.0, 1.03], np.float32)          # a slightly warm light
-    if fx.noise_sigma > 0:
-        if noise is not None and noise.size == cam.size:
-            nz = noise.window(fx.noise_seed)
+    y_all = np.linspace(-0.5, 0.5, h, dtype=np.float32)[:, None]
+    blocks = row_blocks(h, rows, blur_kernel(fx) // 2)
+    for (y0, y1, a0, a1), nz in zip(blocks, noise_blocks(noise, fx, cam.size, [b[1] - b[0] for b in blocks]),
+                                    strict=True):
+        maps = _plane_maps(cam, R, t, tex, cam.ray_rows(a0 * ss, a1 * ss))
+        face = cv2.remap(tex.image, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                         borderValue=0).astype(np.float32)
+        on_board = cv2.remap(ones, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                             borderValue=0).astype(np.float32) / 255
+        del maps
+        albedo = 0.07 + 0.83 * face / 255                      # black ink 0.07, white paper 0.9
+        img = (on_board * albedo * shade + (1 - on_board) * wall) * 255
+        if ss > 1:
+            img = cv2.resize(img, (w, a1 - a0), interpolation=cv2.INTER_AREA)
+        y = y_all[a0:a1]
+        gain = 1.0 + light.gradient[0] * x + light.gradient[1] * y - light.vignette * 2 * (x * x + y * y)
+        img = img * np.clip(gain, 0.05, None)
+        k = blur_kernel(fx)
+        if k:
+            img = cv2.GaussianBlur(img, (k, k), fx.blur_sigma)
+        img = cv2.cvtColor(img[y0 - a0:y1 - a0].astype(np.float32), cv2.COLOR_GRAY2BGR)
+        img *= np.array([0.97, 1.0, 1.03], np.float32)          # a slightly warm light
+        if nz is not None:
+            out[y0:y1] = cv2.addWeighted(img, 1.0, nz, float(fx.noise_sigma), 0.0, dtype=cv2.CV_8U)
         else:
-            nz = np.random.default_rng(int(fx.noise_seed)).standard_normal(img.shape, np.float32)
-        return cv2.addWeighted(img, 1.0, nz, float(fx.noise_sigma), 0.0, dtype=cv2.CV_8U)
-    return cv2.convertScaleAbs(img)
+            out[y0:y1] = cv2.convertScaleAbs(img)
+    return out
 
 
 def project_corners(cam: ViewCamera, spec: BoardSpec, R: np.ndarray, t: np.ndarray) -> np.ndarray:

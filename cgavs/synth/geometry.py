@@ -25,13 +25,41 @@ import numpy as np
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 60, 1e-12)
 
 
+#: a camera keeps the rays of all its (sub)pixels when there are at most this many (32 MB of
+#: float32 pairs, 2048 x 1952 pixels without supersampling); a larger one computes the rays of
+#: each row block as it renders it (the same numbers: each ray is computed on its own), so the
+#: memory of a render does not grow with the image (docs/synth.md, "Memory")
+RAYS_KEPT_MAX = 4_000_000
+
+
+def _grid_coords(n: int, ss: int) -> np.ndarray:
+    """Pixel coordinates of the ``n * ss`` (sub)pixel centres along one image axis."""
+    offs = (np.arange(ss) + 0.5) / ss - 0.5
+    return (np.arange(n)[:, None] + offs[None, :]).ravel()
+
+
+def _rays(K: np.ndarray, dist: np.ndarray, us: np.ndarray, vs: np.ndarray) -> np.ndarray:
+    """Rays ``(len(vs), len(us), 2)`` float32 of the distorted pixel points ``(us x vs)``."""
+    uu, vv = np.meshgrid(us, vs)
+    pts = np.stack([uu.ravel(), vv.ravel()], -1).reshape(-1, 1, 2)
+    if dist.size and np.any(dist != 0):
+        norm = cv2.undistortPoints(pts, K, dist, None, None, None, _UNDISTORT_CRITERIA)
+    else:
+        Kinv = np.linalg.inv(K)
+        norm = (pts.reshape(-1, 2) @ Kinv[:2, :2].T + Kinv[:2, 2]).reshape(-1, 1, 2)
+    return norm.reshape(len(vs), len(us), 2).astype(np.float32)
+
+
 @dataclass(frozen=True)
 class ViewCamera:
-    """One camera of a rig with its precomputed pixel rays.
+    """One camera of a rig with its pixel rays.
 
-    ``rays`` is ``(h * ss, w * ss, 2)`` float32 normalised coordinates ``(x_n, y_n)`` of the
-    (sub)pixel centres; with supersampling ``ss`` the subpixel centres of pixel ``(u, v)``
-    are ``u + (k + 0.5)/ss - 0.5``, ``k = 0..ss-1``.
+    A ray is ``(h * ss, w * ss, 2)``-grid float32 normalised coordinates ``(x_n, y_n)`` of a
+    (sub)pixel centre; with supersampling ``ss`` the subpixel centres of pixel ``(u, v)``
+    are ``u + (k + 0.5)/ss - 0.5``, ``k = 0..ss-1``. ``rays`` (and ``rays_half``, every second
+    ray grid row and column from index ``1`` (``ss`` with supersampling), for the blurry
+    background layer) hold all of them for an image of at most :data:`RAYS_KEPT_MAX` rays,
+    else ``None``: :meth:`ray_rows` and :meth:`half_rows` give any rows either way.
     """
 
     K: np.ndarray
@@ -39,7 +67,7 @@ class ViewCamera:
     size: tuple[int, int]
     R: np.ndarray
     t: np.ndarray
-    rays: np.ndarray
+    rays: np.ndarray | None
     ss: int = 1
     rays_half: np.ndarray | None = None   # every second pixel centre (u, v odd), for blurry layers
 
@@ -48,29 +76,57 @@ class ViewCamera:
         """Camera centre in the left frame, ``-R^T t``."""
         return -self.R.T @ self.t
 
+    @property
+    def grid(self) -> tuple[int, int]:
+        """``(width, height)`` of the ray grid: the image size times ``ss``."""
+        return self.size[0] * self.ss, self.size[1] * self.ss
+
+    @property
+    def half_grid(self) -> tuple[int, int]:
+        """``(width, height)`` of the :attr:`rays_half` grid."""
+        start = 1 if self.ss == 1 else self.ss
+        gw, gh = self.grid
+        return len(range(start, gw, 2 * self.ss)), len(range(start, gh, 2 * self.ss))
+
+    def ray_rows(self, r0: int, r1: int) -> np.ndarray:
+        """Rays of the ray-grid rows ``r0 .. r1 - 1``, ``(r1 - r0, w * ss, 2)`` float32."""
+        if self.rays is not None:
+            return self.rays[r0:r1]
+        w, h = self.size
+        return _rays(self.K, self.dist, _grid_coords(w, self.ss), _grid_coords(h, self.ss)[r0:r1])
+
+    def half_rows(self, s0: int, s1: int) -> np.ndarray:
+        """Rows ``s0 .. s1 - 1`` of the :attr:`rays_half` grid."""
+        if self.rays_half is not None:
+            return self.rays_half[s0:s1]
+        w, h = self.size
+        start, step = (1 if self.ss == 1 else self.ss), 2 * self.ss
+        return _rays(self.K, self.dist, _grid_coords(w, self.ss)[start::step],
+                     _grid_coords(h, self.ss)[start::step][s0:s1])
+
 
 def make_view_camera(K: np.ndarray, dist: np.ndarray, size: tuple[int, int],
                      R: np.ndarray | None = None, t: np.ndarray | None = None,
-                     ss: int = 1) -> ViewCamera:
-    """Precompute the rays of a camera (``ss`` x ``ss`` supersampling)."""
+                     ss: int = 1, keep_rays: bool | None = None) -> ViewCamera:
+    """A camera (``ss`` x ``ss`` supersampling); its rays are computed now and kept when
+    ``keep_rays`` (default: when there are at most :data:`RAYS_KEPT_MAX`)."""
     w, h = int(size[0]), int(size[1])
-    offs = (np.arange(ss) + 0.5) / ss - 0.5
-    us = (np.arange(w)[:, None] + offs[None, :]).ravel()
-    vs = (np.arange(h)[:, None] + offs[None, :]).ravel()
-    uu, vv = np.meshgrid(us, vs)
-    pts = np.stack([uu.ravel(), vv.ravel()], -1).reshape(-1, 1, 2)
+    K = np.asarray(K, float)
     dist = np.asarray(dist, float).ravel()
-    if dist.size and np.any(dist != 0):
-        norm = cv2.undistortPoints(pts, K, dist, None, None, None, _UNDISTORT_CRITERIA)
-    else:
-        Kinv = np.linalg.inv(K)
-        norm = (pts.reshape(-1, 2) @ Kinv[:2, :2].T + Kinv[:2, 2]).reshape(-1, 1, 2)
-    rays = norm.reshape(h * ss, w * ss, 2).astype(np.float32)
-    half = rays[1::2, 1::2] if ss == 1 else rays[ss::2 * ss, ss::2 * ss]
-    return ViewCamera(K=np.asarray(K, float), dist=dist, size=(w, h),
+    if keep_rays is None:
+        keep_rays = w * h * ss * ss <= RAYS_KEPT_MAX
+    rays = half = None
+    if keep_rays:  # filled in blocks of rows: all at once took ~50 bytes a ray in float64 temporaries
+        us, vs = _grid_coords(w, ss), _grid_coords(h, ss)
+        rays = np.empty((len(vs), len(us), 2), np.float32)
+        step = max(1, (1 << 18) // len(us))
+        for r0 in range(0, len(vs), step):
+            rays[r0:r0 + step] = _rays(K, dist, us, vs[r0:r0 + step])
+        half = np.ascontiguousarray(rays[1::2, 1::2] if ss == 1 else rays[ss::2 * ss, ss::2 * ss])
+    return ViewCamera(K=K, dist=dist, size=(w, h),
                       R=np.eye(3) if R is None else np.asarray(R, float),
                       t=np.zeros(3) if t is None else np.asarray(t, float), rays=rays, ss=ss,
-                      rays_half=np.ascontiguousarray(half))
+                      rays_half=half)
 
 
 def project(cam: ViewCamera, X_left: np.ndarray, distort: bool = True) -> np.ndarray:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cgavs.synth.render import Body
-from cgavs.synth.scene import Scene, SceneObject, axis_rotation, in_view, prism_rotation
+from cgavs.synth.scene import Scene, SceneObject, axis_rotation, edge_pad, in_view, prism_rotation
 from cgavs.synth.shapes import Prism
 
 
@@ -86,7 +86,7 @@ def scene_at(base: Scene, path: MotionPath, t: float, cams: tuple, noise_seed: i
     for s in np.linspace(1.0, 0.0, 11):
         R, c, a, ends = _pose(obj, mid, d, float(s))
         depth = float(c[2])
-        margin = 0.25 * rad * cams[0].K[0, 0] / depth + 8
+        margin = 0.25 * rad * cams[0].K[0, 0] / depth + edge_pad(cams)
         if s == 0.0 or in_view(cams, np.vstack([ends, c]), margin=margin):
             break
     body = Body(shape, R, c - R @ shape.centroid(), obj.body.material)

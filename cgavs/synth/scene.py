@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from cgavs.errors import GeometryError
 from cgavs.synth.geometry import ViewCamera, line_through, make_view_camera, project, rotation_from_z
 from cgavs.synth.render import (
     Background,
@@ -45,6 +46,9 @@ from cgavs.vision.camera import StereoCalibration
 HUES: dict[str, int] = {"red": 0, "orange": 17, "yellow": 30, "green": 60, "cyan": 92,
                         "blue": 115, "magenta": 155}
 KINDS = ("bottle", "cup", "cone", "vase", "prism")
+#: random poses tried per object before the scene is refused (the first 40 shrink the spread
+#: of position and roll towards the image centre, the rest keep the last, narrowest spread)
+PLACE_TRIES = 200
 
 
 @dataclass(frozen=True)
@@ -129,18 +133,31 @@ def axis_rotation(axis: int, ang: float) -> np.ndarray:
     return R
 
 
-def in_view(cams: tuple[ViewCamera, ViewCamera], pts: np.ndarray, margin: float) -> bool:
-    """Whether the 3D points ``pts`` (N, 3) are at least 0.1 in front of both cameras and project
-    ``margin`` pixels inside both images."""
-    for cam in cams:
+def view_problem(cams: tuple[ViewCamera, ViewCamera], pts: np.ndarray, margin: float) -> str | None:
+    """Why the 3D points ``pts`` (N, 3) are not in view (``None`` if they are): ``"behind
+    left"``/``"behind right"`` when one is less than 0.1 in front of that camera, ``"outside
+    left"``/``"outside right"`` when one projects less than ``margin`` pixels inside that image."""
+    for side, cam in zip(("left", "right"), cams, strict=True):
         X = pts @ cam.R.T + cam.t
         if np.any(X[:, 2] < 0.1):
-            return False
+            return f"behind {side}"
         px = project(cam, pts, distort=False)
         w, h = cam.size
         if np.any(px < margin) or np.any(px[:, 0] > w - 1 - margin) or np.any(px[:, 1] > h - 1 - margin):
-            return False
-    return True
+            return f"outside {side}"
+    return None
+
+
+def in_view(cams: tuple[ViewCamera, ViewCamera], pts: np.ndarray, margin: float) -> bool:
+    """Whether the 3D points ``pts`` (N, 3) are at least 0.1 in front of both cameras and project
+    ``margin`` pixels inside both images."""
+    return view_problem(cams, pts, margin) is None
+
+
+def edge_pad(cams: tuple[ViewCamera, ViewCamera]) -> float:
+    """The fixed part of the placement margin (px): 8, less in images under 48 px a side
+    (a sixth of the smaller side), where 8 px on both sides left no room for the object."""
+    return min(8.0, min(cams[0].size) / 6)
 
 
 def prism_rotation(a: np.ndarray, c: np.ndarray, mid: np.ndarray) -> np.ndarray:
@@ -162,8 +179,9 @@ def _place_object(rng: np.random.Generator, cams: tuple[ViewCamera, ViewCamera],
     length = float(np.linalg.norm(ends_o[1] - ends_o[0]))
     cen_o = shape.centroid()
     flip = rng.random() < 0.15
-    for attempt in range(40):
-        shrink = 1.0 - attempt / 50
+    problems: dict[str, int] = {}
+    for attempt in range(PLACE_TRIES):
+        shrink = 1.0 - min(attempt, 40) / 50
         depth = rng.uniform(0.5, 0.8)
         xn = rng.uniform(-0.2, 0.2) * shrink + mid[0] / depth
         yn = rng.uniform(-0.14, 0.14) * shrink
@@ -180,9 +198,34 @@ def _place_object(rng: np.random.Generator, cams: tuple[ViewCamera, ViewCamera],
         t = c - R @ cen_o
         ends = ends_o @ R.T + t
         _, rad = shape.bounding_sphere()
-        if in_view(cams, np.vstack([ends, c]), margin=0.25 * rad * cams[0].K[0, 0] / depth + 8):
-            break
-    return kind, shape, R, t, c, a, ends, length
+        problem = view_problem(cams, np.vstack([ends, c]),
+                               margin=0.25 * rad * cams[0].K[0, 0] / depth + edge_pad(cams))
+        if problem is None:
+            return kind, shape, R, t, c, a, ends, length
+        problems[problem] = problems.get(problem, 0) + 1
+    raise GeometryError(_placement_failure(kind, length, cams, problems))
+
+
+def _placement_failure(kind: str, length: float, cams: tuple[ViewCamera, ViewCamera],
+                       problems: dict[str, int]) -> str:
+    """The one-line reason no pose of :func:`_place_object` was in view of both cameras."""
+    worst = max(problems, key=lambda k: problems[k])
+    where, side = worst.split()
+    cam = cams[0] if side == "left" else cams[1]
+    w, h = cam.size
+    head = (f"could not place the object (a {length * 100:.0f} cm {kind}, 0.5-0.8 m in front of "
+            f"the left camera) in view of both cameras in {PLACE_TRIES} tries")
+    if where == "behind":
+        return (f"{head}: it was behind the {side} camera in {problems[worst]} of them "
+                f"(does the {side} camera face the other way? check the rig's R and T)")
+    span = length * float(cam.K[0, 0]) / 0.65
+    if span > 0.7 * min(w, h):
+        why = (f"fx {cam.K[0, 0]:.0f} px: its axis alone spans about {span:.0f} px at 0.65 m; "
+               "focal length too long for the image size?")
+    else:
+        why = (f"the cameras share no view 0.5-0.8 m ahead: baseline {np.linalg.norm(cams[1].t):.3g} m; "
+               "check the rig's R and T")
+    return f"{head}: it fell outside the {side} {w}x{h} image in {problems[worst]} of them ({why})"
 
 
 def _background_texture(rng: np.random.Generator, avoid: float, hues: list[int]) -> np.ndarray:
