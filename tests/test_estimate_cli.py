@@ -284,3 +284,33 @@ def test_a_track_window_too_fine_for_the_vote_names_the_flag(scenes, tmp_path):
     res = run("estimate", folder, "--calib", calib, "--config", cfg, "-o", tmp_path / "r.csv",
               "--track-window", "80")
     assert res.exit_code == 2 and "--track-window: 3201 angle bins" in res.output
+
+
+def test_a_bad_window_in_the_config_is_the_files_error_also_with_the_flags(scenes, tmp_path):
+    _, folder, calib, _ = scenes
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("tracking:\n  theta_window_deg: 120\n")
+    for extra in ([], ["--track"], ["--track-window", "5"]):
+        res = run("estimate", folder, "--calib", calib, "--config", cfg, "-o", tmp_path / "r.csv", *extra)
+        assert res.exit_code == 1 and str(cfg) in res.output, (extra, res.output)
+        assert "--track" not in res.output, (extra, res.output)
+
+
+def test_track_reaches_the_pipeline(scenes, tmp_path, monkeypatch):
+    """The parameters run_estimate gets: window 10 with --track, none by default (the rows of the
+    5 red-bar scenes are the same either way, so this checks the plumbing itself)."""
+    import cgavs.pipelines.estimate as pipeline
+
+    seen = []
+    real = pipeline.run_estimate
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["params"].tracking.theta_window_deg)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "run_estimate", spy)
+    _, folder, calib, _ = scenes
+    for extra in (["--track"], [], ["--track-window", "4"]):
+        res = run("estimate", folder, "--calib", calib, "-q", "-o", tmp_path / "r.csv", *extra)
+        assert res.exit_code == 0
+    assert seen == [10.0, None, 4.0]

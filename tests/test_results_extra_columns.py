@@ -79,3 +79,20 @@ def test_rows_without_extras_write_the_same_bytes_as_before():
     text = results_to_text(rows)
     assert text.splitlines()[0] == ",".join(COLUMNS)
     assert results_to_text(rows, extra_columns=()) == text
+
+
+def test_an_unnamed_column_with_data_is_kept_and_a_trailing_comma_is_not(tmp_path):
+    plain = tmp_path / "plain.csv"
+    write_results(plain, _features(3))
+    table = list(csv.reader(plain.open()))
+    n = len(table[0])
+    table[0] += ["", ""]  # two columns without a name: one with data, one empty (trailing comma)
+    for i, row in enumerate(table[1:]):
+        row += [f"v{i}" if i != 1 else "", ""]
+    path = tmp_path / "refs.csv"
+    with path.open("w", newline="") as f:
+        csv.writer(f).writerows(table)
+    _triangulate(path, path)
+    back = list(csv.reader(path.open()))
+    assert back[0][-1] == f"column_{n + 1}" and len(back[0]) == len(COLUMNS) + 1
+    assert [r[-1] for r in back[1:]] == ["v0", "", "v2"]

@@ -130,3 +130,38 @@ def test_mcap_annotations_take_a_rows_points_through_the_lens_in_one_call(tmp_pa
     write_results(tmp_path / "o.mcap", rows, image_size=tuple(calib.image_size),
                   cameras=calibration_cameras(calib))
     assert len(calls) == 3 * 2
+
+
+def test_a_damaged_zstd_chunk_is_a_one_line_error_with_the_rows_before_it(tmp_path):
+    """Bytes zeroed inside a compressed chunk: the indexed read's zstd error (not a CRC error:
+    it checks none) falls back to the linear read, whose CRC check stops at that chunk. Before:
+    'cgavs: error: unexpected ZstdError: ... Data corruption detected'."""
+    p = _chunked_mcap(tmp_path / "refs.mcap", _features(6))
+    data = bytearray(p.read_bytes())
+    magic = b"\x28\xb5\x2f\xfd"  # zstd frame magic: the 4th chunk's compressed records
+    at = -1
+    for _ in range(4):
+        at = data.index(magic, at + 1)
+    data[at + 8:at + 30] = bytes(22)
+    p.write_bytes(bytes(data))
+    with pytest.raises(ResultsTruncated) as exc:
+        read_results(p)
+    assert [r["frame"] for r in exc.value.rows] == [0, 1, 2]
+    res = CliRunner().invoke(cli, ["triangulate", str(p), "--calib", str(RIG), "-q",
+                                   "-o", str(tmp_path / "t.csv")])
+    assert res.exit_code == 1 and "unexpected" not in res.output and "truncated or corrupt MCAP" in res.output
+
+
+def test_triangulate_in_place_of_a_damaged_mcap_writes_nothing(tmp_path):
+    """The damaged input is kept as it is (its later chunks may hold rows another tool can
+    recover); writing the rows read to another file works."""
+    p = _chunked_mcap(tmp_path / "refs.mcap", _features(6))
+    data = bytearray(p.read_bytes())
+    at = -1
+    for _ in range(4):
+        at = data.index(b"\x28\xb5\x2f\xfd", at + 1)
+    data[at + 8:at + 30] = bytes(22)
+    p.write_bytes(bytes(data))
+    before = p.read_bytes()
+    res = CliRunner().invoke(cli, ["triangulate", str(p), "--calib", str(RIG), "-q", "-o", str(p)])
+    assert res.exit_code == 1 and "-o is the damaged input" in res.output and p.read_bytes() == before

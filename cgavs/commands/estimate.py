@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import click
 
@@ -22,6 +23,9 @@ from cgavs.commands._common import (
     warn,
 )
 from cgavs.io.source_types import FPS_RANGE, MAX_TIME_S
+
+if TYPE_CHECKING:
+    from cgavs.vision.params import EstimateParams
 
 #: ``--tolerance`` at most an hour: a wider left/right pairing window pairs unrelated frames.
 MAX_TOLERANCE_S = 3600.0
@@ -52,33 +56,37 @@ def _number(minimum: float | None = None, strict: bool = False,  # noqa: ANN202 
     return check
 
 
-def _load_params(config: str | None, overrides: dict, track: bool | None, window: float | None) -> object:
+def _load_params(config: str | None, overrides: dict, track: bool | None,
+                 window: float | None) -> EstimateParams:
     """The estimate parameters of ``config`` with the ``--color``/``--hsv-*`` ``overrides`` and
     ``--track``/``--no-track``/``--track-window`` applied to ``tracking.theta_window_deg``:
     ``--track-window`` sets it; ``--track`` keeps the config's window, or :data:`TRACK_WINDOW_DEG`
-    when it sets none; ``--no-track`` clears it; neither leaves the config's. A window the vote's
-    size limits refuse (with the config's ``theta_step_deg``) is a usage error naming the flag."""
+    when it sets none; ``--no-track`` clears it; neither leaves the config's. The file is
+    validated on its own first (its errors stay its own); a window that the vote's size limits
+    then refuse (with the file's ``theta_step_deg``) is a usage error naming the flag."""
     import dataclasses
 
     from cgavs.errors import ConfigError
     from cgavs.pipelines.estimate import load_params
 
-    key = "tracking.theta_window_deg"
-    flag = "--track-window" if window is not None else "--track"
     try:
-        params = load_params(config, overrides if window is None else {**overrides, key: window})
-        if track and window is None and params.tracking.theta_window_deg is None:
-            params = load_params(config, {**overrides, key: TRACK_WINDOW_DEG})
+        params = load_params(config, overrides)
     except ConfigError as exc:
         if exc.path is None and exc.key.startswith("--"):  # a bad --color/--hsv-*: usage, exit 2
             raise click.UsageError(exc.message) from None
-        if exc.key == key and (window is not None or track):
-            raise click.UsageError(f"{flag}: {exc.message.partition(': ')[2] or exc.message}") from None
         raise
     if track is False:
         off = dataclasses.replace(params.tracking, theta_window_deg=None)
-        params = dataclasses.replace(params, tracking=off)
-    return params
+        return dataclasses.replace(params, tracking=off)
+    value = window if window is not None else (
+        TRACK_WINDOW_DEG if track and params.tracking.theta_window_deg is None else None)
+    if value is None:
+        return params
+    try:
+        return load_params(config, {**overrides, "tracking.theta_window_deg": float(value)})
+    except ConfigError as exc:
+        flag = "--track-window" if window is not None else "--track"
+        raise click.UsageError(f"{flag}: {exc.message.partition(': ')[2] or exc.message}") from None
 
 
 def _hsv(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:

@@ -21,6 +21,11 @@ from mcap.writer import Writer as McapWriter
 
 from cgavs.errors import InputError
 
+try:  # a damaged zstd chunk fails to decompress before any CRC is looked at (indexed read)
+    from zstandard import ZstdError
+except ImportError:  # pragma: no cover - zstandard is a dependency of the mcap extras we use
+    ZstdError = McapError
+
 ROWS_TOPIC = "/cgavs/references"
 SCENE_TOPIC = "/cgavs/scene"
 ANNOTATION_TOPICS = {"left": "/cgavs/left/annotations", "right": "/cgavs/right/annotations"}
@@ -230,12 +235,14 @@ def _row_of(message: Any, channel: Any, path: Any, count: int) -> dict:
         raise InputError(path, f"{ROWS_TOPIC}: expected JSON, got {channel.message_encoding}")
     try:
         return json.loads(message.data)
-    except (ValueError, RecursionError) as exc:  # (a damaged chunk fails its CRC before this)
+    # (the indexed read checks no CRC: a damaged chunk that still decompresses ends here)
+    except (ValueError, RecursionError) as exc:
         raise InputError(path, f"{ROWS_TOPIC} message {count}: invalid JSON: {exc}") from None
 
 
-#: what mcap's readers raise on a damaged or cut file (EOFError, struct.error: a record cut short)
-_DAMAGE = (McapError, ValueError, OSError, EOFError, RecursionError, struct.error)
+#: what mcap's readers raise on a damaged or cut file (EOFError, struct.error: a record cut short;
+#: ZstdError: a damaged compressed chunk)
+_DAMAGE = (McapError, ValueError, OSError, EOFError, RecursionError, struct.error, ZstdError)
 
 
 def read_mcap_rows(path: Path | str, data: bytes | None = None) -> McapRows:

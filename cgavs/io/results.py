@@ -17,7 +17,8 @@ take them as ``extra_columns``, after cgavs's own, so ``triangulate`` keeps them
 place). A CSV cell is kept as its text (an empty cell: ``None``); a JSONL/MCAP value as the
 JSON value it is (NaN and infinities: ``null``); written as CSV, a value that is not text is
 its compact JSON (``true``, ``[1,2]``), ``None`` an empty cell. A CSV column without a name
-(a trailing comma) is not kept.
+is kept as ``column_N`` (``N`` its 1-based position) when any of its cells holds something; an
+empty one (a trailing comma on every line) is dropped.
 
 Bytes are deterministic: floats are written with Python's shortest round-trip ``repr``
 (so reading gives back exactly the float that was written), integers as integers, and the
@@ -348,6 +349,8 @@ def _read_csv(path: Path, text: str, required: Sequence[str]) -> list[Row]:
     index = {c: header.index(c) for c in COLUMNS if c in header}
     known = set(COLUMNS)
     extra = [(h, i) for i, h in enumerate(header) if h and h not in known]  # a user's own
+    unnamed = {i: _free_name(f"column_{i + 1}", header) for i, h in enumerate(header) if not h}
+    extra += [(name, i) for i, name in unnamed.items()]
     rows: list[Row] = []
     for lineno, fields in enumerate(reader, start=2):
         if not fields:
@@ -370,7 +373,18 @@ def _read_csv(path: Path, text: str, required: Sequence[str]) -> list[Row]:
         for c, i in extra:
             row[c] = fields[i] if fields[i] != "" else None
         rows.append(row)
+    for name in unnamed.values():  # a trailing comma: nothing to keep
+        if all(r[name] is None for r in rows):
+            for r in rows:
+                del r[name]
     return rows
+
+
+def _free_name(name: str, header: list[str]) -> str:
+    """``name``, with ``_`` appended until no header column has it."""
+    while name in header:
+        name += "_"
+    return name
 
 
 class NotResultsError(InputError):

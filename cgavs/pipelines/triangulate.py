@@ -192,6 +192,16 @@ def behind_camera_warning(rows: list[dict[str, Any]], calib_name: str) -> str | 
     return check.warning(calib_name)
 
 
+def _same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    """Whether two paths name one existing file (``-``, stdin/stdout, never does)."""
+    if str(a) == "-" or str(b) == "-":
+        return False
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
 def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration | str | os.PathLike[str],
                     output: str | os.PathLike[str], *, fmt: str | None = None,
                     stereo: StereoParams = StereoParams()) -> TriangulateSummary:
@@ -207,6 +217,9 @@ def run_triangulate(features: str | os.PathLike[str], calib: StereoCalibration |
     except ResultsTruncated as exc:
         if not exc.rows:
             raise InputError(exc.path, f"{exc.message}; nothing written") from None
+        if _same_file(features, output):  # the damaged input may hold more rows for another tool
+            raise InputError(exc.path, f"{exc.message}; nothing written: -o is the damaged input "
+                                       "itself (write the rows read to another file)") from None
         rows, truncated = exc.rows, exc
     if not rows:
         raise InputError(name, "no rows")

@@ -115,7 +115,9 @@ class UndistortLUT:
             return x.astype(np.float32), y.astype(np.float32)
         if np.size(y) == 0:
             return self._ux[y, x], self._uy[y, x]
-        ux, uy, _ = self.rows(int(np.min(y)), int(np.max(y)) + 1)
+        lo = int(np.min(y))
+        # a negative index reads from the end, as numpy does: then every row is built
+        ux, uy, _ = self.rows(0 if lo < 0 else lo, self.shape[0] if lo < 0 else int(np.max(y)) + 1)
         return ux[y, x], uy[y, x]
 
 
