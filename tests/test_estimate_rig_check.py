@@ -64,6 +64,7 @@ def test_many_inconsistent_frames_get_one_warning_naming_the_option():
     assert got is not None and got.startswith("7 of 12 frames with both lines are inconsistent_planes")
     assert "within ~42 deg of the viewing direction" in got and "--max-plane-ratio 0" in got
     assert "within ~19 deg" in inconsistent_warning({"inconsistent_planes": 4}, 3.0)
+    assert "a ratio of 1 or less" in inconsistent_warning({"inconsistent_planes": 4}, 0.8)
     assert inconsistent_warning({"ok": 470, "inconsistent_planes": 8}, 1.5) is None  # 1.7 %: quiet
     assert inconsistent_warning({"ok": 1, "inconsistent_planes": 2}, 1.5) is None  # too few to say
     assert inconsistent_warning({"inconsistent_planes": 9}, None) is None  # the test is off

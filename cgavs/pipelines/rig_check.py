@@ -65,8 +65,10 @@ def inconsistent_warning(statuses: dict[str, int], max_plane_ratio: float | None
     if not max_plane_ratio or bad < INCONSISTENT_MIN or bad < INCONSISTENT_SHARE * both:
         return None
     limit = math.degrees(math.asin(min(1.0, 1.0 / max_plane_ratio)))
+    pose = (f"an object axis within ~{limit:.0f} deg of the viewing direction (pointing at the rig)"
+            if max_plane_ratio > 1 else "any object axis (a ratio of 1 or less flags correct pairs too)")
     return (f"{bad} of {both} frames with both lines are inconsistent_planes: a wrong line in one camera, "
-            f"or an object axis within ~{limit:.0f} deg of the viewing direction (pointing at the rig), "
+            f"or {pose}, "
             f"which the plane-ratio test (--max-plane-ratio {max_plane_ratio:g}) cannot tell apart; for "
             "such poses use --max-plane-ratio 0 (off) or a larger ratio (R: axes down to asin(1/R) "
             "from the view)")
