@@ -75,3 +75,42 @@ def test_annotations_undistort_onto_the_rows(outputs):
             assert np.hypot(cu[0] - row[f"{side}_cx"], cu[1] - row[f"{side}_cy"]) < 1e-3
             checked += 1
     assert checked >= 30 and moved > 1.0  # the raw points are off the undistorted line by > 1 px
+
+
+def test_line_samples_are_numpys_linspace_per_segment():
+    """The batched sampling of the annotation lines gives np.linspace's numbers exactly, also
+    for segments with a coordinate that does not change (linspace's other branch)."""
+    from cgavs.io._results_mcap import LINE_SAMPLES, _samples
+
+    rng = np.random.default_rng(3)
+    segs = rng.uniform(0, 640, (50, 4))
+    segs[::5, 1] = segs[::5, 3]  # horizontal
+    segs[1::7, 0] = segs[1::7, 2]  # vertical
+    segs[2] = [10.0, 20.0, 10.0, 20.0]  # a point
+    got = _samples(segs)
+    for seg, pts in zip(segs, got, strict=True):
+        assert np.array_equal(pts, np.linspace(seg[:2], seg[2:], LINE_SAMPLES))
+
+
+def test_a_chunk_written_at_once_is_the_bytes_of_row_by_row(outputs, tmp_path):
+    """``write_many`` (the annotations of all rows in one batch per camera) writes the bytes
+    that one ``write`` per row writes."""
+    from cgavs.io.results import ResultsWriter, calibration_cameras
+
+    csv, _ = outputs
+    rows = read_results(csv)
+    cal = read_calibration(CALIB)
+    outs = []
+    for many in (False, True):
+        path = tmp_path / f"w{many}.mcap"
+        with path.open("wb") as fh:
+            w = ResultsWriter(fh, "mcap", image_size=tuple(cal.image_size), cameras=calibration_cameras(cal))
+            if many:
+                w.write_many(rows[:7])
+                w.write_many(rows[7:])
+            else:
+                for r in rows:
+                    w.write(r)
+            w.close()
+        outs.append(path.read_bytes())
+    assert outs[0] == outs[1]

@@ -114,8 +114,9 @@ def test_evaluate_scores_the_rows_before_the_damage_then_exits_1(tmp_path):
 
 def test_mcap_annotations_take_a_rows_points_through_the_lens_in_one_call(tmp_path, monkeypatch):
     """F5.10: 'triangulate -o x.mcap' was ~10x slower than CSV, most of it per-call overhead of
-    the annotations (three lens calls and two clipping calls per camera and row). Now one
-    each; the bytes are the same (checked on 5000 rows with cmp)."""
+    the annotations (three lens calls and two clipping calls per camera and row). Now one lens
+    call per camera for all the rows written at once; the bytes are the same (checked on 5000
+    rows, and on 120 estimate pairs, with cmp)."""
     import cgavs.vision.lens as lens
     from cgavs.io.calibration import read_calibration
     from cgavs.io.results import calibration_cameras
@@ -129,7 +130,7 @@ def test_mcap_annotations_take_a_rows_points_through_the_lens_in_one_call(tmp_pa
     rows = triangulate_rows(_features(3), calib)
     write_results(tmp_path / "o.mcap", rows, image_size=tuple(calib.image_size),
                   cameras=calibration_cameras(calib))
-    assert len(calls) == 3 * 2
+    assert len(calls) == 2
 
 
 def test_a_damaged_zstd_chunk_is_a_one_line_error_with_the_rows_before_it(tmp_path):

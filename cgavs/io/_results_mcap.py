@@ -79,17 +79,25 @@ class McapResultsWriter:
         self._seq = 0
 
     def write(self, row: dict) -> None:
-        t = _time_ns(row.get("stamp"), row["frame"])
-        seq = self._seq
-        self._seq += 1
-        data = json.dumps(row, allow_nan=False, separators=(",", ":")).encode()
-        self._w.add_message(self._rows, log_time=t, data=data, publish_time=t, sequence=seq)
-        self._w.add_message(self._scene, log_time=t, data=self._scene_update(row, t).SerializeToString(),
-                            publish_time=t, sequence=seq)
-        for side in ("left", "right"):
-            msg = self._annotations(row, side, t)
-            self._w.add_message(self._ann[side], log_time=t, data=msg.SerializeToString(),
+        self.write_many([row])
+
+    def write_many(self, rows: list[dict]) -> None:
+        """The rows in order, each as its JSON row, its scene update and both cameras'
+        annotations; the annotations' geometry of all the rows is computed in one batch per
+        camera (:meth:`_annotation_points`: the same numbers as row by row)."""
+        points = {side: self._annotation_points(rows, side) for side in ("left", "right")}
+        for k, row in enumerate(rows):
+            t = _time_ns(row.get("stamp"), row["frame"])
+            seq = self._seq
+            self._seq += 1
+            data = json.dumps(row, allow_nan=False, separators=(",", ":")).encode()
+            self._w.add_message(self._rows, log_time=t, data=data, publish_time=t, sequence=seq)
+            self._w.add_message(self._scene, log_time=t, data=self._scene_update(row, t).SerializeToString(),
                                 publish_time=t, sequence=seq)
+            for side in ("left", "right"):
+                msg = self._annotations(*points[side][k], t)
+                self._w.add_message(self._ann[side], log_time=t, data=msg.SerializeToString(),
+                                    publish_time=t, sequence=seq)
 
     def finish(self) -> None:
         self._w.finish()
@@ -140,47 +148,92 @@ class McapResultsWriter:
         draws them over the recording's camera topic; unchanged without cameras."""
         return _raw_points(self.cameras, side, pts)
 
-    def _annotations(self, row: dict, side: str, t: int):
-        """The detected line, the reprojected line (``LINE_SAMPLES`` points each, clipped to
-        the image) and the mass centre of camera ``side``. Both lines are clipped, and all of
-        a row's points taken through the lens, in one call each (the same numbers as one call
-        per line and point, about a third of the time: 'triangulate -o x.mcap' was ~10x
-        slower than CSV, most of it per-call overhead here)."""
-        pb = _protobuf()
+    def _annotation_points(self, rows: list[dict], side: str) -> list[tuple[list, Any]]:
+        """Per row, camera ``side``'s annotation geometry in raw pixels: ``(lines, centre)``,
+        ``lines`` the detected and the reprojected line as ``(colour, LINE_SAMPLES points)``
+        (clipped to the image; those the row has and that meet the image), ``centre`` the mass
+        centre ``[x, y]`` or None. All rows' lines are clipped in one
+        :func:`~cgavs.vision.image_lines.line_segment_in_image` call, sampled by
+        :func:`_samples`, and all their points taken through the lens in one call (per-line
+        and per-point arithmetic, so the numbers are those of one call per row: 'triangulate
+        -o x.mcap' was ~10x slower than CSV, most of it per-call overhead here)."""
         from cgavs.vision.image_lines import line_segment_in_image
 
-        msg = pb.ImageAnnotations()
-        lines: list[tuple[Any, np.ndarray]] = []
+        wanted: list[tuple[int, dict]] = []  # (row index, colour) of each line to draw
+        thetas: list[float] = []
+        offsets: list[float] = []
         if self.image_size is not None:
-            keys = [(key, color) for key, color in ((f"{side}_theta", _GREEN), (f"{side}_reproj_theta", _RED))
-                    if row.get(key) is not None and row.get(key.replace("theta", "r")) is not None]
-            if keys:
-                segs = line_segment_in_image(np.array([row[k] for k, _c in keys]),
-                                             np.array([row[k.replace("theta", "r")] for k, _c in keys]),
-                                             self.image_size)
-                lines = [(color, np.linspace(seg[:2], seg[2:], LINE_SAMPLES))
-                         for (_k, color), seg in zip(keys, segs, strict=True) if np.all(np.isfinite(seg))]
-        centre = None
-        if row.get(f"{side}_cx") is not None and row.get(f"{side}_cy") is not None:
-            centre = np.array([[row[f"{side}_cx"], row[f"{side}_cy"]]])
-        parts = [pts for _c, pts in lines] + ([centre] if centre is not None else [])
-        if not parts:
-            return msg
-        raw = self._raw(side, np.concatenate(parts)).tolist()
-        for k, (color, _pts) in enumerate(lines):
+            for i, row in enumerate(rows):
+                for key, color in ((f"{side}_theta", _GREEN), (f"{side}_reproj_theta", _RED)):
+                    r = row.get(key.replace("theta", "r"))
+                    if row.get(key) is not None and r is not None:
+                        wanted.append((i, color))
+                        thetas.append(row[key])
+                        offsets.append(r)
+        lines: list[list] = [[] for _ in rows]
+        parts: list[np.ndarray] = []
+        owners: list[tuple[int, Any]] = []  # per part: row, colour (None: the mass centre)
+        if wanted:
+            segs = line_segment_in_image(np.array(thetas), np.array(offsets), self.image_size)
+            ok = np.all(np.isfinite(segs), axis=1)
+            samples = _samples(segs[ok])
+            for (i, color), pts in zip((w for w, good in zip(wanted, ok, strict=True) if good), samples,
+                                       strict=True):
+                parts.append(pts)
+                owners.append((i, color))
+        for i, row in enumerate(rows):
+            if row.get(f"{side}_cx") is not None and row.get(f"{side}_cy") is not None:
+                parts.append(np.array([[row[f"{side}_cx"], row[f"{side}_cy"]]]))
+                owners.append((i, None))
+        centres: list[Any] = [None] * len(rows)
+        if parts:
+            raw = self._raw(side, np.concatenate(parts)).tolist()
+            at = 0
+            for (i, color), part in zip(owners, parts, strict=True):
+                got = raw[at:at + len(part)]
+                at += len(part)
+                if color is None:
+                    centres[i] = got[0]
+                else:
+                    lines[i].append((color, got))
+        return list(zip(lines, centres, strict=True))
+
+    @staticmethod
+    def _annotations(lines: list, centre: Any, t: int):
+        """The ImageAnnotations of one camera and row: the lines (:meth:`_annotation_points`) as
+        line strips and the mass centre as a circle."""
+        pb = _protobuf()
+        msg = pb.ImageAnnotations()
+        for color, pts in lines:
             p = pb.PointsAnnotation(type=pb.PointsAnnotation.LINE_STRIP, thickness=2.0,
                                     outline_color=pb.Color(**color),
-                                    points=[pb.Point2(x=x, y=y)
-                                            for x, y in raw[k * LINE_SAMPLES:(k + 1) * LINE_SAMPLES]])
+                                    points=[pb.Point2(x=x, y=y) for x, y in pts])
             p.timestamp.FromNanoseconds(t)
             msg.points.append(p)
         if centre is not None:
-            cx, cy = raw[-1]
+            cx, cy = centre
             c = pb.CircleAnnotation(diameter=8.0, thickness=2.0, position=pb.Point2(x=cx, y=cy),
                                     outline_color=pb.Color(**_YELLOW))
             c.timestamp.FromNanoseconds(t)
             msg.circles.append(c)
         return msg
+
+
+def _samples(segs: np.ndarray) -> np.ndarray:
+    """``LINE_SAMPLES`` points from ``(x0, y0)`` to ``(x1, y1)`` of each segment ``(n, 4)`` ->
+    ``(n, LINE_SAMPLES, 2)``: ``np.linspace(seg[:2], seg[2:], LINE_SAMPLES)`` per segment, in
+    numpy's own arithmetic (``arange * step + start``, or ``arange / div * delta + start`` when a
+    coordinate does not change, and the end point exactly), for all segments at once."""
+    start, stop = segs[:, None, :2], segs[:, None, 2:]
+    div = LINE_SAMPLES - 1
+    delta = stop - start
+    step = delta / div
+    y = np.arange(LINE_SAMPLES, dtype=float).reshape(1, -1, 1)
+    flat = np.any(step == 0, axis=2, keepdims=True)  # linspace's any_step_zero, per segment
+    y = np.where(flat, (y / div) * delta, y * step)
+    y += start
+    y[:, -1] = stop[:, 0]
+    return y
 
 
 _GREEN = {"r": 0.0, "g": 1.0, "b": 0.0, "a": 1.0}

@@ -247,8 +247,15 @@ class ResultsWriter:
         self.count += 1
 
     def write_many(self, rows: Iterable[Mapping[str, Any]]) -> None:
-        for row in rows:
-            self.write(row)
+        """The rows in order, as :meth:`write` each (MCAP: the annotations of all of them
+        computed in one batch, the same bytes)."""
+        if self.fmt != "mcap":
+            for row in rows:
+                self.write(row)
+            return
+        batch = [normalise_row(row, self.extra) for row in rows]
+        self._mcap.write_many(batch)
+        self.count += len(batch)
 
     def close(self) -> None:
         if self._mcap is not None:

@@ -312,9 +312,9 @@ def run_estimate(
                             # the size the 2D columns were measured in (checked against the
                             # calibration by _check_size), so triangulate can check its calibration
                             row["image_w"], row["image_h"] = image_w, image_h
-                            writer.write(row)
                             statuses[row["status"]] += 1
                             behind.add(row)
+                        writer.write_many(rows)
                         if overlay_writer is not None:
                             overlay_writer.write_chunk(chunk, lefts, rights, rows)
 
