@@ -487,7 +487,8 @@ def main() -> None:
             seq = make_sequences(tmp / "video", args.sequence_rigs, args.sequence_frames)
             print(f"\nvideo: {len(seq)} smooth `cgavs synth scenes --motion smooth` sequences x "
                   f"{args.sequence_frames} frames (raw MCAP), the defaults vs --track (window "
-                  f"{TRACK_WINDOW_DEG:g} deg), --jobs 1, alternating, best of 2:")
+                  f"{TRACK_WINDOW_DEG:g} deg), --jobs 1, alternating, best of 2, each run with its "
+                  "own lens tables; long log: the increment over a one-pair run:")
             video = compare(seq, {"global search (defaults)": None,
                                   f"--track ({TRACK_WINDOW_DEG:g} deg)": TRACK_WINDOW_DEG}, 2,
                             args.config, verbose=False)
@@ -499,12 +500,13 @@ def main() -> None:
                   f"costs {c1_ms:.1f} CPU ms, so a long log runs at {steady:.1f} pairs per CPU-second "
                   f"({'met' if steady >= 60 else 'NOT met'})")
         if video is not None:
-            for name, rate, rep in video:
+            for name, rate, long_rate, rep in video:
                 ax = rep["metrics"]["axis_angle_deg"]
                 print(f"\ngoal >= 60 pairs/s on one core, video (raw MCAP), {name}: "
-                      f"{'met' if rate >= 60 else 'NOT met'} ({rate:.1f} pairs per CPU-second; "
-                      f"detection {100 * rep['detection_rate']:.1f} %, 3D axis median {ax['median']:.3f} "
-                      f"/ p95 {ax['p95']:.2f} deg)")
+                      f"{'met' if rate >= 60 else 'NOT met'} over the {args.sequence_frames}-frame runs "
+                      f"({rate:.1f} pairs per CPU-second), {'met' if long_rate >= 60 else 'NOT met'} for "
+                      f"a long log ({long_rate:.1f}); detection {100 * rep['detection_rate']:.1f} %, 3D "
+                      f"axis median {ax['median']:.3f} / p95 {ax['p95']:.2f} deg")
     finally:
         if args.keep:
             shutil.copytree(tmp, args.keep, dirs_exist_ok=True)
